@@ -1,0 +1,379 @@
+"""A spur-gear pair in SI units, and the parabolic mesh stiffness (paper Eqs. 17-23).
+
+[`GearDesign`][] turns the physical description of a gear pair and its operating
+point into the dimensionless [`GearParams`][] of ``MODEL.md``, and converts
+dimensionless results back to engineering units.
+"""
+
+from __future__ import annotations
+
+import math
+
+import equinox as eqx
+import numpy as np
+
+from ._model import GearParams
+
+_GL_NODES, _GL_WEIGHTS = np.polynomial.legendre.leggauss(64)
+
+
+def involute_contact_ratio(
+    z1: int, z2: int, module: float, pressure_angle_deg: float, addendum: float = 1.0
+) -> float:
+    """Transverse contact ratio of a standard external spur pair from its involute geometry.
+
+    $\\varepsilon = (\\sqrt{r_{a1}^2 - r_{b1}^2} + \\sqrt{r_{a2}^2 - r_{b2}^2} - a\\sin\\alpha)
+    / (\\pi m \\cos\\alpha)$, with tip radii $r_a = r + h_a^* m$ and centre distance
+    $a = r_1 + r_2$.
+    """
+    a = math.radians(pressure_angle_deg)
+    r1, r2 = z1 * module / 2, z2 * module / 2
+    rb1, rb2 = r1 * math.cos(a), r2 * math.cos(a)
+    ra1, ra2 = r1 + addendum * module, r2 + addendum * module
+    path = math.sqrt(ra1**2 - rb1**2) + math.sqrt(ra2**2 - rb2**2) - (r1 + r2) * math.sin(a)
+    return path / (math.pi * module * math.cos(a))
+
+
+def _check_contact_ratio(eps_c: float) -> None:
+    if not (np.isfinite(eps_c) and 1.0 <= eps_c < 2.0):
+        raise ValueError(
+            f"contact ratio must be in [1, 2) for the parabolic stiffness model, got {eps_c!r}"
+        )
+
+
+def parabolic_mesh_stiffness(x, contact_ratio: float):
+    """The parabolic mesh stiffness over one mesh period, relative to $K_0$ (Eqs. 19-20).
+
+    `x` is the roll position in base pitches (period 1): two tooth pairs carry the load
+    on $[0, \\varepsilon - 1)$, $K_2(x) = K_1(x) + K_1(x + 1)$, one on
+    $[\\varepsilon - 1, 1)$, $K_1(x) = A x^2 + B x + C$ with $A = -2/\\varepsilon^2$,
+    $B = 2/\\varepsilon$, $C = 1$ (so the pitch-point stiffness is $1.5 K_0$).
+    """
+    _check_contact_ratio(contact_ratio)
+    e = contact_ratio
+    x = np.mod(np.asarray(x, dtype=float), 1.0)
+
+    def k1(u):
+        return -2.0 / e**2 * u**2 + 2.0 / e * u + 1.0
+
+    return np.where(x < e - 1.0, k1(x) + k1(x + 1.0), k1(x))
+
+
+def mesh_stiffness_harmonics(contact_ratio: float, n_harmonics: int = 8):
+    """Fourier series of the parabolic mesh stiffness (paper Eq. 23).
+
+    Computed exactly (Gauss-Legendre on each polynomial piece), with the time origin
+    shifted so that the first harmonic is a pure cosine.
+
+    **Returns:** `(K1, amplitudes, phases)`: the first harmonic's amplitude relative to
+    the mean (the model's `K1`), and $a_i$, $\\phi_i$ of
+    $w(\\theta) = \\sum_{i=1}^n a_i \\cos(i\\theta + \\phi_i)$ with $a_1 = 1$, $\\phi_1 = 0$.
+    """
+    _check_contact_ratio(contact_ratio)
+    if n_harmonics < 1:
+        raise ValueError(f"n_harmonics must be >= 1, got {n_harmonics!r}")
+    e = contact_ratio
+    k = np.arange(n_harmonics + 1)
+    coef = np.zeros(n_harmonics + 1, dtype=complex)
+    for lo, hi in ((0.0, e - 1.0), (e - 1.0, 1.0)):
+        if hi <= lo:
+            continue
+        x = 0.5 * (hi - lo) * _GL_NODES + 0.5 * (hi + lo)
+        w = 0.5 * (hi - lo) * _GL_WEIGHTS
+        kx = parabolic_mesh_stiffness(x, e)
+        coef += (w * kx) @ np.exp(-2j * np.pi * np.outer(x, k))
+    mean = coef[0].real
+    amp = 2 * np.abs(coef[1:])
+    arg = np.angle(coef[1:])
+    phases = arg - k[1:] * arg[0]
+    phases = np.angle(np.exp(1j * phases))
+    return amp[0] / mean, amp / amp[0], phases
+
+
+class GearDesign(eqx.Module):
+    """A spur-gear pair and its operating point, in SI units.
+
+    Defaults are the paper's Table 1 and operating point (Section 3.1) with
+    ``MODEL.md``'s assumptions; `GearDesign().params()` reproduces ``MODEL.md``'s
+    reference table.
+
+    **Arguments** (SI units; angles in degrees):
+
+    - `z1`, `z2`: teeth of the driving and driven gear (30, 36).
+    - `module`: module, m (3e-3). `pressure_angle`: degrees (20).
+    - `face_width`: m (12e-3). `addendum`: addendum coefficient (1.0).
+    - `m1`, `m2`: gear masses, kg (0.6, 0.85). `I1`, `I2`: polar inertias, kg m^2
+      (6e-4, 1.2e-3); the tilt inertia is half of it (thin disc).
+    - `mesh_stiffness`: mean mesh stiffness $k_0$, N/m (2.39e8). See
+      `parabolic_mean_stiffness` for the value of paper Eqs. (17)-(22).
+    - `backlash`: total backlash $2b$, m (1e-4).
+    - `xi`: the paper's mesh damping coefficient $c/(m\\omega_n)$ (0.12).
+    - `bearing_masses`: four masses, kg (0.1 each).
+    - `shaft_stiffness`: shaft bending stiffness $k_b$, N/m (2.39e8, so `Kb = 1`).
+    - `shaft_damping`, `bearing_damping`: N s/m; `None` (default) means equal to the
+      mesh damping $c$ (`Cb = Cbxy = 1`).
+    - `bearing_stiffness`: $k_{bxy}$, N/m (4e9).
+    - `bearing_positions`: $l_{b1} \\dots l_{b4}$, m, measured so that
+      `delta_i = l_bi / L_j` (0.05 each). `shaft_lengths`: $L_1$, $L_2$, m (0.1 each).
+    - `C_gamma`: mesh spring constant, N/m^2 (2e10, i.e. 20 N/(mm um)).
+    - `e_m`: error on the plane of action, m (3e-5).
+    - `te_amplitude`: transmission-error amplitude $e_1$, m (3e-5).
+    - `torque`: load torque $T_c$ on the driven gear, N m (8.1).
+    - `speed_rpm`: input speed, rpm; or `omega`, the dimensionless mesh frequency
+      (default `omega = 1`). Give at most one.
+    - `contact_ratio`: the contact ratio used for the stiffness waveform. Default
+      1.672, the paper's value; `None` takes `involute_contact_ratio` of the geometry
+      (1.67298 for the reference pair, which the paper truncates to 1.672).
+    - `n_harmonics`: harmonics of the stiffness waveform (8); `multi_harmonic`: use
+      them all (`True`) or only the first, as the paper's sweeps do (`False`, default).
+    - `eps`: backlash smoothing width (the `GearParams` default).
+    - `dynamic_phi`: dynamic line-of-action angle (True).
+    """
+
+    z1: int = 30
+    z2: int = 36
+    module: float = 3e-3
+    pressure_angle: float = 20.0
+    face_width: float = 12e-3
+    addendum: float = 1.0
+    m1: float = 0.6
+    m2: float = 0.85
+    I1: float = 6e-4
+    I2: float = 1.2e-3
+    mesh_stiffness: float = 2.39e8
+    backlash: float = 1e-4
+    xi: float = 0.12
+    bearing_masses: tuple[float, float, float, float] = (0.1, 0.1, 0.1, 0.1)
+    shaft_stiffness: float = 2.39e8
+    shaft_damping: float | None = None
+    bearing_stiffness: float = 4e9
+    bearing_damping: float | None = None
+    bearing_positions: tuple[float, float, float, float] = (0.05, 0.05, 0.05, 0.05)
+    shaft_lengths: tuple[float, float] = (0.1, 0.1)
+    C_gamma: float = 2e10
+    e_m: float = 3e-5
+    te_amplitude: float = 3e-5
+    torque: float = 8.1
+    speed_rpm: float | None = None
+    omega: float | None = None
+    contact_ratio: float | None = 1.672
+    n_harmonics: int = 8
+    multi_harmonic: bool = False
+    eps: float | None = None
+    dynamic_phi: bool = True
+
+    def __check_init__(self):
+        def num(name, v):
+            if isinstance(v, bool) or not isinstance(v, int | float | np.number):
+                raise ValueError(f"GearDesign.{name} must be a number, got {v!r}")
+            if not np.isfinite(v):
+                raise ValueError(f"GearDesign.{name} must be finite, got {v!r}")
+
+        for name in ("z1", "z2"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int | np.integer) or v < 1:
+                raise ValueError(f"GearDesign.{name} (number of teeth) must be a positive integer, got {v!r}")
+        positive = (
+            "module", "face_width", "m1", "m2", "I1", "I2", "mesh_stiffness", "backlash",
+            "shaft_stiffness", "bearing_stiffness", "C_gamma", "e_m",
+        )  # fmt: skip
+        for name in positive:
+            v = getattr(self, name)
+            num(name, v)
+            if v <= 0:
+                raise ValueError(f"GearDesign.{name} must be > 0, got {v!r}")
+        for name in ("addendum", "xi", "te_amplitude", "torque"):
+            num(name, getattr(self, name))
+        if self.xi < 0:
+            raise ValueError(f"GearDesign.xi must be >= 0, got {self.xi!r}")
+        if self.addendum <= 0:
+            raise ValueError(f"GearDesign.addendum must be > 0, got {self.addendum!r}")
+        num("pressure_angle", self.pressure_angle)
+        if not 0 < self.pressure_angle < 45:
+            raise ValueError(
+                f"GearDesign.pressure_angle must be in (0, 45) degrees, got {self.pressure_angle!r}"
+            )
+        for name in ("shaft_damping", "bearing_damping"):
+            v = getattr(self, name)
+            if v is not None:
+                num(name, v)
+                if v < 0:
+                    raise ValueError(f"GearDesign.{name} must be >= 0, got {v!r}")
+        for name, n in (("bearing_masses", 4), ("bearing_positions", 4), ("shaft_lengths", 2)):
+            v = getattr(self, name)
+            if len(v) != n:
+                raise ValueError(f"GearDesign.{name} must have {n} entries, got {len(v)}")
+            for x in v:
+                num(name, x)
+        if any(m <= 0 for m in self.bearing_masses):
+            raise ValueError(f"GearDesign.bearing_masses must be > 0, got {self.bearing_masses!r}")
+        if any(L <= 0 for L in self.shaft_lengths):
+            raise ValueError(f"GearDesign.shaft_lengths must be > 0, got {self.shaft_lengths!r}")
+        for i, lb in enumerate(self.bearing_positions):
+            L = self.shaft_lengths[i // 2]
+            if not 0 <= lb <= L:
+                raise ValueError(
+                    f"GearDesign.bearing_positions[{i}] = {lb!r} must lie in [0, {L!r}] "
+                    f"(shaft {i // 2 + 1}'s length)"
+                )
+        if self.speed_rpm is not None and self.omega is not None:
+            raise ValueError("give at most one of GearDesign.speed_rpm and GearDesign.omega")
+        for name in ("speed_rpm", "omega"):
+            v = getattr(self, name)
+            if v is not None:
+                num(name, v)
+                if v <= 0:
+                    raise ValueError(f"GearDesign.{name} must be > 0, got {v!r}")
+        if self.eps is not None:
+            num("eps", self.eps)
+            if self.eps < 0:
+                raise ValueError(f"GearDesign.eps must be >= 0, got {self.eps!r}")
+        if self.contact_ratio is not None:
+            num("contact_ratio", self.contact_ratio)
+            _check_contact_ratio(self.contact_ratio)
+        if self.n_harmonics < 1:
+            raise ValueError(f"GearDesign.n_harmonics must be >= 1, got {self.n_harmonics!r}")
+
+    # Geometry -----------------------------------------------------------------
+    @property
+    def pitch_radii(self) -> tuple[float, float]:
+        return self.z1 * self.module / 2, self.z2 * self.module / 2
+
+    @property
+    def base_radii(self) -> tuple[float, float]:
+        c = math.cos(math.radians(self.pressure_angle))
+        r1, r2 = self.pitch_radii
+        return r1 * c, r2 * c
+
+    @property
+    def centre_distance(self) -> float:
+        return sum(self.pitch_radii)
+
+    @property
+    def involute_contact_ratio(self) -> float:
+        """The contact ratio from the involute geometry."""
+        return involute_contact_ratio(self.z1, self.z2, self.module, self.pressure_angle, self.addendum)
+
+    @property
+    def effective_contact_ratio(self) -> float:
+        """The contact ratio used for the stiffness waveform."""
+        cr = self.involute_contact_ratio if self.contact_ratio is None else self.contact_ratio
+        _check_contact_ratio(cr)
+        return cr
+
+    @property
+    def parabolic_mean_stiffness(self) -> float:
+        """$\\bar K = 8\\varepsilon K_c / 9$ of paper Eqs. (17)-(22), N/m.
+
+        $K_c = 0.8 \\cdot 10^3\\, b / q$ N/mm with $b$ in mm and
+        $q = 0.04732 + 0.15551/Z_{v1} + 0.25791/Z_{v2}$ (for spur gears $Z_v = z$).
+        """
+        q = 0.04732 + 0.15551 / self.z1 + 0.25791 / self.z2
+        kc = 0.8e3 * (self.face_width * 1e3) / q * 1e3
+        return 8 * self.effective_contact_ratio * kc / 9
+
+    # Scales ---------------------------------------------------------------------
+    @property
+    def equivalent_mass(self) -> float:
+        """$m = m_3 m_4 / (m_3 + m_4)$ with $m_i = I_i / r_{bi}^2$, kg."""
+        rb1, rb2 = self.base_radii
+        m3, m4 = self.I1 / rb1**2, self.I2 / rb2**2
+        return m3 * m4 / (m3 + m4)
+
+    @property
+    def natural_frequency(self) -> float:
+        """$\\omega_n = \\sqrt{k_0 / m}$, rad/s."""
+        return math.sqrt(self.mesh_stiffness / self.equivalent_mass)
+
+    @property
+    def length_scale(self) -> float:
+        """$b_c = b$, half the backlash, m."""
+        return self.backlash / 2
+
+    @property
+    def mesh_damping(self) -> float:
+        """$c = \\xi m \\omega_n$, N s/m."""
+        return self.xi * self.equivalent_mass * self.natural_frequency
+
+    @property
+    def mesh_omega(self) -> float:
+        """The dimensionless mesh frequency of the operating point."""
+        if self.speed_rpm is not None:
+            return self.rpm_to_omega(self.speed_rpm)
+        return 1.0 if self.omega is None else float(self.omega)
+
+    def rpm_to_omega(self, rpm):
+        """Input speed in rpm to the dimensionless mesh frequency."""
+        return self.z1 * np.asarray(rpm) / 60 * 2 * math.pi / self.natural_frequency
+
+    # Conversions back ------------------------------------------------------------
+    def omega_to_rpm(self, omega):
+        """Dimensionless mesh frequency to input speed, rpm."""
+        return np.asarray(omega) * self.natural_frequency * 60 / (2 * math.pi * self.z1)
+
+    def omega_to_hz(self, omega):
+        """Dimensionless mesh frequency to the mesh frequency, Hz."""
+        return np.asarray(omega) * self.natural_frequency / (2 * math.pi)
+
+    def to_mm(self, x):
+        """Dimensionless displacement to mm."""
+        return np.asarray(x) * self.length_scale * 1e3
+
+    def to_m_per_s(self, v):
+        """Dimensionless velocity (d/dtau) to m/s."""
+        return np.asarray(v) * self.length_scale * self.natural_frequency
+
+    def to_newton(self, force):
+        """Dimensionless force (such as the mesh force P) to N."""
+        return np.asarray(force) * self.mesh_stiffness * self.length_scale
+
+    def to_seconds(self, tau):
+        """Dimensionless time to s."""
+        return np.asarray(tau) / self.natural_frequency
+
+    # The dimensionless parameters -----------------------------------------------
+    def params(self) -> GearParams:
+        """The [`GearParams`][] of this design (``MODEL.md``'s definitions)."""
+        m, wn, bc, k0 = self.equivalent_mass, self.natural_frequency, self.length_scale, self.mesh_stiffness
+        c = self.mesh_damping
+        cb = c if self.shaft_damping is None else self.shaft_damping
+        cbxy = c if self.bearing_damping is None else self.bearing_damping
+        rb1, rb2 = self.base_radii
+        K1, amps, phases = mesh_stiffness_harmonics(self.effective_contact_ratio, self.n_harmonics)
+        if not self.multi_harmonic:
+            amps, phases = amps[:1], phases[:1]
+        lb, L = self.bearing_positions, self.shaft_lengths
+        Ix = (self.I1 / 2, self.I2 / 2)
+        k_tilt = [self.bearing_stiffness * Lj**2 / 2 for Lj in L]
+        c_tilt = [cbxy * Lj**2 / 2 for Lj in L]
+        values = dict(
+            omega=self.mesh_omega,
+            xi=self.xi,
+            K1=K1,
+            F_M=self.torque / (rb2 * k0 * bc),
+            F_e=self.te_amplitude / bc,
+            B=1.0,
+            Kb=self.shaft_stiffness / k0,
+            Cb=cb / c if c > 0 else 1.0,
+            Kbxy=self.bearing_stiffness / k0,
+            Cbxy=cbxy / c if c > 0 else 1.0,
+            M1=m / self.m1,
+            M2=m / self.m2,
+            **{f"Mb{i + 1}": m / mb for i, mb in enumerate(self.bearing_masses)},
+            **{f"delta{i + 1}": lb[i] / L[i // 2] for i in range(4)},
+            l0=self.centre_distance / bc,
+            rho=(rb1 + rb2) / bc,
+            P_full=3 * self.C_gamma * self.e_m * self.face_width / (4 * k0 * bc),
+            S1=m * bc * self.face_width / Ix[0],
+            S2=m * bc * self.face_width / Ix[1],
+            Kt1=k_tilt[0] / (Ix[0] * wn**2),
+            Kt2=k_tilt[1] / (Ix[1] * wn**2),
+            Ct1=c_tilt[0] / (Ix[0] * wn),
+            Ct2=c_tilt[1] / (Ix[1] * wn),
+            dynamic_phi=1.0 if self.dynamic_phi else 0.0,
+            harmonics=amps,
+            harmonic_phases=phases,
+        )
+        if self.eps is not None:
+            values["eps"] = self.eps
+        return GearParams(**values)

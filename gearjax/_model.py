@@ -1,0 +1,475 @@
+"""The dimensionless 18-DOF bending-torsion-swing gear model of ``MODEL.md``.
+
+This module holds [`GearParams`][] and [`vector_field`][] and nothing else: it is the
+contract with ``MODEL.md``, which re-derives the equations of Jin, Bian, Liu & Gao,
+*Appl. Sci.* 2022, 12, 12270, from its dimensional Eq. (28).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jaxtyping import Array, ArrayLike, Float
+
+STATE_NAMES: tuple[str, ...] = (
+    "X", "X1", "Y1", "Xb1", "Yb1", "Xb2", "Yb2", "thx1", "thy1",
+    "X2", "Y2", "Xb3", "Yb3", "Xb4", "Yb4", "thx2", "thy2",
+)  # fmt: skip
+"""Names of the 17 positions; the velocities follow in the same order."""
+
+N_DOF = 17
+N_STATE = 34
+SWING_DOFS = (7, 8, 15, 16)
+
+STATE_LABELS: tuple[str, ...] = STATE_NAMES + tuple(f"d{n}" for n in STATE_NAMES)
+"""Names of all 34 state entries: positions, then ``d<name>`` for velocities."""
+
+# Reference values of MODEL.md (paper Table 1, Section 3.1 and MODEL.md's assumptions).
+REFERENCE: dict[str, float] = {
+    "omega": 1.0,
+    "xi": 0.12,
+    "K1": 0.2817,
+    "F_M": 0.0133579,
+    "F_e": 0.6,
+    "B": 1.0,
+    "eps": 0.02,
+    "Kb": 1.0,
+    "Cb": 1.0,
+    "Kbxy": 16.7364,
+    "Cbxy": 1.0,
+    "M1": 0.325143,
+    "M2": 0.229513,
+    "Mb1": 1.95086,
+    "Mb2": 1.95086,
+    "Mb3": 1.95086,
+    "Mb4": 1.95086,
+    "delta1": 0.5,
+    "delta2": 0.5,
+    "delta3": 0.5,
+    "delta4": 0.5,
+    "l0": 1980.0,
+    "rho": 1860.59,
+    "P_full": 0.451883,
+    "S1": 3.90172e-4,
+    "S2": 1.95086e-4,
+    "Kt1": 54.4173,
+    "Kt2": 27.2086,
+    "Ct1": 0.390172,
+    "Ct2": 0.195086,
+    "dynamic_phi": 1.0,
+}
+
+DESCRIPTIONS: dict[str, str] = {
+    "omega": "mesh frequency / natural frequency",
+    "xi": "mesh damping coefficient",
+    "K1": "stiffness fluctuation amplitude",
+    "F_M": "mean load",
+    "F_e": "transmission-error amplitude",
+    "B": "half backlash",
+    "eps": "backlash smoothing width",
+    "Kb": "shaft bending stiffness",
+    "Cb": "shaft bending damping",
+    "Kbxy": "bearing stiffness",
+    "Cbxy": "bearing damping",
+    "M1": "driving-gear mass ratio",
+    "M2": "driven-gear mass ratio",
+    "Mb1": "bearing 1 mass ratio",
+    "Mb2": "bearing 2 mass ratio",
+    "Mb3": "bearing 3 mass ratio",
+    "Mb4": "bearing 4 mass ratio",
+    "delta1": "lever ratio 1",
+    "delta2": "lever ratio 2",
+    "delta3": "lever ratio 3",
+    "delta4": "lever ratio 4",
+    "l0": "centre distance",
+    "rho": "sum of base radii",
+    "P_full": "load at which contact spans the whole face",
+    "S1": "driving-gear swing coupling",
+    "S2": "driven-gear swing coupling",
+    "Kt1": "driving-gear tilt stiffness",
+    "Kt2": "driven-gear tilt stiffness",
+    "Ct1": "driving-gear tilt damping",
+    "Ct2": "driven-gear tilt damping",
+    "dynamic_phi": "dynamic line-of-action angle (1 on, 0 fixed)",
+    "harmonics": "relative amplitudes a_i of the stiffness waveform (a_1 = 1)",
+    "harmonic_phases": "phases phi_i of the stiffness waveform, radians",
+}
+
+SCALAR_NAMES: tuple[str, ...] = tuple(REFERENCE)
+WAVEFORM_NAMES: tuple[str, ...] = ("harmonics", "harmonic_phases")
+PARAM_NAMES: tuple[str, ...] = SCALAR_NAMES + WAVEFORM_NAMES
+
+_NONNEGATIVE = (
+    "K1", "Kb", "Kbxy", "Kt1", "Kt2",  # stiffness
+    "xi", "Cb", "Cbxy", "Ct1", "Ct2",  # damping
+    "M1", "M2", "Mb1", "Mb2", "Mb3", "Mb4",  # mass ratios
+    "S1", "S2",
+)  # fmt: skip
+_POSITIVE = ("omega", "B", "l0", "rho", "P_full")
+_UNIT_INTERVAL = ("delta1", "delta2", "delta3", "delta4")
+
+
+def _is_traced(x: Any) -> bool:
+    return isinstance(x, jax.core.Tracer)
+
+
+def _describe(values: np.ndarray) -> str:
+    return repr(values.item()) if values.size == 1 else f"array of shape {values.shape}"
+
+
+def _check_values(name: str, value: Any) -> None:
+    """Validate one concrete parameter value; raise `ValueError` naming it."""
+    try:
+        arr = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError) as e:
+        raise ValueError(f"parameter {name!r}: not a number ({value!r})") from e
+    if arr.size == 0:
+        raise ValueError(f"parameter {name!r}: empty array")
+    if not np.all(np.isfinite(arr)):
+        bad = arr[~np.isfinite(arr)].ravel()[0]
+        raise ValueError(f"parameter {name!r} must be finite, got {bad!r}")
+
+    def fail(rule: str, bad: np.ndarray) -> None:
+        raise ValueError(f"parameter {name!r} must be {rule}, got {bad.ravel()[0]!r}")
+
+    if name in _POSITIVE and np.any(arr <= 0):
+        fail("> 0", arr[arr <= 0])
+    if name == "eps" and np.any(arr < 0):
+        fail(">= 0", arr[arr < 0])
+    if name in _NONNEGATIVE and np.any(arr < 0):
+        fail(">= 0 (a negative stiffness, damping or mass ratio)", arr[arr < 0])
+    if name in _UNIT_INTERVAL and np.any((arr < 0) | (arr > 1)):
+        fail("in [0, 1]", arr[(arr < 0) | (arr > 1)])
+    if name == "dynamic_phi" and np.any((arr != 0) & (arr != 1)):
+        fail("0 or 1", arr[(arr != 0) & (arr != 1)])
+
+
+class GearParams(eqx.Module):
+    """The dimensionless parameters of the gear model, ``MODEL.md``'s table.
+
+    Every field defaults to its reference value. Leaves may be arrays of a common
+    batch shape, so that a batch of parameter points is one `GearParams`; the two
+    waveform fields carry one trailing axis (the harmonic order).
+
+    Values are checked when the object is built, before any work: unknown names,
+    NaN or infinite values, `omega <= 0`, `B <= 0`, `eps < 0`, negative stiffness,
+    damping or mass ratios, lever ratios outside [0, 1] and `rho >= l0` raise
+    `ValueError` with the field and the offending value. Traced values (inside
+    `jit`) are not checked.
+
+    **Arguments:** any of the names of ``MODEL.md`` (see `gearjax.PARAM_NAMES`), and
+
+    - `harmonics`: relative amplitudes $a_i$ of the stiffness waveform
+      $w(\\theta) = \\sum_i a_i \\cos(i\\theta + \\phi_i)$, $a_1 = 1$. Default `(1.0,)`,
+      the single cosine of the reference model.
+    - `harmonic_phases`: the phases $\\phi_i$, same length. Default `(0.0,)`.
+    """
+
+    omega: Array
+    xi: Array
+    K1: Array
+    F_M: Array
+    F_e: Array
+    B: Array
+    eps: Array
+    Kb: Array
+    Cb: Array
+    Kbxy: Array
+    Cbxy: Array
+    M1: Array
+    M2: Array
+    Mb1: Array
+    Mb2: Array
+    Mb3: Array
+    Mb4: Array
+    delta1: Array
+    delta2: Array
+    delta3: Array
+    delta4: Array
+    l0: Array
+    rho: Array
+    P_full: Array
+    S1: Array
+    S2: Array
+    Kt1: Array
+    Kt2: Array
+    Ct1: Array
+    Ct2: Array
+    dynamic_phi: Array
+    harmonics: Array
+    harmonic_phases: Array
+
+    def __init__(self, **values: ArrayLike):
+        unknown = sorted(set(values) - set(PARAM_NAMES))
+        if unknown:
+            raise ValueError(
+                f"unknown parameter name(s) {', '.join(map(repr, unknown))}; "
+                f"known names are: {', '.join(PARAM_NAMES)}"
+            )
+        merged = {**REFERENCE, "harmonics": (1.0,), "harmonic_phases": (0.0,)}
+        merged.update(values)
+        concrete = {k: v for k, v in merged.items() if not _is_traced(v)}
+        for name, value in concrete.items():
+            _check_values(name, value)
+        if "rho" in concrete and "l0" in concrete:
+            rho, l0 = np.broadcast_arrays(
+                np.asarray(concrete["rho"], float), np.asarray(concrete["l0"], float)
+            )
+            if np.any(rho >= l0):
+                i = np.argmax(rho >= l0)
+                raise ValueError(
+                    f"parameter 'rho' (sum of base radii, {rho.ravel()[i]!r}) must be "
+                    f"< 'l0' (centre distance, {l0.ravel()[i]!r})"
+                )
+        for name in WAVEFORM_NAMES:
+            v = merged[name]
+            if not _is_traced(v) and np.ndim(v) == 0:
+                raise ValueError(f"parameter {name!r} must have a harmonic axis")
+        if not any(_is_traced(merged[n]) for n in WAVEFORM_NAMES):
+            ha, hp = (np.shape(merged[n])[-1] for n in WAVEFORM_NAMES)
+            if ha != hp:
+                raise ValueError(
+                    f"'harmonics' has {ha} entries but 'harmonic_phases' has {hp}"
+                )
+        for name, value in merged.items():
+            setattr(self, name, value if _is_traced(value) else jnp.asarray(value))
+
+    @property
+    def batch_shape(self) -> tuple[int, ...]:
+        """The broadcast shape of the scalar fields (``()`` for one point)."""
+        shapes = [jnp.shape(getattr(self, n)) for n in SCALAR_NAMES]
+        shapes += [jnp.shape(getattr(self, n))[:-1] for n in WAVEFORM_NAMES]
+        return tuple(np.broadcast_shapes(*shapes))
+
+    def replace(self, **changes: ArrayLike) -> GearParams:
+        """A copy with some fields changed (checked like the constructor)."""
+        return GearParams(**{**self.to_dict(), **changes})
+
+    def to_dict(self) -> dict[str, Array]:
+        """All fields by name."""
+        return {n: getattr(self, n) for n in PARAM_NAMES}
+
+    def broadcast(self, batch_shape: tuple[int, ...]) -> GearParams:
+        """Every field broadcast to `batch_shape` (waveform fields keep their axis)."""
+        out = {}
+        for n in SCALAR_NAMES:
+            out[n] = jnp.broadcast_to(getattr(self, n), batch_shape)
+        for n in WAVEFORM_NAMES:
+            v = getattr(self, n)
+            out[n] = jnp.broadcast_to(v, batch_shape + v.shape[-1:])
+        return _unchecked(out)
+
+    def __getitem__(self, index) -> GearParams:
+        """One point (or a sub-batch) of a batched `GearParams`."""
+        b = self.broadcast(self.batch_shape)
+        return _unchecked({n: getattr(b, n)[index] for n in PARAM_NAMES})
+
+
+def _unchecked(fields: dict[str, Any]) -> GearParams:
+    """Build a `GearParams` from trusted fields without re-validating them."""
+    obj = object.__new__(GearParams)
+    for n in PARAM_NAMES:
+        object.__setattr__(obj, n, fields[n])
+    return obj
+
+
+def default_state(params: GearParams, dtype=None) -> Float[Array, "*batch 34"]:
+    """``MODEL.md``'s initial state: engaged at rest, every entry zero but X = B + F_M."""
+    x0 = jnp.asarray(params.B + params.F_M, dtype=dtype)
+    y0 = jnp.zeros(x0.shape + (N_STATE,), dtype=x0.dtype)
+    return y0.at[..., 0].set(x0)
+
+
+def _abs_e(u, eps):
+    """$\\sqrt{u^2 + \\epsilon^2}$, exactly $|u|$ (with a finite gradient) at eps = 0."""
+    smooth = eps > 0
+    return jnp.where(smooth, jnp.sqrt(jnp.where(smooth, u * u + eps * eps, 1.0)), jnp.abs(u))
+
+
+def _max0_e(u, eps):
+    return 0.5 * (u + _abs_e(u, eps))
+
+
+def _min0_e(u, eps):
+    return 0.5 * (u - _abs_e(u, eps))
+
+
+def backlash(lam, B, eps):
+    """The (smoothed) backlash function $f(\\lambda)$ of paper Eq. (15)."""
+    return _max0_e(lam - B, eps) + _min0_e(lam + B, eps)
+
+
+def backlash_potential(lam, B, eps):
+    """$V(\\lambda) = \\int_0^\\lambda f$, the mesh potential of ``MODEL.md`` deviation 1."""
+
+    def A(u):  # antiderivative of sqrt(u^2 + eps^2)
+        r = _abs_e(u, eps)
+        tail = jnp.where(eps > 0, eps * eps * jnp.arcsinh(u / jnp.where(eps > 0, eps, 1.0)), 0.0)
+        return 0.5 * (u * r + tail)
+
+    return 0.5 * lam * lam + 0.5 * (A(lam - B) - A(lam + B) + 2.0 * A(B))
+
+
+def _safe_sqrt(a):
+    pos = a > 0
+    return jnp.where(pos, jnp.sqrt(jnp.where(pos, a, 1.0)), 0.0)
+
+
+def loa_angle(q, params: GearParams):
+    """Sine and cosine of the line-of-action angle $\\varphi$ (paper Eqs. 9-11).
+
+    With `dynamic_phi = 1`, $\\varphi = \\arccos(\\rho/\\ell) - \\mathrm{atan2}(dY, l_0 + dX)$,
+    computed without inverse trigonometry: the sine and cosine of both angles follow
+    algebraically from the centre-line vector. With `dynamic_phi = 0`,
+    $\\varphi = \\arccos(\\rho / l_0)$.
+    """
+    dX = q[9] - q[1]
+    dY = q[10] - q[2]
+    lx = params.l0 + dX
+    ell2 = lx * lx + dY * dY
+    inv_ell = jax.lax.rsqrt(ell2)
+    ca = params.rho * inv_ell  # cos(arccos(rho / ell))
+    sa = _safe_sqrt(1.0 - ca * ca)
+    cb, sb = lx * inv_ell, dY * inv_ell  # cos, sin of atan2(dY, l0 + dX)
+    s_dyn = sa * cb - ca * sb
+    c_dyn = ca * cb + sa * sb
+    c_fix = params.rho / params.l0
+    s_fix = _safe_sqrt(1.0 - c_fix * c_fix)
+    dyn = params.dynamic_phi != 0
+    return jnp.where(dyn, s_dyn, s_fix), jnp.where(dyn, c_dyn, c_fix)
+
+
+def stiffness_waveform(theta, params: GearParams):
+    """$w(\\theta) = \\sum_i a_i \\cos(i\\theta + \\phi_i)$; the single cosine by default."""
+    a, ph = params.harmonics, params.harmonic_phases
+    if a.shape[-1] == 1:
+        return a[..., 0] * jnp.cos(theta + ph[..., 0])
+    order = jnp.arange(1, a.shape[-1] + 1, dtype=a.dtype)
+    return jnp.sum(a * jnp.cos(order * theta[..., None] + ph), axis=-1)
+
+
+def mesh_force(tau, y, params: GearParams):
+    """Mesh deflection $\\lambda$, its rate and the mesh force $P$ (``MODEL.md``).
+
+    **Returns:** `(lam, dlam, P, s, c)`, with `s, c` the sine and cosine of the LOA angle.
+    """
+    q, v = y[:N_DOF], y[N_DOF:]
+    s, c = loa_angle(q, params)
+    lam = (q[1] - q[9]) * s + (q[2] - q[10]) * c + q[0]
+    dlam = (v[1] - v[9]) * s + (v[2] - v[10]) * c + v[0]
+    K = 1.0 + params.K1 * stiffness_waveform(params.omega * tau, params)
+    P = K * backlash(lam, params.B, params.eps) + params.xi * dlam
+    return lam, dlam, P, s, c
+
+
+def _cast(params: GearParams, dtype) -> GearParams:
+    return jax.tree.map(lambda a: jnp.asarray(a, dtype=dtype), params)
+
+
+def vector_field(
+    tau: Float[ArrayLike, ""], y: Float[Array, "34"], params: GearParams
+) -> Float[Array, "34"]:
+    """The right-hand side $y' = F(\\tau, y)$ of the 34-entry state of ``MODEL.md``.
+
+    Pure JAX: works under `jit`, `vmap` and `grad`, in float64 and float32 (the
+    parameters are cast to the dtype of `y`). Eq. (36) of Jin et al. 2022 for the
+    torsion, Eq. (28) for the rest, with the sign of the y-term of Eq. (12) corrected
+    (``MODEL.md`` deviation 1).
+
+    **Arguments:**
+
+    - `tau`: dimensionless time $\\omega_n t$.
+    - `y`: the state, positions then velocities in ``MODEL.md``'s order.
+    - `params`: one parameter point (scalar leaves).
+
+    **Returns:** the 34 derivatives: velocities, then accelerations.
+    """
+    p = _cast(params, y.dtype)
+    tau = jnp.asarray(tau, dtype=y.dtype)
+    q, v = y[:N_DOF], y[N_DOF:]
+    _, _, P, s, c = mesh_force(tau, y, p)
+    xi = p.xi
+
+    # Torsion, paper Eq. (36).
+    aX = p.F_M + p.F_e * p.omega**2 * jnp.sin(p.omega * tau) - P
+
+    # Shaft deflection at the gears (paper Eq. 8) and shaft forces.
+    D1x = q[1] - p.delta1 * q[5] - p.delta2 * q[3]
+    D1y = q[2] - p.delta1 * q[6] - p.delta2 * q[4]
+    D2x = q[9] - p.delta3 * q[13] - p.delta4 * q[11]
+    D2y = q[10] - p.delta3 * q[14] - p.delta4 * q[12]
+    dD1x = v[1] - p.delta1 * v[5] - p.delta2 * v[3]
+    dD1y = v[2] - p.delta1 * v[6] - p.delta2 * v[4]
+    dD2x = v[9] - p.delta3 * v[13] - p.delta4 * v[11]
+    dD2y = v[10] - p.delta3 * v[14] - p.delta4 * v[12]
+    xCb = xi * p.Cb
+    G1x = p.Kb * D1x + xCb * dD1x
+    G1y = p.Kb * D1y + xCb * dD1y
+    G2x = p.Kb * D2x + xCb * dD2x
+    G2y = p.Kb * D2y + xCb * dD2y
+
+    aX1 = p.M1 * (-P * s - G1x)
+    aY1 = p.M1 * (-P * c - G1y)
+    aX2 = p.M2 * (P * s - G2x)
+    aY2 = p.M2 * (P * c - G2y)
+
+    xCbxy = xi * p.Cbxy
+
+    def bearing(Mb, delta, G, i):
+        return Mb * (delta * G - p.Kbxy * q[i] - xCbxy * v[i])
+
+    aXb1 = bearing(p.Mb1, p.delta2, G1x, 3)
+    aYb1 = bearing(p.Mb1, p.delta2, G1y, 4)
+    aXb2 = bearing(p.Mb2, p.delta1, G1x, 5)
+    aYb2 = bearing(p.Mb2, p.delta1, G1y, 6)
+    aXb3 = bearing(p.Mb3, p.delta4, G2x, 11)
+    aYb3 = bearing(p.Mb3, p.delta4, G2y, 12)
+    aXb4 = bearing(p.Mb4, p.delta3, G2x, 13)
+    aYb4 = bearing(p.Mb4, p.delta3, G2y, 14)
+
+    # Swing from the nonuniformly distributed load (paper Eqs. 1-5, MODEL.md dev. 5).
+    eps = p.eps
+    u = _safe_sqrt(_abs_e(P, eps) / p.P_full)
+    m1u = u - _max0_e(u - 1.0, eps)
+    Md = P * (0.5 - 0.4 * m1u)
+    athx1 = -p.Kt1 * q[7] - p.Ct1 * v[7] - p.S1 * Md * c
+    athy1 = -p.Kt1 * q[8] - p.Ct1 * v[8] - p.S1 * Md * s
+    athx2 = -p.Kt2 * q[15] - p.Ct2 * v[15] + p.S2 * Md * c
+    athy2 = -p.Kt2 * q[16] - p.Ct2 * v[16] + p.S2 * Md * s
+
+    acc = jnp.stack(
+        [aX, aX1, aY1, aXb1, aYb1, aXb2, aYb2, athx1, athy1,
+         aX2, aY2, aXb3, aYb3, aXb4, aYb4, athx2, athy2]
+    )  # fmt: skip
+    return jnp.concatenate([v, acc])
+
+
+def energy(y: Float[Array, "*batch 34"], params: GearParams) -> Float[Array, "*batch"]:
+    """The conserved energy of ``MODEL.md`` deviation 1 (no swing terms).
+
+    It is conserved when `xi = Cb = Cbxy = 0`, `F_M = F_e = K1 = 0` and
+    `dynamic_phi = 0`; otherwise it is just a diagnostic.
+    """
+    p = params
+    q, v = y[..., :N_DOF], y[..., N_DOF:]
+    s, c = math.sqrt(1.0 - (float(p.rho) / float(p.l0)) ** 2), float(p.rho) / float(p.l0)
+    lam = (q[..., 1] - q[..., 9]) * s + (q[..., 2] - q[..., 10]) * c + q[..., 0]
+    kin = 0.5 * v[..., 0] ** 2
+    kin += (v[..., 1] ** 2 + v[..., 2] ** 2) / (2 * p.M1)
+    kin += (v[..., 9] ** 2 + v[..., 10] ** 2) / (2 * p.M2)
+    for Mb, (i, j) in zip((p.Mb1, p.Mb2, p.Mb3, p.Mb4), ((3, 4), (5, 6), (11, 12), (13, 14))):
+        kin += (v[..., i] ** 2 + v[..., j] ** 2) / (2 * Mb)
+    D1x = q[..., 1] - p.delta1 * q[..., 5] - p.delta2 * q[..., 3]
+    D1y = q[..., 2] - p.delta1 * q[..., 6] - p.delta2 * q[..., 4]
+    D2x = q[..., 9] - p.delta3 * q[..., 13] - p.delta4 * q[..., 11]
+    D2y = q[..., 10] - p.delta3 * q[..., 14] - p.delta4 * q[..., 12]
+    pot = backlash_potential(lam, p.B, p.eps)
+    pot += 0.5 * p.Kb * (D1x**2 + D1y**2 + D2x**2 + D2y**2)
+    bear = sum(q[..., i] ** 2 for i in (3, 4, 5, 6, 11, 12, 13, 14))
+    pot += 0.5 * p.Kbxy * bear
+    return kin + pot
