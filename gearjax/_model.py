@@ -37,7 +37,7 @@ REFERENCE: dict[str, float] = {
     "F_M": 0.0133579,
     "F_e": 0.6,
     "B": 1.0,
-    "eps": 0.02,
+    "eps": 0.01,
     "Kb": 1.0,
     "Cb": 1.0,
     "Kbxy": 16.7364,
@@ -132,10 +132,10 @@ def _check_values(name: str, value: Any) -> None:
         raise ValueError(f"parameter {name!r}: empty array")
     if not np.all(np.isfinite(arr)):
         bad = arr[~np.isfinite(arr)].ravel()[0]
-        raise ValueError(f"parameter {name!r} must be finite, got {bad!r}")
+        raise ValueError(f"parameter {name!r} must be finite, got {float(bad)!r}")
 
     def fail(rule: str, bad: np.ndarray) -> None:
-        raise ValueError(f"parameter {name!r} must be {rule}, got {bad.ravel()[0]!r}")
+        raise ValueError(f"parameter {name!r} must be {rule}, got {float(bad.ravel()[0])!r}")
 
     if name in _POSITIVE and np.any(arr <= 0):
         fail("> 0", arr[arr <= 0])
@@ -223,8 +223,8 @@ class GearParams(eqx.Module):
             if np.any(rho >= l0):
                 i = np.argmax(rho >= l0)
                 raise ValueError(
-                    f"parameter 'rho' (sum of base radii, {rho.ravel()[i]!r}) must be "
-                    f"< 'l0' (centre distance, {l0.ravel()[i]!r})"
+                    f"parameter 'rho' (sum of base radii, {float(rho.ravel()[i])!r}) must be "
+                    f"< 'l0' (centre distance, {float(l0.ravel()[i])!r})"
                 )
         for name in WAVEFORM_NAMES:
             v = merged[name]

@@ -91,7 +91,7 @@ class SolverSettings(eqx.Module):
       diverged (default 1e6).
     - `dtype`: `"float64"` (default) or `"float32"`, the dtype of the state.
 
-    With the defaults and the reference parameters (`eps = 0.02`), Poincare samples at
+    With the defaults and the reference parameters (`eps = 0.01`), Poincare samples at
     period-1 points are within 1e-6 of a converged solution; see
     ``benchmarks/accuracy.py`` and ``tests/test_solve.py``.
     """
@@ -139,7 +139,7 @@ def _period_step_loop(p: GearParams, y, t0, h, n):
     """`n` RK4 steps of size `h` from local time `t0`."""
 
     def body(i, y):
-        t = t0 + i * h
+        t = t0 + i.astype(h.dtype) * h
         return _RK4.step(_TERM, t, t + h, y, p, None, False)[0]
 
     return jax.lax.fori_loop(0, n, body, y)
@@ -173,7 +173,7 @@ def poincare_point(
     p = _cast(params, dtype)
     T = 2 * jnp.pi / p.omega
     n = settings.steps(p.omega)
-    h = T / n
+    h = T / n.astype(dtype)
     t0 = jnp.asarray(tau0, dtype)
     bound = settings.divergence
 
@@ -295,7 +295,7 @@ def _simulate_rk4(params, y0, n_periods, spp, settings, tau0):
     p = _cast(params, dtype)
     T = 2 * jnp.pi / p.omega
     n = settings.steps(p.omega, multiple=spp)
-    h = T / n
+    h = T / n.astype(dtype)
     sub = n // spp
     t0 = jnp.asarray(tau0, dtype)
     k = jnp.arange(spp, dtype=dtype)
@@ -304,7 +304,7 @@ def _simulate_rk4(params, y0, n_periods, spp, settings, tau0):
         y, status = carry
 
         def sample(y, j):
-            y = _period_step_loop(p, y, t0 + j * sub * h, h, sub)
+            y = _period_step_loop(p, y, t0 + j * sub.astype(dtype) * h, h, sub)
             return y, y
 
         y, ys = jax.lax.scan(sample, y, k)
