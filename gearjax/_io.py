@@ -147,3 +147,118 @@ def open_gearjax(path, kind: str | None = None, mode: str = "r") -> h5py.File:
         f.close()
         raise NotAGearjaxFile(f"{path} holds a gearjax {found!r}, not a {kind!r}")
     return f
+
+
+# Sweeps ---------------------------------------------------------------------------
+STATUS_NOT_RUN = -1
+
+
+def create_sweep_file(path, *, spec: dict, values: dict, y0s, n_record: int, components, n_chunks: int,
+                      chunk_size: int, second_axis: str, n_second: int, base_params, settings) -> None:
+    """Create an empty sweep file (all NaN, status -1), atomically."""
+    path = Path(path)
+    n_points = len(next(iter(values.values())))
+    comps = list(range(34)) if components is None else list(components)
+    tmp = path.with_name(path.name + ".part")
+    with h5py.File(tmp, "w") as f:
+        f.attrs["format"] = FORMAT
+        f.attrs["format_version"] = FORMAT_VERSION
+        f.attrs["kind"] = "sweep"
+        f.attrs.update(provenance_attrs())
+        f.attrs.update(params_to_attrs(base_params, skip=tuple(values)))
+        f.attrs.update(settings_to_attrs(settings))
+        for k, v in spec.items():
+            f.attrs[k] = json.dumps(v)
+        f.attrs["varied"] = json.dumps(list(values))
+        f.attrs["n_points"] = n_points
+        f.attrs["chunk_size"] = chunk_size
+        f.attrs["second_axis"] = second_axis
+        opts = dict(compression="gzip", compression_opts=4, shuffle=True)
+        scales = {}
+        axes = [("point", np.arange(n_points)), ("initial_condition", np.arange(y0s.shape[1])),
+                ("sample", np.arange(n_record)), ("state", np.asarray(comps)), ("full_state", np.arange(34))]
+        if second_axis != "initial_condition":
+            axes.append((second_axis, np.arange(n_second)))
+        for name, data in axes:
+            ds = f.create_dataset(name, data=data)
+            ds.make_scale(name)
+            scales[name] = ds
+        scales["state"].attrs["names"] = json.dumps([STATE_LABELS[c] for c in comps])
+        scales["full_state"].attrs["names"] = json.dumps(list(STATE_LABELS))
+        rows = max(1, min(chunk_size, n_points))
+        pc = f.create_dataset(
+            "poincare", shape=(n_points, n_second, n_record, len(comps)), dtype="f8",
+            chunks=(rows, n_second, n_record, len(comps)) if rows * n_second * n_record * len(comps) * 8 < 2**26
+            else (1, n_second, n_record, len(comps)),
+            fillvalue=np.nan, **opts,
+        )
+        pc.attrs["description"] = (
+            f"state at the end of each of the last n_record mesh periods (point, {second_axis}, sample, state)"
+        )
+        st = f.create_dataset("status", shape=(n_points, n_second), dtype="i1", fillvalue=STATUS_NOT_RUN,
+                              chunks=(rows, n_second), **opts)
+        st.attrs["description"] = "per-point status: -1 not run, 0 ok, 1 non-finite, 2 diverged, 3 step limit, 4 failed"
+        fin = f.create_dataset("final_state", shape=(n_points, n_second, 34), dtype="f8", fillvalue=np.nan,
+                               chunks=(rows, n_second, 34), **opts)
+        fin.attrs["description"] = "full state at the end of the run (MODEL.md order)"
+        ini = f.create_dataset("initial_state", data=np.asarray(y0s, dtype="f8"), chunks=(rows, y0s.shape[1], 34), **opts)
+        ini.attrs["description"] = "initial state of each point and initial condition"
+        for name, v in values.items():
+            ds = f.create_dataset(name, data=np.asarray(v, float))
+            ds.attrs["description"] = f"varied parameter {name}"
+            ds.dims[0].attach_scale(scales["point"])
+        for ds, dims in ((pc, ("point", second_axis, "sample", "state")), (st, ("point", second_axis)),
+                         (fin, ("point", second_axis, "full_state")),
+                         (ini, ("point", "initial_condition", "full_state"))):
+            for i, d in enumerate(dims):
+                ds.dims[i].attach_scale(scales[d])
+        f.create_dataset("chunk", data=np.arange(n_chunks)).make_scale("chunk")
+        done = f.create_dataset("chunk_done", data=np.zeros(n_chunks, dtype="u1"))
+        done.dims[0].attach_scale(f["chunk"])
+        done.attrs["description"] = "1 once a chunk of points is written"
+    tmp.replace(path)
+
+
+def write_chunk(path, index: int, sl: slice, samples, final, status) -> None:
+    """Write one finished chunk, then mark it done (the mark is the commit)."""
+    with h5py.File(path, "r+") as f:
+        f["poincare"][sl] = samples
+        f["final_state"][sl] = final
+        f["status"][sl] = status
+        f.flush()
+        f["chunk_done"][index] = 1
+        f.flush()
+
+
+def read_sweep(path) -> dict:
+    """Everything a sweep file holds, as NumPy arrays and plain attributes."""
+    with open_gearjax(path, kind="sweep") as f:
+        attrs = dict(f.attrs)
+        varied = json.loads(attrs["varied"])
+        out = {
+            "poincare": f["poincare"][...],
+            "status": f["status"][...],
+            "final_state": f["final_state"][...],
+            "initial_state": f["initial_state"][...],
+            "chunk_done": f["chunk_done"][...].astype(bool),
+            "values": {n: f[n][...] for n in varied},
+            "components": f["state"][...].tolist(),
+            "attrs": attrs,
+        }
+    out["spec"] = {k: json.loads(attrs[k]) for k in ("mode", "grid_shape", "n_transient", "n_record",
+                                                      "continuation", "seed", "vary")}
+    out["base_params"] = params_from_attrs(attrs)
+    out["settings"] = settings_from_attrs(attrs)
+    return out
+
+
+def sweep_point_params(path, index: int) -> dict:
+    """The parameter values of point `index` of a sweep file, by name."""
+    with open_gearjax(path, kind="sweep") as f:
+        n = int(f.attrs["n_points"])
+        if not 0 <= index < n:
+            raise IndexError(f"point {index} is out of range: {path} holds {n} points")
+        values = params_from_attrs(f.attrs)
+        for name in json.loads(f.attrs["varied"]):
+            values[name] = float(f[name][index])
+    return values

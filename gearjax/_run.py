@@ -1,0 +1,220 @@
+"""`sweep` and `resume`: the sweep engine wired to HDF5 streaming and progress bars."""
+
+from __future__ import annotations
+
+import os
+import sys
+from collections.abc import Mapping
+from pathlib import Path
+
+import equinox as eqx
+import jax
+import numpy as np
+from jaxtyping import Array, Float, Int
+
+from . import _io, _sweep
+from ._model import GearParams
+from ._solve import SolverSettings, _check_count
+
+
+class SweepResult(eqx.Module):
+    """What a [`sweep`][] returns.
+
+    **Fields:**
+
+    - `poincare`: `(points, n_ic, n_record, n_components)`, the stroboscopic samples of
+      the last `n_record` periods. The second axis runs over initial conditions (or,
+      with `continuation=True`, over the direction: 0 upward, 1 downward).
+    - `values`: the varied parameters, one array of length `points` each.
+    - `status`: `(points, n_ic)` per-point status (0 ok; see `gearjax.STATUS_NAMES`).
+    - `final_state`: `(points, n_ic, 34)`, the full state at the end.
+    - `grid_shape`: the shape of the grid (points are in C order over it).
+    - `components`: the state indices recorded; `path`: the HDF5 file, if any.
+    """
+
+    poincare: Float[Array, "points ic samples components"]
+    values: dict
+    status: Int[Array, "points ic"]
+    final_state: Float[Array, "points ic 34"]
+    grid_shape: tuple = eqx.field(static=True)
+    components: tuple = eqx.field(static=True)
+    path: str | None = eqx.field(static=True, default=None)
+
+
+def _enable_compilation_cache() -> None:
+    if jax.config.jax_compilation_cache_dir is None and not os.environ.get("GEARJAX_NO_CACHE"):
+        cache = Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "gearjax" / "jax"
+        try:
+            cache.mkdir(parents=True, exist_ok=True)
+        except OSError:
+            return
+        jax.config.update("jax_compilation_cache_dir", str(cache))
+        jax.config.update("jax_persistent_cache_min_compile_time_secs", 1.0)
+
+
+def _progress(total: int, enabled: bool | None, desc: str):
+    if enabled is None:
+        enabled = sys.stderr.isatty()
+    if not enabled:
+        return None
+    from tqdm import tqdm
+
+    return tqdm(total=total, unit="pt", desc=desc, dynamic_ncols=True, smoothing=0.3)
+
+
+def sweep(
+    params: GearParams,
+    vary: Mapping[str, object],
+    *,
+    n_transient: int,
+    n_record: int,
+    mode: str = "grid",
+    n_samples: int | None = None,
+    seed: int = 0,
+    components=None,
+    y0=None,
+    continuation: bool = False,
+    chunk_size: int = 512,
+    settings: SolverSettings = SolverSettings(),
+    devices: int | None = None,
+    path=None,
+    progress: bool | None = None,
+) -> SweepResult:
+    """Integrate many parameter points at once and take their Poincare sections.
+
+    **Arguments:**
+
+    - `params`: the base point; every field not in `vary` is held at its value.
+    - `vary`: parameter name to values (see `mode`).
+    - `n_transient`, `n_record`: mesh periods discarded, then recorded.
+    - `mode`: `"grid"` (all combinations of the listed values: one name is a 1-D
+      sweep, two a 2-D map), `"paired"` (points given explicitly), `"sobol"` or
+      `"lhs"` (`n_samples` space-filling samples over `(low, high)` bounds, `seed`).
+    - `components`: record only these state entries (names or indices); default all 34.
+    - `y0`: initial state(s): `(34,)`, `(n_ic, 34)` for several initial conditions per
+      point (coexisting attractors), or `(points, n_ic, 34)`. Default ``MODEL.md``'s.
+    - `continuation`: sweep a 1-D grid upward and downward, each point starting from
+      its neighbour's final state (hysteresis and jumps show).
+    - `chunk_size`: points compiled and run together; memory does not grow with the
+      number of points.
+    - `settings`: a [`SolverSettings`][]; must use `method="rk4"`.
+    - `devices`: how many devices to split each chunk over (default all).
+    - `path`: stream the results to this HDF5 file chunk by chunk (see ``docs/hdf5.md``);
+      an interrupted run finishes with [`resume`][].
+    - `progress`: a progress bar per chunk (default: when stderr is a terminal).
+
+    **Returns:** a [`SweepResult`][].
+    """
+    if not isinstance(params, GearParams):
+        raise TypeError(f"params must be a GearParams, got {type(params).__name__}")
+    _check_count("n_transient", n_transient, 0)
+    _check_count("n_record", n_record, 1)
+    _check_count("chunk_size", chunk_size, 1)
+    if settings.method != "rk4":
+        raise ValueError("sweep integrates with fixed steps per period: settings.method must be 'rk4'")
+    values, shape = _sweep.make_points(vary, mode, n_samples, seed)
+    if continuation and (mode != "grid" or len(values) != 1):
+        raise ValueError("continuation needs a 1-D grid: mode='grid' and one varied parameter")
+    comps = _sweep.check_components(components)
+    batch = _sweep.batch_params(params, values)
+    n_points = shape[0] if len(shape) == 1 else int(np.prod(shape))
+    y0s = _sweep.initial_states(batch, y0, n_points)
+    if continuation and y0s.shape[1] != 1:
+        raise ValueError("continuation takes one initial condition")
+    n_dev = len(_sweep.host_devices()) if devices is None else int(devices)
+    if not 1 <= n_dev <= len(jax.devices()):
+        raise ValueError(f"devices must be in [1, {len(jax.devices())}], got {devices!r}")
+    spec = dict(
+        mode=mode, grid_shape=list(shape), n_transient=n_transient, n_record=n_record,
+        continuation=bool(continuation), seed=seed,
+        vary={k: (np.asarray(v, float).tolist() if mode in ("grid", "paired") else list(map(float, v)))
+              for k, v in vary.items()},
+    )  # fmt: skip
+    if path is not None:
+        path = Path(path)
+        if not path.parent.exists():
+            raise FileNotFoundError(f"directory {path.parent} does not exist")
+        n_chunks = 1 if continuation else len(_sweep.chunk_slices(n_points, chunk_size))
+        _io.create_sweep_file(
+            path, spec=spec, values=values, y0s=y0s, n_record=n_record, components=comps,
+            n_chunks=n_chunks, chunk_size=n_points if continuation else chunk_size,
+            second_axis="direction" if continuation else "initial_condition",
+            n_second=2 if continuation else y0s.shape[1], base_params=params, settings=settings,
+        )  # fmt: skip
+    return _execute(batch, y0s, values, shape, spec, comps, settings, chunk_size, n_dev, path, progress, skip=())
+
+
+def _execute(batch, y0s, values, shape, spec, comps, settings, chunk_size, n_dev, path, progress, skip):
+    _enable_compilation_cache()
+    n_points = y0s.shape[0]
+    n_record = spec["n_record"]
+    n_comp = 34 if comps is None else len(comps)
+    continuation = spec["continuation"]
+    n_second = 2 if continuation else y0s.shape[1]
+    poincare = np.full((n_points, n_second, n_record, n_comp), np.nan)
+    final = np.full((n_points, n_second, 34), np.nan)
+    status = np.full((n_points, n_second), _io.STATUS_NOT_RUN, dtype=np.int8)
+    if path is not None and skip:
+        old = _io.read_sweep(path)
+        poincare, final, status = old["poincare"], old["final_state"], old["status"]
+    bar = _progress(n_points, progress, "sweep")
+    if bar is not None and skip:
+        bar.update(sum(s.stop - s.start for i, s in enumerate(_sweep.chunk_slices(n_points, chunk_size)) if i in skip))
+
+    def on_chunk(index, sl, s, fs, st):
+        poincare[sl], final[sl], status[sl] = s, fs, st
+        if path is not None:
+            _io.write_chunk(path, index, sl, s, fs, st)
+        if bar is not None:
+            bar.update(sl.stop - sl.start)
+
+    try:
+        if continuation:
+            if not skip:
+                s, fs, st = _sweep.run_continuation(
+                    batch, y0s, n_transient=spec["n_transient"], n_record=n_record,
+                    components=comps, settings=settings,
+                )  # fmt: skip
+                on_chunk(0, slice(0, n_points), s, fs, st)
+        else:
+            _sweep.run_chunks(
+                batch, y0s, n_transient=spec["n_transient"], n_record=n_record, components=comps,
+                settings=settings, chunk_size=chunk_size, n_devices=n_dev, skip=skip, on_chunk=on_chunk,
+            )  # fmt: skip
+    finally:
+        if bar is not None:
+            bar.close()
+    return SweepResult(
+        poincare=poincare, values=values, status=status, final_state=final, grid_shape=tuple(shape),
+        components=tuple(range(34)) if comps is None else comps, path=None if path is None else str(path),
+    )  # fmt: skip
+
+
+def resume(path, *, devices: int | None = None, progress: bool | None = None) -> SweepResult:
+    """Finish an interrupted sweep file: run the chunks not marked done.
+
+    Everything needed is read from the file; the result equals that of an
+    uninterrupted run (each point's result does not depend on its chunk).
+    """
+    data = _io.read_sweep(path)
+    spec, settings = data["spec"], data["settings"]
+    values = data["values"]
+    base = GearParams(**{k: v for k, v in data["base_params"].items()})
+    batch = _sweep.batch_params(base, values)
+    comps = tuple(data["components"])
+    comps = None if comps == tuple(range(34)) else comps
+    chunk_size = int(data["attrs"]["chunk_size"])
+    n_dev = len(_sweep.host_devices()) if devices is None else int(devices)
+    done = tuple(int(i) for i in np.flatnonzero(data["chunk_done"]))
+    return _execute(batch, data["initial_state"], values, tuple(spec["grid_shape"]), spec, comps, settings,
+                    chunk_size, n_dev, Path(path), progress, skip=done)  # fmt: skip
+
+
+def load(path) -> SweepResult:
+    """Read a sweep file back as a [`SweepResult`][]."""
+    data = _io.read_sweep(path)
+    return SweepResult(
+        poincare=data["poincare"], values=data["values"], status=data["status"],
+        final_state=data["final_state"], grid_shape=tuple(data["spec"]["grid_shape"]),
+        components=tuple(data["components"]), path=str(path),
+    )  # fmt: skip

@@ -1,0 +1,233 @@
+"""Parameter sweeps: grids and samples of points, chunking, vmap, devices.
+
+Pure JAX and NumPy; storage and progress reach it as callbacks (see `gearjax._run`).
+"""
+
+from __future__ import annotations
+
+import functools
+from collections.abc import Callable, Mapping, Sequence
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jax.sharding import Mesh, PartitionSpec
+
+from ._model import N_STATE, PARAM_NAMES, SCALAR_NAMES, GearParams, default_state
+from ._solve import SolverSettings, _check_state, poincare_point
+
+MODES = ("grid", "paired", "sobol", "lhs")
+
+
+def make_points(
+    vary: Mapping[str, object], mode: str = "grid", n_samples: int | None = None, seed: int = 0
+) -> tuple[dict[str, np.ndarray], tuple[int, ...]]:
+    """The parameter values of each point of a sweep.
+
+    **Arguments:**
+
+    - `vary`: parameter name to values. For `"grid"` and `"paired"`, a 1-D sequence of
+      values; for `"sobol"` and `"lhs"`, a `(low, high)` pair.
+    - `mode`: `"grid"` (all combinations, in C order; one name gives a 1-D sweep, two a
+      2-D map), `"paired"` (points given explicitly, equal lengths), `"sobol"` or
+      `"lhs"` (space-filling samples from `scipy.stats.qmc`).
+    - `n_samples`, `seed`: for the sampled modes.
+
+    **Returns:** `(values, shape)`: one 1-D array per name, and the grid shape
+    (`(n_points,)` when not a grid).
+    """
+    if mode not in MODES:
+        raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
+    if not isinstance(vary, Mapping) or not vary:
+        raise ValueError("vary must map at least one parameter name to values")
+    for name in vary:
+        if name not in SCALAR_NAMES:
+            raise ValueError(f"unknown parameter name {name!r} in vary; known names are: {', '.join(SCALAR_NAMES)}")
+    if mode in ("sobol", "lhs"):
+        from scipy.stats import qmc
+
+        if n_samples is None or int(n_samples) < 1:
+            raise ValueError(f"mode {mode!r} needs n_samples >= 1, got {n_samples!r}")
+        bounds = {}
+        for name, b in vary.items():
+            b = np.asarray(b, dtype=float)
+            if b.shape != (2,) or not np.all(np.isfinite(b)) or not b[0] < b[1]:
+                raise ValueError(f"vary[{name!r}] must be finite bounds (low, high) with low < high, got {b.tolist()}")
+            bounds[name] = b
+        d = len(bounds)
+        sampler = qmc.Sobol(d, scramble=True, seed=seed) if mode == "sobol" else qmc.LatinHypercube(d, seed=seed)
+        u = sampler.random(int(n_samples))
+        lo = np.array([b[0] for b in bounds.values()])
+        hi = np.array([b[1] for b in bounds.values()])
+        x = qmc.scale(u, lo, hi)
+        return {n: x[:, i] for i, n in enumerate(bounds)}, (int(n_samples),)
+    arrays = {}
+    for name, v in vary.items():
+        a = np.asarray(v, dtype=float)
+        if a.ndim != 1 or a.size == 0:
+            raise ValueError(f"vary[{name!r}] must be a non-empty 1-D sequence of values, got shape {a.shape}")
+        if not np.all(np.isfinite(a)):
+            raise ValueError(f"vary[{name!r}] holds NaN or infinite values")
+        arrays[name] = a
+    if mode == "paired":
+        lengths = {n: len(a) for n, a in arrays.items()}
+        if len(set(lengths.values())) != 1:
+            raise ValueError(f"paired values must have equal lengths, got {lengths}")
+        n = next(iter(lengths.values()))
+        return arrays, (n,)
+    shape = tuple(len(a) for a in arrays.values())
+    mesh = np.meshgrid(*arrays.values(), indexing="ij")
+    return {n: m.ravel() for n, m in zip(arrays, mesh)}, shape
+
+
+def batch_params(base: GearParams, values: Mapping[str, np.ndarray]) -> GearParams:
+    """`base` with the varied fields replaced by per-point values (checked)."""
+    n = len(next(iter(values.values())))
+    fields = {k: np.asarray(v) for k, v in base.to_dict().items()}
+    for name in SCALAR_NAMES:
+        if fields[name].ndim != 0:
+            raise ValueError(f"the base parameters must be one point; {name!r} has shape {fields[name].shape}")
+    fields.update({k: np.asarray(v, float) for k, v in values.items()})
+    checked = GearParams(**fields)  # validates every point before any work
+    return checked.broadcast((n,))
+
+
+def initial_states(params: GearParams, y0, n_points: int) -> np.ndarray:
+    """Initial states `(points, n_ic, 34)` from `y0`: None (MODEL.md's default),
+    `(34,)`, `(n_ic, 34)` (the same for every point) or `(points, n_ic, 34)`."""
+    if y0 is None:
+        return np.asarray(default_state(params))[:, None, :]
+    arr = _check_state(y0)
+    if arr.ndim == 1:
+        arr = arr[None]
+    if arr.ndim == 2:
+        arr = np.broadcast_to(arr, (n_points,) + arr.shape)
+    if arr.ndim != 3 or arr.shape[0] != n_points:
+        raise ValueError(
+            f"y0 must have shape (34,), (n_ic, 34) or ({n_points}, n_ic, 34), got {np.shape(y0)}"
+        )
+    return np.ascontiguousarray(arr)
+
+
+def host_devices() -> list:
+    """The devices a sweep spreads over: all of the default backend's."""
+    return jax.devices()
+
+
+@functools.lru_cache(maxsize=32)
+def _chunk_function(n_transient, n_record, components, settings, n_devices):
+    def per_point(p, y0):
+        return poincare_point(p, y0, n_transient, n_record, settings, components)
+
+    f = jax.vmap(per_point)
+    if n_devices > 1:
+        mesh = Mesh(np.array(jax.devices()[:n_devices]), ("d",))
+        f = jax.shard_map(f, mesh=mesh, in_specs=PartitionSpec("d"), out_specs=PartitionSpec("d"), check_vma=False)
+    return eqx.filter_jit(f)
+
+
+def chunk_slices(n_points: int, chunk_size: int) -> list[slice]:
+    return [slice(i, min(i + chunk_size, n_points)) for i in range(0, n_points, chunk_size)]
+
+
+def run_chunks(
+    params: GearParams,
+    y0s: np.ndarray,
+    *,
+    n_transient: int,
+    n_record: int,
+    components: tuple[int, ...] | None,
+    settings: SolverSettings,
+    chunk_size: int,
+    n_devices: int,
+    skip: Sequence[int] = (),
+    on_chunk: Callable | None = None,
+):
+    """Integrate every chunk of points not in `skip`; call `on_chunk` as each finishes.
+
+    `params` is a batch of `points`, `y0s` has shape `(points, n_ic, 34)`. Each chunk
+    holds `chunk_size` points (the last is padded by repeating its last point, so one
+    compiled function serves all), flattened with the initial conditions into one
+    batch split over `n_devices`. `on_chunk(index, slice, samples, final, status)`
+    gets arrays of shape `(k, n_ic, n_record, n_comp)`, `(k, n_ic, 34)`, `(k, n_ic)`.
+    """
+    n_points, n_ic = y0s.shape[:2]
+    dtype = settings.jnp_dtype
+    f = _chunk_function(n_transient, n_record, components, settings, n_devices)
+    per_chunk = chunk_size * n_ic
+    pad_to = -(-per_chunk // n_devices) * n_devices
+    for index, sl in enumerate(chunk_slices(n_points, chunk_size)):
+        if index in skip:
+            continue
+        idx = np.arange(sl.start, sl.stop)
+        idx = np.concatenate([idx, np.full(chunk_size - len(idx), idx[-1])])
+        flat_points = np.repeat(idx, n_ic)
+        flat_ics = np.tile(np.arange(n_ic), chunk_size)
+        extra = pad_to - per_chunk
+        if extra:
+            flat_points = np.concatenate([flat_points, np.full(extra, flat_points[-1])])
+            flat_ics = np.concatenate([flat_ics, np.full(extra, flat_ics[-1])])
+        p = jax.tree.map(lambda a: jnp.asarray(np.asarray(a)[flat_points], dtype), params)
+        y = jnp.asarray(y0s[flat_points, flat_ics], dtype)
+        samples, final, status = f(p, y)
+        k = sl.stop - sl.start
+        samples = np.asarray(samples)[: k * n_ic].reshape(k, n_ic, n_record, -1)
+        final = np.asarray(final)[: k * n_ic].reshape(k, n_ic, N_STATE)
+        status = np.asarray(status)[: k * n_ic].reshape(k, n_ic)
+        if on_chunk is not None:
+            on_chunk(index, sl, samples, final, status)
+
+
+@functools.lru_cache(maxsize=8)
+def _continuation_function(n_transient, n_record, components, settings):
+    def one_direction(ps, y0):
+        def body(y, p):
+            samples, y_end, status = poincare_point(p, y, n_transient, n_record, settings, components)
+            # A failed point restarts its neighbour from the default state.
+            y_next = jnp.where(status == 0, y_end, default_state(p, y.dtype))
+            return y_next, (samples, y_end, status)
+
+        return jax.lax.scan(body, y0, ps)[1]
+
+    return eqx.filter_jit(jax.vmap(one_direction))
+
+
+def run_continuation(params, y0, *, n_transient, n_record, components, settings):
+    """Sweep a 1-D grid upward and downward, each point starting from its neighbour's
+    final state. **Returns** `(samples, final, status)` with a direction axis of
+    length 2 (0: upward, 1: downward) after the point axis."""
+    n = params.batch_shape[0]
+    dtype = settings.jnp_dtype
+    order = np.stack([np.arange(n), np.arange(n)[::-1]])
+    p = jax.tree.map(lambda a: jnp.asarray(np.asarray(a)[order], dtype), params)
+    y = jnp.asarray(np.stack([y0[0, 0], y0[-1, 0]]), dtype)
+    f = _continuation_function(n_transient, n_record, components, settings)
+    samples, final, status = (np.asarray(a) for a in f(p, y))
+    back = np.argsort(order[1])
+    samples = np.stack([samples[0], samples[1][back]], axis=1)
+    final = np.stack([final[0], final[1][back]], axis=1)
+    status = np.stack([status[0], status[1][back]], axis=1)
+    return samples, final, status
+
+
+def check_components(components) -> tuple[int, ...] | None:
+    from ._model import STATE_LABELS
+
+    if components is None:
+        return None
+    out = []
+    for c in components:
+        if isinstance(c, str):
+            if c not in STATE_LABELS:
+                raise ValueError(f"unknown state component {c!r}; known: {', '.join(STATE_LABELS)}")
+            c = STATE_LABELS.index(c)
+        if isinstance(c, bool) or not isinstance(c, int | np.integer) or not 0 <= c < N_STATE:
+            raise ValueError(f"state component must be a name or an index in [0, 34), got {c!r}")
+        out.append(int(c))
+    if not out:
+        raise ValueError("components must not be empty")
+    return tuple(out)
+
+
+__all__ = ["make_points", "batch_params", "run_chunks", "run_continuation", "PARAM_NAMES"]
