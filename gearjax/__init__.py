@@ -22,40 +22,32 @@ import jax as _jax  # noqa: E402
 
 _jax.config.update("jax_enable_x64", True)
 
-from ._design import (  # noqa: E402
-    GearDesign as GearDesign,
-    involute_contact_ratio as involute_contact_ratio,
-    mesh_stiffness_harmonics as mesh_stiffness_harmonics,
-    parabolic_mesh_stiffness as parabolic_mesh_stiffness,
-)
+from ._design import GearDesign as GearDesign  # noqa: E402
+from ._design import involute_contact_ratio as involute_contact_ratio
+from ._design import mesh_stiffness_harmonics as mesh_stiffness_harmonics
+from ._design import parabolic_mesh_stiffness as parabolic_mesh_stiffness
+from ._model import DESCRIPTIONS as DESCRIPTIONS  # noqa: E402
+from ._model import PARAM_NAMES as PARAM_NAMES
+from ._model import REFERENCE as REFERENCE
+from ._model import STATE_LABELS as STATE_LABELS
+from ._model import STATE_NAMES as STATE_NAMES
+from ._model import GearParams as GearParams
+from ._model import backlash as backlash
+from ._model import backlash_potential as backlash_potential
+from ._model import default_state as default_state
+from ._model import energy as energy
+from ._model import mesh_force as mesh_force
+from ._model import vector_field as vector_field
+from ._run import SweepResult as SweepResult  # noqa: E402
+from ._run import load as load
+from ._run import resume as resume
+from ._run import sweep as sweep
+from ._solve import RK4 as RK4  # noqa: E402
+from ._solve import STATUS_NAMES as STATUS_NAMES
+from ._solve import Orbit as Orbit
+from ._solve import SolverSettings as SolverSettings
+from ._solve import poincare_point as poincare_point
+from ._solve import simulate as simulate
 from ._sweep import make_points as make_points  # noqa: E402
-from ._model import (  # noqa: E402
-    DESCRIPTIONS as DESCRIPTIONS,
-    PARAM_NAMES as PARAM_NAMES,
-    REFERENCE as REFERENCE,
-    STATE_LABELS as STATE_LABELS,
-    STATE_NAMES as STATE_NAMES,
-    GearParams as GearParams,
-    backlash as backlash,
-    backlash_potential as backlash_potential,
-    default_state as default_state,
-    energy as energy,
-    mesh_force as mesh_force,
-    vector_field as vector_field,
-)
-from ._run import (  # noqa: E402
-    SweepResult as SweepResult,
-    load as load,
-    resume as resume,
-    sweep as sweep,
-)
-from ._solve import (  # noqa: E402
-    RK4 as RK4,
-    STATUS_NAMES as STATUS_NAMES,
-    Orbit as Orbit,
-    SolverSettings as SolverSettings,
-    poincare_point as poincare_point,
-    simulate as simulate,
-)
 
 __version__ = "0.1.0"

@@ -201,7 +201,9 @@ def create_sweep_file(path, *, spec: dict, values: dict, y0s, n_record: int, com
         fin = f.create_dataset("final_state", shape=(n_points, n_second, 34), dtype="f8", fillvalue=np.nan,
                                chunks=(rows, n_second, 34), **opts)
         fin.attrs["description"] = "full state at the end of the run (MODEL.md order)"
-        ini = f.create_dataset("initial_state", data=np.asarray(y0s, dtype="f8"), chunks=(rows, y0s.shape[1], 34), **opts)
+        ini = f.create_dataset(
+            "initial_state", data=np.asarray(y0s, dtype="f8"), chunks=(rows, y0s.shape[1], 34), **opts
+        )
         ini.attrs["description"] = "initial state of each point and initial condition"
         for name, v in values.items():
             ds = f.create_dataset(name, data=np.asarray(v, float))

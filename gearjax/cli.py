@@ -137,6 +137,282 @@ def cmd_params(args) -> int:
         print(f"{name:<12} {REFERENCE[name]:>12g}  {DESCRIPTIONS[name]}")
     return 0
 
+PRESETS: dict[str, dict] = {
+    "reference": dict(
+        doc="paper Fig. 9: omega in [0.1, 3.0], reference parameters (Tc = 8.1 N m)",
+        vary={"omega": "0.1:3.0:2000"}, set={}, transient=300, record=100,
+    ),
+    "fig14": dict(
+        doc="paper Fig. 14: omega in [0.1, 3.0] at Tc = 27 N m",
+        vary={"omega": "0.1:3.0:2000"}, set={"F_M": 0.0445263}, transient=300, record=100,
+    ),
+    "stiffness": dict(
+        doc="paper Fig. 15: K1 in [0, 0.45]",
+        vary={"K1": "0:0.45:1000"}, set={}, transient=300, record=100,
+    ),
+    "damping": dict(
+        doc="paper Fig. 27: xi in [0, 0.2] at Tc = 40 N m",
+        vary={"xi": "0:0.2:1000"}, set={"F_M": 0.0659649}, transient=300, record=100,
+    ),
+    "error": dict(
+        doc="paper Fig. 35: F_e in [-4, 4] (e in [-0.2, 0.2] mm) at Tc = 5.4 N m",
+        vary={"F_e": "-4:4:1000"}, set={"F_M": 0.00890527}, transient=300, record=100,
+    ),
+    "map": dict(
+        doc="2-D stability map: omega in [0.1, 3.0] by F_e in [0, 2]",
+        vary={"omega": "0.1:3.0:120", "F_e": "0:2:60"}, set={}, transient=200, record=64,
+    ),
+}
+
+
+def parse_values(name: str, text: str, mode: str):
+    """The values of one --vary: `lo:hi:n` (a grid), `v1,v2,...`, or `lo:hi` (bounds)."""
+    import numpy as np
+
+    text = str(text).strip()
+    try:
+        if ":" in text:
+            parts = [p.strip() for p in text.split(":")]
+            if mode in ("sobol", "lhs"):
+                if len(parts) != 2:
+                    raise CLIError(f"--vary {name}={text}: sampled modes take bounds LOW:HIGH")
+                lo, hi = float(parts[0]), float(parts[1])
+                if not lo < hi:
+                    raise CLIError(f"--vary {name}={text}: LOW must be < HIGH")
+                return (lo, hi)
+            if len(parts) != 3:
+                raise CLIError(f"--vary {name}={text}: a range is LOW:HIGH:COUNT")
+            lo, hi, n = float(parts[0]), float(parts[1]), int(parts[2])
+            if n < 1:
+                raise CLIError(f"--vary {name}={text}: COUNT must be >= 1")
+            if n > 1 and not lo < hi:
+                raise CLIError(f"--vary {name}={text}: LOW must be < HIGH")
+            return np.linspace(lo, hi, n)
+        vals = [float(v) for v in text.split(",") if v.strip()]
+    except ValueError:
+        raise CLIError(f"--vary {name}={text}: malformed range (use LOW:HIGH:COUNT or V1,V2,...)") from None
+    if not vals:
+        raise CLIError(f"--vary {name}: empty list of values")
+    if mode in ("sobol", "lhs"):
+        if len(vals) != 2 or not vals[0] < vals[1]:
+            raise CLIError(f"--vary {name}={text}: sampled modes take bounds LOW:HIGH")
+        return tuple(vals)
+    return np.asarray(vals)
+
+
+def _load_config(path) -> dict:
+    import tomllib
+
+    p = Path(path)
+    if not p.exists():
+        raise CLIError(f"config file {p} does not exist")
+    try:
+        with open(p, "rb") as f:
+            cfg = tomllib.load(f)
+    except tomllib.TOMLDecodeError as e:
+        raise CLIError(f"config file {p} is not valid TOML: {e}") from None
+    known = {"vary", "set", "transient", "record", "mode", "samples", "seed", "components", "chunk_size",
+             "output", "continuation", "ics", "preset"}
+    unknown = sorted(set(cfg) - known)
+    if unknown:
+        raise CLIError(f"config file {p}: unknown key(s) {', '.join(unknown)}; known: {', '.join(sorted(known))}")
+    return cfg
+
+
+def _sweep_request(args) -> dict:
+    """Merge preset, config file and flags (flags win) into one checked request."""
+    req = {"vary": {}, "set": {}, "transient": 300, "record": 100, "mode": "grid", "samples": None,
+           "seed": 0, "components": None, "chunk_size": 512, "output": "bifurcation.h5",
+           "continuation": False, "ics": 1}
+    cfg = _load_config(args.config) if args.config else {}
+    preset = args.preset or cfg.get("preset")
+    if preset is None and not args.vary and "vary" not in cfg:
+        preset = "reference"
+    if preset is not None:
+        if preset not in PRESETS:
+            raise CLIError(f"unknown preset {preset!r}; presets: {', '.join(PRESETS)}")
+        pr = PRESETS[preset]
+        req.update(vary=dict(pr["vary"]), set=dict(pr["set"]), transient=pr["transient"], record=pr["record"])
+    for k, v in cfg.items():
+        if k in ("vary", "set"):
+            if not isinstance(v, dict):
+                raise CLIError(f"config key {k!r} must be a table")
+            req[k] = dict(v) if k == "vary" else {**req[k], **v}
+        elif k != "preset":
+            req[k] = v
+    if args.vary:
+        req["vary"] = {}
+        for item in args.vary:
+            if "=" not in item:
+                raise CLIError(f"--vary expects NAME=RANGE, got {item!r}")
+            name, text = (t.strip() for t in item.split("=", 1))
+            req["vary"][name] = text
+    for s in args.set or []:
+        k, v = parse_assignment(s)
+        req["set"][k] = v
+    for flag, key in (("transient", "transient"), ("record", "record"), ("mode", "mode"), ("samples", "samples"),
+                      ("seed", "seed"), ("chunk_size", "chunk_size"), ("output", "output"), ("ics", "ics")):
+        v = getattr(args, flag)
+        if v is not None:
+            req[key] = v
+    if args.continuation:
+        req["continuation"] = True
+    if args.components:
+        req["components"] = [c.strip() for c in args.components.split(",") if c.strip()]
+    for name in req["vary"]:
+        if name not in PARAM_NAMES:
+            raise CLIError(f"unknown parameter {name!r} in --vary; see `gearjax params`")
+    for name in req["set"]:
+        if name not in PARAM_NAMES:
+            raise CLIError(f"unknown parameter {name!r} in set; see `gearjax params`")
+    req["vary"] = {n: parse_values(n, t, req["mode"]) if isinstance(t, str) else t for n, t in req["vary"].items()}
+    return req
+
+
+def _initial_conditions(params, n_ic: int, seed: int):
+    import numpy as np
+
+    from ._model import default_state
+
+    y0 = np.asarray(default_state(params))
+    if n_ic == 1:
+        return None
+    rng = np.random.default_rng(seed)
+    ics = np.repeat(y0[None], n_ic, axis=0)
+    ics[1:, 0] += rng.uniform(-2.0, 2.0, n_ic - 1)  # X across the backlash
+    ics[1:, 17] += rng.uniform(-1.0, 1.0, n_ic - 1)  # X'
+    return ics
+
+
+def cmd_sweep(args) -> int:
+    from . import _io, plot
+    from ._run import resume, sweep
+
+    if args.resume:
+        out = Path(args.output or "bifurcation.h5")
+        try:
+            with _io.open_gearjax(out, kind="sweep"):
+                pass
+        except (FileNotFoundError, _io.NotAGearjaxFile) as e:
+            raise CLIError(str(e)) from None
+        t = time.perf_counter()
+        result = resume(out, progress=None if not args.quiet else False, devices=args.devices)
+    else:
+        req = _sweep_request(args)
+        params = _params_from_sets([f"{k}={v}" for k, v in req["set"].items()])
+        settings = _settings(args)
+        out = Path(req["output"])
+        if not out.parent.exists():
+            raise CLIError(f"directory {out.parent} does not exist")
+        y0 = _initial_conditions(params, int(req["ics"]), int(req["seed"]))
+        t = time.perf_counter()
+        try:
+            result = sweep(
+                params, req["vary"], n_transient=int(req["transient"]), n_record=int(req["record"]),
+                mode=req["mode"], n_samples=req["samples"], seed=int(req["seed"]),
+                components=req["components"], y0=y0, continuation=bool(req["continuation"]),
+                chunk_size=int(req["chunk_size"]), settings=settings, devices=args.devices, path=out,
+                progress=None if not args.quiet else False,
+            )  # fmt: skip
+        except (ValueError, TypeError) as e:
+            raise CLIError(str(e)) from None
+    elapsed = time.perf_counter() - t
+    import numpy as np
+
+    n_points = result.poincare.shape[0]
+    bad = int(np.sum(result.status != 0))
+    png = args.png or (None if args.no_png else str(out.with_suffix(".png")))
+    if png:
+        fig = plot.sweep_figure(_io.read_sweep(out))
+        plot.save(fig, png)
+    if not args.quiet:
+        print(f"sweep: {n_points} points in {elapsed:.1f} s ({n_points / elapsed:.1f} points/s), "
+              f"{bad} point(s) failed")
+        print(f"wrote {out}" + (f" and {png}" if png else ""))
+    return 0
+
+
+def cmd_plot(args) -> int:
+    from . import _io, plot
+
+    try:
+        with _io.open_gearjax(args.file) as f:
+            kind = f.attrs["kind"]
+    except (FileNotFoundError, _io.NotAGearjaxFile) as e:
+        raise CLIError(str(e)) from None
+    out = Path(args.output) if args.output else Path(args.file).with_suffix(".png")
+    from ._model import STATE_LABELS
+
+    if args.component not in STATE_LABELS:
+        raise CLIError(f"unknown state component {args.component!r}; known: {', '.join(STATE_LABELS)}")
+    comp = STATE_LABELS.index(args.component)
+    if kind == "sweep":
+        data = _io.read_sweep(args.file)
+        if comp not in data["components"]:
+            raise CLIError(f"component {args.component!r} was not recorded in {args.file}")
+        fig = plot.sweep_figure(data, component=comp)
+    else:
+        data = _io.read_orbit(args.file)
+        if comp >= 17:
+            raise CLIError("orbit plots take a displacement component (the velocity is drawn against it)")
+        fig = plot.orbit_figure(data["ts"], data["ys"], data["poincare"], omega=float(data["params"].omega),
+                                component=comp)
+    plot.save(fig, out)
+    print(f"wrote {out}")
+    return 0
+
+
+def cmd_info(args) -> int:
+    import json
+
+    import numpy as np
+
+    from . import _io
+    from ._solve import STATUS_NAMES
+
+    try:
+        f = _io.open_gearjax(args.file)
+    except (FileNotFoundError, _io.NotAGearjaxFile) as e:
+        raise CLIError(str(e)) from None
+    with f:
+        a = dict(f.attrs)
+        kind = a["kind"]
+        print(f"{args.file}: gearjax {kind} (format {a['format_version']})")
+        print(f"  created {a['created']} by gearjax {a['version_gearjax']}, jax {a['version_jax']}, "
+              f"diffrax {a['version_diffrax']}, numpy {a['version_numpy']}"
+              + (f", commit {a['git_commit'][:10]}" if a.get("git_commit") else ""))
+        print(f"  command: {a['command_line']}")
+        changed = []
+        for k, ref in REFERENCE.items():
+            key = f"param_{k}"
+            if key in a and not np.isclose(float(a[key]), ref, rtol=1e-12, atol=0):
+                changed.append(f"{k}={float(a[key]):g}")
+        print("  fixed parameters: reference" + (" except " + ", ".join(changed) if changed else ""))
+        print(f"  solver: {a['solver_method']}, >= {a['solver_steps_per_period']} steps/period, "
+              f"max step {a['solver_max_step']}, {a['solver_dtype']}")
+        if kind == "sweep":
+            varied = json.loads(a["varied"])
+            print(f"  {a['n_points']} points, mode {json.loads(a['mode'])}, grid {json.loads(a['grid_shape'])}, "
+                  f"{json.loads(a['n_transient'])} transient + {json.loads(a['n_record'])} recorded periods")
+            for n in varied:
+                v = f[n][...]
+                print(f"  varied {n} ({DESCRIPTIONS.get(n, '')}): {v.min():g} .. {v.max():g}")
+            pc = f["poincare"]
+            names = json.loads(f["state"].attrs["names"])
+            print(f"  poincare {pc.shape} (point, {a['second_axis']}, sample, state); components {', '.join(names)}")
+            done = f["chunk_done"][...]
+            more = "" if done.all() else " (finish it with --resume)"
+            print(f"  chunks done: {int(done.sum())} of {len(done)}{more}")
+            st = f["status"][...]
+            counts = {int(k): int(c) for k, c in zip(*np.unique(st, return_counts=True))}
+            desc = ", ".join(f"{c} {STATUS_NAMES.get(k, 'not run')}" for k, c in counts.items())
+            print(f"  status: {desc}")
+        else:
+            print(f"  omega {float(a['param_omega']):g}: {f['ys'].shape[0]} samples, "
+                  f"{f['poincare'].shape[0]} periods after {a['n_transient']} transient; "
+                  f"status {STATUS_NAMES[int(a['status'])]}")
+    return 0
+
 
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
@@ -170,6 +446,57 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("-q", "--quiet", action="store_true", help="print nothing")
     _add_solver_args(p)
     p.set_defaults(func=cmd_orbit)
+
+    p = sub.add_parser(
+        "sweep",
+        help="a parameter sweep (bifurcation diagram or stability map) streamed to HDF5",
+        description=(
+            "Integrate many parameter points at once and record their Poincaré sections, chunk by "
+            "chunk, to HDF5 (and a PNG). With no --vary, --config or --preset it runs the reference "
+            "bifurcation diagram (paper Fig. 9: omega in [0.1, 3.0], 2000 points, 300 + 100 periods). "
+            "Presets: " + "; ".join(f"{k}: {v['doc']}" for k, v in PRESETS.items()) + "."
+        ),
+    )
+    p.add_argument("--vary", action="append", metavar="NAME=RANGE",
+                   help="a varied parameter: LOW:HIGH:COUNT (grid), V1,V2,... (list) or LOW:HIGH (sampled "
+                        "modes); give two for a 2-D map")
+    p.add_argument("--set", action="append", metavar="NAME=VALUE", help="a fixed parameter (repeatable)")
+    p.add_argument("--mode", choices=("grid", "paired", "sobol", "lhs"),
+                   help="grid: all combinations (default); paired: lists of equal length; sobol/lhs: samples")
+    p.add_argument("--samples", type=_positive_int, help="number of samples for --mode sobol/lhs")
+    p.add_argument("--seed", type=_nonnegative_int, help="seed of the sampler and of extra initial conditions")
+    p.add_argument("--transient", type=_nonnegative_int, help="mesh periods discarded (default 300)")
+    p.add_argument("--record", type=_positive_int, help="mesh periods recorded (default 100)")
+    p.add_argument("--components", help="record only these state entries, e.g. X,dX (default all 34)")
+    p.add_argument("--ics", type=_positive_int, help="initial conditions per point (default 1)")
+    p.add_argument("--continuation", action="store_true",
+                   help="sweep upward and downward, each point starting from its neighbour")
+    p.add_argument("--chunk-size", type=_positive_int, help="points per compiled chunk (default 512)")
+    p.add_argument("--devices", type=_positive_int, help="devices to split each chunk over (default all)")
+    p.add_argument("--config", metavar="FILE", help="a TOML file with the same keys (flags override it)")
+    p.add_argument("--preset", help=f"a named sweep: {', '.join(PRESETS)}")
+    p.add_argument("-o", "--output", help="HDF5 output (default bifurcation.h5)")
+    p.add_argument("--png", help="PNG output (default: the HDF5 name with .png)")
+    p.add_argument("--no-png", action="store_true", help="do not plot")
+    p.add_argument("--resume", action="store_true", help="finish an interrupted sweep file (-o)")
+    p.add_argument("-q", "--quiet", action="store_true", help="no progress bar, no summary")
+    _add_solver_args(p)
+    p.set_defaults(func=cmd_sweep)
+
+    p = sub.add_parser("plot", help="plot a sweep or orbit file",
+                       description="Plot a gearjax file: a 1-D sweep as a bifurcation diagram, a 2-D sweep as a "
+                                   "map of the number of distinct Poincaré points, an orbit as phase portrait, "
+                                   "Poincaré map, time history and spectrum.")
+    p.add_argument("file", help="a gearjax HDF5 file")
+    p.add_argument("-o", "--output", help="PNG output (default: the file name with .png)")
+    p.add_argument("--component", default="X", help="state component to plot (default X)")
+    p.set_defaults(func=cmd_plot)
+
+    p = sub.add_parser("info", help="what a gearjax file holds",
+                       description="Print what a gearjax HDF5 file holds: provenance, parameters, solver, "
+                                   "varied ranges, progress and per-point status.")
+    p.add_argument("file", help="a gearjax HDF5 file")
+    p.set_defaults(func=cmd_info)
 
     p = sub.add_parser("params", help="list the model's parameters with reference values")
     p.set_defaults(func=cmd_params)

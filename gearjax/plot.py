@@ -84,3 +84,111 @@ def param_label(name: str) -> str:
 def save(fig, path) -> None:
     fig.savefig(path, dpi=150)
     plt.close(fig)
+
+
+def _component_index(components, preferred: int = 0) -> int:
+    comps = list(components)
+    return comps.index(preferred) if preferred in comps else 0
+
+
+def bifurcation_figure(values: np.ndarray, samples: np.ndarray, *, name: str, second_axis: str = "",
+                       component_name: str = "X", density: bool | None = None, title: str = ""):
+    """A bifurcation diagram: Poincare samples against the varied parameter (paper Fig. 9).
+
+    `samples` has shape `(points, n_second, n_record)` for one state component. Large
+    sweeps are drawn as a density (log-shaded 2-D histogram); small ones as dots.
+    With `second_axis == "direction"` (a continuation sweep) the upward and downward
+    branches are drawn in two colours; several initial conditions likewise.
+    """
+    values = np.asarray(values, dtype=float)
+    samples = np.asarray(samples, dtype=float)
+    n_points, n_second, n_rec = samples.shape
+    if density is None:
+        density = n_points * n_rec > 50_000 and n_second == 1
+    fig, ax = plt.subplots(figsize=(11, 6), constrained_layout=True)
+    label = "x1 = X (displacement along LOA)" if component_name == "X" else component_name
+    if density:
+        x = np.repeat(values, n_rec * n_second)
+        y = samples.reshape(-1)
+        ok = np.isfinite(y)
+        nx = min(1200, max(200, n_points))
+        h, xe, ye = np.histogram2d(x[ok], y[ok], bins=(nx, 600))
+        h = np.ma.masked_equal(h.T, 0)
+        mesh = ax.pcolormesh(xe, ye, np.log10(h), cmap="viridis", shading="auto", rasterized=True)
+        fig.colorbar(mesh, ax=ax, label="log10(Poincaré samples per bin)")
+    else:
+        default = [f"initial condition {k}" for k in range(n_second)]
+        labels = {"direction": ["upward", "downward"]}.get(second_axis, default)
+        for k in range(n_second):
+            ax.plot(np.repeat(values, n_rec), samples[:, k].reshape(-1), marker=".", ms=1.0,
+                    ls="none", alpha=0.6, color=f"C{k}", label=labels[k] if n_second > 1 else None,
+                    rasterized=True)
+        if n_second > 1:
+            ax.legend(markerscale=10, loc="best")
+    failed = ~np.all(np.isfinite(samples.reshape(n_points, -1)), axis=1)
+    if failed.any():
+        ax.plot(values[failed], np.full(failed.sum(), np.nanmin(samples) if np.isfinite(samples).any() else 0),
+                "x", color="red", ms=4, label="failed points")
+    ax.set(xlabel=param_label(name), ylabel=label, title=title or f"Bifurcation diagram with respect to {name}")
+    ax.grid(alpha=0.3)
+    return fig
+
+
+def map_figure(xv, yv, counts, *, xname: str, yname: str, max_count: int, title: str = ""):
+    """A 2-D stability map: the number of distinct Poincare points on a grid.
+
+    1 is period-1 motion, k period-k; `max_count` (every sample distinct) marks
+    quasi-periodic or chaotic motion; 0 a failed point.
+    """
+    counts = np.asarray(counts)
+    fig, ax = plt.subplots(figsize=(10, 7), constrained_layout=True)
+    bounds = [0, 1, 2, 3, 5, 9, 17, max(33, max_count), max_count + 1]
+    bounds = sorted(set(b for b in bounds if b <= max_count + 1))
+    cmap = plt.get_cmap("viridis", len(bounds) - 1)
+    norm = matplotlib.colors.BoundaryNorm(bounds, cmap.N)
+    mesh = ax.pcolormesh(xv, yv, counts.T, cmap=cmap, norm=norm, shading="nearest")
+    cb = fig.colorbar(mesh, ax=ax, label="distinct Poincaré points (1 = period-1)")
+    cb.set_ticks([(a + b) / 2 for a, b in zip(bounds[:-1], bounds[1:])])
+    cb.set_ticklabels([f"{a}" if b - a == 1 else f"{a}-{b - 1}" for a, b in zip(bounds[:-1], bounds[1:])])
+    ax.set(xlabel=param_label(xname), ylabel=param_label(yname), title=title or "Stability map")
+    return fig
+
+
+def sample_map_figure(xv, yv, counts, *, xname: str, yname: str, title: str = ""):
+    """Space-filling samples of two parameters, coloured by distinct Poincaré points."""
+    fig, ax = plt.subplots(figsize=(10, 7), constrained_layout=True)
+    sc = ax.scatter(xv, yv, c=np.log2(np.maximum(counts, 1)), s=12, cmap="viridis")
+    fig.colorbar(sc, ax=ax, label="log2(distinct Poincaré points)")
+    ax.set(xlabel=param_label(xname), ylabel=param_label(yname), title=title or "Sampled stability map")
+    return fig
+
+
+def sweep_figure(data: dict, component: int = 0):
+    """The natural figure of a sweep file's contents (see `gearjax.load`).
+
+    A 1-D sweep gives a bifurcation diagram, a 2-D grid a stability map, two sampled
+    parameters a scatter map.
+    """
+    from ._analysis import distinct_points
+
+    spec = data["spec"]
+    comps = list(data["components"])
+    ci = _component_index(comps, component)
+    names = list(data["values"])
+    samples = data["poincare"][..., ci]
+    cname = STATE_LABELS[comps[ci]]
+    second = data["attrs"].get("second_axis", "initial_condition")
+    if isinstance(second, bytes):
+        second = second.decode()
+    if len(names) == 1:
+        return bifurcation_figure(data["values"][names[0]], samples, name=names[0], second_axis=second,
+                                  component_name=cname)
+    counts = distinct_points(data["poincare"][:, 0])
+    n_rec = data["poincare"].shape[2]
+    if spec["mode"] == "grid" and len(names) == 2:
+        shape = spec["grid_shape"]
+        xv = np.asarray(spec["vary"][names[0]])
+        yv = np.asarray(spec["vary"][names[1]])
+        return map_figure(xv, yv, counts.reshape(shape), xname=names[0], yname=names[1], max_count=n_rec)
+    return sample_map_figure(data["values"][names[0]], data["values"][names[1]], counts,
+                             xname=names[0], yname=names[1])

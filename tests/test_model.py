@@ -77,7 +77,9 @@ def test_grad_equals_finite_differences(rng, eps):
     scalar = jax.jit(scalar)
     gy, gw, gk = jax.grad(scalar, argnums=(0, 1, 2))(y0, 1.1, 0.28)
     h = 1e-6
-    fd = np.array([(scalar(y0.at[i].add(h), 1.1, 0.28) - scalar(y0.at[i].add(-h), 1.1, 0.28)) / (2 * h) for i in range(34)])
+    fd = np.array(
+        [(scalar(y0.at[i].add(h), 1.1, 0.28) - scalar(y0.at[i].add(-h), 1.1, 0.28)) / (2 * h) for i in range(34)]
+    )
     assert_allclose(gy, fd, rtol=1e-6, atol=1e-7)
     assert_allclose(gw, (scalar(y0, 1.1 + h, 0.28) - scalar(y0, 1.1 - h, 0.28)) / (2 * h), rtol=1e-6, atol=1e-8)
     assert_allclose(gk, (scalar(y0, 1.1, 0.28 + h) - scalar(y0, 1.1, 0.28 - h)) / (2 * h), rtol=1e-6, atol=1e-8)

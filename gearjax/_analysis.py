@@ -1,0 +1,54 @@
+"""Classification of Poincare samples: how many distinct points, which period."""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def distinct_points(samples, *, rtol: float = 1e-4, atol: float = 1e-6) -> np.ndarray:
+    """The number of distinct points among Poincare samples, per sweep point.
+
+    `samples` has shape `(..., n_record, n_components)`. Two samples are the same
+    point when every component agrees within `atol + rtol * spread`, where `spread`
+    is the component's range over the samples. A period-k orbit gives k; quasi-periodic
+    or chaotic motion gives (nearly) `n_record`. Samples holding NaN give 0.
+
+    **Returns:** an integer array of shape `samples.shape[:-2]`.
+    """
+    s = np.asarray(samples, dtype=float)
+    lead = s.shape[:-2]
+    flat = s.reshape((-1,) + s.shape[-2:])
+    out = np.zeros(len(flat), dtype=int)
+    for i, x in enumerate(flat):
+        if not np.all(np.isfinite(x)):
+            continue
+        spread = np.ptp(x, axis=0)
+        tol = atol + rtol * np.max(np.abs(x), axis=0) + rtol * spread
+        reps: list[np.ndarray] = []
+        for row in x:
+            if not any(np.all(np.abs(row - r) <= tol) for r in reps):
+                reps.append(row)
+        out[i] = len(reps)
+    return out.reshape(lead)
+
+
+def period(samples, *, max_period: int = 32, rtol: float = 1e-4, atol: float = 1e-6) -> np.ndarray:
+    """The period (in mesh periods) of the stroboscopic sequence, per sweep point.
+
+    The least `k <= max_period` with `samples[j + k] == samples[j]` for all recorded
+    `j` (same tolerance as [`distinct_points`][]); 0 when there is none (quasi-periodic,
+    chaotic, or a transient not yet settled) or when the samples hold NaN.
+    """
+    s = np.asarray(samples, dtype=float)
+    lead = s.shape[:-2]
+    flat = s.reshape((-1,) + s.shape[-2:])
+    out = np.zeros(len(flat), dtype=int)
+    for i, x in enumerate(flat):
+        if not np.all(np.isfinite(x)):
+            continue
+        tol = atol + rtol * (np.max(np.abs(x), axis=0) + np.ptp(x, axis=0))
+        for k in range(1, min(max_period, len(x) - 1) + 1):
+            if np.all(np.abs(x[k:] - x[:-k]) <= tol):
+                out[i] = k
+                break
+    return out.reshape(lead)
