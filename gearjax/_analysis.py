@@ -5,25 +5,34 @@ from __future__ import annotations
 import numpy as np
 
 
-def distinct_points(samples, *, rtol: float = 1e-4, atol: float = 1e-6) -> np.ndarray:
+def _scale(s: np.ndarray) -> np.ndarray:
+    """Per-component range over every finite sample of the whole sweep."""
+    flat = s.reshape(-1, s.shape[-1])
+    ok = np.all(np.isfinite(flat), axis=1)
+    if not ok.any():
+        return np.ones(s.shape[-1])
+    return np.maximum(np.ptp(flat[ok], axis=0), 1e-12)
+
+
+def distinct_points(samples, *, rtol: float = 1e-3, atol: float = 1e-9, scale=None) -> np.ndarray:
     """The number of distinct points among Poincare samples, per sweep point.
 
     `samples` has shape `(..., n_record, n_components)`. Two samples are the same
-    point when every component agrees within `atol + rtol * spread`, where `spread`
-    is the component's range over the samples. A period-k orbit gives k; quasi-periodic
-    or chaotic motion gives (nearly) `n_record`. Samples holding NaN give 0.
+    point when every component agrees within `atol + rtol * scale`, where `scale` is
+    the component's range over the whole sweep (the resolution of a bifurcation
+    diagram). A period-k orbit gives k; quasi-periodic or chaotic motion gives
+    (nearly) `n_record`. Samples holding NaN give 0.
 
     **Returns:** an integer array of shape `samples.shape[:-2]`.
     """
     s = np.asarray(samples, dtype=float)
     lead = s.shape[:-2]
     flat = s.reshape((-1,) + s.shape[-2:])
+    tol = atol + rtol * (_scale(s) if scale is None else np.asarray(scale))
     out = np.zeros(len(flat), dtype=int)
     for i, x in enumerate(flat):
         if not np.all(np.isfinite(x)):
             continue
-        spread = np.ptp(x, axis=0)
-        tol = atol + rtol * np.max(np.abs(x), axis=0) + rtol * spread
         reps: list[np.ndarray] = []
         for row in x:
             if not any(np.all(np.abs(row - r) <= tol) for r in reps):
@@ -32,7 +41,7 @@ def distinct_points(samples, *, rtol: float = 1e-4, atol: float = 1e-6) -> np.nd
     return out.reshape(lead)
 
 
-def period(samples, *, max_period: int = 32, rtol: float = 1e-4, atol: float = 1e-6) -> np.ndarray:
+def period(samples, *, max_period: int = 32, rtol: float = 1e-3, atol: float = 1e-9, scale=None) -> np.ndarray:
     """The period (in mesh periods) of the stroboscopic sequence, per sweep point.
 
     The least `k <= max_period` with `samples[j + k] == samples[j]` for all recorded
@@ -42,11 +51,11 @@ def period(samples, *, max_period: int = 32, rtol: float = 1e-4, atol: float = 1
     s = np.asarray(samples, dtype=float)
     lead = s.shape[:-2]
     flat = s.reshape((-1,) + s.shape[-2:])
+    tol = atol + rtol * (_scale(s) if scale is None else np.asarray(scale))
     out = np.zeros(len(flat), dtype=int)
     for i, x in enumerate(flat):
         if not np.all(np.isfinite(x)):
             continue
-        tol = atol + rtol * (np.max(np.abs(x), axis=0) + np.ptp(x, axis=0))
         for k in range(1, min(max_period, len(x) - 1) + 1):
             if np.all(np.abs(x[k:] - x[:-k]) <= tol):
                 out[i] = k

@@ -221,12 +221,16 @@ def create_sweep_file(path, *, spec: dict, values: dict, y0s, n_record: int, com
     tmp.replace(path)
 
 
-def write_chunk(path, index: int, sl: slice, samples, final, status) -> None:
-    """Write one finished chunk, then mark it done (the mark is the commit)."""
+def write_chunk(path, index: int, points, samples, final, status) -> None:
+    """Write one finished chunk (its increasing point indices and results), then mark it
+    done: the mark is the commit, so a run killed in between redoes the chunk."""
+    points = np.asarray(points)
+    contiguous = len(points) > 0 and np.all(np.diff(points) == 1)
+    sel = slice(int(points[0]), int(points[-1]) + 1) if contiguous else points
     with h5py.File(path, "r+") as f:
-        f["poincare"][sl] = samples
-        f["final_state"][sl] = final
-        f["status"][sl] = status
+        f["poincare"][sel] = samples
+        f["final_state"][sel] = final
+        f["status"][sel] = status
         f.flush()
         f["chunk_done"][index] = 1
         f.flush()

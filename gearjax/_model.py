@@ -280,7 +280,7 @@ def _unchecked(fields: dict[str, Any]) -> GearParams:
 
 def default_state(params: GearParams, dtype=None) -> Float[Array, "*batch 34"]:
     """``MODEL.md``'s initial state: engaged at rest, every entry zero but X = B + F_M."""
-    x0 = jnp.asarray(params.B + params.F_M, dtype=dtype)
+    x0 = jnp.broadcast_to(jnp.asarray(params.B + params.F_M, dtype=dtype), params.batch_shape)
     y0 = jnp.zeros(x0.shape + (N_STATE,), dtype=x0.dtype)
     return y0.at[..., 0].set(x0)
 
@@ -346,11 +346,26 @@ def loa_angle(q, params: GearParams):
 
 def stiffness_waveform(theta, params: GearParams):
     """$w(\\theta) = \\sum_i a_i \\cos(i\\theta + \\phi_i)$; the single cosine by default."""
+    return _waveform(jnp.sin(theta), jnp.cos(theta), params)
+
+
+def waveform_coefficients(params: GearParams):
+    """$(a_i\\cos\\phi_i, a_i\\sin\\phi_i)$: the stiffness waveform in the form that the
+    integrators evaluate (computed once per solve, not at every stage)."""
     a, ph = params.harmonics, params.harmonic_phases
-    if a.shape[-1] == 1:
-        return a[..., 0] * jnp.cos(theta + ph[..., 0])
-    order = jnp.arange(1, a.shape[-1] + 1, dtype=a.dtype)
-    return jnp.sum(a * jnp.cos(order * theta[..., None] + ph), axis=-1)
+    return a * jnp.cos(ph), a * jnp.sin(ph)
+
+
+def _waveform(sin_t, cos_t, params: GearParams, wave=None):
+    """The stiffness waveform from $\\sin\\theta$, $\\cos\\theta$: the harmonics follow by
+    complex multiplication, so no trigonometric function is evaluated."""
+    wc, ws = waveform_coefficients(params) if wave is None else wave
+    w = wc[..., 0] * cos_t - ws[..., 0] * sin_t
+    ck, sk = cos_t, sin_t
+    for k in range(1, wc.shape[-1]):
+        ck, sk = ck * cos_t - sk * sin_t, sk * cos_t + ck * sin_t
+        w = w + wc[..., k] * ck - ws[..., k] * sk
+    return w
 
 
 def mesh_force(tau, y, params: GearParams):
@@ -358,11 +373,16 @@ def mesh_force(tau, y, params: GearParams):
 
     **Returns:** `(lam, dlam, P, s, c)`, with `s, c` the sine and cosine of the LOA angle.
     """
+    theta = params.omega * tau
+    return _mesh_force(y, params, jnp.sin(theta), jnp.cos(theta))
+
+
+def _mesh_force(y, params: GearParams, sin_t, cos_t, wave=None):
     q, v = y[:N_DOF], y[N_DOF:]
     s, c = loa_angle(q, params)
     lam = (q[1] - q[9]) * s + (q[2] - q[10]) * c + q[0]
     dlam = (v[1] - v[9]) * s + (v[2] - v[10]) * c + v[0]
-    K = 1.0 + params.K1 * stiffness_waveform(params.omega * tau, params)
+    K = 1.0 + params.K1 * _waveform(sin_t, cos_t, params, wave)
     P = K * backlash(lam, params.B, params.eps) + params.xi * dlam
     return lam, dlam, P, s, c
 
@@ -379,7 +399,8 @@ def vector_field(
     Pure JAX: works under `jit`, `vmap` and `grad`, in float64 and float32 (the
     parameters are cast to the dtype of `y`). Eq. (36) of Jin et al. 2022 for the
     torsion, Eq. (28) for the rest, with the sign of the y-term of Eq. (12) corrected
-    (``MODEL.md`` deviation 1).
+    (``MODEL.md`` deviation 1). It also takes a batch laid out as `(34, *batch)` with
+    parameters of shape `batch`, without `vmap`.
 
     **Arguments:**
 
@@ -390,13 +411,20 @@ def vector_field(
     **Returns:** the 34 derivatives: velocities, then accelerations.
     """
     p = _cast(params, y.dtype)
-    tau = jnp.asarray(tau, dtype=y.dtype)
+    theta = p.omega * jnp.asarray(tau, dtype=y.dtype)
+    return phase_vector_field(y, p, jnp.sin(theta), jnp.cos(theta))
+
+
+def phase_vector_field(y, p: GearParams, sin_t, cos_t, wave=None):
+    """[`vector_field`][] with the forcing phase given as $\\sin(\\omega\\tau)$ and
+    $\\cos(\\omega\\tau)$ (the integrators advance it by rotation). `p` must already
+    have the dtype of `y`; `wave` is `waveform_coefficients(p)`, computed once."""
     q, v = y[:N_DOF], y[N_DOF:]
-    _, _, P, s, c = mesh_force(tau, y, p)
+    _, _, P, s, c = _mesh_force(y, p, sin_t, cos_t, wave)
     xi = p.xi
 
     # Torsion, paper Eq. (36).
-    aX = p.F_M + p.F_e * p.omega**2 * jnp.sin(p.omega * tau) - P
+    aX = p.F_M + p.F_e * p.omega**2 * sin_t - P
 
     # Shaft deflection at the gears (paper Eq. 8) and shaft forces.
     D1x = q[1] - p.delta1 * q[5] - p.delta2 * q[3]
@@ -442,11 +470,11 @@ def vector_field(
     athx2 = -p.Kt2 * q[15] - p.Ct2 * v[15] + p.S2 * Md * c
     athy2 = -p.Kt2 * q[16] - p.Ct2 * v[16] + p.S2 * Md * s
 
-    acc = jnp.stack(
-        [aX, aX1, aY1, aXb1, aYb1, aXb2, aYb2, athx1, athy1,
-         aX2, aY2, aXb3, aYb3, aXb4, aYb4, athx2, athy2]
-    )  # fmt: skip
-    return jnp.concatenate([v, acc])
+    acc = (aX, aX1, aY1, aXb1, aYb1, aXb2, aYb2, athx1, athy1,
+           aX2, aY2, aXb3, aYb3, aXb4, aYb4, athx2, athy2)  # fmt: skip
+    if isinstance(y, tuple):  # the state as 34 separate arrays (the fast batched layout)
+        return tuple(v) + acc
+    return jnp.concatenate([v, jnp.stack(jnp.broadcast_arrays(*acc))])
 
 
 def energy(y: Float[Array, "*batch 34"], params: GearParams) -> Float[Array, "*batch"]:

@@ -74,7 +74,7 @@ def sweep(
     components=None,
     y0=None,
     continuation: bool = False,
-    chunk_size: int = 512,
+    chunk_size: int = 256,
     settings: SolverSettings = SolverSettings(),
     devices: int | None = None,
     path=None,
@@ -134,7 +134,7 @@ def sweep(
         path = Path(path)
         if not path.parent.exists():
             raise FileNotFoundError(f"directory {path.parent} does not exist")
-        n_chunks = 1 if continuation else len(_sweep.chunk_slices(n_points, chunk_size))
+        n_chunks = 1 if continuation else -(-n_points // chunk_size)
         _io.create_sweep_file(
             path, spec=spec, values=values, y0s=y0s, n_record=n_record, components=comps,
             n_chunks=n_chunks, chunk_size=n_points if continuation else chunk_size,
@@ -159,14 +159,14 @@ def _execute(batch, y0s, values, shape, spec, comps, settings, chunk_size, n_dev
         poincare, final, status = old["poincare"], old["final_state"], old["status"]
     bar = _progress(n_points, progress, "sweep")
     if bar is not None and skip:
-        bar.update(sum(s.stop - s.start for i, s in enumerate(_sweep.chunk_slices(n_points, chunk_size)) if i in skip))
+        bar.update(int(np.sum(status[:, 0] != _io.STATUS_NOT_RUN)))
 
-    def on_chunk(index, sl, s, fs, st):
-        poincare[sl], final[sl], status[sl] = s, fs, st
+    def on_chunk(index, idx, s, fs, st):
+        poincare[idx], final[idx], status[idx] = s, fs, st
         if path is not None:
-            _io.write_chunk(path, index, sl, s, fs, st)
+            _io.write_chunk(path, index, idx, s, fs, st)
         if bar is not None:
-            bar.update(sl.stop - sl.start)
+            bar.update(len(idx))
 
     try:
         if continuation:
@@ -175,7 +175,7 @@ def _execute(batch, y0s, values, shape, spec, comps, settings, chunk_size, n_dev
                     batch, y0s, n_transient=spec["n_transient"], n_record=n_record,
                     components=comps, settings=settings,
                 )  # fmt: skip
-                on_chunk(0, slice(0, n_points), s, fs, st)
+                on_chunk(0, np.arange(n_points), s, fs, st)
         else:
             _sweep.run_chunks(
                 batch, y0s, n_transient=spec["n_transient"], n_record=n_record, components=comps,

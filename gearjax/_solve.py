@@ -25,7 +25,15 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, ArrayLike, Float, Int
 
-from ._model import N_STATE, GearParams, _cast, default_state, vector_field
+from ._model import (
+    N_STATE,
+    GearParams,
+    _cast,
+    default_state,
+    phase_vector_field,
+    vector_field,
+    waveform_coefficients,
+)
 
 # Per-point status codes, stored with every result.
 STATUS_OK = 0
@@ -74,6 +82,55 @@ class RK4(diffrax.AbstractSolver):
         return terms.vf(t0, y0, args)
 
 
+class GearRK4(diffrax.AbstractSolver):
+    """Classical RK4 for the gear model, with the forcing phase in the solver state.
+
+    The equations depend on time only through $\\theta = \\omega\\tau$. This solver
+    carries $(\\cos\\theta, \\sin\\theta)$ and the half-step rotation in its state and
+    advances them by rotation, so a step evaluates no trigonometric function; its four
+    stages are unrolled. Fixed steps only (`diffrax.ConstantStepSize`). The term's vector
+    field is not called: the solver evaluates [`gearjax.vector_field`][]'s physics
+    through `phase_vector_field`, with `args = (params, waveform_coefficients(params))`
+    (already in the state's dtype). It also works on a batch laid out as `(34, batch)`.
+    """
+
+    term_structure: ClassVar = diffrax.AbstractTerm
+    interpolation_cls: ClassVar = diffrax.LocalLinearInterpolation
+
+    def order(self, terms):
+        return 4
+
+    def init(self, terms, t0, t1, y0, args):
+        return phase_state(args[0], t0, t1 - t0)
+
+    def step(self, terms, t0, t1, y0, args, solver_state, made_jump):
+        del made_jump
+        c, s, ch, sh = solver_state
+        y1, c1, s1 = _gear_rk4_step(args[0], args[1], y0, t1 - t0, c, s, ch, sh)
+        return y1, None, dict(y0=y0, y1=y1), (c1, s1, ch, sh), diffrax.RESULTS.successful
+
+    def func(self, terms, t0, y0, args):
+        return vector_field(t0, y0, args[0])
+
+
+def phase_state(p: GearParams, t0, h):
+    """`(cos, sin)` of $\\omega t_0$ and of the half-step angle $\\omega h / 2$."""
+    th = p.omega * t0
+    half = 0.5 * p.omega * h
+    return jnp.cos(th), jnp.sin(th), jnp.cos(half), jnp.sin(half)
+
+
+def _gear_rk4_step(p, wave, y, h, c, s, ch, sh):
+    cm, sm = c * ch - s * sh, s * ch + c * sh
+    ce, se = cm * ch - sm * sh, sm * ch + cm * sh
+    half = 0.5 * h
+    k1 = phase_vector_field(y, p, s, c, wave)
+    k2 = phase_vector_field(y + half * k1, p, sm, cm, wave)
+    k3 = phase_vector_field(y + half * k2, p, sm, cm, wave)
+    k4 = phase_vector_field(y + h * k3, p, se, ce, wave)
+    return y + (h / 6.0) * (k1 + 2.0 * (k2 + k3) + k4), ce, se
+
+
 class SolverSettings(eqx.Module):
     """How the equations are integrated.
 
@@ -82,8 +139,8 @@ class SolverSettings(eqx.Module):
     - `method`: `"rk4"` (fixed steps per period, the default) or `"adaptive"`
       (diffrax `Dopri8` with a PID controller).
     - `steps_per_period`: with `"rk4"`, the least number of steps per mesh period
-      (default 256).
-    - `max_step`: with `"rk4"`, the largest step in dimensionless time (default 0.05):
+      (default 192).
+    - `max_step`: with `"rk4"`, the largest step in dimensionless time (default 0.1):
       at low `omega` the period is long and the step count grows as $T/h_\\max$.
     - `rtol`, `atol`: with `"adaptive"`, the controller's tolerances (default 1e-10).
     - `max_steps`: with `"adaptive"`, the step limit of one solve (default 10^7).
@@ -97,8 +154,8 @@ class SolverSettings(eqx.Module):
     """
 
     method: str = eqx.field(static=True, default="rk4")
-    steps_per_period: int = eqx.field(static=True, default=256)
-    max_step: float = eqx.field(static=True, default=0.05)
+    steps_per_period: int = eqx.field(static=True, default=192)
+    max_step: float = eqx.field(static=True, default=0.1)
     rtol: float = eqx.field(static=True, default=1e-10)
     atol: float = eqx.field(static=True, default=1e-10)
     max_steps: int = eqx.field(static=True, default=10_000_000)
@@ -132,68 +189,88 @@ class SolverSettings(eqx.Module):
 
 
 _TERM = diffrax.ODETerm(vector_field)
-_RK4 = RK4()
+_SOLVER = GearRK4()
 
 
-def _period_step_loop(p: GearParams, y, t0, h, n):
-    """`n` RK4 steps of size `h` from local time `t0`."""
+def _period_steps(p: GearParams, y, t0, h, n, nmax):
+    """`n` GearRK4 steps of size `h` from local time `t0`, for every lane of a batch.
 
-    def body(i, y):
-        t = t0 + i.astype(h.dtype) * h
-        return _RK4.step(_TERM, t, t + h, y, p, None, False)[0]
+    `y` is `(34, batch)` (or `(34,)`); `n`, `h` have the batch shape. The loop runs
+    `nmax` times; a lane whose `n` is reached stops changing, so each point keeps its
+    own step count whatever batch it is in.
+    """
+    state = phase_state(p, t0, h)
+    args = (p, waveform_coefficients(p))
 
-    return jax.lax.fori_loop(0, n, body, y)
+    def body(i, carry):
+        y, state = carry
+        y1, _, _, state1, _ = _SOLVER.step(_TERM, t0, t0 + h, y, args, state, False)
+        active = i < n
+        y = jnp.where(active, y1, y)
+        state = tuple(jnp.where(active, a, b) for a, b in zip(state1, state))
+        return y, state
+
+    return jax.lax.fori_loop(0, nmax, body, (y, state))[0]
 
 
 def _update_status(status, y, divergence):
-    finite = jnp.all(jnp.isfinite(y))
-    big = jnp.max(jnp.abs(jnp.where(finite, y, 0.0))) > divergence
+    finite = jnp.all(jnp.isfinite(y), axis=0)
+    big = jnp.max(jnp.abs(jnp.where(jnp.isfinite(y), y, 0.0)), axis=0) > divergence
     code = jnp.where(~finite, STATUS_NONFINITE, jnp.where(big, STATUS_DIVERGED, STATUS_OK))
     return jnp.where(status == STATUS_OK, code, status)
 
 
-def poincare_point(
+def poincare_batch(
     params: GearParams,
-    y0: Float[Array, "34"],
+    y0: Float[Array, "batch 34"],
     n_transient: int,
     n_record: int,
     settings: SolverSettings,
     components: tuple[int, ...] | None = None,
     tau0: float = 0.0,
 ):
-    """The stroboscopic section of one parameter point, with fixed RK4 steps.
+    """The stroboscopic section of a batch of parameter points, with fixed RK4 steps.
 
-    Integrates `n_transient + n_record` periods from `y0` (at time `tau0`) and
-    returns `(samples, final_state, status)`: the state (or its `components`) at the
-    end of each of the last `n_record` periods, the state at the end, and the status
-    code. A point that goes non-finite or diverges gets NaN samples from then on.
-    Pure JAX; `vmap` it for a batch (each point keeps its own step count).
+    Integrates `n_transient + n_record` periods from `y0` (at time `tau0`) and returns
+    `(samples, final_state, status)`: shapes `(batch, n_record, n_comp)`, `(batch, 34)`
+    and `(batch,)`. Each point takes its own steps (`settings.steps(omega)`); the batch is
+    laid out as `(34, batch)` inside, so that every state entry is a contiguous vector.
+    A point that goes non-finite or diverges gets NaN samples from then on. Pure JAX.
     """
     dtype = y0.dtype
     p = _cast(params, dtype)
     T = 2 * jnp.pi / p.omega
     n = settings.steps(p.omega)
+    nmax = jnp.max(n)
     h = T / n.astype(dtype)
     t0 = jnp.asarray(tau0, dtype)
     bound = settings.divergence
+    comps = None if components is None else jnp.asarray(components)
 
     def period(carry):
         y, status = carry
-        y = _period_step_loop(p, y, t0, h, n)
+        y = _period_steps(p, y, t0, h, n, nmax)
         status = _update_status(status, y, bound)
         y = jnp.where(status == STATUS_OK, y, jnp.nan)
         return y, status
 
-    carry = (y0, jnp.asarray(STATUS_OK, jnp.int32))
+    carry = (y0.T, jnp.zeros(y0.shape[:1], jnp.int32))
     carry = jax.lax.fori_loop(0, n_transient, lambda _, c: period(c), carry)
 
     def record(c, _):
         c = period(c)
         y = c[0]
-        return c, (y if components is None else y[jnp.asarray(components)])
+        return c, (y if comps is None else y[comps])
 
     (y_end, status), samples = jax.lax.scan(record, carry, None, length=n_record)
-    return samples, y_end, status
+    return jnp.moveaxis(samples, -1, 0), y_end.T, status
+
+
+def poincare_point(params, y0, n_transient, n_record, settings, components=None, tau0=0.0):
+    """[`poincare_batch`][] for one point: `(samples, final_state, status)`."""
+    p = jax.tree.map(lambda a: jnp.asarray(a)[None], params)
+    s, y, st = poincare_batch(p, y0[None], n_transient, n_record, settings, components, tau0)
+    return s[0], y[0], st[0]
 
 
 class Orbit(eqx.Module):
@@ -304,7 +381,7 @@ def _simulate_rk4(params, y0, n_periods, spp, settings, tau0):
         y, status = carry
 
         def sample(y, j):
-            y = _period_step_loop(p, y, t0 + j * sub.astype(dtype) * h, h, sub)
+            y = _period_steps(p, y, t0 + j * sub.astype(dtype) * h, h, sub, sub)
             return y, y
 
         y, ys = jax.lax.scan(sample, y, k)

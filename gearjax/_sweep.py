@@ -15,7 +15,7 @@ import numpy as np
 from jax.sharding import Mesh, PartitionSpec
 
 from ._model import N_STATE, PARAM_NAMES, SCALAR_NAMES, GearParams, default_state
-from ._solve import SolverSettings, _check_state, poincare_point
+from ._solve import SolverSettings, _check_state, poincare_batch, poincare_point
 
 MODES = ("grid", "paired", "sobol", "lhs")
 
@@ -117,18 +117,23 @@ def host_devices() -> list:
 
 @functools.lru_cache(maxsize=32)
 def _chunk_function(n_transient, n_record, components, settings, n_devices):
-    def per_point(p, y0):
-        return poincare_point(p, y0, n_transient, n_record, settings, components)
+    def f(p, y0):
+        return poincare_batch(p, y0, n_transient, n_record, settings, components)
 
-    f = jax.vmap(per_point)
     if n_devices > 1:
         mesh = Mesh(np.array(jax.devices()[:n_devices]), ("d",))
         f = jax.shard_map(f, mesh=mesh, in_specs=PartitionSpec("d"), out_specs=PartitionSpec("d"), check_vma=False)
     return eqx.filter_jit(f)
 
 
-def chunk_slices(n_points: int, chunk_size: int) -> list[slice]:
-    return [slice(i, min(i + chunk_size, n_points)) for i in range(0, n_points, chunk_size)]
+def chunk_indices(omega, settings: SolverSettings, chunk_size: int) -> list[np.ndarray]:
+    """The points of each chunk: sorted by their step count, so that the points of one
+    chunk take about the same number of steps (a chunk runs as long as its slowest
+    point). Each chunk's indices are increasing. Deterministic, so `resume` finds the
+    same chunks."""
+    n_steps = np.asarray(settings.steps(np.asarray(omega, dtype=float)))
+    order = np.argsort(-n_steps, kind="stable")
+    return [np.sort(order[i : i + chunk_size]) for i in range(0, len(order), chunk_size)]
 
 
 def run_chunks(
@@ -147,36 +152,37 @@ def run_chunks(
     """Integrate every chunk of points not in `skip`; call `on_chunk` as each finishes.
 
     `params` is a batch of `points`, `y0s` has shape `(points, n_ic, 34)`. Each chunk
-    holds `chunk_size` points (the last is padded by repeating its last point, so one
-    compiled function serves all), flattened with the initial conditions into one
-    batch split over `n_devices`. `on_chunk(index, slice, samples, final, status)`
-    gets arrays of shape `(k, n_ic, n_record, n_comp)`, `(k, n_ic, 34)`, `(k, n_ic)`.
+    holds `chunk_size` points (see [`chunk_indices`][]; the last is padded by repeating
+    a point, so one compiled function serves all), flattened with the initial
+    conditions into one batch split over `n_devices`.
+    `on_chunk(index, points, samples, final, status)` gets the point indices and arrays
+    of shape `(k, n_ic, n_record, n_comp)`, `(k, n_ic, 34)`, `(k, n_ic)`.
     """
     n_points, n_ic = y0s.shape[:2]
     dtype = settings.jnp_dtype
     f = _chunk_function(n_transient, n_record, components, settings, n_devices)
     per_chunk = chunk_size * n_ic
     pad_to = -(-per_chunk // n_devices) * n_devices
-    for index, sl in enumerate(chunk_slices(n_points, chunk_size)):
+    host = jax.tree.map(np.asarray, params)
+    for index, idx in enumerate(chunk_indices(host.omega, settings, chunk_size)):
         if index in skip:
             continue
-        idx = np.arange(sl.start, sl.stop)
-        idx = np.concatenate([idx, np.full(chunk_size - len(idx), idx[-1])])
-        flat_points = np.repeat(idx, n_ic)
+        k = len(idx)
+        padded = np.concatenate([idx, np.full(chunk_size - k, idx[-1])])
+        flat_points = np.repeat(padded, n_ic)
         flat_ics = np.tile(np.arange(n_ic), chunk_size)
         extra = pad_to - per_chunk
         if extra:
             flat_points = np.concatenate([flat_points, np.full(extra, flat_points[-1])])
             flat_ics = np.concatenate([flat_ics, np.full(extra, flat_ics[-1])])
-        p = jax.tree.map(lambda a: jnp.asarray(np.asarray(a)[flat_points], dtype), params)
+        p = jax.tree.map(lambda a: jnp.asarray(a[flat_points], dtype), host)
         y = jnp.asarray(y0s[flat_points, flat_ics], dtype)
         samples, final, status = f(p, y)
-        k = sl.stop - sl.start
         samples = np.asarray(samples)[: k * n_ic].reshape(k, n_ic, n_record, -1)
         final = np.asarray(final)[: k * n_ic].reshape(k, n_ic, N_STATE)
         status = np.asarray(status)[: k * n_ic].reshape(k, n_ic)
         if on_chunk is not None:
-            on_chunk(index, sl, samples, final, status)
+            on_chunk(index, idx, samples, final, status)
 
 
 @functools.lru_cache(maxsize=8)

@@ -82,8 +82,8 @@ def _nonnegative_int(text: str) -> int:
 def _add_solver_args(p: argparse.ArgumentParser) -> None:
     g = p.add_argument_group("solver")
     g.add_argument("--method", choices=("rk4", "adaptive"), help="integrator (default rk4: fixed steps per period)")
-    g.add_argument("--steps-per-period", type=_positive_int, help="least RK4 steps per mesh period (default 256)")
-    g.add_argument("--max-step", type=float, help="largest RK4 step in dimensionless time (default 0.05)")
+    g.add_argument("--steps-per-period", type=_positive_int, help="least RK4 steps per mesh period (default 192)")
+    g.add_argument("--max-step", type=float, help="largest RK4 step in dimensionless time (default 0.1)")
     g.add_argument("--float32", action="store_true", help="integrate in float32 (faster, less accurate)")
 
 
@@ -222,7 +222,7 @@ def _load_config(path) -> dict:
 def _sweep_request(args) -> dict:
     """Merge preset, config file and flags (flags win) into one checked request."""
     req = {"vary": {}, "set": {}, "transient": 300, "record": 100, "mode": "grid", "samples": None,
-           "seed": 0, "components": None, "chunk_size": 512, "output": "bifurcation.h5",
+           "seed": 0, "components": None, "chunk_size": 256, "output": "bifurcation.h5",
            "continuation": False, "ics": 1}
     cfg = _load_config(args.config) if args.config else {}
     preset = args.preset or cfg.get("preset")
@@ -471,7 +471,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--ics", type=_positive_int, help="initial conditions per point (default 1)")
     p.add_argument("--continuation", action="store_true",
                    help="sweep upward and downward, each point starting from its neighbour")
-    p.add_argument("--chunk-size", type=_positive_int, help="points per compiled chunk (default 512)")
+    p.add_argument("--chunk-size", type=_positive_int, help="points per compiled chunk (default 256)")
     p.add_argument("--devices", type=_positive_int, help="devices to split each chunk over (default all)")
     p.add_argument("--config", metavar="FILE", help="a TOML file with the same keys (flags override it)")
     p.add_argument("--preset", help=f"a named sweep: {', '.join(PRESETS)}")

@@ -183,7 +183,9 @@ def sweep_figure(data: dict, component: int = 0):
     if len(names) == 1:
         return bifurcation_figure(data["values"][names[0]], samples, name=names[0], second_axis=second,
                                   component_name=cname)
-    counts = distinct_points(data["poincare"][:, 0])
+    # Classify on the torsional pair (X, X'): the swing and bearing states settle slowly.
+    cls = [i for i, c in enumerate(comps) if c in (0, 17)] or [ci]
+    counts = distinct_points(data["poincare"][:, 0][..., cls])
     n_rec = data["poincare"].shape[2]
     if spec["mode"] == "grid" and len(names) == 2:
         shape = spec["grid_shape"]
