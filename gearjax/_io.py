@@ -14,6 +14,7 @@ import numpy as np
 from ._model import PARAM_NAMES, STATE_LABELS, GearParams
 
 FORMAT = "gearjax"
+COMMAND_LINE: str | None = None  # set by the command line; else sys.argv is recorded
 FORMAT_VERSION = 1
 
 
@@ -52,7 +53,7 @@ def provenance_attrs() -> dict[str, str]:
     attrs = {f"version_{k}": v for k, v in versions().items()}
     attrs["git_commit"] = git_commit()
     attrs["created"] = datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds")
-    attrs["command_line"] = " ".join(sys.argv)
+    attrs["command_line"] = COMMAND_LINE or " ".join(sys.argv)
     return attrs
 
 
@@ -154,7 +155,8 @@ STATUS_NOT_RUN = -1
 
 
 def create_sweep_file(path, *, spec: dict, values: dict, y0s, n_record: int, components, n_chunks: int,
-                      chunk_size: int, second_axis: str, n_second: int, base_params, settings) -> None:
+                      chunk_size: int, second_axis: str, n_second: int, base_params, settings,
+                      devices: int = 1) -> None:
     """Create an empty sweep file (all NaN, status -1), atomically."""
     path = Path(path)
     n_points = len(next(iter(values.values())))
@@ -172,6 +174,7 @@ def create_sweep_file(path, *, spec: dict, values: dict, y0s, n_record: int, com
         f.attrs["varied"] = json.dumps(list(values))
         f.attrs["n_points"] = n_points
         f.attrs["chunk_size"] = chunk_size
+        f.attrs["devices"] = devices
         f.attrs["second_axis"] = second_axis
         opts = dict(compression="gzip", compression_opts=4, shuffle=True)
         scales = {}

@@ -140,6 +140,7 @@ def sweep(
             n_chunks=n_chunks, chunk_size=n_points if continuation else chunk_size,
             second_axis="direction" if continuation else "initial_condition",
             n_second=2 if continuation else y0s.shape[1], base_params=params, settings=settings,
+            devices=n_dev,
         )  # fmt: skip
     return _execute(batch, y0s, values, shape, spec, comps, settings, chunk_size, n_dev, path, progress, skip=())
 
@@ -193,8 +194,9 @@ def _execute(batch, y0s, values, shape, spec, comps, settings, chunk_size, n_dev
 def resume(path, *, devices: int | None = None, progress: bool | None = None) -> SweepResult:
     """Finish an interrupted sweep file: run the chunks not marked done.
 
-    Everything needed is read from the file; the result equals that of an
-    uninterrupted run (each point's result does not depend on its chunk).
+    Everything needed is read from the file, and the chunks run on as many devices as
+    the original run used (unless `devices` says otherwise): the result equals that of
+    an uninterrupted run.
     """
     data = _io.read_sweep(path)
     spec, settings = data["spec"], data["settings"]
@@ -204,7 +206,10 @@ def resume(path, *, devices: int | None = None, progress: bool | None = None) ->
     comps = tuple(data["components"])
     comps = None if comps == tuple(range(34)) else comps
     chunk_size = int(data["attrs"]["chunk_size"])
-    n_dev = len(_sweep.host_devices()) if devices is None else int(devices)
+    # The same chunks on the same number of devices run the very same compiled code,
+    # so the resumed points equal those of an uninterrupted run bit for bit.
+    n_dev = int(data["attrs"].get("devices", len(jax.devices()))) if devices is None else int(devices)
+    n_dev = min(n_dev, len(jax.devices()))
     done = tuple(int(i) for i in np.flatnonzero(data["chunk_done"]))
     return _execute(batch, data["initial_state"], values, tuple(spec["grid_shape"]), spec, comps, settings,
                     chunk_size, n_dev, Path(path), progress, skip=done)  # fmt: skip

@@ -504,8 +504,13 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    import shlex
+
     parser = build_parser()
     args = parser.parse_args(argv)
+    from . import _io
+
+    _io.COMMAND_LINE = "gearjax " + shlex.join(sys.argv[1:] if argv is None else argv)
     try:
         return args.func(args)
     except CLIError as e:

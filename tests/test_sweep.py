@@ -1,0 +1,165 @@
+import h5py
+import numpy as np
+import pytest
+from numpy.testing import assert_allclose
+
+import gearjax
+from gearjax import GearParams, SolverSettings, simulate, sweep
+
+OMEGAS = np.linspace(0.3, 2.8, 12)
+N_TR, N_REC = 6, 4
+
+
+@pytest.fixture(scope="module")
+def base_run(tmp_path_factory):
+    path = tmp_path_factory.mktemp("sweep") / "run.h5"
+    result = sweep(GearParams(), {"omega": OMEGAS}, n_transient=N_TR, n_record=N_REC, chunk_size=4, path=path)
+    return result, path
+
+
+def test_sweep_equals_simulate_point_by_point(base_run):
+    result, _ = base_run
+    assert result.poincare.shape == (12, 1, N_REC, 34)
+    assert np.all(result.status == 0)
+    for i in (0, 5, 11):
+        orbit = simulate(GearParams(omega=OMEGAS[i]), n_periods=N_TR + N_REC, samples_per_period=1)
+        assert_allclose(result.poincare[i, 0], orbit.poincare[N_TR:], rtol=1e-12, atol=1e-12)
+
+
+def test_sweep_matches_simulate_at_period_one_points_with_defaults():
+    # simulate rounds its steps up to a multiple of samples_per_period: a different
+    # step count, so this compares two discretisations at the default accuracy.
+    omegas = np.array([2.0, 2.4])
+    result = sweep(GearParams(), {"omega": omegas}, n_transient=250, n_record=3, components=["X", "dX"])
+    for i, om in enumerate(omegas):
+        orbit = simulate(GearParams(omega=om), n_periods=253, samples_per_period=10)
+        assert_allclose(result.poincare[i, 0], np.asarray(orbit.poincare[250:])[:, [0, 17]], atol=1e-6)
+
+
+def test_chunk_size_and_devices_do_not_change_results(base_run):
+    result, _ = base_run
+    import jax
+
+    assert len(jax.devices()) >= 2, "gearjax should expose both CPU cores as devices"
+    one = sweep(GearParams(), {"omega": OMEGAS}, n_transient=N_TR, n_record=N_REC, chunk_size=12, devices=1)
+    assert_allclose(one.poincare, result.poincare, rtol=1e-13, atol=1e-13)
+    two = sweep(GearParams(), {"omega": OMEGAS}, n_transient=N_TR, n_record=N_REC, chunk_size=5, devices=2)
+    assert_allclose(two.poincare, result.poincare, rtol=1e-13, atol=1e-13)
+
+
+def test_hdf5_round_trip_and_attributes(base_run):
+    result, path = base_run
+    loaded = gearjax.load(path)
+    assert_allclose(loaded.poincare, result.poincare)
+    assert_allclose(loaded.values["omega"], OMEGAS)
+    np.testing.assert_array_equal(loaded.status, result.status)
+    with h5py.File(path, "r") as f:
+        assert f["poincare"].compression == "gzip" and f["poincare"].chunks is not None
+        assert f["omega"].shape == (12,)
+        a = f.attrs
+        for key in ("version_gearjax", "version_jax", "version_diffrax", "version_numpy", "created",
+                    "command_line", "git_commit", "solver_method", "solver_steps_per_period", "param_xi"):
+            assert key in a, key
+        assert "param_omega" not in a  # varied: stored as a dataset instead
+        assert a["param_F_M"] == 0.0133579
+        assert f["chunk_done"][...].all()
+
+
+def test_xarray_opens_with_named_dimensions(base_run):
+    xr = pytest.importorskip("xarray")
+    _, path = base_run
+    ds = xr.open_dataset(path, engine="h5netcdf")
+    assert ds["poincare"].dims == ("point", "initial_condition", "sample", "state")
+    assert ds["omega"].dims == ("point",)
+    assert_allclose(ds["omega"].values, OMEGAS)
+    ds.close()
+
+
+def test_failures_stay_local():
+    # K1 = 5 makes the mesh stiffness negative for part of each period: it blows up.
+    result = sweep(GearParams(xi=0.0, Cb=0.0, Cbxy=0.0, omega=0.5), {"K1": [0.2, 5.0, 0.3]},
+                   n_transient=60, n_record=2, settings=SolverSettings(divergence=1e3))
+    assert list(result.status[:, 0] != 0) == [False, True, False]
+    assert np.all(np.isnan(result.poincare[1])) and np.all(np.isfinite(result.poincare[[0, 2]]))
+
+
+def test_grid_2d_paired_and_samples():
+    vals, shape = gearjax.make_points({"omega": [1.0, 2.0, 3.0], "F_e": [0.1, 0.2]})
+    assert shape == (3, 2)
+    assert_allclose(vals["omega"], [1, 1, 2, 2, 3, 3])
+    assert_allclose(vals["F_e"], [0.1, 0.2] * 3)
+    vals, shape = gearjax.make_points({"omega": [1.0, 2.0], "xi": [0.1, 0.2]}, mode="paired")
+    assert shape == (2,) and list(vals["xi"]) == [0.1, 0.2]
+    a, _ = gearjax.make_points({"omega": (0.5, 2.0), "K1": (0.0, 0.4)}, mode="sobol", n_samples=16, seed=3)
+    b, _ = gearjax.make_points({"omega": (0.5, 2.0), "K1": (0.0, 0.4)}, mode="sobol", n_samples=16, seed=3)
+    assert_allclose(a["omega"], b["omega"])
+    assert a["omega"].min() >= 0.5 and a["omega"].max() <= 2.0
+    lhs, _ = gearjax.make_points({"omega": (0.5, 2.0)}, mode="lhs", n_samples=10, seed=1)
+    # Latin hypercube: one sample in each of the 10 strata.
+    assert sorted(np.floor((lhs["omega"] - 0.5) / 0.15).astype(int)) == list(range(10))
+
+
+def test_several_initial_conditions_and_components():
+    y0 = np.asarray(gearjax.default_state(GearParams()))
+    ics = np.stack([y0, y0 + np.eye(34)[0] * 1.5])
+    result = sweep(GearParams(), {"omega": [1.2, 2.5]}, n_transient=N_TR, n_record=N_REC, y0=ics,
+                   components=["X", "dX"])
+    assert result.poincare.shape == (2, 2, N_REC, 2)
+    orbit = simulate(GearParams(omega=2.5), n_periods=N_TR + N_REC, y0=ics[1], samples_per_period=1)
+    assert_allclose(result.poincare[1, 1], np.asarray(orbit.poincare[N_TR:])[:, [0, 17]], atol=1e-12)
+
+
+def test_continuation_runs_both_ways():
+    om = np.linspace(1.8, 2.6, 5)
+    result = sweep(GearParams(), {"omega": om}, n_transient=N_TR, n_record=N_REC, continuation=True)
+    assert result.poincare.shape == (5, 2, N_REC, 34)
+    # Upward: point 0 starts from the default state, point 1 from point 0's final state.
+    first = simulate(GearParams(omega=om[0]), n_periods=N_TR + N_REC, samples_per_period=1)
+    assert_allclose(result.poincare[0, 0], first.poincare[N_TR:], atol=1e-12)
+    second = simulate(GearParams(omega=om[1]), n_periods=N_TR + N_REC, y0=result.final_state[0, 0],
+                      samples_per_period=1)
+    assert_allclose(result.poincare[1, 0], second.poincare[N_TR:], atol=1e-12)
+    # Downward: the last point starts from the default state.
+    last = simulate(GearParams(omega=om[-1]), n_periods=N_TR + N_REC, samples_per_period=1)
+    assert_allclose(result.poincare[-1, 1], last.poincare[N_TR:], atol=1e-12)
+
+
+@pytest.mark.parametrize(
+    "kwargs, fragment",
+    [
+        (dict(vary={"omegaa": [1.0]}), "unknown parameter name 'omegaa'"),
+        (dict(vary={"omega": []}), "vary['omega'] must be a non-empty 1-D sequence"),
+        (dict(vary={"omega": [1.0, np.nan]}), "vary['omega'] holds NaN"),
+        (dict(vary={"omega": [1.0, -1.0]}), "'omega' must be > 0, got -1.0"),
+        (dict(vary={}), "vary must map at least one parameter"),
+        (dict(vary={"omega": [1.0, 2.0], "xi": [0.1]}, mode="paired"), "paired values must have equal lengths"),
+        (dict(vary={"omega": (2.0, 1.0)}, mode="sobol", n_samples=4), "low < high"),
+        (dict(vary={"omega": (1.0, 2.0)}, mode="sobol"), "needs n_samples >= 1"),
+        (dict(vary={"omega": [1.0]}, mode="random"), "mode must be one of"),
+        (dict(vary={"omega": [1.0], "xi": [0.1]}, continuation=True), "continuation needs a 1-D grid"),
+        (dict(vary={"omega": [1.0]}, n_record=0), "n_record must be an integer >= 1"),
+        (dict(vary={"omega": [1.0]}, y0=np.zeros((2, 3))), "last axis of length 34"),
+        (dict(vary={"omega": [1.0]}, components=["Q"]), "unknown state component 'Q'"),
+        (dict(vary={"omega": [1.0]}, settings=SolverSettings(method="adaptive")), "method must be 'rk4'"),
+    ],
+)
+def test_sweep_bad_input(kwargs, fragment, tmp_path):
+    kwargs = {"n_transient": 1, "n_record": 1, **kwargs}
+    vary = kwargs.pop("vary")
+    out = tmp_path / "bad.h5"
+    with pytest.raises(ValueError) as err:
+        sweep(GearParams(), vary, path=out, **kwargs)
+    assert fragment in str(err.value)
+    assert not out.exists()
+
+
+def test_period_classification():
+    from gearjax._analysis import distinct_points, period
+
+    t = np.arange(12)
+    p1 = np.stack([np.full(12, 0.3), np.full(12, -0.1)], axis=-1)
+    p2 = np.stack([np.where(t % 2, 0.5, -0.5), np.zeros(12)], axis=-1)
+    chaos = np.random.default_rng(0).normal(size=(12, 2))
+    s = np.stack([p1, p2, chaos])
+    assert list(distinct_points(s)) == [1, 2, 12]
+    assert list(period(s)) == [1, 2, 0]
