@@ -22,6 +22,8 @@ import jax as _jax  # noqa: E402
 
 _jax.config.update("jax_enable_x64", True)
 
+from ._analysis import distinct_points as distinct_points  # noqa: E402
+from ._analysis import period as period
 from ._design import GearDesign as GearDesign  # noqa: E402
 from ._design import involute_contact_ratio as involute_contact_ratio
 from ._design import mesh_stiffness_harmonics as mesh_stiffness_harmonics
