@@ -82,7 +82,7 @@ def _nonnegative_int(text: str) -> int:
 def _add_solver_args(p: argparse.ArgumentParser) -> None:
     g = p.add_argument_group("solver")
     g.add_argument("--method", choices=("rk4", "adaptive"), help="integrator (default rk4: fixed steps per period)")
-    g.add_argument("--steps-per-period", type=_positive_int, help="least RK4 steps per mesh period (default 192)")
+    g.add_argument("--steps-per-period", type=_positive_int, help="least RK4 steps per mesh period (default 256)")
     g.add_argument("--max-step", type=float, help="largest RK4 step in dimensionless time (default 0.1)")
     g.add_argument("--float32", action="store_true", help="integrate in float32 (faster, less accurate)")
 
