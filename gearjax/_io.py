@@ -239,19 +239,36 @@ def write_chunk(path, index: int, points, samples, final, status) -> None:
         f.flush()
 
 
-def read_sweep(path) -> dict:
-    """Everything a sweep file holds, as NumPy arrays and plain attributes."""
+def read_status(path) -> np.ndarray:
+    with open_gearjax(path, kind="sweep") as f:
+        return f["status"][...]
+
+
+def read_sweep(path, components=None, states: bool = True) -> dict:
+    """Everything a sweep file holds, as NumPy arrays and plain attributes.
+
+    `components`: read only these recorded state indices of `poincare` (MODEL.md
+    indices; those not recorded are left out). `states=False` skips `final_state` and
+    `initial_state`. Both keep memory small for large files.
+    """
     with open_gearjax(path, kind="sweep") as f:
         attrs = dict(f.attrs)
         varied = json.loads(attrs["varied"])
+        recorded = f["state"][...].tolist()
+        if components is None:
+            comps, pc = recorded, f["poincare"][...]
+        else:
+            pos = [recorded.index(c) for c in components if c in recorded] or [0]
+            comps = [recorded[p] for p in pos]
+            pc = np.stack([f["poincare"][..., p] for p in pos], axis=-1)
         out = {
-            "poincare": f["poincare"][...],
+            "poincare": pc,
             "status": f["status"][...],
-            "final_state": f["final_state"][...],
-            "initial_state": f["initial_state"][...],
+            "final_state": f["final_state"][...] if states else None,
+            "initial_state": f["initial_state"][...] if states else None,
             "chunk_done": f["chunk_done"][...].astype(bool),
             "values": {n: f[n][...] for n in varied},
-            "components": f["state"][...].tolist(),
+            "components": comps,
             "attrs": attrs,
         }
     out["spec"] = {k: json.loads(attrs[k]) for k in ("mode", "grid_shape", "n_transient", "n_record",

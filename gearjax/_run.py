@@ -30,12 +30,15 @@ class SweepResult(eqx.Module):
     - `final_state`: `(points, n_ic, 34)`, the full state at the end.
     - `grid_shape`: the shape of the grid (points are in C order over it).
     - `components`: the state indices recorded; `path`: the HDF5 file, if any.
+
+    With `keep_in_memory=False` the samples live only in the file: `poincare` and
+    `final_state` are `None` (read them with [`load`][]).
     """
 
-    poincare: Float[Array, "points ic samples components"]
+    poincare: Float[Array, "points ic samples components"] | None
     values: dict
     status: Int[Array, "points ic"]
-    final_state: Float[Array, "points ic 34"]
+    final_state: Float[Array, "points ic 34"] | None
     grid_shape: tuple = eqx.field(static=True)
     components: tuple = eqx.field(static=True)
     path: str | None = eqx.field(static=True, default=None)
@@ -78,6 +81,7 @@ def sweep(
     settings: SolverSettings = SolverSettings(),
     devices: int | None = None,
     path=None,
+    keep_in_memory: bool = True,
     progress: bool | None = None,
 ) -> SweepResult:
     """Integrate many parameter points at once and take their Poincare sections.
@@ -101,6 +105,8 @@ def sweep(
     - `devices`: how many devices to split each chunk over (default all).
     - `path`: stream the results to this HDF5 file chunk by chunk (see ``docs/hdf5.md``);
       an interrupted run finishes with [`resume`][].
+    - `keep_in_memory`: also return the samples (default). With `False` (needs `path`)
+      they only go to the file, so memory stays flat however many points there are.
     - `progress`: a progress bar per chunk (default: when stderr is a terminal).
 
     **Returns:** a [`SweepResult`][].
@@ -110,6 +116,8 @@ def sweep(
     _check_count("n_transient", n_transient, 0)
     _check_count("n_record", n_record, 1)
     _check_count("chunk_size", chunk_size, 1)
+    if not keep_in_memory and path is None:
+        raise ValueError("keep_in_memory=False needs a path to stream the results to")
     if settings.method != "rk4":
         raise ValueError("sweep integrates with fixed steps per period: settings.method must be 'rk4'")
     values, shape = _sweep.make_points(vary, mode, n_samples, seed)
@@ -142,28 +150,34 @@ def sweep(
             n_second=2 if continuation else y0s.shape[1], base_params=params, settings=settings,
             devices=n_dev,
         )  # fmt: skip
-    return _execute(batch, y0s, values, shape, spec, comps, settings, chunk_size, n_dev, path, progress, skip=())
+    return _execute(batch, y0s, values, shape, spec, comps, settings, chunk_size, n_dev, path, progress, skip=(),
+                    keep=keep_in_memory)
 
 
-def _execute(batch, y0s, values, shape, spec, comps, settings, chunk_size, n_dev, path, progress, skip):
+def _execute(batch, y0s, values, shape, spec, comps, settings, chunk_size, n_dev, path, progress, skip, keep=True):
     _enable_compilation_cache()
     n_points = y0s.shape[0]
     n_record = spec["n_record"]
     n_comp = 34 if comps is None else len(comps)
     continuation = spec["continuation"]
     n_second = 2 if continuation else y0s.shape[1]
-    poincare = np.full((n_points, n_second, n_record, n_comp), np.nan)
-    final = np.full((n_points, n_second, 34), np.nan)
+    poincare = np.full((n_points, n_second, n_record, n_comp), np.nan) if keep else None
+    final = np.full((n_points, n_second, 34), np.nan) if keep else None
     status = np.full((n_points, n_second), _io.STATUS_NOT_RUN, dtype=np.int8)
     if path is not None and skip:
-        old = _io.read_sweep(path)
-        poincare, final, status = old["poincare"], old["final_state"], old["status"]
+        if keep:
+            old = _io.read_sweep(path)
+            poincare, final, status = old["poincare"], old["final_state"], old["status"]
+        else:
+            status = _io.read_status(path)
     bar = _progress(n_points, progress, "sweep")
     if bar is not None and skip:
         bar.update(int(np.sum(status[:, 0] != _io.STATUS_NOT_RUN)))
 
     def on_chunk(index, idx, s, fs, st):
-        poincare[idx], final[idx], status[idx] = s, fs, st
+        status[idx] = st
+        if keep:
+            poincare[idx], final[idx] = s, fs
         if path is not None:
             _io.write_chunk(path, index, idx, s, fs, st)
         if bar is not None:
@@ -191,7 +205,8 @@ def _execute(batch, y0s, values, shape, spec, comps, settings, chunk_size, n_dev
     )  # fmt: skip
 
 
-def resume(path, *, devices: int | None = None, progress: bool | None = None) -> SweepResult:
+def resume(path, *, devices: int | None = None, keep_in_memory: bool = True,
+           progress: bool | None = None) -> SweepResult:
     """Finish an interrupted sweep file: run the chunks not marked done.
 
     Everything needed is read from the file, and the chunks run on as many devices as
@@ -212,7 +227,7 @@ def resume(path, *, devices: int | None = None, progress: bool | None = None) ->
     n_dev = min(n_dev, len(jax.devices()))
     done = tuple(int(i) for i in np.flatnonzero(data["chunk_done"]))
     return _execute(batch, data["initial_state"], values, tuple(spec["grid_shape"]), spec, comps, settings,
-                    chunk_size, n_dev, Path(path), progress, skip=done)  # fmt: skip
+                    chunk_size, n_dev, Path(path), progress, skip=done, keep=keep_in_memory)  # fmt: skip
 
 
 def load(path) -> SweepResult:

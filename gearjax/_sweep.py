@@ -123,7 +123,7 @@ def _chunk_function(n_transient, n_record, components, settings, n_devices):
     if n_devices > 1:
         mesh = Mesh(np.array(jax.devices()[:n_devices]), ("d",))
         f = jax.shard_map(f, mesh=mesh, in_specs=PartitionSpec("d"), out_specs=PartitionSpec("d"), check_vma=False)
-    return eqx.filter_jit(f)
+    return jax.jit(f)
 
 
 def chunk_indices(omega, settings: SolverSettings, chunk_size: int) -> list[np.ndarray]:

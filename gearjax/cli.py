@@ -296,7 +296,7 @@ def cmd_sweep(args) -> int:
         except (FileNotFoundError, _io.NotAGearjaxFile) as e:
             raise CLIError(str(e)) from None
         t = time.perf_counter()
-        result = resume(out, progress=None if not args.quiet else False, devices=args.devices)
+        result = resume(out, progress=None if not args.quiet else False, devices=args.devices, keep_in_memory=False)
     else:
         req = _sweep_request(args)
         params = _params_from_sets([f"{k}={v}" for k, v in req["set"].items()])
@@ -312,18 +312,18 @@ def cmd_sweep(args) -> int:
                 mode=req["mode"], n_samples=req["samples"], seed=int(req["seed"]),
                 components=req["components"], y0=y0, continuation=bool(req["continuation"]),
                 chunk_size=int(req["chunk_size"]), settings=settings, devices=args.devices, path=out,
-                progress=None if not args.quiet else False,
+                keep_in_memory=False, progress=None if not args.quiet else False,
             )  # fmt: skip
         except (ValueError, TypeError) as e:
             raise CLIError(str(e)) from None
     elapsed = time.perf_counter() - t
     import numpy as np
 
-    n_points = result.poincare.shape[0]
+    n_points = result.status.shape[0]
     bad = int(np.sum(result.status != 0))
     png = args.png or (None if args.no_png else str(out.with_suffix(".png")))
     if png:
-        fig = plot.sweep_figure(_io.read_sweep(out))
+        fig = plot.sweep_figure(_io.read_sweep(out, components=[0, 17], states=False))
         plot.save(fig, png)
     if not args.quiet:
         print(f"sweep: {n_points} points in {elapsed:.1f} s ({n_points / elapsed:.1f} points/s), "
@@ -347,7 +347,7 @@ def cmd_plot(args) -> int:
         raise CLIError(f"unknown state component {args.component!r}; known: {', '.join(STATE_LABELS)}")
     comp = STATE_LABELS.index(args.component)
     if kind == "sweep":
-        data = _io.read_sweep(args.file)
+        data = _io.read_sweep(args.file, components=[comp, 0, 17], states=False)
         if comp not in data["components"]:
             raise CLIError(f"component {args.component!r} was not recorded in {args.file}")
         fig = plot.sweep_figure(data, component=comp)
