@@ -1,0 +1,235 @@
+"""The reference benchmark: gearjax against the loops users would write by hand.
+
+The task: MODEL.md's reference parameters with the default smoothing (eps = 0.01),
+omega in [0.1, 3.0], N points (default 2,000), 300 transient + 100 recorded periods,
+recording X and X'. In one run it times, each in a fresh process:
+
+- gearjax's `sweep` with its defaults (both CPU cores as two devices), with the compile
+  cache cold and then warm, on one device, and in float32;
+- a hand-written numba baseline of the same equations (`benchmarks/numba_baseline.py`:
+  `@njit(parallel=True)`, `prange` over points, fixed-step RK4, both cores), its step
+  count tuned to reach the accuracy gearjax reaches;
+- a SciPy `solve_ivp` loop (DOP853, rtol = atol = 1e-9, the numba-compiled right-hand
+  side) on a few points, extrapolated per point.
+
+Accuracy is measured against a converged reference (diffrax Dopri8, rtol = atol = 1e-12)
+at the grid points whose reference has settled on a period-1 orbit. Results go to JSON
+and to the table of ``docs/performance.md``.
+
+    python -m benchmarks.bifurcation [--points 2000] [--quick] [--gpu]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import re
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parent.parent
+RESULTS = ROOT / "benchmarks" / "results"
+
+
+def worker(kind: str, args: dict, env: dict | None = None) -> dict:
+    cmd = [sys.executable, "-m", "benchmarks._worker", kind, json.dumps(args)]
+    proc = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, env={**os.environ, **(env or {})})
+    if proc.returncode != 0:
+        raise RuntimeError(f"{kind} worker failed:\n{proc.stderr[-3000:]}")
+    line = next(ln for ln in proc.stdout.splitlines() if ln.startswith("RESULT "))
+    return json.loads(line[len("RESULT "):])
+
+
+def reference(omegas, transient, record):
+    """Converged Poincare samples (X, X') at each omega, and whether it is settled period-1."""
+    import gearjax
+    from gearjax import GearParams, SolverSettings
+
+    settings = SolverSettings(method="adaptive", rtol=1e-12, atol=1e-12)
+    samples, settled = [], []
+    for om in omegas:
+        o = gearjax.simulate(GearParams(omega=om), n_periods=transient + record, samples_per_period=1,
+                             settings=settings)
+        s = np.asarray(o.poincare[transient:])[:, [0, 17]]
+        full = np.asarray(o.poincare[-2:])
+        samples.append(s)
+        settled.append(bool(np.max(np.abs(full[-1] - full[-2])) < 1e-6))
+    return np.stack(samples), np.array(settled)
+
+
+def error_at(samples, ref, mask):
+    return float(np.max(np.abs(samples[mask] - ref[mask]))) if mask.any() else float("nan")
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--points", type=int, default=2000)
+    ap.add_argument("--transient", type=int, default=300)
+    ap.add_argument("--record", type=int, default=100)
+    ap.add_argument("--ref-points", type=int, default=40, help="grid points with a converged reference")
+    ap.add_argument("--scipy-points", type=int, default=3)
+    ap.add_argument("--memory-points", type=int, default=100_000)
+    ap.add_argument("--quick", action="store_true", help="a small version, for checking the harness")
+    ap.add_argument("--gpu", action="store_true", help="run gearjax on the GPU (jax[cuda12]) as well")
+    ap.add_argument("-o", "--output", default=str(RESULTS / "bifurcation.json"))
+    ap.add_argument("--no-docs", action="store_true", help="do not rewrite docs/performance.md's table")
+    a = ap.parse_args(argv)
+    if a.quick:
+        a.points, a.transient, a.record, a.ref_points, a.scipy_points, a.memory_points = 200, 60, 20, 12, 1, 10_000
+    RESULTS.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix="gearjax-bench-"))
+    omegas = np.linspace(0.1, 3.0, a.points)
+    ref_idx = np.unique(np.linspace(0, a.points - 1, a.ref_points).round().astype(int))
+    base = {"transient": a.transient, "record": a.record}
+    periods = a.transient + a.record
+    out = {"task": {"points": a.points, "transient": a.transient, "record": a.record, "omega": [0.1, 3.0],
+                    "eps": 0.01}, "runs": {}}
+    cpu_env = {"JAX_PLATFORMS": "cpu"}
+
+    print(f"reference: Dopri8 at {len(ref_idx)} grid points ...", flush=True)
+    t = time.perf_counter()
+    ref, settled = reference(omegas[ref_idx], a.transient, a.record)
+    out["reference"] = {"points": ref_idx.tolist(), "settled_period1": int(settled.sum()),
+                        "seconds": time.perf_counter() - t}
+    print(f"  {settled.sum()} settled period-1 points", flush=True)
+
+    def record_run(name, res, samples_path, n_points, subset=None):
+        s = np.load(samples_path)
+        s = s[ref_idx] if subset is None else s[subset]
+        res["error"] = error_at(s, ref if subset is None else ref[: len(subset)], settled)
+        res["point_periods_per_s"] = n_points * periods / res["wall"]
+        if "point_steps" in res:
+            res["rhs_per_s"] = 4 * res["point_steps"] / res["wall"]
+        out["runs"][name] = res
+        print(f"  {name}: wall {res['wall']:.1f} s, error {res['error']:.2e}, "
+              f"{res['point_periods_per_s']:.0f} point-periods/s", flush=True)
+
+    cache = tmp / "cache"
+    genv = {**cpu_env, "XDG_CACHE_HOME": str(cache)}
+    for name, extra in (("gearjax (cold cache)", {}), ("gearjax", {}), ("gearjax, one device", {"devices": 1}),
+                        ("gearjax float32", {"dtype": "float32"})):
+        print(f"{name} ...", flush=True)
+        p = tmp / f"{len(out['runs'])}.npy"
+        res = worker("gearjax", {**base, "omegas": omegas.tolist(), "out": str(p), **extra}, env=genv)
+        record_run(name, res, p, a.points)
+    gj = out["runs"]["gearjax"]
+    target = gj["error"]
+
+    print("numba: tuning the step count to gearjax's accuracy ...", flush=True)
+    tuning = []
+    chosen = None
+    for n_min in (128, 160, 192, 224, 256, 320, 384, 512):
+        p = tmp / f"numba_tune_{n_min}.npy"
+        res = worker("numba", {**base, "omegas": omegas[ref_idx].tolist(), "n_min": n_min, "max_step": 0.1,
+                               "out": str(p)})
+        err = error_at(np.load(p), ref, settled)
+        tuning.append({"n_min": n_min, "error": err})
+        print(f"  n_min {n_min}: error {err:.2e}", flush=True)
+        if err <= target:
+            chosen = n_min
+            break
+    chosen = chosen or 512
+    p = tmp / "numba.npy"
+    res = worker("numba", {**base, "omegas": omegas.tolist(), "n_min": chosen, "max_step": 0.1, "out": str(p)})
+    res["n_min"], res["tuning"] = chosen, tuning
+    record_run("numba", res, p, a.points)
+
+    print("scipy DOP853 ...", flush=True)
+    sub = ref_idx[settled][: a.scipy_points] if settled.any() else ref_idx[: a.scipy_points]
+    p = tmp / "scipy.npy"
+    res = worker("scipy", {**base, "omegas": omegas[sub].tolist(), "rtol": 1e-9, "out": str(p)})
+    s = np.load(p)
+    pos = [list(ref_idx).index(i) for i in sub]
+    res["error"] = error_at(s, ref[pos], settled[pos])
+    res["points_run"] = len(sub)
+    res["point_periods_per_s"] = len(sub) * periods / res["wall"]
+    res["rhs_per_s"] = res["nfev"] / res["wall"]
+    res["extrapolated_wall"] = res["wall"] / len(sub) * a.points
+    out["runs"]["scipy"] = res
+    print(f"  scipy: {res['wall']:.1f} s for {len(sub)} points, extrapolated {res['extrapolated_wall']:.0f} s",
+          flush=True)
+
+    if a.gpu:
+        print("gearjax on the GPU ...", flush=True)
+        for name, extra in (("gearjax GPU", {}), ("gearjax GPU float32", {"dtype": "float32"})):
+            p = tmp / f"gpu{len(out['runs'])}.npy"
+            res = worker("gearjax", {**base, "omegas": omegas.tolist(), "out": str(p), "devices": None,
+                                     "chunk_size": 8192, **extra}, env={"XDG_CACHE_HOME": str(cache)})
+            record_run(name, res, p, a.points)
+
+    print("memory ...", flush=True)
+    mem = {}
+    for n in (a.points, a.memory_points):
+        res = worker("memory", {"points": n, "transient": 0, "record": 2, "out": str(tmp / f"mem{n}.h5")},
+                     env=genv)
+        mem[n] = res
+        print(f"  {n} points streamed to HDF5: peak {res['peak_mb']:.0f} MB", flush=True)
+    out["memory"] = {str(k): v for k, v in mem.items()}
+    shutil.rmtree(tmp, ignore_errors=True)
+
+    nb = out["runs"]["numba"]
+    for name, r in out["runs"].items():
+        r["throughput_vs_numba"] = r["point_periods_per_s"] / nb["point_periods_per_s"]
+        r["peak_mb_vs_numba"] = r["peak_mb"] / nb["peak_mb"]
+    out["targets"] = {
+        "gearjax / numba throughput (>= 3)": gj["throughput_vs_numba"],
+        "gearjax / scipy throughput (>= 500)": gj["point_periods_per_s"] / out["runs"]["scipy"]["point_periods_per_s"],
+        "2000-point diagram wall, compile included, cold cache (< 60 s)": out["runs"]["gearjax (cold cache)"]["wall"]
+        + out["runs"]["gearjax (cold cache)"]["compile"],
+        "compile, cold (< 15 s)": out["runs"]["gearjax (cold cache)"]["compile"],
+        "compile, cached": gj["compile"],
+        f"peak memory {a.memory_points} / {a.points} points (<= 2)": mem[a.memory_points]["peak_mb"]
+        / mem[a.points]["peak_mb"],
+        "two devices / one (>= 1.7)": gj["point_periods_per_s"]
+        / out["runs"]["gearjax, one device"]["point_periods_per_s"],
+    }
+    with open(a.output, "w") as f:
+        json.dump(out, f, indent=1)
+    table = render(out)
+    print("\n" + table)
+    if not a.no_docs and not a.quick:
+        update_docs(table)
+    return out
+
+
+def render(out) -> str:
+    nb = out["runs"]["numba"]
+    lines = [
+        f"Task: {out['task']['points']} points, omega in [0.1, 3.0], {out['task']['transient']} + "
+        f"{out['task']['record']} periods, eps = 0.01. Accuracy: max |error| of (X, X') at "
+        f"{out['reference']['settled_period1']} settled period-1 grid points against Dopri8 at 1e-12.",
+        "",
+        "| run | wall (s) | compile (s) | point-periods/s | RHS evals/s | max error | peak MB | throughput / numba |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for name, r in out["runs"].items():
+        wall = f"{r['wall']:.1f}" + (f" ({r['points_run']} pts; {r['extrapolated_wall']:.0f} extrapolated)"
+                                     if "extrapolated_wall" in r else "")
+        comp = f"{r['compile']:.1f}" if "compile" in r else "-"
+        lines.append(f"| {name} | {wall} | {comp} | {r['point_periods_per_s']:.3g} | {r['rhs_per_s']:.3g} | "
+                     f"{r['error']:.1e} | {r['peak_mb']:.0f} | {r['throughput_vs_numba']:.3g} |")
+    lines += ["", f"numba step rule: max({nb['n_min']}, ceil(T / 0.1)) steps per period, the least of "
+              f"{[t['n_min'] for t in nb['tuning']]} that reaches gearjax's error.", "", "| target | measured |",
+              "|---|---|"]
+    for k, v in out["targets"].items():
+        lines.append(f"| {k} | {v:.3g} |")
+    return "\n".join(lines)
+
+
+def update_docs(table: str) -> None:
+    doc = ROOT / "docs" / "performance.md"
+    text = doc.read_text() if doc.exists() else "<!-- results -->\n<!-- /results -->\n"
+    block = f"<!-- results -->\n{table}\n<!-- /results -->"
+    text = re.sub(r"<!-- results -->.*<!-- /results -->", lambda _: block, text, flags=re.S)
+    doc.write_text(text)
+
+
+if __name__ == "__main__":
+    main()
