@@ -90,19 +90,34 @@ def main(argv=None):
     base = {"transient": a.transient, "record": a.record}
     periods = a.transient + a.record
     out = {"task": {"points": a.points, "transient": a.transient, "record": a.record, "omega": [0.1, 3.0],
-                    "eps": 0.01}, "runs": {}}
+                    "eps": 0.01}, "runs": {}, "reference": {"points": ref_idx.tolist()}}
     cpu_env = {"JAX_PLATFORMS": "cpu"}
 
-    print(f"reference: Dopri8 at {len(ref_idx)} grid points ...", flush=True)
+    cached = RESULTS / f"reference_{a.points}_{a.transient}_{a.record}_{a.ref_points}.npz"
     t = time.perf_counter()
-    ref, settled = reference(omegas[ref_idx], a.transient, a.record)
-    out["reference"] = {"points": ref_idx.tolist(), "settled_period1": int(settled.sum()),
-                        "seconds": time.perf_counter() - t}
+    if cached.exists():
+        z = np.load(cached)
+        ref, settled = z["ref"], z["settled"]
+        print(f"reference: read {cached.name}", flush=True)
+    else:
+        print(f"reference: Dopri8 at {len(ref_idx)} grid points ...", flush=True)
+        ref, settled = reference(omegas[ref_idx], a.transient, a.record)
+        np.savez(cached, ref=ref, settled=settled)
     print(f"  {settled.sum()} settled period-1 points", flush=True)
+    ref_settled = settled.copy()
+    out["reference"].update(settled_period1=int(settled.sum()), seconds=time.perf_counter() - t)
 
     def record_run(name, res, samples_path, n_points, subset=None):
+        nonlocal settled
         s = np.load(samples_path)
         s = s[ref_idx] if subset is None else s[subset]
+        if name == "gearjax (cold cache)":
+            # Compare where gearjax has settled on the reference's orbit too: a point still
+            # creeping after a chaotic transient measures the transient, not the integrator.
+            own = np.max(np.abs(s[:, -1] - s[:, -2]), axis=-1) < 1e-6
+            settled = ref_settled & own
+            out["reference"]["settled_both"] = int(settled.sum())
+        res["errors"] = np.max(np.abs(s - ref), axis=(1, 2)).tolist()
         res["error"] = error_at(s, ref if subset is None else ref[: len(subset)], settled)
         res["point_periods_per_s"] = n_points * periods / res["wall"]
         if "point_steps" in res:
@@ -142,12 +157,16 @@ def main(argv=None):
     record_run("numba", res, p, a.points)
 
     print("scipy DOP853 ...", flush=True)
-    sub = ref_idx[settled][: a.scipy_points] if settled.any() else ref_idx[: a.scipy_points]
+    pick = np.flatnonzero(settled)
+    pick = pick[np.linspace(0, len(pick) - 1, min(a.scipy_points, len(pick))).round().astype(int)] if len(pick) \
+        else np.arange(a.scipy_points)
+    sub = ref_idx[pick]
     p = tmp / "scipy.npy"
     res = worker("scipy", {**base, "omegas": omegas[sub].tolist(), "rtol": 1e-9, "out": str(p)})
     s = np.load(p)
     pos = [list(ref_idx).index(i) for i in sub]
-    res["error"] = error_at(s, ref[pos], settled[pos])
+    mask = settled[pos] if settled[pos].any() else ref_settled[pos]
+    res["error"] = error_at(s, ref[pos], mask)
     res["points_run"] = len(sub)
     res["point_periods_per_s"] = len(sub) * periods / res["wall"]
     res["rhs_per_s"] = res["nfev"] / res["wall"]
@@ -204,7 +223,8 @@ def render(out) -> str:
     lines = [
         f"Task: {out['task']['points']} points, omega in [0.1, 3.0], {out['task']['transient']} + "
         f"{out['task']['record']} periods, eps = 0.01. Accuracy: max |error| of (X, X') at "
-        f"{out['reference']['settled_period1']} settled period-1 grid points against Dopri8 at 1e-12.",
+        f"{out['reference'].get('settled_both', out['reference']['settled_period1'])} grid points settled on a "
+        f"period-1 orbit (of {len(out['reference']['points'])} with a reference) against Dopri8 at 1e-12.",
         "",
         "| run | wall (s) | compile (s) | point-periods/s | RHS evals/s | max error | peak MB | throughput / numba |",
         "|---|---|---|---|---|---|---|---|",

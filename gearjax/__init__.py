@@ -42,6 +42,7 @@ from ._model import mesh_force as mesh_force
 from ._model import vector_field as vector_field
 from ._run import SweepResult as SweepResult  # noqa: E402
 from ._run import load as load
+from ._run import merge as merge
 from ._run import resume as resume
 from ._run import sweep as sweep
 from ._solve import RK4 as RK4  # noqa: E402

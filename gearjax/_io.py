@@ -156,7 +156,7 @@ STATUS_NOT_RUN = -1
 
 def create_sweep_file(path, *, spec: dict, values: dict, y0s, n_record: int, components, n_chunks: int,
                       chunk_size: int, second_axis: str, n_second: int, base_params, settings,
-                      devices: int = 1) -> None:
+                      devices: int = 1, shard=None) -> None:
     """Create an empty sweep file (all NaN, status -1), atomically."""
     path = Path(path)
     n_points = len(next(iter(values.values())))
@@ -175,6 +175,7 @@ def create_sweep_file(path, *, spec: dict, values: dict, y0s, n_record: int, com
         f.attrs["n_points"] = n_points
         f.attrs["chunk_size"] = chunk_size
         f.attrs["devices"] = devices
+        f.attrs["shard"] = json.dumps(None if shard is None else [int(shard[0]), int(shard[1])])
         f.attrs["second_axis"] = second_axis
         opts = dict(compression="gzip", compression_opts=4, shuffle=True)
         scales = {}
@@ -288,3 +289,44 @@ def sweep_point_params(path, index: int) -> dict:
         for name in json.loads(f.attrs["varied"]):
             values[name] = float(f[name][index])
     return values
+
+
+_VOLATILE = {"created", "command_line", "shard", "git_commit"}
+
+
+def merge_sweep_files(paths, output) -> None:
+    """Join shard files of one sweep into `output` (written atomically)."""
+    import shutil
+
+    if not paths:
+        raise ValueError("merge needs at least one file")
+    attrs = []
+    for p in paths:
+        with open_gearjax(p, kind="sweep") as f:
+            attrs.append(dict(f.attrs))
+    first = attrs[0]
+    for p, a in zip(paths[1:], attrs[1:]):
+        for k in set(first) | set(a):
+            if k in _VOLATILE or k.startswith("version_"):
+                continue
+            va, vb = first.get(k), a.get(k)
+            if not np.array_equal(np.asarray(va), np.asarray(vb)):
+                raise ValueError(f"{p} is not a shard of the same sweep as {paths[0]}: attribute {k!r} differs")
+    output = Path(output)
+    tmp = output.with_name(output.name + ".part")
+    shutil.copyfile(paths[0], tmp)
+    with h5py.File(tmp, "r+") as out:
+        done = out["chunk_done"][...]
+        for p in paths[1:]:
+            with h5py.File(p, "r") as f:
+                d = f["chunk_done"][...]
+                ran = np.flatnonzero(f["status"][:, 0] != STATUS_NOT_RUN)
+                if len(ran):
+                    for name in ("poincare", "final_state", "status"):
+                        out[name][ran] = f[name][ran]
+                done = np.maximum(done, d)
+        out["chunk_done"][...] = done
+        out.attrs["shard"] = json.dumps(None)
+        out.attrs["command_line"] = COMMAND_LINE or " ".join(sys.argv)
+        out.attrs["merged_from"] = json.dumps([str(p) for p in paths])
+    tmp.replace(output)

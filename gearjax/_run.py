@@ -82,6 +82,8 @@ def sweep(
     devices: int | None = None,
     path=None,
     keep_in_memory: bool = True,
+    scheduler=None,
+    shard: tuple[int, int] | None = None,
     progress: bool | None = None,
 ) -> SweepResult:
     """Integrate many parameter points at once and take their Poincare sections.
@@ -107,6 +109,12 @@ def sweep(
       an interrupted run finishes with [`resume`][].
     - `keep_in_memory`: also return the samples (default). With `False` (needs `path`)
       they only go to the file, so memory stays flat however many points there are.
+    - `scheduler`: run the chunks on Dask distributed workers: a `distributed.Client`
+      or a scheduler address (``tcp://host:8786``). Each worker compiles once; results
+      stream back to `path`. `devices` is then the number of JAX devices per worker
+      (default 1).
+    - `shard`: `(i, n)` runs only the chunks `c` with `c % n == i` (Slurm array jobs and
+      the like); [`merge`][] joins the `n` files into one.
     - `progress`: a progress bar per chunk (default: when stderr is a terminal).
 
     **Returns:** a [`SweepResult`][].
@@ -129,9 +137,24 @@ def sweep(
     y0s = _sweep.initial_states(batch, y0, n_points)
     if continuation and y0s.shape[1] != 1:
         raise ValueError("continuation takes one initial condition")
-    n_dev = len(_sweep.host_devices()) if devices is None else int(devices)
-    if not 1 <= n_dev <= len(jax.devices()):
-        raise ValueError(f"devices must be in [1, {len(jax.devices())}], got {devices!r}")
+    if scheduler is not None:
+        n_dev = 1 if devices is None else int(devices)
+    else:
+        n_dev = len(_sweep.host_devices()) if devices is None else int(devices)
+        if not 1 <= n_dev <= len(jax.devices()):
+            raise ValueError(f"devices must be in [1, {len(jax.devices())}], got {devices!r}")
+    n_chunks = 1 if continuation else -(-n_points // chunk_size)
+    skip = ()
+    if shard is not None:
+        if continuation:
+            raise ValueError("a continuation sweep is one chain: it cannot be sharded")
+        try:
+            i_shard, n_shard = (int(v) for v in shard)
+        except (TypeError, ValueError):
+            raise ValueError(f"shard must be (i, n), got {shard!r}") from None
+        if not (n_shard >= 1 and 0 <= i_shard < n_shard):
+            raise ValueError(f"shard must be (i, n) with 0 <= i < n, got {shard!r}")
+        skip = tuple(c for c in range(n_chunks) if c % n_shard != i_shard)
     spec = dict(
         mode=mode, grid_shape=list(shape), n_transient=n_transient, n_record=n_record,
         continuation=bool(continuation), seed=seed,
@@ -142,19 +165,19 @@ def sweep(
         path = Path(path)
         if not path.parent.exists():
             raise FileNotFoundError(f"directory {path.parent} does not exist")
-        n_chunks = 1 if continuation else -(-n_points // chunk_size)
         _io.create_sweep_file(
             path, spec=spec, values=values, y0s=y0s, n_record=n_record, components=comps,
             n_chunks=n_chunks, chunk_size=n_points if continuation else chunk_size,
             second_axis="direction" if continuation else "initial_condition",
             n_second=2 if continuation else y0s.shape[1], base_params=params, settings=settings,
-            devices=n_dev,
+            devices=n_dev, shard=shard,
         )  # fmt: skip
-    return _execute(batch, y0s, values, shape, spec, comps, settings, chunk_size, n_dev, path, progress, skip=(),
-                    keep=keep_in_memory)
+    return _execute(batch, y0s, values, shape, spec, comps, settings, chunk_size, n_dev, path, progress,
+                    skip=skip, keep=keep_in_memory, scheduler=scheduler, fresh=True)
 
 
-def _execute(batch, y0s, values, shape, spec, comps, settings, chunk_size, n_dev, path, progress, skip, keep=True):
+def _execute(batch, y0s, values, shape, spec, comps, settings, chunk_size, n_dev, path, progress, skip, keep=True,
+             scheduler=None, fresh=False):
     _enable_compilation_cache()
     n_points = y0s.shape[0]
     n_record = spec["n_record"]
@@ -164,15 +187,14 @@ def _execute(batch, y0s, values, shape, spec, comps, settings, chunk_size, n_dev
     poincare = np.full((n_points, n_second, n_record, n_comp), np.nan) if keep else None
     final = np.full((n_points, n_second, 34), np.nan) if keep else None
     status = np.full((n_points, n_second), _io.STATUS_NOT_RUN, dtype=np.int8)
-    if path is not None and skip:
+    if path is not None and skip and not fresh:
         if keep:
             old = _io.read_sweep(path)
             poincare, final, status = old["poincare"], old["final_state"], old["status"]
         else:
             status = _io.read_status(path)
-    bar = _progress(n_points, progress, "sweep")
-    if bar is not None and skip:
-        bar.update(int(np.sum(status[:, 0] != _io.STATUS_NOT_RUN)))
+    n_chunks = -(-n_points // chunk_size)
+    bar = _progress(n_points if not skip else (n_chunks - len(skip)) * chunk_size, progress, "sweep")
 
     def on_chunk(index, idx, s, fs, st):
         status[idx] = st
@@ -191,6 +213,14 @@ def _execute(batch, y0s, values, shape, spec, comps, settings, chunk_size, n_dev
                     components=comps, settings=settings,
                 )  # fmt: skip
                 on_chunk(0, np.arange(n_points), s, fs, st)
+        elif scheduler is not None:
+            from ._distributed import run_chunks_dask
+
+            run_chunks_dask(
+                batch, y0s, client=scheduler, n_transient=spec["n_transient"], n_record=n_record,
+                components=comps, settings=settings, chunk_size=chunk_size, n_devices=n_dev, skip=skip,
+                on_chunk=on_chunk,
+            )  # fmt: skip
         else:
             _sweep.run_chunks(
                 batch, y0s, n_transient=spec["n_transient"], n_record=n_record, components=comps,
@@ -205,7 +235,7 @@ def _execute(batch, y0s, values, shape, spec, comps, settings, chunk_size, n_dev
     )  # fmt: skip
 
 
-def resume(path, *, devices: int | None = None, keep_in_memory: bool = True,
+def resume(path, *, devices: int | None = None, keep_in_memory: bool = True, scheduler=None,
            progress: bool | None = None) -> SweepResult:
     """Finish an interrupted sweep file: run the chunks not marked done.
 
@@ -227,7 +257,18 @@ def resume(path, *, devices: int | None = None, keep_in_memory: bool = True,
     n_dev = min(n_dev, len(jax.devices()))
     done = tuple(int(i) for i in np.flatnonzero(data["chunk_done"]))
     return _execute(batch, data["initial_state"], values, tuple(spec["grid_shape"]), spec, comps, settings,
-                    chunk_size, n_dev, Path(path), progress, skip=done, keep=keep_in_memory)  # fmt: skip
+                    chunk_size, n_dev, Path(path), progress, skip=done, keep=keep_in_memory,
+                    scheduler=scheduler)  # fmt: skip
+
+
+def merge(paths, output) -> SweepResult:
+    """Join the shard files of one sweep (`sweep(..., shard=(i, n))`) into one file.
+
+    The shards must describe the same sweep (parameters, grid, solver, chunks); each
+    point is taken from the shard that ran it. The result equals a single run's.
+    """
+    _io.merge_sweep_files([Path(p) for p in paths], Path(output))
+    return load(output)
 
 
 def load(path) -> SweepResult:

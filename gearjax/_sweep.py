@@ -136,53 +136,80 @@ def chunk_indices(omega, settings: SolverSettings, chunk_size: int) -> list[np.n
     return [np.sort(order[i : i + chunk_size]) for i in range(0, len(order), chunk_size)]
 
 
-def run_chunks(
-    params: GearParams,
-    y0s: np.ndarray,
-    *,
-    n_transient: int,
-    n_record: int,
-    components: tuple[int, ...] | None,
-    settings: SolverSettings,
-    chunk_size: int,
-    n_devices: int,
-    skip: Sequence[int] = (),
-    on_chunk: Callable | None = None,
-):
-    """Integrate every chunk of points not in `skip`; call `on_chunk` as each finishes.
+class ChunkTask(eqx.Module):
+    """Everything one chunk needs, as NumPy arrays and static settings: what a remote
+    worker (Dask) receives. `compute` runs it where it is called."""
 
-    `params` is a batch of `points`, `y0s` has shape `(points, n_ic, 34)`. Each chunk
-    holds `chunk_size` points (see [`chunk_indices`][]; the last is padded by repeating
-    a point, so one compiled function serves all), flattened with the initial
-    conditions into one batch split over `n_devices`.
-    `on_chunk(index, points, samples, final, status)` gets the point indices and arrays
-    of shape `(k, n_ic, n_record, n_comp)`, `(k, n_ic, 34)`, `(k, n_ic)`.
+    params: GearParams
+    y0: np.ndarray
+    n_transient: int = eqx.field(static=True)
+    n_record: int = eqx.field(static=True)
+    components: tuple | None = eqx.field(static=True)
+    settings: SolverSettings = eqx.field(static=True)
+    n_devices: int = eqx.field(static=True)
+
+    def compute(self):
+        dtype = self.settings.jnp_dtype
+        f = _chunk_function(self.n_transient, self.n_record, self.components, self.settings, self.n_devices)
+        p = jax.tree.map(lambda a: jnp.asarray(a, dtype), self.params)
+        out = f(p, jnp.asarray(self.y0, dtype))
+        return tuple(np.asarray(a) for a in out)
+
+
+def chunk_tasks(params, y0s, *, n_transient, n_record, components, settings, chunk_size, n_devices, skip=()):
+    """`(index, points, task)` for every chunk not in `skip` (see [`chunk_indices`][]).
+
+    Each chunk holds `chunk_size` points (the last is padded by repeating a point, so
+    one compiled function serves all), flattened with the initial conditions into one
+    batch that splits evenly over `n_devices`.
     """
     n_points, n_ic = y0s.shape[:2]
-    dtype = settings.jnp_dtype
-    f = _chunk_function(n_transient, n_record, components, settings, n_devices)
     per_chunk = chunk_size * n_ic
     pad_to = -(-per_chunk // n_devices) * n_devices
     host = jax.tree.map(np.asarray, params)
     for index, idx in enumerate(chunk_indices(host.omega, settings, chunk_size)):
         if index in skip:
             continue
-        k = len(idx)
-        padded = np.concatenate([idx, np.full(chunk_size - k, idx[-1])])
+        padded = np.concatenate([idx, np.full(chunk_size - len(idx), idx[-1])])
         flat_points = np.repeat(padded, n_ic)
         flat_ics = np.tile(np.arange(n_ic), chunk_size)
         extra = pad_to - per_chunk
         if extra:
             flat_points = np.concatenate([flat_points, np.full(extra, flat_points[-1])])
             flat_ics = np.concatenate([flat_ics, np.full(extra, flat_ics[-1])])
-        p = jax.tree.map(lambda a: jnp.asarray(a[flat_points], dtype), host)
-        y = jnp.asarray(y0s[flat_points, flat_ics], dtype)
-        samples, final, status = f(p, y)
-        samples = np.asarray(samples)[: k * n_ic].reshape(k, n_ic, n_record, -1)
-        final = np.asarray(final)[: k * n_ic].reshape(k, n_ic, N_STATE)
-        status = np.asarray(status)[: k * n_ic].reshape(k, n_ic)
+        task = ChunkTask(
+            params=jax.tree.map(lambda a: a[flat_points], host), y0=y0s[flat_points, flat_ics],
+            n_transient=n_transient, n_record=n_record, components=components, settings=settings,
+            n_devices=n_devices,
+        )  # fmt: skip
+        yield index, idx, task
+
+
+def unpack_chunk(out, k: int, n_ic: int, n_record: int):
+    """The first `k` points of a chunk's output, shaped `(k, n_ic, ...)`."""
+    samples, final, status = out
+    return (
+        samples[: k * n_ic].reshape(k, n_ic, n_record, -1),
+        final[: k * n_ic].reshape(k, n_ic, N_STATE),
+        status[: k * n_ic].reshape(k, n_ic),
+    )
+
+
+def run_chunks(params, y0s, *, n_transient, n_record, components, settings, chunk_size, n_devices,
+               skip: Sequence[int] = (), on_chunk: Callable | None = None):
+    """Integrate every chunk of points not in `skip` here; call `on_chunk` as each finishes.
+
+    `params` is a batch of `points`, `y0s` has shape `(points, n_ic, 34)`.
+    `on_chunk(index, points, samples, final, status)` gets the chunk's point indices and
+    arrays of shape `(k, n_ic, n_record, n_comp)`, `(k, n_ic, 34)`, `(k, n_ic)`.
+    """
+    n_ic = y0s.shape[1]
+    for index, idx, task in chunk_tasks(params, y0s, n_transient=n_transient, n_record=n_record,
+                                        components=components, settings=settings, chunk_size=chunk_size,
+                                        n_devices=n_devices, skip=skip):  # fmt: skip
+        result = unpack_chunk(task.compute(), len(idx), n_ic, n_record)
         if on_chunk is not None:
-            on_chunk(index, idx, samples, final, status)
+            on_chunk(index, idx, *result)
 
 
 @functools.lru_cache(maxsize=8)

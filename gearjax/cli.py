@@ -296,7 +296,8 @@ def cmd_sweep(args) -> int:
         except (FileNotFoundError, _io.NotAGearjaxFile) as e:
             raise CLIError(str(e)) from None
         t = time.perf_counter()
-        result = resume(out, progress=None if not args.quiet else False, devices=args.devices, keep_in_memory=False)
+        result = resume(out, progress=None if not args.quiet else False, devices=args.devices, keep_in_memory=False,
+                        scheduler=args.scheduler)
     else:
         req = _sweep_request(args)
         params = _params_from_sets([f"{k}={v}" for k, v in req["set"].items()])
@@ -313,6 +314,7 @@ def cmd_sweep(args) -> int:
                 components=req["components"], y0=y0, continuation=bool(req["continuation"]),
                 chunk_size=int(req["chunk_size"]), settings=settings, devices=args.devices, path=out,
                 keep_in_memory=False, progress=None if not args.quiet else False,
+                scheduler=args.scheduler, shard=_parse_shard(args.shard),
             )  # fmt: skip
         except (ValueError, TypeError) as e:
             raise CLIError(str(e)) from None
@@ -321,7 +323,8 @@ def cmd_sweep(args) -> int:
 
     n_points = result.status.shape[0]
     bad = int(np.sum(result.status != 0))
-    png = args.png or (None if args.no_png else str(out.with_suffix(".png")))
+    partial = getattr(args, "shard", None) is not None
+    png = args.png or (None if args.no_png or partial else str(out.with_suffix(".png")))
     if png:
         fig = plot.sweep_figure(_io.read_sweep(out, components=[0, 17], states=False))
         plot.save(fig, png)
@@ -329,6 +332,31 @@ def cmd_sweep(args) -> int:
         print(f"sweep: {n_points} points in {elapsed:.1f} s ({n_points / elapsed:.1f} points/s), "
               f"{bad} point(s) failed")
         print(f"wrote {out}" + (f" and {png}" if png else ""))
+    return 0
+
+
+def _parse_shard(text):
+    if text is None:
+        return None
+    try:
+        i, n = (int(v) for v in text.split("/"))
+    except ValueError:
+        raise CLIError(f"--shard expects I/N (such as 0/4), got {text!r}") from None
+    if not (n >= 1 and 0 <= i < n):
+        raise CLIError(f"--shard {text}: need 0 <= I < N")
+    return i, n
+
+
+def cmd_merge(args) -> int:
+    from . import _io
+    from ._run import merge
+
+    try:
+        result = merge(args.files, args.output)
+    except (FileNotFoundError, _io.NotAGearjaxFile, ValueError) as e:
+        raise CLIError(str(e)) from None
+    missing = int((result.status == _io.STATUS_NOT_RUN).any(axis=1).sum())
+    print(f"merged {len(args.files)} files into {args.output}" + (f"; {missing} points not run" if missing else ""))
     return 0
 
 
@@ -479,9 +507,19 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--png", help="PNG output (default: the HDF5 name with .png)")
     p.add_argument("--no-png", action="store_true", help="do not plot")
     p.add_argument("--resume", action="store_true", help="finish an interrupted sweep file (-o)")
+    p.add_argument("--scheduler", metavar="ADDRESS",
+                   help="run the chunks on Dask distributed workers (e.g. tcp://host:8786)")
+    p.add_argument("--shard", metavar="I/N", help="run only shard I of N (join the files with `gearjax merge`)")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bar, no summary")
     _add_solver_args(p)
     p.set_defaults(func=cmd_sweep)
+
+    p = sub.add_parser("merge", help="join the shard files of one sweep",
+                       description="Join the files of a sweep run as shards (`gearjax sweep --shard I/N`) "
+                                   "into one file, equal to a single run's.")
+    p.add_argument("files", nargs="+", help="the shard files")
+    p.add_argument("-o", "--output", required=True, help="the merged HDF5 file")
+    p.set_defaults(func=cmd_merge)
 
     p = sub.add_parser("plot", help="plot a sweep or orbit file",
                        description="Plot a gearjax file: a 1-D sweep as a bifurcation diagram, a 2-D sweep as a "

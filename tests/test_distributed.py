@@ -1,0 +1,65 @@
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from numpy.testing import assert_array_equal
+
+import gearjax
+from gearjax import GearParams
+
+OMEGAS = np.linspace(0.4, 2.8, 10)
+KW = dict(n_transient=8, n_record=3, chunk_size=3, components=["X", "dX"])
+
+
+@pytest.fixture(scope="module")
+def single(tmp_path_factory):
+    return gearjax.sweep(GearParams(), {"omega": OMEGAS}, devices=1, **KW)
+
+
+def test_dask_local_cluster_equals_single_process(single, tmp_path):
+    distributed = pytest.importorskip("distributed")
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as c:
+        with distributed.Client(c) as client:
+            out = tmp_path / "dask.h5"
+            res = gearjax.sweep(GearParams(), {"omega": OMEGAS}, scheduler=client, path=out, **KW)
+            workers = client.run(lambda: __import__("os").getpid())
+    assert len(workers) == 2
+    assert_array_equal(res.poincare, single.poincare)
+    loaded = gearjax.load(out)
+    assert_array_equal(loaded.poincare, single.poincare)
+    assert np.all(loaded.status == 0)
+
+
+def test_shards_then_merge_equal_single_process(single, tmp_path):
+    paths = []
+    for i in range(3):
+        p = tmp_path / f"part{i}.h5"
+        r = gearjax.sweep(GearParams(), {"omega": OMEGAS}, devices=1, shard=(i, 3), path=p, **KW)
+        assert np.sum(r.status[:, 0] == 0) < len(OMEGAS)  # each shard runs part of the points
+        paths.append(p)
+    merged = gearjax.merge(paths, tmp_path / "all.h5")
+    assert_array_equal(merged.poincare, single.poincare)
+    assert np.all(merged.status == 0)
+
+
+def test_merge_cli_and_mismatch(tmp_path):
+    env_cmd = [sys.executable, "-m", "gearjax.cli"]
+    common = ["sweep", "--vary", "omega=1:2:4", "--transient", "2", "--record", "2", "--chunk-size", "1",
+              "--devices", "1", "-q"]
+    for i in range(2):
+        r = subprocess.run(env_cmd + common + ["--shard", f"{i}/2", "-o", str(tmp_path / f"s{i}.h5")],
+                           capture_output=True, text=True)
+        assert r.returncode == 0, r.stderr
+    r = subprocess.run(env_cmd + ["merge", str(tmp_path / "s0.h5"), str(tmp_path / "s1.h5"), "-o",
+                                  str(tmp_path / "m.h5")], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    assert np.all(gearjax.load(tmp_path / "m.h5").status == 0)
+    other = tmp_path / "other.h5"
+    r = subprocess.run(env_cmd + ["sweep", "--vary", "omega=1:2:5", "--transient", "2", "--record", "2",
+                                  "--chunk-size", "1", "--devices", "1", "-q", "--shard", "0/2", "-o", str(other)],
+                       capture_output=True, text=True)
+    r = subprocess.run(env_cmd + ["merge", str(tmp_path / "s0.h5"), str(other), "-o", str(tmp_path / "bad.h5")],
+                       capture_output=True, text=True)
+    assert r.returncode != 0 and "not a shard of the same sweep" in r.stderr
+    assert not (tmp_path / "bad.h5").exists()
