@@ -46,7 +46,7 @@ def run_gearjax(a):
                       chunk_size=chunk)
     wall = time.perf_counter() - t
     steps = np.asarray(settings.steps(omegas))
-    np.save(a["out"], r.poincare[:, 0])
+    np.save(a["out"], r.poincare)
     return {"wall": wall, "compile": compile_s, "point_steps": float(steps.sum() * (a["transient"] + a["record"])),
             "peak_mb": peak_mb(), "devices": n_dev, "backend": jax.default_backend()}
 

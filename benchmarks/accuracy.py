@@ -41,7 +41,7 @@ def main(argv=None):
                                settings=ref_settings)
         r = np.asarray(ref.poincare[-20:])
         drift = float(np.max(np.abs(r[-1] - r[-2])))
-        err = float(np.max(np.abs(fast.poincare[i, 0] - r)))
+        err = float(np.max(np.abs(fast.poincare[i] - r)))
         kind = "period-1" if drift < 1e-6 else ("settling" if drift < 1e-4 else "not period-1")
         rows.append({"omega": float(om), "kind": kind, "last_period_change": drift, "error": err,
                      "steps_per_period": int(SolverSettings().steps(om))})

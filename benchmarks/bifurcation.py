@@ -142,7 +142,7 @@ def main(argv=None):
     chosen = None
     for n_min in (128, 160, 192, 224, 256, 320, 384, 512):
         p = tmp / f"numba_tune_{n_min}.npy"
-        res = worker("numba", {**base, "omegas": omegas[ref_idx].tolist(), "n_min": n_min, "max_step": 0.1,
+        res = worker("numba", {**base, "omegas": omegas[ref_idx].tolist(), "n_min": n_min, "max_step": 0.05,
                                "out": str(p)})
         err = error_at(np.load(p), ref, settled)
         tuning.append({"n_min": n_min, "error": err})
@@ -152,7 +152,7 @@ def main(argv=None):
             break
     chosen = chosen or 512
     p = tmp / "numba.npy"
-    res = worker("numba", {**base, "omegas": omegas.tolist(), "n_min": chosen, "max_step": 0.1, "out": str(p)})
+    res = worker("numba", {**base, "omegas": omegas.tolist(), "n_min": chosen, "max_step": 0.05, "out": str(p)})
     res["n_min"], res["tuning"] = chosen, tuning
     record_run("numba", res, p, a.points)
 
@@ -235,7 +235,7 @@ def render(out) -> str:
         comp = f"{r['compile']:.1f}" if "compile" in r else "-"
         lines.append(f"| {name} | {wall} | {comp} | {r['point_periods_per_s']:.3g} | {r['rhs_per_s']:.3g} | "
                      f"{r['error']:.1e} | {r['peak_mb']:.0f} | {r['throughput_vs_numba']:.3g} |")
-    lines += ["", f"numba step rule: max({nb['n_min']}, ceil(T / 0.1)) steps per period, the least of "
+    lines += ["", f"numba step rule: max({nb['n_min']}, ceil(T / 0.05)) steps per period, the least of "
               f"{[t['n_min'] for t in nb['tuning']]} that reaches gearjax's error.", "", "| target | measured |",
               "|---|---|"]
     for k, v in out["targets"].items():

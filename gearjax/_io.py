@@ -179,9 +179,10 @@ def create_sweep_file(path, *, spec: dict, values: dict, y0s, n_record: int, com
         f.attrs["second_axis"] = second_axis
         opts = dict(compression="gzip", compression_opts=4, shuffle=True)
         scales = {}
+        single = second_axis == ""
         axes = [("point", np.arange(n_points)), ("initial_condition", np.arange(y0s.shape[1])),
                 ("sample", np.arange(n_record)), ("state", np.asarray(comps)), ("full_state", np.arange(34))]
-        if second_axis != "initial_condition":
+        if second_axis not in ("initial_condition", ""):
             axes.append((second_axis, np.arange(n_second)))
         for name, data in axes:
             ds = f.create_dataset(name, data=data)
@@ -190,20 +191,23 @@ def create_sweep_file(path, *, spec: dict, values: dict, y0s, n_record: int, com
         scales["state"].attrs["names"] = json.dumps([STATE_LABELS[c] for c in comps])
         scales["full_state"].attrs["names"] = json.dumps(list(STATE_LABELS))
         rows = max(1, min(chunk_size, n_points))
-        pc = f.create_dataset(
-            "poincare", shape=(n_points, n_second, n_record, len(comps)), dtype="f8",
-            chunks=(rows, n_second, n_record, len(comps)) if rows * n_second * n_record * len(comps) * 8 < 2**26
-            else (1, n_second, n_record, len(comps)),
-            fillvalue=np.nan, **opts,
-        )
+        # A sweep with one initial condition per point has no initial-condition axis.
+        second = () if single else (n_second,)
+        second_dim = () if single else (second_axis,)
+        pc_shape = (n_points, *second, n_record, len(comps))
+        pc_chunks = (rows, *second, n_record, len(comps))
+        if np.prod(pc_chunks) * 8 >= 2**26:
+            pc_chunks = (1, *second, n_record, len(comps))
+        pc = f.create_dataset("poincare", shape=pc_shape, dtype="f8", chunks=pc_chunks, fillvalue=np.nan, **opts)
         pc.attrs["description"] = (
-            f"state at the end of each of the last n_record mesh periods (point, {second_axis}, sample, state)"
+            "state at the end of each of the last n_record mesh periods "
+            f"({', '.join(('point', *second_dim, 'sample', 'state'))})"
         )
-        st = f.create_dataset("status", shape=(n_points, n_second), dtype="i1", fillvalue=STATUS_NOT_RUN,
-                              chunks=(rows, n_second), **opts)
+        st = f.create_dataset("status", shape=(n_points, *second), dtype="i1", fillvalue=STATUS_NOT_RUN,
+                              chunks=(rows, *second), **opts)
         st.attrs["description"] = "per-point status: -1 not run, 0 ok, 1 non-finite, 2 diverged, 3 step limit, 4 failed"
-        fin = f.create_dataset("final_state", shape=(n_points, n_second, 34), dtype="f8", fillvalue=np.nan,
-                               chunks=(rows, n_second, 34), **opts)
+        fin = f.create_dataset("final_state", shape=(n_points, *second, 34), dtype="f8", fillvalue=np.nan,
+                               chunks=(rows, *second, 34), **opts)
         fin.attrs["description"] = "full state at the end of the run (MODEL.md order)"
         ini = f.create_dataset(
             "initial_state", data=np.asarray(y0s, dtype="f8"), chunks=(rows, y0s.shape[1], 34), **opts
@@ -213,11 +217,11 @@ def create_sweep_file(path, *, spec: dict, values: dict, y0s, n_record: int, com
             ds = f.create_dataset(name, data=np.asarray(v, float))
             ds.attrs["description"] = f"varied parameter {name}"
             ds.dims[0].attach_scale(scales["point"])
-        for ds, dims in ((pc, ("point", second_axis, "sample", "state")), (st, ("point", second_axis)),
-                         (fin, ("point", second_axis, "full_state")),
+        for ds, dims in ((pc, ("point", *second_dim, "sample", "state")), (st, ("point", *second_dim)),
+                         (fin, ("point", *second_dim, "full_state")),
                          (ini, ("point", "initial_condition", "full_state"))):
-            for i, d in enumerate(dims):
-                ds.dims[i].attach_scale(scales[d])
+            for k, d in enumerate(dims):
+                ds.dims[k].attach_scale(scales[d])
         f.create_dataset("chunk", data=np.arange(n_chunks)).make_scale("chunk")
         done = f.create_dataset("chunk_done", data=np.zeros(n_chunks, dtype="u1"))
         done.dims[0].attach_scale(f["chunk"])
@@ -232,6 +236,8 @@ def write_chunk(path, index: int, points, samples, final, status) -> None:
     contiguous = len(points) > 0 and np.all(np.diff(points) == 1)
     sel = slice(int(points[0]), int(points[-1]) + 1) if contiguous else points
     with h5py.File(path, "r+") as f:
+        if f["poincare"].ndim == 3:  # one initial condition per point: no such axis in the file
+            samples, final, status = samples[:, 0], final[:, 0], status[:, 0]
         f["poincare"][sel] = samples
         f["final_state"][sel] = final
         f["status"][sel] = status
@@ -241,8 +247,10 @@ def write_chunk(path, index: int, points, samples, final, status) -> None:
 
 
 def read_status(path) -> np.ndarray:
+    """`status` as `(points, n_second)`, whatever the file's layout."""
     with open_gearjax(path, kind="sweep") as f:
-        return f["status"][...]
+        st = f["status"][...]
+    return st[:, None] if st.ndim == 1 else st
 
 
 def read_sweep(path, components=None, states: bool = True) -> dict:
@@ -262,10 +270,17 @@ def read_sweep(path, components=None, states: bool = True) -> dict:
             pos = [recorded.index(c) for c in components if c in recorded] or [0]
             comps = [recorded[p] for p in pos]
             pc = np.stack([f["poincare"][..., p] for p in pos], axis=-1)
+        single = f["poincare"].ndim == 3
+        # Internally every sweep has a second axis (initial conditions or directions).
+        fs = f["final_state"][...] if states else None
+        st = f["status"][...]
+        if single:
+            pc, st = pc[:, None], st[:, None]
+            fs = None if fs is None else fs[:, None]
         out = {
             "poincare": pc,
-            "status": f["status"][...],
-            "final_state": f["final_state"][...] if states else None,
+            "status": st,
+            "final_state": fs,
             "initial_state": f["initial_state"][...] if states else None,
             "chunk_done": f["chunk_done"][...].astype(bool),
             "values": {n: f[n][...] for n in varied},
@@ -274,6 +289,7 @@ def read_sweep(path, components=None, states: bool = True) -> dict:
         }
     out["spec"] = {k: json.loads(attrs[k]) for k in ("mode", "grid_shape", "n_transient", "n_record",
                                                       "continuation", "seed", "vary")}
+    out["spec"]["single"] = json.loads(attrs["single"]) if "single" in attrs else False
     out["base_params"] = params_from_attrs(attrs)
     out["settings"] = settings_from_attrs(attrs)
     return out
@@ -320,7 +336,8 @@ def merge_sweep_files(paths, output) -> None:
         for p in paths[1:]:
             with h5py.File(p, "r") as f:
                 d = f["chunk_done"][...]
-                ran = np.flatnonzero(f["status"][:, 0] != STATUS_NOT_RUN)
+                st = f["status"][...]
+                ran = np.flatnonzero((st if st.ndim == 1 else st[:, 0]) != STATUS_NOT_RUN)
                 if len(ran):
                     for name in ("poincare", "final_state", "status"):
                         out[name][ran] = f[name][ran]

@@ -22,12 +22,15 @@ class SweepResult(eqx.Module):
 
     **Fields:**
 
-    - `poincare`: `(points, n_ic, n_record, n_components)`, the stroboscopic samples of
-      the last `n_record` periods. The second axis runs over initial conditions (or,
-      with `continuation=True`, over the direction: 0 upward, 1 downward).
+    - `poincare`: `(points, n_record, n_components)`, the stroboscopic samples of the
+      last `n_record` periods. With several initial conditions (`y0` of shape
+      `(n_ic, 34)` or `(points, n_ic, 34)`) an axis after the points runs over them:
+      `(points, n_ic, n_record, n_components)`; with `continuation=True` it runs over
+      the direction (0 upward, 1 downward).
     - `values`: the varied parameters, one array of length `points` each.
-    - `status`: `(points, n_ic)` per-point status (0 ok; see `gearjax.STATUS_NAMES`).
-    - `final_state`: `(points, n_ic, 34)`, the full state at the end.
+    - `status`: `(points,)` per-point status (0 ok; see `gearjax.STATUS_NAMES`), or
+      `(points, n_ic)`.
+    - `final_state`: `(points, 34)` (or `(points, n_ic, 34)`), the full state at the end.
     - `grid_shape`: the shape of the grid (points are in C order over it).
     - `components`: the state indices recorded; `path`: the HDF5 file, if any.
 
@@ -155,9 +158,10 @@ def sweep(
         if not (n_shard >= 1 and 0 <= i_shard < n_shard):
             raise ValueError(f"shard must be (i, n) with 0 <= i < n, got {shard!r}")
         skip = tuple(c for c in range(n_chunks) if c % n_shard != i_shard)
+    single = not continuation and (y0 is None or np.ndim(y0) == 1)
     spec = dict(
         mode=mode, grid_shape=list(shape), n_transient=n_transient, n_record=n_record,
-        continuation=bool(continuation), seed=seed,
+        continuation=bool(continuation), seed=seed, single=bool(single),
         vary={k: (np.asarray(v, float).tolist() if mode in ("grid", "paired") else list(map(float, v)))
               for k, v in vary.items()},
     )  # fmt: skip
@@ -168,7 +172,7 @@ def sweep(
         _io.create_sweep_file(
             path, spec=spec, values=values, y0s=y0s, n_record=n_record, components=comps,
             n_chunks=n_chunks, chunk_size=n_points if continuation else chunk_size,
-            second_axis="direction" if continuation else "initial_condition",
+            second_axis="direction" if continuation else ("" if single else "initial_condition"),
             n_second=2 if continuation else y0s.shape[1], base_params=params, settings=settings,
             devices=n_dev, shard=shard,
         )  # fmt: skip
@@ -229,6 +233,10 @@ def _execute(batch, y0s, values, shape, spec, comps, settings, chunk_size, n_dev
     finally:
         if bar is not None:
             bar.close()
+    if spec.get("single"):
+        poincare = None if poincare is None else poincare[:, 0]
+        final = None if final is None else final[:, 0]
+        status = status[:, 0]
     return SweepResult(
         poincare=poincare, values=values, status=status, final_state=final, grid_shape=tuple(shape),
         components=tuple(range(34)) if comps is None else comps, path=None if path is None else str(path),
@@ -274,8 +282,10 @@ def merge(paths, output) -> SweepResult:
 def load(path) -> SweepResult:
     """Read a sweep file back as a [`SweepResult`][]."""
     data = _io.read_sweep(path)
+    pc, st, fs = data["poincare"], data["status"], data["final_state"]
+    if data["spec"].get("single"):
+        pc, st, fs = pc[:, 0], st[:, 0], fs[:, 0]
     return SweepResult(
-        poincare=data["poincare"], values=data["values"], status=data["status"],
-        final_state=data["final_state"], grid_shape=tuple(data["spec"]["grid_shape"]),
-        components=tuple(data["components"]), path=str(path),
+        poincare=pc, values=data["values"], status=st, final_state=fs,
+        grid_shape=tuple(data["spec"]["grid_shape"]), components=tuple(data["components"]), path=str(path),
     )  # fmt: skip

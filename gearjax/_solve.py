@@ -140,7 +140,7 @@ class SolverSettings(eqx.Module):
       (diffrax `Dopri8` with a PID controller).
     - `steps_per_period`: with `"rk4"`, the least number of steps per mesh period
       (default 256).
-    - `max_step`: with `"rk4"`, the largest step in dimensionless time (default 0.1):
+    - `max_step`: with `"rk4"`, the largest step in dimensionless time (default 0.05):
       at low `omega` the period is long and the step count grows as $T/h_\\max$.
     - `rtol`, `atol`: with `"adaptive"`, the controller's tolerances (default 1e-10).
     - `max_steps`: with `"adaptive"`, the step limit of one solve (default 10^7).
@@ -155,7 +155,7 @@ class SolverSettings(eqx.Module):
 
     method: str = eqx.field(static=True, default="rk4")
     steps_per_period: int = eqx.field(static=True, default=256)
-    max_step: float = eqx.field(static=True, default=0.1)
+    max_step: float = eqx.field(static=True, default=0.05)
     rtol: float = eqx.field(static=True, default=1e-10)
     atol: float = eqx.field(static=True, default=1e-10)
     max_steps: int = eqx.field(static=True, default=10_000_000)

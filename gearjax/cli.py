@@ -83,7 +83,7 @@ def _add_solver_args(p: argparse.ArgumentParser) -> None:
     g = p.add_argument_group("solver")
     g.add_argument("--method", choices=("rk4", "adaptive"), help="integrator (default rk4: fixed steps per period)")
     g.add_argument("--steps-per-period", type=_positive_int, help="least RK4 steps per mesh period (default 256)")
-    g.add_argument("--max-step", type=float, help="largest RK4 step in dimensionless time (default 0.1)")
+    g.add_argument("--max-step", type=float, help="largest RK4 step in dimensionless time (default 0.05)")
     g.add_argument("--float32", action="store_true", help="integrate in float32 (faster, less accurate)")
 
 
@@ -355,7 +355,10 @@ def cmd_merge(args) -> int:
         result = merge(args.files, args.output)
     except (FileNotFoundError, _io.NotAGearjaxFile, ValueError) as e:
         raise CLIError(str(e)) from None
-    missing = int((result.status == _io.STATUS_NOT_RUN).any(axis=1).sum())
+    import numpy as np
+
+    st = np.asarray(result.status).reshape(len(result.status), -1)
+    missing = int(np.sum(np.any(st == _io.STATUS_NOT_RUN, axis=1)))
     print(f"merged {len(args.files)} files into {args.output}" + (f"; {missing} points not run" if missing else ""))
     return 0
 
@@ -427,7 +430,8 @@ def cmd_info(args) -> int:
                 print(f"  varied {n} ({DESCRIPTIONS.get(n, '')}): {v.min():g} .. {v.max():g}")
             pc = f["poincare"]
             names = json.loads(f["state"].attrs["names"])
-            print(f"  poincare {pc.shape} (point, {a['second_axis']}, sample, state); components {', '.join(names)}")
+            dims = ", ".join(d for d in ("point", a["second_axis"], "sample", "state") if d)
+            print(f"  poincare {pc.shape} ({dims}); components {', '.join(names)}")
             done = f["chunk_done"][...]
             more = "" if done.all() else " (finish it with --resume)"
             print(f"  chunks done: {int(done.sum())} of {len(done)}{more}")

@@ -180,6 +180,7 @@ def sweep_figure(data: dict, component: int = 0):
     second = data["attrs"].get("second_axis", "initial_condition")
     if isinstance(second, bytes):
         second = second.decode()
+    second = second or "initial_condition"
     if len(names) == 1:
         return bifurcation_figure(data["values"][names[0]], samples, name=names[0], second_axis=second,
                                   component_name=cname)

@@ -32,7 +32,7 @@ def sweep_file(tmp_path_factory):
 def test_sweep_writes_hdf5_and_png(sweep_file):
     assert sweep_file.exists() and sweep_file.with_suffix(".png").stat().st_size > 10_000
     data = gearjax.load(sweep_file)
-    assert data.poincare.shape == (6, 1, 4, 34)
+    assert data.poincare.shape == (6, 4, 34)
     assert_allclose(data.values["omega"], np.linspace(0.5, 2.5, 6))
     with h5py.File(sweep_file) as f:
         assert f.attrs["param_F_M"] == 0.0134

@@ -36,7 +36,7 @@ def test_shards_then_merge_equal_single_process(single, tmp_path):
     for i in range(3):
         p = tmp_path / f"part{i}.h5"
         r = gearjax.sweep(GearParams(), {"omega": OMEGAS}, devices=1, shard=(i, 3), path=p, **KW)
-        assert np.sum(r.status[:, 0] == 0) < len(OMEGAS)  # each shard runs part of the points
+        assert np.sum(r.status == 0) < len(OMEGAS)  # each shard runs part of the points
         paths.append(p)
     merged = gearjax.merge(paths, tmp_path / "all.h5")
     assert_array_equal(merged.poincare, single.poincare)

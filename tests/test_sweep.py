@@ -19,11 +19,11 @@ def base_run(tmp_path_factory):
 
 def test_sweep_equals_simulate_point_by_point(base_run):
     result, _ = base_run
-    assert result.poincare.shape == (12, 1, N_REC, 34)
+    assert result.poincare.shape == (12, N_REC, 34)
     assert np.all(result.status == 0)
     for i in (0, 5, 11):
         orbit = simulate(GearParams(omega=OMEGAS[i]), n_periods=N_TR + N_REC, samples_per_period=1)
-        assert_allclose(result.poincare[i, 0], orbit.poincare[N_TR:], rtol=1e-12, atol=1e-12)
+        assert_allclose(result.poincare[i], orbit.poincare[N_TR:], rtol=1e-12, atol=1e-12)
 
 
 def test_sweep_matches_simulate_at_period_one_points_with_defaults():
@@ -33,7 +33,7 @@ def test_sweep_matches_simulate_at_period_one_points_with_defaults():
     result = sweep(GearParams(), {"omega": omegas}, n_transient=250, n_record=3, components=["X", "dX"])
     for i, om in enumerate(omegas):
         orbit = simulate(GearParams(omega=om), n_periods=253, samples_per_period=10)
-        assert_allclose(result.poincare[i, 0], np.asarray(orbit.poincare[250:])[:, [0, 17]], atol=1e-6)
+        assert_allclose(result.poincare[i], np.asarray(orbit.poincare[250:])[:, [0, 17]], atol=1e-6)
 
 
 def test_chunk_size_and_devices_do_not_change_results(base_run):
@@ -69,7 +69,7 @@ def test_xarray_opens_with_named_dimensions(base_run):
     xr = pytest.importorskip("xarray")
     _, path = base_run
     ds = xr.open_dataset(path, engine="h5netcdf")
-    assert ds["poincare"].dims == ("point", "initial_condition", "sample", "state")
+    assert ds["poincare"].dims == ("point", "sample", "state")
     assert ds["omega"].dims == ("point",)
     assert_allclose(ds["omega"].values, OMEGAS)
     ds.close()
@@ -79,7 +79,7 @@ def test_failures_stay_local():
     # K1 = 5 makes the mesh stiffness negative for part of each period: it blows up.
     result = sweep(GearParams(xi=0.0, Cb=0.0, Cbxy=0.0, omega=0.5), {"K1": [0.2, 5.0, 0.3]},
                    n_transient=60, n_record=2, settings=SolverSettings(divergence=1e3))
-    assert list(result.status[:, 0] != 0) == [False, True, False]
+    assert list(result.status != 0) == [False, True, False]
     assert np.all(np.isnan(result.poincare[1])) and np.all(np.isfinite(result.poincare[[0, 2]]))
 
 
