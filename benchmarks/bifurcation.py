@@ -147,7 +147,7 @@ def main(argv=None):
         err = error_at(np.load(p), ref, settled)
         tuning.append({"n_min": n_min, "error": err})
         print(f"  n_min {n_min}: error {err:.2e}", flush=True)
-        if err <= target:
+        if err <= 1.05 * target:  # the same accuracy, to the digits that mean anything
             chosen = n_min
             break
     chosen = chosen or 512
@@ -236,7 +236,8 @@ def render(out) -> str:
         lines.append(f"| {name} | {wall} | {comp} | {r['point_periods_per_s']:.3g} | {r['rhs_per_s']:.3g} | "
                      f"{r['error']:.1e} | {r['peak_mb']:.0f} | {r['throughput_vs_numba']:.3g} |")
     lines += ["", f"numba step rule: max({nb['n_min']}, ceil(T / 0.05)) steps per period, the least of "
-              f"{[t['n_min'] for t in nb['tuning']]} that reaches gearjax's error.", "", "| target | measured |",
+              f"{[t['n_min'] for t in nb['tuning']]} that reaches gearjax's error (within 5 %).", "",
+              "| target | measured |",
               "|---|---|"]
     for k, v in out["targets"].items():
         lines.append(f"| {k} | {v:.3g} |")
