@@ -14,6 +14,16 @@ def _scale(s: np.ndarray) -> np.ndarray:
     return np.maximum(np.ptp(flat[ok], axis=0), 1e-12)
 
 
+def _per_point(samples, rtol, atol, scale):
+    """Zeroed output of the leading shape, the finite points' `(flat index, samples)`,
+    and the per-component tolerance."""
+    s = np.asarray(samples, dtype=float)
+    flat = s.reshape((-1,) + s.shape[-2:])
+    tol = atol + rtol * (_scale(s) if scale is None else np.asarray(scale))
+    rows = ((i, x) for i, x in enumerate(flat) if np.all(np.isfinite(x)))
+    return np.zeros(s.shape[:-2], dtype=int), rows, tol
+
+
 def distinct_points(samples, *, rtol: float = 1e-3, atol: float = 1e-9, scale=None) -> np.ndarray:
     """The number of distinct points among Poincare samples, per sweep point.
 
@@ -25,20 +35,14 @@ def distinct_points(samples, *, rtol: float = 1e-3, atol: float = 1e-9, scale=No
 
     **Returns:** an integer array of shape `samples.shape[:-2]`.
     """
-    s = np.asarray(samples, dtype=float)
-    lead = s.shape[:-2]
-    flat = s.reshape((-1,) + s.shape[-2:])
-    tol = atol + rtol * (_scale(s) if scale is None else np.asarray(scale))
-    out = np.zeros(len(flat), dtype=int)
-    for i, x in enumerate(flat):
-        if not np.all(np.isfinite(x)):
-            continue
+    out, rows, tol = _per_point(samples, rtol, atol, scale)
+    for i, x in rows:
         reps: list[np.ndarray] = []
         for row in x:
             if not any(np.all(np.abs(row - r) <= tol) for r in reps):
                 reps.append(row)
-        out[i] = len(reps)
-    return out.reshape(lead)
+        out.flat[i] = len(reps)
+    return out
 
 
 def period(samples, *, max_period: int = 32, rtol: float = 1e-3, atol: float = 1e-9, scale=None) -> np.ndarray:
@@ -48,16 +52,10 @@ def period(samples, *, max_period: int = 32, rtol: float = 1e-3, atol: float = 1
     `j` (same tolerance as [`distinct_points`][]); 0 when there is none (quasi-periodic,
     chaotic, or a transient not yet settled) or when the samples hold NaN.
     """
-    s = np.asarray(samples, dtype=float)
-    lead = s.shape[:-2]
-    flat = s.reshape((-1,) + s.shape[-2:])
-    tol = atol + rtol * (_scale(s) if scale is None else np.asarray(scale))
-    out = np.zeros(len(flat), dtype=int)
-    for i, x in enumerate(flat):
-        if not np.all(np.isfinite(x)):
-            continue
+    out, rows, tol = _per_point(samples, rtol, atol, scale)
+    for i, x in rows:
         for k in range(1, min(max_period, len(x) - 1) + 1):
             if np.all(np.abs(x[k:] - x[:-k]) <= tol):
-                out[i] = k
+                out.flat[i] = k
                 break
-    return out.reshape(lead)
+    return out
