@@ -90,17 +90,22 @@ def settings_from_attrs(attrs):
     return SolverSettings(**conv)
 
 
+def _write_header(f, kind: str, params, settings, skip=()) -> None:
+    """The root attributes every gearjax file carries (docs/hdf5.md)."""
+    f.attrs["format"] = FORMAT
+    f.attrs["format_version"] = FORMAT_VERSION
+    f.attrs["kind"] = kind
+    f.attrs.update(provenance_attrs())
+    f.attrs.update(params_to_attrs(params, skip=skip))
+    f.attrs.update(settings_to_attrs(settings))
+
+
 def write_orbit(path, orbit, *, n_transient: int = 0) -> None:
     """Write an [`Orbit`][] (one parameter point's time history) to HDF5."""
     path = Path(path)
     tmp = path.with_name(path.name + ".part")
     with h5py.File(tmp, "w") as f:
-        f.attrs["format"] = FORMAT
-        f.attrs["format_version"] = FORMAT_VERSION
-        f.attrs["kind"] = "orbit"
-        f.attrs.update(provenance_attrs())
-        f.attrs.update(params_to_attrs(orbit.params))
-        f.attrs.update(settings_to_attrs(orbit.settings))
+        _write_header(f, "orbit", orbit.params, orbit.settings)
         f.attrs["n_transient"] = n_transient
         f.attrs["samples_per_period"] = orbit.samples_per_period
         f.attrs["status"] = int(orbit.status)
@@ -163,12 +168,7 @@ def create_sweep_file(path, *, spec: dict, values: dict, y0s, n_record: int, com
     comps = list(range(34)) if components is None else list(components)
     tmp = path.with_name(path.name + ".part")
     with h5py.File(tmp, "w") as f:
-        f.attrs["format"] = FORMAT
-        f.attrs["format_version"] = FORMAT_VERSION
-        f.attrs["kind"] = "sweep"
-        f.attrs.update(provenance_attrs())
-        f.attrs.update(params_to_attrs(base_params, skip=tuple(values)))
-        f.attrs.update(settings_to_attrs(settings))
+        _write_header(f, "sweep", base_params, settings, skip=tuple(values))
         for k, v in spec.items():
             f.attrs[k] = json.dumps(v)
         f.attrs["varied"] = json.dumps(list(values))
