@@ -25,6 +25,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, ArrayLike, Float, Int
 
+from . import _kernel
 from ._model import (
     N_STATE,
     GearParams,
@@ -113,6 +114,37 @@ class GearRK4(diffrax.AbstractSolver):
         return vector_field(t0, y0, args[0])
 
 
+class FusedGearRK4(diffrax.AbstractSolver):
+    """[`GearRK4`][] with the whole step of a batch compiled into one CPU loop.
+
+    The same arithmetic as `GearRK4`, generated as one loop over the lanes, compiled
+    by numba and called from XLA as an FFI custom call (see `gearjax._kernel`): XLA
+    would otherwise split the step into about a hundred separate loops. Fixed steps
+    only. The state is the packed batch `(blocks, 36, W)` of `gearjax._kernel`, the
+    forcing phase included; `args` is the packed constants (parameters, step, and
+    each lane's step count); the solver state counts the steps taken, and a lane
+    whose own step count is reached is held still. Forward-mode derivatives pass
+    (the kernel has a JVP rule); reverse mode does not.
+    """
+
+    term_structure: ClassVar = diffrax.AbstractTerm
+    interpolation_cls: ClassVar = diffrax.LocalLinearInterpolation
+
+    def order(self, terms):
+        return 4
+
+    def init(self, terms, t0, t1, y0, args):
+        return jnp.asarray(0, jnp.int32)
+
+    def step(self, terms, t0, t1, y0, args, solver_state, made_jump):
+        del made_jump
+        y1 = _kernel.fused_step(y0, args, solver_state)
+        return y1, None, dict(y0=y0, y1=y1), solver_state + 1, diffrax.RESULTS.successful
+
+    def func(self, terms, t0, y0, args):
+        raise NotImplementedError("FusedGearRK4 steps a packed batch; use gearjax.vector_field")
+
+
 def phase_state(p: GearParams, t0, h):
     """`(cos, sin)` of $\\omega t_0$ and of the half-step angle $\\omega h / 2$."""
     th = p.omega * t0
@@ -147,6 +179,12 @@ class SolverSettings(eqx.Module):
     - `divergence`: a state entry larger than this in magnitude marks the point as
       diverged (default 1e6).
     - `dtype`: `"float64"` (default) or `"float32"`, the dtype of the state.
+    - `kernel`: how `"rk4"` steps a batch in [`poincare_batch`][] (and so in sweeps):
+      `"fused"`, one compiled CPU loop per step ([`FusedGearRK4`][], about 4x faster
+      on a CPU); `"jax"`, the step as JAX operations ([`GearRK4`][]); or `"auto"`
+      (default), fused on the CPU backend when numba is installed and JAX otherwise
+      (GPUs). Both give the same result to rounding, and both pass forward-mode
+      derivatives (`jax.jvp`, `jax.jacfwd`).
 
     With the defaults and the reference parameters (`eps = 0.01`), Poincare samples at
     period-1 points are within 1e-6 of a converged solution; see
@@ -161,8 +199,13 @@ class SolverSettings(eqx.Module):
     max_steps: int = eqx.field(static=True, default=10_000_000)
     divergence: float = eqx.field(static=True, default=1e6)
     dtype: str = eqx.field(static=True, default="float64")
+    kernel: str = eqx.field(static=True, default="auto")
 
     def __check_init__(self):
+        if self.kernel not in ("auto", "fused", "jax"):
+            raise ValueError(f"kernel must be 'auto', 'fused' or 'jax', got {self.kernel!r}")
+        if self.kernel == "fused" and not _kernel.available():
+            raise ValueError("kernel='fused' needs numba, which is not installed (pip install numba)")
         if self.method not in ("rk4", "adaptive"):
             raise ValueError(f"method must be 'rk4' or 'adaptive', got {self.method!r}")
         if not (isinstance(self.steps_per_period, int | np.integer) and self.steps_per_period >= 1):
@@ -175,6 +218,13 @@ class SolverSettings(eqx.Module):
             raise ValueError(f"max_steps must be a positive integer, got {self.max_steps!r}")
         if self.dtype not in ("float64", "float32"):
             raise ValueError(f"dtype must be 'float64' or 'float32', got {self.dtype!r}")
+
+    @property
+    def fused(self) -> bool:
+        """Whether batches are stepped by the fused CPU kernel (see `kernel`)."""
+        if self.kernel == "auto":
+            return jax.default_backend() == "cpu" and _kernel.available()
+        return self.kernel == "fused"
 
     @property
     def jnp_dtype(self):
@@ -235,8 +285,12 @@ def poincare_batch(
     `(samples, final_state, status)`: shapes `(batch, n_record, n_comp)`, `(batch, 34)`
     and `(batch,)`. Each point takes its own steps (`settings.steps(omega)`); the batch is
     laid out as `(34, batch)` inside, so that every state entry is a contiguous vector.
-    A point that goes non-finite or diverges gets NaN samples from then on. Pure JAX.
+    A point that goes non-finite or diverges gets NaN samples from then on. With
+    `settings.fused` (the default on a CPU) the steps run in [`FusedGearRK4`][]'s
+    compiled kernel; otherwise in pure JAX ([`GearRK4`][]).
     """
+    if settings.fused:
+        return _poincare_batch_fused(params, y0, n_transient, n_record, settings, components, tau0)
     dtype = y0.dtype
     p = _cast(params, dtype)
     T = 2 * jnp.pi / p.omega
@@ -264,6 +318,67 @@ def poincare_batch(
 
     (y_end, status), samples = jax.lax.scan(record, carry, None, length=n_record)
     return jnp.moveaxis(samples, -1, 0), y_end.T, status
+
+
+_FUSED_SOLVER = FusedGearRK4()
+
+
+def _poincare_batch_fused(params, y0, n_transient, n_record, settings, components, tau0):
+    """[`poincare_batch`][] with [`FusedGearRK4`][]: the batch padded to whole blocks of
+    lanes and packed once; each period resets the phase rows to the period's start."""
+    dtype = y0.dtype
+    lanes = y0.shape[0]
+    padded = -(-lanes // _kernel.W) * _kernel.W
+
+    def pad(a):  # repeat the last lane
+        return jnp.concatenate([a, jnp.repeat(a[-1:], padded - lanes, axis=0)])
+
+    p = jax.tree.map(pad, _cast(params.broadcast((lanes,)), dtype))
+    T = 2 * jnp.pi / p.omega
+    n = settings.steps(p.omega)
+    nmax = jnp.max(n)
+    h = T / n.astype(dtype)
+    t0 = jnp.asarray(tau0, dtype)
+    c0, s0, ch, sh = phase_state(p, t0, h)
+    consts = _kernel.constants(p, waveform_coefficients(p), ch, sh, h, n)
+    phase = _kernel.pack(jnp.stack([c0, s0]))
+    bound = settings.divergence
+    comps = np.arange(N_STATE) if components is None else np.asarray(components)
+
+    def lanes_of(a):  # (blocks, W) -> (lanes,)
+        return a.reshape(-1)
+
+    def period(carry):
+        y, status = carry
+        y = jnp.concatenate([y[:, :N_STATE], phase], axis=1)
+
+        def body(_, c):
+            y, i = c
+            y, _, _, i, _ = _FUSED_SOLVER.step(_TERM, t0, t0, y, consts, i, False)
+            return y, i
+
+        y = jax.lax.fori_loop(0, nmax, body, (y, jnp.asarray(0, jnp.int32)))[0]
+        state = y[:, :N_STATE]
+        finite = lanes_of(jnp.all(jnp.isfinite(state), axis=1))
+        big = lanes_of(jnp.max(jnp.abs(jnp.where(jnp.isfinite(state), state, 0.0)), axis=1)) > bound
+        code = jnp.where(~finite, STATUS_NONFINITE, jnp.where(big, STATUS_DIVERGED, STATUS_OK))
+        status = jnp.where(status == STATUS_OK, code, status)
+        ok = status.reshape(-1, 1, _kernel.W) == STATUS_OK
+        return jnp.where(ok, y, jnp.nan), status
+
+    y = _kernel.pack(jnp.concatenate([pad(y0).T, jnp.stack([c0, s0])]))
+    carry = (y, jnp.zeros((padded,), jnp.int32))
+    carry = jax.lax.fori_loop(0, n_transient, lambda _, c: period(c), carry)
+
+    def record(c, _):
+        c = period(c)
+        return c, c[0][:, comps]
+
+    (y_end, status), samples = jax.lax.scan(record, carry, None, length=n_record)
+    # samples: (n_record, blocks, n_comp, W) -> (lanes, n_record, n_comp)
+    samples = samples.transpose(1, 3, 0, 2).reshape(padded, n_record, len(comps))
+    y_end = _kernel.unpack(y_end)[:N_STATE].T
+    return samples[:lanes], y_end[:lanes], status[:lanes]
 
 
 def poincare_point(params, y0, n_transient, n_record, settings, components=None, tau0=0.0):

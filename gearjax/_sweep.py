@@ -151,9 +151,20 @@ class ChunkTask(eqx.Module):
     def compute(self):
         dtype = self.settings.jnp_dtype
         f = _chunk_function(self.n_transient, self.n_record, self.components, self.settings, self.n_devices)
-        p = jax.tree.map(lambda a: jnp.asarray(a, dtype), self.params)
-        out = f(p, jnp.asarray(self.y0, dtype))
-        return tuple(np.asarray(a) for a in out)
+        order = balanced_order(np.asarray(self.settings.steps(np.asarray(self.params.omega))), self.n_devices)
+        p = jax.tree.map(lambda a: jnp.asarray(np.asarray(a)[order], dtype), self.params)
+        out = f(p, jnp.asarray(self.y0[order], dtype))
+        back = np.argsort(order)
+        return tuple(np.asarray(a)[back] for a in out)
+
+
+def balanced_order(n_steps: np.ndarray, n_devices: int) -> np.ndarray:
+    """A permutation of a chunk's lanes: sorted by step count (most first) and dealt
+    round-robin to the devices, so that each device's share takes about the same time
+    and neighbouring lanes (one vector block of the fused kernel) take about the same
+    number of steps. Each lane's result does not depend on its position."""
+    ranked = np.argsort(-n_steps, kind="stable")
+    return np.concatenate([ranked[d::n_devices] for d in range(n_devices)])
 
 
 def chunk_tasks(params, y0s, *, n_transient, n_record, components, settings, chunk_size, n_devices, skip=()):
