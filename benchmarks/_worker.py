@@ -86,6 +86,8 @@ def run_scipy(a):
     out = []
     nfev = 0
     t = time.perf_counter()
+    if a.get("rhs", "numba") == "python":
+        rhs = rhs.py_func  # the same function, uncompiled: the loop a SciPy user writes
     buf = np.empty(34)
     rhs(0.0, np.zeros(34), pack(GearParams(), 1)[0], buf)  # compile the numba right-hand side first
     t = time.perf_counter()

@@ -9,11 +9,15 @@ recording X and X'. In one run it times, each in a fresh process:
 - a hand-written numba baseline of the same equations (`benchmarks/numba_baseline.py`:
   `@njit(parallel=True)`, `prange` over points, fixed-step RK4, both cores), its step
   count tuned to reach the accuracy gearjax reaches;
-- a SciPy `solve_ivp` loop (DOP853, rtol = atol = 1e-9, the numba-compiled right-hand
-  side) on a few points, extrapolated per point.
+- a SciPy `solve_ivp` loop (DOP853, rtol = atol = 1e-9) on a few points, extrapolated
+  per point: with the right-hand side in plain Python (the numba baseline's function,
+  uncompiled: the loop a SciPy user writes), and again with it compiled by numba.
 
 Accuracy is measured against a converged reference (diffrax Dopri8, rtol = atol = 1e-12)
-at the grid points whose reference has settled on a period-1 orbit. Results go to JSON
+at the grid points whose reference has settled on a period-1 orbit: the largest error
+(in practice set by one point next to a chaotic window, whose transient is sensitive)
+and the median of the points' errors (set by the step). The numba baseline's step count
+is the least that matches gearjax in both. Results go to JSON
 and to the table of ``docs/performance.md``.
 
     python -m benchmarks.bifurcation [--points 2000] [--quick] [--gpu]
@@ -68,6 +72,13 @@ def error_at(samples, ref, mask):
     return float(np.max(np.abs(samples[mask] - ref[mask]))) if mask.any() else float("nan")
 
 
+def median_error_at(samples, ref, mask):
+    """The median over the points of each point's largest error."""
+    if not mask.any():
+        return float("nan")
+    return float(np.median(np.max(np.abs(samples[mask] - ref[mask]), axis=(1, 2))))
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--points", type=int, default=2000)
@@ -119,6 +130,7 @@ def main(argv=None):
             out["reference"]["settled_both"] = int(settled.sum())
         res["errors"] = np.max(np.abs(s - ref), axis=(1, 2)).tolist()
         res["error"] = error_at(s, ref if subset is None else ref[: len(subset)], settled)
+        res["median_error"] = median_error_at(s, ref if subset is None else ref[: len(subset)], settled)
         res["point_periods_per_s"] = n_points * periods / res["wall"]
         if "point_steps" in res:
             res["rhs_per_s"] = 4 * res["point_steps"] / res["wall"]
@@ -135,7 +147,7 @@ def main(argv=None):
         res = worker("gearjax", {**base, "omegas": omegas.tolist(), "out": str(p), **extra}, env=genv)
         record_run(name, res, p, a.points)
     gj = out["runs"]["gearjax"]
-    target = gj["error"]
+    target, target_median = gj["error"], gj["median_error"]
 
     print("numba: tuning the step count to gearjax's accuracy ...", flush=True)
     tuning = []
@@ -145,9 +157,12 @@ def main(argv=None):
         res = worker("numba", {**base, "omegas": omegas[ref_idx].tolist(), "n_min": n_min, "max_step": 0.05,
                                "out": str(p)})
         err = error_at(np.load(p), ref, settled)
-        tuning.append({"n_min": n_min, "error": err})
-        print(f"  n_min {n_min}: error {err:.2e}", flush=True)
-        if err <= 1.05 * target:  # the same accuracy, to the digits that mean anything
+        med = median_error_at(np.load(p), ref, settled)
+        tuning.append({"n_min": n_min, "error": err, "median_error": med})
+        print(f"  n_min {n_min}: error {err:.2e}, median {med:.2e}", flush=True)
+        # The same accuracy, to the digits that mean anything, in the worst point (set by
+        # a transient's sensitivity) and in the typical one (set by the step).
+        if err <= 1.05 * target and med <= 1.05 * target_median:
             chosen = n_min
             break
     chosen = chosen or 512
@@ -157,23 +172,8 @@ def main(argv=None):
     record_run("numba", res, p, a.points)
 
     print("scipy DOP853 ...", flush=True)
-    pick = np.flatnonzero(settled)
-    pick = pick[np.linspace(0, len(pick) - 1, min(a.scipy_points, len(pick))).round().astype(int)] if len(pick) \
-        else np.arange(a.scipy_points)
-    sub = ref_idx[pick]
-    p = tmp / "scipy.npy"
-    res = worker("scipy", {**base, "omegas": omegas[sub].tolist(), "rtol": 1e-9, "out": str(p)})
-    s = np.load(p)
-    pos = [list(ref_idx).index(i) for i in sub]
-    mask = settled[pos] if settled[pos].any() else ref_settled[pos]
-    res["error"] = error_at(s, ref[pos], mask)
-    res["points_run"] = len(sub)
-    res["point_periods_per_s"] = len(sub) * periods / res["wall"]
-    res["rhs_per_s"] = res["nfev"] / res["wall"]
-    res["extrapolated_wall"] = res["wall"] / len(sub) * a.points
-    out["runs"]["scipy"] = res
-    print(f"  scipy: {res['wall']:.1f} s for {len(sub)} points, extrapolated {res['extrapolated_wall']:.0f} s",
-          flush=True)
+    for name, rhs in (("scipy", "python"), ("scipy (numba RHS)", "numba")):
+        scipy_run(a, out, base, omegas, ref, ref_idx, settled, ref_settled, periods, tmp, name, rhs)
 
     if a.gpu:
         print("gearjax on the GPU ...", flush=True)
@@ -200,6 +200,8 @@ def main(argv=None):
     out["targets"] = {
         "gearjax / numba throughput (>= 3)": gj["throughput_vs_numba"],
         "gearjax / scipy throughput (>= 500)": gj["point_periods_per_s"] / out["runs"]["scipy"]["point_periods_per_s"],
+        "gearjax / scipy with a numba-compiled RHS (for reference)": gj["point_periods_per_s"]
+        / out["runs"]["scipy (numba RHS)"]["point_periods_per_s"],
         "2000-point diagram wall, compile included, cold cache (< 60 s)": out["runs"]["gearjax (cold cache)"]["wall"]
         + out["runs"]["gearjax (cold cache)"]["compile"],
         "compile, cold (< 15 s)": out["runs"]["gearjax (cold cache)"]["compile"],
@@ -218,6 +220,28 @@ def main(argv=None):
     return out
 
 
+def scipy_run(a, out, base, omegas, ref, ref_idx, settled, ref_settled, periods, tmp, name, rhs):
+    """The SciPy loop on a few settled points, extrapolated per point."""
+    pick = np.flatnonzero(settled)
+    pick = pick[np.linspace(0, len(pick) - 1, min(a.scipy_points, len(pick))).round().astype(int)] if len(pick) \
+        else np.arange(a.scipy_points)
+    sub = ref_idx[pick]
+    p = tmp / f"scipy_{rhs}.npy"
+    res = worker("scipy", {**base, "omegas": omegas[sub].tolist(), "rtol": 1e-9, "out": str(p), "rhs": rhs})
+    s = np.load(p)
+    pos = [list(ref_idx).index(i) for i in sub]
+    mask = settled[pos] if settled[pos].any() else ref_settled[pos]
+    res["error"] = error_at(s, ref[pos], mask)
+    res["points_run"] = len(sub)
+    res["point_periods_per_s"] = len(sub) * periods / res["wall"]
+    res["rhs_per_s"] = res["nfev"] / res["wall"]
+    res["extrapolated_wall"] = res["wall"] / len(sub) * a.points
+    res["median_error"] = median_error_at(s, ref[pos], mask)
+    out["runs"][name] = res
+    print(f"  {name}: {res['wall']:.1f} s for {len(sub)} points, extrapolated {res['extrapolated_wall']:.0f} s",
+          flush=True)
+
+
 def render(out) -> str:
     nb = out["runs"]["numba"]
     lines = [
@@ -226,17 +250,19 @@ def render(out) -> str:
         f"{out['reference'].get('settled_both', out['reference']['settled_period1'])} grid points settled on a "
         f"period-1 orbit (of {len(out['reference']['points'])} with a reference) against Dopri8 at 1e-12.",
         "",
-        "| run | wall (s) | compile (s) | point-periods/s | RHS evals/s | max error | peak MB | throughput / numba |",
-        "|---|---|---|---|---|---|---|---|",
+        "| run | wall (s) | compile (s) | point-periods/s | RHS evals/s | max error | median error | peak MB "
+        "| throughput / numba |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
     for name, r in out["runs"].items():
         wall = f"{r['wall']:.1f}" + (f" ({r['points_run']} pts; {r['extrapolated_wall']:.0f} extrapolated)"
                                      if "extrapolated_wall" in r else "")
         comp = f"{r['compile']:.1f}" if "compile" in r else "-"
         lines.append(f"| {name} | {wall} | {comp} | {r['point_periods_per_s']:.3g} | {r['rhs_per_s']:.3g} | "
-                     f"{r['error']:.1e} | {r['peak_mb']:.0f} | {r['throughput_vs_numba']:.3g} |")
+                     f"{r['error']:.1e} | {r.get('median_error', float('nan')):.1e} | {r['peak_mb']:.0f} | "
+                     f"{r['throughput_vs_numba']:.3g} |")
     lines += ["", f"numba step rule: max({nb['n_min']}, ceil(T / 0.05)) steps per period, the least of "
-              f"{[t['n_min'] for t in nb['tuning']]} that reaches gearjax's error (within 5 %).", "",
+              f"{[t['n_min'] for t in nb['tuning']]} that reaches gearjax's max and median errors (within 5 %).", "",
               "| target | measured |",
               "|---|---|"]
     for k, v in out["targets"].items():

@@ -38,7 +38,6 @@ from pathlib import Path
 
 import jax
 import jax.numpy as jnp
-import numpy as np
 
 from ._model import N_STATE, SCALAR_NAMES, _unchecked
 
@@ -75,13 +74,11 @@ def _rhs_lines(y: str, st: str, ct: str, nh: int, out: str) -> list[str]:
         f"dX = {q[9]} - {q[1]}",
         f"dY = {q[10]} - {q[2]}",
         "lx = l0 + dX",
-        "inv_ell = 1.0 / math.sqrt(lx * lx + dY * dY)",
-        "ca = rho * inv_ell",
-        "sa = math.sqrt(max(1.0 - ca * ca, 0.0))",
-        "cb = lx * inv_ell",
-        "sb = dY * inv_ell",
-        "s = sa * cb - ca * sb if dyn else s_fix",
-        "c = ca * cb + sa * sb if dyn else c_fix",
+        "ell2 = lx * lx + dY * dY",
+        "r = math.sqrt(max(ell2 - rho * rho, 0.0))",
+        "inv = 1.0 / ell2",
+        "s = (r * lx - rho * dY) * inv if dyn else s_fix",
+        "c = (rho * lx + r * dY) * inv if dyn else c_fix",
         # mesh deflection and force (`_model._mesh_force`)
         f"lam = ({q[1]} - {q[9]}) * s + ({q[2]} - {q[10]}) * c + {q[0]}",
         f"dlam = ({v[1]} - {v[9]}) * s + ({v[2]} - {v[10]}) * c + {v[0]}",
@@ -135,7 +132,7 @@ def _step_source(nh: int) -> list[str]:
     """`step(Y, C, it, Yo, nblk)`: one RK4 step of every lane (flat buffers)."""
     ns, nc = N_ROWS_STATE, n_const_rows(nh)
     L = [
-        "@njit(cache=True, boundscheck=False, error_model='numpy', inline='always')",
+        "@njit(cache=True, boundscheck=False, error_model='numpy')",
         "def step(Y, C, it, Yo, nblk):",
         "    for blk in range(nblk):",
         f"        yb = blk * {ns * W}",
@@ -287,7 +284,7 @@ def _kernel_dir() -> Path:
     return path
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _load(nh: int, dtype: str):
     """Compile (or load from numba's cache) the kernel, and register it with XLA."""
     src = module_source(nh, dtype)
@@ -371,4 +368,4 @@ def reference_step(y, consts, it):
     ch, sh, h, n = C[r], C[r + 1], C[r + 2], C[r + 3]
     y1, c1, s1 = _gear_rk4_step(p, (wc, ws), Y[:N_STATE], h, Y[N_STATE], Y[N_STATE + 1], ch, sh)
     new = jnp.concatenate([y1, c1[None], s1[None]])
-    return pack(jnp.where(it < n, new, Y))
+    return pack(jnp.where(jnp.asarray(it, n.dtype) < n, new, Y))

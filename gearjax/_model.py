@@ -332,12 +332,12 @@ def loa_angle(q, params: GearParams):
     dY = q[10] - q[2]
     lx = params.l0 + dX
     ell2 = lx * lx + dY * dY
-    inv_ell = jax.lax.rsqrt(ell2)
-    ca = params.rho * inv_ell  # cos(arccos(rho / ell))
-    sa = _safe_sqrt(1.0 - ca * ca)
-    cb, sb = lx * inv_ell, dY * inv_ell  # cos, sin of atan2(dY, l0 + dX)
-    s_dyn = sa * cb - ca * sb
-    c_dyn = ca * cb + sa * sb
+    # cos, sin of arccos(rho / ell) are rho / ell and r / ell, r = sqrt(ell^2 - rho^2);
+    # cos, sin of atan2(dY, l0 + dX) are lx / ell and dY / ell.
+    r = _safe_sqrt(ell2 - params.rho * params.rho)
+    inv = 1.0 / ell2
+    s_dyn = (r * lx - params.rho * dY) * inv
+    c_dyn = (params.rho * lx + r * dY) * inv
     c_fix = params.rho / params.l0
     s_fix = _safe_sqrt(1.0 - c_fix * c_fix)
     dyn = params.dynamic_phi != 0
