@@ -53,6 +53,8 @@ def _settings(args):
         kw["max_step"] = args.max_step
     if getattr(args, "float32", False):
         kw["dtype"] = "float32"
+    if getattr(args, "kernel", None):
+        kw["kernel"] = args.kernel
     try:
         return SolverSettings(**kw)
     except ValueError as e:
@@ -85,6 +87,9 @@ def _add_solver_args(p: argparse.ArgumentParser) -> None:
     g.add_argument("--steps-per-period", type=_positive_int, help="least RK4 steps per mesh period (default 256)")
     g.add_argument("--max-step", type=float, help="largest RK4 step in dimensionless time (default 0.05)")
     g.add_argument("--float32", action="store_true", help="integrate in float32 (faster, less accurate)")
+    g.add_argument("--kernel", choices=("auto", "fused", "jax"),
+                   help="how batches are stepped: fused (one compiled CPU loop), jax, or auto (default: "
+                   "fused on a CPU)")  # fmt: skip
 
 
 def cmd_orbit(args) -> int:

@@ -7,7 +7,7 @@ import pytest
 from reference_impl import random_state
 
 import gearjax
-from gearjax import GearParams, SolverSettings, _kernel
+from gearjax import GearParams, SolverSettings, _io, _kernel
 from gearjax._model import default_state, waveform_coefficients
 from gearjax._solve import phase_state, poincare_batch
 
@@ -114,3 +114,19 @@ def test_kernel_setting_is_checked():
         SolverSettings(kernel="numba")
     assert SolverSettings().fused == (jax.default_backend() == "cpu")
     assert not SolverSettings(kernel="jax").fused
+
+
+def test_sweep_with_either_kernel(tmp_path):
+    """A sweep gives the same result with the fused and the JAX step, and its file
+    records which was asked for."""
+    omegas = np.linspace(0.4, 2.8, 21)
+    results = {}
+    for kernel in ("fused", "jax"):
+        results[kernel] = gearjax.sweep(
+            GearParams(), {"omega": omegas}, n_transient=8, n_record=3, components=["X", "dX"],
+            settings=SolverSettings(kernel=kernel), path=tmp_path / f"{kernel}.h5", progress=False,
+        )  # fmt: skip
+    a, b = results["fused"].poincare, results["jax"].poincare
+    assert a.shape == (21, 3, 2)
+    assert np.allclose(a, b, rtol=0, atol=1e-10)
+    assert _io.read_sweep(tmp_path / "jax.h5")["settings"].kernel == "jax"
