@@ -75,7 +75,9 @@ def params_from_attrs(attrs) -> dict[str, object]:
 def settings_to_attrs(settings) -> dict[str, object]:
     return {
         f"solver_{f}": getattr(settings, f)
-        for f in ("method", "steps_per_period", "max_step", "rtol", "atol", "max_steps", "divergence", "dtype", "kernel")
+        for f in (
+            "method", "steps_per_period", "max_step", "rtol", "atol", "max_steps", "divergence", "dtype", "kernel"
+        )
     }
 
 

@@ -345,9 +345,6 @@ def _poincare_batch_fused(params, y0, n_transient, n_record, settings, component
     bound = settings.divergence
     comps = np.arange(N_STATE) if components is None else np.asarray(components)
 
-    def lanes_of(a):  # (blocks, W) -> (lanes,)
-        return a.reshape(-1)
-
     def period(carry):
         y, status = carry
         y = jnp.concatenate([y[:, :N_STATE], phase], axis=1)
@@ -358,11 +355,7 @@ def _poincare_batch_fused(params, y0, n_transient, n_record, settings, component
             return y, i
 
         y = jax.lax.fori_loop(0, nmax, body, (y, jnp.asarray(0, jnp.int32)))[0]
-        state = y[:, :N_STATE]
-        finite = lanes_of(jnp.all(jnp.isfinite(state), axis=1))
-        big = lanes_of(jnp.max(jnp.abs(jnp.where(jnp.isfinite(state), state, 0.0)), axis=1)) > bound
-        code = jnp.where(~finite, STATUS_NONFINITE, jnp.where(big, STATUS_DIVERGED, STATUS_OK))
-        status = jnp.where(status == STATUS_OK, code, status)
+        status = _update_status(status, _kernel.unpack(y[:, :N_STATE]), bound)
         ok = status.reshape(-1, 1, _kernel.W) == STATUS_OK
         return jnp.where(ok, y, jnp.nan), status
 
