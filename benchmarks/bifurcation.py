@@ -89,11 +89,14 @@ def main(argv=None):
     ap.add_argument("--memory-points", type=int, default=100_000)
     ap.add_argument("--quick", action="store_true", help="a small version, for checking the harness")
     ap.add_argument("--gpu", action="store_true", help="run gearjax on the GPU (jax[cuda12]) as well")
-    ap.add_argument("-o", "--output", default=str(RESULTS / "bifurcation.json"))
+    ap.add_argument("-o", "--output", default=None,
+                    help="the JSON file (default benchmarks/results/bifurcation.json; _quick.json with --quick)")
     ap.add_argument("--no-docs", action="store_true", help="do not rewrite docs/performance.md's table")
     a = ap.parse_args(argv)
     if a.quick:
         a.points, a.transient, a.record, a.ref_points, a.scipy_points, a.memory_points = 200, 60, 20, 12, 1, 10_000
+    if a.output is None:
+        a.output = str(RESULTS / ("bifurcation_quick.json" if a.quick else "bifurcation.json"))
     RESULTS.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix="gearjax-bench-"))
     omegas = np.linspace(0.1, 3.0, a.points)
