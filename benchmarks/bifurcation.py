@@ -200,13 +200,13 @@ def main(argv=None):
     for name, r in out["runs"].items():
         r["throughput_vs_numba"] = r["point_periods_per_s"] / nb["point_periods_per_s"]
         r["peak_mb_vs_numba"] = r["peak_mb"] / nb["peak_mb"]
+    cold = out["runs"]["gearjax (cold cache)"]
     out["targets"] = {
         "gearjax / numba throughput (>= 3)": gj["throughput_vs_numba"],
         "gearjax / scipy throughput (>= 500)": gj["point_periods_per_s"] / out["runs"]["scipy"]["point_periods_per_s"],
         "gearjax / scipy with a numba-compiled RHS (for reference)": gj["point_periods_per_s"]
         / out["runs"]["scipy (numba RHS)"]["point_periods_per_s"],
-        "2000-point diagram wall, compile included, cold cache (< 60 s)": out["runs"]["gearjax (cold cache)"]["wall"]
-        + out["runs"]["gearjax (cold cache)"]["compile"],
+        f"{a.points}-point diagram wall, compile included, cold cache (< 60 s)": cold["wall"] + cold["compile"],
         "compile, cold (< 15 s)": out["runs"]["gearjax (cold cache)"]["compile"],
         "compile, cached": gj["compile"],
         f"peak memory {a.memory_points} / {a.points} points (<= 2)": mem[a.memory_points]["peak_mb"]
