@@ -12,6 +12,12 @@ Two integrators share one interface, [`SolverSettings`][]:
   keeps the forcing phase accurate in float32 over thousands of periods.
 - `"adaptive"`: diffrax's `Dopri8` with a PID step-size controller, landing exactly on
   the period boundaries. Slower; for exact backlash (`eps = 0`) and for references.
+
+With `"rk4"`, a batch is stepped by one of two diffrax solvers with the same
+arithmetic: [`FusedGearRK4`][], whose step is one compiled CPU loop over the batch
+(`gearjax._kernel`; the default on a CPU), or [`GearRK4`][], the step as JAX operations
+(GPUs, and `SolverSettings(kernel="jax")`). [`simulate`][] (one point, dense output)
+always uses `GearRK4`.
 """
 
 from __future__ import annotations
