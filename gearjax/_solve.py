@@ -228,8 +228,12 @@ class SolverSettings(eqx.Module):
     @property
     def fused(self) -> bool:
         """Whether batches are stepped by the fused CPU kernel (see `kernel`)."""
+        backend = jax.default_backend()
         if self.kernel == "auto":
-            return jax.default_backend() == "cpu" and _kernel.available()
+            return backend == "cpu" and _kernel.available()
+        if self.kernel == "fused" and backend != "cpu":
+            raise ValueError(f"kernel='fused' runs on the CPU only, and JAX's default backend is {backend!r}; "
+                             "use kernel='auto' or 'jax'")  # fmt: skip
         return self.kernel == "fused"
 
     @property
