@@ -53,7 +53,8 @@ def n_const_rows(n_harmonics: int) -> int:
 
 
 def available() -> bool:
-    """Whether the fused kernel can be used here (numba importable, CPU backend)."""
+    """Whether numba, which compiles the fused kernel, is importable (the backend is
+    checked by `SolverSettings.fused`)."""
     try:
         import numba  # noqa: F401
     except ImportError:
@@ -63,7 +64,7 @@ def available() -> bool:
 
 # ----------------------------------------------------------------------------------
 # Source generation. Every line mirrors `_model.phase_vector_field` and
-# `_solve._gear_rk4_step`; `tests/test_kernel.py` holds them equal to 1e-15.
+# `_solve._gear_rk4_step`; `tests/test_kernel.py` holds them equal to 1e-14 relative.
 
 
 def _rhs_lines(y: str, st: str, ct: str, nh: int, out: str) -> list[str]:
