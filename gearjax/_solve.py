@@ -280,6 +280,13 @@ def _update_status(status, y, divergence):
     return jnp.where(status == STATUS_OK, code, status)
 
 
+def _step_plan(p, settings, tau0):
+    """Each lane's steps per period `n`, their largest, the step `h` and the start time."""
+    n = settings.steps(p.omega)
+    h = (2 * jnp.pi / p.omega) / n.astype(p.omega.dtype)
+    return n, jnp.max(n), h, jnp.asarray(tau0, p.omega.dtype)
+
+
 def poincare_batch(
     params: GearParams,
     y0: Float[Array, "batch 34"],
@@ -301,13 +308,8 @@ def poincare_batch(
     """
     if settings.fused:
         return _poincare_batch_fused(params, y0, n_transient, n_record, settings, components, tau0)
-    dtype = y0.dtype
-    p = _cast(params, dtype)
-    T = 2 * jnp.pi / p.omega
-    n = settings.steps(p.omega)
-    nmax = jnp.max(n)
-    h = T / n.astype(dtype)
-    t0 = jnp.asarray(tau0, dtype)
+    p = _cast(params, y0.dtype)
+    n, nmax, h, t0 = _step_plan(p, settings, tau0)
     bound = settings.divergence
     comps = None if components is None else jnp.asarray(components)
 
@@ -344,11 +346,7 @@ def _poincare_batch_fused(params, y0, n_transient, n_record, settings, component
         return jnp.concatenate([a, jnp.repeat(a[-1:], padded - lanes, axis=0)])
 
     p = jax.tree.map(pad, _cast(params.broadcast((lanes,)), dtype))
-    T = 2 * jnp.pi / p.omega
-    n = settings.steps(p.omega)
-    nmax = jnp.max(n)
-    h = T / n.astype(dtype)
-    t0 = jnp.asarray(tau0, dtype)
+    n, nmax, h, t0 = _step_plan(p, settings, tau0)
     c0, s0, ch, sh = phase_state(p, t0, h)
     consts = _kernel.constants(p, waveform_coefficients(p), ch, sh, h, n)
     phase = _kernel.pack(jnp.stack([c0, s0]))

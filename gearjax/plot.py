@@ -114,7 +114,7 @@ def bifurcation_figure(values: np.ndarray, samples: np.ndarray, *, name: str, se
         nx = min(1200, max(200, n_points))
         h, xe, ye = np.histogram2d(x[ok], y[ok], bins=(nx, 600))
         h = np.ma.masked_equal(h.T, 0)
-        mesh = ax.pcolormesh(xe, ye, np.log10(h), cmap="viridis", shading="auto", rasterized=True)
+        mesh = ax.pcolormesh(xe, ye, np.ma.log10(h), cmap="viridis", shading="auto", rasterized=True)
         fig.colorbar(mesh, ax=ax, label="log10(Poincaré samples per bin)")
     else:
         default = [f"initial condition {k}" for k in range(n_second)]
