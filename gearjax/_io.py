@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import datetime
 import json
+import os
+import signal
 import subprocess
 import sys
 from pathlib import Path
@@ -246,6 +248,21 @@ def write_chunk(path, index: int, points, samples, final, status) -> None:
         f.flush()
         f["chunk_done"][index] = 1
         f.flush()
+    _inject_fault_after_commit()
+
+
+_commits_in_process = 0
+
+
+def _inject_fault_after_commit() -> None:
+    """Fault injection for tests: with `GEARJAX_FAULT_KILL_AFTER_CHUNKS=K` in the
+    environment, the process kills itself with SIGKILL right after committing its K-th
+    chunk, at a deterministic point of the run (no timing involved)."""
+    global _commits_in_process
+    _commits_in_process += 1
+    k = os.environ.get("GEARJAX_FAULT_KILL_AFTER_CHUNKS")
+    if k is not None and _commits_in_process == int(k):
+        os.kill(os.getpid(), signal.SIGKILL)
 
 
 def read_status(path) -> np.ndarray:

@@ -2,7 +2,6 @@ import os
 import signal
 import subprocess
 import sys
-import time
 
 import h5py
 import numpy as np
@@ -132,32 +131,21 @@ def test_missing_and_foreign_files(tmp_path):
 
 
 def test_sigkill_then_resume_equals_uninterrupted(tmp_path):
+    """SIGKILL after the 3rd of 12 chunks (a fault injected at a fixed point, no timing),
+    then --resume: bit-identical to an uninterrupted run."""
     out = tmp_path / "killed.h5"
     args = ["--vary", "omega=0.4:2.8:24", "--transient", "40", "--record", "5", "--chunk-size", "2",
             "--devices", "1", "--no-png", "-q"]
-    proc = subprocess.Popen([sys.executable, "-m", "gearjax.cli", "sweep", *args, "-o", str(out)], env=ENV,
-                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
-    deadline = time.time() + 300
-    done = 0
-    while time.time() < deadline and proc.poll() is None:
-        time.sleep(0.2)
-        if out.exists():
-            try:
-                with h5py.File(out, "r") as f:
-                    done = int(f["chunk_done"][...].sum())
-            except OSError:
-                continue
-            if done >= 3:
-                break
-    assert proc.poll() is None, "the sweep finished before it could be killed"
-    proc.send_signal(signal.SIGKILL)
-    proc.wait()
-    # The killed file opens, holds the finished chunks and marks the rest not run.
+    env = {**ENV, "GEARJAX_FAULT_KILL_AFTER_CHUNKS": "3"}
+    proc = subprocess.run([sys.executable, "-m", "gearjax.cli", "sweep", *args, "-o", str(out)], env=env,
+                          capture_output=True, text=True, timeout=600)
+    assert proc.returncode == -signal.SIGKILL, proc.stderr
+    # The killed file opens, holds the three finished chunks and marks the rest not run.
     with h5py.File(out, "r") as f:
         d = f["chunk_done"][...]
-        assert 3 <= d.sum() < len(d)
+        assert d.sum() == 3 and len(d) == 12
         status = f["status"][...]
-        assert np.sum(status == -1) > 0 and np.sum(status == 0) >= 6
+        assert np.sum(status == -1) == 18 and np.sum(status == 0) == 6
     r = run("sweep", "--resume", "-o", str(out), "--no-png", "-q")
     assert r.returncode == 0, r.stderr
     ref = tmp_path / "ref.h5"
