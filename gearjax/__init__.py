@@ -22,8 +22,14 @@ import jax as _jax  # noqa: E402
 
 _jax.config.update("jax_enable_x64", True)
 
-from ._analysis import distinct_points as distinct_points  # noqa: E402
+from ._analysis import MOTION_NAMES as MOTION_NAMES  # noqa: E402
+from ._analysis import AnalysisOptions as AnalysisOptions
+from ._analysis import ClassifyOptions as ClassifyOptions
+from ._analysis import classify as classify
+from ._analysis import distinct_points as distinct_points
+from ._analysis import motion_label as motion_label
 from ._analysis import period as period
+from ._analysis import sample_period as sample_period
 from ._design import GearDesign as GearDesign  # noqa: E402
 from ._design import involute_contact_ratio as involute_contact_ratio
 from ._design import mesh_stiffness_harmonics as mesh_stiffness_harmonics
@@ -51,6 +57,12 @@ from ._solve import Orbit as Orbit
 from ._solve import SolverSettings as SolverSettings
 from ._solve import poincare_point as poincare_point
 from ._solve import simulate as simulate
+from ._stability import BIFURCATION_NAMES as BIFURCATION_NAMES  # noqa: E402
+from ._stability import PeriodicOrbit as PeriodicOrbit
+from ._stability import lyapunov as lyapunov
+from ._stability import lyapunov_exponents as lyapunov_exponents
+from ._stability import periodic_orbit as periodic_orbit
+from ._stability import settle as settle
 from ._sweep import make_points as make_points  # noqa: E402
 
 __version__ = "0.1.0"

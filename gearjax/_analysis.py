@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 
 
@@ -59,3 +61,245 @@ def period(samples, *, max_period: int = 32, rtol: float = 1e-3, atol: float = 1
                 out.flat[i] = k
                 break
     return out
+
+
+# Motion classes --------------------------------------------------------------------
+
+MOTION_NAMES: tuple[str, ...] = ("periodic", "quasi-periodic", "chaotic", "not settled", "diverged", "failed")
+"""The motion classes, by code (`motion` in a sweep file; -1 there means not analysed)."""
+PERIODIC, QUASI_PERIODIC, CHAOTIC, NOT_SETTLED, DIVERGED, FAILED = range(6)
+NOT_ANALYSED = -1
+
+
+class ClassifyOptions(NamedTuple):
+    """The thresholds of [`classify`][] (see ``docs/analysis.md``).
+
+    - `max_period`: the longest period looked for, in mesh periods (default 32).
+    - `rtol`: samples repeat when every component agrees within `rtol` times the
+      attractor's size (default 1e-6, for float64; float32 sweeps need about 1e-4).
+    - `lyapunov_tol`: $|\\lambda_1|$ below this (per unit $\\tau$) counts as zero: a
+      neutral, quasi-periodic direction (default 2e-3).
+    - `settling`: the lag-n differences of a converging point shrink by at least this
+      factor from the first to the last quarter of the record (default 0.7).
+    """
+
+    max_period: int = 32
+    rtol: float = 1e-6
+    lyapunov_tol: float = 2e-3
+    settling: float = 0.7
+
+
+def attractor_size(samples: np.ndarray) -> float:
+    """The size of the attractor seen in one point's samples `(n_record, n_comp)`: the
+    largest magnitude or spread of any component (the state is dimensionless, its
+    displacements in half backlashes), floored at 1e-12."""
+    x = np.asarray(samples, dtype=float)
+    return max(float(np.max(np.abs(x))), float(np.max(np.ptp(x, axis=0))), 1e-12)
+
+
+def _lag_errors(x: np.ndarray, n: int, size: np.ndarray) -> np.ndarray:
+    """max over components of |x[j+n] - x[j]|, relative to `size`, for each j."""
+    return np.max(np.abs(x[n:] - x[:-n]) / size, axis=1)
+
+
+def sample_period(samples: np.ndarray, options: ClassifyOptions = ClassifyOptions()) -> tuple[int, int]:
+    """From one point's Poincare samples `(n_record, n_comp)`: `(period, settling)`.
+
+    `period` is the least `n <= max_period` with every sample equal to the one `n`
+    periods later *and* no drift over the whole record (the first and last samples of
+    each phase agree), within `rtol` of the attractor's size; 0 when there is none.
+    `settling` is, when there is no period, the least `n` whose lag-`n` differences
+    shrink steadily (a point still converging onto a period-`n` orbit); else 0.
+    """
+    x = np.asarray(samples, dtype=float)
+    if x.ndim != 2 or len(x) < 2 or not np.all(np.isfinite(x)):
+        return 0, 0
+    size = attractor_size(x)
+    n_rec = len(x)
+    top = min(options.max_period, n_rec - 1)
+    for n in range(1, top + 1):
+        e = _lag_errors(x, n, size)
+        if e.max() > options.rtol:
+            continue
+        # No drift: each phase's first and last samples agree too.
+        k = (n_rec - 1) // n * n
+        drift = np.max(np.abs(x[k:] - x[: n_rec - k]) / size) if k else 0.0
+        if drift <= options.rtol:
+            return n, 0
+    for n in range(1, min(options.max_period, n_rec // 4) + 1):
+        e = _lag_errors(x, n, size)
+        q = max(len(e) // 4, 1)
+        first, last = np.median(e[:q]), np.median(e[-q:])
+        # Steady shrinking: the last quarter below `settling` times the first, and the
+        # sequence mostly decreasing (half-record medians in order).
+        half = len(e) // 2
+        if last < options.settling * first and np.median(e[half:]) < np.median(e[:half]) and last < 1e-2:
+            return 0, n
+    return 0, 0
+
+
+def classify(
+    samples,
+    lyapunov=None,
+    status=None,
+    *,
+    options: ClassifyOptions = ClassifyOptions(),
+) -> tuple[np.ndarray, np.ndarray]:
+    """The motion class of every point, from its Poincare samples and its largest
+    Lyapunov exponent together.
+
+    The rule, in order (thresholds in [`ClassifyOptions`][], ``docs/analysis.md``):
+
+    1. a point whose integration did not finish well is `diverged` (status 2) or
+       `failed` (any other non-zero status; -1, not run, gives -1);
+    2. samples that repeat with a period `n <= max_period` and do not drift
+       ([`sample_period`][]) are `periodic` with period `n`;
+    3. otherwise the largest Lyapunov exponent $\\lambda_1$ decides: above
+       `lyapunov_tol` `chaotic`, within it `quasi-periodic`, below it (the motion
+       contracts, yet has not repeated) `not settled`;
+    4. without an exponent (NaN, or `lyapunov=None`), samples whose lag-n
+       differences shrink steadily are `not settled`; the rest stay -1 (not
+       analysed): samples alone do not tell quasi-periodic from chaotic motion.
+
+    **Arguments:**
+
+    - `samples`: `(..., n_record, n_comp)`.
+    - `lyapunov`: `(...)`, the largest exponent per point, or None.
+    - `status`: `(...)`, the integration status per point (0 ok), or None.
+
+    **Returns:** `(motion, period)`, integer arrays of shape `samples.shape[:-2]`:
+    codes into `gearjax.MOTION_NAMES`, and the period in mesh periods (for periodic
+    points; for not-settled ones the period they approach, when seen; else 0).
+    """
+    s = np.asarray(samples, dtype=float)
+    lead = s.shape[:-2]
+    flat = s.reshape((-1,) + s.shape[-2:])
+    if lyapunov is None:
+        lyap = np.full(len(flat), np.nan)
+    else:
+        lyap = np.broadcast_to(np.asarray(lyapunov, float), lead).ravel()
+    st = np.zeros(len(flat), int) if status is None else np.broadcast_to(np.asarray(status), lead).ravel()
+    motion = np.full(len(flat), NOT_ANALYSED, dtype=np.int8)
+    period = np.zeros(len(flat), dtype=np.int16)
+    for i, x in enumerate(flat):
+        if st[i] < 0:
+            continue
+        if st[i] != 0:
+            motion[i] = DIVERGED if st[i] == 2 else FAILED
+            continue
+        if not np.all(np.isfinite(x)):
+            motion[i] = FAILED
+            continue
+        n, settling = sample_period(x, options)
+        if n:
+            motion[i], period[i] = PERIODIC, n
+            continue
+        lam = lyap[i]
+        if np.isfinite(lam):
+            if lam > options.lyapunov_tol:
+                motion[i] = CHAOTIC
+            elif lam >= -options.lyapunov_tol:
+                motion[i] = QUASI_PERIODIC
+            else:
+                motion[i], period[i] = NOT_SETTLED, settling
+        elif settling:
+            motion[i], period[i] = NOT_SETTLED, settling
+        else:
+            motion[i] = NOT_ANALYSED
+    return motion.reshape(lead), period.reshape(lead)
+
+
+def motion_label(code: int, period: int = 0) -> str:
+    """`"period-3"`, `"chaotic"`, ...: the name of a motion class."""
+    code = int(code)
+    if code == NOT_ANALYSED:
+        return "not analysed"
+    if code == PERIODIC:
+        return f"period-{int(period)}"
+    return MOTION_NAMES[code]
+
+
+# Analysis of a batch of sweep points -------------------------------------------------
+
+
+class AnalysisOptions(NamedTuple):
+    """How [`analyse_points`][] works (see ``docs/analysis.md``).
+
+    - `classify`: the [`ClassifyOptions`][] thresholds.
+    - `n_lyapunov`: mesh periods of tangent integration for the Lyapunov exponent of
+      points without a periodic orbit (default 100), from the sweep's final state.
+    """
+
+    classify: ClassifyOptions = ClassifyOptions()
+    n_lyapunov: int = 100
+    newton_steps: int = 8
+
+
+def analysis_plan(samples, status, options: AnalysisOptions = AnalysisOptions()):
+    """Per point, from the samples alone: the period to shoot for (`> 0`: Newton on a
+    period-n orbit; `0`: no period seen, the Lyapunov exponent decides; `-1`: nothing
+    to do, the point did not finish). Deterministic, so a resumed analysis forms the
+    same chunks."""
+    s = np.asarray(samples, dtype=float)
+    st = np.asarray(status)
+    plan = np.full(len(s), -1, dtype=np.int32)
+    for i, x in enumerate(s):
+        if st[i] != 0 or not np.all(np.isfinite(x)):
+            continue
+        n, settling = sample_period(x, options.classify)
+        plan[i] = n or settling
+    return plan
+
+
+def analyse_points(params, samples, final_state, status, *, settings, options: AnalysisOptions = AnalysisOptions(),
+                   plan=None, n_devices: int = 1) -> dict[str, np.ndarray]:
+    """Motion class, period, largest Lyapunov exponent and largest Floquet multiplier of
+    a batch of sweep points.
+
+    For each point whose samples show a period `n` (or approach one), the period-`n`
+    orbit is found by Newton shooting from the point's final state
+    ([`gearjax.periodic_orbit`][]); its largest multiplier gives `max_multiplier` and
+    the exponent $\\log|\\mu_1| / (nT)$. The other points get the exponent from `n_lyapunov`
+    mesh periods of tangent integration ([`gearjax.lyapunov`][]). Then [`classify`][].
+
+    **Arguments:** `params` a batch `(B,)` of [`GearParams`][]; `samples` `(B, n_record,
+    n_comp)`; `final_state` `(B, 34)`; `status` `(B,)`; `settings` the sweep's
+    [`SolverSettings`][]; `plan` from [`analysis_plan`][] (computed if None); `n_devices`
+    to split the work over.
+
+    **Returns:** a dict of `(B,)` arrays: `motion`, `motion_period`, `lyapunov`,
+    `max_multiplier` (NaN where no orbit was found) and `bifurcation` (the critical
+    multiplier's type, -1 where none).
+    """
+    from . import _stability
+
+    samples = np.asarray(samples, dtype=float)
+    final_state = np.asarray(final_state, dtype=float)
+    status = np.asarray(status)
+    plan = analysis_plan(samples, status, options) if plan is None else np.asarray(plan)
+    B = len(samples)
+    lyap = np.full(B, np.nan)
+    mult = np.full(B, np.nan)
+    bif = np.full(B, -1, dtype=np.int8)
+    shoot = np.flatnonzero(plan > 0)
+    if len(shoot):
+        omega = np.broadcast_to(np.asarray(params.omega, float), (B,))
+        # One call per period: the lanes of a call all integrate the same number of
+        # mesh periods (the period is traced, so every call shares one compilation).
+        for n in np.unique(plan[shoot]):
+            which = shoot[plan[shoot] == n]
+            _, ok, mu, kind = _stability.orbits_of_batch(params, final_state, plan, which, settings, n_devices,
+                                                         max_steps=options.newton_steps)  # fmt: skip
+            mult[which] = np.where(ok, np.abs(mu), np.nan)
+            bif[which] = np.where(ok, kind, -1)
+            with np.errstate(divide="ignore", invalid="ignore"):
+                lyap[which] = np.where(ok, np.log(np.abs(mu)) * omega[which] / (2 * np.pi * n), np.nan)
+    rest = np.flatnonzero((plan == 0) | ((plan > 0) & ~np.isfinite(lyap)))
+    if len(rest):
+        lyap[rest] = _stability.lyapunov_of_batch(params, final_state, rest, options.n_lyapunov, settings, n_devices)
+    motion, period = classify(samples, lyap, status, options=options.classify)
+    # Points that approach a period-n orbit keep that period (shown as not settled).
+    approach = (motion == NOT_SETTLED) & (plan > 0)
+    period = np.where(approach, plan, period)
+    return dict(motion=motion, motion_period=period.astype(np.int16), lyapunov=lyap, max_multiplier=mult,
+                bifurcation=bif)
