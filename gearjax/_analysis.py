@@ -125,6 +125,12 @@ def sample_period(samples: np.ndarray, options: ClassifyOptions = ClassifyOption
         k = (n_rec - 1) // n * n
         drift = np.max(np.abs(x[k:] - x[: n_rec - k]) / size) if k else 0.0
         if drift <= options.rtol:
+            # A decaying transient that turns by about 1/n of a cycle per period repeats
+            # at lag n before it does at lag 1: if the n phases agree at a divisor's lag
+            # within 10 rtol, the motion is still settling onto that shorter period.
+            for d in (d for d in range(1, n) if n % d == 0):
+                if _lag_errors(x, d, size).max() <= 10 * options.rtol:
+                    return 0, d
             return n, 0
     for n in range(1, min(options.max_period, n_rec // 4) + 1):
         e = _lag_errors(x, n, size)
@@ -251,55 +257,228 @@ def analysis_plan(samples, status, options: AnalysisOptions = AnalysisOptions())
     return plan
 
 
+def analysis_tasks(plan, omega, settings, batch_size: int = 256) -> list[tuple[str, np.ndarray]]:
+    """The batches of work of an analysis, deterministic (a resumed analysis forms the
+    same ones): `("orbit", points)`, Newton shooting for points with a period to shoot
+    for, and `("lyapunov", points)`, tangent integration for points without one.
+
+    XLA on a CPU pays a fixed cost per operation, so batches are full: points of one
+    period go together, sorted by step count; periods too rare to fill a batch share
+    one (each lane integrates its own period; the batch runs as long as its longest).
+    """
+    plan = np.asarray(plan)
+    steps = np.asarray(settings.steps(np.asarray(omega, dtype=float)))
+    tasks = []
+
+    def batches(kind, idx):
+        idx = idx[np.argsort(-steps[idx], kind="stable")]
+        for i in range(0, len(idx), batch_size):
+            tasks.append((kind, np.sort(idx[i : i + batch_size])))
+
+    periods, counts = np.unique(plan[plan > 0], return_counts=True)
+    common = periods[counts >= batch_size // 4]
+    for n in common:
+        batches("orbit", np.flatnonzero(plan == n))
+    rare = np.flatnonzero((plan > 0) & ~np.isin(plan, common))
+    if len(rare):
+        batches("orbit", rare[np.argsort(plan[rare], kind="stable")])
+    batches("lyapunov", np.flatnonzero(plan == 0))
+    return tasks
+
+
+def run_task(kind: str, points, params, final_state, plan, *, settings, options: AnalysisOptions,
+             batch_size: int, n_devices: int = 1) -> dict[str, np.ndarray]:
+    """Run one batch of [`analysis_tasks`][] (padded to `batch_size` lanes, so that every
+    batch shares one compilation). **Returns** `lyapunov`, `max_multiplier` and
+    `bifurcation` for its points (NaN and -1 where Newton did not converge)."""
+    from . import _stability
+
+    points = np.asarray(points)
+    omega = np.broadcast_to(np.asarray(params.omega, float), (len(final_state),))[points]
+    if kind == "lyapunov":
+        lyap = _stability.lyapunov_of_batch(params, final_state, points, options.n_lyapunov, settings, n_devices,
+                                            pad=batch_size)  # fmt: skip
+        return dict(lyapunov=lyap, max_multiplier=np.full(len(points), np.nan),
+                    bifurcation=np.full(len(points), -1, np.int8))  # fmt: skip
+    _, ok, mu, kind_ = _stability.orbits_of_batch(params, final_state, plan, points, settings, n_devices,
+                                                  max_steps=options.newton_steps, pad=batch_size)  # fmt: skip
+    n = np.asarray(plan)[points]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        lyap = np.where(ok, np.log(np.abs(mu)) * omega / (2 * np.pi * n), np.nan)
+    return dict(lyapunov=lyap, max_multiplier=np.where(ok, np.abs(mu), np.nan),
+                bifurcation=np.where(ok, kind_, -1).astype(np.int8))  # fmt: skip
+
+
+def fallback_points(plan, lyapunov) -> np.ndarray:
+    """Points whose orbit was not found (a period was seen, Newton failed): their
+    Lyapunov exponent comes from tangent integration instead."""
+    return np.flatnonzero((np.asarray(plan) > 0) & ~np.isfinite(np.asarray(lyapunov)))
+
+
+def finish_classes(samples, status, plan, lyapunov, options: AnalysisOptions):
+    """`(motion, motion_period)` from the samples and the exponents ([`classify`][]);
+    points that approach a period-n orbit keep that period (shown as not settled)."""
+    motion, period = classify(samples, lyapunov, status, options=options.classify)
+    approach = (motion == NOT_SETTLED) & (np.asarray(plan) > 0)
+    return motion, np.where(approach, plan, period).astype(np.int16)
+
+
 def analyse_points(params, samples, final_state, status, *, settings, options: AnalysisOptions = AnalysisOptions(),
-                   plan=None, n_devices: int = 1) -> dict[str, np.ndarray]:
+                   batch_size: int = 256, n_devices: int = 1) -> dict[str, np.ndarray]:
     """Motion class, period, largest Lyapunov exponent and largest Floquet multiplier of
     a batch of sweep points.
 
     For each point whose samples show a period `n` (or approach one), the period-`n`
     orbit is found by Newton shooting from the point's final state
     ([`gearjax.periodic_orbit`][]); its largest multiplier gives `max_multiplier` and
-    the exponent $\\log|\\mu_1| / (nT)$. The other points get the exponent from `n_lyapunov`
-    mesh periods of tangent integration ([`gearjax.lyapunov`][]). Then [`classify`][].
+    the exponent $\log|\mu_1| / (nT)$. The other points (and those whose orbit Newton
+    does not find) get the exponent from `n_lyapunov` mesh periods of tangent
+    integration ([`gearjax.lyapunov`][]). Then [`classify`][].
 
     **Arguments:** `params` a batch `(B,)` of [`GearParams`][]; `samples` `(B, n_record,
     n_comp)`; `final_state` `(B, 34)`; `status` `(B,)`; `settings` the sweep's
-    [`SolverSettings`][]; `plan` from [`analysis_plan`][] (computed if None); `n_devices`
-    to split the work over.
+    [`SolverSettings`][]; `batch_size` lanes per compiled batch; `n_devices` to split
+    each batch over.
 
     **Returns:** a dict of `(B,)` arrays: `motion`, `motion_period`, `lyapunov`,
     `max_multiplier` (NaN where no orbit was found) and `bifurcation` (the critical
     multiplier's type, -1 where none).
     """
-    from . import _stability
-
     samples = np.asarray(samples, dtype=float)
     final_state = np.asarray(final_state, dtype=float)
     status = np.asarray(status)
-    plan = analysis_plan(samples, status, options) if plan is None else np.asarray(plan)
+    plan = analysis_plan(samples, status, options)
     B = len(samples)
-    lyap = np.full(B, np.nan)
-    mult = np.full(B, np.nan)
-    bif = np.full(B, -1, dtype=np.int8)
-    shoot = np.flatnonzero(plan > 0)
-    if len(shoot):
-        omega = np.broadcast_to(np.asarray(params.omega, float), (B,))
-        # One call per period: the lanes of a call all integrate the same number of
-        # mesh periods (the period is traced, so every call shares one compilation).
-        for n in np.unique(plan[shoot]):
-            which = shoot[plan[shoot] == n]
-            _, ok, mu, kind = _stability.orbits_of_batch(params, final_state, plan, which, settings, n_devices,
-                                                         max_steps=options.newton_steps)  # fmt: skip
-            mult[which] = np.where(ok, np.abs(mu), np.nan)
-            bif[which] = np.where(ok, kind, -1)
-            with np.errstate(divide="ignore", invalid="ignore"):
-                lyap[which] = np.where(ok, np.log(np.abs(mu)) * omega[which] / (2 * np.pi * n), np.nan)
-    rest = np.flatnonzero((plan == 0) | ((plan > 0) & ~np.isfinite(lyap)))
-    if len(rest):
-        lyap[rest] = _stability.lyapunov_of_batch(params, final_state, rest, options.n_lyapunov, settings, n_devices)
-    motion, period = classify(samples, lyap, status, options=options.classify)
-    # Points that approach a period-n orbit keep that period (shown as not settled).
-    approach = (motion == NOT_SETTLED) & (plan > 0)
-    period = np.where(approach, plan, period)
-    return dict(motion=motion, motion_period=period.astype(np.int16), lyapunov=lyap, max_multiplier=mult,
-                bifurcation=bif)
+    out = dict(lyapunov=np.full(B, np.nan), max_multiplier=np.full(B, np.nan), bifurcation=np.full(B, -1, np.int8))
+    kw = dict(settings=settings, options=options, batch_size=batch_size, n_devices=n_devices)
+    tasks = analysis_tasks(plan, params.omega, settings, batch_size)
+    for kind, pts in tasks:
+        for k, v in run_task(kind, pts, params, final_state, plan, **kw).items():
+            out[k][pts] = v
+    rest = fallback_points(plan, out["lyapunov"])
+    for i in range(0, len(rest), batch_size):
+        pts = rest[i : i + batch_size]
+        out["lyapunov"][pts] = run_task("lyapunov", pts, params, final_state, plan, **kw)["lyapunov"]
+    out["motion"], out["motion_period"] = finish_classes(samples, status, plan, out["lyapunov"], options)
+    return out
+
+
+# Stable ranges and located bifurcations ---------------------------------------------
+
+
+class Transition(NamedTuple):
+    """A change of motion between two neighbouring points of a 1-D sweep.
+
+    - `value`: where it happens, refined to `resolution` when a periodic orbit loses
+      (or gains) stability there; else the midpoint of the grid cell.
+    - `resolution`: how well `value` is known (the bisection's bracket, or the cell).
+    - `left`, `right`: the motion labels on either side (lower, higher parameter).
+    - `kind`: `"fold"`, `"period-doubling"`, `"Neimark-Sacker"` (a multiplier crossed
+      the unit circle there), `"orbit lost"` (Newton's continuation failed: the orbit
+      ended, e.g. at a grazing contact or a fold), `"attractor change"` (the orbit stays
+      stable across the cell: the sweep's attractor jumped to a coexisting one),
+      `"class change"` (no periodic orbit on either side, e.g. chaotic to
+      quasi-periodic: located to the grid cell).
+    - `multiplier`: the critical multiplier at `value` (NaN when not refined).
+    """
+
+    value: float
+    resolution: float
+    left: str
+    right: str
+    kind: str
+    multiplier: complex
+
+
+class StableRange(NamedTuple):
+    """An interval `(lo, hi)` of a 1-D sweep where the motion is of the chosen class
+    (and, for periodic classes, its orbit stable); each end is a [`Transition`][] or
+    `None` at the ends of the sweep."""
+
+    lo: float
+    hi: float
+    label: str
+    n_points: int
+    lo_end: Transition | None
+    hi_end: Transition | None
+
+
+def _labels(motion, period) -> list[str]:
+    return [motion_label(m, n) for m, n in zip(motion, period)]
+
+
+def locate_transitions(params, name: str, values, motion, period, max_multiplier, final_state, *, settings,
+                       tol: float = 1e-6, refine: bool = True) -> list[Transition]:
+    """Every change of motion along a 1-D sweep, located.
+
+    Where one side of a grid cell is a stable periodic orbit, its orbit is continued
+    into the cell and the parameter at which its largest multiplier reaches 1 is found
+    by bisection (`optimistix.Bisection`, to `tol`), each evaluation a Newton solve
+    started from that side's orbit; the critical multiplier there names the
+    bifurcation. See [`Transition`][].
+
+    **Arguments:** `params` the sweep's base [`GearParams`][]; `name` the varied
+    parameter; `values` its sorted grid; `motion`, `period`, `max_multiplier`,
+    `final_state` per point (as [`analyse_points`][] and the sweep give them);
+    `settings` the sweep's [`SolverSettings`][].
+    """
+    from . import _stability
+
+    values = np.asarray(values, float)
+    labels = _labels(motion, period)
+    out = []
+    for i in range(len(values) - 1):
+        if labels[i] == labels[i + 1]:
+            continue
+        a, b = values[i], values[i + 1]
+        stable = [motion[j] == PERIODIC and np.isfinite(max_multiplier[j]) and max_multiplier[j] < 1
+                  for j in (i, i + 1)]  # fmt: skip
+        if not refine or not any(stable):
+            kind = "attractor change" if all(motion[j] == PERIODIC for j in (i, i + 1)) else "class change"
+            out.append(Transition(0.5 * (a + b), 0.5 * (b - a), labels[i], labels[i + 1], kind, complex("nan")))
+            continue
+        side = i if stable[0] else i + 1  # continue the stable orbit into the cell
+        far = b if side == i else a
+        value, res, kind, mu = _stability.locate_crossing(
+            params, name, values[side], far, final_state[side], int(period[side]), settings=settings, tol=tol)
+        out.append(Transition(value, res, labels[i], labels[i + 1], kind, mu))
+    return out
+
+
+def stable_ranges(params, name: str, values, motion, period, max_multiplier, final_state, *, settings,
+                  motion_class: str = "period-1", tol: float = 1e-6, refine: bool = True,
+                  transitions: list[Transition] | None = None) -> list[StableRange]:
+    """The intervals of a 1-D sweep where the motion is `motion_class` (for a periodic
+    class, with its orbit stable), each end located by [`locate_transitions`][].
+
+    **Returns:** a list of [`StableRange`][], in increasing order.
+    """
+    values = np.asarray(values, float)
+    labels = _labels(motion, period)
+    if motion_class not in set(labels) | {"period-1"} and not motion_class.startswith("period-") \
+            and motion_class not in MOTION_NAMES:
+        raise ValueError(f"unknown motion class {motion_class!r}; classes: period-N, {', '.join(MOTION_NAMES[1:])}")
+    inside = np.array([lab == motion_class for lab in labels])
+    if motion_class.startswith("period-"):
+        inside &= np.isfinite(max_multiplier) & (np.asarray(max_multiplier) < 1)
+    if transitions is None:
+        transitions = locate_transitions(params, name, values, motion, period, max_multiplier, final_state,
+                                         settings=settings, tol=tol, refine=refine)  # fmt: skip
+    ts = list(transitions)
+    ranges = []
+    i = 0
+    while i < len(values):
+        if not inside[i]:
+            i += 1
+            continue
+        j = i
+        while j + 1 < len(values) and inside[j + 1]:
+            j += 1
+        lo_end = next((t for t in ts if values[i - 1] <= t.value <= values[i] + 1e-15), None) if i > 0 else None
+        hi_end = next((t for t in ts if values[j] - 1e-15 <= t.value <= values[j + 1]), None) \
+            if j + 1 < len(values) else None  # fmt: skip
+        lo = values[i] if lo_end is None else lo_end.value
+        hi = values[j] if hi_end is None else hi_end.value
+        ranges.append(StableRange(float(lo), float(hi), motion_class, j - i + 1, lo_end, hi_end))
+        i = j + 1
+    return ranges

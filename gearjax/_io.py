@@ -366,3 +366,94 @@ def merge_sweep_files(paths, output) -> None:
         out.attrs["command_line"] = COMMAND_LINE or " ".join(sys.argv)
         out.attrs["merged_from"] = json.dumps([str(p) for p in paths])
     tmp.replace(output)
+
+
+# Analysis of a sweep (gearjax analyse) ------------------------------------------------
+
+ANALYSIS_DATASETS = {
+    "motion": ("i1", -1, "motion class: index into the attribute 'names' (-1 not analysed)"),
+    "motion_period": ("i2", 0, "period in mesh periods (periodic points; for not-settled ones the period approached)"),
+    "lyapunov": ("f8", np.nan, "largest Lyapunov exponent per unit of dimensionless time tau"),
+    "max_multiplier": ("f8", np.nan, "largest Floquet multiplier modulus of the point's periodic orbit (NaN: none)"),
+    "bifurcation": ("i1", -1, "type of the critical multiplier: 0 fold, 1 period-doubling, 2 Neimark-Sacker"),
+}
+
+
+def prepare_analysis(path, *, n_chunks: int, options: dict, motion_names, redo: bool = False) -> np.ndarray:
+    """Create (or reopen, to resume) the analysis datasets of a sweep file.
+
+    The datasets have the shape of `status`; `analysis_chunk_done` marks the analysed
+    chunks. An existing analysis made with other options is refused unless `redo`.
+
+    **Returns:** the done flags of the analysis chunks.
+    """
+    with open_gearjax(path, kind="sweep", mode="r+") as f:
+        st = f["status"]
+        old = f.attrs.get("analysis_options")
+        if "analysis_chunk_done" in f and not redo:
+            if old is not None and json.loads(old) != options:
+                raise ValueError(f"{path} already holds an analysis made with other options ({old}); "
+                                 "use --redo to replace it")  # fmt: skip
+            return f["analysis_chunk_done"][...].astype(bool)
+        for name in (*ANALYSIS_DATASETS, "analysis_chunk_done"):
+            if name in f:
+                del f[name]
+        for name, (dtype, fill, desc) in ANALYSIS_DATASETS.items():
+            ds = f.create_dataset(name, shape=st.shape, dtype=dtype, fillvalue=fill, chunks=st.chunks)
+            ds.attrs["description"] = desc
+            for k in range(st.ndim):
+                for scale in st.dims[k].values():
+                    ds.dims[k].attach_scale(scale)
+        f["motion"].attrs["names"] = json.dumps(list(motion_names))
+        f["bifurcation"].attrs["names"] = json.dumps(["fold", "period-doubling", "Neimark-Sacker"])
+        done = f.create_dataset("analysis_chunk_done", data=np.zeros(n_chunks, dtype="u1"))
+        if "chunk" in f and len(f["chunk"]) == n_chunks:
+            done.dims[0].attach_scale(f["chunk"])
+        done.attrs["description"] = "1 once a chunk of points is analysed"
+        f.attrs["analysis_options"] = json.dumps(options)
+        f.attrs["analysis_complete"] = False
+        f.flush()
+        return np.zeros(n_chunks, dtype=bool)
+
+
+def write_analysis(path, rows, results: dict, done_index: int | None = None) -> None:
+    """Write analysis results for some rows (indices into the flattened `status`
+    shape, point-major) and then, if `done_index` is given, mark that analysis chunk
+    done: the mark is the commit."""
+    rows = np.asarray(rows)
+    with h5py.File(path, "r+") as f:
+        for name, values in results.items():
+            ds = f[name]
+            a = ds[...]
+            a.reshape(-1)[rows] = np.asarray(values).reshape(-1)
+            ds[...] = a
+        f.flush()
+        if done_index is not None:
+            f["analysis_chunk_done"][done_index] = 1
+            f.flush()
+
+
+def mark_analysis_complete(path) -> None:
+    with h5py.File(path, "r+") as f:
+        f.attrs["analysis_complete"] = True
+        f.flush()
+
+
+def read_analysis(path) -> dict | None:
+    """The analysis datasets of a sweep file (None when it has none), with `names`
+    (the motion class names), `done` and `options`."""
+    with open_gearjax(path, kind="sweep") as f:
+        if "analysis_chunk_done" not in f:
+            return None
+        out = {name: f[name][...] for name in ANALYSIS_DATASETS}
+        out["names"] = json.loads(f["motion"].attrs["names"])
+        # Done once every chunk is and the classes are written (the last step).
+        out["done"] = f["analysis_chunk_done"][...].astype(bool) & bool(f.attrs.get("analysis_complete", False))
+        out["options"] = json.loads(f.attrs["analysis_options"])
+    return out
+
+
+def read_analysis_arrays(path) -> dict:
+    """The analysis datasets as they stand (also of an unfinished analysis)."""
+    with open_gearjax(path, kind="sweep") as f:
+        return {name: f[name][...] for name in ANALYSIS_DATASETS if name in f}

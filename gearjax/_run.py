@@ -12,7 +12,8 @@ import jax
 import numpy as np
 from jaxtyping import Array, Float, Int
 
-from . import _io, _sweep
+from . import _analysis, _io, _sweep
+from ._analysis import MOTION_NAMES, AnalysisOptions
 from ._model import GearParams
 from ._solve import SolverSettings, _check_count
 
@@ -289,3 +290,144 @@ def load(path) -> SweepResult:
         poincare=pc, values=data["values"], status=st, final_state=fs,
         grid_shape=tuple(data["spec"]["grid_shape"]), components=tuple(data["components"]), path=str(path),
     )  # fmt: skip
+
+
+def analyse(path, *, options: AnalysisOptions = AnalysisOptions(), chunk_size: int | None = None,
+            devices: int | None = None, redo: bool = False, progress: bool | None = None) -> dict:
+    """Add the analysis of every point to a finished sweep file, chunk by chunk.
+
+    Each point's motion class, period, largest Lyapunov exponent and largest Floquet
+    multiplier ([`gearjax.analyse_points`][]) go to the datasets `motion`,
+    `motion_period`, `lyapunov`, `max_multiplier` and `bifurcation` (see
+    ``docs/hdf5.md``). Resumable like a sweep: chunks already analysed (with the same
+    options) are kept.
+
+    **Arguments:**
+
+    - `path`: a sweep file whose every chunk is done.
+    - `options`: an [`AnalysisOptions`][].
+    - `chunk_size`: points analysed together in one compiled batch (default 256).
+    - `devices`: how many devices to split each chunk over (default all).
+    - `redo`: replace an existing analysis made with other options.
+    - `progress`: a progress bar (default: when stderr is a terminal).
+
+    **Returns:** the analysis as a dict of arrays (as [`read_analysis`][]).
+    """
+    if not isinstance(options, AnalysisOptions):
+        raise TypeError(f"options must be an AnalysisOptions, got {type(options).__name__}")
+    _check_count("n_lyapunov", options.n_lyapunov, 1)
+    _check_count("max_period", options.classify.max_period, 1)
+    data = _io.read_sweep(path)
+    done = data["chunk_done"]
+    if not done.all():
+        raise ValueError(f"{path}: the sweep is not finished ({int(done.sum())} of {len(done)} chunks); "
+                         f"finish it first with: gearjax sweep --resume -o {path}")  # fmt: skip
+    settings = data["settings"]
+    if data["final_state"] is None or data["final_state"].shape[-1] != 34:
+        raise ValueError(f"{path} has no final_state (34 entries per point), which the analysis starts from")
+    base = GearParams(**data["base_params"])
+    batch = _sweep.batch_params(base, data["values"])
+    status, final, samples = data["status"], data["final_state"], data["poincare"]
+    n_points, n_second = status.shape
+    ok = status == 0
+    if np.any(ok & ~np.all(np.isfinite(final), axis=-1)):
+        raise ValueError(f"{path}: final_state holds NaN at points whose status is ok; the file is damaged")
+    n_dev = len(jax.devices()) if devices is None else int(devices)
+    if not 1 <= n_dev <= len(jax.devices()):
+        raise ValueError(f"devices must be in [1, {len(jax.devices())}], got {devices!r}")
+    if chunk_size is not None:
+        _check_count("chunk_size", chunk_size, 1)
+    # Full batches amortise XLA's cost per operation; a small sweep gets one batch.
+    n_rows = n_points * n_second
+    size = min(256 if chunk_size is None else int(chunk_size), max(1 << (n_rows - 1).bit_length(), n_dev))
+    # Every (point, initial condition) row is analysed; rows are point-major.
+    host = jax.tree.map(lambda a: np.repeat(np.asarray(a), n_second, axis=0), batch)
+    rows_samples = samples.reshape((-1,) + samples.shape[2:])
+    rows_final = final.reshape(-1, 34)
+    rows_status = status.reshape(-1)
+    plan = _analysis.analysis_plan(rows_samples, rows_status, options)
+    tasks = _analysis.analysis_tasks(plan, host.omega, settings, size)
+    opts = {"classify": options.classify._asdict(), "n_lyapunov": options.n_lyapunov,
+            "newton_steps": options.newton_steps, "chunk_size": size}  # fmt: skip
+    finished = _io.prepare_analysis(path, n_chunks=len(tasks), options=opts, motion_names=MOTION_NAMES, redo=redo)
+    kw = dict(settings=settings, options=options, batch_size=size, n_devices=n_dev)
+    bar = _progress(sum(len(t[1]) for t, d in zip(tasks, finished) if not d), progress, "analyse")
+    try:
+        for index, (kind, rows) in enumerate(tasks):
+            if finished[index]:
+                continue
+            res = _analysis.run_task(kind, rows, host, rows_final, plan, **kw)
+            _io.write_analysis(path, rows, res, done_index=index)
+            if bar is not None:
+                bar.update(len(rows))
+    finally:
+        if bar is not None:
+            bar.close()
+    stored = _io.read_analysis_arrays(path)
+    lyap = stored["lyapunov"].reshape(-1)
+    rest = _analysis.fallback_points(plan, lyap)
+    for i in range(0, len(rest), size):
+        rows = rest[i : i + size]
+        res = _analysis.run_task("lyapunov", rows, host, rows_final, plan, **kw)
+        _io.write_analysis(path, rows, {"lyapunov": res["lyapunov"]})
+        lyap[rows] = res["lyapunov"]
+    motion, period = _analysis.finish_classes(rows_samples, rows_status, plan, lyap, options)
+    _io.write_analysis(path, np.arange(len(plan)), {"motion": motion, "motion_period": period})
+    _io.mark_analysis_complete(path)
+    return _io.read_analysis(path)
+
+
+def read_analysis(path) -> dict | None:
+    """The analysis of a sweep file (see [`analyse`][]), or None if it has none."""
+    return _io.read_analysis(path)
+
+
+def _transition_dict(t) -> dict | None:
+    if t is None:
+        return None
+    mu = t.multiplier
+    return {"value": float(t.value), "resolution": float(t.resolution), "left": t.left, "right": t.right,
+            "kind": t.kind, "multiplier": None if np.isnan(mu.real) else f"{mu.real:+.6f}{mu.imag:+.6f}j"}  # fmt: skip
+
+
+def ranges(path, *, motion_class: str = "period-1", tol: float = 1e-6, refine: bool = True) -> dict:
+    """The stable ranges and located transitions of an analysed 1-D sweep file.
+
+    [`gearjax.stable_ranges`][] and [`gearjax.locate_transitions`][] on the file's
+    data (the first initial condition, or the upward direction, when there are
+    several). **Returns** a JSON-ready dict: `name`, `values`, `ranges` and
+    `transitions`.
+    """
+    from ._analysis import locate_transitions, stable_ranges
+
+    if not (np.isfinite(tol) and tol > 0):
+        raise ValueError(f"tol must be a positive number, got {tol!r}")
+    data = _io.read_sweep(path)
+    analysis = _io.read_analysis(path)
+    if analysis is None or not analysis["done"].all():
+        raise ValueError(f"{path} is not analysed (or only partly): run `gearjax analyse {path}` first")
+    names = list(data["values"])
+    if len(names) != 1 or data["spec"]["mode"] != "grid":
+        raise ValueError(f"{path} is not a 1-D grid sweep (it varies {', '.join(names)}): ranges need one parameter")
+    name = names[0]
+    values = data["values"][name]
+    order = np.argsort(values, kind="stable")
+
+    def first(a):  # the first initial condition (or the upward direction), in increasing order
+        return (a if a.ndim == 1 else a[:, 0])[order]
+
+    motion = first(analysis["motion"])
+    period = first(analysis["motion_period"])
+    mult = first(analysis["max_multiplier"])
+    fs = data["final_state"][:, 0][order]  # read_sweep always has the second axis
+    base = GearParams(**data["base_params"])
+    kw = dict(settings=data["settings"], tol=tol, refine=refine)
+    trans = locate_transitions(base, name, values[order], motion, period, mult, fs, **kw)
+    rng = stable_ranges(base, name, values[order], motion, period, mult, fs, motion_class=motion_class,
+                        transitions=trans, **kw)
+    return {
+        "file": str(path), "name": name, "motion_class": motion_class, "values": values[order].tolist(),
+        "ranges": [{"lo": r.lo, "hi": r.hi, "n_points": r.n_points, "label": r.label,
+                    "lo_end": _transition_dict(r.lo_end), "hi_end": _transition_dict(r.hi_end)} for r in rng],
+        "transitions": [_transition_dict(t) for t in trans],
+    }  # fmt: skip

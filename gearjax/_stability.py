@@ -404,8 +404,12 @@ def _lyapunov_batch(flat, y0, n_transient, n_periods, k, settings):
 # Batches of sweep points (used by the analysis of a sweep) ------------------------
 
 
-def _pad_to(idx: np.ndarray, n_devices: int) -> np.ndarray:
-    extra = -len(idx) % n_devices
+def _pad_to(idx: np.ndarray, n_devices: int, size: int | None = None) -> np.ndarray:
+    """`idx` padded (repeating its last entry) to `size` entries (default: a power of
+    two), a multiple of `n_devices`: calls of one size share one compilation."""
+    size = max(len(idx), size or 1 << max(len(idx) - 1, 0).bit_length(), n_devices)
+    size = -(-size // n_devices) * n_devices
+    extra = size - len(idx)
     return np.concatenate([idx, np.repeat(idx[-1:], extra)]) if extra else idx
 
 
@@ -423,12 +427,13 @@ def _orbit_batch_function(settings, n_devices, rtol, atol, max_steps):
     return sharded(f, n_devices)
 
 
-def orbits_of_batch(params, y0, period, which, settings, n_devices=1, rtol=1e-10, atol=1e-11, max_steps=40):
+def orbits_of_batch(params, y0, period, which, settings, n_devices=1, rtol=1e-10, atol=1e-11, max_steps=40,
+                    pad=None):
     """Newton shooting for the points `which` of a batch `(B,)`, each with its own
     period `period[i]` (from `y0[i]`). **Returns** `(y, converged, critical multiplier,
-    its type)` for those points."""
+    its type)` for those points. `pad`: run `pad` lanes (one compilation per size)."""
     dtype = settings.jnp_dtype
-    idx = _pad_to(np.asarray(which), n_devices)
+    idx = _pad_to(np.asarray(which), n_devices, pad)
     f = _orbit_batch_function(settings, n_devices, rtol, atol, max_steps)
     out = f(_take(params, idx, dtype), jnp.asarray(np.asarray(y0)[idx], dtype),
             jnp.asarray(np.asarray(period)[idx], jnp.int32))  # fmt: skip
@@ -448,9 +453,72 @@ def _lyapunov_batch_function(n_periods, settings, n_devices):
     return sharded(f, n_devices)
 
 
-def lyapunov_of_batch(params, y0, which, n_periods, settings, n_devices=1):
+def lyapunov_of_batch(params, y0, which, n_periods, settings, n_devices=1, pad=None):
     """The largest Lyapunov exponent of the points `which` of a batch, from `y0`."""
     dtype = settings.jnp_dtype
-    idx = _pad_to(np.asarray(which), n_devices)
+    idx = _pad_to(np.asarray(which), n_devices, pad)
     f = _lyapunov_batch_function(int(n_periods), settings, n_devices)
     return np.asarray(f(_take(params, idx, dtype), jnp.asarray(np.asarray(y0)[idx], dtype)))[: len(which)]
+
+
+def locate_crossing(params: GearParams, name: str, start: float, far: float, y0, period: int, *,
+                    settings: SolverSettings, tol: float = 1e-6, newton_steps: int = 12):
+    """Where, between `start` (a stable period-`period` orbit through `y0`) and `far`,
+    the orbit continued from `start` stops being stable: $\\max|\\mu| = 1$, or the orbit
+    is no longer found. Bisection with `optimistix.Bisection` to `tol` in the parameter
+    `name`; each evaluation is a Newton solve started from the orbit at `start`.
+
+    **Returns:** `(value, resolution, kind, multiplier)`: `kind` names the crossing
+    (`gearjax.BIFURCATION_NAMES`, `"orbit lost"` when the continued orbit is not found
+    beyond it, or `"attractor change"` when it stays stable up to `far`).
+    """
+    dtype = settings.jnp_dtype
+    base = _cast(params, dtype)
+    y0 = jnp.asarray(y0, dtype)
+    orbit0 = _margin_function(name, period, settings, newton_steps)
+    g_far, ok_far, mu_far, y_start = orbit0(base, jnp.asarray(far, dtype), y0)
+    if bool(ok_far) and float(g_far) < 0:
+        return 0.5 * (start + far), 0.5 * abs(far - start), "attractor change", complex("nan")
+    lo, hi = (start, far) if start < far else (far, start)
+    g = _bisect_function(name, period, settings, newton_steps)
+    value = float(g(base, y0, jnp.asarray(lo, dtype), jnp.asarray(hi, dtype), jnp.asarray(start, dtype), tol))
+    # The orbit just on the stable side, and just beyond: name the crossing.
+    step = tol if far > start else -tol
+    m_in, ok_in, mu_in, _ = orbit0(base, jnp.asarray(value - step, dtype), y0)
+    m_out, ok_out, mu_out, _ = orbit0(base, jnp.asarray(value + step, dtype), y0)
+    if not bool(ok_out) and bool(ok_in) and float(m_in) < -1e-3:
+        return value, tol, "orbit lost", complex(mu_in)
+    mu = complex(mu_out if bool(ok_out) else mu_in)
+    return value, tol, BIFURCATION_NAMES[int(bifurcation_type(jnp.asarray(mu)))], mu
+
+
+@functools.lru_cache(maxsize=32)
+def _margin_function(name, period, settings, newton_steps):
+    """`(params, value, y0) -> (max|mu| - 1, converged, critical multiplier, orbit)`."""
+
+    @jax.jit
+    def f(base, value, y0):
+        p = eqx.tree_at(lambda q: getattr(q, name), base, value)
+        y, mu, _, ok, _ = _orbit_one(p, y0, period, settings, 1e-10, 1e-11, newton_steps)
+        return jnp.abs(mu[0]) - 1.0, ok, mu[0], y
+
+    return f
+
+
+@functools.lru_cache(maxsize=32)
+def _bisect_function(name, period, settings, newton_steps):
+    margin = _margin_function(name, period, settings, newton_steps)
+
+    def f(base, y0, lo, hi, start, tol):
+        # Signed so that the stable side (start) is negative: the orbit not found counts
+        # as unstable.
+        def g(v, _):
+            m, ok, _, _ = margin(base, v, y0)
+            return jnp.where(ok, m, 1.0) * jnp.where(start <= lo, 1.0, -1.0)
+
+        solver = optx.Bisection(rtol=0.0, atol=tol, flip="detect")
+        sol = optx.root_find(g, solver, 0.5 * (lo + hi), options=dict(lower=lo, upper=hi), throw=False,
+                             max_steps=200)  # fmt: skip
+        return sol.value
+
+    return f

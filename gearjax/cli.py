@@ -330,14 +330,120 @@ def cmd_sweep(args) -> int:
     bad = int(np.sum(result.status != 0))
     partial = getattr(args, "shard", None) is not None
     png = args.png or (None if args.no_png or partial else str(out.with_suffix(".png")))
+    analysis = None
+    if getattr(args, "analyse", False) and not partial:
+        from ._analysis import AnalysisOptions
+
+        analysis = _run_analysis(out, args, AnalysisOptions(), args.quiet)
     if png:
-        fig = plot.sweep_figure(_io.read_sweep(out, components=[0, 17], states=False))
+        fig = plot.sweep_figure(_io.read_sweep(out, components=[0, 17], states=False), analysis=analysis)
         plot.save(fig, png)
     if not args.quiet:
         print(f"sweep: {n_points} points in {elapsed:.1f} s ({n_points / elapsed:.1f} points/s), "
               f"{bad} point(s) failed")
         print(f"wrote {out}" + (f" and {png}" if png else ""))
     return 0
+
+
+def _positive_float(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a positive number, got {text!r}") from None
+    if not (v > 0 and v < float("inf")):
+        raise argparse.ArgumentTypeError(f"expected a positive number, got {text!r}")
+    return v
+
+
+def _analysis_options(args):
+    from ._analysis import AnalysisOptions, ClassifyOptions
+
+    return AnalysisOptions(
+        classify=ClassifyOptions(max_period=args.max_period, rtol=args.rtol, lyapunov_tol=args.lyapunov_tol),
+        n_lyapunov=args.lyapunov_periods,
+    )
+
+
+def _run_analysis(path, args, options, quiet) -> dict:
+    import numpy as np
+
+    from ._analysis import motion_label
+    from ._run import analyse
+
+    t = time.perf_counter()
+    try:
+        res = analyse(path, options=options, devices=args.devices, redo=getattr(args, "redo", False),
+                      progress=None if not quiet else False)
+    except (ValueError, TypeError) as e:
+        raise CLIError(str(e)) from None
+    if not quiet:
+        labels = [motion_label(m, n) for m, n in zip(res["motion"].ravel(), res["motion_period"].ravel())]
+        counts = dict(zip(*np.unique(labels, return_counts=True)))
+        def key(k):
+            return (not k.startswith("period-"), int(k[7:]) if k.startswith("period-") else 0, k)
+
+        order = sorted(counts, key=key)
+        print(f"analyse: {len(labels)} points in {time.perf_counter() - t:.1f} s: "
+              + ", ".join(f"{counts[k]} {k}" for k in order))
+    return res
+
+
+def cmd_analyse(args) -> int:
+    from . import _io, plot
+
+    path = Path(args.file)
+    try:
+        with _io.open_gearjax(path, kind="sweep"):
+            pass
+    except (FileNotFoundError, _io.NotAGearjaxFile) as e:
+        raise CLIError(str(e)) from None
+    _run_analysis(path, args, _analysis_options(args), args.quiet)
+    png = None if args.no_png else (args.png or str(path.with_suffix(".png")))
+    if png:
+        plot.save(plot.sweep_figure(_io.read_sweep(path, components=[0, 17], states=False),
+                                    analysis=_io.read_analysis(path)), png)  # fmt: skip
+        if not args.quiet:
+            print(f"wrote {path} and {png}")
+    return 0
+
+
+def cmd_ranges(args) -> int:
+    import json
+
+    from . import _io
+    from ._run import ranges
+
+    path = Path(args.file)
+    try:
+        table = ranges(path, motion_class=args.motion_class, tol=args.tol, refine=not args.no_refine)
+    except (FileNotFoundError, _io.NotAGearjaxFile, ValueError) as e:
+        raise CLIError(str(e)) from None
+    name = table["name"]
+    print(f"{path}: {name} from {table['values'][0]:g} to {table['values'][-1]:g}, {len(table['values'])} points")
+    print(f"ranges of {args.motion_class}" + (" (stable orbit)" if args.motion_class.startswith("period-") else "")
+          + ":")
+    if not table["ranges"]:
+        print("  none")
+    for r in table["ranges"]:
+        def end(e, v):
+            return "sweep end" if e is None else f"{e['kind']}" + (f" (|mu| = 1, mu = {e['multiplier']})"
+                                                                   if e["kind"] in _CROSSINGS else "")
+
+        print(f"  {name} in ({r['lo']:.7g}, {r['hi']:.7g})  [{r['n_points']} points; "
+              f"low end: {end(r['lo_end'], r['lo'])}; high end: {end(r['hi_end'], r['hi'])}]")
+    print("transitions:")
+    for t in table["transitions"]:
+        print(f"  {name} = {t['value']:.7g} +- {t['resolution']:.1g}: {t['left']} -> {t['right']} ({t['kind']})")
+    if args.json:
+        text = json.dumps(table, indent=2)
+        if args.json == "-":
+            print(text)
+        else:
+            Path(args.json).write_text(text)
+    return 0
+
+
+_CROSSINGS = ("fold", "period-doubling", "Neimark-Sacker")
 
 
 def _parse_shard(text):
@@ -386,7 +492,10 @@ def cmd_plot(args) -> int:
         data = _io.read_sweep(args.file, components=[comp, 0, 17], states=False)
         if comp not in data["components"]:
             raise CLIError(f"component {args.component!r} was not recorded in {args.file}")
-        fig = plot.sweep_figure(data, component=comp)
+        analysis = _io.read_analysis(args.file)
+        if analysis is not None and not analysis["done"].all():
+            analysis = None  # a partial analysis: plot the samples alone
+        fig = plot.sweep_figure(data, component=comp, analysis=analysis)
     else:
         data = _io.read_orbit(args.file)
         if comp >= 17:
@@ -519,6 +628,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--scheduler", metavar="ADDRESS",
                    help="run the chunks on Dask distributed workers (e.g. tcp://host:8786)")
     p.add_argument("--shard", metavar="I/N", help="run only shard I of N (join the files with `gearjax merge`)")
+    p.add_argument("--analyse", action="store_true",
+                   help="also classify every point (motion, period, Lyapunov exponent, Floquet multiplier), "
+                        "as `gearjax analyse` does")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bar, no summary")
     _add_solver_args(p)
     p.set_defaults(func=cmd_sweep)
@@ -544,6 +656,48 @@ def build_parser() -> argparse.ArgumentParser:
                                    "varied ranges, progress and per-point status.")
     p.add_argument("file", help="a gearjax HDF5 file")
     p.set_defaults(func=cmd_info)
+
+    p = sub.add_parser(
+        "analyse", help="classify every point of a sweep file: motion, period, Lyapunov exponent, Floquet multiplier",
+        description=(
+            "Add to a finished sweep file each point's motion class (period-n, quasi-periodic, chaotic, not "
+            "settled, diverged, failed), its period, its largest Lyapunov exponent and the largest Floquet "
+            "multiplier of its periodic orbit (datasets motion, motion_period, lyapunov, max_multiplier; "
+            "docs/analysis.md gives the rule). Resumable: an interrupted analysis continues where it stopped."
+        ),
+    )  # fmt: skip
+    p.add_argument("file", help="a sweep file (gearjax sweep -o FILE)")
+    p.add_argument("--lyapunov-periods", type=_positive_int, default=100,
+                   help="mesh periods of tangent integration for points without a periodic orbit (default 100)")
+    p.add_argument("--max-period", type=_positive_int, default=32, help="longest period looked for (default 32)")
+    p.add_argument("--rtol", type=_positive_float, default=1e-6,
+                   help="samples repeat within RTOL of the attractor's size (default 1e-6)")
+    p.add_argument("--lyapunov-tol", type=_positive_float, default=2e-3,
+                   help="|lambda_1| below this counts as zero: quasi-periodic (default 2e-3)")
+    p.add_argument("--devices", type=_positive_int, help="devices to split each chunk over (default all)")
+    p.add_argument("--redo", action="store_true", help="replace an analysis made with other options")
+    p.add_argument("--png", help="PNG output (default: the file name with .png)")
+    p.add_argument("--no-png", action="store_true", help="do not plot")
+    p.add_argument("-q", "--quiet", action="store_true", help="no progress bar, no summary")
+    p.set_defaults(func=cmd_analyse)
+
+    p = sub.add_parser(
+        "ranges", help="stable parameter ranges and located bifurcations of an analysed 1-D sweep",
+        description=(
+            "Print the intervals of a 1-D sweep where the motion is of one class (default: stable period-1 "
+            "motion), like the paper's 'reasonable parameter ranges', and every change of motion along the "
+            "sweep. Where a periodic orbit loses stability, the point is refined by bisection on "
+            "max|multiplier| = 1, continuing the orbit from the neighbouring grid point, and the "
+            "bifurcation is named (fold, period-doubling, Neimark-Sacker)."
+        ),
+    )  # fmt: skip
+    p.add_argument("file", help="an analysed 1-D sweep file (gearjax analyse FILE)")
+    p.add_argument("--class", dest="motion_class", default="period-1",
+                   help="the motion class of the ranges: period-N, quasi-periodic, chaotic, ... (default period-1)")
+    p.add_argument("--tol", type=_positive_float, default=1e-6, help="refinement tolerance in the parameter")
+    p.add_argument("--no-refine", action="store_true", help="grid resolution only (no bisection)")
+    p.add_argument("--json", metavar="FILE", help="also write the ranges and transitions as JSON ('-': stdout)")
+    p.set_defaults(func=cmd_ranges)
 
     p = sub.add_parser("params", help="list the model's parameters with reference values")
     p.set_defaults(func=cmd_params)

@@ -9,6 +9,7 @@ from __future__ import annotations
 import matplotlib
 
 matplotlib.use("Agg")
+import matplotlib.patches  # noqa: E402
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
@@ -163,11 +164,83 @@ def sample_map_figure(xv, yv, counts, *, xname: str, yname: str, title: str = ""
     return fig
 
 
-def sweep_figure(data: dict, component: int = 0):
+_CLASS_COLOURS = {
+    "period-1": "#1f77b4", "period-2": "#2ca02c", "period-3": "#17becf", "period-4": "#9467bd",
+    "period-n": "#8c564b", "quasi-periodic": "#ff7f0e", "chaotic": "#d62728", "not settled": "#7f7f7f",
+    "diverged": "#000000", "failed": "#e377c2", "not analysed": "#dddddd",
+}  # fmt: skip
+
+
+def _class_groups(motion, period):
+    """Plot groups of motion classes: period-1 to 4 each, longer periods together."""
+    from ._analysis import motion_label
+
+    labels = []
+    for m, n in zip(np.ravel(motion), np.ravel(period)):
+        lab = motion_label(m, n)
+        if lab.startswith("period-") and int(n) > 4:
+            lab = "period-n"
+        labels.append(lab)
+    return np.array(labels).reshape(np.shape(motion))
+
+
+def classified_bifurcation_figure(values, samples, analysis: dict, *, name: str, component_name: str = "X",
+                                  title: str = ""):
+    """A bifurcation diagram coloured by motion class, with the largest Lyapunov
+    exponent in a panel beneath (from `gearjax analyse`). `samples` is `(points,
+    n_record)` for one component; `analysis` has `motion`, `motion_period` and
+    `lyapunov` per point."""
+    values = np.asarray(values, float)
+    samples = np.asarray(samples, float)
+    groups = _class_groups(analysis["motion"], analysis["motion_period"])
+    fig, (ax, lx) = plt.subplots(2, 1, figsize=(11, 8), sharex=True, height_ratios=(3, 1), constrained_layout=True)
+    n_rec = samples.shape[1]
+    for lab, colour in _CLASS_COLOURS.items():
+        sel = groups == lab
+        if not sel.any():
+            continue
+        ax.plot(np.repeat(values[sel], n_rec), samples[sel].reshape(-1), ".", ms=1.0, color=colour,
+                rasterized=True, label=f"{lab} ({int(sel.sum())})")  # fmt: skip
+    ax.legend(markerscale=10, loc="best", fontsize=8, title="motion (points)")
+    label = "x1 = X (displacement along LOA)" if component_name == "X" else component_name
+    ax.set(ylabel=label, title=title or f"Bifurcation diagram with respect to {name}, by motion class")
+    ax.grid(alpha=0.3)
+    lam = np.asarray(analysis["lyapunov"], float)
+    for lab, colour in _CLASS_COLOURS.items():
+        sel = (groups == lab) & np.isfinite(lam)
+        if sel.any():
+            lx.plot(values[sel], lam[sel], ".", ms=2, color=colour)
+    lx.axhline(0, color="0.3", lw=0.6)
+    lx.set(xlabel=param_label(name), ylabel="λ₁ (per unit τ)", title="Largest Lyapunov exponent")
+    lx.grid(alpha=0.3)
+    return fig
+
+
+def class_map_figure(xv, yv, motion, period, *, xname: str, yname: str, title: str = ""):
+    """A 2-D map of motion classes (from `gearjax analyse`), with a legend."""
+    groups = _class_groups(motion, period)
+    present = [lab for lab in _CLASS_COLOURS if (groups == lab).any()]
+    code = np.zeros(groups.shape, int)
+    for k, lab in enumerate(present):
+        code[groups == lab] = k
+    cmap = matplotlib.colors.ListedColormap([_CLASS_COLOURS[lab] for lab in present])
+    norm = matplotlib.colors.BoundaryNorm(np.arange(len(present) + 1) - 0.5, cmap.N)
+    fig, ax = plt.subplots(figsize=(10, 7), constrained_layout=True)
+    ax.pcolormesh(xv, yv, code.T, cmap=cmap, norm=norm, shading="nearest")
+    handles = [matplotlib.patches.Patch(color=_CLASS_COLOURS[lab], label=f"{lab} ({int((groups == lab).sum())})")
+               for lab in present]  # fmt: skip
+    ax.legend(handles=handles, loc="upper left", bbox_to_anchor=(1.01, 1.0), title="motion (points)")
+    ax.set(xlabel=param_label(xname), ylabel=param_label(yname), title=title or "Map of motion classes")
+    return fig
+
+
+def sweep_figure(data: dict, component: int = 0, analysis: dict | None = None):
     """The natural figure of a sweep file's contents (see `gearjax.load`).
 
     A 1-D sweep gives a bifurcation diagram, a 2-D grid a stability map, two sampled
-    parameters a scatter map.
+    parameters a scatter map. With `analysis` (`gearjax.read_analysis`), a 1-D sweep
+    is coloured by motion class with the Lyapunov exponent beneath, and a 2-D grid is
+    a map of motion classes.
     """
     from ._analysis import distinct_points
 
@@ -181,6 +254,17 @@ def sweep_figure(data: dict, component: int = 0):
     if isinstance(second, bytes):
         second = second.decode()
     second = second or "initial_condition"
+    if analysis is not None:
+        first = {k: (np.asarray(v)[:, 0] if np.ndim(v) == 2 else np.asarray(v))
+                 for k, v in analysis.items() if k in ("motion", "motion_period", "lyapunov")}  # fmt: skip
+        if len(names) == 1:
+            return classified_bifurcation_figure(data["values"][names[0]], samples[:, 0], first, name=names[0],
+                                                 component_name=cname)  # fmt: skip
+        if spec["mode"] == "grid" and len(names) == 2:
+            shape = spec["grid_shape"]
+            return class_map_figure(np.asarray(spec["vary"][names[0]]), np.asarray(spec["vary"][names[1]]),
+                                    first["motion"].reshape(shape), first["motion_period"].reshape(shape),
+                                    xname=names[0], yname=names[1])  # fmt: skip
     if len(names) == 1:
         return bifurcation_figure(data["values"][names[0]], samples, name=names[0], second_axis=second,
                                   component_name=cname)

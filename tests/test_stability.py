@@ -1,0 +1,117 @@
+"""Periodic orbits, Floquet multipliers and Lyapunov exponents against independent results."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+import scipy.integrate
+import scipy.linalg
+from numpy.testing import assert_allclose
+
+import gearjax
+from gearjax._stability import bifurcation_type
+
+FINE = gearjax.SolverSettings(steps_per_period=2048, kernel="jax")
+
+
+def _match(a, b):
+    """Largest distance from each of `a` to the nearest of `b` (eigenvalue sets)."""
+    return max(np.min(np.abs(np.asarray(b) - x)) for x in np.asarray(a))
+
+
+@pytest.fixture(scope="module")
+def linear_orbit():
+    # K1 = 0, F_e = 0: an autonomous system; with exact backlash in permanent contact it is
+    # linear, its period-1 orbit is the equilibrium and the monodromy matrix is exp(A T).
+    p = gearjax.GearParams(K1=0.0, F_e=0.0, eps=0.0, omega=2.0, dynamic_phi=0.0)
+    return p, gearjax.periodic_orbit(p, settings=FINE, y0=gearjax.default_state(p))
+
+
+def test_linear_engaged_multipliers_equal_matrix_exponential(linear_orbit):
+    p, orb = linear_orbit
+    assert bool(orb.converged) and float(orb.residual) < 1e-12
+    y = np.asarray(orb.y0)
+    assert_allclose(np.asarray(gearjax.vector_field(0.0, orb.y0, p)), 0.0, atol=1e-12)  # an equilibrium
+    lam = y[0] - 1.0  # in contact: lam - B > 0
+    assert lam > 0
+    A = np.asarray(jax.jacfwd(lambda y: gearjax.vector_field(0.0, y, p))(orb.y0))
+    T = 2 * np.pi / 2.0
+    ev = np.linalg.eigvals(scipy.linalg.expm(A * T))
+    assert _match(orb.multipliers, ev) < 1e-8 and _match(ev, orb.multipliers) < 1e-8
+    assert_allclose(np.asarray(orb.monodromy), scipy.linalg.expm(A * T), atol=1e-8)
+    # Sorted by modulus, a conjugate pair's positive imaginary part first.
+    mod = np.abs(np.asarray(orb.multipliers))
+    assert np.all(np.diff(mod) <= 1e-12)
+    assert float(orb.max_multiplier) < 1 and bool(orb.stable)
+
+
+def test_linear_engaged_lyapunov_is_largest_real_eigenvalue(linear_orbit):
+    p, orb = linear_orbit
+    A = np.asarray(jax.jacfwd(lambda y: gearjax.vector_field(0.0, y, p))(orb.y0))
+    re = np.sort(np.linalg.eigvals(A).real)[::-1]
+    # The leading pair is complex: the sum of the first two exponents converges fast.
+    lam = np.asarray(gearjax.lyapunov(p, n_transient=0, n_periods=400, k=2, y0=orb.y0, settings=FINE))
+    assert_allclose(lam.mean(), re[0], rtol=2e-3)
+
+
+def _lorenz_step(y, h=0.01, n=100):
+    def f(y):
+        x, u, z = y
+        return jnp.stack([10.0 * (u - x), x * (28.0 - z) - u, x * u - 8.0 / 3.0 * z])
+
+    def rk(_, y):
+        k1 = f(y)
+        k2 = f(y + 0.5 * h * k1)
+        k3 = f(y + 0.5 * h * k2)
+        k4 = f(y + h * k3)
+        return y + h / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+
+    return jax.lax.fori_loop(0, n, rk, y)
+
+
+def test_lorenz_largest_exponent():
+    le = jax.jit(lambda y: gearjax.lyapunov_exponents(_lorenz_step, y, n_transient=20, n_iter=2000, k=3, dt=1.0))(
+        jnp.array([1.0, 1.0, 1.0]))
+    assert_allclose(float(le[0]), 0.9056, rtol=0.02)
+    assert abs(float(le[1])) < 0.02  # the flow direction
+    assert_allclose(float(jnp.sum(le)), -(10 + 1 + 8 / 3), rtol=1e-3)  # the divergence of the flow
+
+
+def _mathieu_monodromy_numpy(omega, K1, p):
+    """The monodromy matrix of the linearised full model in permanent contact, with the
+    system matrix A(tau) by finite differences of the independent NumPy transcription of
+    MODEL.md (tests/reference_impl.py), integrated with SciPy's DOP853."""
+    from reference_impl import rhs as ref_vf
+
+    pars = {k: (np.asarray(v).tolist() if k in gearjax._model.WAVEFORM_NAMES else float(v))
+            for k, v in p.replace(omega=omega, K1=K1).to_dict().items()}
+    y_eq = np.zeros(34)
+    y_eq[0] = 1.0 + pars["F_M"]
+
+    def A(t):
+        h = 1e-6
+        cols = [(ref_vf(t, y_eq + h * e, pars) - ref_vf(t, y_eq - h * e, pars)) / (2 * h) for e in np.eye(34)]
+        return np.stack(cols, axis=1)
+
+    T = 2 * np.pi / omega
+    sol = scipy.integrate.solve_ivp(lambda t, m: (A(t) @ m.reshape(34, 34)).ravel(), (0, T), np.eye(34).ravel(),
+                                    method="DOP853", rtol=1e-10, atol=1e-12)
+    return sol.y[:, -1].reshape(34, 34)
+
+
+@pytest.mark.parametrize("omega, K1", [(2.0, 0.05), (2.0, 0.6), (1.6, 0.6)])
+def test_mathieu_tongue_matches_numpy_monodromy(omega, K1):
+    # Permanent contact, exact backlash, fixed LOA angle and no swing coupling: the
+    # model is linear with a periodic stiffness, the torsional mode a damped Mathieu
+    # equation whose principal tongue sits at omega = 2 x its natural frequency.
+    p = gearjax.GearParams(F_e=0.0, eps=0.0, dynamic_phi=0.0, S1=0.0, S2=0.0, F_M=0.2)
+    q = p.replace(omega=omega, K1=K1)
+    orb = gearjax.periodic_orbit(q, settings=FINE, y0=gearjax.default_state(q))
+    assert bool(orb.converged)
+    ys = gearjax.simulate(q, n_periods=1, y0=orb.y0, settings=FINE).ys
+    lam = jax.vmap(lambda t, y: gearjax.mesh_force(t, y, q)[0])(jnp.linspace(0, 2 * np.pi / omega, len(ys)), ys)
+    assert float(jnp.min(lam)) > 1.0  # permanent contact: lam > B all along the orbit
+    m = _mathieu_monodromy_numpy(omega, K1, p)
+    ev = np.linalg.eigvals(m)
+    assert_allclose(float(orb.max_multiplier), np.max(np.abs(ev)), rtol=1e-6)
+    assert bool(orb.stable) == (np.max(np.abs(ev)) < 1)
