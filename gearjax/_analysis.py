@@ -331,7 +331,7 @@ def analyse_points(params, samples, final_state, status, *, settings, options: A
     For each point whose samples show a period `n` (or approach one), the period-`n`
     orbit is found by Newton shooting from the point's final state
     ([`gearjax.periodic_orbit`][]); its largest multiplier gives `max_multiplier` and
-    the exponent $\log|\mu_1| / (nT)$. The other points (and those whose orbit Newton
+    the exponent $\\log|\\mu_1| / (nT)$. The other points (and those whose orbit Newton
     does not find) get the exponent from `n_lyapunov` mesh periods of tangent
     integration ([`gearjax.lyapunov`][]). Then [`classify`][].
 

@@ -312,13 +312,17 @@ def lyapunov_exponents(
     n_iter: int,
     k: int = 1,
     dt: float | Array = 1.0,
+    n_align: int = 0,
 ) -> Float[Array, " k"]:
     """The first `k` Lyapunov exponents of the map `step`, per unit of time.
 
-    The Benettin algorithm: `n_transient` iterations of `step` alone, then `n_iter`
-    iterations of the map and of `k` tangent vectors (`jax.jvp` of `step`), the frame
-    re-orthonormalised by a QR decomposition after every iteration; the exponents are
-    the mean logarithms of the diagonal of $R$, divided by `dt`. Written for any map:
+    The Benettin algorithm: `n_transient` iterations of `step` alone, `n_align`
+    iterations with `k` tangent vectors (`jax.jvp` of `step`) that only turn the frame
+    towards the leading directions, then `n_iter` iterations over which the growth is
+    averaged; the frame is re-orthonormalised by a QR decomposition after every
+    iteration, and the exponents are the mean logarithms of the diagonal of $R$,
+    divided by `dt`. The estimate's error falls as $1/(n_\mathrm{iter}\,dt)$; `n_align`
+    removes the part that comes from the initial frame. Written for any map:
     a flow sampled every `dt` (one RK4 period of the gear model, or `dt` of the Lorenz
     system) is one user of it.
 
@@ -329,6 +333,7 @@ def lyapunov_exponents(
     - `n_transient`, `n_iter`: iterations discarded, then averaged over.
     - `k`: how many exponents, 1 to `n`.
     - `dt`: the time one iteration spans.
+    - `n_align`: tangent iterations before the averaging starts (default 0).
 
     **Returns:** the `k` exponents, largest first.
     """
@@ -336,16 +341,16 @@ def lyapunov_exponents(
     y = jax.lax.fori_loop(0, n_transient, lambda _, y: step(y), y0)
     q0 = _initial_frame(n, k, y0.dtype)
 
-    def body(_, carry):
+    def body(i, carry):
         y, q, acc = carry
         y1, v = jax.vmap(lambda t: jax.jvp(step, (y,), (t,)), in_axes=1, out_axes=(None, 1))(q)
         q1, r = jnp.linalg.qr(v)
         d = jnp.diagonal(r)
-        # Keep a right-handed frame (sign of R's diagonal), so the logs see |d|.
+        # Keep the frame's orientation (the sign of R's diagonal); the logs see |d|.
         q1 = q1 * jnp.sign(jnp.where(d == 0, 1.0, d))
-        return y1, q1, acc + jnp.log(jnp.abs(d))
+        return y1, q1, acc + jnp.where(i >= n_align, jnp.log(jnp.abs(d)), 0.0)
 
-    _, _, acc = jax.lax.fori_loop(0, n_iter, body, (y, q0, jnp.zeros((k,), y0.dtype)))
+    _, _, acc = jax.lax.fori_loop(0, n_align + n_iter, body, (y, q0, jnp.zeros((k,), y0.dtype)))
     return acc / (n_iter * dt)
 
 
@@ -357,6 +362,7 @@ def lyapunov(
     k: int = 1,
     y0: Float[Array, "*batch 34"] | None = None,
     settings: SolverSettings | None = None,
+    n_align: int = 0,
 ) -> Float[Array, "*batch k"]:
     """The first `k` Lyapunov exponents of the gear model, per unit of $\\tau$.
 
@@ -373,13 +379,14 @@ def lyapunov(
     - `k`: how many exponents, 1 to 34.
     - `y0`: initial state(s); default ``MODEL.md``'s initial state.
     - `settings`: a [`SolverSettings`][] (`method="rk4"`).
+    - `n_align`: mesh periods of tangent integration before the averaging starts.
 
     **Returns:** an array `(*batch, k)`.
     """
     _check_params(params)
     if isinstance(k, bool) or not isinstance(k, int | np.integer) or not 1 <= k <= N_STATE:
         raise ValueError(f"k (the number of Lyapunov exponents) must be an integer in 1..{N_STATE}, got {k!r}")
-    for name, v, lo in (("n_transient", n_transient, 0), ("n_periods", n_periods, 1)):
+    for name, v, lo in (("n_transient", n_transient, 0), ("n_periods", n_periods, 1), ("n_align", n_align, 0)):
         if isinstance(v, bool) or not isinstance(v, int | np.integer) or v < lo:
             raise ValueError(f"{name} must be an integer >= {lo}, got {v!r}")
     settings = _check_settings(settings)
@@ -387,16 +394,16 @@ def lyapunov(
     flat, shape = _flat(params, dtype)
     y0 = default_state(flat, dtype) if y0 is None else _check_y0(y0, shape, dtype).reshape(-1, N_STATE)
 
-    out = _lyapunov_batch(flat, y0, n_transient, n_periods, int(k), settings)
+    out = _lyapunov_batch(flat, y0, n_transient, n_periods, int(k), settings, int(n_align))
     return out.reshape(shape + (int(k),))
 
 
 @eqx.filter_jit
-def _lyapunov_batch(flat, y0, n_transient, n_periods, k, settings):
+def _lyapunov_batch(flat, y0, n_transient, n_periods, k, settings, n_align):
     def one(p, y):
         T = 2 * jnp.pi / p.omega
         return lyapunov_exponents(lambda y: period_map(p, y, 1, settings), y, n_transient=n_transient,
-                                  n_iter=n_periods, k=k, dt=T)  # fmt: skip
+                                  n_iter=n_periods, k=k, dt=T, n_align=n_align)  # fmt: skip
 
     return jax.vmap(one)(flat, y0)
 

@@ -9,7 +9,6 @@ import scipy.linalg
 from numpy.testing import assert_allclose
 
 import gearjax
-from gearjax._stability import bifurcation_type
 
 FINE = gearjax.SolverSettings(steps_per_period=2048, kernel="jax")
 
@@ -45,13 +44,17 @@ def test_linear_engaged_multipliers_equal_matrix_exponential(linear_orbit):
     assert float(orb.max_multiplier) < 1 and bool(orb.stable)
 
 
-def test_linear_engaged_lyapunov_is_largest_real_eigenvalue(linear_orbit):
-    p, orb = linear_orbit
-    A = np.asarray(jax.jacfwd(lambda y: gearjax.vector_field(0.0, y, p))(orb.y0))
+def test_linear_engaged_lyapunov_is_largest_real_eigenvalue():
+    # Stiffer shaft and bearing damping separate the least-damped pair from the next
+    # (-0.043 against -0.065), so the frame aligns within the n_align periods.
+    p = gearjax.GearParams(K1=0.0, F_e=0.0, eps=0.0, omega=2.0, dynamic_phi=0.0, Cb=5.0, Cbxy=5.0)
+    y0 = gearjax.default_state(p)
+    A = np.asarray(jax.jacfwd(lambda y: gearjax.vector_field(0.0, y, p))(y0))
     re = np.sort(np.linalg.eigvals(A).real)[::-1]
-    # The leading pair is complex: the sum of the first two exponents converges fast.
-    lam = np.asarray(gearjax.lyapunov(p, n_transient=0, n_periods=400, k=2, y0=orb.y0, settings=FINE))
-    assert_allclose(lam.mean(), re[0], rtol=2e-3)
+    assert re[0] == pytest.approx(re[1])  # a complex pair: the first two exponents are equal
+    lam = np.asarray(gearjax.lyapunov(p, n_transient=0, n_periods=200, n_align=100, k=2, y0=y0,
+                                      settings=gearjax.SolverSettings(kernel="jax")))
+    assert_allclose(lam, re[:2], rtol=2e-3)
 
 
 def _lorenz_step(y, h=0.01, n=100):
