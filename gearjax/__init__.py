@@ -25,11 +25,16 @@ _jax.config.update("jax_enable_x64", True)
 from ._analysis import MOTION_NAMES as MOTION_NAMES  # noqa: E402
 from ._analysis import AnalysisOptions as AnalysisOptions
 from ._analysis import ClassifyOptions as ClassifyOptions
+from ._analysis import StableRange as StableRange  # noqa: E402
+from ._analysis import Transition as Transition
+from ._analysis import analyse_points as analyse_points
 from ._analysis import classify as classify
 from ._analysis import distinct_points as distinct_points
+from ._analysis import locate_transitions as locate_transitions
 from ._analysis import motion_label as motion_label
 from ._analysis import period as period
 from ._analysis import sample_period as sample_period
+from ._analysis import stable_ranges as stable_ranges
 from ._design import GearDesign as GearDesign  # noqa: E402
 from ._design import involute_contact_ratio as involute_contact_ratio
 from ._design import mesh_stiffness_harmonics as mesh_stiffness_harmonics
@@ -47,8 +52,11 @@ from ._model import energy as energy
 from ._model import mesh_force as mesh_force
 from ._model import vector_field as vector_field
 from ._run import SweepResult as SweepResult  # noqa: E402
+from ._run import analyse as analyse
 from ._run import load as load
 from ._run import merge as merge
+from ._run import ranges as ranges
+from ._run import read_analysis as read_analysis
 from ._run import resume as resume
 from ._run import sweep as sweep
 from ._solve import RK4 as RK4  # noqa: E402

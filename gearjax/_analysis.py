@@ -239,12 +239,14 @@ class AnalysisOptions(NamedTuple):
     classify: ClassifyOptions = ClassifyOptions()
     n_lyapunov: int = 100
     newton_steps: int = 8
+    max_newton_period: int = 8
 
 
 def analysis_plan(samples, status, options: AnalysisOptions = AnalysisOptions()):
     """Per point, from the samples alone: the period to shoot for (`> 0`: Newton on a
-    period-n orbit; `0`: no period seen, the Lyapunov exponent decides; `-1`: nothing
-    to do, the point did not finish). Deterministic, so a resumed analysis forms the
+    period-n orbit; `0`: no period seen, or one longer than `max_newton_period`, so
+    tangent integration gives the exponent; `-1`: nothing to do, the point did not
+    finish). Deterministic, so a resumed analysis forms the
     same chunks."""
     s = np.asarray(samples, dtype=float)
     st = np.asarray(status)
@@ -253,7 +255,8 @@ def analysis_plan(samples, status, options: AnalysisOptions = AnalysisOptions())
         if st[i] != 0 or not np.all(np.isfinite(x)):
             continue
         n, settling = sample_period(x, options.classify)
-        plan[i] = n or settling
+        n = n or settling
+        plan[i] = n if n <= options.max_newton_period else 0
     return plan
 
 
@@ -269,6 +272,7 @@ def analysis_tasks(plan, omega, settings, batch_size: int = 256) -> list[tuple[s
     plan = np.asarray(plan)
     steps = np.asarray(settings.steps(np.asarray(omega, dtype=float)))
     tasks = []
+    # `plan` has already been capped at `max_newton_period` (see analysis_plan).
 
     def batches(kind, idx):
         idx = idx[np.argsort(-steps[idx], kind="stable")]

@@ -248,20 +248,21 @@ def write_chunk(path, index: int, points, samples, final, status) -> None:
         f.flush()
         f["chunk_done"][index] = 1
         f.flush()
-    _inject_fault_after_commit()
+    _inject_fault_after_commit("GEARJAX_FAULT_KILL_AFTER_CHUNKS")
 
 
-_commits_in_process = 0
+_commits_in_process: dict[str, int] = {}
 
 
-def _inject_fault_after_commit() -> None:
-    """Fault injection for tests: with `GEARJAX_FAULT_KILL_AFTER_CHUNKS=K` in the
-    environment, the process kills itself with SIGKILL right after committing its K-th
-    chunk, at a deterministic point of the run (no timing involved)."""
-    global _commits_in_process
-    _commits_in_process += 1
-    k = os.environ.get("GEARJAX_FAULT_KILL_AFTER_CHUNKS")
-    if k is not None and _commits_in_process == int(k):
+def _inject_fault_after_commit(variable: str) -> None:
+    """Fault injection for tests: with `variable=K` in the environment
+    (`GEARJAX_FAULT_KILL_AFTER_CHUNKS` for sweep chunks,
+    `GEARJAX_FAULT_KILL_AFTER_ANALYSIS_CHUNKS` for analysis chunks), the process kills
+    itself with SIGKILL right after committing its K-th chunk, at a deterministic
+    point of the run (no timing involved)."""
+    _commits_in_process[variable] = _commits_in_process.get(variable, 0) + 1
+    k = os.environ.get(variable)
+    if k is not None and _commits_in_process[variable] == int(k):
         os.kill(os.getpid(), signal.SIGKILL)
 
 
@@ -431,6 +432,8 @@ def write_analysis(path, rows, results: dict, done_index: int | None = None) -> 
         if done_index is not None:
             f["analysis_chunk_done"][done_index] = 1
             f.flush()
+    if done_index is not None:
+        _inject_fault_after_commit("GEARJAX_FAULT_KILL_AFTER_ANALYSIS_CHUNKS")
 
 
 def mark_analysis_complete(path) -> None:

@@ -348,7 +348,8 @@ def analyse(path, *, options: AnalysisOptions = AnalysisOptions(), chunk_size: i
     plan = _analysis.analysis_plan(rows_samples, rows_status, options)
     tasks = _analysis.analysis_tasks(plan, host.omega, settings, size)
     opts = {"classify": options.classify._asdict(), "n_lyapunov": options.n_lyapunov,
-            "newton_steps": options.newton_steps, "chunk_size": size}  # fmt: skip
+            "newton_steps": options.newton_steps, "max_newton_period": options.max_newton_period,
+            "chunk_size": size}  # fmt: skip
     finished = _io.prepare_analysis(path, n_chunks=len(tasks), options=opts, motion_names=MOTION_NAMES, redo=redo)
     kw = dict(settings=settings, options=options, batch_size=size, n_devices=n_dev)
     bar = _progress(sum(len(t[1]) for t, d in zip(tasks, finished) if not d), progress, "analyse")

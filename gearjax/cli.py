@@ -373,7 +373,7 @@ def _run_analysis(path, args, options, quiet) -> dict:
     t = time.perf_counter()
     try:
         res = analyse(path, options=options, devices=args.devices, redo=getattr(args, "redo", False),
-                      progress=None if not quiet else False)
+                      chunk_size=getattr(args, "batch_size", None), progress=None if not quiet else False)
     except (ValueError, TypeError) as e:
         raise CLIError(str(e)) from None
     if not quiet:
@@ -674,7 +674,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="samples repeat within RTOL of the attractor's size (default 1e-6)")
     p.add_argument("--lyapunov-tol", type=_positive_float, default=2e-3,
                    help="|lambda_1| below this counts as zero: quasi-periodic (default 2e-3)")
-    p.add_argument("--devices", type=_positive_int, help="devices to split each chunk over (default all)")
+    p.add_argument("--batch-size", type=_positive_int,
+                   help="points analysed together in one compiled batch (default 256)")
+    p.add_argument("--devices", type=_positive_int, help="devices to split each batch over (default all)")
     p.add_argument("--redo", action="store_true", help="replace an analysis made with other options")
     p.add_argument("--png", help="PNG output (default: the file name with .png)")
     p.add_argument("--no-png", action="store_true", help="do not plot")

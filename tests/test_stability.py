@@ -9,6 +9,7 @@ import scipy.linalg
 from numpy.testing import assert_allclose
 
 import gearjax
+from gearjax._stability import bifurcation_type
 
 FINE = gearjax.SolverSettings(steps_per_period=2048, kernel="jax")
 
@@ -118,3 +119,69 @@ def test_mathieu_tongue_matches_numpy_monodromy(omega, K1):
     ev = np.linalg.eigvals(m)
     assert_allclose(float(orb.max_multiplier), np.max(np.abs(ev)), rtol=1e-6)
     assert bool(orb.stable) == (np.max(np.abs(ev)) < 1)
+
+
+@pytest.fixture(scope="module")
+def period_one():
+    p = gearjax.GearParams(omega=2.4)
+    return p, gearjax.periodic_orbit(p)
+
+
+def test_period_one_orbit_is_a_fixed_point_of_the_sweep_map(period_one):
+    p, orb = period_one
+    assert bool(orb.converged) and bool(orb.stable)
+    # The sweep's own integrator, started on the orbit, comes back to it after one period.
+    s, y_end, st = gearjax.poincare_point(p, orb.y0, 0, 3, gearjax.SolverSettings())
+    assert int(st) == 0
+    assert_allclose(np.asarray(s), np.broadcast_to(np.asarray(orb.y0), (3, 34)), atol=1e-9)
+    # The sweep from MODEL.md's initial state settles onto it.
+    samples = np.asarray(gearjax.poincare_point(p, gearjax.default_state(p), 600, 1, gearjax.SolverSettings())[0])
+    assert_allclose(samples[0], np.asarray(orb.y0), atol=1e-6)
+
+
+def test_period_one_lyapunov_equals_log_multiplier_over_period(period_one):
+    p, orb = period_one
+    T = 2 * np.pi / 2.4
+    expected = np.log(float(orb.max_multiplier)) / T
+    lam = np.asarray(gearjax.lyapunov(p, n_transient=0, n_periods=300, n_align=300, k=2, y0=orb.y0))
+    # The leading multipliers are a complex pair: both exponents equal log|mu_1| / T.
+    assert_allclose(lam, [expected, expected], rtol=2e-2)
+
+
+def test_orbit_vmap_equals_loop_and_jit_equals_eager():
+    p = gearjax.GearParams(omega=np.array([2.2, 2.6]))
+    y0 = gearjax.settle(p, n_periods=200)
+    batched = gearjax.periodic_orbit(p, y0=y0)
+    for i in range(2):
+        one = gearjax.periodic_orbit(p[i], y0=y0[i])
+        assert_allclose(np.asarray(batched.y0[i]), np.asarray(one.y0), atol=1e-12)
+        assert_allclose(np.asarray(batched.multipliers[i]), np.asarray(one.multipliers), atol=1e-10)
+    f = jax.jit(jax.vmap(lambda w, y: gearjax.periodic_orbit(gearjax.GearParams(omega=w), y0=y).max_multiplier))
+    assert_allclose(np.asarray(f(jnp.array([2.2, 2.6]), y0)), np.asarray(batched.max_multiplier), rtol=1e-10)
+
+
+def test_bifurcation_types_and_description(period_one):
+    mu = jnp.array([1.01 + 0j, -1.01 + 0j, 0.6 + 0.8j])
+    assert np.asarray(bifurcation_type(mu)).tolist() == [0, 1, 2]
+    assert [gearjax.BIFURCATION_NAMES[k] for k in (0, 1, 2)] == ["fold", "period-doubling", "Neimark-Sacker"]
+    text = period_one[1].describe()
+    assert "stable period-1 orbit" in text and "Neimark-Sacker" in text  # its critical pair is complex
+
+
+@pytest.mark.parametrize(
+    "call, fragment",
+    [
+        (lambda: gearjax.periodic_orbit(gearjax.GearParams(), period=0), "period must be an integer >= 1"),
+        (lambda: gearjax.periodic_orbit(gearjax.GearParams(), period=1.5), "period must be an integer >= 1"),
+        (lambda: gearjax.periodic_orbit(gearjax.GearParams(), y0=np.zeros(5)), "last axis of length 34"),
+        (lambda: gearjax.lyapunov(gearjax.GearParams(), n_transient=0, n_periods=1, k=0), "k (the number"),
+        (lambda: gearjax.lyapunov(gearjax.GearParams(), n_transient=0, n_periods=1, k=35), "in 1..34"),
+        (lambda: gearjax.lyapunov(gearjax.GearParams(), n_transient=-1, n_periods=1), "n_transient must be"),
+        (lambda: gearjax.periodic_orbit(gearjax.GearParams(), settings=gearjax.SolverSettings(method="adaptive")),
+         "method must be 'rk4'"),
+    ],
+)
+def test_bad_input(call, fragment):
+    with pytest.raises(ValueError, match=None) as e:
+        call()
+    assert fragment in str(e.value)

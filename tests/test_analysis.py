@@ -1,0 +1,204 @@
+"""Motion classes on constructed sample sets and on known points; the analysis of a
+sweep file; stable ranges and located bifurcations."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+
+import h5py
+import numpy as np
+import pytest
+from numpy.testing import assert_allclose
+
+import gearjax
+from gearjax._analysis import (
+    CHAOTIC,
+    DIVERGED,
+    FAILED,
+    NOT_ANALYSED,
+    NOT_SETTLED,
+    PERIODIC,
+    QUASI_PERIODIC,
+    ClassifyOptions,
+    classify,
+    sample_period,
+)
+
+ENV = {**os.environ, "PYTHONUNBUFFERED": "1"}
+
+
+def run(*args, cwd=None, env=ENV):
+    return subprocess.run([sys.executable, "-m", "gearjax.cli", *args], capture_output=True, text=True,
+                          cwd=cwd, env=env, timeout=900)
+
+
+def _orbit_samples(period, n=100, comps=4, seed=0):
+    pts = np.random.default_rng(seed).standard_normal((period, comps))
+    return np.stack([pts[j % period] for j in range(n)])
+
+
+@pytest.mark.parametrize("n", [1, 2, 3, 7, 32])
+def test_period_n_is_found(n):
+    x = _orbit_samples(n)
+    assert sample_period(x) == (n, 0)
+    # Rounding-level noise does not hide it; noise above rtol of the attractor's size does.
+    noisy = x + 1e-9 * np.random.default_rng(1).standard_normal(x.shape)
+    assert sample_period(noisy)[0] == n
+    assert sample_period(x + 1e-3 * np.random.default_rng(2).standard_normal(x.shape))[0] == 0
+
+
+def test_tolerance_is_relative_to_the_attractor_size():
+    x = _orbit_samples(3)
+    for scale in (1e-6, 1.0, 1e4):
+        noisy = scale * (x + 1e-8 * np.random.default_rng(3).standard_normal(x.shape))
+        assert sample_period(noisy)[0] == 3
+
+
+def test_a_decaying_transient_is_not_settled():
+    j = np.arange(100)[:, None]
+    orbit = _orbit_samples(2)
+    # A transient decaying like the reference's least damped lateral mode (exp(-0.013 tau)
+    # at omega = 2, period pi): a drift of about 1e-3 over the record.
+    x = orbit + 1e-3 * np.exp(-0.013 * np.pi * j) * np.cos(0.4 * j)
+    assert sample_period(x) == (0, 2)
+    motion, period = classify(x[None], np.array([-0.013]))
+    assert motion[0] == NOT_SETTLED and period[0] == 2
+    # ... and once it has decayed below rtol it is periodic.
+    x = orbit + 1e-3 * np.exp(-0.013 * np.pi * (j + 1500)) * np.cos(0.4 * j)
+    assert sample_period(x) == (2, 0)
+
+
+def test_transient_turning_one_fifth_per_period_settles_onto_period_one():
+    # A decaying oscillation that turns by 2 pi / 5 per period nearly repeats at lag 5:
+    # that is a period-1 orbit being approached, not a period-5 one.
+    j = np.arange(100)[:, None]
+    x = np.ones((100, 3)) + 4e-7 * 0.99**j * np.cos(2 * np.pi * j / 5 + np.arange(3))
+    assert sample_period(x) == (0, 1)
+
+
+def test_classes_from_samples_and_exponent():
+    rng = np.random.default_rng(4)
+    periodic = _orbit_samples(4)
+    theta = 2 * np.pi * 0.5**0.5 * np.arange(100)
+    torus = np.stack([np.cos(theta), np.sin(theta), 0.3 * np.cos(2 * theta)], axis=1)  # an invariant circle
+    cloud = rng.standard_normal((100, 3))
+    samples = np.stack([periodic[:, :3], torus, cloud, cloud, torus])
+    lyap = np.array([-0.01, 1e-4, 0.05, np.nan, np.nan])
+    status = np.array([0, 0, 0, 0, 2])
+    motion, period = classify(samples, lyap, status)
+    assert motion.tolist() == [PERIODIC, QUASI_PERIODIC, CHAOTIC, NOT_ANALYSED, DIVERGED]
+    assert period.tolist() == [4, 0, 0, 0, 0]
+    m, _ = classify(samples[:1], None, np.array([4]))
+    assert m[0] == FAILED
+    m, _ = classify(samples[:1], None, np.array([-1]))
+    assert m[0] == NOT_ANALYSED
+    tight = ClassifyOptions(lyapunov_tol=1e-5)
+    assert classify(torus[None], np.array([1e-4]), options=tight)[0][0] == CHAOTIC
+    assert gearjax.motion_label(PERIODIC, 3) == "period-3" and gearjax.motion_label(CHAOTIC) == "chaotic"
+
+
+@pytest.fixture(scope="module")
+def analysed(tmp_path_factory):
+    """A small omega sweep through the period-1 range and its loss of stability."""
+    d = tmp_path_factory.mktemp("analyse")
+    out = d / "a.h5"
+    r = run("sweep", "--vary", "omega=1.45:2.5:12", "--transient", "300", "--record", "60", "--chunk-size", "4",
+            "--analyse", "-o", str(out))
+    assert r.returncode == 0, r.stderr
+    return out, r.stdout
+
+
+def test_analyse_writes_the_datasets(analysed):
+    out, stdout = analysed
+    assert "analyse: 12 points" in stdout and "period-1" in stdout
+    a = gearjax.read_analysis(out)
+    assert a["done"].all()
+    with h5py.File(out, "r") as f:
+        names = json.loads(f["motion"].attrs["names"])
+        assert names == list(gearjax.MOTION_NAMES)
+        for name in ("motion", "motion_period", "lyapunov", "max_multiplier"):
+            assert f[name].shape == (12,) and f[name].dims[0][0].name == "/point"
+    ok = a["motion"] == PERIODIC
+    assert ok.sum() >= 6
+    # Each periodic point's exponent is log|mu| / (n T) of its orbit.
+    omega = gearjax.load(out).values["omega"]
+    expected = np.log(a["max_multiplier"][ok]) * omega[ok] / (2 * np.pi * a["motion_period"][ok])
+    assert_allclose(a["lyapunov"][ok], expected)
+    # The orbit an independent call finds at one periodic point has that multiplier.
+    i = int(np.flatnonzero(ok & (a["motion_period"] == 1))[0])
+    data = gearjax.load(out)
+    orb = gearjax.periodic_orbit(gearjax.GearParams(omega=omega[i]), y0=data.final_state[i])
+    assert_allclose(float(orb.max_multiplier), a["max_multiplier"][i], rtol=1e-9)
+
+
+def test_analysis_reads_with_xarray(analysed):
+    xr = pytest.importorskip("xarray")
+    ds = xr.open_dataset(analysed[0], engine="h5netcdf", phony_dims="access")
+    assert ds["motion"].dims == ("point",) and ds["lyapunov"].sizes["point"] == 12
+
+
+def test_ranges_locates_the_stability_loss(analysed, tmp_path):
+    out, _ = analysed
+    js = tmp_path / "r.json"
+    r = run("ranges", str(out), "--json", str(js))
+    assert r.returncode == 0, r.stderr
+    assert "ranges of period-1" in r.stdout and "transitions:" in r.stdout
+    table = json.loads(js.read_text())
+    assert table["name"] == "omega" and table["ranges"]
+    refined = [t for t in table["transitions"] if t["kind"] in ("fold", "period-doubling", "Neimark-Sacker")]
+    for t in refined:
+        assert t["resolution"] <= 1e-6
+        # Independently: just inside the stable orbit's side |mu| < 1, just outside > 1 (or no orbit).
+        side = [e for e in table["ranges"] if e["lo_end"] == t or e["hi_end"] == t]
+        if not side:
+            continue
+        inside = t["value"] + (1e-5 if side[0]["lo_end"] == t else -1e-5)
+        outside = t["value"] - (1e-5 if side[0]["lo_end"] == t else -1e-5)
+        data = gearjax.load(out)
+        j = int(np.argmin(np.abs(data.values["omega"] - inside)))
+        mi = gearjax.periodic_orbit(gearjax.GearParams(omega=inside), y0=data.final_state[j])
+        mo = gearjax.periodic_orbit(gearjax.GearParams(omega=outside), y0=mi.y0)
+        assert bool(mi.stable)
+        assert not bool(mo.stable)
+
+
+def test_analyse_resumes_after_a_kill(tmp_path):
+    out = tmp_path / "k.h5"
+    r = run("sweep", "--vary", "omega=0.4:2.6:10", "--transient", "30", "--record", "40", "--no-png", "-q",
+            "-o", str(out))
+    assert r.returncode == 0, r.stderr
+    ref = tmp_path / "ref.h5"
+    ref.write_bytes(out.read_bytes())
+    env = {**ENV, "GEARJAX_FAULT_KILL_AFTER_ANALYSIS_CHUNKS": "1"}
+    r = run("analyse", str(out), "--no-png", "-q", "--batch-size", "4", env=env)
+    assert r.returncode == -signal.SIGKILL
+    part = gearjax._io.read_analysis_arrays(out)
+    assert gearjax.read_analysis(out)["done"].all() == False  # noqa: E712
+    assert np.isfinite(part["lyapunov"]).sum() >= 1
+    r = run("analyse", str(out), "--no-png", "-q", "--batch-size", "4")
+    assert r.returncode == 0, r.stderr
+    r = run("analyse", str(ref), "--no-png", "-q", "--batch-size", "4")
+    assert r.returncode == 0, r.stderr
+    a, b = gearjax.read_analysis(out), gearjax.read_analysis(ref)
+    for k in ("motion", "motion_period", "lyapunov", "max_multiplier", "bifurcation"):
+        np.testing.assert_array_equal(a[k], b[k])
+
+
+def test_analyse_bad_input(tmp_path, analysed):
+    txt = tmp_path / "x.h5"
+    txt.write_text("hello")
+    r = run("analyse", str(txt))
+    assert r.returncode != 0 and "not an HDF5 file" in r.stderr and len(r.stderr.strip().splitlines()) == 1
+    orbit = tmp_path / "o.h5"
+    r = run("orbit", "--set", "omega=2", "--transient", "1", "--periods", "1", "-o", str(orbit), "-q")
+    assert r.returncode == 0, r.stderr
+    r = run("analyse", str(orbit))
+    assert r.returncode != 0 and "not a 'sweep'" in r.stderr and len(r.stderr.strip().splitlines()) == 1
+    r = run("ranges", str(orbit))
+    assert r.returncode != 0 and len(r.stderr.strip().splitlines()) == 1
+    before = analysed[0].read_bytes()
+    r = run("analyse", str(analysed[0]), "--max-period", "0")
+    assert r.returncode != 0 and "max-period" in r.stderr
+    assert analysed[0].read_bytes() == before
