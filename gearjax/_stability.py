@@ -321,7 +321,7 @@ def lyapunov_exponents(
     towards the leading directions, then `n_iter` iterations over which the growth is
     averaged; the frame is re-orthonormalised by a QR decomposition after every
     iteration, and the exponents are the mean logarithms of the diagonal of $R$,
-    divided by `dt`. The estimate's error falls as $1/(n_\mathrm{iter}\,dt)$; `n_align`
+    divided by `dt`. The estimate's error falls as $1/(n_\\mathrm{iter}\\,dt)$; `n_align`
     removes the part that comes from the initial frame. Written for any map:
     a flow sampled every `dt` (one RK4 period of the gear model, or `dt` of the Lorenz
     system) is one user of it.

@@ -185,3 +185,25 @@ def test_bad_input(call, fragment):
     with pytest.raises(ValueError, match=None) as e:
         call()
     assert fragment in str(e.value)
+
+
+def test_chaotic_point_exponent_agrees_with_separation_of_two_trajectories():
+    # omega = 0.956 is in the broad chaotic band of the reference diagram (Fig. 9).
+    p = gearjax.GearParams(omega=0.956)
+    y = gearjax.settle(p, n_periods=300)
+    lam = float(np.asarray(gearjax.lyapunov(p, n_transient=0, n_periods=300, n_align=20, y0=y))[0])
+    assert lam > 0.02
+    # Independently: two trajectories 1e-10 apart, each integrated on its own by
+    # `simulate` (not through the tangent dynamics); the log of their distance at the
+    # Poincare samples grows at the largest exponent until it saturates.
+    T = 2 * np.pi / 0.956
+    rates = []
+    for seed in range(4):
+        v = np.random.default_rng(seed).standard_normal(34)
+        v *= 1e-10 / np.linalg.norm(v)
+        a = np.asarray(gearjax.simulate(p, n_periods=40, y0=y, samples_per_period=1).poincare)
+        b = np.asarray(gearjax.simulate(p, n_periods=40, y0=np.asarray(y) + v, samples_per_period=1).poincare)
+        d = np.linalg.norm(a - b, axis=1)
+        k = np.flatnonzero((d > 1e-8) & (d < 1e-3))
+        rates.append(np.polyfit(T * (k + 1), np.log(d[k]), 1)[0])
+    assert_allclose(np.median(rates), lam, rtol=0.35)
