@@ -74,7 +74,7 @@ def test_transient_turning_one_fifth_per_period_settles_onto_period_one():
     # A decaying oscillation that turns by 2 pi / 5 per period nearly repeats at lag 5:
     # that is a period-1 orbit being approached, not a period-5 one.
     j = np.arange(100)[:, None]
-    x = np.ones((100, 3)) + 4e-7 * 0.99**j * np.cos(2 * np.pi * j / 5 + np.arange(3))
+    x = np.ones((100, 3)) + 2e-6 * 0.999**j * np.cos(2 * np.pi * j / 5 + np.arange(3))
     assert sample_period(x) == (0, 1)
 
 
