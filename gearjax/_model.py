@@ -216,6 +216,7 @@ class GearParams(eqx.Module):
         concrete = {k: v for k, v in merged.items() if not _is_traced(v)}
         for name, value in concrete.items():
             _check_values(name, value)
+        _check_batch_shapes(concrete)
         if "rho" in concrete and "l0" in concrete:
             rho, l0 = np.broadcast_arrays(
                 np.asarray(concrete["rho"], float), np.asarray(concrete["l0"], float)
@@ -268,6 +269,25 @@ class GearParams(eqx.Module):
         """One point (or a sub-batch) of a batched `GearParams`."""
         b = self.broadcast(self.batch_shape)
         return _unchecked({n: getattr(b, n)[index] for n in PARAM_NAMES})
+
+
+def _check_batch_shapes(fields: dict[str, Any]) -> None:
+    """Raise `ValueError` naming the fields whose batch shapes do not broadcast."""
+    seen: list[tuple[str, tuple[int, ...]]] = []
+    shape: tuple[int, ...] = ()
+    for name, value in fields.items():
+        s = np.shape(value)
+        s = s[:-1] if name in WAVEFORM_NAMES else s
+        if not s:
+            continue
+        try:
+            shape = tuple(np.broadcast_shapes(shape, s))
+        except ValueError:
+            others = ", ".join(f"{n!r} {t}" for n, t in seen)
+            raise ValueError(
+                f"parameter {name!r} has batch shape {s}, which does not broadcast with {others}"
+            ) from None
+        seen.append((name, s))
 
 
 def _unchecked(fields: dict[str, Any]) -> GearParams:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import os
 import sys
 from collections.abc import Mapping
@@ -68,6 +69,73 @@ def _progress(total: int, enabled: bool | None, desc: str):
     return tqdm(total=total, unit="pt", desc=desc, dynamic_ncols=True, smoothing=0.3)
 
 
+def _planned_points(vary, mode: str, n_samples) -> int:
+    """How many points `make_points` will make, without making them (0 if unclear)."""
+    try:
+        if mode in ("sobol", "lhs"):
+            return int(n_samples)
+        sizes = [int(np.size(v)) for v in vary.values()]
+        return int(np.prod(sizes, dtype=object)) if mode == "grid" else max(sizes)
+    except (TypeError, ValueError, AttributeError):
+        return 0
+
+
+def _available_memory() -> int | None:
+    try:
+        with open("/proc/meminfo") as f:
+            for line in f:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except (OSError, ValueError, IndexError):
+        pass
+    try:
+        return os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+    except (OSError, ValueError, AttributeError):
+        return None
+
+
+def check_size(n_points: int, *, n_ic: int = 1, n_second: int = 1, n_record: int, n_comp: int = 34,
+               n_varied: int = 1, chunk_size: int = 256, path=None, keep_in_memory: bool = True) -> None:
+    """Refuse a sweep too large for this machine's memory or for the disk of `path`,
+    before anything is allocated, saying how large it is (one-line `ValueError` or
+    `OSError`)."""
+    n_points = int(n_points)
+    if n_points <= 0:
+        return
+    # The points' parameters (every field broadcast), initial states and bookkeeping;
+    # with keep_in_memory the results too. A rough lower bound, doubled for temporaries.
+    per_point = 8 * (40 + 2 * n_varied + 2 * 34 * n_ic)
+    if keep_in_memory:
+        per_point += 8 * n_second * (n_record * n_comp + 34)
+    need = 2 * n_points * per_point
+    avail = _available_memory()
+    if avail is not None and need > avail:
+        raise ValueError(f"the sweep is too large: {n_points} points need about {_io._human(need)} of memory, "
+                         f"{_io._human(avail)} available")
+    if path is not None:
+        n_chunks = -(-n_points // max(1, chunk_size))
+        _io.check_space(path, _io.sweep_file_nbytes(n_points, n_ic, n_second, n_record, n_comp, n_chunks,
+                                                    n_varied))
+
+
+def _connect(scheduler):
+    """A `distributed.Client` for `scheduler` (an address is connected to now, within
+    `GEARJAX_SCHEDULER_TIMEOUT` seconds, default 5), and whether it is ours to close."""
+    if scheduler is None or not isinstance(scheduler, str):
+        return scheduler, False
+    try:
+        from distributed import Client
+    except ImportError:
+        raise ValueError("a scheduler address needs dask.distributed (pip install 'gearjax[dask]')") from None
+    timeout = float(os.environ.get("GEARJAX_SCHEDULER_TIMEOUT", "5"))
+    try:
+        return Client(scheduler, timeout=timeout), True
+    except (OSError, TimeoutError, ValueError, TypeError) as e:
+        detail = str(e).splitlines()[0] if str(e) else type(e).__name__
+        raise ConnectionError(f"cannot reach the Dask scheduler at {scheduler} within {timeout:g} s "
+                              f"({detail})") from None
+
+
 def sweep(
     params: GearParams,
     vary: Mapping[str, object],
@@ -84,10 +152,12 @@ def sweep(
     settings: SolverSettings = SolverSettings(),
     devices: int | None = None,
     path=None,
+    overwrite: bool = False,
     keep_in_memory: bool = True,
     scheduler=None,
     shard: tuple[int, int] | None = None,
     progress: bool | None = None,
+    command_line: str | None = None,
 ) -> SweepResult:
     """Integrate many parameter points at once and take their Poincare sections.
 
@@ -109,18 +179,25 @@ def sweep(
     - `settings`: a [`SolverSettings`][]; must use `method="rk4"`.
     - `devices`: how many devices to split each chunk over (default all).
     - `path`: stream the results to this HDF5 file chunk by chunk (see ``docs/hdf5.md``);
-      an interrupted run finishes with [`resume`][].
+      an interrupted run finishes with [`resume`][]. One run writes a file at a time
+      (a second is refused while the first lives).
+    - `overwrite`: replace an existing `path` (default: refuse it).
     - `keep_in_memory`: also return the samples (default). With `False` (needs `path`)
       they only go to the file, so memory stays flat however many points there are.
     - `scheduler`: run the chunks on Dask distributed workers: a `distributed.Client`
-      or a scheduler address (``tcp://host:8786``). Each worker compiles once; results
-      stream back to `path`. `devices` is then the number of JAX devices per worker
-      (default 1).
+      or a scheduler address (``tcp://host:8786``), connected to before any work. Each
+      worker compiles once; results stream back to `path`. `devices` is then the
+      number of JAX devices per worker (default 1).
     - `shard`: `(i, n)` runs only the chunks `c` with `c % n == i` (Slurm array jobs and
       the like); [`merge`][] joins the `n` files into one.
     - `progress`: a progress bar per chunk (default: when stderr is a terminal).
+    - `command_line`: recorded in the file as its provenance (default `sys.argv`).
 
     **Returns:** a [`SweepResult`][].
+
+    Bad arguments, a sweep too large for memory or disk, an existing `path` and an
+    unreachable scheduler raise before any work. A failed write raises
+    [`gearjax._io.WriteFailed`][] (an `OSError`) saying how many chunks are safe.
     """
     if not isinstance(params, GearParams):
         raise TypeError(f"params must be a GearParams, got {type(params).__name__}")
@@ -131,10 +208,24 @@ def sweep(
         raise ValueError("keep_in_memory=False needs a path to stream the results to")
     if settings.method != "rk4":
         raise ValueError("sweep integrates with fixed steps per period: settings.method must be 'rk4'")
+    if path is not None:
+        path = Path(path)
+        if path.suffix not in (".h5", ".hdf5"):
+            raise ValueError(f"the sweep file must be named .h5 or .hdf5, got {str(path)!r}")
+        if path.is_dir():
+            raise IsADirectoryError(f"{path} is a directory")
+        if not path.parent.is_dir():
+            raise FileNotFoundError(f"directory {path.parent} does not exist")
+        if not os.access(path.parent, os.W_OK):
+            raise PermissionError(f"cannot write in {path.parent} (read-only or not permitted)")
+    comps = _sweep.check_components(components)
+    n_ic = 1 if y0 is None or np.ndim(y0) < 2 else int(np.shape(y0)[-2])
+    check_size(_planned_points(vary, mode, n_samples), n_ic=n_ic, n_second=2 if continuation else n_ic,
+               n_record=n_record, n_comp=34 if comps is None else len(comps), n_varied=len(vary or ()),
+               chunk_size=chunk_size, path=path, keep_in_memory=keep_in_memory)
     values, shape = _sweep.make_points(vary, mode, n_samples, seed)
     if continuation and (mode != "grid" or len(values) != 1):
         raise ValueError("continuation needs a 1-D grid: mode='grid' and one varied parameter")
-    comps = _sweep.check_components(components)
     batch = _sweep.batch_params(params, values)
     n_points = shape[0] if len(shape) == 1 else int(np.prod(shape))
     y0s = _sweep.initial_states(batch, y0, n_points)
@@ -165,23 +256,40 @@ def sweep(
         vary={k: (np.asarray(v, float).tolist() if mode in ("grid", "paired") else list(map(float, v)))
               for k, v in vary.items()},
     )  # fmt: skip
-    if path is not None:
-        path = Path(path)
-        if not path.parent.exists():
-            raise FileNotFoundError(f"directory {path.parent} does not exist")
-        _io.create_sweep_file(
-            path, spec=spec, values=values, y0s=y0s, n_record=n_record, components=comps,
-            n_chunks=n_chunks, chunk_size=n_points if continuation else chunk_size,
-            second_axis="direction" if continuation else ("" if single else "initial_condition"),
-            n_second=2 if continuation else y0s.shape[1], base_params=params, settings=settings,
-            devices=n_dev, shard=shard,
-        )  # fmt: skip
-    return _execute(batch, y0s, values, shape, spec, comps, settings, chunk_size, n_dev, path, progress,
-                    skip=skip, keep=keep_in_memory, scheduler=scheduler, fresh=True)
+    client, own_client = _connect(scheduler)
+    try:
+        if path is None:
+            return _execute(batch, y0s, values, shape, spec, comps, settings, chunk_size, n_dev, None, progress,
+                            skip=skip, keep=keep_in_memory, scheduler=client)
+        with _io.WriterLock(path, command_line):
+            _io.check_new_output(path, overwrite=overwrite)
+            _io.create_sweep_file(
+                path, spec=spec, values=values, y0s=y0s, n_record=n_record, components=comps,
+                n_chunks=n_chunks, chunk_size=n_points if continuation else chunk_size,
+                second_axis="direction" if continuation else ("" if single else "initial_condition"),
+                n_second=2 if continuation else y0s.shape[1], base_params=params, settings=settings,
+                point_chunk=_point_chunks(batch, settings, chunk_size, n_points, continuation),
+                devices=n_dev, shard=shard, command_line=command_line,
+            )  # fmt: skip
+            with _io.SweepWriter(path) as writer:
+                return _execute(batch, y0s, values, shape, spec, comps, settings, chunk_size, n_dev, writer,
+                                progress, skip=skip, keep=keep_in_memory, scheduler=client)
+    finally:
+        if own_client:
+            client.close()
 
 
-def _execute(batch, y0s, values, shape, spec, comps, settings, chunk_size, n_dev, path, progress, skip, keep=True,
-             scheduler=None, fresh=False):
+def _point_chunks(batch, settings, chunk_size, n_points, continuation) -> np.ndarray:
+    """The chunk of each point, as `_sweep.chunk_indices` forms them."""
+    out = np.zeros(n_points, dtype=np.int32)
+    if not continuation:
+        for k, idx in enumerate(_sweep.chunk_indices(np.asarray(batch.omega), settings, chunk_size)):
+            out[idx] = k
+    return out
+
+
+def _execute(batch, y0s, values, shape, spec, comps, settings, chunk_size, n_dev, writer, progress, skip, keep=True,
+             scheduler=None, prior=None):
     _enable_compilation_cache()
     n_points = y0s.shape[0]
     n_record = spec["n_record"]
@@ -191,12 +299,10 @@ def _execute(batch, y0s, values, shape, spec, comps, settings, chunk_size, n_dev
     poincare = np.full((n_points, n_second, n_record, n_comp), np.nan) if keep else None
     final = np.full((n_points, n_second, 34), np.nan) if keep else None
     status = np.full((n_points, n_second), _io.STATUS_NOT_RUN, dtype=np.int8)
-    if path is not None and skip and not fresh:
+    if prior is not None:
+        status = np.array(prior["status"])
         if keep:
-            old = _io.read_sweep(path)
-            poincare, final, status = old["poincare"], old["final_state"], old["status"]
-        else:
-            status = _io.read_status(path)
+            poincare, final = np.array(prior["poincare"]), np.array(prior["final_state"])
     n_chunks = -(-n_points // chunk_size)
     bar = _progress(n_points if not skip else (n_chunks - len(skip)) * chunk_size, progress, "sweep")
 
@@ -204,8 +310,8 @@ def _execute(batch, y0s, values, shape, spec, comps, settings, chunk_size, n_dev
         status[idx] = st
         if keep:
             poincare[idx], final[idx] = s, fs
-        if path is not None:
-            _io.write_chunk(path, index, idx, s, fs, st)
+        if writer is not None:
+            writer.commit(index, idx, s, fs, st)
         if bar is not None:
             bar.update(len(idx))
 
@@ -239,48 +345,77 @@ def _execute(batch, y0s, values, shape, spec, comps, settings, chunk_size, n_dev
         status = status[:, 0]
     return SweepResult(
         poincare=poincare, values=values, status=status, final_state=final, grid_shape=tuple(shape),
-        components=tuple(range(34)) if comps is None else comps, path=None if path is None else str(path),
+        components=tuple(range(34)) if comps is None else comps,
+        path=None if writer is None else str(writer.path),
     )  # fmt: skip
 
 
 def resume(path, *, devices: int | None = None, keep_in_memory: bool = True, scheduler=None,
-           progress: bool | None = None) -> SweepResult:
-    """Finish an interrupted sweep file: run the chunks not marked done.
+           progress: bool | None = None, command_line: str | None = None) -> SweepResult:
+    """Finish an interrupted sweep file: run the chunks not committed.
 
-    Everything needed is read from the file, and the chunks run on as many devices as
-    the original run used (unless `devices` says otherwise): the result equals that of
-    an uninterrupted run.
+    Everything needed is read from the file. Each chunk marked done is first checked
+    against its checksum, and one that does not match is redone; a shard file
+    (`sweep(..., shard=...)`) runs its own chunks only. The chunks run on as many
+    devices as the original run used (unless `devices` says otherwise), so the result
+    equals that of an uninterrupted run. Refused while another run writes the file.
     """
-    data = _io.read_sweep(path)
-    spec, settings = data["spec"], data["settings"]
-    values = data["values"]
-    base = GearParams(**{k: v for k, v in data["base_params"].items()})
-    batch = _sweep.batch_params(base, values)
-    comps = tuple(data["components"])
-    comps = None if comps == tuple(range(34)) else comps
-    chunk_size = int(data["attrs"]["chunk_size"])
-    # The same chunks on the same number of devices run the very same compiled code,
-    # so the resumed points equal those of an uninterrupted run bit for bit.
-    n_dev = int(data["attrs"].get("devices", len(jax.devices()))) if devices is None else int(devices)
-    n_dev = min(n_dev, len(jax.devices()))
-    done = tuple(int(i) for i in np.flatnonzero(data["chunk_done"]))
-    return _execute(batch, data["initial_state"], values, tuple(spec["grid_shape"]), spec, comps, settings,
-                    chunk_size, n_dev, Path(path), progress, skip=done, keep=keep_in_memory,
-                    scheduler=scheduler)  # fmt: skip
+    path = Path(path)
+    client, own_client = _connect(scheduler)
+    try:
+        with _io.WriterLock(path, command_line):
+            done, bad = _io.verify_chunks(path)
+            data = _io.read_sweep(path, damaged="mask") if keep_in_memory else \
+                _io.read_sweep(path, components=(), damaged="mask")
+            with _io.SweepWriter(path, redo=bad) as writer:
+                spec, settings, attrs = data["spec"], data["settings"], data["attrs"]
+                values = data["values"]
+                base = GearParams(**{k: v for k, v in data["base_params"].items()})
+                batch = _sweep.batch_params(base, values)
+                comps = tuple(data["recorded"])
+                comps = None if comps == tuple(range(34)) else comps
+                chunk_size = int(attrs["chunk_size"])
+                n_points = len(next(iter(values.values())))
+                planned = _point_chunks(batch, settings, chunk_size, n_points, spec["continuation"])
+                if not np.array_equal(planned, data["point_chunk"]):
+                    raise ValueError(f"{path} was written by a gearjax that forms its chunks differently; "
+                                     "resume it with that version")
+                # The same chunks on the same number of devices run the very same compiled
+                # code, so the resumed points equal those of an uninterrupted run bit for bit.
+                n_dev = int(attrs.get("devices", len(jax.devices()))) if devices is None else int(devices)
+                n_dev = min(n_dev, len(jax.devices()))
+                committed = set(np.flatnonzero(done).tolist()) - set(bad)
+                shard = json.loads(attrs["shard"]) if "shard" in attrs else None
+                n_chunks = len(done)
+                others = set() if shard is None else {c for c in range(n_chunks) if c % shard[1] != shard[0]}
+                skip = tuple(sorted(committed | others))
+                if keep_in_memory:
+                    prior = data
+                else:
+                    prior = {"status": data["status"]}
+                return _execute(batch, data["initial_state"], values, tuple(spec["grid_shape"]), spec, comps,
+                                settings, chunk_size, n_dev, writer, progress, skip=skip, keep=keep_in_memory,
+                                scheduler=client, prior=prior)  # fmt: skip
+    finally:
+        if own_client:
+            client.close()
 
 
-def merge(paths, output) -> SweepResult:
+def merge(paths, output, *, overwrite: bool = False, command_line: str | None = None) -> SweepResult:
     """Join the shard files of one sweep (`sweep(..., shard=(i, n))`) into one file.
 
-    The shards must describe the same sweep (parameters, grid, solver, chunks); each
-    point is taken from the shard that ran it. The result equals a single run's.
+    The shards must describe the same sweep (parameters, grid, solver, chunks) and must
+    not overlap; each point is taken from the shard that ran it, and per-point datasets
+    added later are merged the same way. The result equals a single run's. An existing
+    `output` is refused unless `overwrite`.
     """
-    _io.merge_sweep_files([Path(p) for p in paths], Path(output))
+    _io.merge_sweep_files([Path(p) for p in paths], Path(output), overwrite=overwrite, command_line=command_line)
     return load(output)
 
 
 def load(path) -> SweepResult:
-    """Read a sweep file back as a [`SweepResult`][]."""
+    """Read a sweep file back as a [`SweepResult`][]: its committed chunks (others read
+    as not run), checked against their checksums (a damaged file raises)."""
     data = _io.read_sweep(path)
     pc, st, fs = data["poincare"], data["status"], data["final_state"]
     if data["spec"].get("single"):

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import time
 from pathlib import Path
@@ -38,7 +39,7 @@ def _params_from_sets(sets: list[str], base: dict | None = None):
     try:
         return GearParams(**values)
     except ValueError as e:
-        raise CLIError(str(e)) from None
+        raise CLIError(_one_line(e)) from None
 
 
 def _settings(args):
@@ -47,9 +48,9 @@ def _settings(args):
     kw = {}
     if getattr(args, "method", None):
         kw["method"] = args.method
-    if getattr(args, "steps_per_period", None):
+    if getattr(args, "steps_per_period", None) is not None:
         kw["steps_per_period"] = args.steps_per_period
-    if getattr(args, "max_step", None):
+    if getattr(args, "max_step", None) is not None:
         kw["max_step"] = args.max_step
     if getattr(args, "float32", False):
         kw["dtype"] = "float32"
@@ -58,7 +59,7 @@ def _settings(args):
     try:
         return SolverSettings(**kw)
     except ValueError as e:
-        raise CLIError(str(e)) from None
+        raise CLIError(_one_line(e)) from None
 
 
 def _positive_int(text: str) -> int:
@@ -103,8 +104,8 @@ def cmd_orbit(args) -> int:
         base = _point_from_sweep(args.from_sweep, args.point)
     params = _params_from_sets(args.set, base)
     settings = _settings(args)
-    out = Path(args.output)
-    png = Path(args.png) if args.png else out.with_suffix(".png")
+    out = _h5_path(args.output)
+    png = _png_path(args.png) if args.png else out.with_suffix(".png")
     t = time.perf_counter()
     if args.transient:
         warm = simulate(params, n_periods=args.transient, samples_per_period=1, settings=settings)
@@ -116,7 +117,7 @@ def cmd_orbit(args) -> int:
     )
     orbit.ys.block_until_ready()
     elapsed = time.perf_counter() - t
-    _io.write_orbit(out, orbit, n_transient=args.transient)
+    _io.write_orbit(out, orbit, n_transient=args.transient, command_line=args.command_line)
     title = f"ω = {float(params.omega):g}, last {args.periods} of {args.transient + args.periods} periods"
     fig = plot.orbit_figure(orbit.ts, orbit.ys, orbit.poincare, omega=float(params.omega), title=title)
     plot.save(fig, png)
@@ -133,7 +134,7 @@ def _point_from_sweep(path, index):
     try:
         return _io.sweep_point_params(path, index)
     except (FileNotFoundError, _io.NotAGearjaxFile, IndexError, KeyError) as e:
-        raise CLIError(str(e)) from None
+        raise CLIError(_one_line(e)) from None
 
 
 def cmd_params(args) -> int:
@@ -168,6 +169,20 @@ PRESETS: dict[str, dict] = {
         vary={"omega": "0.1:3.0:120", "F_e": "0:2:60"}, set={}, transient=200, record=64,
     ),
 }
+
+
+def _range_count(name: str, text: str, mode: str) -> int:
+    """How many values `parse_values` will make of one --vary, without making them."""
+    text = str(text).strip()
+    if ":" in text and mode not in ("sobol", "lhs"):
+        parts = text.split(":")
+        if len(parts) == 3:
+            try:
+                return max(0, int(parts[2].strip()))
+            except ValueError:
+                return 0
+        return 0
+    return len([v for v in text.split(",") if v.strip()])
 
 
 def parse_values(name: str, text: str, mode: str):
@@ -205,23 +220,91 @@ def parse_values(name: str, text: str, mode: str):
     return np.asarray(vals)
 
 
+_CONFIG_INTS = {"transient": 0, "record": 1, "samples": 1, "seed": 0, "chunk_size": 1, "ics": 1}
+
+
+def _is_number(v) -> bool:
+    return isinstance(v, int | float) and not isinstance(v, bool)
+
+
+def _check_config(p: Path, cfg: dict) -> None:
+    """The type of each key of a config file, named when wrong."""
+    where = f"config file {p}"
+    for k, v in cfg.items():
+        if k in _CONFIG_INTS:
+            lo = _CONFIG_INTS[k]
+            if not (isinstance(v, int) and not isinstance(v, bool) and v >= lo):
+                raise CLIError(f"{where}: {k!r} must be an integer >= {lo}, got {v!r}")
+        elif k in ("mode", "output", "preset"):
+            if not isinstance(v, str):
+                raise CLIError(f"{where}: {k!r} must be a string, got {v!r}")
+        elif k == "continuation":
+            if not isinstance(v, bool):
+                raise CLIError(f"{where}: 'continuation' must be true or false, got {v!r}")
+        elif k == "components":
+            if not (isinstance(v, str) or (isinstance(v, list) and all(isinstance(c, str | int) for c in v))):
+                raise CLIError(f"{where}: 'components' must be a string such as \"X,dX\" or a list, got {v!r}")
+        elif k == "vary":
+            if not isinstance(v, dict):
+                raise CLIError(f"{where}: 'vary' must be a table")
+            for n, r in v.items():
+                if not (isinstance(r, str) or (isinstance(r, list) and r and all(_is_number(x) for x in r))):
+                    raise CLIError(f"{where}: vary.{n} must be a range string such as \"0.1:3:100\" or a list of "
+                                   f"numbers, got {r!r}")
+        elif k == "set":
+            if not isinstance(v, dict):
+                raise CLIError(f"{where}: 'set' must be a table")
+            for n, x in v.items():
+                if not _is_number(x):
+                    raise CLIError(f"{where}: set.{n} must be a number, got {x!r}")
+    if "mode" in cfg and cfg["mode"] not in ("grid", "paired", "sobol", "lhs"):
+        raise CLIError(f"{where}: 'mode' must be grid, paired, sobol or lhs, got {cfg['mode']!r}")
+
+
 def _load_config(path) -> dict:
     import tomllib
 
     p = Path(path)
-    if not p.exists():
+    if not p.is_file():
         raise CLIError(f"config file {p} does not exist")
     try:
         with open(p, "rb") as f:
             cfg = tomllib.load(f)
     except tomllib.TOMLDecodeError as e:
         raise CLIError(f"config file {p} is not valid TOML: {e}") from None
+    except (OSError, UnicodeDecodeError) as e:
+        raise CLIError(f"config file {p} cannot be read: {e}") from None
     known = {"vary", "set", "transient", "record", "mode", "samples", "seed", "components", "chunk_size",
              "output", "continuation", "ics", "preset"}
     unknown = sorted(set(cfg) - known)
     if unknown:
         raise CLIError(f"config file {p}: unknown key(s) {', '.join(unknown)}; known: {', '.join(sorted(known))}")
+    _check_config(p, cfg)
     return cfg
+
+
+def _h5_path(text) -> Path:
+    out = Path(text)
+    if out.suffix not in (".h5", ".hdf5"):
+        raise CLIError(f"-o {text}: the output must be an .h5 or .hdf5 file")
+    if out.is_dir():
+        raise CLIError(f"-o {text}: is a directory")
+    if not out.parent.is_dir():
+        raise CLIError(f"directory {out.parent} does not exist")
+    if not os.access(out.parent, os.W_OK):
+        raise CLIError(f"cannot write in {out.parent} (read-only or not permitted)")
+    return out
+
+
+def _png_path(text) -> Path:
+    png = Path(text)
+    if png.suffix != ".png":
+        raise CLIError(f"--png {text}: the figure must be a .png file")
+    if png.is_dir():
+        raise CLIError(f"--png {text}: is a directory")
+    if not png.parent.is_dir():
+        raise CLIError(f"directory {png.parent} does not exist")
+    return png
 
 
 def _sweep_request(args) -> dict:
@@ -238,11 +321,12 @@ def _sweep_request(args) -> dict:
             raise CLIError(f"unknown preset {preset!r}; presets: {', '.join(PRESETS)}")
         pr = PRESETS[preset]
         req.update(vary=dict(pr["vary"]), set=dict(pr["set"]), transient=pr["transient"], record=pr["record"])
+    user_set = set()
     for k, v in cfg.items():
         if k in ("vary", "set"):
-            if not isinstance(v, dict):
-                raise CLIError(f"config key {k!r} must be a table")
             req[k] = dict(v) if k == "vary" else {**req[k], **v}
+            if k == "set":
+                user_set |= set(v)
         elif k != "preset":
             req[k] = v
     if args.vary:
@@ -251,10 +335,17 @@ def _sweep_request(args) -> dict:
             if "=" not in item:
                 raise CLIError(f"--vary expects NAME=RANGE, got {item!r}")
             name, text = (t.strip() for t in item.split("=", 1))
+            if name in req["vary"]:
+                raise CLIError(f"--vary {name} is given twice")
             req["vary"][name] = text
+    flag_set = set()
     for s in args.set or []:
         k, v = parse_assignment(s)
+        if k in flag_set:
+            raise CLIError(f"--set {k} is given twice")
         req["set"][k] = v
+        flag_set.add(k)
+    user_set |= flag_set
     for flag, key in (("transient", "transient"), ("record", "record"), ("mode", "mode"), ("samples", "samples"),
                       ("seed", "seed"), ("chunk_size", "chunk_size"), ("output", "output"), ("ics", "ics")):
         v = getattr(args, flag)
@@ -264,12 +355,39 @@ def _sweep_request(args) -> dict:
         req["continuation"] = True
     if args.components:
         req["components"] = [c.strip() for c in args.components.split(",") if c.strip()]
+    elif isinstance(req["components"], str):
+        req["components"] = [c.strip() for c in req["components"].split(",") if c.strip()]
     for name in req["vary"]:
         if name not in PARAM_NAMES:
             raise CLIError(f"unknown parameter {name!r} in --vary; see `gearjax params`")
+        if name in user_set:
+            raise CLIError(f"{name} is both varied (--vary) and fixed (--set); give one of them")
+        req["set"].pop(name, None)  # a preset's fixed value gives way to the varied one
     for name in req["set"]:
         if name not in PARAM_NAMES:
             raise CLIError(f"unknown parameter {name!r} in set; see `gearjax params`")
+    if req["mode"] not in ("grid", "paired", "sobol", "lhs"):
+        raise CLIError(f"mode must be grid, paired, sobol or lhs, got {req['mode']!r}")
+    req["output"] = _h5_path(req["output"])
+    # Refuse a grid too large for this machine before making its values.
+    counts = [len(t) if not isinstance(t, str) else _range_count(n, t, req["mode"]) for n, t in req["vary"].items()]
+    if req["mode"] in ("sobol", "lhs"):
+        n_points = int(req["samples"] or 0)
+    elif req["mode"] == "paired":
+        n_points = max(counts, default=0)
+    else:
+        n_points = 1
+        for c in counts:
+            n_points *= c
+    from ._run import check_size
+
+    n_ic = int(req["ics"])
+    try:
+        check_size(n_points, n_ic=n_ic, n_second=2 if req["continuation"] else n_ic, n_record=int(req["record"]),
+                   n_comp=len(req["components"]) if req["components"] else 34, n_varied=len(req["vary"]),
+                   chunk_size=int(req["chunk_size"]), path=req["output"], keep_in_memory=False)
+    except (ValueError, OSError) as e:
+        raise CLIError(_one_line(e)) from None
     req["vary"] = {n: parse_values(n, t, req["mode"]) if isinstance(t, str) else t for n, t in req["vary"].items()}
     return req
 
@@ -289,27 +407,58 @@ def _initial_conditions(params, n_ic: int, seed: int):
     return ics
 
 
+# Flags that define a run: --resume takes them from the file instead.
+_RUN_FLAGS = (("vary", "--vary"), ("set", "--set"), ("mode", "--mode"), ("samples", "--samples"),
+              ("seed", "--seed"), ("transient", "--transient"), ("record", "--record"),
+              ("components", "--components"), ("ics", "--ics"), ("continuation", "--continuation"),
+              ("chunk_size", "--chunk-size"), ("config", "--config"), ("preset", "--preset"), ("shard", "--shard"),
+              ("method", "--method"), ("steps_per_period", "--steps-per-period"), ("max_step", "--max-step"),
+              ("float32", "--float32"), ("kernel", "--kernel"), ("overwrite", "--overwrite"))
+
+_SHORT_STATUS = {-1: "not run", 0: "ok", 1: "non-finite", 2: "diverged", 3: "step limit", 4: "solver failed"}
+
+
+def _status_counts(status) -> str:
+    import numpy as np
+
+    values, counts = np.unique(np.asarray(status), return_counts=True)
+    return ", ".join(f"{int(c)} {_SHORT_STATUS.get(int(v), f'status {int(v)}')}" for v, c in zip(values, counts))
+
+
 def cmd_sweep(args) -> int:
+    import numpy as np
+
     from . import _io, plot
     from ._run import resume, sweep
 
     if args.resume:
-        out = Path(args.output or "bifurcation.h5")
+        given = [flag for dest, flag in _RUN_FLAGS if getattr(args, dest, None) not in (None, False, [])]
+        if given:
+            raise CLIError(f"--resume takes the run from the file: {', '.join(given)} would change it "
+                           "(start a new run with --overwrite instead)")
+        out = _h5_path(args.output or "bifurcation.h5")
+        png = _png_path(args.png) if args.png else None
         try:
-            with _io.open_gearjax(out, kind="sweep"):
-                pass
-        except (FileNotFoundError, _io.NotAGearjaxFile) as e:
-            raise CLIError(str(e)) from None
+            done, bad = _io.verify_chunks(out)
+        except (OSError, _io.NotAGearjaxFile) as e:
+            raise CLIError(_one_line(e)) from None
+        if bad and not args.quiet:
+            print(f"gearjax sweep: note: chunk(s) {', '.join(map(str, bad))} of {out} do not match their "
+                  "checksums: they are redone", file=sys.stderr)
         t = time.perf_counter()
-        result = resume(out, progress=None if not args.quiet else False, devices=args.devices, keep_in_memory=False,
-                        scheduler=args.scheduler)
+        try:
+            result = resume(out, progress=None if not args.quiet else False, devices=args.devices,
+                            keep_in_memory=False, scheduler=args.scheduler, command_line=args.command_line)
+        except (ValueError, TypeError) as e:
+            raise CLIError(_one_line(e)) from None
+        partial = bool(np.any(np.asarray(result.status) == _io.STATUS_NOT_RUN))
     else:
         req = _sweep_request(args)
         params = _params_from_sets([f"{k}={v}" for k, v in req["set"].items()])
         settings = _settings(args)
-        out = Path(req["output"])
-        if not out.parent.exists():
-            raise CLIError(f"directory {out.parent} does not exist")
+        out = req["output"]
+        png = _png_path(args.png) if args.png else None
+        shard = _parse_shard(args.shard)
         y0 = _initial_conditions(params, int(req["ics"]), int(req["seed"]))
         t = time.perf_counter()
         try:
@@ -318,25 +467,32 @@ def cmd_sweep(args) -> int:
                 mode=req["mode"], n_samples=req["samples"], seed=int(req["seed"]),
                 components=req["components"], y0=y0, continuation=bool(req["continuation"]),
                 chunk_size=int(req["chunk_size"]), settings=settings, devices=args.devices, path=out,
-                keep_in_memory=False, progress=None if not args.quiet else False,
-                scheduler=args.scheduler, shard=_parse_shard(args.shard),
+                overwrite=args.overwrite, keep_in_memory=False, progress=None if not args.quiet else False,
+                scheduler=args.scheduler, shard=shard, command_line=args.command_line,
             )  # fmt: skip
         except (ValueError, TypeError) as e:
-            raise CLIError(str(e)) from None
+            raise CLIError(_one_line(e)) from None
+        partial = shard is not None
     elapsed = time.perf_counter() - t
-    import numpy as np
-
-    n_points = result.status.shape[0]
-    bad = int(np.sum(result.status != 0))
-    partial = getattr(args, "shard", None) is not None
-    png = args.png or (None if args.no_png or partial else str(out.with_suffix(".png")))
+    status = np.asarray(result.status)
+    n_points = status.shape[0]
+    if png is None and not args.no_png and not partial:
+        png = out.with_suffix(".png")
     if png:
-        fig = plot.sweep_figure(_io.read_sweep(out, components=[0, 17], states=False))
-        plot.save(fig, png)
+        try:
+            fig = plot.sweep_figure(_io.read_sweep(out, components=[0, 17], states=False))
+            plot.save(fig, png)
+        except OSError as e:
+            print(f"gearjax sweep: error: could not write {png} ({e.strerror or e}); {out} is complete",
+                  file=sys.stderr)
+            return 1
     if not args.quiet:
-        print(f"sweep: {n_points} points in {elapsed:.1f} s ({n_points / elapsed:.1f} points/s), "
-              f"{bad} point(s) failed")
+        per = "" if status.ndim == 1 else f" x {status.shape[1]} {'directions' if status.shape[1] == 2 else 'runs'}"
+        print(f"sweep: {n_points} points{per} in {elapsed:.1f} s ({n_points / max(elapsed, 1e-9):.1f} points/s): "
+              f"{_status_counts(status)}")
         print(f"wrote {out}" + (f" and {png}" if png else ""))
+    if args.strict and np.any((status != 0) & (status != _io.STATUS_NOT_RUN)):
+        return 1
     return 0
 
 
@@ -353,18 +509,19 @@ def _parse_shard(text):
 
 
 def cmd_merge(args) -> int:
+    import numpy as np
+
     from . import _io
     from ._run import merge
 
+    out = _h5_path(args.output)
     try:
-        result = merge(args.files, args.output)
-    except (FileNotFoundError, _io.NotAGearjaxFile, ValueError) as e:
-        raise CLIError(str(e)) from None
-    import numpy as np
-
+        result = merge(args.files, out, overwrite=args.overwrite, command_line=args.command_line)
+    except (OSError, _io.NotAGearjaxFile, ValueError) as e:
+        raise CLIError(_one_line(e)) from None
     st = np.asarray(result.status).reshape(len(result.status), -1)
     missing = int(np.sum(np.any(st == _io.STATUS_NOT_RUN, axis=1)))
-    print(f"merged {len(args.files)} files into {args.output}" + (f"; {missing} points not run" if missing else ""))
+    print(f"merged {len(args.files)} files into {out}" + (f"; {missing} points not run" if missing else ""))
     return 0
 
 
@@ -372,27 +529,29 @@ def cmd_plot(args) -> int:
     from . import _io, plot
 
     try:
-        with _io.open_gearjax(args.file) as f:
-            kind = f.attrs["kind"]
-    except (FileNotFoundError, _io.NotAGearjaxFile) as e:
-        raise CLIError(str(e)) from None
-    out = Path(args.output) if args.output else Path(args.file).with_suffix(".png")
+        kind = _io.file_kind(args.file)
+    except (OSError, _io.NotAGearjaxFile) as e:
+        raise CLIError(_one_line(e)) from None
+    out = _png_path(args.output) if args.output else Path(args.file).with_suffix(".png")
     from ._model import STATE_LABELS
 
     if args.component not in STATE_LABELS:
         raise CLIError(f"unknown state component {args.component!r}; known: {', '.join(STATE_LABELS)}")
     comp = STATE_LABELS.index(args.component)
-    if kind == "sweep":
-        data = _io.read_sweep(args.file, components=[comp, 0, 17], states=False)
-        if comp not in data["components"]:
-            raise CLIError(f"component {args.component!r} was not recorded in {args.file}")
-        fig = plot.sweep_figure(data, component=comp)
-    else:
-        data = _io.read_orbit(args.file)
-        if comp >= 17:
-            raise CLIError("orbit plots take a displacement component (the velocity is drawn against it)")
-        fig = plot.orbit_figure(data["ts"], data["ys"], data["poincare"], omega=float(data["params"].omega),
-                                component=comp)
+    try:
+        if kind == "sweep":
+            data = _io.read_sweep(args.file, components=[comp, 0, 17], states=False)
+            if comp not in data["components"]:
+                raise CLIError(f"component {args.component!r} was not recorded in {args.file}")
+            fig = plot.sweep_figure(data, component=comp)
+        else:
+            data = _io.read_orbit(args.file)
+            if comp >= 17:
+                raise CLIError("orbit plots take a displacement component (the velocity is drawn against it)")
+            fig = plot.orbit_figure(data["ts"], data["ys"], data["poincare"], omega=float(data["params"].omega),
+                                    component=comp)
+    except _io.NotAGearjaxFile as e:
+        raise CLIError(_one_line(e)) from None
     plot.save(fig, out)
     print(f"wrote {out}")
     return 0
@@ -404,55 +563,65 @@ def cmd_info(args) -> int:
     import numpy as np
 
     from . import _io
-    from ._solve import STATUS_NAMES
 
     try:
-        f = _io.open_gearjax(args.file)
-    except (FileNotFoundError, _io.NotAGearjaxFile) as e:
-        raise CLIError(str(e)) from None
-    with f:
-        a = dict(f.attrs)
-        kind = a["kind"]
-        print(f"{args.file}: gearjax {kind} (format {a['format_version']})")
-        print(f"  created {a['created']} by gearjax {a['version_gearjax']}, jax {a['version_jax']}, "
-              f"diffrax {a['version_diffrax']}, numpy {a['version_numpy']}"
-              + (f", commit {a['git_commit'][:10]}" if a.get("git_commit") else ""))
-        print(f"  command: {a['command_line']}")
-        changed = []
-        for k, ref in REFERENCE.items():
-            key = f"param_{k}"
-            if key in a and not np.isclose(float(a[key]), ref, rtol=1e-12, atol=0):
-                changed.append(f"{k}={float(a[key]):g}")
-        print("  fixed parameters: reference" + (" except " + ", ".join(changed) if changed else ""))
-        print(f"  solver: {a['solver_method']}, >= {a['solver_steps_per_period']} steps/period, "
-              f"max step {a['solver_max_step']}, {a['solver_dtype']}")
-        if kind == "sweep":
-            varied = json.loads(a["varied"])
-            print(f"  {a['n_points']} points, mode {json.loads(a['mode'])}, grid {json.loads(a['grid_shape'])}, "
-                  f"{json.loads(a['n_transient'])} transient + {json.loads(a['n_record'])} recorded periods")
-            for n in varied:
-                v = f[n][...]
-                print(f"  varied {n} ({DESCRIPTIONS.get(n, '')}): {v.min():g} .. {v.max():g}")
-            pc = f["poincare"]
-            names = json.loads(f["state"].attrs["names"])
-            dims = ", ".join(d for d in ("point", a["second_axis"], "sample", "state") if d)
-            print(f"  poincare {pc.shape} ({dims}); components {', '.join(names)}")
-            done = f["chunk_done"][...]
-            more = "" if done.all() else " (finish it with --resume)"
-            print(f"  chunks done: {int(done.sum())} of {len(done)}{more}")
-            st = f["status"][...]
-            counts = {int(k): int(c) for k, c in zip(*np.unique(st, return_counts=True))}
-            desc = ", ".join(f"{c} {STATUS_NAMES.get(k, 'not run')}" for k, c in counts.items())
-            print(f"  status: {desc}")
-        else:
-            print(f"  omega {float(a['param_omega']):g}: {f['ys'].shape[0]} samples, "
-                  f"{f['poincare'].shape[0]} periods after {a['n_transient']} transient; "
-                  f"status {STATUS_NAMES[int(a['status'])]}")
+        s = _io.summary(args.file)
+    except (OSError, _io.NotAGearjaxFile) as e:
+        raise CLIError(_one_line(e)) from None
+    a, kind = s["attrs"], s["kind"]
+
+    def attr(key, default="?"):
+        return a.get(key, default)
+
+    print(f"{args.file}: gearjax {kind} (format {attr('format_version')})")
+    print(f"  created {attr('created')} by gearjax {attr('version_gearjax')}, jax {attr('version_jax')}, "
+          f"diffrax {attr('version_diffrax')}, numpy {attr('version_numpy')}"
+          + (f", commit {a['git_commit'][:10]}" if a.get("git_commit") else ""))
+    print(f"  command: {attr('command_line')}")
+    changed = []
+    for k, ref in REFERENCE.items():
+        key = f"param_{k}"
+        if key in a and not np.isclose(float(a[key]), ref, rtol=1e-12, atol=0):
+            changed.append(f"{k}={float(a[key]):g}")
+    print("  fixed parameters: reference" + (" except " + ", ".join(changed) if changed else ""))
+    print(f"  solver: {attr('solver_method')}, >= {attr('solver_steps_per_period')} steps/period, "
+          f"max step {attr('solver_max_step')}, {attr('solver_dtype')}")
+    if kind == "sweep":
+        print(f"  {attr('n_points')} points, mode {json.loads(attr('mode', 'null'))}, "
+              f"grid {json.loads(attr('grid_shape', 'null'))}, {json.loads(attr('n_transient', 'null'))} transient "
+              f"+ {json.loads(attr('n_record', 'null'))} recorded periods")
+        for n, (lo, hi) in s["ranges"].items():
+            print(f"  varied {n} ({DESCRIPTIONS.get(n, '')}): {lo:g} .. {hi:g}")
+        dims = ", ".join(d for d in ("point", attr("second_axis", ""), "sample", "state") if d)
+        print(f"  poincare {s['poincare_shape']} ({dims}); components {', '.join(s['state_names'])}")
+        w = s["writer"]
+        more = ""
+        if w is not None:
+            more = f" (being written now by pid {w.get('pid')} on {w.get('host')}, since {w.get('started')})"
+        elif s["chunks_done"] < s["n_chunks"]:
+            more = " (finish it with --resume)"
+        print(f"  chunks done: {s['chunks_done']} of {s['n_chunks']}{more}")
+        if s["bad_chunks"]:
+            print(f"  damaged: chunk(s) {', '.join(map(str, s['bad_chunks']))} do not match their checksums "
+                  "(--resume redoes them)")
+        print("  status: " + ", ".join(f"{c} {_SHORT_STATUS.get(k, f'status {k}')}"
+                                       for k, c in s["status_counts"].items()))
+    else:
+        print(f"  omega {float(attr('param_omega', float('nan'))):g}: {s['n_samples']} samples, "
+              f"{s['n_periods']} periods after {attr('n_transient')} transient; "
+              f"status {_SHORT_STATUS.get(int(attr('status', -1)), '?')}")
     return 0
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse with one-line errors (the usage is one `--help` away)."""
+
+    def error(self, message):
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="gearjax",
         description=(
             "Nonlinear dynamics of a spur-gear pair: the 18-DOF bending-torsion-swing model "
@@ -515,7 +684,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("-o", "--output", help="HDF5 output (default bifurcation.h5)")
     p.add_argument("--png", help="PNG output (default: the HDF5 name with .png)")
     p.add_argument("--no-png", action="store_true", help="do not plot")
-    p.add_argument("--resume", action="store_true", help="finish an interrupted sweep file (-o)")
+    p.add_argument("--resume", action="store_true",
+                   help="finish an interrupted sweep file (-o): its settings come from the file")
+    p.add_argument("--overwrite", action="store_true", help="replace an existing output file")
+    p.add_argument("--strict", action="store_true", help="exit with status 1 when any point failed")
     p.add_argument("--scheduler", metavar="ADDRESS",
                    help="run the chunks on Dask distributed workers (e.g. tcp://host:8786)")
     p.add_argument("--shard", metavar="I/N", help="run only shard I of N (join the files with `gearjax merge`)")
@@ -528,6 +700,7 @@ def build_parser() -> argparse.ArgumentParser:
                                    "into one file, equal to a single run's.")
     p.add_argument("files", nargs="+", help="the shard files")
     p.add_argument("-o", "--output", required=True, help="the merged HDF5 file")
+    p.add_argument("--overwrite", action="store_true", help="replace an existing output file")
     p.set_defaults(func=cmd_merge)
 
     p = sub.add_parser("plot", help="plot a sweep or orbit file",
@@ -550,22 +723,54 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _join_negative_values(argv: list[str]) -> list[str]:
+    """`--shard -1/4` as `--shard=-1/4`, so that the value is checked (argparse would
+    take `-1/4` for an option and say only "expected one argument")."""
+    out, i = [], 0
+    while i < len(argv):
+        if argv[i] == "--shard" and i + 1 < len(argv) and argv[i + 1].startswith("-") and argv[i + 1][1:2].isdigit():
+            out.append(f"--shard={argv[i + 1]}")
+            i += 2
+        else:
+            out.append(argv[i])
+            i += 1
+    return out
+
+
+def _one_line(e: BaseException) -> str:
+    """An error as one line, without Python's `[Errno N]` prefix."""
+    if isinstance(e, OSError) and e.strerror:
+        return e.strerror + (f": {e.filename}" if e.filename else "")
+    return str(e).splitlines()[0] if str(e) else type(e).__name__
+
+
 def main(argv: list[str] | None = None) -> int:
     import shlex
 
-    parser = build_parser()
-    args = parser.parse_args(argv)
     from . import _io
 
-    _io.COMMAND_LINE = "gearjax " + shlex.join(sys.argv[1:] if argv is None else argv)
+    argv = list(sys.argv[1:] if argv is None else argv)
+    parser = build_parser()
+    args = parser.parse_args(_join_negative_values(argv))
+    args.command_line = "gearjax " + shlex.join(argv)
     try:
         return args.func(args)
     except CLIError as e:
         print(f"gearjax {args.command}: error: {e}", file=sys.stderr)
         return 2
-    except (FileNotFoundError, ValueError) as e:
+    except _io.WriteFailed as e:
         print(f"gearjax {args.command}: error: {e}", file=sys.stderr)
+        return 1
+    except (OSError, ValueError, _io.WriterRunning) as e:
+        print(f"gearjax {args.command}: error: {_one_line(e)}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        out = getattr(args, "output", None)
+        tail = ""
+        if args.command == "sweep" and out:
+            tail = f": the chunks committed to {out} are safe; `gearjax sweep --resume -o {out}` finishes the run"
+        print(f"gearjax {args.command}: interrupted{tail}", file=sys.stderr)
+        return 130
 
 
 if __name__ == "__main__":

@@ -54,7 +54,8 @@ def test_hdf5_round_trip_and_attributes(base_run):
     assert_allclose(loaded.values["omega"], OMEGAS)
     np.testing.assert_array_equal(loaded.status, result.status)
     with h5py.File(path, "r") as f:
-        assert f["poincare"].compression == "gzip" and f["poincare"].chunks is not None
+        # Fixed structure (docs/hdf5.md): contiguous, uncompressed, allocated at creation.
+        assert f["poincare"].compression is None and f["poincare"].chunks is None
         assert f["omega"].shape == (12,)
         a = f.attrs
         for key in ("version_gearjax", "version_jax", "version_diffrax", "version_numpy", "created",
