@@ -861,11 +861,12 @@ def sweep_point_params(path, index: int) -> dict:
     """The parameter values of point `index` of a sweep file, by name."""
     with open_gearjax(path, kind="sweep") as f:
         try:
-            n = int(f.attrs["n_points"])
+            attrs = dict(f.attrs)
+            n = int(attrs["n_points"])
             if not 0 <= index < n:
                 raise IndexError(f"point {index} is out of range: {path} holds {n} points")
-            values = params_from_attrs(f.attrs)
-            for name in json.loads(f.attrs["varied"]):
+            values = params_from_attrs(attrs)
+            for name in json.loads(attrs["varied"]):
                 values[name] = float(f[name][index])
         except (KeyError, OSError) as e:
             raise _damaged(path, e) from None

@@ -1,4 +1,5 @@
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -154,3 +155,142 @@ def test_sigkill_then_resume_equals_uninterrupted(tmp_path):
     a, b = gearjax.load(out), gearjax.load(ref)
     assert np.all(a.status == 0)
     assert_allclose(a.poincare, b.poincare, rtol=0, atol=0)
+
+
+# Bad input, refused before any work: one line naming the problem, a non-zero exit, no
+# traceback and no file left behind. Run in this process (nothing is computed), with
+# `{name}` standing for a prepared file of the test's directory.
+V = ["--vary", "omega=0.5:2:3"]
+BAD_INPUTS = [
+    (["sweep", *V, "-o", "run.png"], "the output must be an .h5 or .hdf5 file"),
+    (["sweep", *V, "--png", "run.h5"], "the figure must be a .png file"),
+    (["sweep", *V, "--max-step", "0"], "max_step must be a positive finite number"),
+    (["sweep", *V, "--max-step", "nan"], "max_step must be a positive finite number"),
+    (["sweep", *V, "--steps-per-period", "0"], "must be >= 1"),
+    (["sweep", *V, "--chunk-size", "0"], "must be >= 1"),
+    (["sweep", *V, "--ics", "0"], "must be >= 1"),
+    (["sweep", *V, "--transient", "-1"], "must be >= 0"),
+    (["sweep", *V, "--devices", "99"], "devices must be in"),
+    (["sweep", *V, "--components", "X,nope"], "unknown state component 'nope'"),
+    (["sweep", "--vary", "omega=0.5:2:3", "--vary", "omega=1:2:3"], "--vary omega is given twice"),
+    (["sweep", *V, "--set", "omega=1"], "omega is both varied (--vary) and fixed (--set)"),
+    (["sweep", *V, "--set", "xi=0.1", "--set", "xi=0.2"], "--set xi is given twice"),
+    (["sweep", *V, "--shard", "-1/4"], "--shard -1/4: need 0 <= I < N"),
+    (["sweep", *V, "--shard", "4/4"], "--shard 4/4: need 0 <= I < N"),
+    (["sweep", *V, "--shard", "a/b"], "--shard expects I/N"),
+    (["sweep", "--vary", "omega=0.5:2:0"], "COUNT must be >= 1"),
+    (["sweep", "--vary", "omega=0.5:2:1000000000"], "the sweep is too large: 1000000000 points need about"),
+    (["sweep", "--vary", "omega=0.5:2:100000", "--vary", "xi=0:0.1:100000"], "too large: 10000000000 points"),
+    (["sweep", "--mode", "sobol", "--vary", "omega=0.5:2"], "needs n_samples"),
+    (["sweep", "--vary", "omega=0.5:2:3", "--continuation", "--ics", "2"], "continuation takes one initial"),
+    (["sweep", *V, "--vary", "xi=0:0.1:2", "--continuation"], "continuation needs a 1-D grid"),
+    (["sweep", *V, "--set", "K1=-1"], "'K1'"),
+    (["sweep", "--config", "{record_float}"], "'record' must be an integer >= 1, got 2.7"),
+    (["sweep", "--config", "{transient_str}"], "'transient' must be an integer >= 0, got 'abc'"),
+    (["sweep", "--config", "{output_int}"], "'output' must be a string, got 5"),
+    (["sweep", "--config", "{continuation_int}"], "'continuation' must be true or false"),
+    (["sweep", "--config", "{vary_int}"], "vary.omega must be a range string"),
+    (["sweep", "--config", "{set_str}"], "set.xi must be a number"),
+    (["sweep", "--config", "{mode_bad}"], "'mode' must be grid, paired, sobol or lhs"),
+    (["sweep", "--config", "{unknown_key}"], "unknown key(s) bogus"),
+    (["sweep", "--config", "{not_toml}"], "is not valid TOML"),
+    (["sweep", *V, "-o", "{adir}"], "is a directory"),
+    (["sweep", *V, "-o", "missing/x.h5"], "directory missing does not exist"),
+    (["sweep", *V, "-o", "{good}"], "exists: pass --overwrite"),
+    (["sweep", *V, "-o", "{interrupted}"], "holds an interrupted run (0 of 1 chunks done): finish it with --resume"),
+    (["sweep", *V, "--scheduler", "tcp://127.0.0.1:9"], "cannot reach the Dask scheduler at tcp://127.0.0.1:9"),
+    (["sweep", "--resume", *V, "-o", "{interrupted}"], "--resume takes the run from the file: --vary"),
+    (["sweep", "--resume", "--set", "xi=0.2", "-o", "{interrupted}"], "--set would change it"),
+    (["sweep", "--resume", "--chunk-size", "4", "-o", "{interrupted}"], "--chunk-size would change it"),
+    (["sweep", "--resume", "--transient", "9", "-o", "{interrupted}"], "--transient would change it"),
+    (["sweep", "--resume", "--overwrite", "-o", "{interrupted}"], "--overwrite would change it"),
+    (["sweep", "--resume", "--shard", "0/2", "-o", "{interrupted}"], "--shard would change it"),
+    (["sweep", "--resume", "--float32", "-o", "{interrupted}"], "--float32 would change it"),
+    (["sweep", "--resume", "-o", "none.h5"], "no such file: none.h5"),
+    (["sweep", "--resume", "-o", "{text}"], "is not an HDF5 file"),
+    (["sweep", "--resume", "-o", "{no_status}"], "is damaged or incomplete"),
+    (["sweep", "--resume", "-o", "{orbit}"], "holds a gearjax 'orbit', not a 'sweep'"),
+    (["merge", "{good}", "{good}", "-o", "m.h5"], "is given twice"),
+    (["merge", "{good}", "-o", "m.png"], "the output must be an .h5 or .hdf5 file"),
+    (["merge", "{good}", "{interrupted}", "-o", "{good}"], "is one of the files to merge"),
+    (["merge", "{good}", "none.h5", "-o", "m.h5"], "no such file: none.h5"),
+    (["merge", "{good}", "{interrupted}", "-o", "m.h5"], "not a shard of the same sweep"),
+    (["plot", "{good}", "-o", "p.h5"], "the figure must be a .png file"),
+    (["plot", "{no_status}"], "is damaged or incomplete"),
+    (["plot", "{good}", "--component", "nope"], "unknown state component 'nope'"),
+    (["info", "{no_varied}"], "attribute 'varied' is missing"),
+    (["info", "{no_status}"], "is damaged or incomplete"),
+    (["info", "{truncated}"], "is not an HDF5 file or is damaged"),
+    (["info", "{adir}"], "is a directory"),
+    (["info", "{text}"], "is not an HDF5 file"),
+    (["info", "{foreign}"], "not a gearjax file"),
+    (["orbit", "--from-sweep", "{no_varied}"], "attribute 'varied' is missing"),
+    (["orbit", "--from-sweep", "{good}", "--point", "99"], "point 99 is out of range"),
+    (["orbit", "-o", "o.png"], "the output must be an .h5 or .hdf5 file"),
+    (["orbit", "--png", "o.h5"], "the figure must be a .png file"),
+    (["swep"], "invalid choice: 'swep'"),
+]
+CONFIGS = {
+    "record_float": 'record = 2.7\n[vary]\nomega = "1:2:3"\n',
+    "transient_str": 'transient = "abc"\n[vary]\nomega = "1:2:3"\n',
+    "output_int": 'output = 5\n[vary]\nomega = "1:2:3"\n',
+    "continuation_int": 'continuation = 1\n[vary]\nomega = "1:2:3"\n',
+    "vary_int": "[vary]\nomega = 5\n",
+    "set_str": '[vary]\nomega = "1:2:3"\n[set]\nxi = "a"\n',
+    "mode_bad": 'mode = "foo"\n[vary]\nomega = "1:2:3"\n',
+    "unknown_key": 'bogus = 1\n[vary]\nomega = "1:2:3"\n',
+    "not_toml": "this is [not toml\n",
+}
+
+
+@pytest.fixture(scope="module")
+def bad_files(sweep_file, tmp_path_factory):
+    d = tmp_path_factory.mktemp("bad")
+    shutil.copyfile(sweep_file, d / "good.h5")
+    for name, drop in (("no_status", "status"), ("no_varied", None)):
+        shutil.copyfile(sweep_file, d / f"{name}.h5")
+        with h5py.File(d / f"{name}.h5", "r+") as f:
+            if drop:
+                del f[drop]
+            else:
+                del f.attrs["varied"]
+    (d / "truncated.h5").write_bytes((d / "good.h5").read_bytes()[:3000])
+    (d / "text.h5").write_text("hello")
+    (d / "adir.h5").mkdir()
+    with h5py.File(d / "foreign.h5", "w") as f:
+        f["a"] = 1
+    from gearjax import _io
+
+    interrupted = d / "interrupted.h5"
+    with _io.WriterLock(interrupted):
+        _io.create_sweep_file(interrupted, spec=dict(mode="grid", grid_shape=[1], n_transient=1, n_record=1,
+                                                     continuation=False, seed=0, single=True, vary={"omega": [1.0]}),
+                              values={"omega": np.array([1.0])}, y0s=np.zeros((1, 1, 34)), n_record=1,
+                              components=None, n_chunks=1, chunk_size=1, second_axis="", n_second=1,
+                              base_params=gearjax.GearParams(), settings=gearjax.SolverSettings())
+    r = run("orbit", "--transient", "0", "--periods", "1", "-o", str(d / "orbit.h5"), "-q")
+    assert r.returncode == 0, r.stderr
+    for name, text in CONFIGS.items():
+        (d / f"{name}.toml").write_text(text)
+    return d
+
+
+@pytest.mark.parametrize("argv, fragment", BAD_INPUTS, ids=[" ".join(a)[:60] for a, _ in BAD_INPUTS])
+def test_bad_input_refused_before_work(argv, fragment, bad_files, tmp_path, monkeypatch, capsys):
+    from gearjax import cli
+
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setenv("GEARJAX_SCHEDULER_TIMEOUT", "1")
+    names = {p.stem: str(p) for p in bad_files.iterdir() if p.suffix in (".h5", ".toml")}
+    argv = [a.format(**names) if "{" in a else a for a in argv]
+    before = {p: p.stat().st_mtime_ns for d in (bad_files, tmp_path) for p in d.rglob("*")}
+    try:
+        rc = cli.main(argv)
+    except SystemExit as e:
+        rc = e.code
+    err = capsys.readouterr().err
+    assert rc not in (0, None)
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and fragment in lines[0], err
+    after = {p: p.stat().st_mtime_ns for d in (bad_files, tmp_path) for p in d.rglob("*")}
+    assert after == before  # nothing written, nothing touched
