@@ -765,9 +765,9 @@ def main(argv: list[str] | None = None) -> int:
         print(f"gearjax {args.command}: error: {_one_line(e)}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
-        out = getattr(args, "output", None)
+        out = getattr(args, "output", None) or "bifurcation.h5"
         tail = ""
-        if args.command == "sweep" and out:
+        if args.command == "sweep":
             tail = f": the chunks committed to {out} are safe; `gearjax sweep --resume -o {out}` finishes the run"
         print(f"gearjax {args.command}: interrupted{tail}", file=sys.stderr)
         return 130

@@ -294,3 +294,18 @@ def test_bad_input_refused_before_work(argv, fragment, bad_files, tmp_path, monk
     assert len(lines) == 1 and fragment in lines[0], err
     after = {p: p.stat().st_mtime_ns for d in (bad_files, tmp_path) for p in d.rglob("*")}
     assert after == before  # nothing written, nothing touched
+
+
+def test_summary_counts_by_status_and_strict(tmp_path, monkeypatch, capsys):
+    """K1 = 5 makes the mesh stiffness negative for part of each period: that point
+    fails. The summary gives the count by status; only --strict makes it an error."""
+    from gearjax import cli
+
+    monkeypatch.chdir(tmp_path)
+    args = ["sweep", "--vary", "K1=0.2,5.0,0.3", "--set", "xi=0", "--set", "Cb=0", "--set", "Cbxy=0", "--set",
+            "omega=0.5", "--transient", "60", "--record", "2", "--no-png"]
+    assert cli.main([*args, "-o", "a.h5"]) == 0
+    summary = capsys.readouterr().out.splitlines()[0]
+    assert summary.startswith("sweep: 3 points") and summary.endswith("2 ok, 1 non-finite") or \
+        summary.endswith("2 ok, 1 diverged"), summary
+    assert cli.main([*args, "-o", "b.h5", "--strict"]) == 1
