@@ -412,25 +412,27 @@ def _labels(motion, period) -> list[str]:
 
 
 def locate_transitions(params, name: str, values, motion, period, max_multiplier, final_state, *, settings,
-                       tol: float = 1e-6, refine: bool = True) -> list[Transition]:
+                       tol: float = 1e-6, refine: bool = True, batch_size: int = 256,
+                       n_devices: int = 1) -> list[Transition]:
     """Every change of motion along a 1-D sweep, located.
 
     Where one side of a grid cell is a stable periodic orbit, its orbit is continued
     into the cell and the parameter at which its largest multiplier reaches 1 is found
-    by bisection (`optimistix.Bisection`, to `tol`), each evaluation a Newton solve
-    started from that side's orbit; the critical multiplier there names the
-    bifurcation. See [`Transition`][].
+    to `tol` by multisection ([`gearjax._stability.locate_crossings`][]: Newton solves
+    started from that side's orbit at many values of the cell at once); the critical
+    multiplier there names the bifurcation. See [`Transition`][].
 
     **Arguments:** `params` the sweep's base [`GearParams`][]; `name` the varied
     parameter; `values` its sorted grid; `motion`, `period`, `max_multiplier`,
     `final_state` per point (as [`analyse_points`][] and the sweep give them);
-    `settings` the sweep's [`SolverSettings`][].
+    `settings` the sweep's [`SolverSettings`][]; `batch_size`, `n_devices` for the
+    Newton batches.
     """
     from . import _stability
 
     values = np.asarray(values, float)
     labels = _labels(motion, period)
-    out = []
+    out, brackets, where = [], [], []
     for i in range(len(values) - 1):
         if labels[i] == labels[i + 1]:
             continue
@@ -443,15 +445,20 @@ def locate_transitions(params, name: str, values, motion, period, max_multiplier
             continue
         side = i if stable[0] else i + 1  # continue the stable orbit into the cell
         far = b if side == i else a
-        value, res, kind, mu = _stability.locate_crossing(
-            params, name, values[side], far, final_state[side], int(period[side]), settings=settings, tol=tol)
-        out.append(Transition(value, res, labels[i], labels[i + 1], kind, mu))
+        brackets.append((values[side], far, np.asarray(final_state[side], float), int(period[side])))
+        where.append((len(out), labels[i], labels[i + 1]))
+        out.append(None)
+    found = _stability.locate_crossings(params, name, brackets, settings=settings, tol=tol, batch_size=batch_size,
+                                        n_devices=n_devices)  # fmt: skip
+    for (k, left, right), (value, res, kind, mu) in zip(where, found):
+        out[k] = Transition(float(value), float(res), left, right, kind, mu)
     return out
 
 
 def stable_ranges(params, name: str, values, motion, period, max_multiplier, final_state, *, settings,
                   motion_class: str = "period-1", tol: float = 1e-6, refine: bool = True,
-                  transitions: list[Transition] | None = None) -> list[StableRange]:
+                  transitions: list[Transition] | None = None, batch_size: int = 256,
+                  n_devices: int = 1) -> list[StableRange]:
     """The intervals of a 1-D sweep where the motion is `motion_class` (for a periodic
     class, with its orbit stable), each end located by [`locate_transitions`][].
 
@@ -467,7 +474,8 @@ def stable_ranges(params, name: str, values, motion, period, max_multiplier, fin
         inside &= np.isfinite(max_multiplier) & (np.asarray(max_multiplier) < 1)
     if transitions is None:
         transitions = locate_transitions(params, name, values, motion, period, max_multiplier, final_state,
-                                         settings=settings, tol=tol, refine=refine)  # fmt: skip
+                                         settings=settings, tol=tol, refine=refine, batch_size=batch_size,
+                                         n_devices=n_devices)  # fmt: skip
     ts = list(transitions)
     ranges = []
     i = 0

@@ -450,6 +450,7 @@ def analyse(path, *, options: AnalysisOptions = AnalysisOptions(), chunk_size: i
     """
     if not isinstance(options, AnalysisOptions):
         raise TypeError(f"options must be an AnalysisOptions, got {type(options).__name__}")
+    _enable_compilation_cache()
     _check_count("n_lyapunov", options.n_lyapunov, 1)
     _check_count("max_period", options.classify.max_period, 1)
     data = _io.read_sweep(path)
@@ -580,7 +581,10 @@ def ranges(path, *, motion_class: str = "period-1", tol: float = 1e-6, refine: b
     mult = first(analysis["max_multiplier"])
     fs = data["final_state"][:, 0][order]  # read_sweep always has the second axis
     base = GearParams(**data["base_params"])
-    kw = dict(settings=data["settings"], tol=tol, refine=refine)
+    _enable_compilation_cache()
+    # The analysis's batch size: its compiled Newton batch serves the refinement too.
+    kw = dict(settings=data["settings"], tol=tol, refine=refine, batch_size=int(analysis["options"]["batch_size"]),
+              n_devices=len(jax.devices()))
     trans = locate_transitions(base, name, values[order], motion, period, mult, fs, **kw)
     rng = stable_ranges(base, name, values[order], motion, period, mult, fs, motion_class=motion_class,
                         transitions=trans, **kw)
