@@ -78,7 +78,8 @@ def settings_to_attrs(settings) -> dict[str, object]:
     return {
         f"solver_{f}": getattr(settings, f)
         for f in (
-            "method", "steps_per_period", "max_step", "rtol", "atol", "max_steps", "divergence", "dtype", "kernel"
+            "method", "steps_per_period", "max_step", "rtol", "atol", "max_steps", "divergence", "dtype", "kernel",
+            "model",
         )
     }
 
@@ -309,6 +310,8 @@ def read_sweep(path, components=None, states: bool = True) -> dict:
     out["spec"] = {k: json.loads(attrs[k]) for k in ("mode", "grid_shape", "n_transient", "n_record",
                                                       "continuation", "seed", "vary")}
     out["spec"]["single"] = json.loads(attrs["single"]) if "single" in attrs else False
+    if "axis" in attrs:
+        out["spec"]["axis"] = json.loads(attrs["axis"])
     out["base_params"] = params_from_attrs(attrs)
     out["settings"] = settings_from_attrs(attrs)
     return out

@@ -29,6 +29,50 @@ SWING_DOFS = (7, 8, 15, 16)
 STATE_LABELS: tuple[str, ...] = STATE_NAMES + tuple(f"d{n}" for n in STATE_NAMES)
 """Names of all 34 state entries: positions, then ``d<name>`` for velocities."""
 
+MODELS: dict[str, tuple[int, ...]] = {
+    "full": tuple(range(N_DOF)),
+    "bending-torsion": (0, 1, 2, 9, 10),
+    "torsional": (0,),
+}
+"""The model and its reductions (``MODEL.md``, "Reductions"; the paper's Table 2): the
+positions that move. The others are held at zero, in the same 34-entry state.
+
+- `"full"`: the 18-DOF bending-torsion-swing model (17 relative DOF).
+- `"bending-torsion"`: `X` and the gear centres `X1, Y1, X2, Y2`; rigid bearings, no swing.
+- `"torsional"`: `X` alone, the 1-DOF Kahraman-Singh form
+  $X'' + \\xi X' + K(\\tau) f(X) = F_M + F_e\\omega^2\\sin\\omega\\tau$.
+"""
+
+
+def check_model(model: str) -> str:
+    """`model` if it names one of [`MODELS`][]; a one-line `ValueError` otherwise."""
+    if model not in MODELS:
+        raise ValueError(f"model must be one of {', '.join(map(repr, MODELS))}, got {model!r}")
+    return model
+
+
+def held_dofs(model: str) -> tuple[int, ...]:
+    """The positions that `model` holds at zero (their velocities are held too)."""
+    moving = MODELS[check_model(model)]
+    return tuple(i for i in range(N_DOF) if i not in moving)
+
+
+def hold_state(y, model: str, axis: int = 0):
+    """`y` with the DOFs that `model` removes (positions and velocities) set to zero.
+
+    `y` is laid out with the 34 entries along `axis` (0: `(34, *batch)`, the layout of
+    [`vector_field`][]; -1: `(*batch, 34)`, that of results), or is a tuple of 34 arrays.
+    """
+    held = held_dofs(model)
+    if not held:
+        return y
+    idx = held + tuple(i + N_DOF for i in held)
+    if isinstance(y, tuple):
+        return tuple(jnp.zeros_like(a) if i in idx else a for i, a in enumerate(y))
+    if axis == 0:
+        return y.at[jnp.asarray(idx)].set(0.0)
+    return y.at[..., jnp.asarray(idx)].set(0.0)
+
 # Reference values of MODEL.md (paper Table 1, Section 3.1 and MODEL.md's assumptions).
 REFERENCE: dict[str, float] = {
     "omega": 1.0,
@@ -392,7 +436,7 @@ def _cast(params: GearParams, dtype) -> GearParams:
 
 
 def vector_field(
-    tau: Float[ArrayLike, ""], y: Float[Array, "34"], params: GearParams
+    tau: Float[ArrayLike, ""], y: Float[Array, "34"], params: GearParams, model: str = "full"
 ) -> Float[Array, "34"]:
     """The right-hand side $y' = F(\\tau, y)$ of the 34-entry state of ``MODEL.md``.
 
@@ -407,18 +451,25 @@ def vector_field(
     - `tau`: dimensionless time $\\omega_n t$.
     - `y`: the state, positions then velocities in ``MODEL.md``'s order.
     - `params`: one parameter point (scalar leaves).
+    - `model`: `"full"` (default), `"bending-torsion"` or `"torsional"` (see
+      `gearjax.MODELS`): a reduction holds DOFs at zero. Their entries of `y` are read
+      as zero and their derivatives are zero, so the state keeps its 34 entries.
 
     **Returns:** the 34 derivatives: velocities, then accelerations.
     """
     p = _cast(params, y.dtype)
     theta = p.omega * jnp.asarray(tau, dtype=y.dtype)
-    return phase_vector_field(y, p, jnp.sin(theta), jnp.cos(theta))
+    return phase_vector_field(y, p, jnp.sin(theta), jnp.cos(theta), model=model)
 
 
-def phase_vector_field(y, p: GearParams, sin_t, cos_t, wave=None):
+def phase_vector_field(y, p: GearParams, sin_t, cos_t, wave=None, model: str = "full"):
     """[`vector_field`][] with the forcing phase given as $\\sin(\\omega\\tau)$ and
     $\\cos(\\omega\\tau)$ (the integrators advance it by rotation). `p` must already
-    have the dtype of `y`; `wave` is `waveform_coefficients(p)`, computed once."""
+    have the dtype of `y`; `wave` is `waveform_coefficients(p)`, computed once; `model`
+    is static (a Python string): a reduction is a mask applied here, so that every
+    integrator built on this function integrates the same reduced equations."""
+    held = held_dofs(model)
+    y = hold_state(y, model)
     q, v = y[:N_DOF], y[N_DOF:]
     _, _, P, s, c = _mesh_force(y, p, sin_t, cos_t, wave)
     xi = p.xi
@@ -472,6 +523,8 @@ def phase_vector_field(y, p: GearParams, sin_t, cos_t, wave=None):
 
     acc = (aX, aX1, aY1, aXb1, aYb1, aXb2, aYb2, athx1, athy1,
            aX2, aY2, aXb3, aYb3, aXb4, aYb4, athx2, athy2)  # fmt: skip
+    if held:  # the reduction: the held DOFs neither move nor accelerate
+        acc = tuple(jnp.zeros_like(aX) if i in held else a for i, a in enumerate(acc))
     if isinstance(y, tuple):  # the state as 34 separate arrays (the fast batched layout)
         return tuple(v) + acc
     return jnp.concatenate([v, jnp.stack(jnp.broadcast_arrays(*acc))])

@@ -14,7 +14,7 @@ from jaxtyping import Array, Float, Int
 
 from . import _io, _sweep
 from ._model import GearParams
-from ._solve import SolverSettings, _check_count
+from ._solve import SolverSettings, _check_count, with_model
 
 
 class SweepResult(eqx.Module):
@@ -88,6 +88,8 @@ def sweep(
     scheduler=None,
     shard: tuple[int, int] | None = None,
     progress: bool | None = None,
+    model: str | None = None,
+    axis: Mapping[str, object] | None = None,
 ) -> SweepResult:
     """Integrate many parameter points at once and take their Poincare sections.
 
@@ -119,9 +121,15 @@ def sweep(
     - `shard`: `(i, n)` runs only the chunks `c` with `c % n == i` (Slurm array jobs and
       the like); [`merge`][] joins the `n` files into one.
     - `progress`: a progress bar per chunk (default: when stderr is a terminal).
+    - `model`: `"full"`, `"bending-torsion"` or `"torsional"`; short for
+      `settings=SolverSettings(..., model=model)` (default: `settings.model`).
+    - `axis`: `{"name": ..., "values": [...], "unit": ...}`, the quantity that plots put
+      on the horizontal axis when it is not a `GearParams` field (for example the load
+      torque in N m of a sweep over `F_M`); stored in the file. One value per point.
 
     **Returns:** a [`SweepResult`][].
     """
+    settings = with_model(settings, model)
     if not isinstance(params, GearParams):
         raise TypeError(f"params must be a GearParams, got {type(params).__name__}")
     _check_count("n_transient", n_transient, 0)
@@ -165,6 +173,8 @@ def sweep(
         vary={k: (np.asarray(v, float).tolist() if mode in ("grid", "paired") else list(map(float, v)))
               for k, v in vary.items()},
     )  # fmt: skip
+    if axis is not None:
+        spec["axis"] = _check_axis(axis, n_points)
     if path is not None:
         path = Path(path)
         if not path.parent.exists():
@@ -178,6 +188,16 @@ def sweep(
         )  # fmt: skip
     return _execute(batch, y0s, values, shape, spec, comps, settings, chunk_size, n_dev, path, progress,
                     skip=skip, keep=keep_in_memory, scheduler=scheduler, fresh=True)
+
+
+def _check_axis(axis, n_points: int) -> dict:
+    try:
+        name, values = str(axis["name"]), np.asarray(axis["values"], dtype=float)
+    except (KeyError, TypeError, ValueError):
+        raise ValueError("axis must be a mapping with 'name' and numeric 'values'") from None
+    if values.shape != (n_points,):
+        raise ValueError(f"axis['values'] must have one value per point ({n_points}), got shape {values.shape}")
+    return {"name": name, "values": values.tolist(), "unit": str(axis.get("unit", ""))}
 
 
 def _execute(batch, y0s, values, shape, spec, comps, settings, chunk_size, n_dev, path, progress, skip, keep=True,

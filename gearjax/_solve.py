@@ -36,7 +36,9 @@ from ._model import (
     N_STATE,
     GearParams,
     _cast,
+    check_model,
     default_state,
+    hold_state,
     phase_vector_field,
     vector_field,
     waveform_coefficients,
@@ -99,10 +101,12 @@ class GearRK4(diffrax.AbstractSolver):
     field is not called: the solver evaluates [`gearjax.vector_field`][]'s physics
     through `phase_vector_field`, with `args = (params, waveform_coefficients(params))`
     (already in the state's dtype). It also works on a batch laid out as `(34, batch)`.
+    `model` selects the full model or a reduction (`gearjax.MODELS`).
     """
 
     term_structure: ClassVar = diffrax.AbstractTerm
     interpolation_cls: ClassVar = diffrax.LocalLinearInterpolation
+    model: str = eqx.field(static=True, default="full")
 
     def order(self, terms):
         return 4
@@ -113,11 +117,11 @@ class GearRK4(diffrax.AbstractSolver):
     def step(self, terms, t0, t1, y0, args, solver_state, made_jump):
         del made_jump
         c, s, ch, sh = solver_state
-        y1, c1, s1 = _gear_rk4_step(args[0], args[1], y0, t1 - t0, c, s, ch, sh)
+        y1, c1, s1 = _gear_rk4_step(args[0], args[1], y0, t1 - t0, c, s, ch, sh, self.model)
         return y1, None, dict(y0=y0, y1=y1), (c1, s1, ch, sh), diffrax.RESULTS.successful
 
     def func(self, terms, t0, y0, args):
-        return vector_field(t0, y0, args[0])
+        return vector_field(t0, y0, args[0], self.model)
 
 
 class FusedGearRK4(diffrax.AbstractSolver):
@@ -158,14 +162,14 @@ def phase_state(p: GearParams, t0, h):
     return jnp.cos(th), jnp.sin(th), jnp.cos(half), jnp.sin(half)
 
 
-def _gear_rk4_step(p, wave, y, h, c, s, ch, sh):
+def _gear_rk4_step(p, wave, y, h, c, s, ch, sh, model="full"):
     cm, sm = c * ch - s * sh, s * ch + c * sh
     ce, se = cm * ch - sm * sh, sm * ch + cm * sh
     half = 0.5 * h
-    k1 = phase_vector_field(y, p, s, c, wave)
-    k2 = phase_vector_field(y + half * k1, p, sm, cm, wave)
-    k3 = phase_vector_field(y + half * k2, p, sm, cm, wave)
-    k4 = phase_vector_field(y + h * k3, p, se, ce, wave)
+    k1 = phase_vector_field(y, p, s, c, wave, model)
+    k2 = phase_vector_field(y + half * k1, p, sm, cm, wave, model)
+    k3 = phase_vector_field(y + half * k2, p, sm, cm, wave, model)
+    k4 = phase_vector_field(y + h * k3, p, se, ce, wave, model)
     return y + (h / 6.0) * (k1 + 2.0 * (k2 + k3) + k4), ce, se
 
 
@@ -191,6 +195,11 @@ class SolverSettings(eqx.Module):
       (default), fused on the CPU backend when numba is installed and JAX otherwise
       (GPUs). Both give the same result to rounding, and both pass forward-mode
       derivatives (`jax.jvp`, `jax.jacfwd`).
+    - `model`: `"full"` (default), `"bending-torsion"` or `"torsional"`: the model or
+      one of the reductions the paper compares with (`gearjax.MODELS`), the full
+      equations with DOFs held at zero in the same 34-entry state. It is here, with
+      the other static choices of a solve, so that it reaches every path: `simulate`,
+      `sweep`, `resume` (it is stored in the file), continuation and the analysis.
 
     With the defaults and the reference parameters (`eps = 0.01`), Poincare samples at
     period-1 points are within 1e-6 of a converged solution; see
@@ -206,8 +215,16 @@ class SolverSettings(eqx.Module):
     divergence: float = eqx.field(static=True, default=1e6)
     dtype: str = eqx.field(static=True, default="float64")
     kernel: str = eqx.field(static=True, default="auto")
+    model: str = eqx.field(static=True, default="full")
 
     def __check_init__(self):
+        check_model(self.model)
+        # The fused kernel is written by hand from the full model; the kernel generated
+        # from phase_vector_field's jaxpr will carry the reductions' mask. Until then a
+        # reduction steps batches with the JAX step (GearRK4).
+        if self.kernel == "fused" and self.model != "full":
+            raise ValueError(f"kernel='fused' implements model='full' only, got model={self.model!r}; "
+                             "use kernel='auto' or 'jax'")
         if self.kernel not in ("auto", "fused", "jax"):
             raise ValueError(f"kernel must be 'auto', 'fused' or 'jax', got {self.kernel!r}")
         if self.kernel == "fused" and not _kernel.available():
@@ -229,6 +246,8 @@ class SolverSettings(eqx.Module):
     def fused(self) -> bool:
         """Whether batches are stepped by the fused CPU kernel (see `kernel`)."""
         backend = jax.default_backend()
+        if self.model != "full":  # see __check_init__: reductions use the JAX step for now
+            return False
         if self.kernel == "auto":
             return backend == "cpu" and _kernel.available()
         if self.kernel == "fused" and backend != "cpu":
@@ -249,10 +268,9 @@ class SolverSettings(eqx.Module):
 
 
 _TERM = diffrax.ODETerm(vector_field)
-_SOLVER = GearRK4()
 
 
-def _period_steps(p: GearParams, y, t0, h, n, nmax):
+def _period_steps(p: GearParams, y, t0, h, n, nmax, model="full"):
     """`n` GearRK4 steps of size `h` from local time `t0`, for every lane of a batch.
 
     `y` is `(34, batch)` (or `(34,)`); `n`, `h` have the batch shape. The loop runs
@@ -261,10 +279,11 @@ def _period_steps(p: GearParams, y, t0, h, n, nmax):
     """
     state = phase_state(p, t0, h)
     args = (p, waveform_coefficients(p))
+    solver = GearRK4(model=model)
 
     def body(i, carry):
         y, state = carry
-        y1, _, _, state1, _ = _SOLVER.step(_TERM, t0, t0 + h, y, args, state, False)
+        y1, _, _, state1, _ = solver.step(_TERM, t0, t0 + h, y, args, state, False)
         active = i < n
         y = jnp.where(active, y1, y)
         state = tuple(jnp.where(active, a, b) for a, b in zip(state1, state))
@@ -315,12 +334,12 @@ def poincare_batch(
 
     def period(carry):
         y, status = carry
-        y = _period_steps(p, y, t0, h, n, nmax)
+        y = _period_steps(p, y, t0, h, n, nmax, settings.model)
         status = _update_status(status, y, bound)
         y = jnp.where(status == STATUS_OK, y, jnp.nan)
         return y, status
 
-    carry = (y0.T, jnp.zeros(y0.shape[:1], jnp.int32))
+    carry = (hold_state(y0, settings.model, axis=-1).T, jnp.zeros(y0.shape[:1], jnp.int32))
     carry = jax.lax.fori_loop(0, n_transient, lambda _, c: period(c), carry)
 
     def record(c, _):
@@ -425,6 +444,15 @@ def _check_state(y0, name="y0") -> np.ndarray:
     return arr
 
 
+def with_model(settings: SolverSettings, model: str | None) -> SolverSettings:
+    """`settings` with its `model` replaced (checked), or unchanged when `model` is None."""
+    if model is None or model == settings.model:
+        return settings
+    import dataclasses
+
+    return dataclasses.replace(settings, model=check_model(model))
+
+
 def _check_count(name, value, minimum):
     if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < minimum:
         raise ValueError(f"{name} must be an integer >= {minimum}, got {value!r}")
@@ -438,6 +466,7 @@ def simulate(
     samples_per_period: int = 64,
     settings: SolverSettings = SolverSettings(),
     tau0: float = 0.0,
+    model: str | None = None,
 ) -> Orbit:
     """Integrate one parameter point over whole mesh periods.
 
@@ -450,9 +479,13 @@ def simulate(
       `"rk4"` the step count per period is rounded up to a multiple of it.
     - `settings`: a [`SolverSettings`][]; default fixed-step RK4.
     - `tau0`: start time; the Poincare section is at `tau0 + k T`.
+    - `model`: `"full"`, `"bending-torsion"` or `"torsional"`; short for
+      `settings=SolverSettings(..., model=model)` (default: `settings.model`). The
+      removed DOFs of `y0` are set to zero and stay there.
 
     **Returns:** an [`Orbit`][] with `ts`, `ys`, `poincare` and `status`.
     """
+    settings = with_model(settings, model)
     if not isinstance(params, GearParams):
         raise TypeError(f"params must be a GearParams, got {type(params).__name__}")
     if params.batch_shape != ():
@@ -466,6 +499,7 @@ def simulate(
         raise ValueError(f"tau0 must be finite, got {tau0!r}")
     dtype = settings.jnp_dtype
     y0 = default_state(params, dtype) if y0 is None else jnp.asarray(_check_state(y0), dtype)
+    y0 = hold_state(y0, settings.model, axis=-1)
     if settings.method == "rk4":
         ts, ys, status = _simulate_rk4(params, y0, n_periods, samples_per_period, settings, tau0)
     else:
@@ -497,7 +531,7 @@ def _simulate_rk4(params, y0, n_periods, spp, settings, tau0):
         y, status = carry
 
         def sample(y, j):
-            y = _period_steps(p, y, t0 + j * sub.astype(dtype) * h, h, sub, sub)
+            y = _period_steps(p, y, t0 + j * sub.astype(dtype) * h, h, sub, sub, settings.model)
             return y, y
 
         y, ys = jax.lax.scan(sample, y, k)
@@ -521,8 +555,9 @@ def _simulate_adaptive(params, y0, n_periods, spp, settings, tau0):
     controller = diffrax.ClipStepSizeController(
         diffrax.PIDController(rtol=settings.rtol, atol=settings.atol), step_ts=period_ends
     )
+    model = settings.model
     sol = diffrax.diffeqsolve(
-        _TERM,
+        diffrax.ODETerm(lambda t, y, p: vector_field(t, y, p, model)),
         diffrax.Dopri8(),
         t0,
         ts[-1],
