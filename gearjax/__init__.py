@@ -29,6 +29,7 @@ from ._design import involute_contact_ratio as involute_contact_ratio
 from ._design import mesh_stiffness_harmonics as mesh_stiffness_harmonics
 from ._design import parabolic_mesh_stiffness as parabolic_mesh_stiffness
 from ._model import DESCRIPTIONS as DESCRIPTIONS  # noqa: E402
+from ._model import MODELS as MODELS
 from ._model import PARAM_NAMES as PARAM_NAMES
 from ._model import REFERENCE as REFERENCE
 from ._model import STATE_LABELS as STATE_LABELS
@@ -38,8 +39,13 @@ from ._model import backlash as backlash
 from ._model import backlash_potential as backlash_potential
 from ._model import default_state as default_state
 from ._model import energy as energy
+from ._model import mesh_deflection as mesh_deflection
 from ._model import mesh_force as mesh_force
 from ._model import vector_field as vector_field
+from ._presets import PRESETS as PRESETS  # noqa: E402
+from ._presets import Preset as Preset
+from ._presets import Regime as Regime
+from ._presets import preset as preset
 from ._run import SweepResult as SweepResult  # noqa: E402
 from ._run import load as load
 from ._run import merge as merge

@@ -377,3 +377,56 @@ class GearDesign(eqx.Module):
         if self.eps is not None:
             values["eps"] = self.eps
         return GearParams(**values)
+
+
+DESIGN_UNITS: dict[str, str] = {
+    "torque": "N m", "speed_rpm": "rpm", "omega": "", "xi": "", "te_amplitude": "m", "e_m": "m",
+    "backlash": "m", "mesh_stiffness": "N/m", "shaft_stiffness": "N/m", "bearing_stiffness": "N/m",
+    "shaft_damping": "N s/m", "bearing_damping": "N s/m", "C_gamma": "N/m^2", "face_width": "m", "module": "m",
+    "m1": "kg", "m2": "kg", "I1": "kg m^2", "I2": "kg m^2", "pressure_angle": "deg", "contact_ratio": "",
+}  # fmt: skip
+"""SI units of the scalar `GearDesign` fields that a sweep can vary."""
+
+
+def design_replace(design: GearDesign, **changes) -> GearDesign:
+    """A copy of `design` with some fields changed (checked). Setting `speed_rpm` clears
+    `omega` and the other way round, so that a preset's speed can be overridden."""
+    import dataclasses
+
+    unknown = sorted(set(changes) - {f.name for f in dataclasses.fields(GearDesign)})
+    if unknown:
+        raise ValueError(f"unknown design field(s) {', '.join(map(repr, unknown))}; "
+                         f"known: {', '.join(f.name for f in dataclasses.fields(GearDesign))}")
+    if "speed_rpm" in changes and "omega" not in changes:
+        changes["omega"] = None
+    if "omega" in changes and "speed_rpm" not in changes:
+        changes["speed_rpm"] = None
+    return dataclasses.replace(design, **changes)
+
+
+def design_sweep(design: GearDesign, field: str, values) -> dict[str, np.ndarray]:
+    """The dimensionless parameters along a sweep of one SI design field.
+
+    Each value of `field` makes a `GearDesign` (the others as in `design`), converted
+    by [`GearDesign.params`][]. **Returns** the `GearParams` fields that change along the
+    path, name to one value per point (often one field: `torque` moves `F_M` alone;
+    `bearing_stiffness` moves `Kbxy` and the tilt stiffnesses `Kt1`, `Kt2`).
+    """
+    if field not in DESIGN_UNITS:
+        raise ValueError(f"cannot vary design field {field!r}; design fields that can be varied: "
+                         f"{', '.join(DESIGN_UNITS)}")
+    values = np.asarray(values, dtype=float).ravel()
+    if values.size == 0 or not np.all(np.isfinite(values)):
+        raise ValueError(f"design field {field!r}: the values must be finite and non-empty")
+    points = [design_replace(design, **{field: float(v)}).params().to_dict() for v in values]
+    base = design.params().to_dict()
+    out = {}
+    for name, v0 in base.items():
+        if np.ndim(v0) != 0:
+            continue
+        col = np.array([float(p[name]) for p in points])
+        if np.any(col != col[0]) or np.any(col != float(v0)):
+            out[name] = col
+    if not out:
+        raise ValueError(f"varying design field {field!r} changes no model parameter")
+    return out

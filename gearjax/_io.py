@@ -310,8 +310,8 @@ def read_sweep(path, components=None, states: bool = True) -> dict:
     out["spec"] = {k: json.loads(attrs[k]) for k in ("mode", "grid_shape", "n_transient", "n_record",
                                                       "continuation", "seed", "vary")}
     out["spec"]["single"] = json.loads(attrs["single"]) if "single" in attrs else False
-    if "axis" in attrs:
-        out["spec"]["axis"] = json.loads(attrs["axis"])
+    if "labels" in attrs:
+        out["spec"]["labels"] = json.loads(attrs["labels"])
     out["base_params"] = params_from_attrs(attrs)
     out["settings"] = settings_from_attrs(attrs)
     return out

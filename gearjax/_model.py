@@ -421,6 +421,17 @@ def mesh_force(tau, y, params: GearParams):
     return _mesh_force(y, params, jnp.sin(theta), jnp.cos(theta))
 
 
+def mesh_deflection(y: Float[ArrayLike, "*batch 34"], params: GearParams) -> Float[Array, "*batch"]:
+    """The mesh deflection $\\lambda$ along the line of action, of states laid out as
+    `(*batch, 34)` (results, such as Poincare samples): Eq. (12) of Jin et al. 2022 with
+    the sign of ``MODEL.md`` deviation 1, at the dynamic LOA angle. Only the geometry
+    of `params` enters (`l0`, `rho`, `dynamic_phi`); it broadcasts against the batch."""
+    y = jnp.moveaxis(jnp.asarray(y), -1, 0)
+    q = y[:N_DOF]
+    s, c = loa_angle(q, params)
+    return (q[1] - q[9]) * s + (q[2] - q[10]) * c + q[0]
+
+
 def _mesh_force(y, params: GearParams, sin_t, cos_t, wave=None):
     q, v = y[:N_DOF], y[N_DOF:]
     s, c = loa_angle(q, params)

@@ -89,7 +89,7 @@ def sweep(
     shard: tuple[int, int] | None = None,
     progress: bool | None = None,
     model: str | None = None,
-    axis: Mapping[str, object] | None = None,
+    labels: Mapping[str, object] | None = None,
 ) -> SweepResult:
     """Integrate many parameter points at once and take their Poincare sections.
 
@@ -123,9 +123,13 @@ def sweep(
     - `progress`: a progress bar per chunk (default: when stderr is a terminal).
     - `model`: `"full"`, `"bending-torsion"` or `"torsional"`; short for
       `settings=SolverSettings(..., model=model)` (default: `settings.model`).
-    - `axis`: `{"name": ..., "values": [...], "unit": ...}`, the quantity that plots put
-      on the horizontal axis when it is not a `GearParams` field (for example the load
-      torque in N m of a sweep over `F_M`); stored in the file. One value per point.
+    - `labels`: how plots label the result in physical units, stored in the file:
+      `"axis"`, `{"name": ..., "values": [...], "unit": ...}`, the quantity on the
+      horizontal axis when it is not a `GearParams` field (the load torque in N m of a
+      sweep over `F_M`; one value per point); `"length_mm"`, the length scale $b_c$ in
+      mm (displacements in mm); `"rpm_per_omega"`, input rpm per unit of `omega`;
+      `"marks"`, label to value of the varied parameter (orbit figures on the diagram);
+      `"quantities"`, the state entries (or `"lam"`) to draw; `"title"`.
 
     **Returns:** a [`SweepResult`][].
     """
@@ -173,8 +177,8 @@ def sweep(
         vary={k: (np.asarray(v, float).tolist() if mode in ("grid", "paired") else list(map(float, v)))
               for k, v in vary.items()},
     )  # fmt: skip
-    if axis is not None:
-        spec["axis"] = _check_axis(axis, n_points)
+    if labels is not None:
+        spec["labels"] = _check_labels(labels, n_points)
     if path is not None:
         path = Path(path)
         if not path.parent.exists():
@@ -190,14 +194,28 @@ def sweep(
                     skip=skip, keep=keep_in_memory, scheduler=scheduler, fresh=True)
 
 
-def _check_axis(axis, n_points: int) -> dict:
-    try:
-        name, values = str(axis["name"]), np.asarray(axis["values"], dtype=float)
-    except (KeyError, TypeError, ValueError):
-        raise ValueError("axis must be a mapping with 'name' and numeric 'values'") from None
-    if values.shape != (n_points,):
-        raise ValueError(f"axis['values'] must have one value per point ({n_points}), got shape {values.shape}")
-    return {"name": name, "values": values.tolist(), "unit": str(axis.get("unit", ""))}
+def _check_labels(labels, n_points: int) -> dict:
+    known = ("axis", "length_mm", "rpm_per_omega", "marks", "quantities", "title")
+    unknown = sorted(set(labels) - set(known))
+    if unknown:
+        raise ValueError(f"unknown labels key(s) {', '.join(unknown)}; known: {', '.join(known)}")
+    out = {k: float(labels[k]) for k in ("length_mm", "rpm_per_omega") if labels.get(k) is not None}
+    if labels.get("marks"):
+        out["marks"] = {str(k): float(v) for k, v in dict(labels["marks"]).items()}
+    if labels.get("quantities"):
+        out["quantities"] = [str(q) for q in labels["quantities"]]
+    if labels.get("title"):
+        out["title"] = str(labels["title"])
+    axis = labels.get("axis")
+    if axis is not None:
+        try:
+            name, values = str(axis["name"]), np.asarray(axis["values"], dtype=float)
+        except (KeyError, TypeError, ValueError):
+            raise ValueError("labels['axis'] must be a mapping with 'name' and numeric 'values'") from None
+        if values.shape != (n_points,):
+            raise ValueError(f"labels['axis'] must have one value per point ({n_points}), got shape {values.shape}")
+        out["axis"] = {"name": name, "values": values.tolist(), "unit": str(axis.get("unit", ""))}
+    return out
 
 
 def _execute(batch, y0s, values, shape, spec, comps, settings, chunk_size, n_dev, path, progress, skip, keep=True,

@@ -7,7 +7,7 @@ import sys
 import time
 from pathlib import Path
 
-from ._model import DESCRIPTIONS, PARAM_NAMES, REFERENCE
+from ._model import DESCRIPTIONS, PARAM_NAMES, REFERENCE, STATE_LABELS
 
 
 class CLIError(Exception):
@@ -41,10 +41,12 @@ def _params_from_sets(sets: list[str], base: dict | None = None):
         raise CLIError(str(e)) from None
 
 
-def _settings(args):
+def _settings(args, model=None):
     from ._solve import SolverSettings
 
     kw = {}
+    if model is not None or getattr(args, "model", None):
+        kw["model"] = getattr(args, "model", None) or model
     if getattr(args, "method", None):
         kw["method"] = args.method
     if getattr(args, "steps_per_period", None):
@@ -92,37 +94,76 @@ def _add_solver_args(p: argparse.ArgumentParser) -> None:
                    "fused on a CPU)")  # fmt: skip
 
 
+def motion_text(ys, poincare) -> str:
+    """A one-line description of an orbit's motion from its Poincare samples of (X, X'):
+    its period (tolerance 1e-3 of the orbit's own range), or the number of distinct
+    points when it has none within 32 mesh periods."""
+    import numpy as np
+
+    from ._analysis import distinct_points, period
+
+    pts = np.asarray(poincare)[:, [0, 17]]
+    scale = np.maximum(np.ptp(np.asarray(ys)[:, [0, 17]], axis=0), 1e-12)
+    if not np.all(np.isfinite(pts)):
+        return "failed (non-finite state)"
+    k = int(period(pts[None], scale=scale)[0])
+    if k:
+        return f"period-{k}"
+    n = int(distinct_points(pts[None], scale=scale)[0])
+    return f"not periodic within 32 periods: {n} distinct Poincaré points of {len(pts)} (quasi-periodic or chaotic)"
+
+
 def cmd_orbit(args) -> int:
     import numpy as np
 
     from . import _io, plot
     from ._solve import STATUS_NAMES, simulate
 
-    base = {}
+    pr = _preset(args.preset, "orbit") if args.preset else None
+    design = None
     if args.from_sweep:
-        base = _point_from_sweep(args.from_sweep, args.point)
-    params = _params_from_sets(args.set, base)
-    settings = _settings(args)
+        if pr is not None:
+            raise CLIError("give one of --preset and --from-sweep")
+        params = _params_from_sets(args.set, _point_from_sweep(args.from_sweep, args.point))
+    else:
+        params, design, _ = _base_params(args, {}, pr)
+    transient = args.transient if args.transient is not None else (pr.n_transient if pr else 300)
+    periods = args.periods if args.periods is not None else (pr.n_record if pr else 100)
+    shown = args.shown_periods if args.shown_periods is not None else (pr.shown_periods if pr else 6)
+    settings = _settings(args, pr.model if pr else None)
     out = Path(args.output)
     png = Path(args.png) if args.png else out.with_suffix(".png")
     t = time.perf_counter()
-    if args.transient:
-        warm = simulate(params, n_periods=args.transient, samples_per_period=1, settings=settings)
+    if transient:
+        warm = simulate(params, n_periods=transient, samples_per_period=1, settings=settings)
         y0 = np.asarray(warm.ys[-1])
     else:
         y0 = None
     orbit = simulate(
-        params, n_periods=args.periods, y0=y0, samples_per_period=args.samples_per_period, settings=settings
+        params, n_periods=periods, y0=y0, samples_per_period=args.samples_per_period, settings=settings
     )
     orbit.ys.block_until_ready()
     elapsed = time.perf_counter() - t
-    _io.write_orbit(out, orbit, n_transient=args.transient)
-    title = f"ω = {float(params.omega):g}, last {args.periods} of {args.transient + args.periods} periods"
-    fig = plot.orbit_figure(orbit.ts, orbit.ys, orbit.poincare, omega=float(params.omega), title=title)
+    _io.write_orbit(out, orbit, n_transient=transient)
+    motion = motion_text(orbit.ys, orbit.poincare)
+    if pr is not None:
+        what = f"{pr.figure} (preset {pr.name}): {pr.varied} = {pr.value:g}"
+        if pr.axis is not None:
+            what += f" ({pr.axis[0]} = {pr.axis[2] * pr.value:g} {pr.axis[1]})"
+    else:
+        what = f"ω = {float(params.omega):g}"
+    title = f"{what}; {motion}\nlast {periods} of {transient + periods} mesh periods"
+    scale, unit = 1.0, ""
+    if args.mm:
+        from ._design import GearDesign
+
+        scale, unit = (design or GearDesign()).length_scale * 1e3, "mm"
+    fig = plot.orbit_figure(orbit.ts, orbit.ys, orbit.poincare, omega=float(params.omega), title=title,
+                            shown_periods=shown, scale=scale, unit=unit)
     plot.save(fig, png)
     status = int(orbit.status)
     if not args.quiet:
-        print(f"orbit: {args.transient + args.periods} periods in {elapsed:.1f} s, status {STATUS_NAMES[status]}")
+        print(f"orbit: {transient + periods} periods in {elapsed:.1f} s, status {STATUS_NAMES[status]}; {motion}")
         print(f"wrote {out} and {png}")
     return 0 if status == 0 else 1
 
@@ -142,32 +183,101 @@ def cmd_params(args) -> int:
         print(f"{name:<12} {REFERENCE[name]:>12g}  {DESCRIPTIONS[name]}")
     return 0
 
-PRESETS: dict[str, dict] = {
-    "reference": dict(
-        doc="paper Fig. 9: omega in [0.1, 3.0], reference parameters (Tc = 8.1 N m)",
-        vary={"omega": "0.1:3.0:2000"}, set={}, transient=300, record=100,
-    ),
-    "fig14": dict(
-        doc="paper Fig. 14: omega in [0.1, 3.0] at Tc = 27 N m",
-        vary={"omega": "0.1:3.0:2000"}, set={"F_M": 0.0445263}, transient=300, record=100,
-    ),
-    "stiffness": dict(
-        doc="paper Fig. 15: K1 in [0, 0.45]",
-        vary={"K1": "0:0.45:1000"}, set={}, transient=300, record=100,
-    ),
-    "damping": dict(
-        doc="paper Fig. 27: xi in [0, 0.2] at Tc = 40 N m",
-        vary={"xi": "0:0.2:1000"}, set={"F_M": 0.0659649}, transient=300, record=100,
-    ),
-    "error": dict(
-        doc="paper Fig. 35: F_e in [-4, 4] (e in [-0.2, 0.2] mm) at Tc = 5.4 N m",
-        vary={"F_e": "-4:4:1000"}, set={"F_M": 0.00890527}, transient=300, record=100,
-    ),
-    "map": dict(
-        doc="2-D stability map: omega in [0.1, 3.0] by F_e in [0, 2]",
-        vary={"omega": "0.1:3.0:120", "F_e": "0:2:60"}, set={}, transient=200, record=64,
-    ),
-}
+def _preset_names() -> str:
+    from ._presets import ALIASES, PRESETS
+
+    return ", ".join(PRESETS + tuple(ALIASES) + ("map",))
+
+
+_MAP_PRESET = dict(doc="2-D stability map: omega in [0.1, 3.0] by F_e in [0, 2] (not a figure of the paper)",
+                   vary={"omega": "0.1:3.0:120", "F_e": "0:2:60"}, transient=200, record=64)
+
+
+def _preset(name: str, kind: str):
+    """The library's preset `name`, checked to be of `kind` ("bifurcation" or "orbit")."""
+    from ._presets import preset
+
+    try:
+        pr = preset(name)
+    except ValueError as e:
+        raise CLIError(str(e) + ", map") from None
+    if pr.kind != kind:
+        cmd = "gearjax sweep" if pr.kind == "bifurcation" else "gearjax orbit"
+        raise CLIError(f"preset {name!r} is a{'n' if pr.kind == 'orbit' else ''} {pr.kind} preset; "
+                       f"run it with `{cmd} --preset {name}`")
+    return pr
+
+
+def parse_design(text: str) -> tuple[str, object]:
+    """`FIELD=VALUE` of a `GearDesign` field (SI units) to `(field, value)`."""
+    import dataclasses
+
+    from ._design import GearDesign
+
+    if "=" not in text:
+        raise CLIError(f"--design expects FIELD=VALUE, got {text!r}")
+    name, value = (t.strip() for t in text.split("=", 1))
+    fields = {f.name: f for f in dataclasses.fields(GearDesign)}
+    if name not in fields:
+        raise CLIError(f"unknown design field {name!r} in --design {text!r}; known: {', '.join(fields)}")
+    return name, _design_value(name, value)
+
+
+def _design_value(name: str, value):
+    if not isinstance(value, str):
+        return tuple(float(v) for v in value) if isinstance(value, list | tuple) else value
+    low = value.lower()
+    if name in ("multi_harmonic", "dynamic_phi"):
+        if low not in ("true", "false", "1", "0", "yes", "no"):
+            raise CLIError(f"--design {name}: expected true or false, got {value!r}")
+        return low in ("true", "1", "yes")
+    if low in ("none", "involute") and name in ("contact_ratio", "shaft_damping", "bearing_damping", "eps",
+                                                "speed_rpm", "omega"):
+        return None
+    try:
+        if name in ("z1", "z2", "n_harmonics"):
+            return int(value)
+        if name in ("bearing_masses", "bearing_positions", "shaft_lengths"):
+            return tuple(float(v) for v in value.split(","))
+        return float(value)
+    except ValueError:
+        raise CLIError(f"--design {name}: {value!r} is not a number") from None
+
+
+def _design_changes(cfg_design, items) -> dict:
+    changes = {}
+    for k, v in (cfg_design or {}).items():
+        changes.update([parse_design(f"{k}={v}")] if isinstance(v, str) else [(k, _design_value(k, v))])
+    for item in items or []:
+        k, v = parse_design(item)
+        changes[k] = v
+    return changes
+
+
+def _make_design(base, changes):
+    from ._design import GearDesign, design_replace
+
+    try:
+        return design_replace(base if base is not None else GearDesign(), **changes)
+    except (ValueError, TypeError) as e:
+        raise CLIError(str(e)) from None
+
+
+def _harmonic_waveform(design, n: int) -> dict:
+    """`harmonics`, `harmonic_phases` of the parabolic stiffness's first `n` harmonics (Eq. 23)."""
+    from ._design import GearDesign, mesh_stiffness_harmonics
+
+    d = design if design is not None else GearDesign()
+    _, amps, phases = mesh_stiffness_harmonics(d.effective_contact_ratio, n)
+    return {"harmonics": amps, "harmonic_phases": phases}
+
+
+def _overrides(pr) -> dict:
+    """The fields of a preset's params that its design does not give (an orbit's point)."""
+    import numpy as np
+
+    base = pr.design.params().to_dict()
+    return {k: v for k, v in pr.params.to_dict().items() if not np.array_equal(np.asarray(v), np.asarray(base[k]))}
 
 
 def parse_values(name: str, text: str, mode: str):
@@ -216,61 +326,134 @@ def _load_config(path) -> dict:
             cfg = tomllib.load(f)
     except tomllib.TOMLDecodeError as e:
         raise CLIError(f"config file {p} is not valid TOML: {e}") from None
-    known = {"vary", "set", "transient", "record", "mode", "samples", "seed", "components", "chunk_size",
-             "output", "continuation", "ics", "preset"}
+    known = {"vary", "set", "design", "transient", "record", "mode", "samples", "seed", "components", "chunk_size",
+             "output", "continuation", "ics", "preset", "model", "harmonics"}
     unknown = sorted(set(cfg) - known)
     if unknown:
         raise CLIError(f"config file {p}: unknown key(s) {', '.join(unknown)}; known: {', '.join(sorted(known))}")
+    for k in ("vary", "set", "design"):
+        if k in cfg and not isinstance(cfg[k], dict):
+            raise CLIError(f"config key {k!r} must be a table")
     return cfg
+
+
+def _base_params(args, cfg: dict, pr=None):
+    """The base point of a run: preset, then `[design]`/`--design` (SI units), then the
+    stiffness waveform (`--harmonics`), then `[set]`/`--set` (dimensionless).
+
+    **Returns:** `(params, design, sets)`; `design` is None when no SI input was given.
+    """
+    from ._model import GearParams
+
+    design = None if pr is None else pr.design
+    changes = _design_changes(cfg.get("design"), getattr(args, "design", None))
+    if changes:
+        design = _make_design(design, changes)
+    values = {} if design is None else design.params().to_dict()
+    if pr is not None:
+        values.update(_overrides(pr))
+    harmonics = getattr(args, "harmonics", None) or cfg.get("harmonics")
+    if harmonics:
+        if isinstance(harmonics, bool) or not isinstance(harmonics, int) or harmonics < 1:
+            raise CLIError(f"harmonics must be a positive integer, got {harmonics!r}")
+        values.update(_harmonic_waveform(design, int(harmonics)))
+    sets = dict(cfg.get("set", {}))
+    for item in getattr(args, "set", None) or []:
+        k, v = parse_assignment(item)
+        sets[k] = v
+    for name in sets:
+        if name not in PARAM_NAMES:
+            raise CLIError(f"unknown parameter {name!r} in set; see `gearjax params`")
+    values.update(sets)
+    try:
+        return GearParams(**values), design, sets
+    except ValueError as e:
+        raise CLIError(str(e)) from None
 
 
 def _sweep_request(args) -> dict:
     """Merge preset, config file and flags (flags win) into one checked request."""
-    req = {"vary": {}, "set": {}, "transient": 300, "record": 100, "mode": "grid", "samples": None,
+    import numpy as np
+
+    from ._design import DESIGN_UNITS, GearDesign, design_sweep
+
+    req = {"vary": {}, "transient": 300, "record": 100, "mode": "grid", "samples": None,
            "seed": 0, "components": None, "chunk_size": 256, "output": "bifurcation.h5",
-           "continuation": False, "ics": 1}
+           "continuation": False, "ics": 1, "labels": {}, "model": None}
     cfg = _load_config(args.config) if args.config else {}
-    preset = args.preset or cfg.get("preset")
-    if preset is None and not args.vary and "vary" not in cfg:
-        preset = "reference"
-    if preset is not None:
-        if preset not in PRESETS:
-            raise CLIError(f"unknown preset {preset!r}; presets: {', '.join(PRESETS)}")
-        pr = PRESETS[preset]
-        req.update(vary=dict(pr["vary"]), set=dict(pr["set"]), transient=pr["transient"], record=pr["record"])
+    name = args.preset or cfg.get("preset")
+    if name is None and not args.vary and "vary" not in cfg:
+        name = "reference"
+    pr = None
+    if name == "map":
+        req.update(vary=dict(_MAP_PRESET["vary"]), transient=_MAP_PRESET["transient"], record=_MAP_PRESET["record"])
+    elif name is not None:
+        pr = _preset(name, "bifurcation")
+        req.update(vary=dict(pr.vary), transient=pr.n_transient, record=pr.n_record, model=pr.model)
+        req["labels"] = {"marks": dict(pr.marks), "quantities": list(pr.quantities),
+                         "title": f"{pr.figure} (preset {pr.name})"}
+    params, design, _ = _base_params(args, cfg, pr)
+    if design is not None:
+        req["labels"]["length_mm"] = design.length_scale * 1e3
+        req["labels"]["rpm_per_omega"] = float(design.omega_to_rpm(1.0))
     for k, v in cfg.items():
-        if k in ("vary", "set"):
-            if not isinstance(v, dict):
-                raise CLIError(f"config key {k!r} must be a table")
-            req[k] = dict(v) if k == "vary" else {**req[k], **v}
-        elif k != "preset":
+        if k == "vary":
+            req[k] = dict(v)
+        elif k not in ("preset", "set", "design", "harmonics"):
             req[k] = v
     if args.vary:
         req["vary"] = {}
         for item in args.vary:
             if "=" not in item:
                 raise CLIError(f"--vary expects NAME=RANGE, got {item!r}")
-            name, text = (t.strip() for t in item.split("=", 1))
-            req["vary"][name] = text
-    for s in args.set or []:
-        k, v = parse_assignment(s)
-        req["set"][k] = v
+            vname, text = (t.strip() for t in item.split("=", 1))
+            req["vary"][vname] = text
     for flag, key in (("transient", "transient"), ("record", "record"), ("mode", "mode"), ("samples", "samples"),
-                      ("seed", "seed"), ("chunk_size", "chunk_size"), ("output", "output"), ("ics", "ics")):
-        v = getattr(args, flag)
+                      ("seed", "seed"), ("chunk_size", "chunk_size"), ("output", "output"), ("ics", "ics"),
+                      ("model", "model")):
+        v = getattr(args, flag, None)
         if v is not None:
             req[key] = v
     if args.continuation:
         req["continuation"] = True
     if args.components:
         req["components"] = [c.strip() for c in args.components.split(",") if c.strip()]
-    for name in req["vary"]:
-        if name not in PARAM_NAMES:
-            raise CLIError(f"unknown parameter {name!r} in --vary; see `gearjax params`")
-    for name in req["set"]:
-        if name not in PARAM_NAMES:
-            raise CLIError(f"unknown parameter {name!r} in set; see `gearjax params`")
-    req["vary"] = {n: parse_values(n, t, req["mode"]) if isinstance(t, str) else t for n, t in req["vary"].items()}
+    if pr is not None and set(req["vary"]) != set(pr.vary):  # another parameter: the preset's marks do not apply
+        req["labels"].pop("axis", None)
+        req["labels"].pop("marks", None)
+    vary = {}
+    for vname, t in req["vary"].items():
+        if vname in PARAM_NAMES:
+            vary[vname] = parse_values(vname, t, req["mode"]) if isinstance(t, str) else np.asarray(t)
+            continue
+        if vname not in DESIGN_UNITS:
+            raise CLIError(f"unknown parameter {vname!r} in --vary; see `gearjax params` (dimensionless) or "
+                           f"the design fields {', '.join(DESIGN_UNITS)} (SI units)")
+        if req["mode"] != "grid":
+            raise CLIError(f"--vary {vname}: a design field is varied on a grid (--mode grid)")
+        values = parse_values(vname, t, "grid") if isinstance(t, str) else np.asarray(t, float)
+        try:
+            path = design_sweep(design if design is not None else GearDesign(), vname, values)
+        except ValueError as e:
+            raise CLIError(str(e)) from None
+        for k in path:
+            if k in req["vary"] or k in vary:
+                raise CLIError(f"--vary {vname} moves {k}, which is varied too")
+        if len(path) > 1 and len(req["vary"]) > 1:
+            raise CLIError(f"--vary {vname} moves several model parameters ({', '.join(path)}): "
+                           "it can only be varied alone")
+        vary.update(path)
+        if len(path) > 1:
+            req["mode"] = "paired"
+        if len(req["vary"]) == 1:
+            req["labels"]["axis"] = {"name": vname, "unit": DESIGN_UNITS[vname], "values": values.tolist()}
+            req["labels"].pop("marks", None)
+    if pr is not None and pr.axis is not None and set(vary) == set(pr.vary) and req["mode"] == "grid":
+        (values,) = vary.values()
+        req["labels"]["axis"] = {"name": pr.axis[0], "unit": pr.axis[1],
+                                 "values": (pr.axis[2] * np.asarray(values, float)).tolist()}
+    req["vary"] = vary
+    req["params"] = params
     return req
 
 
@@ -305,8 +488,8 @@ def cmd_sweep(args) -> int:
                         scheduler=args.scheduler)
     else:
         req = _sweep_request(args)
-        params = _params_from_sets([f"{k}={v}" for k, v in req["set"].items()])
-        settings = _settings(args)
+        params = req["params"]
+        settings = _settings(args, req["model"])
         out = Path(req["output"])
         if not out.parent.exists():
             raise CLIError(f"directory {out.parent} does not exist")
@@ -319,7 +502,7 @@ def cmd_sweep(args) -> int:
                 components=req["components"], y0=y0, continuation=bool(req["continuation"]),
                 chunk_size=int(req["chunk_size"]), settings=settings, devices=args.devices, path=out,
                 keep_in_memory=False, progress=None if not args.quiet else False,
-                scheduler=args.scheduler, shard=_parse_shard(args.shard),
+                scheduler=args.scheduler, shard=_parse_shard(args.shard), labels=req["labels"] or None,
             )  # fmt: skip
         except (ValueError, TypeError) as e:
             raise CLIError(str(e)) from None
@@ -331,7 +514,12 @@ def cmd_sweep(args) -> int:
     partial = getattr(args, "shard", None) is not None
     png = args.png or (None if args.no_png or partial else str(out.with_suffix(".png")))
     if png:
-        fig = plot.sweep_figure(_io.read_sweep(out, components=[0, 17], states=False))
+        data = _io.read_sweep(out, states=False)
+        quantities = None
+        if not all(q == "lam" or STATE_LABELS.index(q) in data["components"]
+                   for q in (data["spec"].get("labels") or {}).get("quantities", ["X"])):
+            quantities = [STATE_LABELS[data["components"][0]]]
+        fig = plot.sweep_figure(data, quantities=quantities, mm=args.mm)
         plot.save(fig, png)
     if not args.quiet:
         print(f"sweep: {n_points} points in {elapsed:.1f} s ({n_points / elapsed:.1f} points/s), "
@@ -377,22 +565,32 @@ def cmd_plot(args) -> int:
     except (FileNotFoundError, _io.NotAGearjaxFile) as e:
         raise CLIError(str(e)) from None
     out = Path(args.output) if args.output else Path(args.file).with_suffix(".png")
-    from ._model import STATE_LABELS
-
-    if args.component not in STATE_LABELS:
-        raise CLIError(f"unknown state component {args.component!r}; known: {', '.join(STATE_LABELS)}")
-    comp = STATE_LABELS.index(args.component)
+    quantities = [q.strip() for q in (args.quantity or args.component or "").split(",") if q.strip()] or None
+    for q in quantities or ():
+        if q != "lam" and q not in STATE_LABELS:
+            raise CLIError(f"unknown quantity {q!r}; known: lam, {', '.join(STATE_LABELS)}")
     if kind == "sweep":
-        data = _io.read_sweep(args.file, components=[comp, 0, 17], states=False)
-        if comp not in data["components"]:
-            raise CLIError(f"component {args.component!r} was not recorded in {args.file}")
-        fig = plot.sweep_figure(data, component=comp)
+        data = _io.read_sweep(args.file, states=False)
+        data["label"] = args.label or Path(args.file).stem
+        overlay = []
+        for k, other in enumerate(args.overlay or []):
+            try:
+                o = _io.read_sweep(other, states=False)
+            except (FileNotFoundError, _io.NotAGearjaxFile) as e:
+                raise CLIError(str(e)) from None
+            o["label"] = Path(other).stem
+            overlay.append(o)
+        try:
+            fig = plot.sweep_figure(data, quantities=quantities, overlay=overlay, mm=args.mm)
+        except ValueError as e:
+            raise CLIError(str(e)) from None
     else:
         data = _io.read_orbit(args.file)
-        if comp >= 17:
+        comp = STATE_LABELS.index(quantities[0]) if quantities else 0
+        if comp >= 17 or (quantities and quantities[0] == "lam"):
             raise CLIError("orbit plots take a displacement component (the velocity is drawn against it)")
         fig = plot.orbit_figure(data["ts"], data["ys"], data["poincare"], omega=float(data["params"].omega),
-                                component=comp)
+                                component=comp, shown_periods=args.shown_periods)
     plot.save(fig, out)
     print(f"wrote {out}")
     return 0
@@ -421,11 +619,11 @@ def cmd_info(args) -> int:
         changed = []
         for k, ref in REFERENCE.items():
             key = f"param_{k}"
-            if key in a and not np.isclose(float(a[key]), ref, rtol=1e-12, atol=0):
+            if key in a and not np.isclose(float(a[key]), ref, rtol=1e-5, atol=0):
                 changed.append(f"{k}={float(a[key]):g}")
         print("  fixed parameters: reference" + (" except " + ", ".join(changed) if changed else ""))
         print(f"  solver: {a['solver_method']}, >= {a['solver_steps_per_period']} steps/period, "
-              f"max step {a['solver_max_step']}, {a['solver_dtype']}")
+              f"max step {a['solver_max_step']}, {a['solver_dtype']}; model {a.get('solver_model', 'full')}")
         if kind == "sweep":
             varied = json.loads(a["varied"])
             print(f"  {a['n_points']} points, mode {json.loads(a['mode'])}, grid {json.loads(a['grid_shape'])}, "
@@ -451,6 +649,34 @@ def cmd_info(args) -> int:
     return 0
 
 
+def _add_physics_args(p: argparse.ArgumentParser) -> None:
+    g = p.add_argument_group("the gear pair and its operating point")
+    g.add_argument("--design", action="append", metavar="FIELD=VALUE",
+                   help="a GearDesign field in SI units (repeatable): torque=5.4 (N m), speed_rpm=1500 (input "
+                        "shaft), bearing_stiffness=4e9 (N/m), te_amplitude=3e-5 (m), xi=0.12, ...; the "
+                        "dimensionless parameters follow from the design")
+    g.add_argument("--set", action="append", metavar="NAME=VALUE",
+                   help="a dimensionless parameter (repeatable; applied after --design)")
+    g.add_argument("--harmonics", type=_positive_int, metavar="N",
+                   help="mesh stiffness waveform: the first N harmonics of the parabolic stiffness (paper Eq. 23; "
+                        "8 is the paper's series; default: the single cosine of MODEL.md)")
+    g.add_argument("--model", choices=("full", "bending-torsion", "torsional"),
+                   help="the 18-DOF model (full, default) or a reduction the paper compares with")
+    g.add_argument("--mm", action="store_true", help="plot displacements in mm")
+
+
+def cmd_presets(args) -> int:
+    from ._presets import PRESETS, preset
+
+    for name in PRESETS:
+        pr = preset(name)
+        print(f"{name:<7} {pr.kind:<12} {pr.doc}")
+        for r in pr.stated if args.verbose else ():
+            where = f"{r.lo:g}" if r.lo == r.hi else f"({r.lo:g}, {r.hi:g})"
+            print(f"{'':20} {pr.varied} {where}: {r.motion:<8} {r.text}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="gearjax",
@@ -472,11 +698,15 @@ def build_parser() -> argparse.ArgumentParser:
             "with the phase portrait, Poincaré map, time history and spectrum."
         ),
     )
-    p.add_argument("--set", action="append", metavar="NAME=VALUE", help="set a parameter (repeatable)")
+    p.add_argument("--preset", help="an orbit figure of the paper: fig10 ... fig13, fig16 ... fig20, fig22 ... "
+                   "fig25, fig28 ... fig30, fig32 ... fig34, fig36 ... fig39")
+    _add_physics_args(p)
     p.add_argument("--from-sweep", metavar="FILE", help="take the parameters of a point of a sweep file")
     p.add_argument("--point", type=_nonnegative_int, default=0, help="the point index in --from-sweep (default 0)")
-    p.add_argument("--transient", type=_nonnegative_int, default=300, help="mesh periods discarded (default 300)")
-    p.add_argument("--periods", type=_positive_int, default=100, help="mesh periods recorded (default 100)")
+    p.add_argument("--transient", type=_nonnegative_int, help="mesh periods discarded (default 300)")
+    p.add_argument("--periods", type=_positive_int, help="mesh periods recorded (default 100)")
+    p.add_argument("--shown-periods", type=_positive_int,
+                   help="mesh periods drawn in the time history (default 6, as the paper's figures)")
     p.add_argument("--samples-per-period", type=_positive_int, default=64, help="samples per period (default 64)")
     p.add_argument("-o", "--output", default="orbit.h5", help="HDF5 output (default orbit.h5)")
     p.add_argument("--png", help="PNG output (default: the HDF5 name with .png)")
@@ -491,13 +721,17 @@ def build_parser() -> argparse.ArgumentParser:
             "Integrate many parameter points at once and record their Poincaré sections, chunk by "
             "chunk, to HDF5 (and a PNG). With no --vary, --config or --preset it runs the reference "
             "bifurcation diagram (paper Fig. 9: omega in [0.1, 3.0], 2000 points, 300 + 100 periods). "
-            "Presets: " + "; ".join(f"{k}: {v['doc']}" for k, v in PRESETS.items()) + "."
+            "Presets (the paper's bifurcation diagrams, in its SI units): fig9 (alias reference), fig14, fig15, "
+            "fig21, fig26, fig27, fig31, fig35, fig40, and map (a 2-D stability map); `gearjax presets` lists "
+            "them with the values the paper states. --vary takes a dimensionless parameter (`gearjax params`) "
+            "or a GearDesign field in SI units (torque, speed_rpm, te_amplitude, bearing_stiffness, ...)."
         ),
     )
     p.add_argument("--vary", action="append", metavar="NAME=RANGE",
                    help="a varied parameter: LOW:HIGH:COUNT (grid), V1,V2,... (list) or LOW:HIGH (sampled "
-                        "modes); give two for a 2-D map")
-    p.add_argument("--set", action="append", metavar="NAME=VALUE", help="a fixed parameter (repeatable)")
+                        "modes); give two for a 2-D map. NAME is a dimensionless parameter or a design field in "
+                        "SI units (torque=5:40:200), each point converted through GearDesign")
+    _add_physics_args(p)
     p.add_argument("--mode", choices=("grid", "paired", "sobol", "lhs"),
                    help="grid: all combinations (default); paired: lists of equal length; sobol/lhs: samples")
     p.add_argument("--samples", type=_positive_int, help="number of samples for --mode sobol/lhs")
@@ -511,7 +745,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--chunk-size", type=_positive_int, help="points per compiled chunk (default 256)")
     p.add_argument("--devices", type=_positive_int, help="devices to split each chunk over (default all)")
     p.add_argument("--config", metavar="FILE", help="a TOML file with the same keys (flags override it)")
-    p.add_argument("--preset", help=f"a named sweep: {', '.join(PRESETS)}")
+    p.add_argument("--preset", help="a bifurcation diagram of the paper (fig9, fig14, fig15, fig21, fig26, fig27, "
+                   "fig31, fig35, fig40; reference = fig9) or map")
     p.add_argument("-o", "--output", help="HDF5 output (default bifurcation.h5)")
     p.add_argument("--png", help="PNG output (default: the HDF5 name with .png)")
     p.add_argument("--no-png", action="store_true", help="do not plot")
@@ -536,7 +771,15 @@ def build_parser() -> argparse.ArgumentParser:
                                    "Poincaré map, time history and spectrum.")
     p.add_argument("file", help="a gearjax HDF5 file")
     p.add_argument("-o", "--output", help="PNG output (default: the file name with .png)")
-    p.add_argument("--component", default="X", help="state component to plot (default X)")
+    p.add_argument("--component", help="state component to plot (default X; same as --quantity)")
+    p.add_argument("--quantity", metavar="Q[,Q...]",
+                   help="vertical quantities of a bifurcation diagram, one panel each: state names (X, Xb1, Yb1, "
+                        "...) or lam, the mesh deflection along the line of action (default X)")
+    p.add_argument("--overlay", action="append", metavar="FILE",
+                   help="another sweep over the same parameter, drawn in the same axes (repeatable)")
+    p.add_argument("--label", help="legend label of FILE when overlaying (default its name)")
+    p.add_argument("--mm", action="store_true", help="displacements in mm (when the file knows its length scale)")
+    p.add_argument("--shown-periods", type=_positive_int, help="orbit: periods drawn in the time history")
     p.set_defaults(func=cmd_plot)
 
     p = sub.add_parser("info", help="what a gearjax file holds",
@@ -544,6 +787,10 @@ def build_parser() -> argparse.ArgumentParser:
                                    "varied ranges, progress and per-point status.")
     p.add_argument("file", help="a gearjax HDF5 file")
     p.set_defaults(func=cmd_info)
+
+    p = sub.add_parser("presets", help="list the paper's studies (gearjax sweep/orbit --preset NAME)")
+    p.add_argument("-v", "--verbose", action="store_true", help="also list the regimes the paper states")
+    p.set_defaults(func=cmd_presets)
 
     p = sub.add_parser("params", help="list the model's parameters with reference values")
     p.set_defaults(func=cmd_params)

@@ -39,24 +39,71 @@ def spectrum(ts, x):
     return freq, amp
 
 
-def orbit_figure(ts, ys, poincare, *, omega: float, title: str = "", component: int = 0):
+def poincare_clusters(points, tol: float):
+    """Group Poincare points closer than `tol` (per component, max norm).
+
+    **Returns:** `(centres, spread)`: one mean point per group, in order of first
+    appearance, and the largest distance of a point from its group's centre.
+    """
+    pts = np.asarray(points, dtype=float)
+    pts = pts[np.all(np.isfinite(pts), axis=1)]
+    groups: list[list[np.ndarray]] = []
+    for row in pts:
+        for g in groups:
+            if np.all(np.abs(row - g[0]) <= tol):
+                g.append(row)
+                break
+        else:
+            groups.append([row])
+    centres = np.array([np.mean(g, axis=0) for g in groups]) if groups else np.zeros((0, pts.shape[1]))
+    spread = max((float(np.max(np.abs(np.asarray(g) - c))) for g, c in zip(groups, centres)), default=0.0)
+    return centres, spread
+
+
+def orbit_figure(ts, ys, poincare, *, omega: float, title: str = "", component: int = 0,
+                 shown_periods: int | None = None, accuracy: float = 1e-6, scale: float = 1.0, unit: str = ""):
     """Phase portrait, Poincare map, time history and spectrum of one orbit.
 
     The layout of the paper's Figs. 10-13, with the spectrum added. `component` picks
     the displacement (default `X`); its velocity is `component + 17`.
+
+    - `shown_periods`: the time history shows only the last this many mesh periods, as
+      the paper's figures do (default: all).
+    - `accuracy`: when the Poincare points fall into a few groups each narrower than
+      this (the solver's accuracy; 1e-6 for the default settings), each group is drawn
+      as one point and the spread is written on the map, instead of a cloud of
+      rounding on offset axes.
+    - `scale`, `unit`: displacements are drawn as `scale * value` (e.g. mm); velocities
+      stay dimensionless.
     """
     ts, ys, poincare = map(np.asarray, (ts, ys, poincare))
     i, j = component, component + 17
+    xl = _label(i) + (f" [{unit}]" if unit else "")
     fig, axes = plt.subplots(2, 2, figsize=(11, 8.5), constrained_layout=True)
     ax = axes[0, 0]
-    ax.plot(ys[:, i], ys[:, j], lw=0.6, color="C0")
-    ax.set(xlabel=_label(i), ylabel=_label(j), title="Phase portrait")
+    ax.plot(scale * ys[:, i], ys[:, j], lw=0.6, color="C0")
+    ax.set(xlabel=xl, ylabel=_label(j), title="Phase portrait")
     ax = axes[0, 1]
-    ax.plot(poincare[:, i], poincare[:, j], ".", ms=4, color="C3")
-    ax.set(xlabel=_label(i), ylabel=_label(j), title=f"Poincaré map ({len(poincare)} periods)")
+    pts = poincare[:, [i, j]]
+    centres, spread = poincare_clusters(pts, accuracy)
+    if 0 < len(centres) <= 32 and spread <= accuracy:
+        ax.plot(scale * centres[:, 0], centres[:, 1], "o", ms=6, color="C3")
+        for k, (x, v) in enumerate(centres if len(centres) <= 8 else ()):
+            ax.annotate(f"({x:.6g}, {v:.6g})", (scale * x, v), textcoords="offset points", xytext=(6, 6), fontsize=8)
+        ax.text(0.02, 0.02, f"{len(centres)} point(s) of {len(pts)} periods; spread {spread:.1e} "
+                f"(below the solver's accuracy {accuracy:.0e})", transform=ax.transAxes, fontsize=8)
+        ax.margins(0.3)
+    else:
+        ax.plot(scale * pts[:, 0], pts[:, 1], ".", ms=4, color="C3")
+    ax.set(xlabel=xl, ylabel=_label(j), title=f"Poincaré map ({len(poincare)} periods)")
     ax = axes[1, 0]
-    ax.plot(ts, ys[:, i], lw=0.6, color="C0")
-    ax.set(xlabel="t (dimensionless time)", ylabel=_label(i), title="Time history")
+    keep = slice(None)
+    if shown_periods is not None and len(ts) > 1:
+        period = 2 * np.pi / omega
+        keep = ts >= ts[-1] - shown_periods * period - 1e-9 * period
+    ax.plot(ts[keep], scale * ys[keep, i], lw=0.8, color="C0")
+    shown = "" if shown_periods is None else f" (last {shown_periods} periods)"
+    ax.set(xlabel="t (dimensionless time)", ylabel=xl, title="Time history" + shown)
     ax = axes[1, 1]
     freq, amp = spectrum(ts, ys[:, i])
     ax.semilogy(freq / omega, np.maximum(amp, 1e-12), lw=0.7, color="C2")
@@ -71,6 +118,8 @@ def orbit_figure(ts, ys, poincare, *, omega: float, title: str = "", component: 
         ax.axvline(k, color="0.8", lw=0.5, zorder=0)
     for a in axes.flat:
         a.grid(alpha=0.3)
+    for a in axes.flat[:3]:
+        a.ticklabel_format(useOffset=False, style="plain")
     fig.suptitle(title or f"ω = {omega:g}")
     return fig
 
@@ -92,21 +141,35 @@ def _component_index(components, preferred: int = 0) -> int:
 
 
 def bifurcation_figure(values: np.ndarray, samples: np.ndarray, *, name: str, second_axis: str = "",
-                       component_name: str = "X", density: bool | None = None, title: str = ""):
+                       component_name: str = "X", density: bool | None = None, title: str = "",
+                       marks=None, overlay=None, xlabel: str | None = None, ylabel: str | None = None,
+                       xscale: float = 1.0, yscale: float = 1.0, label: str | None = None, ax=None):
     """A bifurcation diagram: Poincare samples against the varied parameter (paper Fig. 9).
 
     `samples` has shape `(points, n_second, n_record)` for one state component. Large
     sweeps are drawn as a density (log-shaded 2-D histogram); small ones as dots.
     With `second_axis == "direction"` (a continuation sweep) the upward and downward
     branches are drawn in two colours; several initial conditions likewise.
+
+    - `marks`: label to value of the varied parameter, drawn as labelled vertical lines
+      (the paper's orbit figures on its diagram).
+    - `overlay`: a list of `(values, samples, label)`, more runs drawn in the same axes
+      in other colours (the paper's Figs. 9/14 and 35/40); dots, not a density.
+    - `xscale`, `yscale`, `xlabel`, `ylabel`: draw `xscale * values` and
+      `yscale * samples` with these labels (physical units).
+    - `ax`: draw into these axes (a panel of a larger figure).
     """
-    values = np.asarray(values, dtype=float)
-    samples = np.asarray(samples, dtype=float)
+    values = np.asarray(values, dtype=float) * xscale
+    samples = np.asarray(samples, dtype=float) * yscale
     n_points, n_second, n_rec = samples.shape
     if density is None:
-        density = n_points * n_rec > 50_000 and n_second == 1
-    fig, ax = plt.subplots(figsize=(11, 6), constrained_layout=True)
-    label = "x1 = X (displacement along LOA)" if component_name == "X" else component_name
+        density = n_points * n_rec > 50_000 and n_second == 1 and not overlay
+    if ax is None:
+        fig, ax = plt.subplots(figsize=(11, 6), constrained_layout=True)
+    else:
+        fig = ax.figure
+    if ylabel is None:
+        ylabel = "x1 = X (displacement along LOA)" if component_name == "X" else component_name
     if density:
         x = np.repeat(values, n_rec * n_second)
         y = samples.reshape(-1)
@@ -119,17 +182,28 @@ def bifurcation_figure(values: np.ndarray, samples: np.ndarray, *, name: str, se
     else:
         default = [f"initial condition {k}" for k in range(n_second)]
         labels = {"direction": ["upward", "downward"]}.get(second_axis, default)
+        if n_second == 1 and label is not None:
+            labels = [label]
         for k in range(n_second):
             ax.plot(np.repeat(values, n_rec), samples[:, k].reshape(-1), marker=".", ms=1.0,
-                    ls="none", alpha=0.6, color=f"C{k}", label=labels[k] if n_second > 1 else None,
-                    rasterized=True)
-        if n_second > 1:
+                    ls="none", alpha=0.6, color=f"C{k}",
+                    label=labels[k] if (n_second > 1 or overlay or label) else None, rasterized=True)
+        for m, (ov, os_, ol) in enumerate(overlay or ()):
+            os_ = np.asarray(os_, dtype=float) * yscale
+            ax.plot(np.repeat(np.asarray(ov, float) * xscale, os_[:, 0].size // len(ov)), os_[:, 0].reshape(-1),
+                    marker=".", ms=1.0, ls="none", alpha=0.5, color=f"C{n_second + m}", label=ol, rasterized=True)
+        if n_second > 1 or overlay or label:
             ax.legend(markerscale=10, loc="best")
     failed = ~np.all(np.isfinite(samples.reshape(n_points, -1)), axis=1)
     if failed.any():
         ax.plot(values[failed], np.full(failed.sum(), np.nanmin(samples) if np.isfinite(samples).any() else 0),
                 "x", color="red", ms=4, label="failed points")
-    ax.set(xlabel=param_label(name), ylabel=label, title=title or f"Bifurcation diagram with respect to {name}")
+    for text, v in (marks or {}).items():
+        ax.axvline(v * xscale, color="0.3", ls="--", lw=0.8)
+        ax.annotate(text, (v * xscale, 1.0), xycoords=("data", "axes fraction"), rotation=90, va="top",
+                    ha="right", fontsize=8, color="0.2")
+    ax.set(xlabel=xlabel or param_label(name), ylabel=ylabel,
+           title=title or f"Bifurcation diagram with respect to {name}")
     ax.grid(alpha=0.3)
     return fig
 
@@ -163,11 +237,65 @@ def sample_map_figure(xv, yv, counts, *, xname: str, yname: str, title: str = ""
     return fig
 
 
-def sweep_figure(data: dict, component: int = 0):
+def sweep_quantity(data: dict, name: str) -> np.ndarray:
+    """One quantity of a sweep file's Poincare samples, shape `(points, n_second, n_record)`.
+
+    `name` is a state label (`"X"`, `"Xb1"`, `"dX"`, ...) or `"lam"`, the mesh deflection
+    along the line of action ([`gearjax.mesh_deflection`][]; needs `X, X1, Y1, X2, Y2`).
+    """
+    from ._model import GearParams, mesh_deflection
+
+    comps = list(data["components"])
+    if name == "lam":
+        need = [0, 1, 2, 9, 10]
+        missing = [STATE_LABELS[c] for c in need if c not in comps]
+        if missing:
+            raise ValueError(f"lam needs the state entries {', '.join(missing)}, which were not recorded")
+        y = np.zeros(data["poincare"].shape[:-1] + (34,))
+        for k, c in enumerate(comps):
+            y[..., c] = data["poincare"][..., k]
+        base = {k: v for k, v in data.get("base_params", {}).items() if k in ("l0", "rho", "dynamic_phi")}
+        return np.asarray(mesh_deflection(y, GearParams(**base)))
+    if name not in STATE_LABELS:
+        raise ValueError(f"unknown quantity {name!r}; use a state name ({', '.join(STATE_LABELS[:17])}, ...) or lam")
+    c = STATE_LABELS.index(name)
+    if c not in comps:
+        raise ValueError(f"state entry {name!r} was not recorded in this sweep")
+    return data["poincare"][..., comps.index(c)]
+
+
+QUANTITY_LABELS = {"X": "x1 = X (displacement along LOA)", "lam": "λ (mesh deflection along LOA)"}
+
+
+def _axis_of(data):
+    """The horizontal axis of a 1-D sweep: `(values, name, label)`, physical when the
+    file carries one (a sweep over a design quantity, or a preset's)."""
+    spec = data["spec"]
+    names = list(data["values"])
+    ax = (spec.get("labels") or {}).get("axis")
+    if ax:
+        unit = ax.get("unit", "")
+        vals = np.asarray(ax["values"], float)
+        if unit == "m":  # lengths in mm
+            vals, unit = vals * 1e3, "mm"
+        return vals, ax["name"], f"{ax['name']} [{unit}]" if unit else ax["name"]
+    return np.asarray(data["values"][names[0]], float), names[0], param_label(names[0])
+
+
+def sweep_figure(data: dict, component: int = 0, *, quantities=None, marks=None, overlay=None,
+                 mm: bool = False, title: str = ""):
     """The natural figure of a sweep file's contents (see `gearjax.load`).
 
-    A 1-D sweep gives a bifurcation diagram, a 2-D grid a stability map, two sampled
-    parameters a scatter map.
+    A 1-D sweep (or a sweep along a path of paired values with a physical axis) gives
+    a bifurcation diagram, a 2-D grid a stability map, two sampled parameters a
+    scatter map.
+
+    - `quantities`: for a bifurcation diagram, the vertical quantities, one panel each
+      (state names or `"lam"`; default the state entry `component`).
+    - `marks`: label to value of the varied parameter, drawn as vertical lines.
+    - `overlay`: more sweep files' contents (dicts) over the same parameter, drawn in the
+      same panels (the paper's Figs. 9/14 and 35/40).
+    - `mm`: displacements in mm, when the file knows its length scale.
     """
     from ._analysis import distinct_points
 
@@ -175,15 +303,37 @@ def sweep_figure(data: dict, component: int = 0):
     comps = list(data["components"])
     ci = _component_index(comps, component)
     names = list(data["values"])
-    samples = data["poincare"][..., ci]
-    cname = STATE_LABELS[comps[ci]]
     second = data["attrs"].get("second_axis", "initial_condition")
     if isinstance(second, bytes):
         second = second.decode()
     second = second or "initial_condition"
-    if len(names) == 1:
-        return bifurcation_figure(data["values"][names[0]], samples, name=names[0], second_axis=second,
-                                  component_name=cname)
+    hints = spec.get("labels") or {}
+    one_d = len(names) == 1 or (spec["mode"] == "paired" and hints.get("axis"))
+    if one_d:
+        quantities = list(quantities or hints.get("quantities") or [STATE_LABELS[comps[ci]]])
+        marks = hints.get("marks") if marks is None else marks
+        title = title or hints.get("title", "")
+        xvals, xname, xlabel = _axis_of(data)
+        xscale = 1.0
+        if xname != names[0] and marks:  # marks are in the varied parameter; map them onto the axis
+            base = np.asarray(data["values"][names[0]], float)
+            order = np.argsort(base)
+            marks = {k: float(np.interp(v, base[order], xvals[order])) for k, v in marks.items()}
+        length_mm = (spec.get("labels") or {}).get("length_mm")
+        fig, axs = plt.subplots(len(quantities), 1, figsize=(11, 4.5 * len(quantities) + 1.5), squeeze=False,
+                                constrained_layout=True)
+        for q, ax in zip(quantities, axs[:, 0]):
+            samples = sweep_quantity(data, q)
+            yscale, unit = 1.0, ""
+            if mm and length_mm and not q.startswith("d"):
+                yscale, unit = float(length_mm), " [mm]"
+            ov = [(_axis_of(o)[0], sweep_quantity(o, q), o.get("label", "")) for o in (overlay or ())]
+            ylabel = QUANTITY_LABELS.get(q, q) + unit
+            bifurcation_figure(xvals, samples, name=xname, second_axis=second, component_name=q, marks=marks,
+                               overlay=ov, xlabel=xlabel, ylabel=ylabel, xscale=xscale, yscale=yscale,
+                               label=data.get("label") if ov else None, ax=ax,
+                               title=title if q == quantities[0] else " ")
+        return fig
     # Classify on the torsional pair (X, X'): the swing and bearing states settle slowly.
     cls = [i for i, c in enumerate(comps) if c in (0, 17)] or [ci]
     counts = distinct_points(data["poincare"][:, 0][..., cls])
