@@ -43,6 +43,7 @@ from ._model import mesh_deflection as mesh_deflection
 from ._model import mesh_force as mesh_force
 from ._model import vector_field as vector_field
 from ._presets import PRESETS as PRESETS  # noqa: E402
+from ._presets import Calibration as Calibration
 from ._presets import Preset as Preset
 from ._presets import Regime as Regime
 from ._presets import preset as preset

@@ -100,12 +100,69 @@ class Preset:
         return self.params
 
 
+@dataclasses.dataclass(frozen=True)
+class Calibration:
+    """Values for what the paper leaves out, and a mapping of its operating points.
+
+    The literal presets take MODEL.md's assumptions for the unknowns and convert the
+    stated speeds through Table 1 (1500 rpm is `omega = 0.135`, where the model is
+    quasi-static). A calibration replaces them; `preset(name, calibration=...)` builds
+    a study with it. Every field left `None` keeps the literal value.
+
+    **Fields:**
+
+    - `speed_factor`: multiplies the `omega` of the studies whose speed the paper states
+      in rpm (Figs. 15, 21, 26, 31); `omega`: the speed of the studies that state none
+      (Figs. 27, 35, 40), as a dimensionless mesh frequency.
+    - `te_amplitude`: the transmission-error amplitude $e_1$, m, where the paper states
+      only $e_0$ (Section 3.1's 0.03 mm elsewhere).
+    - `bearing_mass`: each bearing's mass, kg (MODEL.md: 0.1).
+    - `shaft_stiffness`: the shafts' bending stiffness, N/m (MODEL.md: k0).
+    - `shaft_length`: both shafts' length, m (MODEL.md: 0.1; it sets the tilt stiffness).
+    - `name`, `note`: what the calibration is and how it was found.
+    """
+
+    name: str = "calibrated"
+    note: str = ""
+    speed_factor: float | None = None
+    omega: float | None = None
+    te_amplitude: float | None = None
+    bearing_mass: float | None = None
+    shaft_stiffness: float | None = None
+    shaft_length: float | None = None
+
+    def design_changes(self, study: dict) -> dict:
+        """The `GearDesign` fields that this calibration changes for one study."""
+        d = study["design"]
+        out = {}
+        if self.speed_factor is not None and d.get("speed_rpm") is not None:
+            omega = GearDesign(**d).mesh_omega * self.speed_factor
+            out.update(speed_rpm=None, omega=omega)
+        if self.omega is not None and d.get("speed_rpm") is None and study["varied"] != "omega":
+            out["omega"] = self.omega
+        if self.te_amplitude is not None and "te_amplitude" not in study.get("stated_design", ()):
+            out["te_amplitude"] = self.te_amplitude
+        if self.bearing_mass is not None:
+            out["bearing_masses"] = (self.bearing_mass,) * 4
+        if self.shaft_stiffness is not None:
+            out["shaft_stiffness"] = self.shaft_stiffness
+        if self.shaft_length is not None:
+            out["shaft_lengths"] = (self.shaft_length,) * 2
+            out["bearing_positions"] = (self.shaft_length / 2,) * 4
+        return out
+
+
+CALIBRATED: Calibration | None = None
+"""The published calibration behind the `calibrated/<fig>` presets (``docs/reproduction.md``);
+`None` until it is found (issue 11, point 6)."""
+
+
 # The operating points of Section 3, as the paper states them -------------------------
 _STUDIES = {
     "fig9": dict(
         figure="Fig. 9",
         design=dict(torque=8.1, bearing_stiffness=4e9, te_amplitude=3e-5, xi=0.12),
-        varied="omega", values=(0.1, 3.0, 2000),
+        varied="omega", values=(0.1, 3.0, 2000), stated_design=("te_amplitude",),
         doc="Section 3.1, bifurcation diagram over omega: Tc = 8.1 N m, k_bxy = 4e6 N/mm, e0 = 0.03 mm, "
             "xi = 0.12. The paper does not state the range; [0.1, 3.0] is assumed (its orbit figures "
             "lie in it).",
@@ -122,7 +179,7 @@ _STUDIES = {
     "fig14": dict(
         figure="Fig. 14",
         design=dict(torque=27.0, bearing_stiffness=4e9, te_amplitude=3e-5, xi=0.12),
-        varied="omega", values=(0.1, 3.0, 2000), compare="fig9",
+        varied="omega", values=(0.1, 3.0, 2000), compare="fig9", stated_design=("te_amplitude",),
         doc="Section 3.1, bifurcation diagram over omega at a large load: Tc = 27 N m (the paper's "
             "'F_m = 27 Nm'), otherwise Fig. 9's values; range [0.1, 3.0] assumed.",
         stated=(
@@ -134,7 +191,7 @@ _STUDIES = {
     "fig15": dict(
         figure="Fig. 15",
         design=dict(torque=5.4, speed_rpm=1500.0, te_amplitude=3e-5, xi=0.12, bearing_stiffness=1.5 * K0),
-        varied="K1", values=(0.0, 0.45, 1000),
+        varied="K1", values=(0.0, 0.45, 1000), stated_design=("te_amplitude",),
         doc="Section 3.2.1, bifurcation diagram over K1: Tc = 5.4 N m, 1500 rpm (omega = 0.1346), "
             "e0 = 0.03 mm, xi = 0.12, k_bxy = 1.5 k0 (Kbxy = 1.5). K1 scales the single cosine of "
             "MODEL.md; the range [0, 0.45] is the paper's.",
@@ -153,7 +210,7 @@ _STUDIES = {
     "fig21": dict(
         figure="Fig. 21",
         design=dict(torque=5.4, speed_rpm=1500.0, te_amplitude=1e-4, xi=0.1),
-        varied="Kbxy", values=(1.0, 15.0, 1000),
+        varied="Kbxy", values=(1.0, 15.0, 1000), stated_design=("te_amplitude",),
         doc="Section 3.2.2, bifurcation diagram over the bearing stiffness Kbxy = k_bxy / k0: "
             "Tc = 5.4 N m, 1500 rpm, e0 = 0.1 mm, xi = 0.1. The range is not stated; [1, 15] is "
             "assumed (the orbit figures are at 3.3 ... 14). The bearing displacements of Fig. 26 "
@@ -202,7 +259,7 @@ _STUDIES = {
     "fig35": dict(
         figure="Fig. 35",
         design=dict(torque=5.4, bearing_stiffness=4e9, xi=0.12),
-        varied="F_e", values=(-4.0, 4.0, 1000), axis=("e0", "mm", 0.05),
+        varied="F_e", values=(-4.0, 4.0, 1000), axis=("e0", "mm", 0.05), stated_design=("te_amplitude",),
         doc="Section 3.4, bifurcation diagram over the transmission error e0 in [-0.2, 0.2] mm: "
             "Tc = 5.4 N m, k_bxy = 4e6 N/mm, xi = 0.12. e0 is read as the amplitude F_e = e0 / b_c "
             "(MODEL.md deviation 3), so F_e in [-4, 4]. No speed is stated: omega = 1 assumed.",
@@ -219,6 +276,7 @@ _STUDIES = {
         figure="Fig. 40",
         design=dict(torque=21.6, bearing_stiffness=4e9, xi=0.12),
         varied="F_e", values=(-4.0, 4.0, 1000), axis=("e0", "mm", 0.05), compare="fig35",
+        stated_design=("te_amplitude",),
         doc="Section 3.4, Fig. 35 at a large load, Tc = 21.6 N m; omega = 1 assumed.",
         stated=(
             Regime(-2.3, 2.34, "P1", "the stable range is larger than Fig. 35's (-0.115, 0.117) mm"),
@@ -246,28 +304,35 @@ ALIASES = {"reference": "fig9", "stiffness": "fig15", "damping": "fig27", "error
 """Older preset names, kept: `reference` is the default `gearjax sweep` (Fig. 9)."""
 
 
-def _bifurcation(name: str, n_points: int | None = None) -> Preset:
+def _bifurcation(name: str, n_points: int | None = None, calibration: Calibration | None = None) -> Preset:
     s = _STUDIES[name]
     design = GearDesign(**s["design"])
+    doc = s["doc"]
+    if calibration is not None:
+        changes = calibration.design_changes(s)
+        design = dataclasses.replace(design, **changes)
+        doc += f" Calibration {calibration.name!r}: " + ", ".join(f"{k} = {v}" for k, v in changes.items()) + "."
     lo, hi, n = s["values"]
     return Preset(
-        name=name, figure=s["figure"], doc=s["doc"], design=design, params=design.params(),
+        name=name if calibration is None else f"{calibration.name}/{name}", figure=s["figure"], doc=doc,
+        design=design, params=design.params(),
         vary={s["varied"]: np.linspace(lo, hi, n if n_points is None else n_points)},
         n_transient=300, n_record=100, quantities=s.get("quantities", ("X",)), marks=dict(s.get("marks", {})),
         compare=s.get("compare"), axis=s.get("axis"), stated=s["stated"], varied=s["varied"],
     )  # fmt: skip
 
 
-def _orbit(name: str) -> Preset:
+def _orbit(name: str, calibration: Calibration | None = None) -> Preset:
     figure = f"Fig. {name[3:]}"
-    diagram = _bifurcation(_ORBITS[figure])
+    diagram = _bifurcation(_ORBITS[figure], calibration=calibration)
     varied, value = diagram.varied, diagram.marks[figure]
     stated = tuple(r for r in diagram.stated if r.lo == r.hi == value)
     unit = ""
     if diagram.axis is not None:
         unit = f" ({diagram.axis[0]} = {diagram.axis[2] * value:g} {diagram.axis[1]})"
     return Preset(
-        name=name, figure=figure, kind="orbit", design=diagram.design,
+        name=name if calibration is None else f"{calibration.name}/{name}", figure=figure, kind="orbit",
+        design=diagram.design,
         params=diagram.params.replace(**{varied: value}), vary={}, n_transient=300, n_record=100,
         doc=f"{figure}: phase diagram, Poincare map and time history at {varied} = {value:g}{unit}, "
             f"one point of {diagram.figure} (preset {diagram.name}): " + diagram.doc,
@@ -282,7 +347,7 @@ PRESETS: tuple[str, ...] = BIFURCATION_PRESETS + ORBIT_PRESETS
 """The names of the paper's presets (see [`preset`][]; `ALIASES` holds older names)."""
 
 
-def preset(name: str, *, n_points: int | None = None) -> Preset:
+def preset(name: str, *, n_points: int | None = None, calibration: Calibration | None = None) -> Preset:
     """One study of the paper's Section 3, as a [`Preset`][].
 
     **Arguments:**
@@ -292,14 +357,24 @@ def preset(name: str, *, n_points: int | None = None) -> Preset:
       the figures with phase diagrams), or an alias (`"reference"` is `"fig9"`).
     - `n_points`: for a bifurcation preset, the number of values of the varied
       parameter (default: the preset's, 2000 for Figs. 9/14 and 1000 otherwise).
+    - `calibration`: a [`Calibration`][] of what the paper leaves out, applied to the
+      study (default: the literal preset). `"calibrated/<name>"` uses `CALIBRATED`.
 
     **Returns:** a [`Preset`][]: `params`, `vary`, `n_transient`, `n_record`, `doc`, ...
     """
     key = ALIASES.get(name, name)
+    if key.startswith("calibrated/") or key in ("paper-calibrated", "calibrated"):
+        if CALIBRATED is None:
+            raise ValueError(f"preset {name!r}: no calibration has been published yet; "
+                             "pass calibration=gearjax.Calibration(...) to gearjax.preset")
+        key, calibration = key.split("/", 1)[-1] if "/" in key else "fig9", CALIBRATED
+        key = ALIASES.get(key, key)
+    if calibration is not None and not isinstance(calibration, Calibration):
+        raise TypeError(f"calibration must be a gearjax.Calibration, got {type(calibration).__name__}")
     if key in _STUDIES:
         if n_points is not None and (isinstance(n_points, bool) or int(n_points) < 1):
             raise ValueError(f"n_points must be a positive integer, got {n_points!r}")
-        return _bifurcation(key, n_points)
+        return _bifurcation(key, n_points, calibration)
     if key in ORBIT_PRESETS:
-        return _orbit(key)
+        return _orbit(key, calibration)
     raise ValueError(f"unknown preset {name!r}; presets: {', '.join(PRESETS)} (aliases: {', '.join(ALIASES)})")

@@ -180,18 +180,19 @@ def bifurcation_figure(values: np.ndarray, samples: np.ndarray, *, name: str, se
         mesh = ax.pcolormesh(xe, ye, np.ma.log10(h), cmap="viridis", shading="auto", rasterized=True)
         fig.colorbar(mesh, ax=ax, label="log10(Poincaré samples per bin)")
     else:
+        ms = 1.0 if n_points * n_rec * n_second > 5000 else 2.5
         default = [f"initial condition {k}" for k in range(n_second)]
         labels = {"direction": ["upward", "downward"]}.get(second_axis, default)
         if n_second == 1 and label is not None:
             labels = [label]
         for k in range(n_second):
-            ax.plot(np.repeat(values, n_rec), samples[:, k].reshape(-1), marker=".", ms=1.0,
+            ax.plot(np.repeat(values, n_rec), samples[:, k].reshape(-1), marker=".", ms=ms,
                     ls="none", alpha=0.6, color=f"C{k}",
                     label=labels[k] if (n_second > 1 or overlay or label) else None, rasterized=True)
         for m, (ov, os_, ol) in enumerate(overlay or ()):
             os_ = np.asarray(os_, dtype=float) * yscale
             ax.plot(np.repeat(np.asarray(ov, float) * xscale, os_[:, 0].size // len(ov)), os_[:, 0].reshape(-1),
-                    marker=".", ms=1.0, ls="none", alpha=0.5, color=f"C{n_second + m}", label=ol, rasterized=True)
+                    marker=".", ms=ms, ls="none", alpha=0.5, color=f"C{n_second + m}", label=ol, rasterized=True)
         if n_second > 1 or overlay or label:
             ax.legend(markerscale=10, loc="best")
     failed = ~np.all(np.isfinite(samples.reshape(n_points, -1)), axis=1)

@@ -172,3 +172,21 @@ def test_mesh_deflection_matches_the_force_routine(rng):
     lam = gearjax.mesh_deflection(ys, p)
     direct = [float(gearjax.mesh_force(0.0, y, p)[0]) for y in ys]
     assert_allclose(lam, direct, rtol=1e-13)
+
+
+def test_calibration_changes_only_the_unknowns():
+    """A Calibration maps the rpm-stated speeds and fills in what the paper leaves out;
+    every stated value (torque, stated errors, the varied parameter) is kept."""
+    c = gearjax.Calibration(speed_factor=10.0, omega=1.5, te_amplitude=1e-5, bearing_mass=0.5)
+    lit, cal = gearjax.preset("fig15"), gearjax.preset("fig15", calibration=c)
+    assert cal.name == "calibrated/fig15"
+    assert_allclose(float(cal.params.omega), 10 * float(lit.params.omega), rtol=1e-12)
+    assert float(cal.params.F_e) == float(lit.params.F_e)  # e0 = 0.03 mm is stated for Fig. 15
+    assert float(cal.params.F_M) == float(lit.params.F_M)
+    assert_allclose(float(cal.params.Mb1), float(lit.params.Mb1) * 0.1 / 0.5)
+    f27 = gearjax.preset("fig27", calibration=c)  # no speed, no error stated
+    assert float(f27.params.omega) == 1.5
+    assert_allclose(float(f27.params.F_e), 1e-5 / BC)
+    assert float(gearjax.preset("fig9", calibration=c).params.omega) == float(gearjax.preset("fig9").params.omega)
+    with pytest.raises(ValueError, match="no calibration has been published yet"):
+        gearjax.preset("calibrated/fig15")
