@@ -50,32 +50,59 @@ def classify(samples, scale):
 
 
 def agrees(stated: str, found: str) -> bool | None:
-    """Whether a found class is the stated motion; None where the class cannot decide."""
-    if stated in ("jump", "decreasing"):
+    """Whether a found class is the stated motion; None where the class cannot decide.
+    Chaos needs `NP` (a near-periodic `QP<k>` is not chaos); "unstable" (not periodic)
+    takes `NP` or `QP<k>`."""
+    if stated in ("jump", "decreasing", "wider"):
         return None
     if stated == "periodic":
         return found.startswith("P")
-    if stated in ("chaos", "QP", "unstable"):
+    if stated == "chaos":
+        return found == "NP"
+    if stated in ("QP", "unstable"):
         return found == "NP" or found.startswith("QP")
     if stated.startswith("QP"):
         return found == stated
     return found == stated
 
 
-def run_bifurcation(name, n_points, quick):
+def diagram_statement(r, values, s, classes, bearings, other):
+    """The statements about a diagram as a whole (see `gearjax.Regime`): True or False."""
+    amp = np.nanmax(np.abs(s[..., 0]), axis=1)
+    if r.motion == "jump":  # the amplitude jumps by a quarter of its range within 0.05 of lo
+        near = np.flatnonzero(np.abs(values - r.lo) <= 0.05)
+        jumps = np.abs(np.diff(amp))[near[:-1]] if len(near) > 1 else np.zeros(0)
+        return bool(jumps.size and jumps.max() >= 0.25 * np.nanmax(np.ptp(amp[np.isfinite(amp)])))
+    if r.motion == "decreasing":  # bearings: the upper fifth of the range far below the lower fifth; x below y
+        xb, yb = (np.nanmax(np.abs(b), axis=1) for b in bearings)
+        n = max(1, len(values) // 5)
+        return bool(yb[-n:].max() < 0.2 * yb[:n].max() and xb.max() < yb.max())
+    if r.motion == "wider":
+        return bool(np.mean([c == "P1" for c in classes]) > np.mean([c == "P1" for c in other]))
+    return None
+
+
+def run_bifurcation(name, n_points, quick, done=None):
     pr = gearjax.preset(name, n_points=n_points)
     nt, nr = (60, 40) if quick else (pr.n_transient, pr.n_record)
     t = time.perf_counter()
-    res = gearjax.sweep(pr.params, pr.vary, n_transient=nt, n_record=nr, components=["X", "dX"], progress=False,
+    comps = ["X", "dX"] + [q for q in pr.quantities if q not in ("X", "lam")]
+    res = gearjax.sweep(pr.params, pr.vary, n_transient=nt, n_record=nr, components=comps, progress=False,
                         model=pr.model)
     elapsed = time.perf_counter() - t
     (vname, values), = pr.vary.items()
-    s = np.asarray(res.poincare)
+    bearings = [np.asarray(res.poincare)[..., k] for k in range(2, len(comps))]
+    s = np.asarray(res.poincare)[..., :2]
     ok = np.all(np.isfinite(s.reshape(len(s), -1)), axis=1)
     scale = np.maximum(np.ptp(s[ok].reshape(-1, 2), axis=0), 1e-12) if ok.any() else np.ones(2)
     classes = classify(s, scale)
     rows = []
     for r in pr.stated:
+        if r.motion in ("jump", "decreasing", "wider"):
+            other = (done or {}).get(pr.compare, {}).get("classes", [])
+            verdict = diagram_statement(r, values, s, classes, bearings, other)
+            rows.append(dict(lo=r.lo, hi=r.hi, stated=r.motion, text=r.text, found={}, agree=float(verdict)))
+            continue
         if r.lo == r.hi:
             i = int(np.argmin(np.abs(values - r.lo)))
             sel = [i]
@@ -121,6 +148,53 @@ def run_orbits(n_transient, quick):
     return out, time.perf_counter() - t
 
 
+def summary(report) -> dict:
+    """Stated regimes reproduced per figure: `name -> (reproduced, stated)`."""
+    out = {}
+    for name, b in report["bifurcation"].items():
+        hits = 0
+        for row in b["rows"]:
+            if row["lo"] == row["hi"] and row["stated"] not in ("jump",):
+                o = next((o for o in report["orbit"].values() if o["varied"] == b["varied"]
+                          and o["value"] == row["lo"] and o["stated"] == row["stated"]
+                          and o["figure"] in gearjax.preset(name).marks), None)
+                ok = o["agree"] if o is not None else row["agree"] == 1.0
+            else:
+                ok = row["agree"] is not None and row["agree"] >= 0.8
+            row["reproduced"] = bool(ok)
+            hits += bool(ok)
+        out[name] = (hits, len(b["rows"]))
+    return out
+
+
+def markdown(report) -> str:
+    """One table per figure: the paper's statements beside what gearjax finds."""
+    lines = []
+    orbits = report["orbit"]
+    for name, b in report["bifurcation"].items():
+        hits, n = report["summary"][name]
+        lines += [f"### {b['figure']} (`{name}`): {hits} of {n} reproduced", "",
+                  "| the paper states | where | diagram (300 + 100 periods) | orbit preset (1000 + 128) | reproduced |",
+                  "|---|---|---|---|---|"]
+        for row in b["rows"]:
+            v = b["varied"]
+            where = f"{v} = {row['lo']:g}" if row["lo"] == row["hi"] else f"{v} in ({row['lo']:g}, {row['hi']:g})"
+            if row["stated"] in ("jump", "decreasing", "wider"):
+                found = "yes" if row["agree"] else "no"
+            elif row["lo"] == row["hi"]:
+                found = ", ".join(row["found"])
+            else:
+                k = sum(row["found"].values())
+                found = ", ".join(f"{c} {100 * m / k:.0f}%" for c, m in sorted(row["found"].items(),
+                                                                              key=lambda cm: -cm[1]))
+            o = next((o for o in orbits.values() if o["varied"] == v and o["value"] == row["lo"] == row["hi"]
+                      and o["stated"] == row["stated"] and o["figure"] in gearjax.preset(name).marks), None)
+            lines.append(f"| {row['text']} | {where} | {found} | {o['found'] if o else ''} | "
+                         f"{'yes' if row.get('reproduced') else 'no'} |")
+        lines.append("")
+    return "\n".join(lines)
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--points", type=int, default=300)
@@ -130,7 +204,7 @@ def main(argv=None):
     args = ap.parse_args(argv)
     report = {"bifurcation": {}, "orbit": {}}
     for name in BIFURCATION_PRESETS:
-        r = run_bifurcation(name, args.points, args.quick)
+        r = run_bifurcation(name, args.points, args.quick, report["bifurcation"])
         report["bifurcation"][name] = r
         print(f"\n{r['figure']} ({name}, {r['varied']}, {args.points} points, {r['seconds']:.0f} s)")
         for row in r["rows"]:
@@ -142,7 +216,16 @@ def main(argv=None):
     for name, r in report["orbit"].items():
         print(f"  {r['figure']:<8} {r['varied']} = {r['value']:<6g} stated {r['stated']:<9} found {r['found']:<5} "
               f"({r['distinct']} distinct)  X in [{r['x_range'][0]:.2f}, {r['x_range'][1]:.2f}]")
+    report["summary"] = summary(report)
+    total = [0, 0]
+    print("\nscore (a range counts at >= 80% of its points; a point by its orbit preset where there is one)")
+    for name, (hits, n) in report["summary"].items():
+        print(f"  {name:<6} {hits}/{n}")
+        total[0] += hits
+        total[1] += n
+    print(f"  all    {total[0]}/{total[1]}")
     Path(args.output).write_text(json.dumps(report, indent=1))
+    Path(args.output).with_suffix(".md").write_text(markdown(report))
     print(f"\nwrote {args.output}")
 
 

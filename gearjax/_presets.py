@@ -36,7 +36,10 @@ class Regime:
     `motion` is one of `"P1"`, `"P2"`, `"P3"`, `"P4"`, `"P8"` (period-k),
     `"periodic"` (some period), `"QP"` (quasi-periodic), `"QP2"`, `"QP3"`
     (quasi-period-doubling, -tripling: a quasi-periodic cloud in 2 or 3 places),
-    `"chaos"` (chaotic, including k-band chaos) or `"unstable"` (not periodic).
+    `"chaos"` (chaotic, including k-band chaos) or `"unstable"` (not periodic); or a
+    statement about the diagram as a whole: `"jump"` (a jump of the amplitude near
+    `lo`), `"decreasing"` (the bearing displacements fall as the parameter grows, x
+    below y), `"wider"` (a larger periodic range than the compared preset's).
     `text` quotes or paraphrases the paper.
     """
 
@@ -279,7 +282,7 @@ _STUDIES = {
         stated_design=("te_amplitude",),
         doc="Section 3.4, Fig. 35 at a large load, Tc = 21.6 N m; omega = 1 assumed.",
         stated=(
-            Regime(-2.3, 2.34, "P1", "the stable range is larger than Fig. 35's (-0.115, 0.117) mm"),
+            Regime(-4.0, 4.0, "wider", "the stable (periodic) range is larger than Fig. 35's"),
         ),
     ),
 }
