@@ -82,8 +82,11 @@ def diagram_statement(r, values, s, classes, bearings, other):
     return None
 
 
+CALIBRATION = None  # set by --calibration
+
+
 def run_bifurcation(name, n_points, quick, done=None):
-    pr = gearjax.preset(name, n_points=n_points)
+    pr = gearjax.preset(name, n_points=n_points, calibration=CALIBRATION)
     nt, nr = (60, 40) if quick else (pr.n_transient, pr.n_record)
     t = time.perf_counter()
     comps = ["X", "dX"] + [q for q in pr.quantities if q not in ("X", "lam")]
@@ -124,7 +127,7 @@ def run_orbits(n_transient, quick):
     nr = 64 if quick else 128
     groups: dict[str, list] = {}
     for name in ORBIT_PRESETS:
-        pr = gearjax.preset(name)
+        pr = gearjax.preset(name, calibration=CALIBRATION)
         groups.setdefault(pr.doc.split("(preset ")[1].split(")")[0], []).append(pr)
     out = {}
     t = time.perf_counter()
@@ -200,8 +203,18 @@ def main(argv=None):
     ap.add_argument("--points", type=int, default=300)
     ap.add_argument("--orbit-transient", type=int, default=1000)
     ap.add_argument("--quick", action="store_true", help="short transients (a smoke run, not for the doc)")
-    ap.add_argument("-o", "--output", default=str(RESULTS / "reproduction_literal.json"))
+    ap.add_argument("--calibration", metavar="F,W,R",
+                    help="run the presets under gearjax.Calibration(speed_factor=F, omega=W, te_ratio=R)")
+    ap.add_argument("-o", "--output", help="JSON output (default results/reproduction_literal.json, or "
+                    "reproduction_calibrated.json with --calibration)")
     args = ap.parse_args(argv)
+    global CALIBRATION
+    if args.calibration:
+        f, w, r = (float(v) for v in args.calibration.split(","))
+        CALIBRATION = gearjax.Calibration(speed_factor=f, omega=w, te_ratio=r)
+    if args.output is None:
+        args.output = str(RESULTS / ("reproduction_calibrated.json" if args.calibration else
+                                     "reproduction_literal.json"))
     report = {"bifurcation": {}, "orbit": {}}
     for name in BIFURCATION_PRESETS:
         r = run_bifurcation(name, args.points, args.quick, report["bifurcation"])

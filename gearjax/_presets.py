@@ -117,8 +117,9 @@ class Calibration:
     - `speed_factor`: multiplies the `omega` of the studies whose speed the paper states
       in rpm (Figs. 15, 21, 26, 31); `omega`: the speed of the studies that state none
       (Figs. 27, 35, 40), as a dimensionless mesh frequency.
-    - `te_amplitude`: the transmission-error amplitude $e_1$, m, where the paper states
-      only $e_0$ (Section 3.1's 0.03 mm elsewhere).
+    - `te_ratio`: the transmission-error amplitude as a multiple of the stated error,
+      $e_1 = r e_0$ (MODEL.md takes $e_1 = e_0$; where no error is stated, $e_0$ is
+      Section 3.1's 0.03 mm). Not applied where $e_0$ itself is swept (Figs. 35, 40).
     - `bearing_mass`: each bearing's mass, kg (MODEL.md: 0.1).
     - `shaft_stiffness`: the shafts' bending stiffness, N/m (MODEL.md: k0).
     - `shaft_length`: both shafts' length, m (MODEL.md: 0.1; it sets the tilt stiffness).
@@ -129,7 +130,7 @@ class Calibration:
     note: str = ""
     speed_factor: float | None = None
     omega: float | None = None
-    te_amplitude: float | None = None
+    te_ratio: float | None = None
     bearing_mass: float | None = None
     shaft_stiffness: float | None = None
     shaft_length: float | None = None
@@ -143,8 +144,8 @@ class Calibration:
             out.update(speed_rpm=None, omega=omega)
         if self.omega is not None and d.get("speed_rpm") is None and study["varied"] != "omega":
             out["omega"] = self.omega
-        if self.te_amplitude is not None and "te_amplitude" not in study.get("stated_design", ()):
-            out["te_amplitude"] = self.te_amplitude
+        if self.te_ratio is not None and study["varied"] != "F_e":
+            out["te_amplitude"] = self.te_ratio * GearDesign(**d).te_amplitude
         if self.bearing_mass is not None:
             out["bearing_masses"] = (self.bearing_mass,) * 4
         if self.shaft_stiffness is not None:
@@ -165,7 +166,7 @@ _STUDIES = {
     "fig9": dict(
         figure="Fig. 9",
         design=dict(torque=8.1, bearing_stiffness=4e9, te_amplitude=3e-5, xi=0.12),
-        varied="omega", values=(0.1, 3.0, 2000), stated_design=("te_amplitude",),
+        varied="omega", values=(0.1, 3.0, 2000),
         doc="Section 3.1, bifurcation diagram over omega: Tc = 8.1 N m, k_bxy = 4e6 N/mm, e0 = 0.03 mm, "
             "xi = 0.12. The paper does not state the range; [0.1, 3.0] is assumed (its orbit figures "
             "lie in it).",
@@ -182,7 +183,7 @@ _STUDIES = {
     "fig14": dict(
         figure="Fig. 14",
         design=dict(torque=27.0, bearing_stiffness=4e9, te_amplitude=3e-5, xi=0.12),
-        varied="omega", values=(0.1, 3.0, 2000), compare="fig9", stated_design=("te_amplitude",),
+        varied="omega", values=(0.1, 3.0, 2000), compare="fig9",
         doc="Section 3.1, bifurcation diagram over omega at a large load: Tc = 27 N m (the paper's "
             "'F_m = 27 Nm'), otherwise Fig. 9's values; range [0.1, 3.0] assumed.",
         stated=(
@@ -194,7 +195,7 @@ _STUDIES = {
     "fig15": dict(
         figure="Fig. 15",
         design=dict(torque=5.4, speed_rpm=1500.0, te_amplitude=3e-5, xi=0.12, bearing_stiffness=1.5 * K0),
-        varied="K1", values=(0.0, 0.45, 1000), stated_design=("te_amplitude",),
+        varied="K1", values=(0.0, 0.45, 1000),
         doc="Section 3.2.1, bifurcation diagram over K1: Tc = 5.4 N m, 1500 rpm (omega = 0.1346), "
             "e0 = 0.03 mm, xi = 0.12, k_bxy = 1.5 k0 (Kbxy = 1.5). K1 scales the single cosine of "
             "MODEL.md; the range [0, 0.45] is the paper's.",
@@ -213,7 +214,7 @@ _STUDIES = {
     "fig21": dict(
         figure="Fig. 21",
         design=dict(torque=5.4, speed_rpm=1500.0, te_amplitude=1e-4, xi=0.1),
-        varied="Kbxy", values=(1.0, 15.0, 1000), stated_design=("te_amplitude",),
+        varied="Kbxy", values=(1.0, 15.0, 1000),
         doc="Section 3.2.2, bifurcation diagram over the bearing stiffness Kbxy = k_bxy / k0: "
             "Tc = 5.4 N m, 1500 rpm, e0 = 0.1 mm, xi = 0.1. The range is not stated; [1, 15] is "
             "assumed (the orbit figures are at 3.3 ... 14). The bearing displacements of Fig. 26 "
@@ -262,7 +263,7 @@ _STUDIES = {
     "fig35": dict(
         figure="Fig. 35",
         design=dict(torque=5.4, bearing_stiffness=4e9, xi=0.12),
-        varied="F_e", values=(-4.0, 4.0, 1000), axis=("e0", "mm", 0.05), stated_design=("te_amplitude",),
+        varied="F_e", values=(-4.0, 4.0, 1000), axis=("e0", "mm", 0.05),
         doc="Section 3.4, bifurcation diagram over the transmission error e0 in [-0.2, 0.2] mm: "
             "Tc = 5.4 N m, k_bxy = 4e6 N/mm, xi = 0.12. e0 is read as the amplitude F_e = e0 / b_c "
             "(MODEL.md deviation 3), so F_e in [-4, 4]. No speed is stated: omega = 1 assumed.",
@@ -279,7 +280,6 @@ _STUDIES = {
         figure="Fig. 40",
         design=dict(torque=21.6, bearing_stiffness=4e9, xi=0.12),
         varied="F_e", values=(-4.0, 4.0, 1000), axis=("e0", "mm", 0.05), compare="fig35",
-        stated_design=("te_amplitude",),
         doc="Section 3.4, Fig. 35 at a large load, Tc = 21.6 N m; omega = 1 assumed.",
         stated=(
             Regime(-4.0, 4.0, "wider", "the stable (periodic) range is larger than Fig. 35's"),

@@ -177,16 +177,18 @@ def test_mesh_deflection_matches_the_force_routine(rng):
 def test_calibration_changes_only_the_unknowns():
     """A Calibration maps the rpm-stated speeds and fills in what the paper leaves out;
     every stated value (torque, stated errors, the varied parameter) is kept."""
-    c = gearjax.Calibration(speed_factor=10.0, omega=1.5, te_amplitude=1e-5, bearing_mass=0.5)
+    c = gearjax.Calibration(speed_factor=10.0, omega=1.5, te_ratio=0.5, bearing_mass=0.5)
     lit, cal = gearjax.preset("fig15"), gearjax.preset("fig15", calibration=c)
     assert cal.name == "calibrated/fig15"
     assert_allclose(float(cal.params.omega), 10 * float(lit.params.omega), rtol=1e-12)
-    assert float(cal.params.F_e) == float(lit.params.F_e)  # e0 = 0.03 mm is stated for Fig. 15
+    assert_allclose(float(cal.params.F_e), 0.5 * float(lit.params.F_e))  # e1 = r e0
     assert float(cal.params.F_M) == float(lit.params.F_M)
     assert_allclose(float(cal.params.Mb1), float(lit.params.Mb1) * 0.1 / 0.5)
     f27 = gearjax.preset("fig27", calibration=c)  # no speed, no error stated
     assert float(f27.params.omega) == 1.5
-    assert_allclose(float(f27.params.F_e), 1e-5 / BC)
-    assert float(gearjax.preset("fig9", calibration=c).params.omega) == float(gearjax.preset("fig9").params.omega)
+    assert_allclose(float(f27.params.F_e), 0.5 * 3e-5 / BC)
+    assert float(gearjax.preset("fig36", calibration=c).params.F_e) == 1.0  # the swept e0 is kept
+    f9 = gearjax.preset("fig9", calibration=c)
+    assert_allclose(float(f9.params.omega), float(gearjax.preset("fig9").params.omega))  # swept, not mapped
     with pytest.raises(ValueError, match="no calibration has been published yet"):
         gearjax.preset("calibrated/fig15")
