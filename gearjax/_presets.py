@@ -17,6 +17,7 @@ it reports at each point or over each range, for the reproduction table
 from __future__ import annotations
 
 import dataclasses
+import math
 from collections.abc import Mapping
 
 import numpy as np
@@ -156,9 +157,17 @@ class Calibration:
         return out
 
 
-CALIBRATED: Calibration | None = None
-"""The published calibration behind the `calibrated/<fig>` presets (``docs/reproduction.md``);
-`None` until it is found (issue 11, point 6)."""
+CALIBRATED: Calibration | None = Calibration(
+    name="calibrated",
+    note="benchmarks/calibrate.py searched speed_factor in [1, 16], omega in [0.4, 2.4] and te_ratio in "
+         "[0.25, 2] for the most stated regimes; speed_factor = 60 / (2 pi) (among the best: the paper's "
+         "mesh frequency z1 n read as rad/s, n in rpm), omega = 1 and te_ratio = 0.25 (e1 = 7.5 um at "
+         "e0 = 0.03 mm). See docs/reproduction.md.",
+    speed_factor=60 / (2 * math.pi),
+    omega=1.0,
+    te_ratio=0.25,
+)
+"""The published calibration behind the `calibrated/<fig>` presets (``docs/reproduction.md``)."""
 
 
 # The operating points of Section 3, as the paper states them -------------------------
@@ -347,7 +356,9 @@ BIFURCATION_PRESETS: tuple[str, ...] = ("fig9", "fig14", "fig15", "fig21", "fig2
                                         "fig40")  # fmt: skip
 ORBIT_PRESETS: tuple[str, ...] = tuple(f"fig{k.split()[1]}" for k in _ORBITS)
 PRESETS: tuple[str, ...] = BIFURCATION_PRESETS + ORBIT_PRESETS
-"""The names of the paper's presets (see [`preset`][]; `ALIASES` holds older names)."""
+"""The names of the paper's presets (see [`preset`][]; `ALIASES` holds older names). Each
+also exists as `calibrated/<name>`, under [`CALIBRATED`][]; `paper-calibrated` is
+`calibrated/fig9`."""
 
 
 def preset(name: str, *, n_points: int | None = None, calibration: Calibration | None = None) -> Preset:

@@ -190,5 +190,16 @@ def test_calibration_changes_only_the_unknowns():
     assert float(gearjax.preset("fig36", calibration=c).params.F_e) == 1.0  # the swept e0 is kept
     f9 = gearjax.preset("fig9", calibration=c)
     assert_allclose(float(f9.params.omega), float(gearjax.preset("fig9").params.omega))  # swept, not mapped
-    with pytest.raises(ValueError, match="no calibration has been published yet"):
-        gearjax.preset("calibrated/fig15")
+    # The published calibration: the rpm figures' mesh frequency z1 n read as rad/s.
+    cal = gearjax.preset("calibrated/fig15")
+    assert cal.name == "calibrated/fig15"
+    design = gearjax.GearDesign()
+    assert_allclose(float(cal.params.omega), 30 * 1500 / design.natural_frequency, rtol=1e-12)
+    assert_allclose(float(cal.params.F_M), float(lit.params.F_M), rtol=1e-12)
+    assert gearjax.preset("paper-calibrated").figure == "Fig. 9"
+
+
+def test_cli_lists_presets_with_the_stated_regimes():
+    r = run("presets", "-v")
+    assert r.returncode == 0, r.stderr
+    assert "fig15" in r.stdout and "K1 (0, 0.131): P1" in r.stdout and "fig38" in r.stdout
