@@ -160,7 +160,7 @@ class Calibration:
 CALIBRATED: Calibration | None = Calibration(
     name="calibrated",
     note="benchmarks/calibrate.py searched speed_factor in [1, 16], omega in [0.4, 2.4] and te_ratio in "
-         "[0.25, 2] for the most stated regimes; speed_factor = 60 / (2 pi) (among the best: the paper's "
+         "[0.25, 2] for the most stated regimes; speed_factor = 60 / (2 pi) (between the best, 6 and 10: the paper's "
          "mesh frequency z1 n read as rad/s, n in rpm), omega = 1 and te_ratio = 0.25 (e1 = 7.5 um at "
          "e0 = 0.03 mm). See docs/reproduction.md.",
     speed_factor=60 / (2 * math.pi),
