@@ -31,7 +31,7 @@ import numpy as np
 import optimistix as optx
 from jaxtyping import Array, Bool, Complex, Float, Int
 
-from ._model import N_STATE, GearParams, _cast, default_state
+from ._model import N_STATE, GearParams, _cast, default_state, hold_state
 from ._solve import SolverSettings, _period_steps, _step_plan
 
 BIFURCATION_NAMES: tuple[str, ...] = ("fold", "period-doubling", "Neimark-Sacker")
@@ -93,7 +93,10 @@ def period_map(p: GearParams, y: Float[Array, "34"], n_periods: int | Array, set
     map whose samples a sweep records.
     """
     n, nmax, h, t0 = _step_plan(p, settings, 0.0)
-    return jax.lax.fori_loop(0, n_periods, lambda _, y: _period_steps(p, y, t0, h, n, nmax), y)
+    # A reduction (settings.model) holds its removed DOFs at zero: they are zero after
+    # the map whatever the input, so their multipliers are 0, not a spurious 1.
+    y = hold_state(y, settings.model, axis=-1)
+    return jax.lax.fori_loop(0, n_periods, lambda _, y: _period_steps(p, y, t0, h, n, nmax, settings.model), y)
 
 
 def sharded(f: Callable, n_devices: int) -> Callable:

@@ -96,21 +96,34 @@ def _add_solver_args(p: argparse.ArgumentParser) -> None:
 
 def motion_text(ys, poincare) -> str:
     """A one-line description of an orbit's motion from its Poincare samples of (X, X'):
-    its period (tolerance 1e-3 of the orbit's own range), or the number of distinct
-    points when it has none within 32 mesh periods."""
+    its period at the resolution of the figure (samples repeat within 1e-3 of the
+    orbit's range), or the number of distinct points when it has none within 32 mesh
+    periods. (The analysis' stricter rule, `gearjax.sample_period` at 1e-6, calls a
+    slowly converging orbit "not settled", or sees a spurious long period in it.)"""
     import numpy as np
 
     from ._analysis import distinct_points, period
 
     pts = np.asarray(poincare)[:, [0, 17]]
-    scale = np.maximum(np.ptp(np.asarray(ys)[:, [0, 17]], axis=0), 1e-12)
     if not np.all(np.isfinite(pts)):
         return "failed (non-finite state)"
+    scale = np.maximum(np.ptp(np.asarray(ys)[:, [0, 17]], axis=0), 1e-12)
     k = int(period(pts[None], scale=scale)[0])
     if k:
         return f"period-{k}"
     n = int(distinct_points(pts[None], scale=scale)[0])
     return f"not periodic within 32 periods: {n} distinct Poincaré points of {len(pts)} (quasi-periodic or chaotic)"
+
+
+def floquet_text(params, y_end, period: int, settings) -> str:
+    """The largest Floquet multiplier of the period-`period` orbit near `y_end`."""
+    from ._stability import periodic_orbit
+
+    orbit = periodic_orbit(params, period=period, y0=y_end, settings=settings)
+    if not bool(orbit.converged):
+        return "Floquet: orbit not found by Newton"
+    mu = abs(complex(orbit.critical_multiplier))
+    return f"largest Floquet multiplier |mu| = {mu:.4f} ({'stable' if mu < 1 else 'unstable'})"
 
 
 def cmd_orbit(args) -> int:
@@ -146,6 +159,8 @@ def cmd_orbit(args) -> int:
     elapsed = time.perf_counter() - t
     _io.write_orbit(out, orbit, n_transient=transient)
     motion = motion_text(orbit.ys, orbit.poincare)
+    if args.floquet and motion.startswith("period-"):
+        motion += "; " + floquet_text(params, np.asarray(orbit.ys[-1]), int(motion.split("-")[1]), settings)
     if pr is not None:
         what = f"{pr.figure} (preset {pr.name}): {pr.varied} = {pr.value:g}"
         if pr.axis is not None:
@@ -707,6 +722,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--periods", type=_positive_int, help="mesh periods recorded (default 100)")
     p.add_argument("--shown-periods", type=_positive_int,
                    help="mesh periods drawn in the time history (default 6, as the paper's figures)")
+    p.add_argument("--floquet", action="store_true",
+                   help="for a periodic orbit, find it by Newton shooting and put its largest Floquet multiplier "
+                        "in the title (a minute on a CPU)")
     p.add_argument("--samples-per-period", type=_positive_int, default=64, help="samples per period (default 64)")
     p.add_argument("-o", "--output", default="orbit.h5", help="HDF5 output (default orbit.h5)")
     p.add_argument("--png", help="PNG output (default: the HDF5 name with .png)")

@@ -61,7 +61,8 @@ def poincare_clusters(points, tol: float):
 
 
 def orbit_figure(ts, ys, poincare, *, omega: float, title: str = "", component: int = 0,
-                 shown_periods: int | None = None, accuracy: float = 1e-6, scale: float = 1.0, unit: str = ""):
+                 shown_periods: int | None = None, accuracy: float = 1e-6, resolution: float = 1e-3,
+                 scale: float = 1.0, unit: str = ""):
     """Phase portrait, Poincare map, time history and spectrum of one orbit.
 
     The layout of the paper's Figs. 10-13, with the spectrum added. `component` picks
@@ -69,10 +70,11 @@ def orbit_figure(ts, ys, poincare, *, omega: float, title: str = "", component: 
 
     - `shown_periods`: the time history shows only the last this many mesh periods, as
       the paper's figures do (default: all).
-    - `accuracy`: when the Poincare points fall into a few groups each narrower than
-      this (the solver's accuracy; 1e-6 for the default settings), each group is drawn
-      as one point and the spread is written on the map, instead of a cloud of
-      rounding on offset axes.
+    - `accuracy`, `resolution`: the Poincare points are grouped at `resolution` times
+      the orbit's range (never finer than `accuracy`, the solver's, 1e-6 for the
+      default settings); when they fall into at most 32 groups (a period-k orbit,
+      settled or converging), each group is drawn as one point and the largest spread
+      is written on the map, instead of a cloud of rounding on offset axes.
     - `scale`, `unit`: displacements are drawn as `scale * value` (e.g. mm); velocities
       stay dimensionless.
     """
@@ -85,13 +87,18 @@ def orbit_figure(ts, ys, poincare, *, omega: float, title: str = "", component: 
     ax.set(xlabel=xl, ylabel=_label(j), title="Phase portrait")
     ax = axes[0, 1]
     pts = poincare[:, [i, j]]
-    centres, spread = poincare_clusters(pts, accuracy)
-    if 0 < len(centres) <= 32 and spread <= accuracy:
+    # Group at the figure's resolution (1e-3 of the orbit's range), never finer than the
+    # solver's accuracy: a settled period-k orbit is k points, whatever its rounding.
+    extent = np.ptp(ys[:, [i, j]], axis=0) if len(ys) > 1 else np.ones(2)
+    tol = max(accuracy, float(resolution * np.max(extent)))
+    centres, spread = poincare_clusters(pts, tol)
+    if 0 < len(centres) <= 32:
         ax.plot(scale * centres[:, 0], centres[:, 1], "o", ms=6, color="C3")
-        for k, (x, v) in enumerate(centres if len(centres) <= 8 else ()):
+        for x, v in centres if len(centres) <= 4 else ():
             ax.annotate(f"({x:.6g}, {v:.6g})", (scale * x, v), textcoords="offset points", xytext=(6, 6), fontsize=8)
+        below = "below" if spread <= accuracy else "above"
         ax.text(0.02, 0.02, f"{len(centres)} point(s) of {len(pts)} periods; spread {spread:.1e} "
-                f"(below the solver's accuracy {accuracy:.0e})", transform=ax.transAxes, fontsize=8)
+                f"({below} the solver's accuracy {accuracy:.0e})", transform=ax.transAxes, fontsize=8)
         ax.margins(0.3)
     else:
         ax.plot(scale * pts[:, 0], pts[:, 1], ".", ms=4, color="C3")

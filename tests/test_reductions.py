@@ -118,3 +118,22 @@ def test_swing_feeds_nothing_back(rng):
     keep = np.array(NOT_SWING + tuple(i + 17 for i in NOT_SWING))
     assert_array_equal(a[:, keep], b[:, keep])
     assert np.ptp(b[:, 7]) > 0 and np.all(a[:, 7] == 0)
+
+
+def test_reductions_reach_the_period_map():
+    """The stability analysis integrates the reduction too: the torsional period map
+    equals `simulate`'s, and its Jacobian has the removed DOFs' columns at zero (their
+    Floquet multipliers are 0, not a spurious 1)."""
+    from gearjax._stability import period_map
+
+    p = GearParams(omega=2.0)
+    settings = SolverSettings(model="torsional")
+    y0 = jnp.asarray(gearjax.default_state(p)).at[3].set(0.3)  # a removed DOF, not zero on input
+    y1 = period_map(p, y0, 1, settings)
+    ref = simulate(p, n_periods=1, samples_per_period=1, y0=np.asarray(y0), model="torsional").ys[-1]
+    assert_allclose(y1, ref, rtol=1e-12, atol=1e-14)
+    jac = np.asarray(jax.jacfwd(lambda y: period_map(p, y, 1, settings))(y0))
+    held = [i for i in range(34) if i not in (0, 17)]
+    assert_array_equal(jac[:, held], 0.0)
+    assert_array_equal(jac[held, :], 0.0)
+    assert np.all(np.abs(np.linalg.eigvals(jac[np.ix_([0, 17], [0, 17])])) > 0)
