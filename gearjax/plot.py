@@ -431,6 +431,10 @@ def sweep_figure(data: dict, component: int = 0, analysis: dict | None = None, *
                                overlay=ov, xlabel=xlabel, ylabel=ylabel, xscale=xscale, yscale=yscale,
                                label=data.get("label") if ov else None, ax=ax,
                                title=title if q == quantities[0] else " ")
+            rpm = hints.get("rpm_per_omega")
+            if xname == "omega" and rpm and q == quantities[0]:  # the input speed of the design, on top
+                top = ax.secondary_xaxis("top", functions=(lambda w, r=rpm: w * r, lambda n, r=rpm: n / r))
+                top.set_xlabel("input speed [rpm]")
         return fig
     # Classify on the torsional pair (X, X'): the swing and bearing states settle slowly.
     cls = [i for i, c in enumerate(comps) if c in (0, 17)] or [ci]
