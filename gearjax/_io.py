@@ -112,7 +112,8 @@ def settings_to_attrs(settings) -> dict[str, object]:
     return {
         f"solver_{f}": getattr(settings, f)
         for f in (
-            "method", "steps_per_period", "max_step", "rtol", "atol", "max_steps", "divergence", "dtype", "kernel"
+            "method", "steps_per_period", "max_step", "rtol", "atol", "max_steps", "divergence", "dtype", "kernel",
+            "model",
         )
     }
 
@@ -850,6 +851,8 @@ def read_sweep(path, components=None, states: bool = True, damaged: str = "raise
         out["spec"] = {k: json.loads(attrs[k]) for k in ("mode", "grid_shape", "n_transient", "n_record",
                                                           "continuation", "seed", "vary")}
         out["spec"]["single"] = json.loads(attrs["single"]) if "single" in attrs else False
+        if "labels" in attrs:
+            out["spec"]["labels"] = json.loads(attrs["labels"])
         out["settings"] = settings_from_attrs(attrs)
     except (KeyError, ValueError, TypeError) as e:
         raise _damaged(path, e) from None

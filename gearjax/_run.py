@@ -16,7 +16,7 @@ from jaxtyping import Array, Float, Int
 from . import _analysis, _io, _sweep
 from ._analysis import MOTION_NAMES, AnalysisOptions
 from ._model import GearParams
-from ._solve import SolverSettings, _check_count
+from ._solve import SolverSettings, _check_count, with_model
 
 
 class SweepResult(eqx.Module):
@@ -159,6 +159,8 @@ def sweep(
     shard: tuple[int, int] | None = None,
     progress: bool | None = None,
     command_line: str | None = None,
+    model: str | None = None,
+    labels: Mapping[str, object] | None = None,
 ) -> SweepResult:
     """Integrate many parameter points at once and take their Poincare sections.
 
@@ -193,6 +195,15 @@ def sweep(
       the like); [`merge`][] joins the `n` files into one.
     - `progress`: a progress bar per chunk (default: when stderr is a terminal).
     - `command_line`: recorded in the file as its provenance (default `sys.argv`).
+    - `model`: `"full"`, `"bending-torsion"` or `"torsional"`; short for
+      `settings=SolverSettings(..., model=model)` (default: `settings.model`).
+    - `labels`: how plots label the result in physical units, stored in the file:
+      `"axis"`, `{"name": ..., "values": [...], "unit": ...}`, the quantity on the
+      horizontal axis when it is not a `GearParams` field (the load torque in N m of a
+      sweep over `F_M`; one value per point); `"length_mm"`, the length scale $b_c$ in
+      mm (displacements in mm); `"rpm_per_omega"`, input rpm per unit of `omega`;
+      `"marks"`, label to value of the varied parameter (orbit figures on the diagram);
+      `"quantities"`, the state entries (or `"lam"`) to draw; `"title"`.
 
     **Returns:** a [`SweepResult`][].
 
@@ -200,6 +211,7 @@ def sweep(
     unreachable scheduler raise before any work. A failed write raises
     [`gearjax._io.WriteFailed`][] (an `OSError`) saying how many chunks are safe.
     """
+    settings = with_model(settings, model)
     if not isinstance(params, GearParams):
         raise TypeError(f"params must be a GearParams, got {type(params).__name__}")
     _check_count("n_transient", n_transient, 0)
@@ -257,6 +269,8 @@ def sweep(
         vary={k: (np.asarray(v, float).tolist() if mode in ("grid", "paired") else list(map(float, v)))
               for k, v in vary.items()},
     )  # fmt: skip
+    if labels is not None:
+        spec["labels"] = _check_labels(labels, n_points)
     client, own_client = _connect(scheduler)
     try:
         if path is None:
@@ -278,6 +292,30 @@ def sweep(
     finally:
         if own_client:
             client.close()
+
+
+def _check_labels(labels, n_points: int) -> dict:
+    known = ("axis", "length_mm", "rpm_per_omega", "marks", "quantities", "title")
+    unknown = sorted(set(labels) - set(known))
+    if unknown:
+        raise ValueError(f"unknown labels key(s) {', '.join(unknown)}; known: {', '.join(known)}")
+    out = {k: float(labels[k]) for k in ("length_mm", "rpm_per_omega") if labels.get(k) is not None}
+    if labels.get("marks"):
+        out["marks"] = {str(k): float(v) for k, v in dict(labels["marks"]).items()}
+    if labels.get("quantities"):
+        out["quantities"] = [str(q) for q in labels["quantities"]]
+    if labels.get("title"):
+        out["title"] = str(labels["title"])
+    axis = labels.get("axis")
+    if axis is not None:
+        try:
+            name, values = str(axis["name"]), np.asarray(axis["values"], dtype=float)
+        except (KeyError, TypeError, ValueError):
+            raise ValueError("labels['axis'] must be a mapping with 'name' and numeric 'values'") from None
+        if values.shape != (n_points,):
+            raise ValueError(f"labels['axis'] must have one value per point ({n_points}), got shape {values.shape}")
+        out["axis"] = {"name": name, "values": values.tolist(), "unit": str(axis.get("unit", ""))}
+    return out
 
 
 def _point_chunks(batch, settings, chunk_size, n_points, continuation) -> np.ndarray:
