@@ -75,10 +75,12 @@ def params_from_attrs(attrs) -> dict[str, object]:
 
 
 def settings_to_attrs(settings) -> dict[str, object]:
+    """The `SolverSettings` as `solver_<field>` attributes. Give the settings with the
+    kernel that actually ran (`kernel` "fused" or "jax"), not "auto"."""
     return {
         f"solver_{f}": getattr(settings, f)
         for f in (
-            "method", "steps_per_period", "max_step", "rtol", "atol", "max_steps", "divergence", "dtype", "kernel"
+            "method", "min_steps_per_period", "max_step", "rtol", "atol", "max_steps", "divergence", "dtype", "kernel"
         )
     }
 
@@ -91,6 +93,8 @@ def settings_from_attrs(attrs):
     for k, v in kw.items():
         v = v.item() if hasattr(v, "item") else v
         conv[k] = v.decode() if isinstance(v, bytes) else v
+    if "steps_per_period" in conv:  # files written before the field was renamed
+        conv.setdefault("min_steps_per_period", conv.pop("steps_per_period"))
     return SolverSettings(**conv)
 
 
@@ -109,7 +113,7 @@ def write_orbit(path, orbit, *, n_transient: int = 0) -> None:
     path = Path(path)
     tmp = path.with_name(path.name + ".part")
     with h5py.File(tmp, "w") as f:
-        _write_header(f, "orbit", orbit.params, orbit.settings)
+        _write_header(f, "orbit", orbit.params, orbit.settings.replace(kernel="jax"))  # simulate's step
         f.attrs["n_transient"] = n_transient
         f.attrs["samples_per_period"] = orbit.samples_per_period
         f.attrs["status"] = int(orbit.status)

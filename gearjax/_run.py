@@ -14,7 +14,7 @@ from jaxtyping import Array, Float, Int
 
 from . import _io, _sweep
 from ._model import GearParams
-from ._solve import SolverSettings, _check_count
+from ._solve import SolverSettings, _check_count, resolve_kernel
 
 
 class SweepResult(eqx.Module):
@@ -158,6 +158,8 @@ def sweep(
         if not (n_shard >= 1 and 0 <= i_shard < n_shard):
             raise ValueError(f"shard must be (i, n) with 0 <= i < n, got {shard!r}")
         skip = tuple(c for c in range(n_chunks) if c % n_shard != i_shard)
+    # decided once, before any file is written, so that the file records the step that runs
+    settings = settings.replace(kernel=resolve_kernel(settings, batch, settings.jnp_dtype))
     single = not continuation and (y0 is None or np.ndim(y0) == 1)
     spec = dict(
         mode=mode, grid_shape=list(shape), n_transient=n_transient, n_record=n_record,

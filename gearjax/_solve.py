@@ -15,13 +15,18 @@ Two integrators share one interface, [`SolverSettings`][]:
 
 With `"rk4"`, a batch is stepped by one of two diffrax solvers with the same
 arithmetic: [`FusedGearRK4`][], whose step is one compiled CPU loop over the batch
-(`gearjax._kernel`; the default on a CPU), or [`GearRK4`][], the step as JAX operations
-(GPUs, and `SolverSettings(kernel="jax")`). [`simulate`][] (one point, dense output)
-always uses `GearRK4`.
+(`gearjax._kernel`, generated from the model's jaxpr; the default on a CPU), or
+[`GearRK4`][], the step as JAX operations (GPUs, and `SolverSettings(kernel="jax")`).
+[`resolve_kernel`][] is the one place that decides which. [`simulate`][] (one point,
+dense output) always uses `GearRK4`. Both take their RK4 step from `gearjax._rk4`.
+
+Per-point outcomes are [`RESULTS`][] (diffrax's, extended); batched results and files
+hold them as small integer codes ([`STATUS_CODES`][]).
 """
 
 from __future__ import annotations
 
+import warnings
 from typing import ClassVar
 
 import diffrax
@@ -31,23 +36,38 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, ArrayLike, Float, Int
 
-from . import _kernel
+from . import _kernel, _model, _rk4
 from ._model import (
     N_STATE,
     GearParams,
     _cast,
     default_state,
-    phase_vector_field,
     vector_field,
     waveform_coefficients,
 )
 
-# Per-point status codes, stored with every result.
-STATUS_OK = 0
-STATUS_NONFINITE = 1
-STATUS_DIVERGED = 2
-STATUS_MAX_STEPS = 3
-STATUS_SOLVER_FAILED = 4
+
+class RESULTS(diffrax.RESULTS):
+    """The outcome of integrating one parameter point: diffrax's `RESULTS`
+    (`successful`, `max_steps_reached`, `nonfinite`, ...) and gearjax's own.
+
+    - `diverged`: some state entry grew past `SolverSettings.divergence`.
+    - `solver_failed`: the adaptive solver stopped for another of diffrax's reasons.
+
+    Batched results (sweeps, files) store these as the int8 codes of
+    [`STATUS_CODES`][]; [`status_result`][] turns codes back into items.
+    """
+
+    diverged = "A state entry grew past the divergence bound (SolverSettings.divergence)."
+    solver_failed = "The adaptive solver failed (a diffrax result other than success or the step limit)."
+
+
+STATUS_CODES: tuple = (RESULTS.successful, RESULTS.nonfinite, RESULTS.diverged, RESULTS.max_steps_reached,
+                       RESULTS.solver_failed)  # fmt: skip
+"""The [`RESULTS`][] item of each status code stored in arrays and files (code = index)."""
+
+STATUS_OK, STATUS_NONFINITE, STATUS_DIVERGED, STATUS_MAX_STEPS, STATUS_SOLVER_FAILED = range(len(STATUS_CODES))
+
 STATUS_NAMES = {
     STATUS_OK: "ok",
     STATUS_NONFINITE: "non-finite state",
@@ -55,6 +75,24 @@ STATUS_NAMES = {
     STATUS_MAX_STEPS: "step limit reached",
     STATUS_SOLVER_FAILED: "solver failed",
 }
+"""A short name of each status code, for printing (``gearjax info``)."""
+
+
+def status_result(code) -> RESULTS:
+    """The [`RESULTS`][] item of status code(s) `code` (an int or an integer array)."""
+    index = jnp.asarray([int(item._value) for item in STATUS_CODES], jnp.int32)[jnp.asarray(code)]
+    return type(RESULTS.successful)(index, RESULTS)
+
+
+def status_code(result) -> Int[Array, "..."]:
+    """The status code of a [`RESULTS`][] (or `diffrax.RESULTS`) item; diffrax failures
+    other than the step limit are `solver_failed`."""
+    if result._enumeration is not RESULTS:
+        result = RESULTS.promote(result)
+    code = jnp.asarray(STATUS_SOLVER_FAILED, jnp.int32)
+    for k, item in enumerate(STATUS_CODES):
+        code = jnp.where(result == item, k, code)
+    return code
 
 
 class RK4(diffrax.AbstractSolver):
@@ -76,13 +114,7 @@ class RK4(diffrax.AbstractSolver):
     def step(self, terms, t0, t1, y0, args, solver_state, made_jump):
         del solver_state, made_jump
         h = t1 - t0
-        half = 0.5 * h
-        tm = t0 + half
-        k1 = terms.vf(t0, y0, args)
-        k2 = terms.vf(tm, y0 + half * k1, args)
-        k3 = terms.vf(tm, y0 + half * k2, args)
-        k4 = terms.vf(t1, y0 + h * k3, args)
-        y1 = y0 + (h / 6.0) * (k1 + 2.0 * (k2 + k3) + k4)
+        y1 = _rk4.step(lambda y, t: terms.vf(t, y, args), y0, h, t0, t0 + 0.5 * h, t1)
         return y1, None, dict(y0=y0, y1=y1), None, diffrax.RESULTS.successful
 
     def func(self, terms, t0, y0, args):
@@ -128,10 +160,17 @@ class FusedGearRK4(diffrax.AbstractSolver):
     would otherwise split the step into about a hundred separate loops. Fixed steps
     only. The state is the packed batch `(blocks, 36, W)` of `gearjax._kernel`, the
     forcing phase included; `args` is the packed constants (parameters, step, and
-    each lane's step count); the solver state counts the steps taken, and a lane
-    whose own step count is reached is held still. Forward-mode derivatives pass
-    (the kernel has a JVP rule); reverse mode does not.
+    each lane's step count) laid out as `layout` says; the solver state counts the
+    steps taken, and a lane whose own step count is reached is held still.
+    Forward-mode derivatives pass (through the fused tangent kernel); reverse mode
+    does not.
+
+    **Arguments:**
+
+    - `layout`: the `gearjax._kernel.Layout` of the packed constants.
     """
+
+    layout: _kernel.Layout = eqx.field(static=True)
 
     term_structure: ClassVar = diffrax.AbstractTerm
     interpolation_cls: ClassVar = diffrax.LocalLinearInterpolation
@@ -144,7 +183,7 @@ class FusedGearRK4(diffrax.AbstractSolver):
 
     def step(self, terms, t0, t1, y0, args, solver_state, made_jump):
         del made_jump
-        y1 = _kernel.fused_step(y0, args, solver_state)
+        y1 = _kernel.fused_step(y0, args, solver_state, self.layout)
         return y1, None, dict(y0=y0, y1=y1), solver_state + 1, diffrax.RESULTS.successful
 
     def func(self, terms, t0, y0, args):
@@ -159,14 +198,13 @@ def phase_state(p: GearParams, t0, h):
 
 
 def _gear_rk4_step(p, wave, y, h, c, s, ch, sh):
-    cm, sm = c * ch - s * sh, s * ch + c * sh
-    ce, se = cm * ch - sm * sh, sm * ch + cm * sh
-    half = 0.5 * h
-    k1 = phase_vector_field(y, p, s, c, wave)
-    k2 = phase_vector_field(y + half * k1, p, sm, cm, wave)
-    k3 = phase_vector_field(y + half * k2, p, sm, cm, wave)
-    k4 = phase_vector_field(y + h * k3, p, se, ce, wave)
-    return y + (h / 6.0) * (k1 + 2.0 * (k2 + k3) + k4), ce, se
+    """`gearjax._rk4.phase_step` over the model's `phase_vector_field` (looked up at
+    call time, so a changed model is the model stepped)."""
+
+    def f(y, sin_t, cos_t):
+        return _model.phase_vector_field(y, p, sin_t, cos_t, wave)
+
+    return _rk4.phase_step(f, y, h, c, s, ch, sh)
 
 
 class SolverSettings(eqx.Module):
@@ -176,8 +214,8 @@ class SolverSettings(eqx.Module):
 
     - `method`: `"rk4"` (fixed steps per period, the default) or `"adaptive"`
       (diffrax `Dopri8` with a PID controller).
-    - `steps_per_period`: with `"rk4"`, the least number of steps per mesh period
-      (default 256).
+    - `min_steps_per_period`: with `"rk4"`, the least number of steps per mesh period
+      (default 256). (`steps_per_period`, its old name, still works and warns.)
     - `max_step`: with `"rk4"`, the largest step in dimensionless time (default 0.05):
       at low `omega` the period is long and the step count grows as $T/h_\\max$.
     - `rtol`, `atol`: with `"adaptive"`, the controller's tolerances (default 1e-10).
@@ -185,27 +223,57 @@ class SolverSettings(eqx.Module):
     - `divergence`: a state entry larger than this in magnitude marks the point as
       diverged (default 1e6).
     - `dtype`: `"float64"` (default) or `"float32"`, the dtype of the state.
-    - `kernel`: how `"rk4"` steps a batch in [`poincare_batch`][] (and so in sweeps):
-      `"fused"`, one compiled CPU loop per step ([`FusedGearRK4`][], about 4x faster
-      on a CPU); `"jax"`, the step as JAX operations ([`GearRK4`][]); or `"auto"`
-      (default), fused on the CPU backend when numba is installed and JAX otherwise
-      (GPUs). Both give the same result to rounding, and both pass forward-mode
-      derivatives (`jax.jvp`, `jax.jacfwd`).
+    - `kernel`: how `"rk4"` steps a batch in [`poincare_batch`][] (and so in sweeps) and
+      in [`tangent_period`][]: `"fused"`, one compiled CPU loop per step
+      ([`FusedGearRK4`][], about 4x faster on a CPU); `"jax"`, the step as JAX
+      operations ([`GearRK4`][]); or `"auto"` (default), fused on the CPU backend when
+      numba is installed and JAX otherwise (GPUs). Both give the same result to
+      rounding, and both pass forward-mode derivatives (`jax.jvp`, `jax.jacfwd`). If
+      the fused kernel cannot be used in this process (see [`resolve_kernel`][]),
+      `"auto"` and `"fused"` warn and use the JAX step.
 
     With the defaults and the reference parameters (`eps = 0.01`), Poincare samples at
     period-1 points are within 1e-6 of a converged solution; see
     ``benchmarks/accuracy.py`` and ``tests/test_solve.py``.
     """
 
-    method: str = eqx.field(static=True, default="rk4")
-    steps_per_period: int = eqx.field(static=True, default=256)
-    max_step: float = eqx.field(static=True, default=0.05)
-    rtol: float = eqx.field(static=True, default=1e-10)
-    atol: float = eqx.field(static=True, default=1e-10)
-    max_steps: int = eqx.field(static=True, default=10_000_000)
-    divergence: float = eqx.field(static=True, default=1e6)
-    dtype: str = eqx.field(static=True, default="float64")
-    kernel: str = eqx.field(static=True, default="auto")
+    method: str = eqx.field(static=True)
+    min_steps_per_period: int = eqx.field(static=True)
+    max_step: float = eqx.field(static=True)
+    rtol: float = eqx.field(static=True)
+    atol: float = eqx.field(static=True)
+    max_steps: int = eqx.field(static=True)
+    divergence: float = eqx.field(static=True)
+    dtype: str = eqx.field(static=True)
+    kernel: str = eqx.field(static=True)
+
+    def __init__(
+        self,
+        method: str = "rk4",
+        min_steps_per_period: int = 256,
+        max_step: float = 0.05,
+        rtol: float = 1e-10,
+        atol: float = 1e-10,
+        max_steps: int = 10_000_000,
+        divergence: float = 1e6,
+        dtype: str = "float64",
+        kernel: str = "auto",
+        *,
+        steps_per_period: int | None = None,
+    ):
+        if steps_per_period is not None:
+            warnings.warn("SolverSettings(steps_per_period=...) is now min_steps_per_period=...",
+                          DeprecationWarning, stacklevel=2)  # fmt: skip
+            min_steps_per_period = steps_per_period
+        self.method = method
+        self.min_steps_per_period = min_steps_per_period
+        self.max_step = max_step
+        self.rtol = rtol
+        self.atol = atol
+        self.max_steps = max_steps
+        self.divergence = divergence
+        self.dtype = dtype
+        self.kernel = kernel
 
     def __check_init__(self):
         if self.kernel not in ("auto", "fused", "jax"):
@@ -214,8 +282,9 @@ class SolverSettings(eqx.Module):
             raise ValueError("kernel='fused' needs numba, which is not installed (pip install numba)")
         if self.method not in ("rk4", "adaptive"):
             raise ValueError(f"method must be 'rk4' or 'adaptive', got {self.method!r}")
-        if not (isinstance(self.steps_per_period, int | np.integer) and self.steps_per_period >= 1):
-            raise ValueError(f"steps_per_period must be a positive integer, got {self.steps_per_period!r}")
+        n = self.min_steps_per_period
+        if isinstance(n, bool) or not (isinstance(n, int | np.integer) and n >= 1):
+            raise ValueError(f"min_steps_per_period must be a positive integer, got {n!r}")
         for name in ("max_step", "rtol", "atol", "divergence"):
             v = getattr(self, name)
             if not (np.isfinite(v) and v > 0):
@@ -226,26 +295,75 @@ class SolverSettings(eqx.Module):
             raise ValueError(f"dtype must be 'float64' or 'float32', got {self.dtype!r}")
 
     @property
+    def steps_per_period(self) -> int:
+        """Deprecated name of `min_steps_per_period`."""
+        warnings.warn("SolverSettings.steps_per_period is now min_steps_per_period", DeprecationWarning, stacklevel=2)
+        return self.min_steps_per_period
+
+    def replace(self, **changes) -> SolverSettings:
+        """A copy with some fields changed (checked like the constructor)."""
+        fields = {f: getattr(self, f) for f in ("method", "min_steps_per_period", "max_step", "rtol", "atol",
+                                                 "max_steps", "divergence", "dtype", "kernel")}  # fmt: skip
+        return SolverSettings(**{**fields, **changes})
+
+    @property
     def fused(self) -> bool:
-        """Whether batches are stepped by the fused CPU kernel (see `kernel`)."""
-        backend = jax.default_backend()
-        if self.kernel == "auto":
-            return backend == "cpu" and _kernel.available()
-        if self.kernel == "fused" and backend != "cpu":
-            raise ValueError(f"kernel='fused' runs on the CPU only, and JAX's default backend is {backend!r}; "
-                             "use kernel='auto' or 'jax'")  # fmt: skip
-        return self.kernel == "fused"
+        """Whether batches are stepped by the fused CPU kernel: [`resolve_kernel`][]."""
+        return resolve_kernel(self) == "fused"
 
     @property
     def jnp_dtype(self):
         return jnp.float64 if self.dtype == "float64" else jnp.float32
 
     def steps(self, omega: ArrayLike, multiple: int = 1) -> Int[Array, "*batch"]:
-        """RK4 steps per mesh period at `omega`, rounded up to a multiple of `multiple`."""
+        """RK4 steps per mesh period at `omega`, rounded up to a multiple of `multiple`:
+        $\\max(n_\\min, \\lceil T / h_\\max \\rceil)$ with $T = 2\\pi/\\omega$."""
         omega = jnp.asarray(omega)
-        n = jnp.maximum(self.steps_per_period, jnp.ceil(2 * jnp.pi / (omega * self.max_step)))
+        n = jnp.maximum(self.min_steps_per_period, jnp.ceil(2 * jnp.pi / (omega * self.max_step)))
         n = multiple * jnp.ceil(n / multiple)
         return n.astype(jnp.int32)
+
+
+#: Tangent vectors per call of the fused tangent kernel: `tangent_period` with more
+#: runs the kernel on groups of this many (each group recomputes the state's step),
+#: which bounds the generated source and its compile time.
+TANGENT_GROUP = 2
+
+
+def _layout(params: GearParams, dtype) -> _kernel.Layout:
+    p = params.broadcast(params.batch_shape)
+    nb = len(p.batch_shape)
+    shapes = jax.eval_shape(lambda p: (p, waveform_coefficients(p)), p)
+    leaves = jax.tree.map(lambda a: np.zeros((1,) + a.shape[nb:], dtype), shapes)
+    return _kernel.layout_for(*leaves, dtype)
+
+
+def resolve_kernel(settings: SolverSettings, params: GearParams | None = None, dtype=None, *, m: int = 0) -> str:
+    """Which step a batch with these settings runs: `"fused"` or `"jax"` (the one place
+    where `kernel="auto"` is decided).
+
+    `"jax"` gives `"jax"`. Otherwise the fused kernel is used when JAX's default backend
+    is the CPU, numba is installed, and the kernel for these parameters (`params`, by
+    default the reference point; `dtype`, default `settings.dtype`; `m` tangent vectors,
+    0 for the plain step) passes `gearjax._kernel.check`: generated from the model's
+    jaxpr, compiled, registered with XLA, and equal to the JAX step on a small batch
+    (once per process and model). When that check fails, a `RuntimeWarning` says why
+    and the answer is `"jax"`. `kernel="fused"` on another backend raises `ValueError`.
+    """
+    if settings.kernel == "jax":
+        return "jax"
+    backend = jax.default_backend()
+    if backend != "cpu":
+        if settings.kernel == "fused":
+            raise ValueError(f"kernel='fused' runs on the CPU only, and JAX's default backend is {backend!r}; "
+                             "use kernel='auto' or 'jax'")  # fmt: skip
+        return "jax"
+    if not _kernel.available():
+        return "jax"
+    dtype = jnp.dtype(settings.dtype if dtype is None else dtype)
+    layout = _layout(GearParams() if params is None else params, dtype)
+    spec = _kernel.Spec(layout, TANGENT_GROUP if m else 0)
+    return "fused" if _kernel.usable(spec) else "jax"
 
 
 _TERM = diffrax.ODETerm(vector_field)
@@ -303,10 +421,10 @@ def poincare_batch(
     and `(batch,)`. Each point takes its own steps (`settings.steps(omega)`); the batch is
     laid out as `(34, batch)` inside, so that every state entry is a contiguous vector.
     A point that goes non-finite or diverges gets NaN samples from then on. With
-    `settings.fused` (the default on a CPU) the steps run in [`FusedGearRK4`][]'s
-    compiled kernel; otherwise in pure JAX ([`GearRK4`][]).
+    the fused kernel (see [`resolve_kernel`][]; the default on a CPU) the steps run in
+    [`FusedGearRK4`][]'s compiled kernel; otherwise in pure JAX ([`GearRK4`][]).
     """
-    if settings.fused:
+    if resolve_kernel(settings, params, y0.dtype) == "fused":
         return _poincare_batch_fused(params, y0, n_transient, n_record, settings, components, tau0)
     p = _cast(params, y0.dtype)
     n, nmax, h, t0 = _step_plan(p, settings, tau0)
@@ -332,9 +450,6 @@ def poincare_batch(
     return jnp.moveaxis(samples, -1, 0), y_end.T, status
 
 
-_FUSED_SOLVER = FusedGearRK4()
-
-
 def _poincare_batch_fused(params, y0, n_transient, n_record, settings, components, tau0):
     """[`poincare_batch`][] with [`FusedGearRK4`][]: the batch padded to whole blocks of
     lanes and packed once; each period resets the phase rows to the period's start."""
@@ -348,7 +463,10 @@ def _poincare_batch_fused(params, y0, n_transient, n_record, settings, component
     p = jax.tree.map(pad, _cast(params.broadcast((lanes,)), dtype))
     n, nmax, h, t0 = _step_plan(p, settings, tau0)
     c0, s0, ch, sh = phase_state(p, t0, h)
-    consts = _kernel.constants(p, waveform_coefficients(p), ch, sh, h, n)
+    args = (p, waveform_coefficients(p), ch, sh, h)
+    layout = _kernel.Layout.of(args)
+    consts = layout.constants(args, n)
+    solver = FusedGearRK4(layout)
     phase = _kernel.pack(jnp.stack([c0, s0]))
     bound = settings.divergence
     comps = np.arange(N_STATE) if components is None else np.asarray(components)
@@ -359,7 +477,7 @@ def _poincare_batch_fused(params, y0, n_transient, n_record, settings, component
 
         def body(_, c):
             y, i = c
-            y, _, _, i, _ = _FUSED_SOLVER.step(_TERM, t0, t0, y, consts, i, False)
+            y, _, _, i, _ = solver.step(_TERM, t0, t0, y, consts, i, False)
             return y, i
 
         y = jax.lax.fori_loop(0, nmax, body, (y, jnp.asarray(0, jnp.int32)))[0]
@@ -382,6 +500,86 @@ def _poincare_batch_fused(params, y0, n_transient, n_record, settings, component
     return samples[:lanes], y_end[:lanes], status[:lanes]
 
 
+def tangent_period(
+    params: GearParams,
+    y: Float[Array, "batch 34"],
+    V: Float[Array, "batch 34 m"],
+    settings: SolverSettings = SolverSettings(),
+    *,
+    tau0: float = 0.0,
+):
+    """One mesh period of a batch of states and of `m` tangent vectors of each.
+
+    Integrates $y' = F(\\tau, y)$ and its variational equation $V' = \\partial_y F\\, V$
+    over one period $[\\tau_0, \\tau_0 + T]$ of each point, with the same fixed RK4
+    steps as [`poincare_batch`][] (`settings.steps(omega)` per period), so that
+    `V1` is the derivative of the Poincare map applied to `V`: with `V` the identity,
+    the monodromy matrix. On a CPU it runs the fused tangent kernel (the JVP of the
+    model step, generated from its jaxpr, on groups of [`TANGENT_GROUP`][] vectors,
+    the last group padded with zeros);
+    otherwise `jax.jvp` of the JAX step. No status checks: a point that blows up gives
+    non-finite values.
+
+    **Arguments:**
+
+    - `params`: a batch of parameter points (leaves broadcastable to `(batch,)`).
+    - `y`: the states at `tau0`, `(batch, 34)`.
+    - `V`: the tangent vectors, `(batch, 34, m)`.
+    - `settings`: a [`SolverSettings`][] with `method="rk4"`.
+    - `tau0`: the start time (the section's phase).
+
+    **Returns:** `(y1, V1)`, the state and the tangents one period later, shapes as given.
+    """
+    if settings.method != "rk4":
+        raise ValueError("tangent_period integrates with fixed steps per period: settings.method must be 'rk4'")
+    if y.ndim != 2 or y.shape[-1] != N_STATE:
+        raise ValueError(f"y must have shape (batch, {N_STATE}), got {y.shape}")
+    if V.ndim != 3 or V.shape[:2] != y.shape:
+        raise ValueError(f"V must have shape (batch, {N_STATE}, m) with y's batch, got {V.shape} for y {y.shape}")
+    lanes, m = V.shape[0], V.shape[-1]
+    dtype = y.dtype
+    p = _cast(params.broadcast((lanes,)), dtype)
+    V = V.astype(dtype)
+    if resolve_kernel(settings, params, dtype, m=m) != "fused":
+        n, nmax, h, t0 = _step_plan(p, settings, tau0)
+
+        def f(yT):
+            return _period_steps(p, yT, t0, h, n, nmax)
+
+        yT = y.T
+        y1 = f(yT)
+        V1 = jax.vmap(lambda v: jax.jvp(f, (yT,), (v,))[1], in_axes=2, out_axes=2)(V.transpose(1, 0, 2))
+        return y1.T, V1.transpose(1, 0, 2)
+
+    padded = -(-lanes // _kernel.W) * _kernel.W
+
+    def pad(a):
+        return jnp.concatenate([a, jnp.repeat(a[-1:], padded - lanes, axis=0)])
+
+    p, y, V = jax.tree.map(pad, p), pad(y), pad(V)
+    n, nmax, h, t0 = _step_plan(p, settings, tau0)
+    c0, s0, ch, sh = phase_state(p, t0, h)
+    args = (p, waveform_coefficients(p), ch, sh, h)
+    layout = _kernel.Layout.of(args)
+    consts = layout.constants(args, n)
+    head = jnp.concatenate([y.T, jnp.stack([c0, s0])])
+    k = TANGENT_GROUP
+    groups = -(-m // k)
+    V = jnp.concatenate([V, jnp.zeros((padded, N_STATE, groups * k - m), dtype)], axis=2)  # whole groups
+    y1, V1 = None, []
+    for j in range(0, groups * k, k):
+        Vk = jnp.concatenate([V[:, :, j : j + k], jnp.zeros((padded, 2, k), dtype)], axis=1)  # phase rows: 0
+        Y = _kernel.pack(jnp.concatenate([head, Vk.reshape(padded, -1).T]))
+
+        def body(i, Y, k=k):
+            return _kernel.tangent_step(Y, consts, i, layout, k)
+
+        U = _kernel.unpack(jax.lax.fori_loop(0, nmax, body, Y))
+        y1 = U[:N_STATE].T if y1 is None else y1
+        V1.append(U[_kernel.N_ROWS_STATE :].T.reshape(padded, _kernel.N_ROWS_STATE, k)[:, :N_STATE])
+    return y1[:lanes], jnp.concatenate(V1, axis=2)[:lanes, :, :m]
+
+
 def poincare_point(params, y0, n_transient, n_record, settings, components=None, tau0=0.0):
     """[`poincare_batch`][] for one point: `(samples, final_state, status)`."""
     p = jax.tree.map(lambda a: jnp.asarray(a)[None], params)
@@ -397,7 +595,8 @@ class Orbit(eqx.Module):
     - `ts`: the sample times, `n_periods * samples_per_period + 1` of them.
     - `ys`: the state at `ts`, shape `(len(ts), 34)`.
     - `poincare`: the state at the end of each period, shape `(n_periods, 34)`.
-    - `status`: 0 when the solve succeeded (see `gearjax.STATUS_NAMES`).
+    - `status`: the status code, 0 when the solve succeeded (see `gearjax.STATUS_NAMES`;
+      `result` gives it as a [`RESULTS`][] item).
     - `params`, `settings`: what produced it; `samples_per_period`.
     """
 
@@ -411,9 +610,21 @@ class Orbit(eqx.Module):
     tau0: float = eqx.field(static=True)
 
     @property
-    def period(self):
-        """The mesh period $2\\pi/\\omega$ in dimensionless time."""
+    def mesh_period(self):
+        """The mesh period $2\\pi/\\omega$ in dimensionless time (the forcing's period, not
+        the period of the motion: see `gearjax.period` for that)."""
         return 2 * jnp.pi / self.params.omega
+
+    @property
+    def period(self):
+        """Deprecated name of `mesh_period`."""
+        warnings.warn("Orbit.period is now Orbit.mesh_period", DeprecationWarning, stacklevel=2)
+        return self.mesh_period
+
+    @property
+    def result(self) -> RESULTS:
+        """The outcome as a [`RESULTS`][] item."""
+        return status_result(self.status)
 
 
 def _check_state(y0, name="y0") -> np.ndarray:
@@ -534,10 +745,6 @@ def _simulate_adaptive(params, y0, n_periods, spp, settings, tau0):
         max_steps=settings.max_steps,
         throw=False,
     )
-    status = jnp.where(
-        sol.result == diffrax.RESULTS.successful,
-        STATUS_OK,
-        jnp.where(sol.result == diffrax.RESULTS.max_steps_reached, STATUS_MAX_STEPS, STATUS_SOLVER_FAILED),
-    )
+    status = status_code(sol.result)
     status = _update_status(status, sol.ys[-1], settings.divergence)
     return ts, sol.ys, status.astype(jnp.int32)

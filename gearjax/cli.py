@@ -48,7 +48,7 @@ def _settings(args):
     if getattr(args, "method", None):
         kw["method"] = args.method
     if getattr(args, "steps_per_period", None):
-        kw["steps_per_period"] = args.steps_per_period
+        kw["min_steps_per_period"] = args.steps_per_period
     if getattr(args, "max_step", None):
         kw["max_step"] = args.max_step
     if getattr(args, "float32", False):
@@ -424,7 +424,7 @@ def cmd_info(args) -> int:
             if key in a and not np.isclose(float(a[key]), ref, rtol=1e-12, atol=0):
                 changed.append(f"{k}={float(a[key]):g}")
         print("  fixed parameters: reference" + (" except " + ", ".join(changed) if changed else ""))
-        print(f"  solver: {a['solver_method']}, >= {a['solver_steps_per_period']} steps/period, "
+        print(f"  solver: {a['solver_method']}, >= {a.get('solver_min_steps_per_period', a.get('solver_steps_per_period'))} steps/period, "
               f"max step {a['solver_max_step']}, {a['solver_dtype']}")
         if kind == "sweep":
             varied = json.loads(a["varied"])

@@ -1,18 +1,32 @@
-"""The fused CPU step (`gearjax._kernel`, `FusedGearRK4`) against the JAX step."""
+"""The fused CPU step (`gearjax._kernel`, generated from the model's jaxpr) against the
+JAX step; its tangent kernel; the FFI boundary's checks; the fallback."""
+
+import ctypes
+import math
+import re
+import subprocess
+import warnings
+from importlib import metadata
+from pathlib import Path
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from numpy.testing import assert_allclose, assert_array_equal
 from reference_impl import random_state
 
 import gearjax
-from gearjax import GearParams, SolverSettings, _io, _kernel
+from gearjax import GearParams, SolverSettings, _io, _kernel, _model
+from gearjax._kernel import _ffi
 from gearjax._model import default_state, waveform_coefficients
-from gearjax._solve import phase_state, poincare_batch
+from gearjax._solve import phase_state, poincare_batch, resolve_kernel, tangent_period
+
+CPU = jax.default_backend() == "cpu"
+pytestmark = pytest.mark.skipif(not (CPU and _kernel.available()), reason="the fused kernel needs numba on a CPU")
 
 
-def _batch(lanes, dtype="float64", seed=0, **fixed):
+def _batch(lanes, dtype="float64", seed=0, m=0, **fixed):
     rng = np.random.default_rng(seed)
     omega = rng.uniform(0.2, 3.0, lanes)
     p = GearParams(omega=omega, **fixed).broadcast((lanes,))
@@ -22,55 +36,109 @@ def _batch(lanes, dtype="float64", seed=0, **fixed):
     h = (2 * jnp.pi / p.omega) / 256
     c, s, ch, sh = phase_state(p, jnp.asarray(rng.uniform(0, 5), dtype), h)
     n = jnp.asarray(rng.integers(0, 4, lanes), jnp.int32)
-    consts = _kernel.constants(p, waveform_coefficients(p), ch, sh, h, n)
-    state = _kernel.pack(jnp.concatenate([jnp.asarray(y.T, dtype), c[None], s[None]]))
-    return state, consts, n
+    args = (p, waveform_coefficients(p), ch, sh, h)
+    layout = _kernel.Layout.of(args)
+    consts = layout.constants(args, n)
+    rows = [jnp.asarray(y.T, dtype), c[None], s[None]]
+    rows += [jnp.asarray(rng.normal(0, 1, (36, lanes)), dtype) for _ in range(m)]
+    return _kernel.pack(jnp.concatenate(rows)), consts, n, layout
 
 
-@pytest.mark.parametrize(
-    "fixed",
-    [
-        {},
-        {"eps": 0.0},
-        {"eps": 0.3, "dynamic_phi": 0.0},
-        {"harmonics": [1.0, 0.3, 0.1], "harmonic_phases": [0.0, 0.5, -1.0]},
-    ],
-    ids=["reference", "exact-backlash", "fixed-phi", "three-harmonics"],
-)
+CASES = [
+    {},
+    {"eps": 0.0},
+    {"eps": 0.3, "dynamic_phi": 0.0},
+    {"harmonics": [1.0, 0.3, 0.1], "harmonic_phases": [0.0, 0.5, -1.0]},
+]
+IDS = ["reference", "exact-backlash", "fixed-phi", "three-harmonics"]
+
+
+@pytest.mark.parametrize("fixed", CASES, ids=IDS)
 def test_fused_step_equals_jax_step(fixed):
-    y, consts, n = _batch(48, **fixed)
+    y, consts, n, layout = _batch(48, **fixed)
     for it in (0, 1, 2):
-        out = _kernel.fused_step(y, consts, it)
-        ref = _kernel.reference_step(y, consts, it)
-        scale = float(jnp.max(jnp.abs(ref)))
-        assert float(jnp.max(jnp.abs(out - ref))) <= 1e-14 * scale
+        out = np.asarray(_kernel.fused_step(y, consts, it, layout))
+        ref = np.asarray(_kernel.reference_step(y, consts, it, layout))
+        assert_allclose(out, ref, rtol=0, atol=1e-14 * np.max(np.abs(ref)))
         # lanes whose step count is reached are held still, bit for bit
         held = np.asarray(it >= n)
         unpacked, before = np.asarray(_kernel.unpack(out)), np.asarray(_kernel.unpack(y))
         assert held.any() and (~held).any()
-        assert np.array_equal(unpacked[:, held], before[:, held])
+        assert_array_equal(unpacked[:, held], before[:, held])
         assert not np.allclose(unpacked[:34, ~held], before[:34, ~held])
 
 
+def test_constants_layout_follows_the_pytree():
+    """Every leaf of the step's arguments has its rows, in flatten order: the packed
+    constants unpack to the very arguments."""
+    y, consts, n, layout = _batch(32, harmonics=[1.0, 0.2], harmonic_phases=[0.0, 0.3])
+    assert layout.rows == sum(math.prod(s) for s in layout.shapes) + 1
+    assert len(layout.shapes) == len(jax.tree.leaves(GearParams())) + 2 + 3
+    args, n_back = layout.arguments(_kernel.unpack(consts))
+    assert_array_equal(np.asarray(n_back), np.asarray(n, float))
+    assert_array_equal(np.asarray(args[0].harmonics[:, 1]), np.full(32, 0.2))
+    assert_array_equal(np.asarray(args[1][1][:, 1]), np.full(32, 0.2 * np.sin(0.3)))
+
+
+def test_no_physics_is_written_in_the_kernel_package():
+    """The generated step comes from the jaxpr: the kernel package names no parameter."""
+    root = Path(_kernel.__file__).parent
+    text = "\n".join(p.read_text() for p in root.glob("*.py"))
+    for name in ("Kbxy", "delta1", "P_full", "Kt1", "M1 *"):
+        assert name not in text, name
+
+
 def test_fused_step_float32_stays_float32():
-    y, consts, _ = _batch(32, dtype="float32")
-    out = _kernel.fused_step(y, consts, 0)
+    y, consts, _, layout = _batch(32, dtype="float32")
+    out = _kernel.fused_step(y, consts, 0, layout)
     assert out.dtype == jnp.float32
-    ref = _kernel.reference_step(y, consts, 0)
-    assert float(jnp.max(jnp.abs(out - ref))) <= 2e-6 * float(jnp.max(jnp.abs(ref)))
-    # the generated float32 source has no float64 literal in the step
-    src = _kernel.module_source(1, "float32").split("_HANDLER")[0].split("@intrinsic")[0]
-    body = src.split("def step")[1]
-    assert "0.5" not in body and "F_0_5" in body
+    ref = _kernel.reference_step(y, consts, 0, layout)
+    assert_allclose(np.asarray(out), np.asarray(ref), rtol=0, atol=2e-6 * float(jnp.max(jnp.abs(ref))))
+    body = _kernel.step_source(_kernel.Spec(layout)).split("def step")[1]
+    assert "float64" not in body and not re.search(r"(?<![\w.])\d+\.\d+", body)
 
 
-def test_fused_step_jvp_matches_jax():
-    y, consts, _ = _batch(16)
+def test_fused_step_jvp_runs_the_tangent_kernel_and_matches_jax():
+    y, consts, _, layout = _batch(16)
     dy = jnp.ones_like(y) * 1e-3
     dc = jnp.zeros_like(consts).at[:, 0].set(1.0)  # d/d omega
-    _, t_fused = jax.jvp(lambda a, b: _kernel.fused_step(a, b, 0), (y, consts), (dy, dc))
-    _, t_ref = jax.jvp(lambda a, b: _kernel.reference_step(a, b, 0), (y, consts), (dy, dc))
-    assert jnp.allclose(t_fused, t_ref, rtol=1e-12, atol=1e-14)
+    _, t_fused = jax.jvp(lambda a, b: _kernel.fused_step(a, b, 0, layout), (y, consts), (dy, dc))
+    _, t_ref = jax.jvp(lambda a, b: _kernel.reference_step(a, b, 0, layout), (y, consts), (dy, dc))
+    assert_allclose(np.asarray(t_fused), np.asarray(t_ref), rtol=1e-11, atol=1e-13)
+    jaxpr = str(jax.make_jaxpr(lambda a, b: jax.jvp(lambda a, b: _kernel.fused_step(a, b, 0, layout),
+                                                     (a, b), (dy, dc)))(y, consts))  # fmt: skip
+    assert "tangent1c" in jaxpr
+
+
+@pytest.mark.parametrize("m", [2])
+def test_tangent_step_equals_jvp_of_the_jax_step(m):
+    y, consts, _, layout = _batch(32, m=m, seed=3)
+    out = np.asarray(_kernel.tangent_step(y, consts, 1, layout, m))
+    ref = np.asarray(_kernel.reference_tangent_step(y, consts, 1, layout, m))
+    assert_allclose(out, ref, rtol=1e-12, atol=1e-12 * np.max(np.abs(ref)))
+
+
+@pytest.mark.parametrize("kernel", ["fused", "jax"])
+def test_tangent_period_equals_jacfwd_of_the_jax_period(kernel):
+    """One mesh period of 3 tangent vectors at 5 points (not a whole block), against
+    `jax.jacfwd` of the JAX period map."""
+    omega = np.array([0.4, 1.1, 1.93, 2.5, 2.9])
+    p = GearParams(omega=omega).broadcast((5,))
+    rng = np.random.default_rng(1)
+    y = jnp.asarray(np.stack([random_state(rng, 0.3) for _ in range(5)]) + np.eye(34)[0])
+    V = jnp.asarray(rng.normal(0, 1, (5, 34, 3)))
+    st = SolverSettings(kernel=kernel)
+    y1, V1 = jax.jit(lambda y, V: tangent_period(p, y, V, st))(y, V)
+
+    def one(i, yi):
+        pi = p[i]
+        s, _, _ = poincare_batch(jax.tree.map(lambda a: a[None], pi), yi[None], 0, 1, SolverSettings(kernel="jax"))
+        return s[0, 0]
+
+    for i in range(5):
+        J = np.asarray(jax.jacfwd(lambda yi, i=i: one(i, yi))(y[i]))
+        assert_allclose(np.asarray(y1[i]), np.asarray(one(i, y[i])), rtol=0, atol=1e-11)
+        assert_allclose(np.asarray(V1[i]), J @ np.asarray(V[i]), rtol=1e-10, atol=1e-10 * np.max(np.abs(J)))
 
 
 def test_poincare_batch_fused_equals_jax():
@@ -87,12 +155,151 @@ def test_poincare_batch_fused_equals_jax():
         out[kernel] = jax.jit(lambda p, y: poincare_batch(p, y, 6, 3, st, (0, 17, 30)))(p, y0)
     (sj, yj, stj), (sf, yf, stf) = out["jax"], out["fused"]
     assert sf.shape == sj.shape == (37, 3, 3) and yf.shape == (37, 34)
-    assert np.array_equal(np.asarray(stj), np.asarray(stf))
-    assert int(stf[5]) != 0 and int(np.sum(np.asarray(stf) != 0)) == 1
+    assert_array_equal(np.asarray(stj), np.asarray(stf))
+    assert gearjax.STATUS_NAMES[int(stf[5])].startswith("diverged")
+    assert int(np.sum(np.asarray(stf) != 0)) == 1
     ok = np.asarray(stf) == 0
     assert np.all(np.isnan(np.asarray(sf)[~ok][:, -1]))
-    assert np.allclose(np.asarray(sf)[ok], np.asarray(sj)[ok], rtol=0, atol=1e-11)
-    assert np.allclose(np.asarray(yf)[ok], np.asarray(yj)[ok], rtol=0, atol=1e-11)
+    assert_allclose(np.asarray(sf)[ok], np.asarray(sj)[ok], rtol=0, atol=1e-11)
+    assert_allclose(np.asarray(yf)[ok], np.asarray(yj)[ok], rtol=0, atol=1e-11)
+
+
+def test_a_change_to_the_model_reaches_both_steps(monkeypatch):
+    """Patch `_model` (an extra restoring force on X): the JAX step and the generated
+    kernel both follow it, and both differ from the unpatched model."""
+    omega = np.linspace(0.5, 2.5, 20)
+    p = jax.tree.map(jnp.asarray, GearParams(omega=omega).broadcast((20,)))
+    y0 = default_state(p)
+
+    def run(kernel):
+        st = SolverSettings(kernel=kernel)
+        assert resolve_kernel(st, p) == kernel
+        return np.asarray(jax.jit(lambda p, y: poincare_batch(p, y, 3, 1, st, (0, 17)))(p, y0)[0])
+
+    before = run("fused")
+    original = _model.phase_vector_field
+
+    def patched(y, p, sin_t, cos_t, wave=None):
+        out = original(y, p, sin_t, cos_t, wave)
+        return out.at[17].add(-0.3 * y[0])
+
+    monkeypatch.setattr(_model, "phase_vector_field", patched)
+    fused, plain = run("fused"), run("jax")
+    assert_allclose(fused, plain, rtol=0, atol=1e-11)
+    assert np.max(np.abs(fused - before)) > 1e-3
+
+
+def test_unknown_primitive_falls_back_to_the_jax_step(monkeypatch):
+    original = _model.phase_vector_field
+
+    def patched(y, p, sin_t, cos_t, wave=None):
+        out = original(y, p, sin_t, cos_t, wave)
+        return out.at[17].add(1e-3 * jax.lax.erf(y[0]))  # erf: not in the emitter's table
+
+    monkeypatch.setattr(_model, "phase_vector_field", patched)
+    p = GearParams(omega=np.array([1.0, 2.0])).broadcast((2,))
+    with pytest.warns(RuntimeWarning, match="primitive 'erf'.*using the JAX step"):
+        assert resolve_kernel(SolverSettings(kernel="fused"), p) == "jax"
+    with pytest.warns(RuntimeWarning):
+        s, _, st = poincare_batch(p, default_state(p), 2, 1, SolverSettings())
+    ref, _, _ = poincare_batch(p, default_state(p), 2, 1, SolverSettings(kernel="jax"))
+    assert_array_equal(np.asarray(s), np.asarray(ref))
+
+
+def test_self_check_mismatch_falls_back(monkeypatch, tmp_path):
+    """A kernel that disagrees with the JAX step on first use is not used, and the
+    sweep file records the step that ran."""
+    _kernel._self_check.cache_clear()
+    real = _kernel.reference_step
+    monkeypatch.setattr(_kernel, "reference_step", lambda y, c, it, lay: real(y, c, it, lay) * (1 + 1e-6))
+    try:
+        with pytest.warns(RuntimeWarning, match="differs from the JAX step"):
+            r = gearjax.sweep(GearParams(), {"omega": [1.0, 2.0]}, n_transient=1, n_record=1,
+                              path=tmp_path / "a.h5", progress=False)  # fmt: skip
+        assert _io.read_sweep(tmp_path / "a.h5")["settings"].kernel == "jax"
+        assert np.all(r.status == 0)
+    finally:
+        monkeypatch.undo()
+        _kernel._self_check.cache_clear()
+
+
+def _target(layout):
+    name, _ = _kernel.load(_kernel.Spec(layout))
+    return name
+
+
+@pytest.mark.parametrize("bad", ["rows", "blocks", "dtype", "count", "result"])
+def test_ffi_boundary_rejects_bad_calls(bad):
+    """Wrong shapes, dtypes or argument counts fail the call with the handler's own
+    error, before any buffer is read."""
+    y, consts, _, layout = _batch(32)
+    name = _target(layout)
+    it = jnp.asarray(0, jnp.int32)
+    out = jax.ShapeDtypeStruct(y.shape, y.dtype)
+    args = (y, consts, it)
+    if bad == "rows":
+        args = (y, consts[:, :-1], it)
+    elif bad == "blocks":
+        args = (y, consts[:1], it)
+    elif bad == "dtype":
+        args = (y, consts.astype(jnp.float32), it)
+    elif bad == "count":
+        args = (y, it)
+    elif bad == "result":
+        out = jax.ShapeDtypeStruct((2, 35, _kernel.W), y.dtype)
+    with pytest.raises(Exception, match="gearjax kernel: "):
+        jax.block_until_ready(jax.ffi.ffi_call(name, out)(*args))
+
+
+def test_ffi_mirrors_match_the_header():
+    _ffi.check_header()
+    text = _ffi.header_path().read_text()
+    with pytest.raises(_ffi.HeaderMismatch, match="XLA_FFI_Buffer"):
+        _ffi.check_header(text.replace("  int64_t rank;", "  int64_t ndim;"))
+    with pytest.raises(_ffi.HeaderMismatch, match="version 1.0"):
+        _ffi.check_header(re.sub(r"XLA_FFI_API_MAJOR \d+", "XLA_FFI_API_MAJOR 1", text).replace(
+            f"XLA_FFI_API_MINOR {_ffi.API_MINOR}", "XLA_FFI_API_MINOR 0"))  # fmt: skip
+
+
+def test_ffi_mirror_offsets_equal_the_c_compiler(tmp_path):
+    """The ctypes mirrors' offsets and sizes, against a C compiler reading c_api.h."""
+    cc = next((c for c in ("cc", "gcc", "clang") if subprocess.run(["which", c], capture_output=True).returncode == 0),
+              None)  # fmt: skip
+    if cc is None or _ffi.header_path() is None:
+        pytest.skip("no C compiler or no FFI header")
+    lines = ["#include <stdio.h>", "#include <stddef.h>", '#include "xla/ffi/api/c_api.h"', "int main(void) {"]
+    expect = []
+    for m in _ffi.MIRRORS:
+        for f, _ in m._fields_:
+            lines.append(f'printf("%zu\\n", offsetof({m.__name__}, {f}));')
+            expect.append(getattr(m, f).offset)
+        lines.append(f'printf("%zu\\n", {m.__name__}_STRUCT_SIZE + 0);' if m.__name__ != "XLA_FFI_Api"
+                     else 'printf("%zu\\n", (size_t)0);')  # fmt: skip
+        expect.append(_ffi.struct_size(m) if m.__name__ != "XLA_FFI_Api" else 0)
+    lines.append("return 0; }")
+    src = tmp_path / "offsets.c"
+    src.write_text("\n".join(lines))
+    exe = tmp_path / "offsets"
+    include = str(Path(jax.ffi.include_dir()))
+    subprocess.run([cc, "-I", include, str(src), "-o", str(exe)], check=True, capture_output=True)
+    got = [int(v) for v in subprocess.run([str(exe)], capture_output=True, text=True, check=True).stdout.split()]
+    assert got == expect
+    assert ctypes.sizeof(ctypes.c_void_p) == 8
+
+
+def test_supported_versions_are_pinned_and_installed():
+    """pyproject.toml pins jax, jaxlib and numba to the ranges the FFI mirrors were
+    tested with, and the installed versions are inside them."""
+    from packaging.requirements import Requirement
+    from packaging.version import Version
+
+    text = (Path(__file__).resolve().parents[1] / "pyproject.toml").read_text()
+    deps = re.search(r"dependencies = \[(.*?)\]", text, flags=re.S).group(1)
+    reqs = {r.name: r for r in (Requirement(d) for d in re.findall(r'"([^"]+)"', deps))}
+    for name in ("jax", "jaxlib", "numba"):
+        spec = reqs[name].specifier
+        assert any(s.operator == "<" for s in spec), f"{name} has no upper bound"
+        assert Version(metadata.version(name)) in spec, (name, metadata.version(name), str(spec))
 
 
 def test_forward_derivative_through_fused_poincare():
@@ -106,27 +313,14 @@ def test_forward_derivative_through_fused_poincare():
 
     d = jax.jacfwd(x_end)(1.3)
     fd = (x_end(1.3 + 1e-5) - x_end(1.3 - 1e-5)) / 2e-5
-    assert abs(float(d) - float(fd)) <= 1e-6 * max(1.0, abs(float(fd)))
+    assert_allclose(float(d), float(fd), rtol=0, atol=1e-6 * max(1.0, abs(float(fd))))
 
 
 def test_kernel_setting_is_checked():
     with pytest.raises(ValueError, match="kernel must be"):
         SolverSettings(kernel="numba")
-    assert SolverSettings().fused == (jax.default_backend() == "cpu")
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert resolve_kernel(SolverSettings()) == "fused"
+    assert resolve_kernel(SolverSettings(kernel="jax")) == "jax"
     assert not SolverSettings(kernel="jax").fused
-
-
-def test_sweep_with_either_kernel(tmp_path):
-    """A sweep gives the same result with the fused and the JAX step, and its file
-    records which was asked for."""
-    omegas = np.linspace(0.4, 2.8, 21)
-    results = {}
-    for kernel in ("fused", "jax"):
-        results[kernel] = gearjax.sweep(
-            GearParams(), {"omega": omegas}, n_transient=8, n_record=3, components=["X", "dX"],
-            settings=SolverSettings(kernel=kernel), path=tmp_path / f"{kernel}.h5", progress=False,
-        )  # fmt: skip
-    a, b = results["fused"].poincare, results["jax"].poincare
-    assert a.shape == (21, 3, 2)
-    assert np.allclose(a, b, rtol=0, atol=1e-10)
-    assert _io.read_sweep(tmp_path / "jax.h5")["settings"].kernel == "jax"

@@ -140,7 +140,7 @@ def test_rk4_converges_at_fourth_order():
     ref = simulate(params, n_periods=2, samples_per_period=1, settings=ADAPTIVE).ys[-1]
     errs = [
         float(jnp.max(jnp.abs(simulate(params, n_periods=2, samples_per_period=1,
-                                       settings=SolverSettings(steps_per_period=n, max_step=10.0)).ys[-1] - ref)))
+                                       settings=SolverSettings(min_steps_per_period=n, max_step=10.0)).ys[-1] - ref)))
         for n in (32, 64, 128)
     ]  # fmt: skip
     order = np.log2(errs[0] / errs[1]), np.log2(errs[1] / errs[2])

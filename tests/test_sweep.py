@@ -58,7 +58,7 @@ def test_hdf5_round_trip_and_attributes(base_run):
         assert f["omega"].shape == (12,)
         a = f.attrs
         for key in ("version_gearjax", "version_jax", "version_diffrax", "version_numpy", "created",
-                    "command_line", "git_commit", "solver_method", "solver_steps_per_period", "param_xi"):
+                    "command_line", "git_commit", "solver_method", "solver_min_steps_per_period", "param_xi"):
             assert key in a, key
         assert "param_omega" not in a  # varied: stored as a dataset instead
         assert a["param_F_M"] == 0.0133579
