@@ -1,12 +1,16 @@
 """Where the time of one RK4 step goes: the step measured at each layer, on one core.
 
-    python -m benchmarks.profile [--lanes 256] [--steps 2560] [--no-docs]
+    python -m benchmarks.profile [--lanes 256] [--steps 2560] [--tangents 1] [--no-docs]
+    GEARJAX_KERNEL_WIDTH=8 python -m benchmarks.profile --no-docs   # another block width W
 
 Times one point-step (one RK4 step of one parameter point) of the reference model:
 
 - the fused kernel called directly from Python (numba, no XLA around it);
 - the fused kernel inside a compiled `lax.fori_loop` (what a sweep does per step);
 - the JAX step (`GearRK4`) in the same loop, in its `(34, batch)` layout;
+- the fused tangent kernel (the step and `--tangents` tangent vectors), and `jax.jvp`
+  of the JAX step with as many tangents: ns per point-step, and the cost of one
+  tangent vector (the tangent step's time less the primal step's, per vector);
 - both in float32;
 - a whole `poincare_batch` period loop (masks, period boundaries, status checks).
 
@@ -40,6 +44,7 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--lanes", type=int, default=256)
     ap.add_argument("--steps", type=int, default=2560)
+    ap.add_argument("--tangents", type=int, default=1)
     ap.add_argument("--no-docs", action="store_true")
     a = ap.parse_args(argv)
 
@@ -51,12 +56,13 @@ def main(argv=None):
     from gearjax._model import default_state, waveform_coefficients
     from gearjax._solve import _gear_rk4_step, phase_state, poincare_batch
 
-    B, n = a.lanes, a.steps
+    B, n, m = a.lanes, a.steps, a.tangents
     rows = []
 
     def add(name, seconds, steps):
         rows.append((name, seconds / (steps * B) * 1e9))
         print(f"{name}: {rows[-1][1]:.0f} ns per point-step", flush=True)
+        return rows[-1][1]
 
     for dtype in ("float64", "float32"):
         om = np.linspace(0.5, 3.0, B)
@@ -65,11 +71,13 @@ def main(argv=None):
         h = (2 * jnp.pi / p.omega) / 256
         c, s, ch, sh = phase_state(p, jnp.asarray(0.0, dtype), h)
         y0 = default_state(p).T
-        consts = _kernel.constants(p, wave, ch, sh, h, jnp.full((B,), n + 1))
+        args = (p, wave, ch, sh, h)
+        layout = _kernel.Layout.of(args)
+        consts = layout.constants(args, jnp.full((B,), n + 1))
         y = _kernel.pack(jnp.concatenate([y0, c[None], s[None]]))
 
         if dtype == "float64":
-            _, module = _kernel._load(1, dtype)
+            _, module = _kernel.load(_kernel.Spec(layout))
             Y = np.asarray(y).ravel().copy()
             Yo = np.empty_like(Y)
             C = np.asarray(consts).ravel().copy()
@@ -81,16 +89,38 @@ def main(argv=None):
 
             add("fused kernel, called directly (numba)", best_of(direct), n)
 
-        fused = jax.jit(lambda y: jax.lax.fori_loop(0, n, lambda i, y: _kernel.fused_step(y, consts, i), y))
-        add(f"fused kernel in a compiled loop, {dtype}", best_of(lambda: fused(y).block_until_ready()), n)
+        fused = jax.jit(lambda y: jax.lax.fori_loop(0, n, lambda i, y: _kernel.fused_step(y, consts, i, layout), y))
+        primal = add(f"fused kernel in a compiled loop, {dtype}", best_of(lambda: fused(y).block_until_ready()), n)
 
         def jax_body(i, carry):
             yy, cc, ss = carry
             return _gear_rk4_step(p, wave, yy, h, cc, ss, ch, sh)
 
         plain = jax.jit(lambda y: jax.lax.fori_loop(0, n, jax_body, (y, c, s))[0])
-        add(f"JAX step (GearRK4) in a compiled loop, {dtype}",
-            best_of(lambda: plain(y0).block_until_ready()), n)  # fmt: skip
+        jax_primal = add(f"JAX step (GearRK4) in a compiled loop, {dtype}",
+                         best_of(lambda: plain(y0).block_until_ready()), n)  # fmt: skip
+
+        # the state and m tangent vectors
+        rng = np.random.default_rng(0)
+        V = jnp.asarray(rng.normal(0, 1, (36 * m, B)), dtype)
+        yt = _kernel.pack(jnp.concatenate([y0, c[None], s[None], V]))
+        tang = jax.jit(lambda y: jax.lax.fori_loop(0, n, lambda i, y: _kernel.tangent_step(y, consts, i, layout, m),
+                                                   y))  # fmt: skip
+        t = add(f"fused tangent kernel, state + {m} tangents, {dtype}",
+                best_of(lambda: tang(yt).block_until_ready()), n)  # fmt: skip
+        rows.append((f"  per tangent vector (fused), {dtype}", (t - primal) / m))
+        print(f"{rows[-1][0]}: {rows[-1][1]:.0f}", flush=True)
+        V34 = jnp.asarray(rng.normal(0, 1, (m, 34, B)), dtype)
+
+        def jvp_loop(y, V):
+            f = jax.jit(lambda y: jax.lax.fori_loop(0, n, jax_body, (y, c, s))[0])
+            return jax.vmap(lambda v: jax.jvp(f, (y,), (v,)))(V)
+
+        jt = jax.jit(jvp_loop)
+        t = add(f"jax.jvp of the JAX step, state + {m} tangents, {dtype}",
+                best_of(lambda: jax.block_until_ready(jt(y0, V34))), n)  # fmt: skip
+        rows.append((f"  per tangent vector (JAX), {dtype}", (t - jax_primal) / m))
+        print(f"{rows[-1][0]}: {rows[-1][1]:.0f}", flush=True)
 
         periods = max(1, n // 256)
         for kernel in ("fused", "jax"):

@@ -4,19 +4,39 @@ The 18-DOF bending-torsion-swing model of Jin et al. (2022), as written out in
 ``MODEL.md``: one pure JAX vector field, integrated with diffrax over whole mesh
 periods, with stroboscopic (Poincare) sections taken inside the compiled graph.
 
-Importing gearjax turns on JAX's float64 mode (``jax_enable_x64``): analysis wants
-float64. Choose float32 per solve with ``SolverSettings(dtype="float32")``.
+What importing gearjax changes in JAX:
+
+- float64: it turns on `jax_enable_x64` (analysis wants float64); choose float32 per
+  solve with `SolverSettings(dtype="float32")`.
+- host devices: JAX on a CPU uses one core per device, so gearjax adds
+  `--xla_force_host_platform_device_count=N` (N = the number of cores, at most
+  `$GEARJAX_HOST_DEVICES`, default 64) to `XLA_FLAGS`, so that sweeps can split
+  their batches over the cores. A device count already in the user's `XLA_FLAGS` is
+  kept as it is, and the user's other flags are kept too; `GEARJAX_HOST_DEVICES=0`
+  turns this off (JAX's default: one CPU device). The flag has no effect if JAX's
+  CPU backend started before gearjax was imported.
 """
 
 import os as _os
 
-# JAX on a CPU uses one core per device: expose every core as a host device so that
-# sweeps can split their batches (has no effect if JAX was already imported).
-if "xla_force_host_platform_device_count" not in _os.environ.get("XLA_FLAGS", ""):
-    _n = min(_os.cpu_count() or 1, int(_os.environ.get("GEARJAX_HOST_DEVICES", "64")))
-    _os.environ["XLA_FLAGS"] = (
-        _os.environ.get("XLA_FLAGS", "") + f" --xla_force_host_platform_device_count={_n}"
-    ).strip()
+
+def _host_device_flags() -> None:
+    flags = _os.environ.get("XLA_FLAGS", "")
+    if "xla_force_host_platform_device_count" in flags:
+        return  # the user's own choice
+    try:
+        limit = int(_os.environ.get("GEARJAX_HOST_DEVICES", "64"))
+    except ValueError:
+        raise ValueError(
+            f"GEARJAX_HOST_DEVICES must be an integer, got {_os.environ['GEARJAX_HOST_DEVICES']!r}"
+        ) from None
+    if limit <= 0:
+        return
+    n = min(_os.cpu_count() or 1, limit)
+    _os.environ["XLA_FLAGS"] = (flags + f" --xla_force_host_platform_device_count={n}").strip()
+
+
+_host_device_flags()
 
 import jax as _jax  # noqa: E402
 
@@ -45,12 +65,32 @@ from ._run import load as load
 from ._run import merge as merge
 from ._run import resume as resume
 from ._run import sweep as sweep
-from ._solve import RK4 as RK4  # noqa: E402
+from ._solve import RESULTS as RESULTS  # noqa: E402
+from ._solve import RK4 as RK4
+from ._solve import STATUS_CODES as STATUS_CODES
 from ._solve import STATUS_NAMES as STATUS_NAMES
+from ._solve import FusedGearRK4 as FusedGearRK4
+from ._solve import GearRK4 as GearRK4
 from ._solve import Orbit as Orbit
 from ._solve import SolverSettings as SolverSettings
+from ._solve import poincare_batch as poincare_batch
 from ._solve import poincare_point as poincare_point
+from ._solve import resolve_kernel as resolve_kernel
 from ._solve import simulate as simulate
+from ._solve import status_code as status_code
+from ._solve import status_result as status_result
+from ._solve import tangent_period as tangent_period
 from ._sweep import make_points as make_points  # noqa: E402
 
-__version__ = "0.1.0"
+
+def _version() -> str:
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version("gearjax")
+    except PackageNotFoundError:  # running from a source tree that is not installed
+        return "0+unknown"
+
+
+__version__: str = _version()
+"""The installed package's version (from its metadata)."""

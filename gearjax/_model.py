@@ -8,6 +8,7 @@ contract with ``MODEL.md``, which re-derives the equations of Jin, Bian, Liu & G
 from __future__ import annotations
 
 import math
+from types import MappingProxyType
 from typing import Any
 
 import equinox as eqx
@@ -30,7 +31,7 @@ STATE_LABELS: tuple[str, ...] = STATE_NAMES + tuple(f"d{n}" for n in STATE_NAMES
 """Names of all 34 state entries: positions, then ``d<name>`` for velocities."""
 
 # Reference values of MODEL.md (paper Table 1, Section 3.1 and MODEL.md's assumptions).
-REFERENCE: dict[str, float] = {
+REFERENCE: MappingProxyType[str, float] = MappingProxyType({
     "omega": 1.0,
     "xi": 0.12,
     "K1": 0.2817,
@@ -62,9 +63,10 @@ REFERENCE: dict[str, float] = {
     "Ct1": 0.390172,
     "Ct2": 0.195086,
     "dynamic_phi": 1.0,
-}
+})
+"""The reference values of ``MODEL.md``, read-only (copy with `dict(REFERENCE)`)."""
 
-DESCRIPTIONS: dict[str, str] = {
+DESCRIPTIONS: MappingProxyType[str, str] = MappingProxyType({
     "omega": "mesh frequency / natural frequency",
     "xi": "mesh damping coefficient",
     "K1": "stiffness fluctuation amplitude",
@@ -98,7 +100,8 @@ DESCRIPTIONS: dict[str, str] = {
     "dynamic_phi": "dynamic line-of-action angle (1 on, 0 fixed)",
     "harmonics": "relative amplitudes a_i of the stiffness waveform (a_1 = 1)",
     "harmonic_phases": "phases phi_i of the stiffness waveform, radians",
-}
+})
+"""What each parameter is, read-only."""
 
 SCALAR_NAMES: tuple[str, ...] = tuple(REFERENCE)
 WAVEFORM_NAMES: tuple[str, ...] = ("harmonics", "harmonic_phases")

@@ -325,9 +325,10 @@ class SolverSettings(eqx.Module):
 
 
 #: Tangent vectors per call of the fused tangent kernel: `tangent_period` with more
-#: runs the kernel on groups of this many (each group recomputes the state's step),
-#: which bounds the generated source and its compile time.
-TANGENT_GROUP = 2
+#: runs the kernel on groups of this many (each group recomputes the state's step).
+#: One: LLVM does not vectorise the loop of the step with two tangents (too large a
+#: body), which makes it slower per tangent than two calls with one.
+TANGENT_GROUP = 1
 
 
 def _layout(params: GearParams, dtype) -> _kernel.Layout:

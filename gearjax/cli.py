@@ -424,7 +424,8 @@ def cmd_info(args) -> int:
             if key in a and not np.isclose(float(a[key]), ref, rtol=1e-12, atol=0):
                 changed.append(f"{k}={float(a[key]):g}")
         print("  fixed parameters: reference" + (" except " + ", ".join(changed) if changed else ""))
-        print(f"  solver: {a['solver_method']}, >= {a.get('solver_min_steps_per_period', a.get('solver_steps_per_period'))} steps/period, "
+        n_min = a.get("solver_min_steps_per_period", a.get("solver_steps_per_period"))
+        print(f"  solver: {a['solver_method']}, >= {n_min} steps/period, "
               f"max step {a['solver_max_step']}, {a['solver_dtype']}")
         if kind == "sweep":
             varied = json.loads(a["varied"])

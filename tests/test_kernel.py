@@ -110,7 +110,7 @@ def test_fused_step_jvp_runs_the_tangent_kernel_and_matches_jax():
     assert "tangent1c" in jaxpr
 
 
-@pytest.mark.parametrize("m", [2])
+@pytest.mark.parametrize("m", [1])
 def test_tangent_step_equals_jvp_of_the_jax_step(m):
     y, consts, _, layout = _batch(32, m=m, seed=3)
     out = np.asarray(_kernel.tangent_step(y, consts, 1, layout, m))
@@ -118,27 +118,43 @@ def test_tangent_step_equals_jvp_of_the_jax_step(m):
     assert_allclose(out, ref, rtol=1e-12, atol=1e-12 * np.max(np.abs(ref)))
 
 
-@pytest.mark.parametrize("kernel", ["fused", "jax"])
-def test_tangent_period_equals_jacfwd_of_the_jax_period(kernel):
-    """One mesh period of 3 tangent vectors at 5 points (not a whole block), against
-    `jax.jacfwd` of the JAX period map."""
-    omega = np.array([0.4, 1.1, 1.93, 2.5, 2.9])
+def _tangent_problem():
+    omega = np.array([0.4, 1.1, 1.93, 2.5, 2.9])  # 5 points: not a whole block
     p = GearParams(omega=omega).broadcast((5,))
     rng = np.random.default_rng(1)
     y = jnp.asarray(np.stack([random_state(rng, 0.3) for _ in range(5)]) + np.eye(34)[0])
     V = jnp.asarray(rng.normal(0, 1, (5, 34, 3)))
-    st = SolverSettings(kernel=kernel)
-    y1, V1 = jax.jit(lambda y, V: tangent_period(p, y, V, st))(y, V)
+    return p, y, V
 
-    def one(i, yi):
-        pi = p[i]
-        s, _, _ = poincare_batch(jax.tree.map(lambda a: a[None], pi), yi[None], 0, 1, SolverSettings(kernel="jax"))
-        return s[0, 0]
 
+def _tangent_period(kernel):
+    p, y, V = _tangent_problem()
+    return jax.jit(lambda y, V: tangent_period(p, y, V, SolverSettings(kernel=kernel)))(y, V)
+
+
+def test_tangent_period_fused_equals_jax():
+    """One mesh period of 3 tangent vectors: the fused tangent kernel against `jax.jvp`
+    of the JAX step."""
+    (yf, Vf), (yj, Vj) = _tangent_period("fused"), _tangent_period("jax")
+    assert_allclose(np.asarray(yf), np.asarray(yj), rtol=0, atol=1e-11)
+    assert_allclose(np.asarray(Vf), np.asarray(Vj), rtol=1e-10, atol=1e-10 * float(np.max(np.abs(np.asarray(Vj)))))
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("kernel", ["fused", "jax"])
+def test_tangent_period_equals_jacfwd_of_the_jax_period(kernel):
+    """`V1` is the Jacobian of the period map (`jax.jacfwd` of the JAX step) times `V`."""
+    p, y, V = _tangent_problem()
+    y1, V1 = _tangent_period(kernel)
+
+    def period_map(y):  # (5, 34) -> (5, 34), the JAX step
+        return poincare_batch(p, y, 0, 1, SolverSettings(kernel="jax"))[0][:, 0]
+
+    J = np.asarray(jax.jit(jax.jacfwd(period_map))(y))  # (5, 34, 5, 34), block diagonal
     for i in range(5):
-        J = np.asarray(jax.jacfwd(lambda yi, i=i: one(i, yi))(y[i]))
-        assert_allclose(np.asarray(y1[i]), np.asarray(one(i, y[i])), rtol=0, atol=1e-11)
-        assert_allclose(np.asarray(V1[i]), J @ np.asarray(V[i]), rtol=1e-10, atol=1e-10 * np.max(np.abs(J)))
+        Ji = J[i, :, i, :]
+        assert_allclose(np.asarray(V1[i]), Ji @ np.asarray(V[i]), rtol=1e-10, atol=1e-10 * np.max(np.abs(Ji)))
+    assert_allclose(np.asarray(y1), np.asarray(jax.jit(period_map)(y)), rtol=0, atol=1e-11)
 
 
 def test_poincare_batch_fused_equals_jax():

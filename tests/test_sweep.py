@@ -1,4 +1,5 @@
 import h5py
+import jax
 import numpy as np
 import pytest
 from numpy.testing import assert_allclose
@@ -10,10 +11,20 @@ OMEGAS = np.linspace(0.3, 2.8, 12)
 N_TR, N_REC = 6, 4
 
 
+# Every sweep test runs with both steps of a batch: the fused CPU kernel and the JAX step.
+KERNELS = ["fused", "jax"] if jax.default_backend() == "cpu" else ["jax"]
+
+
+@pytest.fixture(scope="module", params=KERNELS)
+def kernel(request):
+    return request.param
+
+
 @pytest.fixture(scope="module")
-def base_run(tmp_path_factory):
+def base_run(tmp_path_factory, kernel):
     path = tmp_path_factory.mktemp("sweep") / "run.h5"
-    result = sweep(GearParams(), {"omega": OMEGAS}, n_transient=N_TR, n_record=N_REC, chunk_size=4, path=path)
+    result = sweep(GearParams(), {"omega": OMEGAS}, n_transient=N_TR, n_record=N_REC, chunk_size=4, path=path,
+                   settings=SolverSettings(kernel=kernel))  # fmt: skip
     return result, path
 
 
@@ -26,28 +37,30 @@ def test_sweep_equals_simulate_point_by_point(base_run):
         assert_allclose(result.poincare[i], orbit.poincare[N_TR:], rtol=1e-12, atol=1e-12)
 
 
-def test_sweep_matches_simulate_at_period_one_points_with_defaults():
+def test_sweep_matches_simulate_at_period_one_points_with_defaults(kernel):
     # simulate rounds its steps up to a multiple of samples_per_period: a different
     # step count, so this compares two discretisations at the default accuracy.
     omegas = np.array([2.0, 2.4])
-    result = sweep(GearParams(), {"omega": omegas}, n_transient=250, n_record=3, components=["X", "dX"])
+    result = sweep(GearParams(), {"omega": omegas}, n_transient=250, n_record=3, components=["X", "dX"],
+                   settings=SolverSettings(kernel=kernel))
     for i, om in enumerate(omegas):
         orbit = simulate(GearParams(omega=om), n_periods=253, samples_per_period=10)
         assert_allclose(result.poincare[i], np.asarray(orbit.poincare[250:])[:, [0, 17]], atol=1e-6)
 
 
-def test_chunk_size_and_devices_do_not_change_results(base_run):
+def test_chunk_size_and_devices_do_not_change_results(base_run, kernel):
     result, _ = base_run
-    import jax
-
     assert len(jax.devices()) >= 2, "gearjax should expose both CPU cores as devices"
-    one = sweep(GearParams(), {"omega": OMEGAS}, n_transient=N_TR, n_record=N_REC, chunk_size=12, devices=1)
+    st = SolverSettings(kernel=kernel)
+    one = sweep(GearParams(), {"omega": OMEGAS}, n_transient=N_TR, n_record=N_REC, chunk_size=12, devices=1,
+                settings=st)
     assert_allclose(one.poincare, result.poincare, rtol=1e-13, atol=1e-13)
-    two = sweep(GearParams(), {"omega": OMEGAS}, n_transient=N_TR, n_record=N_REC, chunk_size=5, devices=2)
+    two = sweep(GearParams(), {"omega": OMEGAS}, n_transient=N_TR, n_record=N_REC, chunk_size=5, devices=2,
+                settings=st)
     assert_allclose(two.poincare, result.poincare, rtol=1e-13, atol=1e-13)
 
 
-def test_hdf5_round_trip_and_attributes(base_run):
+def test_hdf5_round_trip_and_attributes(base_run, kernel):
     result, path = base_run
     loaded = gearjax.load(path)
     assert_allclose(loaded.poincare, result.poincare)
@@ -62,6 +75,7 @@ def test_hdf5_round_trip_and_attributes(base_run):
             assert key in a, key
         assert "param_omega" not in a  # varied: stored as a dataset instead
         assert a["param_F_M"] == 0.0133579
+        assert a["solver_kernel"] == kernel  # the step that ran
         assert f["chunk_done"][...].all()
 
 
@@ -75,10 +89,10 @@ def test_xarray_opens_with_named_dimensions(base_run):
     ds.close()
 
 
-def test_failures_stay_local():
+def test_failures_stay_local(kernel):
     # K1 = 5 makes the mesh stiffness negative for part of each period: it blows up.
     result = sweep(GearParams(xi=0.0, Cb=0.0, Cbxy=0.0, omega=0.5), {"K1": [0.2, 5.0, 0.3]},
-                   n_transient=60, n_record=2, settings=SolverSettings(divergence=1e3))
+                   n_transient=60, n_record=2, settings=SolverSettings(divergence=1e3, kernel=kernel))
     assert list(result.status != 0) == [False, True, False]
     assert np.all(np.isnan(result.poincare[1])) and np.all(np.isfinite(result.poincare[[0, 2]]))
 
@@ -99,19 +113,20 @@ def test_grid_2d_paired_and_samples():
     assert sorted(np.floor((lhs["omega"] - 0.5) / 0.15).astype(int)) == list(range(10))
 
 
-def test_several_initial_conditions_and_components():
+def test_several_initial_conditions_and_components(kernel):
     y0 = np.asarray(gearjax.default_state(GearParams()))
     ics = np.stack([y0, y0 + np.eye(34)[0] * 1.5])
     result = sweep(GearParams(), {"omega": [1.2, 2.5]}, n_transient=N_TR, n_record=N_REC, y0=ics,
-                   components=["X", "dX"])
+                   components=["X", "dX"], settings=SolverSettings(kernel=kernel))
     assert result.poincare.shape == (2, 2, N_REC, 2)
     orbit = simulate(GearParams(omega=2.5), n_periods=N_TR + N_REC, y0=ics[1], samples_per_period=1)
     assert_allclose(result.poincare[1, 1], np.asarray(orbit.poincare[N_TR:])[:, [0, 17]], atol=1e-12)
 
 
-def test_continuation_runs_both_ways():
+def test_continuation_runs_both_ways(kernel):
     om = np.linspace(1.8, 2.6, 5)
-    result = sweep(GearParams(), {"omega": om}, n_transient=N_TR, n_record=N_REC, continuation=True)
+    result = sweep(GearParams(), {"omega": om}, n_transient=N_TR, n_record=N_REC, continuation=True,
+                   settings=SolverSettings(kernel=kernel))
     assert result.poincare.shape == (5, 2, N_REC, 34)
     # Upward: point 0 starts from the default state, point 1 from point 0's final state.
     first = simulate(GearParams(omega=om[0]), n_periods=N_TR + N_REC, samples_per_period=1)
