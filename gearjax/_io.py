@@ -109,10 +109,12 @@ def params_from_attrs(attrs) -> dict[str, object]:
 
 
 def settings_to_attrs(settings) -> dict[str, object]:
+    """The `SolverSettings` as `solver_<field>` attributes. Give the settings with the
+    kernel that actually ran (`kernel` "fused" or "jax"), not "auto"."""
     return {
         f"solver_{f}": getattr(settings, f)
         for f in (
-            "method", "steps_per_period", "max_step", "rtol", "atol", "max_steps", "divergence", "dtype", "kernel",
+            "method", "min_steps_per_period", "max_step", "rtol", "atol", "max_steps", "divergence", "dtype", "kernel",
             "model",
         )
     }
@@ -126,6 +128,8 @@ def settings_from_attrs(attrs):
     for k, v in kw.items():
         v = v.item() if hasattr(v, "item") else v
         conv[k] = v.decode() if isinstance(v, bytes) else v
+    if "steps_per_period" in conv:  # files written before the field was renamed
+        conv.setdefault("min_steps_per_period", conv.pop("steps_per_period"))
     return SolverSettings(**conv)
 
 
@@ -173,7 +177,8 @@ def write_orbit(path, orbit, *, n_transient: int = 0, command_line: str | None =
     tmp = _part(path)
     try:
         with h5py.File(tmp, "w") as f:
-            _write_header(f, "orbit", orbit.params, orbit.settings, command_line=command_line)
+            _write_header(f, "orbit", orbit.params, orbit.settings.replace(kernel="jax"),  # simulate's step
+                          command_line=command_line)
             f.attrs["n_transient"] = n_transient
             f.attrs["samples_per_period"] = orbit.samples_per_period
             f.attrs["status"] = int(orbit.status)

@@ -51,7 +51,7 @@ def _settings(args, model=None):
     if getattr(args, "method", None):
         kw["method"] = args.method
     if getattr(args, "steps_per_period", None) is not None:
-        kw["steps_per_period"] = args.steps_per_period
+        kw["min_steps_per_period"] = args.steps_per_period
     if getattr(args, "max_step", None) is not None:
         kw["max_step"] = args.max_step
     if getattr(args, "float32", False):
@@ -905,7 +905,8 @@ def cmd_info(args) -> int:
         if key in a and not np.isclose(float(a[key]), ref, rtol=1e-12, atol=0):
             changed.append(f"{k}={float(a[key]):g}")
     print("  fixed parameters: reference" + (" except " + ", ".join(changed) if changed else ""))
-    print(f"  solver: {attr('solver_method')}, >= {attr('solver_steps_per_period')} steps/period, "
+    n_min = a.get("solver_min_steps_per_period", a.get("solver_steps_per_period", "?"))
+    print(f"  solver: {attr('solver_method')}, >= {n_min} steps/period, "
           f"max step {attr('solver_max_step')}, {attr('solver_dtype')}; model {attr('solver_model', 'full')}")
     if kind == "sweep":
         print(f"  {attr('n_points')} points, mode {json.loads(attr('mode', 'null'))}, "

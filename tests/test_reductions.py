@@ -36,7 +36,7 @@ def test_torsional_is_the_single_equation():
         return [v, FM + Fe * w**2 * np.sin(w * t) - K * _smooth_backlash(x, B, eps) - xi * v]
 
     n = 40
-    fine = SolverSettings(steps_per_period=1024)
+    fine = SolverSettings(min_steps_per_period=1024)
     orbit = simulate(p, n_periods=n, samples_per_period=8, settings=fine, model="torsional")
     ts = np.asarray(orbit.ts)
     ref = solve_ivp(one_dof, (0, ts[-1]), [B + FM, 0.0], method="DOP853", t_eval=ts, rtol=1e-12, atol=1e-12)
@@ -61,7 +61,7 @@ def test_bending_torsion_matches_an_independent_five_dof_solve():
         y[moving] = z
         return rhs(t, y, d)[moving]
 
-    fine = SolverSettings(steps_per_period=1024)
+    fine = SolverSettings(min_steps_per_period=1024)
     orbit = simulate(p, n_periods=20, samples_per_period=8, settings=fine, model="bending-torsion")
     ts = np.asarray(orbit.ts)
     y0 = np.asarray(gearjax.default_state(p))[moving]

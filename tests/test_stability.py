@@ -11,7 +11,7 @@ from numpy.testing import assert_allclose
 import gearjax
 from gearjax._stability import bifurcation_type
 
-FINE = gearjax.SolverSettings(steps_per_period=2048, kernel="jax")
+FINE = gearjax.SolverSettings(min_steps_per_period=2048, kernel="jax")
 
 
 def _match(a, b):
