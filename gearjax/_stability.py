@@ -100,19 +100,23 @@ def period_map(p: GearParams, y: Float[Array, "34"], n_periods: int | Array, set
 
 
 def sharded(f: Callable, n_devices: int) -> Callable:
-    """`f(*batched)`, jit-compiled, with its arguments split over the first `n_devices`
-    devices along their leading axis (which must divide evenly); XLA partitions the
-    batch (`shard_map` would do, but lineax's solves do not trace inside it)."""
+    """`f(*batched)`, jit-compiled, with its arguments split into `n_devices` equal
+    parts along their leading axis, each run on its own device: the calls are
+    dispatched asynchronously, so the devices (host cores) work at once, with no
+    collective between them (`shard_map` would do, but lineax's solves do not trace
+    inside it, and a partitioned while loop can stall the CPU client). **Returns** the
+    outputs concatenated back, as NumPy arrays."""
     g = jax.jit(f)
-    if n_devices <= 1:
-        return g
-    from jax.sharding import Mesh, NamedSharding, PartitionSpec
-
-    mesh = Mesh(np.array(jax.devices()[:n_devices]), ("d",))
-    spec = NamedSharding(mesh, PartitionSpec("d"))
+    devices = jax.devices()[:n_devices]
 
     def run(*args):
-        return g(*jax.device_put(args, spec))
+        n = jax.tree.leaves(args)[0].shape[0]
+        if len(devices) <= 1:
+            return jax.tree.map(np.asarray, g(*args))
+        k = n // len(devices)
+        outs = [g(*jax.device_put(jax.tree.map(lambda a: a[i * k : (i + 1) * k], args), d))
+                for i, d in enumerate(devices)]  # fmt: skip
+        return jax.tree.map(lambda *parts: np.concatenate([np.asarray(x) for x in parts]), *outs)
 
     return run
 
