@@ -478,14 +478,14 @@ def lyapunov_of_batch(params, y0, which, n_periods, settings, n_devices=1, pad=N
 def locate_crossings(params: GearParams, name: str, brackets, *, settings: SolverSettings, tol: float = 1e-6,
                      batch_size: int = 256, n_devices: int = 1, newton_steps: int = 8):
     """Where each of several stable periodic orbits, continued across a bracket, stops
-    being stable: $\max|\mu| = 1$, or the orbit is no longer found.
+    being stable: $\\max|\\mu| = 1$, or the orbit is no longer found.
 
     `brackets` is a list of `(start, far, y0, period)`: a stable period-`period` orbit
     through (or near) `y0` at parameter value `start`, continued towards `far`. All are
     refined together by multisection: each round solves, in one batch of `batch_size`
     lanes, the Newton problem at equally spaced values inside every bracket (each
     started from the orbit at its stable end) and keeps the cell where the margin
-    $1 - \max|\mu|$ changes sign, until the cells are below `tol`. A round shrinks each
+    $1 - \\max|\\mu|$ changes sign, until the cells are below `tol`. A round shrinks each
     bracket by a factor of about `batch_size / len(brackets)`, so a grid cell of 1e-3
     reaches 1e-6 in two or three rounds, on the function the analysis has compiled.
 

@@ -55,7 +55,10 @@ def test_linear_engaged_lyapunov_is_largest_real_eigenvalue():
     assert re[0] == pytest.approx(re[1])  # a complex pair: the first two exponents are equal
     lam = np.asarray(gearjax.lyapunov(p, n_transient=0, n_periods=200, n_align=100, k=2, y0=y0,
                                       settings=gearjax.SolverSettings(kernel="jax")))
-    assert_allclose(lam, re[:2], rtol=2e-3)
+    # A complex pair's finite-time exponents share its growth unevenly; their mean
+    # converges fast, each one slowly.
+    assert_allclose(lam.mean(), re[0], rtol=2e-3)
+    assert_allclose(lam, re[:2], rtol=0.05)
 
 
 def _lorenz_step(y, h=0.01, n=100):
