@@ -171,7 +171,7 @@ BAD_INPUTS = [
     (["sweep", *V, "--ics", "0"], "must be >= 1"),
     (["sweep", *V, "--transient", "-1"], "must be >= 0"),
     (["sweep", *V, "--devices", "99"], "devices must be in"),
-    (["sweep", *V, "--components", "X,nope"], "unknown quantity 'nope'"),
+    (["sweep", *V, "--components", "X,nope"], "unknown state component 'nope'"),
     (["sweep", "--vary", "omega=0.5:2:3", "--vary", "omega=1:2:3"], "--vary omega is given twice"),
     (["sweep", *V, "--set", "omega=1"], "omega is both varied (--vary) and fixed (--set)"),
     (["sweep", *V, "--set", "xi=0.1", "--set", "xi=0.2"], "--set xi is given twice"),
