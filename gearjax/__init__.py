@@ -46,6 +46,14 @@ from ._model import default_state as default_state
 from ._model import energy as energy
 from ._model import mesh_force as mesh_force
 from ._model import vector_field as vector_field
+from ._optimize import StableRange as StableRange  # noqa: E402
+from ._optimize import mesh_force_rms as mesh_force_rms
+from ._optimize import poincare_samples as poincare_samples
+from ._optimize import separation_fraction as separation_fraction
+from ._optimize import stability_margin as stability_margin
+from ._optimize import stable_range as stable_range
+from ._optimize import steps_per_period as steps_per_period
+from ._optimize import transmission_error_rms as transmission_error_rms
 from ._run import SweepResult as SweepResult  # noqa: E402
 from ._run import load as load
 from ._run import merge as merge

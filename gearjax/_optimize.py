@@ -1,0 +1,660 @@
+"""Differentiable measures of the settled motion, and searches that follow their gradients.
+
+The sweep's integrator takes each point's own number of RK4 steps per mesh period
+(a traced trip count), which forward-mode autodiff passes but reverse mode cannot.
+Here the step count is a Python integer (static), so every loop is a `lax.scan`
+that `jax.grad` differentiates; each mesh period is a `jax.checkpoint`, so a
+reverse pass over $N$ periods stores $N$ states and recomputes one period at a time.
+With the step count of the sweep's rule (`SolverSettings.steps`) the arithmetic is
+the sweep's own.
+
+- [`poincare_samples`][]: the stroboscopic samples of a trajectory, differentiable in
+  reverse mode (`jax.grad`) with respect to every field of [`GearParams`][] and the
+  initial state.
+- [`stability_margin`][]: $1 - \\max_i|\\mu_i|$ of the Floquet multipliers of a periodic
+  orbit. The orbit is differentiated implicitly (optimistix's `ImplicitAdjoint`
+  through the Newton solve) and the critical multiplier by first-order eigenvalue
+  perturbation, $d\\mu = z^T (dM) v / z^T v$ with $M v = \\mu v$, $M^T z = \\mu z$, where
+  $dM$ is the directional derivative of the monodromy matrix.
+- [`mesh_force_rms`][], [`transmission_error_rms`][], [`separation_fraction`][]:
+  quantities of the settled orbit (one period sampled at every RK4 step).
+- [`stable_range`][]: the interval of one parameter on which an orbit stays stable,
+  each end located by safeguarded Newton iteration on the margin.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import math
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import lineax as lx
+import numpy as np
+import optimistix as optx
+from jaxtyping import Array, ArrayLike, Float
+
+from ._model import N_STATE, GearParams, _abs_e, _cast, _mesh_force, _unchecked, default_state, waveform_coefficients
+from ._solve import SolverSettings, _gear_rk4_step, phase_state
+from ._stability import BIFURCATION_NAMES, _check_period, _check_settings, bifurcation_type, settle
+
+# Static-step integration ----------------------------------------------------------
+
+
+def _is_concrete(x) -> bool:
+    try:
+        np.asarray(x)
+    except (jax.errors.TracerArrayConversionError, jax.errors.ConcretizationTypeError):
+        return False
+    return True
+
+
+def steps_per_period(params: GearParams, settings: SolverSettings | None = None, n_steps: int | None = None) -> int:
+    """The static number of RK4 steps per mesh period used by this module.
+
+    `n_steps` if given; otherwise the sweep's rule `settings.steps(omega)` at the
+    parameters' (concrete) `omega`, the largest over a batch. Where `omega` is traced
+    (under `jax.vmap` or `jax.jit`), `settings.steps_per_period`: the sweep's count
+    whenever $\\omega \\ge 2\\pi / (\\text{steps\\_per\\_period} \\cdot \\text{max\\_step})$
+    (0.49 with the defaults); below that, pass `n_steps`.
+    """
+    settings = SolverSettings() if settings is None else settings
+    if n_steps is not None:
+        if isinstance(n_steps, bool) or not isinstance(n_steps, int | np.integer) or n_steps < 1:
+            raise ValueError(f"n_steps must be a positive integer (RK4 steps per mesh period), got {n_steps!r}")
+        return int(n_steps)
+    if _is_concrete(params.omega):
+        return int(np.max(np.asarray(settings.steps(np.asarray(params.omega, np.float64)))))
+    return int(settings.steps_per_period)
+
+
+def _steps(p: GearParams, y, h, n: int, dense: bool = False):
+    """`n` GearRK4 steps of size `h` from local time 0 (one mesh period when
+    `h = T / n`); with `dense`, also the state and `(sin, cos)` of the forcing phase at
+    the start of every step."""
+    c, s, ch, sh = phase_state(p, jnp.zeros_like(h), h)
+    wave = waveform_coefficients(p)
+
+    def body(carry, _):
+        y, c, s = carry
+        y1, c1, s1 = _gear_rk4_step(p, wave, y, h, c, s, ch, sh)
+        return (y1, c1, s1), ((y, s, c) if dense else None)
+
+    (y, _, _), out = jax.lax.scan(body, (y, c, s), None, length=n)
+    return (y, out) if dense else y
+
+
+def _step_size(p: GearParams, n: int):
+    return (2 * jnp.pi / p.omega) / n
+
+
+@functools.partial(jax.checkpoint, static_argnums=(2,))
+def _one_period(p, y, n):
+    return _steps(p, y, _step_size(p, n), n)
+
+
+def _map(p: GearParams, y, period: int, n: int):
+    """$P^{period}(y)$ with `n` static steps per mesh period (one scan of all the steps)."""
+    return _steps(p, y, _step_size(p, n), period * n)
+
+
+def _trajectory(p: GearParams, y0, n_transient: int, n_record: int, n: int):
+    y = jax.lax.fori_loop(0, n_transient, lambda _, y: _one_period(p, y, n), y0) if n_transient else y0
+
+    def record(y, _):
+        y = _one_period(p, y, n)
+        return y, y
+
+    return jax.lax.scan(record, y, None, length=n_record)[1]
+
+
+def _prepare(params, settings, n_steps):
+    if not isinstance(params, GearParams):
+        raise TypeError(f"params must be a GearParams, got {type(params).__name__}")
+    settings = _check_settings(settings)
+    n = steps_per_period(params, settings, n_steps)
+    return settings, n
+
+
+def _one_point(params: GearParams, what: str):
+    if params.batch_shape != ():
+        raise ValueError(f"{what} takes one parameter point (scalar leaves); params has batch shape "
+                         f"{params.batch_shape}: use jax.vmap for batches")  # fmt: skip
+
+
+def poincare_samples(
+    params: GearParams,
+    *,
+    n_periods: int,
+    n_transient: int = 0,
+    y0: Float[ArrayLike, "34"] | None = None,
+    settings: SolverSettings | None = None,
+    n_steps: int | None = None,
+) -> Float[Array, "periods 34"]:
+    """The Poincare samples of one trajectory, differentiable in reverse mode.
+
+    The state at the end of each of `n_periods` mesh periods after `n_transient`
+    more, from `y0` at $\\tau = 0$: the same samples as `gearjax.simulate(...).poincare`
+    and a sweep's (same RK4 steps), computed by `lax.scan` with a static step count and
+    one `jax.checkpoint` per period, so that `jax.grad` of any scalar function of them
+    runs, with respect to every field of `params` and to `y0`, in memory that grows by
+    one state per period.
+
+    **Arguments:**
+
+    - `params`: one parameter point (scalar leaves); `jax.vmap` for batches.
+    - `n_periods`: mesh periods recorded; `n_transient`: mesh periods before them.
+    - `y0`: the initial state; default ``MODEL.md``'s.
+    - `settings`: a [`SolverSettings`][] (`method="rk4"`).
+    - `n_steps`: RK4 steps per mesh period (static); default the sweep's rule at the
+      concrete `omega` (see [`steps_per_period`][]; needed where `omega` is traced
+      below 0.49).
+
+    **Returns:** an array `(n_periods, 34)`.
+    """
+    _one_point(params, "poincare_samples")
+    settings, n = _prepare(params, settings, n_steps)
+    for name, v, lo in (("n_periods", n_periods, 1), ("n_transient", n_transient, 0)):
+        if isinstance(v, bool) or not isinstance(v, int | np.integer) or v < lo:
+            raise ValueError(f"{name} must be an integer >= {lo}, got {v!r}")
+    dtype = settings.jnp_dtype
+    p = _cast(params, dtype)
+    y0 = default_state(p, dtype) if y0 is None else jnp.asarray(y0, dtype)
+    if y0.shape != (N_STATE,):
+        raise ValueError(f"y0 must have shape ({N_STATE},), got {y0.shape}")
+    return _trajectory_jit(p, y0, int(n_transient), int(n_periods), n)
+
+
+@eqx.filter_jit
+def _trajectory_jit(p, y0, n_transient, n_record, n):
+    return _trajectory(p, y0, n_transient, n_record, n)
+
+
+# The orbit and its critical multiplier ---------------------------------------------
+
+
+def _orbit(p, y0, period: int, n: int, rtol, atol, max_steps):
+    """Newton shooting on $P^n(y) - y$ with the implicit adjoint: **returns**
+    `(y, converged, newton_steps)`; `y` differentiates by the implicit function theorem."""
+
+    def residual(y, p):
+        return _map(p, y, period, n) - y
+
+    solver = optx.Newton(rtol=rtol, atol=atol, linear_solver=lx.LU())
+    sol = optx.root_find(residual, solver, jax.lax.stop_gradient(y0), args=p, max_steps=max_steps, throw=False,
+                         adjoint=optx.ImplicitAdjoint(linear_solver=lx.LU()))  # fmt: skip
+    y = sol.value
+    r = jnp.max(jnp.abs(residual(jax.lax.stop_gradient(y), jax.lax.stop_gradient(p))))
+    ok = (sol.result == optx.RESULTS.successful) & (r <= 1e3 * atol * (1.0 + jnp.max(jnp.abs(y))))
+    return y, ok, sol.stats["num_steps"]
+
+
+def _critical_eig(m):
+    """The largest-modulus eigenvalue of `m` (positive imaginary part first), its right
+    eigenvector `v` and the left one `z` ($m^T z = \\mu z$)."""
+    ev, vr = jnp.linalg.eig(m)
+    i = jnp.lexsort((-ev.imag, -jnp.abs(ev)))[0]
+    mu = ev[i]
+    evl, vl = jnp.linalg.eig(m.T)
+    j = jnp.argmin(jnp.abs(evl - mu))
+    return mu, vr[:, i], vl[:, j]
+
+
+@functools.partial(jax.custom_jvp, nondiff_argnums=(2, 3))
+def _critical(p, y, period: int, n: int):
+    """`(|mu|, Re mu, Im mu)` of the critical multiplier of $\\partial P^n/\\partial y$ at `y`."""
+    m = jax.jacfwd(lambda y: _map(p, y, period, n))(y)
+    mu, _, _ = _critical_eig(m)
+    return jnp.abs(mu), mu.real, mu.imag
+
+
+@_critical.defjvp
+def _critical_jvp(period, n, primals, tangents):
+    p, y = primals
+    dp, dy = tangents
+    m = jax.jacfwd(lambda y: _map(p, y, period, n))(y)
+    mu, v, z = jax.lax.stop_gradient(_critical_eig(m))
+
+    def jac_times(p, y, u):  # (dP/dy) u
+        return jax.jvp(lambda y: _map(p, y, period, n), (y,), (u,))[1]
+
+    def dm_times(u):  # (dM) u: M u differentiated along (dp, dy)
+        return jax.jvp(lambda p, y: jac_times(p, y, u), (p, y), (dp, dy))[1]
+
+    dmv = jax.vmap(dm_times)(jnp.stack([v.real, v.imag]))
+    dmu = jnp.sum(z * (dmv[0] + 1j * dmv[1])) / jnp.sum(z * v)
+    mod = jnp.abs(mu)
+    dmod = jnp.real(jnp.conj(mu) * dmu) / mod
+    return (mod, mu.real, mu.imag), (dmod, dmu.real, dmu.imag)
+
+
+class _Settled(eqx.Module):
+    y: Array
+    converged: Array
+    newton_steps: Array
+
+
+def _settled(p, y0, period, n, opts):
+    y, ok, k = _orbit(p, y0, period, n, *opts)
+    return _Settled(y, ok, k)
+
+
+def _default_start(params, y0, settings, n_settle=300):
+    """The Newton start: `y0`, or the state after `n_settle` periods (not differentiated)."""
+    dtype = settings.jnp_dtype
+    if y0 is None:
+        return jax.lax.stop_gradient(settle(jax.lax.stop_gradient(params), n_periods=n_settle, settings=settings))
+    y0 = jnp.asarray(y0, dtype)
+    if y0.shape[-1:] != (N_STATE,):
+        raise ValueError(f"y0 must have a last axis of length {N_STATE}, got shape {y0.shape}")
+    return jnp.broadcast_to(y0, params.batch_shape + (N_STATE,))
+
+
+def _orbit_function(fn, params, period, y0, settings, n_steps, rtol, atol, max_steps):
+    """`fn(p, settled)` of the orbit of every point of `params` (`vmap`ped over a batch);
+    NaN where Newton did not converge."""
+    if not isinstance(params, GearParams):
+        raise TypeError(f"params must be a GearParams, got {type(params).__name__}")
+    period = _check_period(period)
+    settings, n = _prepare(params, settings, n_steps)
+    start = _default_start(params, y0, settings)
+    p = _cast(params, settings.jnp_dtype)
+    opts = (rtol, atol, max_steps)
+    return _orbit_function_jit(fn, p, start, period, n, opts)
+
+
+@eqx.filter_jit
+def _orbit_function_jit(fn, p, start, period, n, opts):
+    def one(p, y0):
+        s = _settled(p, y0, period, n, opts)
+        out = fn(p, s, period, n)
+        return jnp.where(s.converged, out, jnp.nan)
+
+    batch = p.batch_shape
+    if batch == ():
+        return one(p, start)
+    flat = jax.tree.map(lambda a: a.reshape((-1,) + a.shape[len(batch):]), p.broadcast(batch))  # fmt: skip
+    return jax.vmap(one)(flat, start.reshape(-1, N_STATE)).reshape(batch)
+
+
+def _margin_fn(p, s, period, n):
+    return 1.0 - _critical(p, s.y, period, n)[0]
+
+
+def stability_margin(
+    params: GearParams,
+    *,
+    period: int = 1,
+    y0: Float[ArrayLike, "*batch 34"] | None = None,
+    settings: SolverSettings | None = None,
+    n_steps: int | None = None,
+    rtol: float = 1e-10,
+    atol: float = 1e-11,
+    max_steps: int = 40,
+) -> Float[Array, "*batch"]:
+    """$1 - \\max_i |\\mu_i|$ of the period-`period` orbit: positive where it is stable.
+
+    The orbit $y^*$ solves $P^n(y) = y$ (Newton shooting, as [`periodic_orbit`][],
+    here with optimistix's `ImplicitAdjoint`, so that its derivative is
+    $dy^* = -(M - I)^{-1}\\,\\partial_p P^n\\,dp$ and Newton is not unrolled), $M$ the
+    monodromy matrix $\\partial P^n/\\partial y$ at $y^*$. The derivative of the critical
+    multiplier is $d\\mu = z^T (dM)\\,v / z^T v$ from its right and left eigenvectors,
+    $dM$ the derivative of $M$ along $dp$ and $dy^*$ (second derivatives of the map by
+    nested forward mode). Forward mode (`jax.jvp`) and reverse mode (`jax.grad`) both
+    work, and so does `jax.vmap`. The margin is continuous in the parameters but has a
+    kink where two multipliers exchange the largest modulus.
+
+    **Arguments:**
+
+    - `params`: a [`GearParams`][]: one point (then `jax.grad` gives a `GearParams` of
+      derivatives) or a batch (every point is solved, under `jax.vmap`).
+    - `period`: the orbit's period in mesh periods.
+    - `y0`: the Newton start(s); default the state after 300 mesh periods from
+      ``MODEL.md``'s initial state (not differentiated).
+    - `settings`: a [`SolverSettings`][] (`method="rk4"`); `n_steps`: RK4 steps per
+      mesh period, see [`steps_per_period`][].
+    - `rtol`, `atol`, `max_steps`: Newton's termination.
+
+    **Returns:** the margin (shape: the batch shape); NaN where Newton did not converge.
+    """
+    return _orbit_function(_margin_fn, params, period, y0, settings, n_steps, rtol, atol, max_steps)
+
+
+def _orbit_samples(p, y, period: int, n: int):
+    """The state and the forcing phase at every RK4 step of `period` mesh periods."""
+    h = _step_size(p, n)
+    outs = []
+    for _ in range(period):
+        y, out = _steps(p, y, h, n, dense=True)
+        outs.append(out)
+    return jax.tree.map(lambda *a: jnp.concatenate(a), *outs)
+
+
+def _mesh_quantities(p, s, period, n):
+    ys, sin_t, cos_t = _orbit_samples(p, s.y, period, n)
+    wave = waveform_coefficients(p)
+    lam, _, force, _, _ = jax.vmap(lambda y, s_, c_: _mesh_force(y, p, s_, c_, wave))(ys, sin_t, cos_t)
+    return lam, force
+
+
+def _rms_dev(x):
+    return jnp.sqrt(jnp.mean((x - jnp.mean(x)) ** 2))
+
+
+def _force_rms(p, s, period, n):
+    return _rms_dev(_mesh_quantities(p, s, period, n)[1])
+
+
+def _dte_rms(p, s, period, n):
+    return _rms_dev(_mesh_quantities(p, s, period, n)[0])
+
+
+def mesh_force_rms(params: GearParams, *, period: int = 1, y0=None, settings=None, n_steps=None,
+                   rtol=1e-10, atol=1e-11, max_steps=40) -> Float[Array, "*batch"]:  # fmt: skip
+    """The RMS of the dynamic mesh force over the period-`period` orbit.
+
+    $\\sqrt{\\langle (P - \\langle P\\rangle)^2\\rangle}$ of the mesh force $P$ of ``MODEL.md``,
+    averaged over every RK4 step of the orbit (the trapezoidal rule of a periodic
+    function). On a periodic orbit $\\langle P\\rangle = F_M$, so this is the RMS of
+    $P - F_M$. Differentiable as [`stability_margin`][] (the orbit implicitly, the
+    period by reverse mode through the steps).
+
+    **Arguments:** as [`stability_margin`][]. **Returns:** the RMS; NaN where Newton did
+    not converge.
+    """
+    return _orbit_function(_force_rms, params, period, y0, settings, n_steps, rtol, atol, max_steps)
+
+
+def transmission_error_rms(params: GearParams, *, period: int = 1, y0=None, settings=None, n_steps=None,
+                           rtol=1e-10, atol=1e-11, max_steps=40) -> Float[Array, "*batch"]:  # fmt: skip
+    """The RMS of the dynamic transmission error over the period-`period` orbit.
+
+    $\\sqrt{\\langle (\\lambda - \\langle\\lambda\\rangle)^2\\rangle}$ of the mesh deflection
+    $\\lambda$ along the line of action (``MODEL.md``), over every RK4 step.
+
+    **Arguments:** as [`stability_margin`][]. **Returns:** the RMS; NaN where Newton did
+    not converge.
+    """
+    return _orbit_function(_dte_rms, params, period, y0, settings, n_steps, rtol, atol, max_steps)
+
+
+def separation_fraction(params: GearParams, *, width: float = 0.05, period: int = 1, y0=None, settings=None,
+                        n_steps=None, rtol=1e-10, atol=1e-11, max_steps=40) -> Float[Array, "*batch"]:  # fmt: skip
+    """The fraction of the orbit's period with the teeth separated, smoothed.
+
+    The mean over every RK4 step of
+    $\\tfrac12\\left(1 + \\tanh\\frac{B - |\\lambda|_\\epsilon}{w}\\right)$, $w$ = `width`
+    (relative to the half backlash's units; $|\\lambda|_\\epsilon$ the model's smoothed
+    modulus): 1 inside the backlash ($|\\lambda| < B$, no tooth in contact), 0 in drive-
+    or back-side contact. As `width` -> 0 it tends to the fraction of time separated.
+
+    **Arguments:** as [`stability_margin`][], and `width` (> 0). **Returns:** the fraction;
+    NaN where Newton did not converge.
+    """
+    if not (isinstance(width, int | float) and math.isfinite(width) and width > 0):
+        raise ValueError(f"width must be a positive number, got {width!r}")
+
+    return _orbit_function(_Fraction(width), params, period, y0, settings, n_steps, rtol, atol, max_steps)
+
+
+class _Fraction(eqx.Module):
+    """The separated-fraction objective as a hashable callable (one compile per width)."""
+
+    width: float = eqx.field(static=True)
+
+    def __call__(self, p, s, period, n):
+        lam, _ = _mesh_quantities(p, s, period, n)
+        return jnp.mean(0.5 * (1.0 + jnp.tanh((p.B - _abs_e(lam, p.eps)) / self.width)))
+
+
+# Stable ranges --------------------------------------------------------------------
+
+_END_KINDS = BIFURCATION_NAMES + ("bound", "orbit lost")
+
+
+@dataclasses.dataclass(frozen=True)
+class StableRange:
+    """The interval of one parameter on which a periodic orbit stays stable.
+
+    **Fields:**
+
+    - `name`, `value`: the parameter and the given point; `period`: the orbit's period.
+    - `lo`, `hi`: the ends, each the last stable point found, within `tol` of the
+      boundary (the next point across it was evaluated and is unstable), or the bound.
+    - `lo_kind`, `hi_kind`: what happens there: `"fold"`, `"period-doubling"`,
+      `"Neimark-Sacker"` (the critical multiplier's type, `gearjax.BIFURCATION_NAMES`),
+      `"bound"` (stable up to the bound) or `"orbit lost"` (Newton lost the orbit with
+      no multiplier near the unit circle).
+    - `lo_multiplier`, `hi_multiplier`: the critical multiplier at each end.
+    - `tol`: the resolution in the parameter.
+    - `evaluations`: orbit solves (each with the margin's derivative).
+    - `integrations`: mesh periods integrated, counting one integration of the map with
+      its tangent vectors (up to 34, by forward mode) as one; the starting transient
+      included.
+    """
+
+    name: str
+    value: float
+    period: int
+    lo: float
+    hi: float
+    lo_kind: str
+    hi_kind: str
+    lo_multiplier: complex
+    hi_multiplier: complex
+    tol: float
+    evaluations: int
+    integrations: int
+
+    def grid_integrations(self, n_transient: int = 300, n_record: int = 100) -> int:
+        """Mesh periods a grid sweep at spacing `tol` over `(lo, hi)` would integrate
+        (`n_transient + n_record` per point), for comparison."""
+        return int(math.ceil((self.hi - self.lo) / self.tol) + 1) * (n_transient + n_record)
+
+    def describe(self) -> str:
+        def end(x, kind, mu):
+            if kind in ("bound", "orbit lost"):
+                return f"{x:.7f} ({kind})"
+            return f"{x:.7f} ({kind}, critical multiplier {mu:.4f}, |mu| {abs(mu):.6f})"
+
+        lo = end(self.lo, self.lo_kind, self.lo_multiplier)
+        hi = end(self.hi, self.hi_kind, self.hi_multiplier)
+        return (f"period-{self.period} orbit stable for {self.name} in [{lo}, {hi}] around {self.name} = "
+                f"{self.value:g}, to {self.tol:g}; {self.evaluations} orbit solves, {self.integrations} period "
+                f"integrations (a grid at that spacing: {self.grid_integrations():.2e})")  # fmt: skip
+
+
+@dataclasses.dataclass
+class _Eval:
+    s: float
+    y: np.ndarray
+    dy: np.ndarray
+    m: float
+    dm: float
+    mu: complex
+    valid: bool
+
+    @property
+    def good(self):
+        return self.valid and self.m > 0
+
+
+@eqx.filter_jit
+def _margin_along(p, name, theta, y0, period, n, opts):
+    """The margin, the orbit and the critical multiplier at `name = theta`, and their
+    derivatives in `theta` (forward mode through the implicit orbit)."""
+
+    def f(theta):
+        q = _unchecked({**p.to_dict(), name: theta})
+        s = _settled(q, y0, period, n, opts)
+        mod, re, im = _critical(q, s.y, period, n)
+        return (1.0 - mod, s.y, re, im), (s.converged, s.newton_steps)
+
+    (out, dout, aux) = jax.jvp(f, (theta,), (jnp.ones_like(theta),), has_aux=True)
+    return out, dout, aux
+
+
+def stable_range(
+    params: GearParams,
+    name: str,
+    *,
+    bounds: tuple[float, float],
+    period: int = 1,
+    y0: Float[ArrayLike, "34"] | None = None,
+    settings: SolverSettings | None = None,
+    n_steps: int | None = None,
+    tol: float = 1e-6,
+    step: float | None = None,
+) -> StableRange:
+    """The largest interval of parameter `name` around the given point on which its
+    period-`period` orbit stays stable.
+
+    From the given point the orbit is continued in both directions (Newton shooting
+    from the tangent predictor $y + (dy^*/ds)\\,\\Delta s$, as in [`stability_margin`][]),
+    with steps limited by the Newton prediction of the margin's zero,
+    $\\Delta s = -m / m'$ ($m' = dm/ds$ by forward-mode autodiff through the implicit
+    orbit and the critical multiplier). Once the margin changes sign (or the orbit is
+    lost), the end is located by safeguarded Newton iteration on the margin inside the
+    bracket (halved Newton steps where the critical multiplier is real and positive,
+    since at a fold $m \\propto \\sqrt{s_f - s}$; bisection where Newton leaves the
+    bracket), until the bracket is narrower than `tol`.
+
+    **Arguments:**
+
+    - `params`: one parameter point (scalar leaves), stable there.
+    - `name`: the parameter varied (a scalar field of [`GearParams`][]).
+    - `bounds`: `(low, high)`, containing the point's value.
+    - `period`: the orbit's period in mesh periods.
+    - `y0`: a Newton start for the given point; default the state after 300 mesh periods.
+    - `settings`, `n_steps`: the integration (one static step count for the whole
+      search; by default the sweep's rule at the largest count over the bounds).
+    - `tol`: the resolution of each end in the parameter.
+    - `step`: the first continuation step (default 1/20 of the bounds' width).
+
+    **Returns:** a [`StableRange`][].
+    """
+    from ._model import PARAM_NAMES, SCALAR_NAMES
+
+    if not isinstance(params, GearParams):
+        raise TypeError(f"params must be a GearParams, got {type(params).__name__}")
+    _one_point(params, "stable_range")
+    if name not in SCALAR_NAMES or name == "dynamic_phi":
+        known = [n for n in PARAM_NAMES if n in SCALAR_NAMES and n != "dynamic_phi"]
+        raise ValueError(f"name must be a scalar, continuous parameter ({', '.join(known)}), got {name!r}")
+    try:
+        lo_b, hi_b = (float(b) for b in bounds)
+    except (TypeError, ValueError):
+        raise ValueError(f"bounds must be two numbers (low, high), got {bounds!r}") from None
+    value = float(getattr(params, name))
+    if not (math.isfinite(lo_b) and math.isfinite(hi_b) and lo_b <= value <= hi_b and lo_b < hi_b):
+        raise ValueError(f"bounds must be finite with low < high and contain {name} = {value:g}, got {bounds!r}")
+    if not (isinstance(tol, int | float) and tol > 0):
+        raise ValueError(f"tol must be a positive number, got {tol!r}")
+    period = _check_period(period)
+    settings = _check_settings(settings)
+    for b in (lo_b, hi_b):  # the bounds themselves must be valid parameter values
+        params.replace(**{name: b})
+    if n_steps is None and name == "omega":
+        n_steps = int(settings.steps(lo_b))
+    n = steps_per_period(params, settings, n_steps)
+    dtype = settings.jnp_dtype
+    p = _cast(params, dtype)
+    opts = (1e-10, 1e-11, 40)
+    width = hi_b - lo_b
+    step0 = width / 20 if step is None else float(step)
+    counts = {"evaluations": 0, "integrations": 0}
+
+    def ev(s, y):
+        out, dout, (ok, k) = _margin_along(p, name, jnp.asarray(s, dtype), jnp.asarray(y, dtype), period, n, opts)
+        counts["evaluations"] += 1
+        counts["integrations"] += period * (int(k) + 5)
+        m, yy, re, im = (np.asarray(a) for a in out)
+        dm, dy = float(dout[0]), np.asarray(dout[1])
+        valid = bool(ok) and np.isfinite(float(m)) and np.isfinite(dm) and bool(np.all(np.isfinite(dy)))
+        return _Eval(float(s), yy, dy, float(m), dm, complex(float(re), float(im)), valid)
+
+    if y0 is None:
+        y0 = settle(params, settings=settings)
+        counts["integrations"] += 300
+    start = ev(value, np.asarray(y0))
+    if not start.valid:
+        raise ValueError(f"no period-{period} orbit found at {name} = {value:g} (Newton did not converge)")
+    if not start.good:
+        raise ValueError(f"the period-{period} orbit at {name} = {value:g} is unstable (margin {start.m:.3g}, "
+                         f"critical multiplier {start.mu:.4f}): no stable range contains it")  # fmt: skip
+
+    ends = []
+    for direction, bound in ((-1.0, lo_b), (1.0, hi_b)):
+        a, kind = _search(ev, start, direction, bound, tol, step0, width / 4)
+        ends.append((a, kind))
+    (lo, lo_kind), (hi, hi_kind) = ends
+    return StableRange(
+        name=name, value=value, period=period, lo=lo.s, hi=hi.s, lo_kind=lo_kind, hi_kind=hi_kind,
+        lo_multiplier=lo.mu, hi_multiplier=hi.mu, tol=float(tol), **counts,
+    )  # fmt: skip
+
+
+def _fold_like(e: _Eval) -> bool:
+    return abs(e.mu.imag) <= 1e-7 * abs(e.mu) and e.mu.real > 0
+
+
+def _newton_target(e: _Eval) -> float | None:
+    """Where Newton's method puts the margin's zero from `e` (half the step for a
+    real positive multiplier: $m \\propto \\sqrt{\\cdot}$ at a fold)."""
+    if not e.valid or e.dm == 0:
+        return None
+    k = 0.5 if _fold_like(e) else 1.0
+    return e.s - k * e.m / e.dm
+
+
+def _search(ev, start: _Eval, direction: float, bound: float, tol: float, step: float, max_step: float):
+    """Continue from `start` towards `bound` until the margin's zero is bracketed to
+    `tol`: **returns** `(last stable evaluation, kind of the end)`."""
+    a, b, last = start, None, start
+
+    def predict(x):
+        return a.y + a.dy * (x - a.s)
+
+    while True:
+        if b is None:
+            if a.s == bound:
+                return a, "bound"
+            ds = min(step, abs(bound - a.s))
+            target = _newton_target(a)
+            if target is not None and (target - a.s) * direction > 0 and abs(target - a.s) <= ds:
+                d = abs(target - a.s)
+                ds = d + tol / 3 if d < tol / 4 else d
+                ds = min(ds, abs(bound - a.s))
+            x = bound if ds == abs(bound - a.s) else a.s + direction * ds
+        else:
+            if abs(b.s - a.s) <= tol:
+                break
+            target = _newton_target(last)
+            x = None
+            if target is not None:
+                if abs(target - last.s) < tol / 4:  # converged: step across the zero to close the bracket
+                    target += (direction if last is a else -direction) * tol / 3
+                if (target - a.s) * direction > 0 and (b.s - target) * direction > 0:
+                    x = target
+            if x is None:
+                x = 0.5 * (a.s + b.s)
+        e = ev(x, predict(x))
+        if e.good:
+            a = e
+            if b is None:
+                step = min(1.5 * step, max_step)
+        elif b is None and not e.valid and abs(x - a.s) > tol and step > 16 * tol:
+            step = abs(x - a.s) / 4  # Newton lost the orbit: retry closer before calling it an end
+            continue
+        else:
+            b = e
+        last = e if e.valid else a
+    if b.valid and abs(b.mu) >= 1.0:
+        kind = BIFURCATION_NAMES[int(bifurcation_type(jnp.asarray(b.mu)))]
+    elif abs(abs(a.mu) - 1.0) < 1e-2:
+        kind = BIFURCATION_NAMES[int(bifurcation_type(jnp.asarray(a.mu)))]
+    else:
+        kind = "orbit lost"
+    return a, kind
