@@ -46,8 +46,10 @@ from ._model import default_state as default_state
 from ._model import energy as energy
 from ._model import mesh_force as mesh_force
 from ._model import vector_field as vector_field
-from ._optimize import StableRange as StableRange  # noqa: E402
+from ._optimize import OrbitMeasures as OrbitMeasures  # noqa: E402
+from ._optimize import StableRange as StableRange
 from ._optimize import mesh_force_rms as mesh_force_rms
+from ._optimize import orbit_measures as orbit_measures
 from ._optimize import poincare_samples as poincare_samples
 from ._optimize import separation_fraction as separation_fraction
 from ._optimize import stability_margin as stability_margin

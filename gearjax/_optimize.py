@@ -270,13 +270,14 @@ def _orbit_function_jit(fn, p, start, period, n, opts):
     def one(p, y0):
         s = _settled(p, y0, period, n, opts)
         out = fn(p, s, period, n)
-        return jnp.where(s.converged, out, jnp.nan)
+        return jax.tree.map(lambda a: jnp.where(s.converged, a, jnp.nan), out)
 
     batch = p.batch_shape
     if batch == ():
         return one(p, start)
     flat = jax.tree.map(lambda a: a.reshape((-1,) + a.shape[len(batch):]), p.broadcast(batch))  # fmt: skip
-    return jax.vmap(one)(flat, start.reshape(-1, N_STATE)).reshape(batch)
+    out = jax.vmap(one)(flat, start.reshape(-1, N_STATE))
+    return jax.tree.map(lambda a: a.reshape(batch), out)
 
 
 def _margin_fn(p, s, period, n):
@@ -343,70 +344,87 @@ def _rms_dev(x):
     return jnp.sqrt(jnp.mean((x - jnp.mean(x)) ** 2))
 
 
-def _force_rms(p, s, period, n):
-    return _rms_dev(_mesh_quantities(p, s, period, n)[1])
+class OrbitMeasures(eqx.Module):
+    """Differentiable measures of a settled periodic orbit, from one Newton solve.
 
+    **Fields** (shape: the batch shape; NaN where Newton did not converge):
 
-def _dte_rms(p, s, period, n):
-    return _rms_dev(_mesh_quantities(p, s, period, n)[0])
+    - `margin`: $1 - \\max_i|\\mu_i|$, as [`stability_margin`][].
+    - `mesh_force_rms`: the RMS of the dynamic mesh force,
+      $\\sqrt{\\langle (P - \\langle P\\rangle)^2\\rangle}$ ($\\langle P\\rangle = F_M$ on a
+      periodic orbit, so this is the RMS of $P - F_M$).
+    - `transmission_error_rms`: the RMS of the dynamic transmission error,
+      $\\sqrt{\\langle (\\lambda - \\langle\\lambda\\rangle)^2\\rangle}$, $\\lambda$ the mesh
+      deflection along the line of action.
+    - `separation_fraction`: the fraction of the period with the teeth separated,
+      smoothed: the mean of $\\tfrac12(1 + \\tanh((B - |\\lambda|_\\epsilon)/w))$, 1 inside the
+      backlash ($|\\lambda| < B$) and 0 in drive- or back-side contact.
 
-
-def mesh_force_rms(params: GearParams, *, period: int = 1, y0=None, settings=None, n_steps=None,
-                   rtol=1e-10, atol=1e-11, max_steps=40) -> Float[Array, "*batch"]:  # fmt: skip
-    """The RMS of the dynamic mesh force over the period-`period` orbit.
-
-    $\\sqrt{\\langle (P - \\langle P\\rangle)^2\\rangle}$ of the mesh force $P$ of ``MODEL.md``,
-    averaged over every RK4 step of the orbit (the trapezoidal rule of a periodic
-    function). On a periodic orbit $\\langle P\\rangle = F_M$, so this is the RMS of
-    $P - F_M$. Differentiable as [`stability_margin`][] (the orbit implicitly, the
-    period by reverse mode through the steps).
-
-    **Arguments:** as [`stability_margin`][]. **Returns:** the RMS; NaN where Newton did
-    not converge.
+    Averages are over every RK4 step of the orbit's `period` mesh periods (the
+    trapezoidal rule of a periodic function).
     """
-    return _orbit_function(_force_rms, params, period, y0, settings, n_steps, rtol, atol, max_steps)
+
+    margin: Array
+    mesh_force_rms: Array
+    transmission_error_rms: Array
+    separation_fraction: Array
 
 
-def transmission_error_rms(params: GearParams, *, period: int = 1, y0=None, settings=None, n_steps=None,
-                           rtol=1e-10, atol=1e-11, max_steps=40) -> Float[Array, "*batch"]:  # fmt: skip
-    """The RMS of the dynamic transmission error over the period-`period` orbit.
-
-    $\\sqrt{\\langle (\\lambda - \\langle\\lambda\\rangle)^2\\rangle}$ of the mesh deflection
-    $\\lambda$ along the line of action (``MODEL.md``), over every RK4 step.
-
-    **Arguments:** as [`stability_margin`][]. **Returns:** the RMS; NaN where Newton did
-    not converge.
-    """
-    return _orbit_function(_dte_rms, params, period, y0, settings, n_steps, rtol, atol, max_steps)
-
-
-def separation_fraction(params: GearParams, *, width: float = 0.05, period: int = 1, y0=None, settings=None,
-                        n_steps=None, rtol=1e-10, atol=1e-11, max_steps=40) -> Float[Array, "*batch"]:  # fmt: skip
-    """The fraction of the orbit's period with the teeth separated, smoothed.
-
-    The mean over every RK4 step of
-    $\\tfrac12\\left(1 + \\tanh\\frac{B - |\\lambda|_\\epsilon}{w}\\right)$, $w$ = `width`
-    (relative to the half backlash's units; $|\\lambda|_\\epsilon$ the model's smoothed
-    modulus): 1 inside the backlash ($|\\lambda| < B$, no tooth in contact), 0 in drive-
-    or back-side contact. As `width` -> 0 it tends to the fraction of time separated.
-
-    **Arguments:** as [`stability_margin`][], and `width` (> 0). **Returns:** the fraction;
-    NaN where Newton did not converge.
-    """
-    if not (isinstance(width, int | float) and math.isfinite(width) and width > 0):
-        raise ValueError(f"width must be a positive number, got {width!r}")
-
-    return _orbit_function(_Fraction(width), params, period, y0, settings, n_steps, rtol, atol, max_steps)
-
-
-class _Fraction(eqx.Module):
-    """The separated-fraction objective as a hashable callable (one compile per width)."""
-
+class _Measures(eqx.Module):
     width: float = eqx.field(static=True)
 
     def __call__(self, p, s, period, n):
-        lam, _ = _mesh_quantities(p, s, period, n)
-        return jnp.mean(0.5 * (1.0 + jnp.tanh((p.B - _abs_e(lam, p.eps)) / self.width)))
+        lam, force = _mesh_quantities(p, s, period, n)
+        frac = jnp.mean(0.5 * (1.0 + jnp.tanh((p.B - _abs_e(lam, p.eps)) / self.width)))
+        margin = 1.0 - _critical(p, s.y, period, n)[0]
+        return OrbitMeasures(margin, _rms_dev(force), _rms_dev(lam), frac)
+
+
+def orbit_measures(
+    params: GearParams,
+    *,
+    period: int = 1,
+    width: float = 0.05,
+    y0: Float[ArrayLike, "*batch 34"] | None = None,
+    settings: SolverSettings | None = None,
+    n_steps: int | None = None,
+    rtol: float = 1e-10,
+    atol: float = 1e-11,
+    max_steps: int = 40,
+) -> OrbitMeasures:
+    """The stability margin and the vibration measures of the period-`period` orbit,
+    from one Newton solve: objective and constraints of a design search together.
+
+    Differentiable as [`stability_margin`][]: the orbit implicitly, the period sampled
+    at every RK4 step by reverse mode through the steps, e.g.
+    `jax.grad(lambda p: gearjax.orbit_measures(p).mesh_force_rms)(params)`.
+
+    **Arguments:** as [`stability_margin`][], and `width` (> 0), the smoothing width of
+    the separated fraction in the units of $\\lambda$ (the half backlash is `B`).
+
+    **Returns:** an [`OrbitMeasures`][].
+    """
+    if isinstance(width, bool) or not (isinstance(width, int | float) and math.isfinite(width) and width > 0):
+        raise ValueError(f"width must be a positive number, got {width!r}")
+    return _orbit_function(_Measures(float(width)), params, period, y0, settings, n_steps, rtol, atol, max_steps)
+
+
+def mesh_force_rms(params: GearParams, **kwargs) -> Float[Array, "*batch"]:
+    """`orbit_measures(params, **kwargs).mesh_force_rms`: the RMS of the dynamic mesh
+    force over the settled orbit (see [`OrbitMeasures`][])."""
+    return orbit_measures(params, **kwargs).mesh_force_rms
+
+
+def transmission_error_rms(params: GearParams, **kwargs) -> Float[Array, "*batch"]:
+    """`orbit_measures(params, **kwargs).transmission_error_rms`: the RMS of the dynamic
+    transmission error over the settled orbit (see [`OrbitMeasures`][])."""
+    return orbit_measures(params, **kwargs).transmission_error_rms
+
+
+def separation_fraction(params: GearParams, **kwargs) -> Float[Array, "*batch"]:
+    """`orbit_measures(params, **kwargs).separation_fraction`: the smoothed fraction of
+    the period with the teeth separated (see [`OrbitMeasures`][])."""
+    return orbit_measures(params, **kwargs).separation_fraction
 
 
 # Stable ranges --------------------------------------------------------------------

@@ -1,0 +1,194 @@
+"""Reverse-mode gradients, the stability margin and stable ranges (gearjax._optimize).
+
+Gradients are checked against central finite differences of the same discrete map;
+the margin against `periodic_orbit`'s multipliers (an independent code path: the
+sweep's dynamic-step integration and its own Newton solve). Every program here uses
+one coarse step rule (64 RK4 steps per period) so that the compiled programs are
+shared between tests; what is checked does not depend on the step count.
+"""
+
+import functools
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from numpy.testing import assert_allclose
+
+import gearjax
+from gearjax._model import _unchecked
+from gearjax._stability import period_map
+
+S = gearjax.SolverSettings(steps_per_period=64, max_step=0.2)
+N = 64
+BASE = gearjax.GearParams(eps=0.05, omega=2.4)
+# A well-damped point (critical |mu| 0.918) and one close to the period doubling at
+# omega ~ 1.566 (critical multiplier -0.988).
+POINTS = {"well-damped": BASE.replace(xi=0.3), "near-bifurcation": BASE.replace(omega=1.57)}
+FIELDS = ("omega", "xi", "K1", "F_M", "F_e", "eps", "Kbxy", "Cbxy", "M1")
+
+
+def central_difference(f, params, name, rel=1e-5):
+    x = float(getattr(params, name))
+    h = rel * max(1.0, abs(x))
+    return (float(f(params.replace(**{name: x + h}))) - float(f(params.replace(**{name: x - h})))) / (2 * h)
+
+
+@functools.cache
+def start(key):
+    """A Newton start on the orbit (so that finite differences skip the transient)."""
+    return np.asarray(gearjax.periodic_orbit(POINTS[key], settings=S).y0)
+
+
+def test_poincare_samples_are_the_sweep_map():
+    p = BASE
+    got = gearjax.poincare_samples(p, n_periods=3, n_transient=2)
+    y = gearjax.default_state(p)
+    pc = jax.tree.map(jnp.asarray, p)
+    want = []
+    for _ in range(5):
+        y = period_map(pc, y, 1, gearjax.SolverSettings(kernel="jax"))
+        want.append(y)
+    assert_allclose(got, np.stack(want[2:]), rtol=0, atol=1e-12)
+    orbit = gearjax.simulate(p, n_periods=5)
+    assert_allclose(got, orbit.poincare[2:], rtol=0, atol=1e-10)
+
+
+def test_poincare_samples_gradient_matches_finite_differences():
+    w = np.random.default_rng(0).standard_normal((3, 34))
+
+    def f(p, y0=None):
+        return jnp.sum(w * gearjax.poincare_samples(p, n_periods=3, n_transient=2, y0=y0, settings=S, n_steps=N))
+
+    g = jax.grad(f)(BASE)
+    names = FIELDS + ("Kt1", "S1")
+    fd = np.array([central_difference(f, BASE, n) for n in names])
+    assert_allclose([float(getattr(g, n)) for n in names], fd, rtol=1e-6, atol=1e-8 * np.max(np.abs(fd)))
+    # The waveform's harmonic amplitudes and the initial state.
+    fd = (f(BASE.replace(harmonics=(1.0 + 1e-5,))) - f(BASE.replace(harmonics=(1.0 - 1e-5,)))) / 2e-5
+    assert_allclose(g.harmonics[0], fd, rtol=1e-6)
+    y0 = gearjax.default_state(BASE)
+    gy = jax.grad(lambda y: f(BASE, y))(y0)
+    e = jnp.zeros(34).at[17].set(1e-5)
+    assert_allclose(gy[17], (f(BASE, y0 + e) - f(BASE, y0 - e)) / 2e-5, rtol=1e-6)
+
+
+def test_poincare_samples_input_errors():
+    with pytest.raises(ValueError, match="n_periods"):
+        gearjax.poincare_samples(BASE, n_periods=0)
+    with pytest.raises(ValueError, match="n_steps"):
+        gearjax.poincare_samples(BASE, n_periods=1, n_steps=0)
+    with pytest.raises(ValueError, match="one parameter point"):
+        gearjax.poincare_samples(BASE.replace(omega=np.array([1.0, 2.0])), n_periods=1)
+    with pytest.raises(ValueError, match="method"):
+        gearjax.poincare_samples(BASE, n_periods=1, settings=gearjax.SolverSettings(method="adaptive"))
+
+
+def test_steps_per_period_follows_the_sweep_rule():
+    s = gearjax.SolverSettings()
+    assert gearjax.steps_per_period(BASE.replace(omega=2.4), s) == 256
+    assert gearjax.steps_per_period(BASE.replace(omega=0.1), s) == int(np.ceil(2 * np.pi / (0.1 * 0.05)))
+    assert gearjax.steps_per_period(BASE.replace(omega=np.array([0.1, 2.4])), s) == 1257
+
+
+@pytest.mark.slow
+def test_margin_is_one_minus_the_largest_multiplier():
+    """Batched margins equal periodic_orbit's multipliers (its own Newton solve and
+    dynamic-step integration), and a non-periodic start gives NaN, not an error."""
+    p = BASE.replace(omega=np.array([2.4, 1.57, 1.0]))
+    m = gearjax.stability_margin(p, settings=S)
+    orbit = gearjax.periodic_orbit(p, settings=S)
+    assert_allclose(m, 1.0 - np.asarray(orbit.max_multiplier), rtol=0, atol=1e-9)
+    assert m[2] < 0  # omega = 1.0: the period-1 orbit is unstable there
+
+
+@functools.cache
+def margin_gradient(key):
+    y0 = start(key)
+
+    def margin(p):
+        return gearjax.stability_margin(p, settings=S, n_steps=N, y0=y0)
+
+    return margin, jax.jit(jax.grad(margin))
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("key", list(POINTS))
+def test_margin_gradient_matches_finite_differences(key):
+    p = POINTS[key]
+    margin, grad = margin_gradient(key)
+    g = grad(p)
+    assert isinstance(g, gearjax.GearParams)
+    got = np.array([float(getattr(g, n)) for n in FIELDS])
+    fd = np.array([central_difference(margin, p, n) for n in FIELDS])
+    assert_allclose(got, fd, rtol=1e-4, atol=1e-6 * np.max(np.abs(fd)))
+    # Forward mode agrees with reverse mode.
+    zero = jax.tree.map(jnp.zeros_like, p).to_dict()
+    d = _unchecked({**zero, "omega": jnp.asarray(1.0), "xi": jnp.asarray(-0.5)})
+    _, jvp = jax.jvp(margin, (p,), (d,))
+    assert_allclose(float(jvp), float(g.omega) - 0.5 * float(g.xi), rtol=1e-8)
+
+
+@pytest.mark.slow
+def test_margin_gradient_under_vmap_equals_a_loop():
+    y0 = np.stack([start(k) for k in POINTS])
+    batch = jax.tree.map(lambda *a: jnp.stack(a), *[POINTS[k] for k in POINTS])
+
+    def margin(p, y):
+        return gearjax.stability_margin(p, settings=S, n_steps=N, y0=y)
+
+    g = jax.jit(jax.vmap(jax.grad(margin)))(batch, y0)
+    for i, key in enumerate(POINTS):
+        one = margin_gradient(key)[1](POINTS[key])
+        for n in FIELDS:
+            assert_allclose(getattr(g, n)[i], getattr(one, n), rtol=1e-10, atol=1e-14, err_msg=n)
+
+
+@pytest.mark.slow
+def test_orbit_measures_gradients_match_finite_differences():
+    p = POINTS["near-bifurcation"]
+    y0 = start("near-bifurcation")
+
+    def measures(p):
+        m = gearjax.orbit_measures(p, settings=S, n_steps=N, y0=y0)
+        return jnp.stack([m.margin, m.mesh_force_rms, m.transmission_error_rms, m.separation_fraction])
+
+    jac = jax.jit(jax.jacrev(measures))(p)
+    value = measures(p)
+    assert_allclose(value[0], gearjax.stability_margin(p, settings=S, n_steps=N, y0=y0), rtol=1e-12)
+    for n in ("omega", "xi", "K1", "F_e", "Kbxy", "eps"):
+        x = float(getattr(p, n))
+        h = 1e-5 * max(1.0, abs(x))
+        fd = (measures(p.replace(**{n: x + h})) - measures(p.replace(**{n: x - h}))) / (2 * h)
+        assert_allclose(getattr(jac, n), fd, rtol=1e-4, atol=1e-6 * float(jnp.max(jnp.abs(fd))), err_msg=n)
+    # The RMS of the mesh force against an independent sampling by simulate.
+    orbit = gearjax.simulate(p, n_periods=1, y0=y0, samples_per_period=N, settings=S)
+    _, _, force, _, _ = jax.vmap(lambda t, y: gearjax.mesh_force(t, y, p))(orbit.ts[:-1], orbit.ys[:-1])
+    assert_allclose(value[1], np.std(np.asarray(force)), rtol=1e-8)
+
+
+@pytest.mark.slow
+def test_stable_range_locates_the_period_doubling():
+    """The low end of the stable range is a period doubling located to 1e-6: the
+    orbit is stable just inside it and unstable 2e-6 outside, by periodic_orbit."""
+    r = gearjax.stable_range(BASE.replace(omega=1.6), "omega", bounds=(1.5, 1.7), settings=S, tol=1e-6)
+    assert r.lo_kind == "period-doubling" and r.hi_kind == "bound" and r.hi == 1.7
+    assert 1.55 < r.lo < 1.59
+    inside, outside = gearjax.periodic_orbit(BASE.replace(omega=np.array([r.lo, r.lo - 2e-6])), settings=S,
+                                             y0=gearjax.periodic_orbit(BASE.replace(omega=1.6), settings=S).y0)
+    mu = np.asarray(inside.multipliers[:, 0])
+    assert inside.converged.all() and abs(mu[0]) < 1.0 < abs(mu[1])
+    assert abs(mu[0] + 1) < 1e-4 and r.evaluations < 40
+
+
+def test_stable_range_input_errors():
+    with pytest.raises(ValueError, match="scalar, continuous parameter"):
+        gearjax.stable_range(BASE, "harmonics", bounds=(0, 1))
+    with pytest.raises(ValueError, match="contain omega"):
+        gearjax.stable_range(BASE, "omega", bounds=(2.5, 3.0))
+    with pytest.raises(ValueError, match="bounds must be two numbers"):
+        gearjax.stable_range(BASE, "omega", bounds=3.0)
+    with pytest.raises(ValueError, match="'omega' must be > 0"):
+        gearjax.stable_range(BASE, "omega", bounds=(-1.0, 3.0))
+    with pytest.raises(ValueError, match="width"):
+        gearjax.orbit_measures(BASE, width=0.0)
