@@ -224,7 +224,7 @@ def _critical_jvp(period, n, primals, tangents):
         return jax.jvp(lambda p, y: jac_times(p, y, u), (p, y), (dp, dy))[1]
 
     dmv = jax.vmap(dm_times)(jnp.stack([v.real, v.imag]))
-    dmu = jnp.sum(z * (dmv[0] + 1j * dmv[1])) / jnp.sum(z * v)
+    dmu = jnp.sum(z * jax.lax.complex(dmv[0], dmv[1])) / jnp.sum(z * v)
     mod = jnp.abs(mu)
     dmod = jnp.real(jnp.conj(mu) * dmu) / mod
     return (mod, mu.real, mu.imag), (dmod, dmu.real, dmu.imag)
@@ -451,6 +451,7 @@ class StableRange:
     - `integrations`: mesh periods integrated, counting one integration of the map with
       its tangent vectors (up to 34, by forward mode) as one; the starting transient
       included.
+    - `lo_state`, `hi_state`: the orbit's state at $\\tau = 0$ at each end.
     """
 
     name: str
@@ -465,6 +466,8 @@ class StableRange:
     tol: float
     evaluations: int
     integrations: int
+    lo_state: np.ndarray = dataclasses.field(repr=False, default=None)
+    hi_state: np.ndarray = dataclasses.field(repr=False, default=None)
 
     def grid_integrations(self, n_transient: int = 300, n_record: int = 100) -> int:
         """Mesh periods a grid sweep at spacing `tol` over `(lo, hi)` would integrate
@@ -610,7 +613,7 @@ def stable_range(
     (lo, lo_kind), (hi, hi_kind) = ends
     return StableRange(
         name=name, value=value, period=period, lo=lo.s, hi=hi.s, lo_kind=lo_kind, hi_kind=hi_kind,
-        lo_multiplier=lo.mu, hi_multiplier=hi.mu, tol=float(tol), **counts,
+        lo_multiplier=lo.mu, hi_multiplier=hi.mu, tol=float(tol), lo_state=lo.y, hi_state=hi.y, **counts,
     )  # fmt: skip
 
 
@@ -676,3 +679,197 @@ def _search(ev, start: _Eval, direction: float, bound: float, tol: float, step: 
     else:
         kind = "orbit lost"
     return a, kind
+
+
+# Boundary tracing -----------------------------------------------------------------
+
+
+@dataclasses.dataclass(frozen=True)
+class Boundary:
+    """A stretch of the edge of the stable region in a plane of two parameters.
+
+    **Fields:**
+
+    - `names`: the two parameters; `points`: `(k, 2)`, the polyline on which the margin
+      is zero (to the corrector's tolerance), in the order traced.
+    - `multipliers`: `(k,)` complex, the critical multiplier at each point, and
+      `kinds`: its type there (`gearjax.BIFURCATION_NAMES`).
+    - `margins`: `(k,)`, the margin at each point (zero to the tolerance).
+    - `evaluations`, `integrations`: orbit solves and mesh periods integrated (as
+      [`StableRange`][]), the start's search included.
+    - `stop`: why the trace ended, in each direction from the start (`"bounds"`: the
+      box's edge; `"closed"`: back at the start; `"max_points"`; `"lost"`: the
+      corrector failed at the smallest step), as `"backward / forward"`.
+    """
+
+    names: tuple[str, str]
+    points: np.ndarray
+    multipliers: np.ndarray
+    kinds: tuple[str, ...]
+    margins: np.ndarray
+    evaluations: int
+    integrations: int
+    stop: str
+
+
+@eqx.filter_jit
+def _margin_plane(p, names, x, y0, period, n, opts):
+    """The margin, orbit and critical multiplier at `names = x`, and their Jacobians
+    in `x` (forward mode)."""
+
+    def f(x):
+        q = _unchecked({**p.to_dict(), **{k: x[i] for i, k in enumerate(names)}})
+        s = _settled(q, y0, period, n, opts)
+        mod, re, im = _critical(q, s.y, period, n)
+        return (1.0 - mod, s.y), (re, im, s.converged, s.newton_steps)
+
+    jac, aux = jax.jacfwd(f, has_aux=True)(x)
+    (m, y), _ = f(x)  # XLA shares this with the Jacobian's primal computation
+    return m, jac[0], y, jac[1], aux
+
+
+def boundary(
+    params: GearParams,
+    names: tuple[str, str],
+    *,
+    bounds: tuple[tuple[float, float], tuple[float, float]],
+    period: int = 1,
+    step: float | None = None,
+    max_points: int = 200,
+    y0: Float[ArrayLike, "34"] | None = None,
+    settings: SolverSettings | None = None,
+    n_steps: int | None = None,
+    tol: float = 1e-8,
+) -> Boundary:
+    """The curve margin = 0 through the plane of parameters `names`, by pseudo-arclength
+    continuation.
+
+    The start is the nearer end of [`stable_range`][] of `names[0]` from the given
+    (stable) point. From each point $x$ on the curve the predictor steps along the
+    tangent $t \\perp \\nabla m$ (the gradient by forward-mode autodiff through the
+    implicit orbit and the critical multiplier), $x_p = x + h t$; the corrector is
+    Newton's method on $m(x) = 0$, $t \\cdot (x - x_p) = 0$, with the orbit continued
+    along. The step $h$ grows after quick corrections and halves after failed ones.
+    Where two multipliers' curves cross (a corner of the stable region) the trace
+    follows the margin, i.e. turns onto the other curve.
+
+    **Arguments:**
+
+    - `params`: a stable point (scalar leaves); `names`: two scalar parameters.
+    - `bounds`: `((lo_a, hi_a), (lo_b, hi_b))`, the box traced in (the trace stops at
+      its edge).
+    - `period`: the orbit's period; `step`: the first arclength step (default 1/40 of
+      the box's diagonal, in units scaled by the box's sides); `max_points`.
+    - `y0`, `settings`, `n_steps`: as [`stable_range`][].
+    - `tol`: the corrector's tolerance on $|m|$.
+
+    **Returns:** a [`Boundary`][].
+    """
+    from ._model import SCALAR_NAMES
+
+    if not (isinstance(names, tuple | list) and len(names) == 2 and names[0] != names[1]):
+        raise ValueError(f"names must be two different parameter names, got {names!r}")
+    for k in names:
+        if k not in SCALAR_NAMES or k == "dynamic_phi":
+            raise ValueError(f"names must be scalar, continuous parameters, got {k!r}")
+    try:
+        box = np.array([[float(v) for v in b] for b in bounds], dtype=float)
+    except (TypeError, ValueError):
+        raise ValueError(f"bounds must be ((lo_a, hi_a), (lo_b, hi_b)), got {bounds!r}") from None
+    x0 = np.array([float(getattr(params, k)) for k in names])
+    if box.shape != (2, 2) or not np.all(box[:, 0] < box[:, 1]) or not np.all((box[:, 0] <= x0) & (x0 <= box[:, 1])):
+        raise ValueError(f"bounds must be ((lo_a, hi_a), (lo_b, hi_b)) with lo < hi, containing {dict(zip(names, x0))}")
+    settings = _check_settings(settings)
+    period = _check_period(period)
+    if n_steps is None and "omega" in names:
+        n_steps = int(settings.steps(box[list(names).index("omega"), 0]))
+    n = steps_per_period(params, settings, n_steps)
+    r = stable_range(params, names[0], bounds=tuple(box[0]), period=period, y0=y0, settings=settings, n_steps=n)
+    ends = [(abs(e - x0[0]), e, ys) for e, kind, ys in ((r.lo, r.lo_kind, r.lo_state), (r.hi, r.hi_kind, r.hi_state))
+            if kind != "bound"]  # fmt: skip
+    if not ends:
+        raise ValueError(f"the orbit is stable on the whole of {names[0]} in {tuple(box[0])}: no boundary to trace")
+    _, a_start, y_start = min(ends, key=lambda e: e[0])
+    dtype = settings.jnp_dtype
+    p = _cast(params, dtype)
+    opts = (1e-10, 1e-11, 40)
+    scale = box[:, 1] - box[:, 0]
+    counts = {"evaluations": r.evaluations, "integrations": r.integrations}
+    keys = tuple(names)
+
+    def ev(x, y):
+        m, dm, yy, dy, (re, im, ok, k) = _margin_plane(p, keys, jnp.asarray(x, dtype), jnp.asarray(y, dtype),
+                                                      period, n, opts)  # fmt: skip
+        counts["evaluations"] += 1
+        counts["integrations"] += period * (int(k) + 5)
+        m, dm, dy = float(m), np.asarray(dm), np.asarray(dy)
+        valid = bool(ok) and np.isfinite(m) and np.all(np.isfinite(dm)) and np.all(np.isfinite(dy))
+        return m, dm, np.asarray(yy), dy, complex(float(re), float(im)), valid
+
+    def correct(xp, t, y, dy_at, x_at):
+        """Newton on (m(x), t.(x - xp)) = 0 from xp; **returns** the converged state or None."""
+        x = xp.copy()
+        for _ in range(8):
+            m, dm, yy, dyy, mu, ok = ev(x, y + dy_at @ (x - x_at))
+            if not ok:
+                return None
+            if abs(m) < tol:
+                return x, m, dm, yy, dyy, mu
+            jac = np.array([dm * scale, t])  # in scaled coordinates u = x / scale
+            rhs = -np.array([m, t @ ((x - xp) / scale)])
+            try:
+                du = np.linalg.solve(jac, rhs)
+            except np.linalg.LinAlgError:
+                return None
+            x = x + du * scale
+            y, dy_at, x_at = yy, dyy, x - du * scale
+        return None
+
+    # The start: the end of the stable range, corrected onto m = 0 along names[1] = const.
+    x = np.array([a_start, x0[1]])
+    m, dm, y, dy, mu, ok = ev(x, y_start)
+    got = correct(x, np.array([0.0, 1.0]), y, dy, x) if ok else None
+    if got is None:
+        raise ValueError(f"could not put the start ({names[0]} = {a_start:.7g}) onto the boundary")
+    h0 = (np.sqrt(2.0) / 40) if step is None else float(step)
+
+    def tangent(dm):
+        g = dm * scale
+        return np.array([-g[1], g[0]]) / np.linalg.norm(g)
+
+    def trace(start, sign, limit):
+        x, m, dm, y, dy, mu = start
+        t, h = sign * tangent(dm), h0
+        pts, mus, margins = [], [], []
+        while len(pts) < limit:
+            xp = np.clip(x + h * t * scale, box[:, 0], box[:, 1])
+            if np.allclose(xp, x, rtol=0, atol=1e-12):
+                return pts, mus, margins, "bounds"
+            got = correct(xp, t, y, dy, x)
+            if got is None:
+                h /= 2
+                if h < 1e-6:
+                    return pts, mus, margins, "lost"
+                continue
+            x, m, dm, y, dy, mu = got
+            t_new = tangent(dm)
+            t = t_new if t_new @ t >= 0 else -t_new
+            pts.append(x.copy())
+            mus.append(mu)
+            margins.append(m)
+            h = min(1.5 * h, 0.2)
+            if len(pts) > 3 and np.linalg.norm((x - start[0]) / scale) < 0.5 * h:
+                return pts, mus, margins, "closed"
+        return pts, mus, margins, "max_points"
+
+    fwd = trace(got, 1.0, max_points - 1)
+    pts, mus, margins = [got[0]] + fwd[0], [got[5]] + fwd[1], [got[1]] + fwd[2]
+    stop = fwd[3]
+    if stop != "closed" and len(pts) < max_points:
+        back = trace(got, -1.0, max_points - len(pts))
+        pts, mus, margins = back[0][::-1] + pts, back[1][::-1] + mus, back[2][::-1] + margins
+        stop = f"{back[3]} / {stop}"
+    mus = np.array(mus)
+    kinds = tuple(BIFURCATION_NAMES[int(k)] for k in np.asarray(bifurcation_type(jnp.asarray(mus))))
+    return Boundary(names=keys, points=np.array(pts), multipliers=mus, kinds=kinds, margins=np.array(margins),
+                    stop=stop, **counts)  # fmt: skip

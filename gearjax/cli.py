@@ -136,6 +136,26 @@ def _point_from_sweep(path, index):
         raise CLIError(str(e)) from None
 
 
+def cmd_stable_range(args) -> int:
+    from ._optimize import stable_range
+
+    try:
+        lo, hi = (float(v) for v in args.bounds.split(":"))
+    except ValueError:
+        raise CLIError(f"--bounds expects LOW:HIGH, got {args.bounds!r}") from None
+    from ._model import SCALAR_NAMES
+
+    if args.vary not in SCALAR_NAMES or args.vary == "dynamic_phi":
+        raise CLIError(f"--vary {args.vary}: not a continuous scalar parameter; see `gearjax params`")
+    params = _params_from_sets((args.set or []) + [f"{args.vary}={args.around}"])
+    t0 = time.perf_counter()
+    r = stable_range(params, args.vary, bounds=(lo, hi), period=args.period, settings=_settings(args), tol=args.tol)
+    print(r.describe())
+    print(f"  {args.vary}: low end {r.lo:.7f} ({r.lo_kind}), high end {r.hi:.7f} ({r.hi_kind}); "
+          f"{r.evaluations} orbit solves, {r.integrations} period integrations, {time.perf_counter() - t0:.1f} s")
+    return 0
+
+
 def cmd_params(args) -> int:
     print(f"{'name':<12} {'reference':>12}  meaning")
     for name in REFERENCE:
@@ -544,6 +564,20 @@ def build_parser() -> argparse.ArgumentParser:
                                    "varied ranges, progress and per-point status.")
     p.add_argument("file", help="a gearjax HDF5 file")
     p.set_defaults(func=cmd_info)
+
+    p = sub.add_parser("stable-range", help="the stable interval of one parameter around a point, by gradient",
+                       description="The largest interval of one parameter around the given point on which its "
+                                   "periodic orbit stays stable: the orbit is continued from the point and each end "
+                                   "located by Newton iteration on the stability margin (1 - max |Floquet "
+                                   "multiplier|), with the bifurcation type at each end.")
+    p.add_argument("--set", action="append", metavar="NAME=VALUE", help="a fixed parameter (repeatable)")
+    p.add_argument("--vary", required=True, metavar="NAME", help="the parameter varied, e.g. omega")
+    p.add_argument("--around", required=True, type=float, help="its value at the starting point")
+    p.add_argument("--bounds", required=True, metavar="LOW:HIGH", help="the interval searched")
+    p.add_argument("--period", type=_positive_int, default=1, help="the orbit's period in mesh periods (default 1)")
+    p.add_argument("--tol", type=float, default=1e-6, help="resolution of each end (default 1e-6)")
+    _add_solver_args(p)
+    p.set_defaults(func=cmd_stable_range)
 
     p = sub.add_parser("params", help="list the model's parameters with reference values")
     p.set_defaults(func=cmd_params)
