@@ -46,9 +46,14 @@ from ._model import default_state as default_state
 from ._model import energy as energy
 from ._model import mesh_force as mesh_force
 from ._model import vector_field as vector_field
-from ._optimize import OrbitMeasures as OrbitMeasures  # noqa: E402
+from ._optimize import OBJECTIVES as OBJECTIVES  # noqa: E402
+from ._optimize import Boundary as Boundary
+from ._optimize import OptimizeResult as OptimizeResult
+from ._optimize import OrbitMeasures as OrbitMeasures
 from ._optimize import StableRange as StableRange
+from ._optimize import boundary as boundary
 from ._optimize import mesh_force_rms as mesh_force_rms
+from ._optimize import optimize as optimize
 from ._optimize import orbit_measures as orbit_measures
 from ._optimize import poincare_samples as poincare_samples
 from ._optimize import separation_fraction as separation_fraction

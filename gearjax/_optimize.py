@@ -851,6 +851,8 @@ def boundary(
                 if h < 1e-6:
                     return pts, mus, margins, "lost"
                 continue
+            if np.any(got[0] < box[:, 0] - 1e-9 * scale) or np.any(got[0] > box[:, 1] + 1e-9 * scale):
+                return pts, mus, margins, "bounds"
             x, m, dm, y, dy, mu = got
             t_new = tangent(dm)
             t = t_new if t_new @ t >= 0 else -t_new
@@ -873,3 +875,187 @@ def boundary(
     kinds = tuple(BIFURCATION_NAMES[int(k)] for k in np.asarray(bifurcation_type(jnp.asarray(mus))))
     return Boundary(names=keys, points=np.array(pts), multipliers=mus, kinds=kinds, margins=np.array(margins),
                     stop=stop, **counts)  # fmt: skip
+
+
+# Design optimisation --------------------------------------------------------------
+
+OBJECTIVES: tuple[str, ...] = ("mesh_force_rms", "transmission_error_rms", "separation_fraction")
+"""What [`optimize`][] can minimise: fields of [`OrbitMeasures`][]."""
+
+
+@dataclasses.dataclass(frozen=True)
+class OptimizeResult:
+    """Designs found by [`optimize`][], best first.
+
+    **Fields** (one row per start, sorted: feasible designs by objective, then the
+    rest by constraint violation):
+
+    - `names`: the parameters optimised; `x`: `(starts, k)` their final values;
+      `x0`: `(starts, k)` the starting values.
+    - `objective`, `margin`: `(starts,)` at `x` (smoothed model); `feasible`: margin at
+      least `min_margin`.
+    - `history`: `(steps + 1, starts, 2)`, the objective and the margin at every
+      iteration.
+    - `verified`: for the first `verify` designs, the motion class at `eps = 0` (the
+      exact backlash) from an RK4 simulation of 300 + 100 mesh periods started on the
+      smoothed orbit, e.g. `"period-1"` (`gearjax.motion_label`).
+    - `evaluations`: orbit solves (each with its gradient).
+    """
+
+    names: tuple[str, ...]
+    objective_name: str
+    x: np.ndarray
+    x0: np.ndarray
+    objective: np.ndarray
+    margin: np.ndarray
+    feasible: np.ndarray
+    history: np.ndarray
+    verified: tuple[str, ...]
+    evaluations: int
+
+    def params(self, base: GearParams, i: int = 0) -> GearParams:
+        """`base` with design `i`'s values."""
+        return base.replace(**{k: float(v) for k, v in zip(self.names, self.x[i])})
+
+
+class _Loss(eqx.Module):
+    names: tuple[str, ...] = eqx.field(static=True)
+    objective: str = eqx.field(static=True)
+    min_margin: float = eqx.field(static=True)
+    penalty: float = eqx.field(static=True)
+    period: int = eqx.field(static=True)
+    n: int = eqx.field(static=True)
+
+    def __call__(self, u, lo, hi, p, y0):
+        x = lo + u * (hi - lo)
+        q = _unchecked({**p.to_dict(), **{k: x[i] for i, k in enumerate(self.names)}})
+        s = _settled(q, y0, self.period, self.n, (1e-10, 1e-11, 40))
+        m = _Measures(0.05)(q, s, self.period, self.n)
+        obj = getattr(m, self.objective)
+        short = jax.nn.relu(self.min_margin - m.margin)
+        return obj + self.penalty * short**2, (obj, m.margin, s.y, s.converged)
+
+
+@eqx.filter_jit
+def _opt_step(loss, u, lo, hi, p, y0, state, opt):
+    (_, (obj, margin, y, ok)), g = jax.vmap(jax.value_and_grad(loss, has_aux=True), in_axes=(0, None, None, None, 0))(
+        u, lo, hi, p, y0
+    )
+    ok = ok & jnp.all(jnp.isfinite(g), axis=-1)
+    g = jnp.where(ok[:, None], g, 0.0)
+    updates, new_state = opt.update(g, state, u)
+    u_new = jnp.clip(u + updates, 0.0, 1.0)
+    u_new = jnp.where(ok[:, None], u_new, u)
+    y_new = jnp.where(ok[:, None], y, y0)
+    return u_new, y_new, new_state, obj, margin, ok
+
+
+def optimize(
+    params: GearParams,
+    names: tuple[str, ...],
+    *,
+    bounds: tuple[tuple[float, float], ...],
+    objective: str = "mesh_force_rms",
+    min_margin: float = 0.05,
+    starts: int | ArrayLike = 8,
+    steps: int = 60,
+    learning_rate: float = 0.02,
+    penalty: float = 100.0,
+    period: int = 1,
+    seed: int = 0,
+    verify: int = 3,
+    settings: SolverSettings | None = None,
+    n_steps: int | None = None,
+) -> OptimizeResult:
+    """Minimise a measure of the settled orbit over some parameters, keeping it stable.
+
+    Projected Adam (`optax.adam`) on the box `bounds`, scaled to the unit cube, of
+    `objective + penalty * max(0, min_margin - margin)^2`, the measures and their
+    gradients from [`orbit_measures`][] (implicit orbit, eigenvector derivative of the
+    margin); all starts advance together under `jax.vmap`, each orbit continued from
+    the previous iterate. A start whose orbit is lost keeps its last iterate. The
+    best designs are then checked with the exact backlash (`eps = 0`).
+
+    **Arguments:**
+
+    - `params`: the base point (scalar leaves); `names`: the parameters varied (scalar
+      fields of [`GearParams`][]); `bounds`: one `(low, high)` per name.
+    - `objective`: one of `gearjax.OBJECTIVES` (default `"mesh_force_rms"`).
+    - `min_margin`: the least stability margin accepted (default 0.05).
+    - `starts`: a number of starting points (the base point's values first, the rest
+      uniformly random in the box, by `seed`) or an array `(starts, len(names))`.
+    - `steps`, `learning_rate` (in units of the box), `penalty`.
+    - `period`: the orbit's period; `verify`: how many of the best designs to verify.
+    - `settings`, `n_steps`: the integration (one static step count, by default the
+      sweep's rule at the lowest `omega` reached).
+
+    **Returns:** an [`OptimizeResult`][].
+    """
+    import optax
+
+    from ._analysis import classify, motion_label
+    from ._model import SCALAR_NAMES
+    from ._solve import simulate
+    from ._stability import lyapunov
+
+    _one_point(params, "optimize")
+    names = tuple(names)
+    for k in names:
+        if k not in SCALAR_NAMES or k == "dynamic_phi":
+            raise ValueError(f"names must be scalar, continuous parameters, got {k!r}")
+    if objective not in OBJECTIVES:
+        raise ValueError(f"objective must be one of {', '.join(OBJECTIVES)}, got {objective!r}")
+    box = np.array([[float(v) for v in b] for b in bounds], dtype=float)
+    if box.shape != (len(names), 2) or not np.all(box[:, 0] < box[:, 1]):
+        raise ValueError(f"bounds must be one (low, high) with low < high per name, got {bounds!r}")
+    for i, k in enumerate(names):
+        params.replace(**{k: box[i, 0]}), params.replace(**{k: box[i, 1]})
+    for label, v in (("steps", steps), ("verify", verify)):
+        if isinstance(v, bool) or not isinstance(v, int | np.integer) or v < 0:
+            raise ValueError(f"{label} must be an integer >= 0, got {v!r}")
+    settings = _check_settings(settings)
+    period = _check_period(period)
+    if isinstance(starts, int | np.integer):
+        x0 = np.random.default_rng(seed).uniform(box[:, 0], box[:, 1], (int(starts), len(names)))
+        x0[0] = np.clip([float(getattr(params, k)) for k in names], box[:, 0], box[:, 1])
+    else:
+        x0 = np.asarray(starts, dtype=float)
+        if x0.ndim != 2 or x0.shape[1] != len(names) or np.any(x0 < box[:, 0]) or np.any(x0 > box[:, 1]):
+            raise ValueError(f"starts must be an array (starts, {len(names)}) inside the bounds")
+    if n_steps is None and "omega" in names:
+        n_steps = int(settings.steps(box[names.index("omega"), 0]))
+    n = steps_per_period(params, settings, n_steps)
+    dtype = settings.jnp_dtype
+    p = _cast(params, dtype)
+    lo, hi = jnp.asarray(box[:, 0], dtype), jnp.asarray(box[:, 1], dtype)
+    u = jnp.asarray((x0 - box[:, 0]) / (box[:, 1] - box[:, 0]), dtype)
+    batch = params.replace(**{k: x0[:, i] for i, k in enumerate(names)})
+    y = jnp.asarray(settle(batch, settings=settings), dtype)
+    loss = _Loss(names, objective, float(min_margin), float(penalty), period, n)
+    opt = optax.adam(learning_rate)
+    state = opt.init(u)
+    history = []
+    evaluations = 0
+    for _ in range(steps + 1):
+        u_new, y, state, obj, margin, ok = _opt_step(loss, u, lo, hi, p, y, state, opt)
+        history.append(np.stack([np.asarray(obj), np.asarray(margin)], axis=-1))
+        evaluations += len(x0)
+        if len(history) <= steps:
+            u = u_new
+    hist = np.array(history)
+    x = box[:, 0] + np.asarray(u) * (box[:, 1] - box[:, 0])
+    obj, margin = hist[-1, :, 0], hist[-1, :, 1]
+    feasible = np.isfinite(obj) & (margin >= min_margin)
+    violation = np.where(np.isfinite(margin), np.maximum(min_margin - margin, 0.0), np.inf)
+    order = np.lexsort((np.where(feasible, obj, violation), ~feasible))
+    verified = []
+    for i in order[:verify]:
+        q0 = params.replace(eps=0.0, **{k: float(v) for k, v in zip(names, x[i])})
+        orbit = simulate(q0, n_periods=400, y0=np.asarray(y[i]), samples_per_period=1, settings=settings)
+        lam = lyapunov(q0, n_transient=300, n_periods=100, y0=np.asarray(y[i]), settings=settings)[0]
+        code, k = classify(np.asarray(orbit.poincare[-100:]), lam, int(orbit.status))
+        verified.append(motion_label(int(code), int(k)))
+    return OptimizeResult(
+        names=names, objective_name=objective, x=x[order], x0=x0[order], objective=obj[order], margin=margin[order],
+        feasible=feasible[order], history=hist[:, order], verified=tuple(verified), evaluations=evaluations,
+    )  # fmt: skip

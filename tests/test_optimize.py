@@ -174,10 +174,10 @@ def test_stable_range_locates_the_period_doubling():
     r = gearjax.stable_range(BASE.replace(omega=1.6), "omega", bounds=(1.5, 1.7), settings=S, tol=1e-6)
     assert r.lo_kind == "period-doubling" and r.hi_kind == "bound" and r.hi == 1.7
     assert 1.55 < r.lo < 1.59
-    inside, outside = gearjax.periodic_orbit(BASE.replace(omega=np.array([r.lo, r.lo - 2e-6])), settings=S,
-                                             y0=gearjax.periodic_orbit(BASE.replace(omega=1.6), settings=S).y0)
-    mu = np.asarray(inside.multipliers[:, 0])
-    assert inside.converged.all() and abs(mu[0]) < 1.0 < abs(mu[1])
+    start = gearjax.periodic_orbit(BASE.replace(omega=1.6), settings=S).y0
+    o = gearjax.periodic_orbit(BASE.replace(omega=np.array([r.lo, r.lo - 2e-6])), settings=S, y0=start)
+    mu = np.asarray(o.multipliers[:, 0])
+    assert o.converged.all() and abs(mu[0]) < 1.0 < abs(mu[1])
     assert abs(mu[0] + 1) < 1e-4 and r.evaluations < 40
 
 
@@ -192,3 +192,43 @@ def test_stable_range_input_errors():
         gearjax.stable_range(BASE, "omega", bounds=(-1.0, 3.0))
     with pytest.raises(ValueError, match="width"):
         gearjax.orbit_measures(BASE, width=0.0)
+
+
+@pytest.mark.slow
+def test_boundary_follows_the_stability_edge_of_a_grid():
+    """The traced curve margin = 0 in (omega, F_e) separates stable from unstable
+    periodic_orbit points: on every row of a brute-force grid it lies within one cell
+    of the row's first stable omega."""
+    p = BASE.replace(omega=1.6)
+    box = ((1.5, 1.7), (0.5, 0.7))
+    b = gearjax.boundary(p, ("omega", "F_e"), bounds=box, settings=S, max_points=40)
+    assert b.points.shape[0] >= 5 and set(b.kinds) == {"period-doubling"}
+    assert_allclose(b.margins, 0.0, atol=1e-8)
+    om = np.linspace(*box[0], 21)
+    fe = np.linspace(*box[1], 5)
+    grid = BASE.replace(omega=om[None, :], F_e=fe[:, None])
+    y0 = np.broadcast_to(gearjax.periodic_orbit(p, settings=S).y0, (5, 21, 34))
+    orbit = gearjax.periodic_orbit(grid, settings=S, y0=y0)
+    stable = np.asarray(orbit.stable)
+    cell = om[1] - om[0]
+    order = np.argsort(b.points[:, 1])
+    for i, f in enumerate(fe):
+        first = om[np.argmax(stable[i])]  # the first stable omega of the row
+        edge = np.interp(f, b.points[order, 1], b.points[order, 0])
+        assert first - cell <= edge <= first + 1e-12, (f, edge, first)
+
+
+@pytest.mark.slow
+def test_optimize_finds_a_stable_quieter_design():
+    """From omega = 1.3, where the period-1 orbit is unstable, the optimiser over
+    damping, bearing stiffness and stiffness fluctuation returns designs that meet the
+    margin constraint; the best is quieter than the worst feasible start it had."""
+    p = BASE.replace(omega=1.3)
+    r = gearjax.optimize(p, ("xi", "Kbxy", "K1"), bounds=((0.05, 0.3), (8.0, 30.0), (0.1, 0.4)), starts=4,
+                         steps=30, learning_rate=0.05, settings=S, verify=1)  # fmt: skip
+    assert r.feasible[0] and r.margin[0] >= 0.05 - 1e-3
+    best = r.params(p)
+    m = gearjax.orbit_measures(best, settings=S, n_steps=N)  # an independent solve from the settled state
+    assert_allclose([m.mesh_force_rms, m.margin], [r.objective[0], r.margin[0]], rtol=1e-6)
+    assert r.objective[0] <= np.nanmin(r.history[0, :, 0][r.history[0, :, 1] >= 0.05], initial=np.inf) + 1e-12
+    assert r.verified[0].startswith("period-")
