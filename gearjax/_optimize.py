@@ -433,7 +433,7 @@ _END_KINDS = BIFURCATION_NAMES + ("bound", "orbit lost")
 
 
 @dataclasses.dataclass(frozen=True)
-class StableRange:
+class StableInterval:
     """The interval of one parameter on which a periodic orbit stays stable.
 
     **Fields:**
@@ -528,7 +528,7 @@ def stable_range(
     n_steps: int | None = None,
     tol: float = 1e-6,
     step: float | None = None,
-) -> StableRange:
+) -> StableInterval:
     """The largest interval of parameter `name` around the given point on which its
     period-`period` orbit stays stable.
 
@@ -554,7 +554,7 @@ def stable_range(
     - `tol`: the resolution of each end in the parameter.
     - `step`: the first continuation step (default 1/20 of the bounds' width).
 
-    **Returns:** a [`StableRange`][].
+    **Returns:** a [`StableInterval`][].
     """
     from ._model import PARAM_NAMES, SCALAR_NAMES
 
@@ -611,7 +611,7 @@ def stable_range(
         a, kind = _search(ev, start, direction, bound, tol, step0, width / 4)
         ends.append((a, kind))
     (lo, lo_kind), (hi, hi_kind) = ends
-    return StableRange(
+    return StableInterval(
         name=name, value=value, period=period, lo=lo.s, hi=hi.s, lo_kind=lo_kind, hi_kind=hi_kind,
         lo_multiplier=lo.mu, hi_multiplier=hi.mu, tol=float(tol), lo_state=lo.y, hi_state=hi.y, **counts,
     )  # fmt: skip
@@ -696,7 +696,7 @@ class Boundary:
       `kinds`: its type there (`gearjax.BIFURCATION_NAMES`).
     - `margins`: `(k,)`, the margin at each point (zero to the tolerance).
     - `evaluations`, `integrations`: orbit solves and mesh periods integrated (as
-      [`StableRange`][]), the start's search included.
+      [`StableInterval`][]), the start's search included.
     - `stop`: why the trace ended, in each direction from the start (`"bounds"`: the
       box's edge; `"closed"`: back at the start; `"max_points"`; `"lost"`: the
       corrector failed at the smallest step), as `"backward / forward"`.

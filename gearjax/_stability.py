@@ -312,13 +312,17 @@ def lyapunov_exponents(
     n_iter: int,
     k: int = 1,
     dt: float | Array = 1.0,
+    n_align: int = 0,
 ) -> Float[Array, " k"]:
     """The first `k` Lyapunov exponents of the map `step`, per unit of time.
 
-    The Benettin algorithm: `n_transient` iterations of `step` alone, then `n_iter`
-    iterations of the map and of `k` tangent vectors (`jax.jvp` of `step`), the frame
-    re-orthonormalised by a QR decomposition after every iteration; the exponents are
-    the mean logarithms of the diagonal of $R$, divided by `dt`. Written for any map:
+    The Benettin algorithm: `n_transient` iterations of `step` alone, `n_align`
+    iterations with `k` tangent vectors (`jax.jvp` of `step`) that only turn the frame
+    towards the leading directions, then `n_iter` iterations over which the growth is
+    averaged; the frame is re-orthonormalised by a QR decomposition after every
+    iteration, and the exponents are the mean logarithms of the diagonal of $R$,
+    divided by `dt`. The estimate's error falls as $1/(n_\\mathrm{iter}\\,dt)$; `n_align`
+    removes the part that comes from the initial frame. Written for any map:
     a flow sampled every `dt` (one RK4 period of the gear model, or `dt` of the Lorenz
     system) is one user of it.
 
@@ -329,6 +333,7 @@ def lyapunov_exponents(
     - `n_transient`, `n_iter`: iterations discarded, then averaged over.
     - `k`: how many exponents, 1 to `n`.
     - `dt`: the time one iteration spans.
+    - `n_align`: tangent iterations before the averaging starts (default 0).
 
     **Returns:** the `k` exponents, largest first.
     """
@@ -336,16 +341,16 @@ def lyapunov_exponents(
     y = jax.lax.fori_loop(0, n_transient, lambda _, y: step(y), y0)
     q0 = _initial_frame(n, k, y0.dtype)
 
-    def body(_, carry):
+    def body(i, carry):
         y, q, acc = carry
         y1, v = jax.vmap(lambda t: jax.jvp(step, (y,), (t,)), in_axes=1, out_axes=(None, 1))(q)
         q1, r = jnp.linalg.qr(v)
         d = jnp.diagonal(r)
-        # Keep a right-handed frame (sign of R's diagonal), so the logs see |d|.
+        # Keep the frame's orientation (the sign of R's diagonal); the logs see |d|.
         q1 = q1 * jnp.sign(jnp.where(d == 0, 1.0, d))
-        return y1, q1, acc + jnp.log(jnp.abs(d))
+        return y1, q1, acc + jnp.where(i >= n_align, jnp.log(jnp.abs(d)), 0.0)
 
-    _, _, acc = jax.lax.fori_loop(0, n_iter, body, (y, q0, jnp.zeros((k,), y0.dtype)))
+    _, _, acc = jax.lax.fori_loop(0, n_align + n_iter, body, (y, q0, jnp.zeros((k,), y0.dtype)))
     return acc / (n_iter * dt)
 
 
@@ -357,6 +362,7 @@ def lyapunov(
     k: int = 1,
     y0: Float[Array, "*batch 34"] | None = None,
     settings: SolverSettings | None = None,
+    n_align: int = 0,
 ) -> Float[Array, "*batch k"]:
     """The first `k` Lyapunov exponents of the gear model, per unit of $\\tau$.
 
@@ -373,13 +379,14 @@ def lyapunov(
     - `k`: how many exponents, 1 to 34.
     - `y0`: initial state(s); default ``MODEL.md``'s initial state.
     - `settings`: a [`SolverSettings`][] (`method="rk4"`).
+    - `n_align`: mesh periods of tangent integration before the averaging starts.
 
     **Returns:** an array `(*batch, k)`.
     """
     _check_params(params)
     if isinstance(k, bool) or not isinstance(k, int | np.integer) or not 1 <= k <= N_STATE:
         raise ValueError(f"k (the number of Lyapunov exponents) must be an integer in 1..{N_STATE}, got {k!r}")
-    for name, v, lo in (("n_transient", n_transient, 0), ("n_periods", n_periods, 1)):
+    for name, v, lo in (("n_transient", n_transient, 0), ("n_periods", n_periods, 1), ("n_align", n_align, 0)):
         if isinstance(v, bool) or not isinstance(v, int | np.integer) or v < lo:
             raise ValueError(f"{name} must be an integer >= {lo}, got {v!r}")
     settings = _check_settings(settings)
@@ -387,16 +394,16 @@ def lyapunov(
     flat, shape = _flat(params, dtype)
     y0 = default_state(flat, dtype) if y0 is None else _check_y0(y0, shape, dtype).reshape(-1, N_STATE)
 
-    out = _lyapunov_batch(flat, y0, n_transient, n_periods, int(k), settings)
+    out = _lyapunov_batch(flat, y0, n_transient, n_periods, int(k), settings, int(n_align))
     return out.reshape(shape + (int(k),))
 
 
 @eqx.filter_jit
-def _lyapunov_batch(flat, y0, n_transient, n_periods, k, settings):
+def _lyapunov_batch(flat, y0, n_transient, n_periods, k, settings, n_align):
     def one(p, y):
         T = 2 * jnp.pi / p.omega
         return lyapunov_exponents(lambda y: period_map(p, y, 1, settings), y, n_transient=n_transient,
-                                  n_iter=n_periods, k=k, dt=T)  # fmt: skip
+                                  n_iter=n_periods, k=k, dt=T, n_align=n_align)  # fmt: skip
 
     return jax.vmap(one)(flat, y0)
 
@@ -404,8 +411,12 @@ def _lyapunov_batch(flat, y0, n_transient, n_periods, k, settings):
 # Batches of sweep points (used by the analysis of a sweep) ------------------------
 
 
-def _pad_to(idx: np.ndarray, n_devices: int) -> np.ndarray:
-    extra = -len(idx) % n_devices
+def _pad_to(idx: np.ndarray, n_devices: int, size: int | None = None) -> np.ndarray:
+    """`idx` padded (repeating its last entry) to `size` entries (default: a power of
+    two), a multiple of `n_devices`: calls of one size share one compilation."""
+    size = max(len(idx), size or 1 << max(len(idx) - 1, 0).bit_length(), n_devices)
+    size = -(-size // n_devices) * n_devices
+    extra = size - len(idx)
     return np.concatenate([idx, np.repeat(idx[-1:], extra)]) if extra else idx
 
 
@@ -423,12 +434,13 @@ def _orbit_batch_function(settings, n_devices, rtol, atol, max_steps):
     return sharded(f, n_devices)
 
 
-def orbits_of_batch(params, y0, period, which, settings, n_devices=1, rtol=1e-10, atol=1e-11, max_steps=40):
+def orbits_of_batch(params, y0, period, which, settings, n_devices=1, rtol=1e-10, atol=1e-11, max_steps=40,
+                    pad=None):
     """Newton shooting for the points `which` of a batch `(B,)`, each with its own
     period `period[i]` (from `y0[i]`). **Returns** `(y, converged, critical multiplier,
-    its type)` for those points."""
+    its type)` for those points. `pad`: run `pad` lanes (one compilation per size)."""
     dtype = settings.jnp_dtype
-    idx = _pad_to(np.asarray(which), n_devices)
+    idx = _pad_to(np.asarray(which), n_devices, pad)
     f = _orbit_batch_function(settings, n_devices, rtol, atol, max_steps)
     out = f(_take(params, idx, dtype), jnp.asarray(np.asarray(y0)[idx], dtype),
             jnp.asarray(np.asarray(period)[idx], jnp.int32))  # fmt: skip
@@ -448,9 +460,72 @@ def _lyapunov_batch_function(n_periods, settings, n_devices):
     return sharded(f, n_devices)
 
 
-def lyapunov_of_batch(params, y0, which, n_periods, settings, n_devices=1):
+def lyapunov_of_batch(params, y0, which, n_periods, settings, n_devices=1, pad=None):
     """The largest Lyapunov exponent of the points `which` of a batch, from `y0`."""
     dtype = settings.jnp_dtype
-    idx = _pad_to(np.asarray(which), n_devices)
+    idx = _pad_to(np.asarray(which), n_devices, pad)
     f = _lyapunov_batch_function(int(n_periods), settings, n_devices)
     return np.asarray(f(_take(params, idx, dtype), jnp.asarray(np.asarray(y0)[idx], dtype)))[: len(which)]
+
+
+def locate_crossing(params: GearParams, name: str, start: float, far: float, y0, period: int, *,
+                    settings: SolverSettings, tol: float = 1e-6, newton_steps: int = 12):
+    """Where, between `start` (a stable period-`period` orbit through `y0`) and `far`,
+    the orbit continued from `start` stops being stable: $\\max|\\mu| = 1$, or the orbit
+    is no longer found. Bisection with `optimistix.Bisection` to `tol` in the parameter
+    `name`; each evaluation is a Newton solve started from the orbit at `start`.
+
+    **Returns:** `(value, resolution, kind, multiplier)`: `kind` names the crossing
+    (`gearjax.BIFURCATION_NAMES`, `"orbit lost"` when the continued orbit is not found
+    beyond it, or `"attractor change"` when it stays stable up to `far`).
+    """
+    dtype = settings.jnp_dtype
+    base = _cast(params, dtype)
+    y0 = jnp.asarray(y0, dtype)
+    orbit0 = _margin_function(name, period, settings, newton_steps)
+    g_far, ok_far, mu_far, y_start = orbit0(base, jnp.asarray(far, dtype), y0)
+    if bool(ok_far) and float(g_far) < 0:
+        return 0.5 * (start + far), 0.5 * abs(far - start), "attractor change", complex("nan")
+    lo, hi = (start, far) if start < far else (far, start)
+    g = _bisect_function(name, period, settings, newton_steps)
+    value = float(g(base, y0, jnp.asarray(lo, dtype), jnp.asarray(hi, dtype), jnp.asarray(start, dtype), tol))
+    # The orbit just on the stable side, and just beyond: name the crossing.
+    step = tol if far > start else -tol
+    m_in, ok_in, mu_in, _ = orbit0(base, jnp.asarray(value - step, dtype), y0)
+    m_out, ok_out, mu_out, _ = orbit0(base, jnp.asarray(value + step, dtype), y0)
+    if not bool(ok_out) and bool(ok_in) and float(m_in) < -1e-3:
+        return value, tol, "orbit lost", complex(mu_in)
+    mu = complex(mu_out if bool(ok_out) else mu_in)
+    return value, tol, BIFURCATION_NAMES[int(bifurcation_type(jnp.asarray(mu)))], mu
+
+
+@functools.lru_cache(maxsize=32)
+def _margin_function(name, period, settings, newton_steps):
+    """`(params, value, y0) -> (max|mu| - 1, converged, critical multiplier, orbit)`."""
+
+    @jax.jit
+    def f(base, value, y0):
+        p = eqx.tree_at(lambda q: getattr(q, name), base, value)
+        y, mu, _, ok, _ = _orbit_one(p, y0, period, settings, 1e-10, 1e-11, newton_steps)
+        return jnp.abs(mu[0]) - 1.0, ok, mu[0], y
+
+    return f
+
+
+@functools.lru_cache(maxsize=32)
+def _bisect_function(name, period, settings, newton_steps):
+    margin = _margin_function(name, period, settings, newton_steps)
+
+    def f(base, y0, lo, hi, start, tol):
+        # Signed so that the stable side (start) is negative: the orbit not found counts
+        # as unstable.
+        def g(v, _):
+            m, ok, _, _ = margin(base, v, y0)
+            return jnp.where(ok, m, 1.0) * jnp.where(start <= lo, 1.0, -1.0)
+
+        solver = optx.Bisection(rtol=0.0, atol=tol, flip="detect")
+        sol = optx.root_find(g, solver, 0.5 * (lo + hi), options=dict(lower=lo, upper=hi), throw=False,
+                             max_steps=200)  # fmt: skip
+        return sol.value
+
+    return f
