@@ -232,3 +232,14 @@ def test_optimize_finds_a_stable_quieter_design():
     assert_allclose([m.mesh_force_rms, m.margin], [r.objective[0], r.margin[0]], rtol=1e-6)
     assert r.history[-1, 0, 0] < r.history[0, 0, 0]  # the best design's start was louder
     assert r.verified[0].startswith("period-")
+
+
+def test_stable_range_command_line_errors(capsys):
+    from gearjax.cli import main
+
+    assert main(["stable-range", "--vary", "harmonics", "--around", "1", "--bounds", "0:2"]) == 2
+    assert "not a continuous scalar parameter" in capsys.readouterr().err
+    assert main(["stable-range", "--vary", "omega", "--around", "2.4", "--bounds", "1.6-3"]) == 2
+    assert "LOW:HIGH" in capsys.readouterr().err
+    assert main(["stable-range", "--vary", "omega", "--around", "2.4", "--bounds", "2.5:3"]) == 2
+    assert "contain omega = 2.4" in capsys.readouterr().err
