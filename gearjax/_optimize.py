@@ -1037,7 +1037,8 @@ def optimize(
     history = []
     evaluations = 0
     for _ in range(steps + 1):
-        u_new, y, state, obj, margin, ok = _opt_step(loss, u, lo, hi, p, y, state, opt)
+        with jax.numpy_dtype_promotion("standard"):  # optax mixes its int32 step count with floats
+            u_new, y, state, obj, margin, ok = _opt_step(loss, u, lo, hi, p, y, state, opt)
         history.append(np.stack([np.asarray(obj), np.asarray(margin)], axis=-1))
         evaluations += len(x0)
         if len(history) <= steps:

@@ -207,8 +207,7 @@ def test_boundary_follows_the_stability_edge_of_a_grid():
     om = np.linspace(*box[0], 21)
     fe = np.linspace(*box[1], 5)
     grid = BASE.replace(omega=om[None, :], F_e=fe[:, None])
-    y0 = np.broadcast_to(gearjax.periodic_orbit(p, settings=S).y0, (5, 21, 34))
-    orbit = gearjax.periodic_orbit(grid, settings=S, y0=y0)
+    orbit = gearjax.periodic_orbit(grid, settings=S)  # each point from its own settled state
     stable = np.asarray(orbit.stable)
     cell = om[1] - om[0]
     order = np.argsort(b.points[:, 1])
