@@ -78,6 +78,21 @@ from ._presets import Calibration as Calibration
 from ._presets import Preset as Preset
 from ._presets import Regime as Regime
 from ._presets import preset as preset
+from ._optimize import OBJECTIVES as OBJECTIVES  # noqa: E402
+from ._optimize import Boundary as Boundary
+from ._optimize import OptimizeResult as OptimizeResult
+from ._optimize import OrbitMeasures as OrbitMeasures
+from ._optimize import StableInterval as StableInterval
+from ._optimize import boundary as boundary
+from ._optimize import mesh_force_rms as mesh_force_rms
+from ._optimize import optimize as optimize
+from ._optimize import orbit_measures as orbit_measures
+from ._optimize import poincare_samples as poincare_samples
+from ._optimize import separation_fraction as separation_fraction
+from ._optimize import stability_margin as stability_margin
+from ._optimize import stable_range as stable_range
+from ._optimize import steps_per_period as steps_per_period
+from ._optimize import transmission_error_rms as transmission_error_rms
 from ._run import SweepResult as SweepResult  # noqa: E402
 from ._run import analyse as analyse
 from ._run import load as load
