@@ -73,11 +73,6 @@ from ._model import energy as energy
 from ._model import mesh_deflection as mesh_deflection
 from ._model import mesh_force as mesh_force
 from ._model import vector_field as vector_field
-from ._presets import PRESETS as PRESETS  # noqa: E402
-from ._presets import Calibration as Calibration
-from ._presets import Preset as Preset
-from ._presets import Regime as Regime
-from ._presets import preset as preset
 from ._optimize import OBJECTIVES as OBJECTIVES  # noqa: E402
 from ._optimize import Boundary as Boundary
 from ._optimize import OptimizeResult as OptimizeResult
@@ -93,6 +88,11 @@ from ._optimize import stability_margin as stability_margin
 from ._optimize import stable_range as stable_range
 from ._optimize import steps_per_period as steps_per_period
 from ._optimize import transmission_error_rms as transmission_error_rms
+from ._presets import PRESETS as PRESETS  # noqa: E402
+from ._presets import Calibration as Calibration
+from ._presets import Preset as Preset
+from ._presets import Regime as Regime
+from ._presets import preset as preset
 from ._run import SweepResult as SweepResult  # noqa: E402
 from ._run import analyse as analyse
 from ._run import load as load

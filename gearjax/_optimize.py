@@ -56,7 +56,7 @@ def steps_per_period(params: GearParams, settings: SolverSettings | None = None,
 
     `n_steps` if given; otherwise the sweep's rule `settings.steps(omega)` at the
     parameters' (concrete) `omega`, the largest over a batch. Where `omega` is traced
-    (under `jax.vmap` or `jax.jit`), `settings.steps_per_period`: the sweep's count
+    (under `jax.vmap` or `jax.jit`), `settings.min_steps_per_period`: the sweep's count
     whenever $\\omega \\ge 2\\pi / (\\text{steps\\_per\\_period} \\cdot \\text{max\\_step})$
     (0.49 with the defaults); below that, pass `n_steps`.
     """
@@ -67,7 +67,7 @@ def steps_per_period(params: GearParams, settings: SolverSettings | None = None,
         return int(n_steps)
     if _is_concrete(params.omega):
         return int(np.max(np.asarray(settings.steps(np.asarray(params.omega, np.float64)))))
-    return int(settings.steps_per_period)
+    return int(settings.min_steps_per_period)
 
 
 def _steps(p: GearParams, y, h, n: int, dense: bool = False):
