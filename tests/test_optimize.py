@@ -19,7 +19,7 @@ import gearjax
 from gearjax._model import _unchecked
 from gearjax._stability import period_map
 
-S = gearjax.SolverSettings(steps_per_period=64, max_step=0.2)
+S = gearjax.SolverSettings(min_steps_per_period=64, max_step=0.2)
 N = 64
 BASE = gearjax.GearParams(eps=0.05, omega=2.4)
 # A well-damped point (critical |mu| 0.918) and one close to the period doubling at
