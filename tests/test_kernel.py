@@ -195,8 +195,8 @@ def test_a_change_to_the_model_reaches_both_steps(monkeypatch):
     before = run("fused")
     original = _model.phase_vector_field
 
-    def patched(y, p, sin_t, cos_t, wave=None):
-        out = original(y, p, sin_t, cos_t, wave)
+    def patched(y, p, sin_t, cos_t, wave=None, model="full"):
+        out = original(y, p, sin_t, cos_t, wave, model)
         return out.at[17].add(-0.3 * y[0])
 
     monkeypatch.setattr(_model, "phase_vector_field", patched)
@@ -208,8 +208,8 @@ def test_a_change_to_the_model_reaches_both_steps(monkeypatch):
 def test_unknown_primitive_falls_back_to_the_jax_step(monkeypatch):
     original = _model.phase_vector_field
 
-    def patched(y, p, sin_t, cos_t, wave=None):
-        out = original(y, p, sin_t, cos_t, wave)
+    def patched(y, p, sin_t, cos_t, wave=None, model="full"):
+        out = original(y, p, sin_t, cos_t, wave, model)
         return out.at[17].add(1e-3 * jax.lax.erf(y[0]))  # erf: not in the emitter's table
 
     monkeypatch.setattr(_model, "phase_vector_field", patched)
