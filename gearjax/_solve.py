@@ -372,7 +372,8 @@ def resolve_kernel(settings: SolverSettings, params: GearParams | None = None, d
     (once per process and model). When that check fails, a `RuntimeWarning` says why
     and the answer is `"jax"`. `kernel="fused"` on another backend raises `ValueError`.
     """
-    if settings.kernel == "jax":
+    if settings.kernel == "jax" or settings.model != "full":
+        # The generated kernel is the full model's step; reductions take the JAX step.
         return "jax"
     backend = jax.default_backend()
     if backend != "cpu":
