@@ -158,7 +158,8 @@ def test_orbit_vmap_equals_loop_and_jit_equals_eager():
     for i in range(2):
         one = gearjax.periodic_orbit(p[i], y0=y0[i])
         assert_allclose(np.asarray(batched.y0[i]), np.asarray(one.y0), atol=1e-12)
-        assert_allclose(np.asarray(batched.multipliers[i]), np.asarray(one.multipliers), atol=1e-10)
+        # As sets: the swing modes give repeated pairs, whose order among ties is arbitrary.
+        assert _match(batched.multipliers[i], one.multipliers) < 1e-10
     f = jax.jit(jax.vmap(lambda w, y: gearjax.periodic_orbit(gearjax.GearParams(omega=w), y0=y).max_multiplier))
     assert_allclose(np.asarray(f(jnp.array([2.2, 2.6]), y0)), np.asarray(batched.max_multiplier), rtol=1e-10)
 
