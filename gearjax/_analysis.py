@@ -234,12 +234,21 @@ class AnalysisOptions(NamedTuple):
     - `classify`: the [`ClassifyOptions`][] thresholds.
     - `n_lyapunov`: mesh periods of tangent integration for the Lyapunov exponent of
       points without a periodic orbit (default 100), from the sweep's final state.
+    - `solver`: how the periodic orbits are found from the sweep's final states:
+      `"chord"` (default; the monodromy matrix at the start only, then cheap
+      iterations: the start is already close to the orbit) or `"newton"` (the
+      Jacobian at every iterate).
+    - `newton_steps`: the most iterations of the solver (default 40 for the chord
+      method; about 8 suit Newton's).
+    - `max_newton_period`: the longest period shot for (default 8 mesh periods);
+      points of longer period get their exponent from tangent integration.
     """
 
     classify: ClassifyOptions = ClassifyOptions()
     n_lyapunov: int = 100
-    newton_steps: int = 8
+    newton_steps: int = 40
     max_newton_period: int = 8
+    solver: str = "chord"
 
 
 def analysis_plan(samples, status, options: AnalysisOptions = AnalysisOptions()):
@@ -290,22 +299,31 @@ def analysis_tasks(plan, omega, settings, batch_size: int = 256) -> list[tuple[s
     return tasks
 
 
+def _lanes(n: int, batch_size: int) -> int:
+    """Lanes for a batch of `n` points: a power of two from 32 (two devices' blocks of
+    the fused kernel) up to `batch_size`, so that a few compilations serve every batch
+    and a small batch does not pay for a full one."""
+    return max(min(batch_size, max(32, 1 << max(n - 1, 0).bit_length())), n)
+
+
 def run_task(kind: str, points, params, final_state, plan, *, settings, options: AnalysisOptions,
              batch_size: int, n_devices: int = 1) -> dict[str, np.ndarray]:
-    """Run one batch of [`analysis_tasks`][] (padded to `batch_size` lanes, so that every
-    batch shares one compilation). **Returns** `lyapunov`, `max_multiplier` and
-    `bifurcation` for its points (NaN and -1 where Newton did not converge)."""
+    """Run one batch of [`analysis_tasks`][] (padded to a power of two of lanes, so that
+    batches share a few compilations). **Returns** `lyapunov`, `max_multiplier` and
+    `bifurcation` for its points (NaN and -1 where the orbit was not found)."""
     from . import _stability
 
     points = np.asarray(points)
+    lanes = _lanes(len(points), batch_size)
     omega = np.broadcast_to(np.asarray(params.omega, float), (len(final_state),))[points]
     if kind == "lyapunov":
         lyap = _stability.lyapunov_of_batch(params, final_state, points, options.n_lyapunov, settings, n_devices,
-                                            pad=batch_size)  # fmt: skip
+                                            pad=lanes)  # fmt: skip
         return dict(lyapunov=lyap, max_multiplier=np.full(len(points), np.nan),
                     bifurcation=np.full(len(points), -1, np.int8))  # fmt: skip
     _, ok, mu, kind_ = _stability.orbits_of_batch(params, final_state, plan, points, settings, n_devices,
-                                                  max_steps=options.newton_steps, pad=batch_size)  # fmt: skip
+                                                  max_steps=options.newton_steps, pad=lanes,
+                                                  chord=options.solver == "chord")  # fmt: skip
     n = np.asarray(plan)[points]
     with np.errstate(divide="ignore", invalid="ignore"):
         lyap = np.where(ok, np.log(np.abs(mu)) * omega / (2 * np.pi * n), np.nan)

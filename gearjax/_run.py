@@ -493,6 +493,9 @@ def analyse(path, *, options: AnalysisOptions = AnalysisOptions(), chunk_size: i
     _enable_compilation_cache()
     _check_count("n_lyapunov", options.n_lyapunov, 1)
     _check_count("max_period", options.classify.max_period, 1)
+    _check_count("newton_steps", options.newton_steps, 1)
+    if options.solver not in ("chord", "newton"):
+        raise ValueError(f"options.solver must be 'chord' or 'newton', got {options.solver!r}")
     data = _io.read_sweep(path)
     done = data["chunk_done"]
     if not done.all():
@@ -527,6 +530,7 @@ def analyse(path, *, options: AnalysisOptions = AnalysisOptions(), chunk_size: i
     point_tasks = _analysis.analysis_tasks(point_plan, np.asarray(batch.omega), settings, max(size // n_second, 1))
     opts = {"classify": options.classify._asdict(), "n_lyapunov": options.n_lyapunov,
             "newton_steps": options.newton_steps, "max_newton_period": options.max_newton_period,
+            "solver": options.solver,
             "batch_size": size}  # fmt: skip
     second_axis = data["attrs"].get("second_axis", "") or "initial_condition"
     _io.prepare_analysis(path, options=opts, motion_names=MOTION_NAMES, n_second=n_second,

@@ -541,7 +541,7 @@ def tangent_period(
     model step, generated from its jaxpr, on groups of [`TANGENT_GROUP`][] vectors,
     the last group padded with zeros);
     otherwise `jax.jvp` of the JAX step. No status checks: a point that blows up gives
-    non-finite values.
+    non-finite values. [`map_periods`][] does several periods at once.
 
     **Arguments:**
 
@@ -553,54 +553,112 @@ def tangent_period(
 
     **Returns:** `(y1, V1)`, the state and the tangents one period later, shapes as given.
     """
-    if settings.method != "rk4":
-        raise ValueError("tangent_period integrates with fixed steps per period: settings.method must be 'rk4'")
-    if y.ndim != 2 or y.shape[-1] != N_STATE:
-        raise ValueError(f"y must have shape (batch, {N_STATE}), got {y.shape}")
     if V.ndim != 3 or V.shape[:2] != y.shape:
         raise ValueError(f"V must have shape (batch, {N_STATE}, m) with y's batch, got {V.shape} for y {y.shape}")
-    lanes, m = V.shape[0], V.shape[-1]
+    return map_periods(params, y, V, jnp.ones(y.shape[:1], jnp.int32), settings, tau0=tau0)
+
+
+def map_periods(
+    params: GearParams,
+    y: Float[Array, "batch 34"],
+    V: Float[Array, "batch 34 m"] | None,
+    n_periods: Int[Array, " batch"],
+    settings: SolverSettings = SolverSettings(),
+    *,
+    tau0: float = 0.0,
+):
+    """`n_periods[i]` mesh periods of lane `i` of a batch: the stroboscopic map
+    $P^{n_i}$ of each state, and (with `V`) its derivative applied to `m` tangent
+    vectors, $\\partial P^{n_i}/\\partial y \\, V$ (constants held fixed).
+
+    The same fixed RK4 steps as [`poincare_batch`][], in the fused kernels where
+    [`resolve_kernel`][] says so (the state alone, or the state and one tangent per
+    call, [`TANGENT_GROUP`][]), else the JAX step and `jax.jvp`. The batch is packed
+    once; lanes whose count is reached stop changing, so each lane takes exactly its
+    own periods. No status checks.
+
+    **Arguments:** `params` (leaves broadcastable to `(batch,)`), `y` `(batch, 34)`,
+    `V` `(batch, 34, m)` or None, `n_periods` `(batch,)` integers, `settings`
+    (`method="rk4"`), `tau0` the section's phase.
+
+    **Returns:** `y1`, or `(y1, V1)` when `V` is given.
+    """
+    if settings.method != "rk4":
+        raise ValueError("map_periods integrates with fixed steps per period: settings.method must be 'rk4'")
+    if y.ndim != 2 or y.shape[-1] != N_STATE:
+        raise ValueError(f"y must have shape (batch, {N_STATE}), got {y.shape}")
+    if V is not None and (V.ndim != 3 or V.shape[:2] != y.shape):
+        raise ValueError(f"V must have shape (batch, {N_STATE}, m) with y's batch, got {V.shape} for y {y.shape}")
+    lanes = y.shape[0]
+    m = 0 if V is None else V.shape[-1]
     dtype = y.dtype
     p = _cast(params.broadcast((lanes,)), dtype)
-    V = V.astype(dtype)
+    counts = jnp.broadcast_to(jnp.asarray(n_periods, jnp.int32), (lanes,))
+    V = None if V is None else V.astype(dtype)
     if resolve_kernel(settings, params, dtype, m=m) != "fused":
-        n, nmax, h, t0 = _step_plan(p, settings, tau0)
-
-        def f(yT):
-            return _period_steps(p, yT, t0, h, n, nmax)
-
-        yT = y.T
-        y1 = f(yT)
-        V1 = jax.vmap(lambda v: jax.jvp(f, (yT,), (v,))[1], in_axes=2, out_axes=2)(V.transpose(1, 0, 2))
-        return y1.T, V1.transpose(1, 0, 2)
-
+        return _map_periods_jax(p, y, V, counts, settings, tau0)
     padded = -(-lanes // _kernel.W) * _kernel.W
 
     def pad(a):
         return jnp.concatenate([a, jnp.repeat(a[-1:], padded - lanes, axis=0)])
 
-    p, y, V = jax.tree.map(pad, p), pad(y), pad(V)
+    p, y, counts = jax.tree.map(pad, p), pad(y), pad(counts)
     n, nmax, h, t0 = _step_plan(p, settings, tau0)
     c0, s0, ch, sh = phase_state(p, t0, h)
     args = (p, waveform_coefficients(p), ch, sh, h)
     layout = _kernel.Layout.of(args)
     consts = layout.constants(args, n)
+    phase = _kernel.pack(jnp.stack([c0, s0]))
+    live = counts.reshape(-1, 1, _kernel.W)  # (blocks, 1, W)
     head = jnp.concatenate([y.T, jnp.stack([c0, s0])])
+    rows = _kernel.N_ROWS_STATE
+
+    def periods(Y, step):
+        def period(k, Y):
+            # Each period starts from the exact phase, as in the sweep.
+            Z = jnp.concatenate([Y[:, :N_STATE], phase, Y[:, rows:]], axis=1)
+            Z = jax.lax.fori_loop(0, nmax, lambda i, Z: step(Z, i), Z)
+            return jnp.where(k < live, Z, Y)
+
+        return jax.lax.fori_loop(0, jnp.max(counts), period, Y)
+
+    if m == 0:
+        Y = periods(_kernel.pack(head), lambda Z, i: _kernel.fused_step(Z, consts, i, layout))
+        return _kernel.unpack(Y)[:N_STATE].T[:lanes]
     k = TANGENT_GROUP
     groups = -(-m // k)
-    V = jnp.concatenate([V, jnp.zeros((padded, N_STATE, groups * k - m), dtype)], axis=2)  # whole groups
-    y1, V1 = None, []
-    for j in range(0, groups * k, k):
-        Vk = jnp.concatenate([V[:, :, j : j + k], jnp.zeros((padded, 2, k), dtype)], axis=1)  # phase rows: 0
+    V = jnp.concatenate([pad(V), jnp.zeros((padded, N_STATE, groups * k - m), dtype)], axis=2)  # whole groups
+    # (groups, padded, 36, k): each group's tangents, with zero phase rows.
+    Vg = V.reshape(padded, N_STATE, groups, k).transpose(2, 0, 1, 3)
+    Vg = jnp.concatenate([Vg, jnp.zeros((groups, padded, 2, k), dtype)], axis=2)
+
+    def group(Vk):
         Y = _kernel.pack(jnp.concatenate([head, Vk.reshape(padded, -1).T]))
+        U = _kernel.unpack(periods(Y, lambda Z, i: _kernel.tangent_step(Z, consts, i, layout, k)))
+        return U[:N_STATE].T, U[rows:].T.reshape(padded, rows, k)[:, :N_STATE]
 
-        def body(i, Y, k=k):
-            return _kernel.tangent_step(Y, consts, i, layout, k)
+    # One group at a time (lax.map: one copy of the loop in the compiled graph).
+    ys, Vs = jax.lax.map(group, Vg)
+    V1 = Vs.transpose(1, 2, 0, 3).reshape(padded, N_STATE, groups * k)
+    return ys[0][:lanes], V1[:lanes, :, :m]
 
-        U = _kernel.unpack(jax.lax.fori_loop(0, nmax, body, Y))
-        y1 = U[:N_STATE].T if y1 is None else y1
-        V1.append(U[_kernel.N_ROWS_STATE :].T.reshape(padded, _kernel.N_ROWS_STATE, k)[:, :N_STATE])
-    return y1[:lanes], jnp.concatenate(V1, axis=2)[:lanes, :, :m]
+
+def _map_periods_jax(p, y, V, counts, settings, tau0):
+    """[`map_periods`][] with the JAX step, in the `(34, batch)` layout."""
+    n, nmax, h, t0 = _step_plan(p, settings, tau0)
+
+    def f(yT):
+        def period(k, yT):
+            return jnp.where(k < counts, _period_steps(p, yT, t0, h, n, nmax, settings.model), yT)
+
+        return jax.lax.fori_loop(0, jnp.max(counts), period, hold_state(yT, settings.model, axis=0))
+
+    yT = y.T
+    if V is None:
+        return f(yT).T
+    y1 = f(yT)
+    V1 = jax.vmap(lambda v: jax.jvp(f, (yT,), (v,))[1], in_axes=2, out_axes=2)(V.transpose(1, 0, 2))
+    return y1.T, V1.transpose(1, 0, 2)
 
 
 def poincare_point(params, y0, n_transient, n_record, settings, components=None, tau0=0.0):

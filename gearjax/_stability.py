@@ -99,6 +99,77 @@ def period_map(p: GearParams, y: Float[Array, "34"], n_periods: int | Array, set
     return jax.lax.fori_loop(0, n_periods, lambda _, y: _period_steps(p, y, t0, h, n, nmax, settings.model), y)
 
 
+def _broadcast_batched(args, batched, size):
+    """Give every unbatched leaf of `args` the leading batch axis `size`."""
+    return jax.tree.map(lambda a, b: a if b else jnp.broadcast_to(a, (size,) + jnp.shape(a)), tuple(args),
+                        tuple(batched))  # fmt: skip
+
+
+@functools.lru_cache(maxsize=32)
+def batched_map(settings: SolverSettings):
+    """`(P, tangent)`: the stroboscopic map of one point, written so that `jax.vmap`
+    over points runs the whole batch at once in the fused kernels
+    ([`gearjax.map_periods`][]) rather than lane by lane.
+
+    - `P(p, y, n)` is $P^n(y)$ (as [`period_map`][]). Its forward-mode derivative with
+      respect to `y` is the fused tangent kernel's: `jax.jvp`, `jax.jacfwd` and
+      `jax.linearize` (hence optimistix's Newton and chord solvers) work, and under
+      `jax.vmap` every tangent of every point goes into one kernel call. Derivatives
+      with respect to `p` are not taken (they are zero here: this map serves the
+      analysis of sweeps; [`period_map`][] differentiates in every argument).
+    - `tangent(p, y, V, n)` is $(P^n(y), \\partial P^n/\\partial y\\, V)$ for a frame `V`
+      `(34, m)`.
+
+    Both are `jax.custom_batching.custom_vmap` functions: the batching rule hands the
+    batch to `map_periods`; a batch of tangent vectors of one point (as `jax.jacfwd`
+    makes) is folded into the frame's columns.
+    """
+    from ._solve import map_periods
+
+    def lanes(a):
+        return jax.tree.map(lambda x: jnp.asarray(x)[None], a)
+
+    @jax.custom_batching.custom_vmap
+    def primal(p, y, n):
+        return map_periods(lanes(p), y[None], None, jnp.asarray(n)[None], settings)[0]
+
+    @primal.def_vmap
+    def _primal_rule(size, batched, p, y, n):
+        p, y, n = _broadcast_batched((p, y, n), batched, size)
+        return map_periods(p, y, None, n, settings), True
+
+    @jax.custom_batching.custom_vmap
+    def tangent(p, y, V, n):
+        y1, V1 = map_periods(lanes(p), y[None], V[None], jnp.asarray(n)[None], settings)
+        return y1[0], V1[0]
+
+    @tangent.def_vmap
+    def _tangent_rule(size, batched, p, y, V, n):
+        bp, by, bV, bn = batched
+        if not (any(jax.tree.leaves(bp)) or by or bn):
+            # Only the tangents are batched (jax.jacfwd of one point): more columns.
+            m = V.shape[-1]
+            y1, W = tangent(p, y, jnp.moveaxis(V, 0, -1).reshape(V.shape[1], m * size), n)
+            return (y1, jnp.moveaxis(W.reshape(W.shape[0], m, size), -1, 0)), (False, True)
+        p, y, V, n = _broadcast_batched((p, y, V, n), batched, size)
+        return map_periods(p, y, V, n, settings), (True, True)
+
+    @jax.custom_jvp
+    def P(p, y, n):
+        return primal(p, y, n)
+
+    @P.defjvp
+    def _P_jvp(primals, tangents):
+        p, y, n = primals
+        _, dy, _ = tangents
+        # The primal from its own call, so that jax.linearize knows it without the
+        # tangent (the tangent call recomputes the state alongside).
+        _, dP = tangent(jax.lax.stop_gradient(p), y, dy[:, None], n)
+        return primal(p, y, n), dP[:, 0]
+
+    return P, tangent
+
+
 def sharded(f: Callable, n_devices: int) -> Callable:
     """`f(*batched)`, jit-compiled, with its arguments split into `n_devices` equal
     parts along their leading axis, each run on its own device: the calls are
@@ -229,15 +300,28 @@ def _sorted_eigenvalues(m):
     return ev[order]
 
 
-def _orbit_one(p, y0, period, settings, rtol, atol, max_steps):
-    def residual(y, args):
-        return period_map(p, y, period, settings) - y
+def _orbit_one(p, y0, period, settings, rtol, atol, max_steps, fused=False, chord=False):
+    """Newton (or, with `chord`, the chord method: the Jacobian at `y0` only) on
+    $P^n(y) - y$, then the monodromy matrix at the solution. `fused`: the map of
+    [`batched_map`][] (for batches under `jax.vmap`; no derivatives in `p`)."""
+    if fused:
+        P = batched_map(settings)[0]
 
-    solver = optx.Newton(rtol=rtol, atol=atol, linear_solver=lx.LU())
+        def pmap(y):
+            return P(p, y, jnp.asarray(period, jnp.int32))
+    else:
+
+        def pmap(y):
+            return period_map(p, y, period, settings)
+
+    def residual(y, args):
+        return pmap(y) - y
+
+    solver = (optx.Chord if chord else optx.Newton)(rtol=rtol, atol=atol, linear_solver=lx.LU())
     sol = optx.root_find(residual, solver, y0, max_steps=max_steps, throw=False)
     y = sol.value
-    m = jax.jacfwd(lambda y: period_map(p, y, period, settings))(y)
-    r = jnp.max(jnp.abs(period_map(p, y, period, settings) - y))
+    m = jax.jacfwd(pmap)(y)
+    r = jnp.max(jnp.abs(pmap(y) - y))
     scale = 1.0 + jnp.max(jnp.abs(y))
     ok = (sol.result == optx.RESULTS.successful) & jnp.all(jnp.isfinite(m)) & (r <= 1e3 * atol * scale)
     return y, _sorted_eigenvalues(m), m, ok, r
@@ -320,6 +404,7 @@ def lyapunov_exponents(
     k: int = 1,
     dt: float | Array = 1.0,
     n_align: int = 0,
+    tangent: Callable[[Array, Array], tuple[Array, Array]] | None = None,
 ) -> Float[Array, " k"]:
     """The first `k` Lyapunov exponents of the map `step`, per unit of time.
 
@@ -341,6 +426,9 @@ def lyapunov_exponents(
     - `k`: how many exponents, 1 to `n`.
     - `dt`: the time one iteration spans.
     - `n_align`: tangent iterations before the averaging starts (default 0).
+    - `tangent`: optionally `(y, Q) -> (step(y), D step(y) Q)` for a frame `Q` `(n, k)`,
+      when the map has a faster way to propagate tangents than `jax.jvp` (the fused
+      tangent kernel); it must agree with `step`.
 
     **Returns:** the `k` exponents, largest first.
     """
@@ -350,7 +438,10 @@ def lyapunov_exponents(
 
     def body(i, carry):
         y, q, acc = carry
-        y1, v = jax.vmap(lambda t: jax.jvp(step, (y,), (t,)), in_axes=1, out_axes=(None, 1))(q)
+        if tangent is None:
+            y1, v = jax.vmap(lambda t: jax.jvp(step, (y,), (t,)), in_axes=1, out_axes=(None, 1))(q)
+        else:
+            y1, v = tangent(y, q)
         q1, r = jnp.linalg.qr(v)
         d = jnp.diagonal(r)
         # Keep the frame's orientation (the sign of R's diagonal); the logs see |d|.
@@ -375,7 +466,9 @@ def lyapunov(
 
     [`lyapunov_exponents`][] on the mesh-period map (the sweep's RK4 integration):
     `n_transient` mesh periods from `y0`, then `n_periods` periods with `k` tangent
-    vectors, re-orthonormalised every mesh period. Positive means chaos; zero a
+    vectors, re-orthonormalised every mesh period (the batch's integrations run
+    together in the fused kernels, [`batched_map`][]: forward-mode derivatives only,
+    and none with respect to the parameters). Positive means chaos; zero a
     neutral (quasi-periodic) direction; at a stable period-1 point the first equals
     $\\log|\\mu_1| / T$, $T = 2\\pi/\\omega$.
 
@@ -407,10 +500,14 @@ def lyapunov(
 
 @eqx.filter_jit
 def _lyapunov_batch(flat, y0, n_transient, n_periods, k, settings, n_align):
+    P, tangent = batched_map(settings)
+    one_period = jnp.asarray(1, jnp.int32)
+
     def one(p, y):
         T = 2 * jnp.pi / p.omega
-        return lyapunov_exponents(lambda y: period_map(p, y, 1, settings), y, n_transient=n_transient,
-                                  n_iter=n_periods, k=k, dt=T, n_align=n_align)  # fmt: skip
+        return lyapunov_exponents(lambda y: P(p, y, one_period), y, n_transient=n_transient, n_iter=n_periods,
+                                  k=k, dt=T, n_align=n_align,
+                                  tangent=lambda y, Q: tangent(p, y, Q, one_period))  # fmt: skip
 
     return jax.vmap(one)(flat, y0)
 
@@ -433,22 +530,27 @@ def _take(params: GearParams, idx: np.ndarray, dtype) -> GearParams:
 
 
 @functools.lru_cache(maxsize=16)
-def _orbit_batch_function(settings, n_devices, rtol, atol, max_steps):
+def _orbit_batch_function(settings, n_devices, rtol, atol, max_steps, chord):
     def f(p, y0, period):
-        y, mu, _, ok, _ = jax.vmap(lambda p, y, n: _orbit_one(p, y, n, settings, rtol, atol, max_steps))(p, y0, period)
+        def one(p, y, n):
+            return _orbit_one(p, y, n, settings, rtol, atol, max_steps, fused=True, chord=chord)
+
+        y, mu, _, ok, _ = jax.vmap(one)(p, y0, period)
         return y, ok, mu[:, 0], bifurcation_type(mu[:, 0])
 
     return sharded(f, n_devices)
 
 
 def orbits_of_batch(params, y0, period, which, settings, n_devices=1, rtol=1e-10, atol=1e-11, max_steps=40,
-                    pad=None):
-    """Newton shooting for the points `which` of a batch `(B,)`, each with its own
-    period `period[i]` (from `y0[i]`). **Returns** `(y, converged, critical multiplier,
-    its type)` for those points. `pad`: run `pad` lanes (one compilation per size)."""
+                    pad=None, chord=False):
+    """Newton shooting (or the chord method) for the points `which` of a batch `(B,)`,
+    each with its own period `period[i]` (from `y0[i]`), through [`batched_map`][]: the
+    batch's integrations run together in the fused kernels. **Returns** `(y,
+    converged, critical multiplier, its type)` for those points. `pad`: run `pad`
+    lanes (one compilation per size)."""
     dtype = settings.jnp_dtype
     idx = _pad_to(np.asarray(which), n_devices, pad)
-    f = _orbit_batch_function(settings, n_devices, rtol, atol, max_steps)
+    f = _orbit_batch_function(settings, n_devices, rtol, atol, max_steps, bool(chord))
     out = f(_take(params, idx, dtype), jnp.asarray(np.asarray(y0)[idx], dtype),
             jnp.asarray(np.asarray(period)[idx], jnp.int32))  # fmt: skip
     return tuple(np.asarray(a)[: len(which)] for a in out)
@@ -456,11 +558,14 @@ def orbits_of_batch(params, y0, period, which, settings, n_devices=1, rtol=1e-10
 
 @functools.lru_cache(maxsize=16)
 def _lyapunov_batch_function(n_periods, settings, n_devices):
+    P, tangent = batched_map(settings)
+    one_period = jnp.asarray(1, jnp.int32)
+
     def f(p, y0):
         def one(p, y):
             T = 2 * jnp.pi / p.omega
-            return lyapunov_exponents(lambda y: period_map(p, y, 1, settings), y, n_transient=0, n_iter=n_periods,
-                                      k=1, dt=T)[0]  # fmt: skip
+            return lyapunov_exponents(lambda y: P(p, y, one_period), y, n_transient=0, n_iter=n_periods, k=1, dt=T,
+                                      tangent=lambda y, Q: tangent(p, y, Q, one_period))[0]  # fmt: skip
 
         return jax.vmap(one)(p, y0)
 

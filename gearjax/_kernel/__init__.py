@@ -234,6 +234,25 @@ def traced(spec: Spec):
     return jax.make_jaxpr(g)(y, V, leaves)
 
 
+_TRACED: dict = {}
+
+
+def _model_fingerprint() -> tuple:
+    """What the traced step depends on, cheaply: the identity of every object in the
+    model's modules (a monkeypatched function changes it)."""
+    return tuple((m.__name__, k, id(v)) for m in (_model, _rk4) for k, v in vars(m).items()) + (id(model_step),)
+
+
+def traced_text(spec: Spec) -> str:
+    """`str(traced(spec))`, the key of the generated source, traced once per process
+    for each spec and state of the model's modules (tracing the tangent step and
+    printing its jaxpr take about half a second, and every call site asks)."""
+    key = (spec, _model_fingerprint())
+    if key not in _TRACED:
+        _TRACED[key] = _outside_traces(lambda: str(traced(spec)))
+    return _TRACED[key]
+
+
 def _names(prefix, shape):
     out = np.empty(shape, dtype=object)
     for k, i in enumerate(np.ndindex(shape)):
@@ -400,7 +419,7 @@ def load(spec: Spec):
         _header_checked()
     except _ffi.HeaderMismatch as e:
         raise KernelUnavailable(f"the installed jaxlib's FFI header differs from the kernel's mirrors: {e}") from e
-    key = (spec, str(traced(spec)))
+    key = (spec, traced_text(spec))
     if key not in _SOURCES:
         try:
             _SOURCES[key] = _outside_traces(module_source, spec)
@@ -530,7 +549,7 @@ def check(spec: Spec) -> None:
     and model). Raises [`KernelUnavailable`][] with the reason."""
     try:
         load(spec)
-        _outside_traces(_self_check, spec, str(traced(spec)))
+        _outside_traces(_self_check, spec, traced_text(spec))
     except KernelUnavailable:
         raise
     except Exception as e:  # noqa: BLE001 - any failure of the fast path falls back
