@@ -517,18 +517,29 @@ def _human(n: float) -> str:
 
 # Sweep files --------------------------------------------------------------------------
 _COMMITTED = ("poincare", "final_state", "status")
+#: Committed with a chunk when the file has it: the mesh periods each point ran before
+#: its recorded ones (sweeps that extend the transient of points still settling).
+_OPTIONAL = ("transient",)
+
+
+def _committed(f) -> tuple[str, ...]:
+    """The datasets a chunk's commit writes (and its checksum covers) in file `f`."""
+    return _COMMITTED + tuple(n for n in _OPTIONAL if n in f)
 
 
 def create_sweep_file(path, *, spec: dict, values: dict, y0s, n_record: int, components, n_chunks: int,
                       chunk_size: int, second_axis: str, n_second: int, base_params, settings,
                       point_chunk=None, devices: int = 1, shard=None, command_line: str | None = None,
-                      point_datasets: Mapping[str, Mapping] | None = None) -> None:
+                      point_datasets: Mapping[str, Mapping] | None = None, transient: bool = False) -> None:
     """Create an empty sweep file (NaN samples, status -1, no chunk done) with its
     whole structure: write it as `<path>.part`, allocate every byte, then rename it.
 
     `point_chunk[i]` is the chunk of point `i` (default: by position, `chunk_size` a
     chunk). `point_datasets` preallocates per-point datasets (see
-    [`add_point_datasets`][]). The caller holds the [`WriterLock`][].
+    [`add_point_datasets`][]). `transient` adds the dataset `transient` (the mesh
+    periods before the recorded ones, per point; committed with each chunk), for
+    sweeps that extend the transient of points still settling. The caller holds the
+    [`WriterLock`][].
     """
     path = Path(path)
     n_points = len(next(iter(values.values())))
@@ -580,6 +591,13 @@ def create_sweep_file(path, *, spec: dict, values: dict, y0s, n_record: int, com
             fin = _fixed_dataset(f, "final_state", shape=(n_points, *second, 34), dtype="<f8", fill=np.nan)
             fin.attrs["description"] = "full state at the end of the run (MODEL.md order)"
             fills += [("poincare", np.nan), ("final_state", np.nan), ("status", STATUS_NOT_RUN)]
+            if transient:
+                tr = _fixed_dataset(f, "transient", shape=(n_points, *second), dtype="<i4", fill=-1)
+                tr.attrs["description"] = ("mesh periods integrated before the recorded ones (the transient, "
+                                           "extended for points that were still settling); -1 not run")
+                for k, d in enumerate(("point", *second_dim)):
+                    tr.dims[k].attach_scale(scales[d])
+                fills.append(("transient", -1))
             ini = _fixed_dataset(f, "initial_state", np.asarray(y0s), dtype="<f8")
             ini.attrs["description"] = "initial state of each point and initial condition"
             for name, v in values.items():
@@ -676,8 +694,10 @@ class SweepWriter:
         with open_gearjax(path, kind="sweep") as f:
             _require_writable(f, path)
             try:
-                self.spans = {n: _Span(f[n], path) for n in (*_COMMITTED, "chunk_done", "chunk_checksum")}
+                self.committed = _committed(f)
+                self.spans = {n: _Span(f[n], path) for n in (*self.committed, "chunk_done", "chunk_checksum")}
                 done = f["chunk_done"][...]
+                self.n_transient = int(json.loads(f.attrs["n_transient"])) if "n_transient" in f.attrs else 0
             except KeyError as e:
                 raise _damaged(path, e) from None
         self.single = len(self.spans["status"].shape) == 1
@@ -696,11 +716,13 @@ class SweepWriter:
     def __exit__(self, *exc):
         self.close()
 
-    def commit(self, index: int, points, samples, final, status) -> None:
+    def commit(self, index: int, points, samples, final, status, transient=None) -> None:
         """Write chunk `index`: its point indices and arrays shaped `(k, n_second, ...)`
-        (the engine's layout; the second axis is dropped for files without one)."""
+        (the engine's layout; the second axis is dropped for files without one).
+        `transient` `(k, n_second)`, for files that have the dataset (default: the
+        sweep's `n_transient` for every point)."""
         try:
-            was_done = self._commit(int(index), points, samples, final, status)
+            was_done = self._commit(int(index), points, samples, final, status, transient)
         except OSError as e:
             raise WriteFailed(
                 f"writing chunk {index} of {self.path} failed ({e.strerror or e}); {self.n_safe} of "
@@ -710,11 +732,13 @@ class SweepWriter:
         self.n_safe += 0 if was_done else 1
         _inject_fault_after_commit()
 
-    def _commit(self, index, points, samples, final, status) -> bool:
+    def _commit(self, index, points, samples, final, status, transient=None) -> bool:
         if not 0 <= index < self.n_chunks:
             raise ValueError(f"chunk {index} is out of range: {self.path} has {self.n_chunks} chunks")
         pts = np.asarray(points, dtype=np.int64)
         arrays = [np.asarray(samples), np.asarray(final), np.asarray(status)]
+        if "transient" in self.committed:
+            arrays.append(np.full(np.shape(status), self.n_transient) if transient is None else np.asarray(transient))
         if self.single:
             arrays = [a[:, 0] for a in arrays]
         order = np.argsort(pts, kind="stable")
@@ -724,7 +748,7 @@ class SweepWriter:
         if was_done:  # a chunk redone after failing verification: not done while rewritten
             _raw_write(self.fd, b"\x00", done_span.offset + index, f"clear done flag of chunk {index}")
         crc = 0
-        for name, a in zip(_COMMITTED, arrays):
+        for name, a in zip(self.committed, arrays):
             span = self.spans[name]
             a = np.ascontiguousarray(a[order], dtype=span.dtype)
             if a.shape != (len(pts), *span.shape[1:]) or (len(pts) and not 0 <= pts[0] <= pts[-1] < span.shape[0]):
@@ -759,7 +783,7 @@ def verify_chunks(path) -> tuple[np.ndarray, list[int]]:
                 return done, []
             crcs = f["chunk_checksum"][...]
             point_chunk = f["point_chunk"][...]
-            spans = [_Span(f[n], path) for n in _COMMITTED]
+            spans = [_Span(f[n], path) for n in _committed(f)]
         except KeyError as e:
             raise _damaged(path, e) from None
     maps = [s.memmap(path) for s in spans]
@@ -812,12 +836,14 @@ def read_sweep(path, components=None, states: bool = True, damaged: str = "raise
             single = f["poincare"].ndim == 3
             fs = f["final_state"][...] if states else None
             st = f["status"][...]
+            tr = f["transient"][...] if "transient" in f else None
             ini = f["initial_state"][...] if states else None
             values = {n: f[n][...] for n in varied}
             if full and point_chunk is not None:
                 groups = _chunk_groups(point_chunk, len(done))
                 crcs = f["chunk_checksum"][...]
-                bad = [k for k in np.flatnonzero(done).tolist() if _crc((pc, fs, st), groups[k]) != int(crcs[k])]
+                arrays = (pc, fs, st) if tr is None else (pc, fs, st, tr)
+                bad = [k for k in np.flatnonzero(done).tolist() if _crc(arrays, groups[k]) != int(crcs[k])]
                 if bad and damaged == "raise":
                     raise DamagedFile(
                         f"{path} is damaged: chunk(s) {', '.join(map(str, bad))} do not match their checksums; "
@@ -836,13 +862,17 @@ def read_sweep(path, components=None, states: bool = True, damaged: str = "raise
             st[pending] = STATUS_NOT_RUN
             if fs is not None:
                 fs[pending] = np.nan
+            if tr is not None:
+                tr[pending] = -1
     # Internally every sweep has a second axis (initial conditions or directions).
     if single:
         pc, st = pc[:, None], st[:, None]
         fs = None if fs is None else fs[:, None]
+        tr = None if tr is None else tr[:, None]
     out = {
         "poincare": pc,
         "status": st,
+        "transient": tr,
         "final_state": fs,
         "initial_state": ini,
         "chunk_done": done,
@@ -856,8 +886,9 @@ def read_sweep(path, components=None, states: bool = True, damaged: str = "raise
         out["spec"] = {k: json.loads(attrs[k]) for k in ("mode", "grid_shape", "n_transient", "n_record",
                                                           "continuation", "seed", "vary")}
         out["spec"]["single"] = json.loads(attrs["single"]) if "single" in attrs else False
-        if "labels" in attrs:
-            out["spec"]["labels"] = json.loads(attrs["labels"])
+        for k in ("labels", "max_transient", "settle_extend"):
+            if k in attrs:
+                out["spec"][k] = json.loads(attrs[k])
         out["settings"] = settings_from_attrs(attrs)
     except (KeyError, ValueError, TypeError) as e:
         raise _damaged(path, e) from None
@@ -1119,7 +1150,7 @@ def merge_sweep_files(paths, output, *, overwrite: bool = False, command_line: s
                     with h5py.File(p, "r", locking=False) as f:
                         rows = np.sort(np.concatenate([groups[k] for k in np.flatnonzero(done)] or [[]])).astype(int)
                         if len(rows):
-                            for name in _COMMITTED:
+                            for name in _committed(out):
                                 out[name][rows] = f[name][rows]
                         d = np.flatnonzero(done)
                         if len(d):

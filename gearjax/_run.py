@@ -35,6 +35,9 @@ class SweepResult(eqx.Module):
     - `final_state`: `(points, 34)` (or `(points, n_ic, 34)`), the full state at the end.
     - `grid_shape`: the shape of the grid (points are in C order over it).
     - `components`: the state indices recorded; `path`: the HDF5 file, if any.
+    - `transient`: `(points,)` (or `(points, n_ic)`), the mesh periods each point ran
+      before its recorded ones, when the sweep extended the transient of points still
+      settling (`max_transient`); else None (every point ran `n_transient`).
 
     With `keep_in_memory=False` the samples live only in the file: `poincare` and
     `final_state` are `None` (read them with [`load`][]).
@@ -47,6 +50,7 @@ class SweepResult(eqx.Module):
     grid_shape: tuple = eqx.field(static=True)
     components: tuple = eqx.field(static=True)
     path: str | None = eqx.field(static=True, default=None)
+    transient: Int[Array, "points ic"] | None = None
 
 
 def _enable_compilation_cache() -> None:
@@ -161,6 +165,8 @@ def sweep(
     command_line: str | None = None,
     model: str | None = None,
     labels: Mapping[str, object] | None = None,
+    max_transient: int | None = None,
+    extend: int | None = None,
 ) -> SweepResult:
     """Integrate many parameter points at once and take their Poincare sections.
 
@@ -204,6 +210,14 @@ def sweep(
       mm (displacements in mm); `"rpm_per_omega"`, input rpm per unit of `omega`;
       `"marks"`, label to value of the varied parameter (orbit figures on the diagram);
       `"quantities"`, the state entries (or `"lam"`) to draw; `"title"`.
+    - `max_transient`: extend the transient of the points still settling (samples with
+      no period yet, whose lag-n differences shrink steadily: the analysis's "not
+      settled", [`gearjax.sample_period`][]). After each chunk, such points run on
+      from their final state, `extend` more periods (default `n_transient`) and
+      `n_record` recorded ones, until they settle or their transient would pass
+      `max_transient` mesh periods; the samples kept are the last ones, and the
+      periods each point ran go to `transient` (committed with the chunk). Default
+      None: every point runs `n_transient`. Not with `continuation`.
 
     **Returns:** a [`SweepResult`][].
 
@@ -219,6 +233,17 @@ def sweep(
     _check_count("chunk_size", chunk_size, 1)
     if not keep_in_memory and path is None:
         raise ValueError("keep_in_memory=False needs a path to stream the results to")
+    if max_transient is not None:
+        _check_count("max_transient", max_transient, 0)
+        if max_transient < n_transient:
+            raise ValueError(f"max_transient ({max_transient}) must be at least n_transient ({n_transient})")
+        if continuation:
+            raise ValueError("max_transient does not apply to a continuation sweep (each point starts from "
+                             "its neighbour)")  # fmt: skip
+        extend = n_transient if extend is None else extend
+        _check_count("extend", extend, 1)
+    elif extend is not None:
+        raise ValueError("extend is the step of max_transient: give max_transient too")
     if settings.method != "rk4":
         raise ValueError("sweep integrates with fixed steps per period: settings.method must be 'rk4'")
     if path is not None:
@@ -273,6 +298,8 @@ def sweep(
     )  # fmt: skip
     if labels is not None:
         spec["labels"] = _check_labels(labels, n_points)
+    if max_transient is not None:
+        spec["max_transient"], spec["settle_extend"] = int(max_transient), int(max(extend, 1))
     client, own_client = _connect(scheduler)
     try:
         if path is None:
@@ -286,7 +313,7 @@ def sweep(
                 second_axis="direction" if continuation else ("" if single else "initial_condition"),
                 n_second=2 if continuation else y0s.shape[1], base_params=params, settings=settings,
                 point_chunk=_point_chunks(batch, settings, chunk_size, n_points, continuation),
-                devices=n_dev, shard=shard, command_line=command_line,
+                devices=n_dev, shard=shard, command_line=command_line, transient=max_transient is not None,
             )  # fmt: skip
             with _io.SweepWriter(path) as writer:
                 return _execute(batch, y0s, values, shape, spec, comps, settings, chunk_size, n_dev, writer,
@@ -340,19 +367,38 @@ def _execute(batch, y0s, values, shape, spec, comps, settings, chunk_size, n_dev
     poincare = np.full((n_points, n_second, n_record, n_comp), np.nan) if keep else None
     final = np.full((n_points, n_second, 34), np.nan) if keep else None
     status = np.full((n_points, n_second), _io.STATUS_NOT_RUN, dtype=np.int8)
+    settling = spec.get("max_transient") is not None
+    transient = np.full((n_points, n_second), -1, np.int32) if settling else None
     if prior is not None:
         status = np.array(prior["status"])
         if keep:
             poincare, final = np.array(prior["poincare"]), np.array(prior["final_state"])
+        if settling and prior.get("transient") is not None:
+            transient = np.array(prior["transient"])
     n_chunks = -(-n_points // chunk_size)
     bar = _progress(n_points if not skip else (n_chunks - len(skip)) * chunk_size, progress, "sweep")
+    host = jax.tree.map(np.asarray, batch) if settling else None
+    lanes = -(-chunk_size * n_second // n_dev) * n_dev
 
     def on_chunk(index, idx, s, fs, st):
+        tr = None
+        if settling:  # extend the transient of the chunk's points still settling, then commit them
+            rows = np.repeat(np.asarray(idx), n_second)
+            k = len(idx)
+            s, fs, st, tr = _sweep.settle_rows(
+                jax.tree.map(lambda a: a[rows], host), s.reshape(k * n_second, *s.shape[2:]),
+                fs.reshape(k * n_second, 34), st.reshape(-1), n_transient=spec["n_transient"], n_record=n_record,
+                components=comps, settings=settings, n_devices=n_dev, max_transient=spec["max_transient"],
+                extend=spec["settle_extend"], lanes=lanes,
+            )  # fmt: skip
+            s, fs = s.reshape(k, n_second, *s.shape[1:]), fs.reshape(k, n_second, 34)
+            st, tr = st.reshape(k, n_second), tr.reshape(k, n_second)
+            transient[idx] = tr
         status[idx] = st
         if keep:
             poincare[idx], final[idx] = s, fs
         if writer is not None:
-            writer.commit(index, idx, s, fs, st)
+            writer.commit(index, idx, s, fs, st, tr)
         if bar is not None:
             bar.update(len(idx))
 
@@ -384,10 +430,11 @@ def _execute(batch, y0s, values, shape, spec, comps, settings, chunk_size, n_dev
         poincare = None if poincare is None else poincare[:, 0]
         final = None if final is None else final[:, 0]
         status = status[:, 0]
+        transient = None if transient is None else transient[:, 0]
     return SweepResult(
         poincare=poincare, values=values, status=status, final_state=final, grid_shape=tuple(shape),
         components=tuple(range(34)) if comps is None else comps,
-        path=None if writer is None else str(writer.path),
+        path=None if writer is None else str(writer.path), transient=transient,
     )  # fmt: skip
 
 
@@ -433,7 +480,7 @@ def resume(path, *, devices: int | None = None, keep_in_memory: bool = True, sch
                 if keep_in_memory:
                     prior = data
                 else:
-                    prior = {"status": data["status"]}
+                    prior = {"status": data["status"], "transient": data["transient"]}
                 return _execute(batch, data["initial_state"], values, tuple(spec["grid_shape"]), spec, comps,
                                 settings, chunk_size, n_dev, writer, progress, skip=skip, keep=keep_in_memory,
                                 scheduler=client, prior=prior)  # fmt: skip
@@ -458,12 +505,14 @@ def load(path) -> SweepResult:
     """Read a sweep file back as a [`SweepResult`][]: its committed chunks (others read
     as not run), checked against their checksums (a damaged file raises)."""
     data = _io.read_sweep(path)
-    pc, st, fs = data["poincare"], data["status"], data["final_state"]
+    pc, st, fs, tr = data["poincare"], data["status"], data["final_state"], data["transient"]
     if data["spec"].get("single"):
         pc, st, fs = pc[:, 0], st[:, 0], fs[:, 0]
+        tr = None if tr is None else tr[:, 0]
     return SweepResult(
         poincare=pc, values=data["values"], status=st, final_state=fs,
         grid_shape=tuple(data["spec"]["grid_shape"]), components=tuple(data["components"]), path=str(path),
+        transient=tr,
     )  # fmt: skip
 
 

@@ -275,3 +275,51 @@ def check_components(components) -> tuple[int, ...] | None:
 
 
 __all__ = ["make_points", "batch_params", "run_chunks", "run_continuation", "PARAM_NAMES"]
+
+
+def still_settling(samples: np.ndarray, status: np.ndarray, rtol: float) -> np.ndarray:
+    """Which rows of a chunk `(rows, n_record, n_comp)` are still settling: finished
+    well, with no period in their samples, yet lag-n differences that shrink steadily
+    ([`gearjax.sample_period`][]'s `settling`, the classes' "not settled")."""
+    from ._analysis import ClassifyOptions, sample_period
+
+    options = ClassifyOptions(rtol=rtol)
+    out = np.zeros(len(samples), bool)
+    for i, x in enumerate(samples):
+        if status[i] == 0:
+            n, settling = sample_period(x, options)
+            out[i] = n == 0 and settling > 0
+    return out
+
+
+def settle_rows(params, samples, final, status, *, n_transient, n_record, components, settings, n_devices,
+                max_transient: int, extend: int, lanes: int):
+    """Extend the transient of the rows of a chunk that are still settling.
+
+    Rows `(rows,)` of a chunk (flattened points and initial conditions, `params` with
+    `(rows,)` leaves): while some row is still settling ([`still_settling`][]) and can
+    run `extend + n_record` more periods without its transient passing
+    `max_transient`, those rows are integrated on from their final state, `extend`
+    periods then `n_record` recorded ones, in batches of `lanes` (the chunk's compiled
+    size). **Returns** `(samples, final, status, transient)`, the last the periods each
+    row ran before its recorded ones.
+    """
+    samples, final, status = np.array(samples), np.array(final), np.array(status)
+    transient = np.full(len(status), n_transient, np.int32)
+    rtol = 1e-6 if settings.dtype == "float64" else 1e-4
+    host = jax.tree.map(np.asarray, params)
+    while True:
+        todo = np.flatnonzero(still_settling(samples, status, rtol) & (transient + n_record + extend <= max_transient))
+        if not len(todo):
+            break
+        for i in range(0, len(todo), lanes):
+            rows = todo[i : i + lanes]
+            padded = np.concatenate([rows, np.full(lanes - len(rows), rows[-1])])
+            task = ChunkTask(params=jax.tree.map(lambda a: a[padded], host), y0=final[padded], n_transient=extend,
+                             n_record=n_record, components=components, settings=settings,
+                             n_devices=n_devices)  # fmt: skip
+            s, f, st = task.compute()
+            k = len(rows)
+            samples[rows], final[rows], status[rows] = s[:k], f[:k], st[:k]
+            transient[rows] += n_record + extend
+    return samples, final, status, transient

@@ -365,7 +365,8 @@ def parse_values(name: str, text: str, mode: str):
     return np.asarray(vals)
 
 
-_CONFIG_INTS = {"transient": 0, "record": 1, "samples": 1, "seed": 0, "chunk_size": 1, "ics": 1}
+_CONFIG_INTS = {"transient": 0, "record": 1, "samples": 1, "seed": 0, "chunk_size": 1, "ics": 1, "max_transient": 0,
+                "extend": 1}
 
 
 def _is_number(v) -> bool:
@@ -420,7 +421,7 @@ def _load_config(path) -> dict:
     except (OSError, UnicodeDecodeError) as e:
         raise CLIError(f"config file {p} cannot be read: {e}") from None
     known = {"vary", "set", "design", "transient", "record", "mode", "samples", "seed", "components", "chunk_size",
-             "output", "continuation", "ics", "preset", "model", "harmonics"}
+             "output", "continuation", "ics", "preset", "model", "harmonics", "max_transient", "extend"}
     unknown = sorted(set(cfg) - known)
     if unknown:
         raise CLIError(f"config file {p}: unknown key(s) {', '.join(unknown)}; known: {', '.join(sorted(known))}")
@@ -497,7 +498,7 @@ def _sweep_request(args) -> dict:
 
     req = {"vary": {}, "transient": 300, "record": 100, "mode": "grid", "samples": None,
            "seed": 0, "components": None, "chunk_size": 256, "output": "bifurcation.h5",
-           "continuation": False, "ics": 1, "labels": {}, "model": None}
+           "continuation": False, "ics": 1, "labels": {}, "model": None, "max_transient": None, "extend": None}
     cfg = _load_config(args.config) if args.config else {}
     name = args.preset or cfg.get("preset")
     if name is None and not args.vary and "vary" not in cfg:
@@ -537,7 +538,7 @@ def _sweep_request(args) -> dict:
             req["vary"][vname] = text
     for flag, key in (("transient", "transient"), ("record", "record"), ("mode", "mode"), ("samples", "samples"),
                       ("seed", "seed"), ("chunk_size", "chunk_size"), ("output", "output"), ("ics", "ics"),
-                      ("model", "model")):
+                      ("model", "model"), ("max_transient", "max_transient"), ("extend", "extend")):
         v = getattr(args, flag, None)
         if v is not None:
             req[key] = v
@@ -633,7 +634,8 @@ _RUN_FLAGS = (("vary", "--vary"), ("set", "--set"), ("mode", "--mode"), ("sample
               ("chunk_size", "--chunk-size"), ("config", "--config"), ("preset", "--preset"), ("shard", "--shard"),
               ("method", "--method"), ("steps_per_period", "--steps-per-period"), ("max_step", "--max-step"),
               ("float32", "--float32"), ("kernel", "--kernel"), ("overwrite", "--overwrite"),
-              ("design", "--design"), ("harmonics", "--harmonics"), ("model", "--model"))
+              ("design", "--design"), ("harmonics", "--harmonics"), ("model", "--model"),
+              ("max_transient", "--max-transient"), ("extend", "--extend"))
 
 _SHORT_STATUS = {-1: "not run", 0: "ok", 1: "non-finite", 2: "diverged", 3: "step limit", 4: "solver failed"}
 
@@ -689,6 +691,7 @@ def cmd_sweep(args) -> int:
                 chunk_size=int(req["chunk_size"]), settings=settings, devices=args.devices, path=out,
                 overwrite=args.overwrite, keep_in_memory=False, progress=None if not args.quiet else False,
                 scheduler=args.scheduler, shard=shard, command_line=args.command_line, labels=req["labels"] or None,
+                max_transient=req["max_transient"], extend=req["extend"],
             )  # fmt: skip
         except (ValueError, TypeError) as e:
             raise CLIError(_one_line(e)) from None
@@ -718,8 +721,14 @@ def cmd_sweep(args) -> int:
             return 1
     if not args.quiet:
         per = "" if status.ndim == 1 else f" x {status.shape[1]} {'directions' if status.shape[1] == 2 else 'runs'}"
+        extended = ""
+        if result.transient is not None:
+            tr = np.asarray(result.transient)
+            longer = tr > tr[tr >= 0].min(initial=0)
+            extended = (f"; {int(longer.sum())} transient(s) extended (up to {int(tr.max())} periods)"
+                        if longer.any() else "; no transient needed extending")  # fmt: skip
         print(f"sweep: {n_points} points{per} in {elapsed:.1f} s ({n_points / max(elapsed, 1e-9):.1f} points/s): "
-              f"{_status_counts(status)}")
+              f"{_status_counts(status)}{extended}")
         print(f"wrote {out}" + (f" and {png}" if png else ""))
     if args.strict and np.any((status != 0) & (status != _io.STATUS_NOT_RUN)):
         return 1
@@ -1054,6 +1063,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=_nonnegative_int, help="seed of the sampler and of extra initial conditions")
     p.add_argument("--transient", type=_nonnegative_int, help="mesh periods discarded (default 300)")
     p.add_argument("--record", type=_positive_int, help="mesh periods recorded (default 100)")
+    p.add_argument("--max-transient", type=_nonnegative_int, metavar="N",
+                   help="extend the transient of points still settling (no period yet, differences shrinking), "
+                        "chunk by chunk, --extend periods at a time, until they settle or their transient would "
+                        "pass N mesh periods; the periods each point ran go to the dataset `transient`")
+    p.add_argument("--extend", type=_positive_int, metavar="N",
+                   help="mesh periods added per extension with --max-transient (default: --transient)")
     p.add_argument("--components", help="record only these state entries, e.g. X,dX (default all 34)")
     p.add_argument("--ics", type=_positive_int, help="initial conditions per point (default 1)")
     p.add_argument("--continuation", action="store_true",
@@ -1146,7 +1161,7 @@ def build_parser() -> argparse.ArgumentParser:
         description=(
             "Print the intervals of a 1-D sweep where the motion is of one class (default: stable period-1 "
             "motion), like the paper's 'reasonable parameter ranges', and every change of motion along the "
-            "sweep. Where a periodic orbit loses stability, the point is refined by bisection on "
+            "sweep. Where a periodic orbit loses stability, the point is refined by multisection on "
             "max|multiplier| = 1, continuing the orbit from the neighbouring grid point, and the "
             "bifurcation is named (fold, period-doubling, Neimark-Sacker)."
         ),
@@ -1155,7 +1170,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--class", dest="motion_class", default="period-1",
                    help="the motion class of the ranges: period-N, quasi-periodic, chaotic, ... (default period-1)")
     p.add_argument("--tol", type=_positive_float, default=1e-6, help="refinement tolerance in the parameter")
-    p.add_argument("--no-refine", action="store_true", help="grid resolution only (no bisection)")
+    p.add_argument("--no-refine", action="store_true", help="grid resolution only (no refinement)")
     p.add_argument("--json", metavar="FILE", help="also write the ranges and transitions as JSON ('-': stdout)")
     p.set_defaults(func=cmd_ranges)
 

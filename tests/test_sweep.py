@@ -179,3 +179,87 @@ def test_period_classification():
     s = np.stack([p1, p2, chaos])
     assert list(distinct_points(s)) == [1, 2, 12]
     assert list(period(s)) == [1, 2, 0]
+
+
+# Extending the transient of points still settling ---------------------------------
+
+SETTLE_OMEGAS = [1.2, 1.6, 2.0, 2.8]
+SETTLE = dict(n_transient=100, n_record=32, chunk_size=2, devices=1, progress=False)
+
+
+def test_max_transient_extends_the_points_still_settling(tmp_path):
+    """Points whose samples still converge after 100 periods run on, chunk by chunk,
+    until they repeat; each point's samples equal a plain sweep with that point's
+    transient (an independent, uninterrupted integration), and the file keeps it."""
+    from gearjax._analysis import ClassifyOptions, sample_period
+
+    path = tmp_path / "settle.h5"
+    plain = sweep(GearParams(), {"omega": SETTLE_OMEGAS}, **SETTLE)
+    before = [sample_period(x, ClassifyOptions()) for x in np.asarray(plain.poincare)]
+    res = sweep(GearParams(), {"omega": SETTLE_OMEGAS}, max_transient=2000, path=path, **SETTLE)
+    after = [sample_period(x, ClassifyOptions()) for x in np.asarray(res.poincare)]
+    tr = np.asarray(res.transient)
+    assert plain.transient is None
+    settling = [n == 0 and s > 0 for n, s in before]
+    assert any(settling) and not all(settling)
+    for i, (was, now) in enumerate(zip(before, after)):
+        if settling[i]:
+            assert tr[i] > 100 and now[0] > 0  # extended, and periodic now
+        else:
+            assert tr[i] == 100 and now == was
+    for t in np.unique(tr):  # against uninterrupted runs of each transient
+        again = sweep(GearParams(), {"omega": SETTLE_OMEGAS}, **{**SETTLE, "n_transient": int(t)})
+        sel = tr == t
+        assert_allclose(np.asarray(res.poincare)[sel], np.asarray(again.poincare)[sel], rtol=1e-12, atol=1e-12)
+        assert_allclose(np.asarray(res.final_state)[sel], np.asarray(again.final_state)[sel], rtol=1e-12,
+                        atol=1e-12)  # fmt: skip
+    loaded = gearjax.load(path)
+    np.testing.assert_array_equal(loaded.transient, tr)
+    np.testing.assert_array_equal(loaded.poincare, res.poincare)
+    with h5py.File(path) as f:
+        assert f["transient"].attrs["description"].startswith("mesh periods")
+        assert f.attrs["max_transient"] == "2000"
+
+
+def test_max_transient_stops_at_its_limit():
+    res = sweep(GearParams(), {"omega": SETTLE_OMEGAS}, max_transient=150, extend=10, **SETTLE)
+    tr = np.asarray(res.transient)
+    assert tr.max() <= 150 and tr.max() > 100  # 100 + 32 + 10 = 142 ran; one more would pass 150
+    assert set(np.unique(tr)) <= {100, 142}
+
+
+@pytest.mark.parametrize(
+    "kw, match",
+    [(dict(max_transient=50), "at least n_transient"), (dict(extend=10), "give max_transient too"),
+     (dict(max_transient=500, extend=0), "extend"), (dict(max_transient=500, continuation=True), "continuation")],
+)  # fmt: skip
+def test_max_transient_bad_input(kw, match):
+    with pytest.raises(ValueError, match=match):
+        sweep(GearParams(), {"omega": SETTLE_OMEGAS}, **{**SETTLE, **kw})
+
+
+def test_max_transient_killed_run_resumes_identical(tmp_path):
+    """The transient is committed with its chunk: a run killed after its first chunk
+    and resumed gives the uninterrupted run's file, bit for bit in every dataset."""
+    import os
+    import subprocess
+    import sys
+
+    args = ["sweep", "--vary", "omega=" + ",".join(map(str, SETTLE_OMEGAS)), "--transient", "100", "--record", "32",
+            "--chunk-size", "2", "--devices", "1", "--max-transient", "2000", "--no-png", "-q"]  # fmt: skip
+
+    def cli(*extra, env=None):
+        return subprocess.run([sys.executable, "-m", "gearjax.cli", *args, *extra], capture_output=True, text=True,
+                              env={**os.environ, **(env or {})})  # fmt: skip
+
+    whole, cut = tmp_path / "whole.h5", tmp_path / "cut.h5"
+    assert cli("-o", str(whole)).returncode == 0
+    r = cli("-o", str(cut), env={"GEARJAX_FAULT_KILL_AFTER_CHUNKS": "1"})
+    assert r.returncode == -9
+    assert gearjax._io.read_sweep(cut)["chunk_done"].tolist() == [True, False]
+    r = subprocess.run([sys.executable, "-m", "gearjax.cli", "sweep", "--resume", "-o", str(cut), "--no-png", "-q"],
+                       capture_output=True, text=True)  # fmt: skip
+    assert r.returncode == 0, r.stderr
+    with h5py.File(whole) as a, h5py.File(cut) as b:
+        for name in ("poincare", "final_state", "status", "transient", "chunk_done", "chunk_checksum"):
+            np.testing.assert_array_equal(a[name][...], b[name][...], err_msg=name)
