@@ -425,8 +425,17 @@ class StableRange(NamedTuple):
     hi_end: Transition | None
 
 
-def _labels(motion, period) -> list[str]:
-    return [motion_label(m, n) for m, n in zip(motion, period)]
+def _labels(motion, period, max_multiplier=None) -> list[str]:
+    """Each point's label for ranges and transitions: its motion class, except that a
+    point still settling onto a period-n orbit that was found stable counts as that
+    orbit (the orbit exists and attracts; the sweep had not finished converging)."""
+    out = []
+    for i, (m, n) in enumerate(zip(motion, period)):
+        if (m == NOT_SETTLED and n > 0 and max_multiplier is not None and np.isfinite(max_multiplier[i])
+                and max_multiplier[i] < 1):  # fmt: skip
+            m = PERIODIC
+        out.append(motion_label(m, n))
+    return out
 
 
 def locate_transitions(params, name: str, values, motion, period, max_multiplier, final_state, *, settings,
@@ -449,16 +458,18 @@ def locate_transitions(params, name: str, values, motion, period, max_multiplier
     from . import _stability
 
     values = np.asarray(values, float)
-    labels = _labels(motion, period)
+    labels = _labels(motion, period, max_multiplier)
+    settled = np.asarray(motion) == PERIODIC
+    settled |= np.array([lab.startswith("period-") for lab in labels])
     out, brackets, where = [], [], []
     for i in range(len(values) - 1):
         if labels[i] == labels[i + 1]:
             continue
         a, b = values[i], values[i + 1]
-        stable = [motion[j] == PERIODIC and np.isfinite(max_multiplier[j]) and max_multiplier[j] < 1
+        stable = [settled[j] and np.isfinite(max_multiplier[j]) and max_multiplier[j] < 1
                   for j in (i, i + 1)]  # fmt: skip
         if not refine or not any(stable):
-            kind = "attractor change" if all(motion[j] == PERIODIC for j in (i, i + 1)) else "class change"
+            kind = "attractor change" if all(settled[j] for j in (i, i + 1)) else "class change"
             out.append(Transition(0.5 * (a + b), 0.5 * (b - a), labels[i], labels[i + 1], kind, complex("nan")))
             continue
         side = i if stable[0] else i + 1  # continue the stable orbit into the cell
@@ -483,7 +494,7 @@ def stable_ranges(params, name: str, values, motion, period, max_multiplier, fin
     **Returns:** a list of [`StableRange`][], in increasing order.
     """
     values = np.asarray(values, float)
-    labels = _labels(motion, period)
+    labels = _labels(motion, period, max_multiplier)
     if motion_class not in set(labels) | {"period-1"} and not motion_class.startswith("period-") \
             and motion_class not in MOTION_NAMES:
         raise ValueError(f"unknown motion class {motion_class!r}; classes: period-N, {', '.join(MOTION_NAMES[1:])}")

@@ -202,3 +202,19 @@ def test_analyse_bad_input(tmp_path, analysed):
     r = run("analyse", str(analysed[0]), "--max-period", "0")
     assert r.returncode != 0 and "max-period" in r.stderr
     assert analysed[0].read_bytes() == before
+
+
+def test_points_still_settling_onto_a_stable_orbit_join_its_range():
+    """A point classed "not settled" whose approached period-1 orbit was found stable
+    belongs to the period-1 range (the orbit exists and attracts); one whose orbit is
+    unstable, or that approaches nothing found, splits it."""
+    P, N, C = gearjax._analysis.PERIODIC, gearjax._analysis.NOT_SETTLED, gearjax._analysis.CHAOTIC
+    values = np.arange(7.0)
+    motion = np.array([P, N, P, P, N, C, P])
+    period = np.array([1, 1, 1, 1, 1, 0, 1])
+    mu = np.array([0.5, 0.6, 0.7, 0.8, 1.2, np.nan, 0.5])
+    kw = dict(settings=gearjax.SolverSettings(), refine=False)
+    ranges = gearjax.stable_ranges(gearjax.GearParams(), "omega", values, motion, period, mu, np.zeros((7, 34)),
+                                   **kw)  # fmt: skip
+    assert [(r.lo, r.hi, r.n_points) for r in ranges] == [(0.0, 3.5, 4), (5.5, 6.0, 1)]
+    assert ranges[0].hi_end.left == "period-1" and ranges[0].hi_end.right == "not settled"
