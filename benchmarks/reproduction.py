@@ -10,11 +10,14 @@ samples of (X, X'), and compares with the preset's `stated` regimes. Writes
     python -m benchmarks.reproduction              # about 5 minutes on 2 cores
     python -m benchmarks.reproduction --points 100 --quick
 
-The classes (until the analysis issue's motion classes land): `P<k>`, period k at a
-tolerance of 1e-3 of the range of the diagram (or of the orbit); `QP<k>`, no period
-at that tolerance but period k <= 8 at 3e-2 (a cloud in k places: the paper's
-"quasi-period-k" motion); `NP`, no period up to 32 at either tolerance
-(quasi-periodic or chaotic; the two are not told apart without Lyapunov exponents).
+The classes are the analysis's (`gearjax.analyse_points`: Poincare samples, Floquet
+multipliers and the largest Lyapunov exponent, ``docs/analysis.md``): `period-k`
+(a point still settling onto a stable period-k orbit counts as that orbit, as in
+`gearjax ranges`), `quasi-periodic`, `chaotic`, `not settled`, `diverged`, `failed`. The
+paper's "quasi-period-k" (a cloud in k places) is a quasi-periodic point whose samples
+repeat with period k <= 8 at 3e-2 of the diagram's range. Each diagram also gets the
+stable period-1 ranges of `gearjax.stable_ranges` (each end located to 1e-6 and
+named), the numbers behind `gearjax ranges`.
 """
 
 from __future__ import annotations
@@ -32,21 +35,23 @@ from gearjax._presets import BIFURCATION_PRESETS, ORBIT_PRESETS
 RESULTS = Path(__file__).parent / "results"
 
 
-def classify(samples, scale):
-    """Classes of Poincare samples `(points, n_record, 2)` (see the module docstring)."""
-    fine = gearjax.period(samples, rtol=1e-3, scale=scale)
-    coarse = gearjax.period(samples, rtol=3e-2, scale=scale, max_period=8)
+def classify(params, res, scale, model):
+    """The analysis's label of every point of a sweep result (see the module
+    docstring), and the analysis itself."""
+    from gearjax._analysis import _labels
+
+    samples = np.asarray(res.poincare)
+    flat = samples.reshape((-1,) + samples.shape[-2:])
+    settings = gearjax.SolverSettings(model=model or "full")
+    an = gearjax.analyse_points(params, flat, np.asarray(res.final_state).reshape(-1, 34),
+                                np.asarray(res.status).reshape(-1), settings=settings,
+                                n_devices=len(gearjax._jax.devices()))  # fmt: skip
+    labels = _labels(an["motion"], an["motion_period"], an["max_multiplier"])
+    coarse = gearjax.period(flat[..., :2], rtol=3e-2, scale=scale, max_period=8)
     out = []
-    for k, kc, s in zip(fine, coarse, samples):
-        if not np.all(np.isfinite(s)):
-            out.append("failed")
-        elif k:
-            out.append(f"P{k}")
-        elif kc:
-            out.append(f"QP{kc}")
-        else:
-            out.append("NP")
-    return out
+    for lab, kc in zip(labels, coarse):
+        out.append(f"quasi-period-{kc}" if lab == "quasi-periodic" and kc > 1 else lab)
+    return out, an
 
 
 def agrees(stated: str, found: str) -> bool | None:
@@ -55,14 +60,18 @@ def agrees(stated: str, found: str) -> bool | None:
     takes `NP` or `QP<k>`."""
     if stated in ("jump", "decreasing", "wider"):
         return None
+    if found in ("not settled", "not analysed"):
+        return False
     if stated == "periodic":
-        return found.startswith("P")
+        return found.startswith("period-")
     if stated == "chaos":
-        return found == "NP"
+        return found == "chaotic"
     if stated in ("QP", "unstable"):
-        return found == "NP" or found.startswith("QP")
+        return not found.startswith("period-") and found not in ("diverged", "failed")
     if stated.startswith("QP"):
-        return found == stated
+        return found == f"quasi-period-{stated[2:]}"
+    if stated.startswith("P"):
+        return found == f"period-{stated[1:]}"
     return found == stated
 
 
@@ -78,7 +87,7 @@ def diagram_statement(r, values, s, classes, bearings, other):
         n = max(1, len(values) // 5)
         return bool(yb[-n:].max() < 0.2 * yb[:n].max() and xb.max() < yb.max())
     if r.motion == "wider":
-        return bool(np.mean([c == "P1" for c in classes]) > np.mean([c == "P1" for c in other]))
+        return bool(np.mean([c == "period-1" for c in classes]) > np.mean([c == "period-1" for c in other]))
     return None
 
 
@@ -98,7 +107,16 @@ def run_bifurcation(name, n_points, quick, done=None):
     s = np.asarray(res.poincare)[..., :2]
     ok = np.all(np.isfinite(s.reshape(len(s), -1)), axis=1)
     scale = np.maximum(np.ptp(s[ok].reshape(-1, 2), axis=0), 1e-12) if ok.any() else np.ones(2)
-    classes = classify(s, scale)
+    batch = gearjax._sweep.batch_params(pr.params, pr.vary)
+    classes, an = classify(batch, res, scale, pr.model)
+    t_an = time.perf_counter() - t - elapsed
+    settings = gearjax.SolverSettings(model=pr.model or "full")
+    ranges = gearjax.stable_ranges(pr.params, vname, values, an["motion"], an["motion_period"], an["max_multiplier"],
+                                   np.asarray(res.final_state), settings=settings,
+                                   n_devices=len(gearjax._jax.devices()))  # fmt: skip
+    found_ranges = [dict(lo=r.lo, hi=r.hi, n_points=r.n_points,
+                         lo_end=None if r.lo_end is None else r.lo_end.kind,
+                         hi_end=None if r.hi_end is None else r.hi_end.kind) for r in ranges]  # fmt: skip
     rows = []
     for r in pr.stated:
         if r.motion in ("jump", "decreasing", "wider"):
@@ -118,7 +136,8 @@ def run_bifurcation(name, n_points, quick, done=None):
         rows.append(dict(lo=r.lo, hi=r.hi, stated=r.motion, text=r.text, found=counts, agree=share))
     return dict(name=name, figure=pr.figure, varied=vname, values=values.tolist(), classes=classes, rows=rows,
                 amplitude=np.nanmax(np.abs(s[..., 0]), axis=1).tolist(), seconds=elapsed, n_transient=nt,
-                n_record=nr)
+                n_record=nr, ranges=found_ranges, analysis_seconds=t_an,
+                ranges_seconds=time.perf_counter() - t - elapsed - t_an)
 
 
 def run_orbits(n_transient, quick):
@@ -137,12 +156,17 @@ def run_orbits(n_transient, quick):
         values = np.array([pr.value for pr in presets])
         res = gearjax.sweep(base, {varied: values}, mode="paired", n_transient=n_transient, n_record=nr,
                             components=["X", "dX"], progress=False, model=presets[0].model)
+        batch = gearjax._sweep.batch_params(base, {varied: values})
+        scales = []
         for k, pr in enumerate(presets):
-            s = np.asarray(res.poincare[k : k + 1])
             orbit = gearjax.simulate(pr.params, n_periods=4, y0=np.asarray(res.final_state[k]),
                                      samples_per_period=64, model=pr.model)
-            scale = np.maximum(np.ptp(np.asarray(orbit.ys)[:, [0, 17]], axis=0), 1e-12)
-            found = classify(s, scale)[0]
+            scales.append(np.maximum(np.ptp(np.asarray(orbit.ys)[:, [0, 17]], axis=0), 1e-12))
+        labels, _ = classify(batch, res, np.max(scales, axis=0), presets[0].model)
+        for k, pr in enumerate(presets):
+            s = np.asarray(res.poincare[k : k + 1])
+            scale = scales[k]
+            found = labels[k]
             stated = pr.stated[0].motion if pr.stated else ""
             out[pr.name] = dict(figure=pr.figure, varied=pr.varied, value=pr.value, stated=stated, found=found,
                                 agree=agrees(stated, found) if stated else None,
@@ -179,6 +203,9 @@ def markdown(report) -> str:
         lines += [f"### {b['figure']} (`{name}`): {hits} of {n} reproduced", "",
                   "| the paper states | where | diagram (300 + 100 periods) | orbit preset (1000 + 128) | reproduced |",
                   "|---|---|---|---|---|"]
+        ranges = "; ".join(f"({r['lo']:.6g}, {r['hi']:.6g}) [{r['n_points']} pts; {r['lo_end'] or 'end'} / "
+                           f"{r['hi_end'] or 'end'}]" for r in b.get("ranges", []) if r["n_points"] >= 3)
+        lines[-2:-2] = [f"gearjax ranges, stable period-1 (3 points or more): {ranges or 'none'}", ""]
         for row in b["rows"]:
             v = b["varied"]
             where = f"{v} = {row['lo']:g}" if row["lo"] == row["hi"] else f"{v} in ({row['lo']:g}, {row['hi']:g})"

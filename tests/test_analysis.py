@@ -164,6 +164,7 @@ def test_ranges_locates_the_stability_loss(analysed, tmp_path):
         assert not bool(mo.stable)
 
 
+@pytest.mark.slow
 def test_analyse_resumes_after_a_kill(tmp_path):
     out = tmp_path / "k.h5"
     r = run("sweep", "--vary", "omega=0.4:2.6:10", "--transient", "30", "--record", "40", "--no-png", "-q",

@@ -114,6 +114,7 @@ def test_bad_input_one_line_and_no_file(args, fragment, tmp_path):
     assert list(tmp_path.iterdir()) == []
 
 
+@pytest.mark.slow
 def test_missing_and_foreign_files(tmp_path):
     r = run("info", str(tmp_path / "none.h5"))
     assert r.returncode != 0 and "no such file" in r.stderr and len(r.stderr.strip().splitlines()) == 1
@@ -131,6 +132,7 @@ def test_missing_and_foreign_files(tmp_path):
     assert r.returncode != 0 and "not a gearjax file" in r.stderr
 
 
+@pytest.mark.slow
 def test_sigkill_then_resume_equals_uninterrupted(tmp_path):
     """SIGKILL after the 3rd of 12 chunks (a fault injected at a fixed point, no timing),
     then --resume: bit-identical to an uninterrupted run."""

@@ -43,6 +43,7 @@ def test_shards_then_merge_equal_single_process(single, tmp_path):
     assert np.all(merged.status == 0)
 
 
+@pytest.mark.slow
 def test_merge_cli_and_mismatch(tmp_path):
     env_cmd = [sys.executable, "-m", "gearjax.cli"]
     common = ["sweep", "--vary", "omega=1:2:4", "--transient", "2", "--record", "2", "--chunk-size", "1",

@@ -90,6 +90,7 @@ def test_design_sweep_converts_each_point():
         design_sweep(d, "z1", [30, 31])
 
 
+@pytest.mark.slow
 def test_cli_si_inputs_and_design_sweep(tmp_path):
     """--design and --vary over a design field: each point through GearDesign; the file
     keeps the SI axis for its plot."""
@@ -128,6 +129,7 @@ def test_cli_toml_design_harmonics_and_model(tmp_path):
     assert np.all(data["poincare"][..., 1:17] == 0)
 
 
+@pytest.mark.slow
 def test_cli_presets_run(tmp_path):
     """A bifurcation preset at reduced size keeps its operating point and marks; an orbit
     preset runs and names its motion; the wrong command for a preset is a one-line error."""
