@@ -7,7 +7,7 @@ samples of (X, X'), and compares with the preset's `stated` regimes. Writes
 `benchmarks/results/reproduction_literal.json` and prints one table per figure
 (the source of ``docs/reproduction.md``).
 
-    python -m benchmarks.reproduction              # about 5 minutes on 2 cores
+    python -m benchmarks.reproduction              # about 14 minutes on 2 cores
     python -m benchmarks.reproduction --points 100 --quick
 
 The classes are the analysis's (`gearjax.analyse_points`: Poincare samples, Floquet
