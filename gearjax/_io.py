@@ -469,6 +469,22 @@ def writer_of(path) -> dict | None:
     return info
 
 
+def check_output_path(path) -> Path:
+    """`path` as a `Path`, checked as a place to write a gearjax file before any work:
+    named `.h5`/`.hdf5`, not a directory, in a directory that exists and is writable.
+    Raises `ValueError`, `IsADirectoryError`, `FileNotFoundError` or `PermissionError`."""
+    path = Path(path)
+    if path.suffix not in (".h5", ".hdf5"):
+        raise ValueError(f"the output must be an .h5 or .hdf5 file, got {str(path)!r}")
+    if path.is_dir():
+        raise IsADirectoryError(f"{path} is a directory")
+    if not path.parent.is_dir():
+        raise FileNotFoundError(f"directory {path.parent} does not exist")
+    if not os.access(path.parent, os.W_OK):
+        raise PermissionError(f"cannot write in {path.parent} (read-only or not permitted)")
+    return path
+
+
 def check_new_output(path, *, overwrite: bool = False) -> None:
     """Refuse to replace an existing file unless `overwrite` (call with the lock held)."""
     path = Path(path)

@@ -247,15 +247,7 @@ def sweep(
     if settings.method != "rk4":
         raise ValueError("sweep integrates with fixed steps per period: settings.method must be 'rk4'")
     if path is not None:
-        path = Path(path)
-        if path.suffix not in (".h5", ".hdf5"):
-            raise ValueError(f"the sweep file must be named .h5 or .hdf5, got {str(path)!r}")
-        if path.is_dir():
-            raise IsADirectoryError(f"{path} is a directory")
-        if not path.parent.is_dir():
-            raise FileNotFoundError(f"directory {path.parent} does not exist")
-        if not os.access(path.parent, os.W_OK):
-            raise PermissionError(f"cannot write in {path.parent} (read-only or not permitted)")
+        path = _io.check_output_path(path)
     comps = _sweep.check_components(components)
     n_ic = 1 if y0 is None or np.ndim(y0) < 2 else int(np.shape(y0)[-2])
     check_size(_planned_points(vary, mode, n_samples), n_ic=n_ic, n_second=2 if continuation else n_ic,

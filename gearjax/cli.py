@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import os
 import sys
 import time
 from pathlib import Path
@@ -433,16 +432,12 @@ def _load_config(path) -> dict:
 
 
 def _h5_path(text) -> Path:
-    out = Path(text)
-    if out.suffix not in (".h5", ".hdf5"):
-        raise CLIError(f"-o {text}: the output must be an .h5 or .hdf5 file")
-    if out.is_dir():
-        raise CLIError(f"-o {text}: is a directory")
-    if not out.parent.is_dir():
-        raise CLIError(f"directory {out.parent} does not exist")
-    if not os.access(out.parent, os.W_OK):
-        raise CLIError(f"cannot write in {out.parent} (read-only or not permitted)")
-    return out
+    from . import _io
+
+    try:
+        return _io.check_output_path(text)
+    except (ValueError, OSError) as e:
+        raise CLIError(f"-o {text}: {e}") from None
 
 
 def _png_path(text) -> Path:
