@@ -20,7 +20,7 @@ import gearjax
 from gearjax import GearParams, SolverSettings, _io, _kernel, _model
 from gearjax._kernel import _ffi
 from gearjax._model import default_state, waveform_coefficients
-from gearjax._solve import phase_state, poincare_batch, resolve_kernel, tangent_period
+from gearjax._solve import _layout, phase_state, poincare_batch, resolve_kernel, tangent_period
 
 CPU = jax.default_backend() == "cpu"
 pytestmark = pytest.mark.skipif(not (CPU and _kernel.available()), reason="the fused kernel needs numba on a CPU")
@@ -220,6 +220,30 @@ def test_unknown_primitive_falls_back_to_the_jax_step(monkeypatch):
         s, _, st = poincare_batch(p, default_state(p), 2, 1, SolverSettings())
     ref, _, _ = poincare_batch(p, default_state(p), 2, 1, SolverSettings(kernel="jax"))
     assert_array_equal(np.asarray(s), np.asarray(ref))
+
+
+def test_traced_text_keeps_its_keys_ids_alive(monkeypatch):
+    # CI once failed the test above: its patch was given the id of an earlier test's
+    # patch, collected by then, and the trace cache (keyed by the model's ids) returned
+    # the earlier jaxpr. An entry must keep the objects of its key alive, so that no
+    # new object can take one of its ids.
+    import gc
+    import weakref
+
+    spec = _kernel.Spec(_layout(GearParams(), jnp.float64), 0)
+    original = _model.phase_vector_field
+
+    def patched(y, p, sin_t, cos_t, wave=None, model="full"):
+        return original(y, p, sin_t, cos_t, wave, model).at[17].add(0.7 * jnp.sin(y[0]))
+
+    monkeypatch.setattr(_model, "phase_vector_field", patched)
+    assert "0.7" in _kernel.traced_text(spec)
+    monkeypatch.undo()  # restores the model and forgets the patch
+    alive = weakref.ref(patched)
+    del patched
+    gc.collect()
+    assert alive() is not None
+    assert "0.7" not in _kernel.traced_text(spec)
 
 
 def test_self_check_mismatch_falls_back(monkeypatch, tmp_path):

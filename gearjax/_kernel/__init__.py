@@ -237,20 +237,26 @@ def traced(spec: Spec):
 _TRACED: dict = {}
 
 
-def _model_fingerprint() -> tuple:
-    """What the traced step depends on, cheaply: the identity of every object in the
-    model's modules (a monkeypatched function changes it)."""
-    return tuple((m.__name__, k, id(v)) for m in (_model, _rk4) for k, v in vars(m).items()) + (id(model_step),)
+def _model_objects() -> tuple:
+    """What the traced step depends on: every object in the model's modules (a
+    monkeypatched function changes it)."""
+    return tuple((m.__name__, k, v) for m in (_model, _rk4) for k, v in vars(m).items()) + (model_step,)
 
 
 def traced_text(spec: Spec) -> str:
     """`str(traced(spec))`, the key of the generated source, traced once per process
     for each spec and state of the model's modules (tracing the tangent step and
-    printing its jaxpr take about half a second, and every call site asks)."""
-    key = (spec, _model_fingerprint())
+    printing its jaxpr take about half a second, and every call site asks).
+
+    The cache is keyed by the objects' ids, and each entry holds the objects
+    themselves, so that no id in a live key can be reused by a new object (a patched
+    function made after an earlier patch was collected would otherwise hit the old
+    entry)."""
+    objects = _model_objects()
+    key = (spec, tuple((name, k, id(v)) for name, k, v in objects[:-1]) + (id(objects[-1]),))
     if key not in _TRACED:
-        _TRACED[key] = _outside_traces(lambda: str(traced(spec)))
-    return _TRACED[key]
+        _TRACED[key] = (_outside_traces(lambda: str(traced(spec))), objects)
+    return _TRACED[key][0]
 
 
 def _names(prefix, shape):
