@@ -211,6 +211,50 @@ def read_orbit(path) -> dict:
     return out
 
 
+def write_result(path, kind: str, params, settings, arrays: Mapping[str, object], attrs: Mapping[str, object], *,
+                 command_line: str | None = None) -> None:
+    """Write a result file of `kind` ("boundary", "optimize"), atomically: the common
+    header, the scalar `attrs` (JSON-encoded when not a number or a string) and the
+    `arrays` (a name with "/" makes groups, e.g. "after/ys")."""
+    path = Path(path)
+    tmp = _part(path)
+    try:
+        with h5py.File(tmp, "w") as f:
+            _write_header(f, kind, params, settings, command_line=command_line)
+            for k, v in attrs.items():
+                f.attrs[k] = v if isinstance(v, str | int | float | np.number) else json.dumps(v)
+            for k, v in arrays.items():
+                a = np.asarray(v)
+                if a.dtype.kind in "US":
+                    a = a.astype(h5py.string_dtype())
+                f.create_dataset(k, data=a)
+        _publish(tmp, path)
+    except OSError:
+        tmp.unlink(missing_ok=True)
+        raise
+
+
+def read_result(path, kind: str) -> dict:
+    """Read a file written by [`write_result`][]: `arrays` (name to array, groups
+    flattened with "/"), `attrs`, `params` (a `GearParams`) and `settings`."""
+    with open_gearjax(path, kind=kind) as f:
+        try:
+            arrays = {}
+
+            def take(name, obj):
+                if isinstance(obj, h5py.Dataset):
+                    a = obj[...]
+                    arrays[name] = a.astype(str) if a.dtype.kind == "O" else a
+
+            f.visititems(take)
+            attrs = dict(f.attrs)
+            params = GearParams(**params_from_attrs(attrs))
+            settings = settings_from_attrs(attrs)
+        except (KeyError, OSError, TypeError, ValueError) as e:
+            raise _damaged(path, e) from None
+    return {"arrays": arrays, "attrs": attrs, "params": params, "settings": settings}
+
+
 def _damaged(path, e: BaseException) -> DamagedFile:
     text = str(e.args[0]) if isinstance(e, KeyError) and e.args else str(e)
     if isinstance(e, KeyError) and "doesn't exist" not in text:
@@ -253,7 +297,7 @@ def open_gearjax(path, kind: str | None = None) -> h5py.File:
 
 
 def file_kind(path) -> str:
-    """`"sweep"` or `"orbit"`, checking that `path` is a gearjax file."""
+    """`"sweep"`, `"orbit"`, `"boundary"` or `"optimize"`, checking that `path` is a gearjax file."""
     with open_gearjax(path) as f:
         return str(f.attrs["kind"])
 
@@ -942,9 +986,13 @@ def summary(path) -> dict:
                 out["ranges"] = {n: (float(np.min(f[n])), float(np.max(f[n]))) for n in varied}
                 out["poincare_shape"] = tuple(f["poincare"].shape)
                 out["state_names"] = json.loads(f["state"].attrs["names"])
-            else:
+            elif out["kind"] == "orbit":
                 out["n_samples"] = int(f["ys"].shape[0])
                 out["n_periods"] = int(f["poincare"].shape[0])
+            else:
+                out["datasets"] = {}
+                f.visititems(lambda k, o: out["datasets"].__setitem__(k, tuple(o.shape))
+                             if isinstance(o, h5py.Dataset) else None)  # fmt: skip
         except (KeyError, OSError, ValueError) as e:
             raise _damaged(path, e) from None
     if out["kind"] == "sweep":

@@ -26,7 +26,9 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+import json
 import math
+import time
 
 import equinox as eqx
 import jax
@@ -700,6 +702,13 @@ class Boundary:
     - `stop`: why the trace ended, in each direction from the start (`"bounds"`: the
       box's edge; `"closed"`: back at the start; `"max_points"`; `"lost"`: the
       corrector failed at the smallest step), as `"backward / forward"`.
+    - `bounds`: `(2, 2)`, the box traced in; `period`: the orbit's period;
+      `params`, `settings`: the starting point and the integration; `seconds`: the
+      wall time of the trace.
+
+    `save(path)` writes it to HDF5 (kind `"boundary"`, ``docs/hdf5.md``) and
+    `Boundary.load(path)` reads it back; `gearjax plot` draws it, over the class map of
+    an analysed 2-D sweep with `--over`.
     """
 
     names: tuple[str, str]
@@ -710,6 +719,41 @@ class Boundary:
     evaluations: int
     integrations: int
     stop: str
+    bounds: np.ndarray | None = None
+    period: int = 1
+    params: GearParams | None = None
+    settings: SolverSettings | None = None
+    seconds: float = float("nan")
+
+    def save(self, path, *, overwrite: bool = False, command_line: str | None = None) -> None:
+        """Write the boundary to the HDF5 file `path` (`.h5`/`.hdf5`; an existing file
+        only with `overwrite`)."""
+        from . import _io
+
+        path = _io.check_output_path(path)
+        _io.check_new_output(path, overwrite=overwrite)
+        arrays = {"points": self.points, "multipliers": self.multipliers, "margins": self.margins,
+                  "kinds": np.array(self.kinds, dtype=object).astype(str), "bounds": self.bounds}  # fmt: skip
+        attrs = {"names": list(self.names), "evaluations": int(self.evaluations), "period": int(self.period),
+                 "integrations": int(self.integrations), "stop": self.stop, "seconds": float(self.seconds)}  # fmt: skip
+        _io.write_result(path, "boundary", self.params or GearParams(), self.settings or SolverSettings(), arrays,
+                         attrs, command_line=command_line)  # fmt: skip
+
+    @classmethod
+    def load(cls, path) -> "Boundary":
+        """Read a boundary file written by `save`."""
+        from . import _io
+
+        r = _io.read_result(path, "boundary")
+        a, at = r["arrays"], r["attrs"]
+        try:
+            return cls(names=tuple(json.loads(at["names"])), points=a["points"], multipliers=a["multipliers"],
+                       kinds=tuple(str(k) for k in a["kinds"]), margins=a["margins"],
+                       evaluations=int(at["evaluations"]), integrations=int(at["integrations"]), stop=str(at["stop"]),
+                       bounds=a["bounds"], period=int(at["period"]), params=r["params"], settings=r["settings"],
+                       seconds=float(at["seconds"]))  # fmt: skip
+        except KeyError as e:
+            raise _io.DamagedFile(f"{path} is damaged or incomplete: {e} is missing") from None
 
 
 @eqx.filter_jit
@@ -767,6 +811,7 @@ def boundary(
     """
     from ._model import SCALAR_NAMES
 
+    t_start = time.perf_counter()
     if not (isinstance(names, tuple | list) and len(names) == 2 and names[0] != names[1]):
         raise ValueError(f"names must be two different parameter names, got {names!r}")
     for k in names:
@@ -837,28 +882,50 @@ def boundary(
         g = dm * scale
         return np.array([-g[1], g[0]]) / np.linalg.norm(g)
 
+    def outside(x):
+        return bool(np.any(x < box[:, 0] - 1e-9 * scale) or np.any(x > box[:, 1] + 1e-9 * scale))
+
+    def to_edge(x, y, dy, beyond):
+        """Where the curve leaves the box, between `x` (inside) and `beyond`: the
+        coordinate that leaves first is held at its edge and the other corrected."""
+        d = beyond - x
+        with np.errstate(divide="ignore", invalid="ignore"):
+            frac = np.where(d > 0, (box[:, 1] - x) / d, np.where(d < 0, (box[:, 0] - x) / d, np.inf))
+        k = int(np.argmin(frac))
+        if frac[k] < 1e-9:  # already on the edge
+            return None
+        xe = x + min(frac[k], 1.0) * d
+        xe[k] = box[k, 1] if d[k] > 0 else box[k, 0]
+        got = correct(xe, np.eye(2)[k], y, dy, x)
+        return None if got is None or outside(got[0]) else got
+
     def trace(start, sign, limit):
         x, m, dm, y, dy, mu = start
         t, h = sign * tangent(dm), h0
         pts, mus, margins = [], [], []
+
+        def add(got):
+            pts.append(got[0].copy())
+            mus.append(got[5])
+            margins.append(got[1])
+
         while len(pts) < limit:
-            xp = np.clip(x + h * t * scale, box[:, 0], box[:, 1])
-            if np.allclose(xp, x, rtol=0, atol=1e-12):
+            xp = x + h * t * scale
+            got = None if outside(xp) else correct(xp, t, y, dy, x)
+            if outside(xp) or (got is not None and outside(got[0])):
+                edge = to_edge(x, y, dy, xp if got is None else got[0])
+                if edge is not None:
+                    add(edge)
                 return pts, mus, margins, "bounds"
-            got = correct(xp, t, y, dy, x)
             if got is None:
                 h /= 2
                 if h < 1e-6:
                     return pts, mus, margins, "lost"
                 continue
-            if np.any(got[0] < box[:, 0] - 1e-9 * scale) or np.any(got[0] > box[:, 1] + 1e-9 * scale):
-                return pts, mus, margins, "bounds"
             x, m, dm, y, dy, mu = got
             t_new = tangent(dm)
             t = t_new if t_new @ t >= 0 else -t_new
-            pts.append(x.copy())
-            mus.append(mu)
-            margins.append(m)
+            add(got)
             h = min(1.5 * h, 0.2)
             if len(pts) > 3 and np.linalg.norm((x - start[0]) / scale) < 0.5 * h:
                 return pts, mus, margins, "closed"
@@ -874,13 +941,118 @@ def boundary(
     mus = np.array(mus)
     kinds = tuple(BIFURCATION_NAMES[int(k)] for k in np.asarray(bifurcation_type(jnp.asarray(mus))))
     return Boundary(names=keys, points=np.array(pts), multipliers=mus, kinds=kinds, margins=np.array(margins),
-                    stop=stop, **counts)  # fmt: skip
+                    stop=stop, bounds=box, period=period, params=params, settings=settings,
+                    seconds=time.perf_counter() - t_start, **counts)  # fmt: skip
 
 
 # Design optimisation --------------------------------------------------------------
 
 OBJECTIVES: tuple[str, ...] = ("mesh_force_rms", "transmission_error_rms", "separation_fraction")
 """What [`optimize`][] can minimise: fields of [`OrbitMeasures`][]."""
+
+
+class _Space:
+    """The optimised values `x` (dimensionless `GearParams` fields, or `GearDesign`
+    fields in SI units) and the `GearParams` fields they move, `v(x)`, with the
+    Jacobian `dv/dx`: the identity for dimensionless names; for design fields, central
+    differences of `GearDesign.params` (a closed-form, smooth conversion: relative
+    error about 1e-10) through which the gradients in the model's fields are carried."""
+
+    def __init__(self, params, names, box, design):
+        from ._design import DESIGN_UNITS, GearDesign, design_replace
+        from ._model import SCALAR_NAMES
+
+        if design is not None and not isinstance(design, GearDesign):
+            raise TypeError(f"design must be a GearDesign, got {type(design).__name__}")
+        self.names, self.box, self.design = names, box, design
+        self.si = tuple(design is not None and k in DESIGN_UNITS for k in names)
+        for k, si in zip(names, self.si):
+            if not si and (k not in SCALAR_NAMES or k == "dynamic_phi"):
+                more = "" if design is None else f" or design fields ({', '.join(DESIGN_UNITS)})"
+                raise ValueError(f"names must be scalar, continuous parameters{more}, got {k!r}")
+        self._replace = design_replace
+        fields = [k for k, si in zip(names, self.si) if not si]
+        if any(self.si):
+            base = design.params().to_dict()
+            for i, (k, si) in enumerate(zip(names, self.si)):
+                if not si:
+                    continue
+                moved = set()
+                for v in box[i]:
+                    try:
+                        q = self._design({k: float(v)}).params().to_dict()
+                    except ValueError as e:
+                        raise ValueError(f"bounds of design field {k!r}: {e}") from None
+                    for f, b in base.items():
+                        if np.ndim(b) and not np.array_equal(np.asarray(q[f]), np.asarray(b)):
+                            raise ValueError(f"design field {k!r} changes the stiffness waveform ({f}); "
+                                             "it cannot be optimised")  # fmt: skip
+                        if not np.ndim(b) and float(q[f]) != float(b):
+                            moved.add(f)
+                if not moved:
+                    raise ValueError(f"design field {k!r} changes no model parameter in its bounds")
+                clash = moved & set(fields)
+                if clash:
+                    raise ValueError(f"design field {k!r} moves {', '.join(sorted(clash))}, which is optimised too")
+                fields += sorted(moved - set(fields))
+        self.fields = tuple(fields)
+        self.params = params
+
+    def _design(self, changes):
+        return self._replace(self.design, **changes)
+
+    def values(self, x) -> np.ndarray:
+        x = np.asarray(x, float)
+        out = {k: x[i] for i, (k, si) in enumerate(zip(self.names, self.si)) if not si}
+        if any(self.si):
+            d = self._design({k: float(x[i]) for i, (k, si) in enumerate(zip(self.names, self.si)) if si})
+            q = d.params().to_dict()
+            out.update({f: float(q[f]) for f in self.fields if f not in out})
+        return np.array([out[f] for f in self.fields])
+
+    def jacobian(self, x) -> np.ndarray:
+        x = np.asarray(x, float)
+        jac = np.zeros((len(self.fields), len(self.names)))
+        for i, (k, si) in enumerate(zip(self.names, self.si)):
+            if not si:
+                jac[self.fields.index(k), i] = 1.0
+                continue
+            h = 1e-6 * (self.box[i, 1] - self.box[i, 0])
+            up, down = x.copy(), x.copy()
+            up[i] += h
+            down[i] -= h
+            jac[:, i] = (self.values(up) - self.values(down)) / (2 * h)
+        return jac
+
+    def point(self, x) -> GearParams:
+        return self.params.replace(**{f: float(v) for f, v in zip(self.fields, self.values(x))})
+
+
+def _record(q, y0, settings, *, n_transient=300, n_record=100, shown=12, samples=64) -> dict:
+    """A simulated motion for the before/after comparison: its class (samples and the
+    largest Lyapunov exponent, as the analysis), the RMS of the dynamic mesh force over
+    the `n_record` recorded periods, and the last `shown` periods densely."""
+    from ._analysis import _labels, analyse_points
+    from ._model import mesh_force
+    from ._solve import simulate
+
+    orbit = simulate(q, n_periods=n_transient + n_record, y0=y0, samples_per_period=samples, settings=settings)
+    ts, ys = np.asarray(orbit.ts), np.asarray(orbit.ys)
+    tail = slice(len(ts) - n_record * samples, None)
+    force = np.asarray(jax.vmap(lambda t, y: mesh_force(t, y, q)[2])(jnp.asarray(ts[tail]), jnp.asarray(ys[tail])))
+    pc = np.asarray(orbit.poincare[-n_record:])
+    # The analysis's class (gearjax analyse): a point still settling onto an orbit that
+    # Newton finds stable counts as that orbit.
+    a = analyse_points(q.broadcast((1,)), pc[None], ys[-1][None], np.array([int(orbit.status)]), settings=settings)
+    keep = slice(len(ts) - shown * samples - 1, None)
+    return {"ts": ts[keep], "ys": ys[keep], "poincare": pc,
+            "motion": _labels(a["motion"], a["motion_period"], a["max_multiplier"])[0],
+            "lyapunov": float(a["lyapunov"][0]), "max_multiplier": float(a["max_multiplier"][0]),
+            "mesh_force_rms": float(np.sqrt(np.mean((force - force.mean()) ** 2))),
+            "X_range": float(np.ptp(ys[tail, 0]))}  # fmt: skip
+
+
+_RECORD_ARRAYS = ("ts", "ys", "poincare")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -890,16 +1062,24 @@ class OptimizeResult:
     **Fields** (one row per start, sorted: feasible designs by objective, then the
     rest by constraint violation):
 
-    - `names`: the parameters optimised; `x`: `(starts, k)` their final values;
-      `x0`: `(starts, k)` the starting values.
+    - `names`: the parameters optimised; `units`: their units (`""`: dimensionless,
+      e.g. `"N/m"` for a `GearDesign` field); `x`: `(starts, k)` their final values;
+      `x0`: `(starts, k)` the starting values; `bounds`: `(k, 2)`.
     - `objective`, `margin`: `(starts,)` at `x` (smoothed model); `feasible`: margin at
       least `min_margin`.
     - `history`: `(steps + 1, starts, 2)`, the objective and the margin at every
       iteration.
+    - `fields`, `values`: the `GearParams` fields the names move (the names themselves
+      when dimensionless; `bearing_stiffness` moves `Kbxy`, `Kt1`, `Kt2`) and their
+      values `(starts, len(fields))`.
     - `verified`: for the first `verify` designs, the motion class at `eps = 0` (the
       exact backlash) from an RK4 simulation of 300 + 100 mesh periods started on the
       smoothed orbit, e.g. `"period-1"` (`gearjax.motion_label`).
-    - `evaluations`: orbit solves (each with its gradient).
+    - `before`, `after`: the base point's motion and the best design's, both at
+      `eps = 0` (dicts: `motion`, `lyapunov`, `mesh_force_rms` and `X_range` of the
+      100 recorded periods; `ts`, `ys` of the last 12 periods; `poincare`), or None.
+    - `evaluations`: orbit solves (each with its gradient); `seconds`: wall time.
+    - `base`: the base point; `design`: the base design when SI fields were optimised.
     """
 
     names: tuple[str, ...]
@@ -912,23 +1092,97 @@ class OptimizeResult:
     history: np.ndarray
     verified: tuple[str, ...]
     evaluations: int
+    units: tuple[str, ...] = ()
+    bounds: np.ndarray | None = None
+    min_margin: float = 0.05
+    fields: tuple[str, ...] = ()
+    values: np.ndarray | None = None
+    before: dict | None = None
+    after: dict | None = None
+    base: GearParams | None = None
+    design: object = None
+    settings: SolverSettings | None = None
+    seconds: float = float("nan")
 
-    def params(self, base: GearParams, i: int = 0) -> GearParams:
-        """`base` with design `i`'s values."""
-        return base.replace(**{k: float(v) for k, v in zip(self.names, self.x[i])})
+    def params(self, base: GearParams | None = None, i: int = 0) -> GearParams:
+        """The `GearParams` of design `i` (default the best): `base` (default the
+        optimisation's base point) with the fields the names move set to design `i`'s
+        values."""
+        base = self.base if base is None else base
+        if self.values is None or not self.fields:
+            return base.replace(**{k: float(v) for k, v in zip(self.names, self.x[i])})
+        return base.replace(**{k: float(v) for k, v in zip(self.fields, self.values[i])})
+
+    def describe(self, i: int = 0) -> str:
+        """One line per optimised name of design `i`, with its start and units."""
+        rows = [f"  {k} = {self.x[i, j]:.6g} {u}".rstrip() + f"  (start {self.x0[i, j]:.6g})"
+                for j, (k, u) in enumerate(zip(self.names, self.units or [""] * len(self.names)))]  # fmt: skip
+        return "\n".join(rows)
+
+    def save(self, path, *, overwrite: bool = False, command_line: str | None = None) -> None:
+        """Write the result to the HDF5 file `path` (kind `"optimize"`, ``docs/hdf5.md``)."""
+        from . import _io
+
+        path = _io.check_output_path(path)
+        _io.check_new_output(path, overwrite=overwrite)
+        arrays = {"x": self.x, "x0": self.x0, "objective": self.objective, "margin": self.margin,
+                  "feasible": self.feasible, "history": self.history, "bounds": self.bounds,
+                  "values": self.values if self.values is not None else np.zeros((len(self.x), 0))}  # fmt: skip
+        attrs = {"names": list(self.names), "units": list(self.units), "fields": list(self.fields),
+                 "objective": self.objective_name, "min_margin": float(self.min_margin),
+                 "verified": list(self.verified), "evaluations": int(self.evaluations), "seconds": float(self.seconds),
+                 "steps": int(self.history.shape[0] - 1),
+                 "space": "SI" if any(u for u in self.units) else "dimensionless"}  # fmt: skip
+        if self.design is not None:
+            attrs["design"] = {f.name: getattr(self.design, f.name) for f in dataclasses.fields(self.design)}
+        for which in ("before", "after"):
+            rec = getattr(self, which)
+            if rec is None:
+                continue
+            for k in _RECORD_ARRAYS:
+                arrays[f"{which}/{k}"] = rec[k]
+            attrs[which] = {k: v for k, v in rec.items() if k not in _RECORD_ARRAYS}
+        _io.write_result(path, "optimize", self.base or GearParams(), self.settings or SolverSettings(), arrays,
+                         attrs, command_line=command_line)  # fmt: skip
+
+    @classmethod
+    def load(cls, path) -> "OptimizeResult":
+        """Read a file written by `save`."""
+        from . import _io
+        from ._design import GearDesign
+
+        r = _io.read_result(path, "optimize")
+        a, at = r["arrays"], r["attrs"]
+        try:
+            recs = {}
+            for which in ("before", "after"):
+                if which in at:
+                    recs[which] = {**json.loads(at[which]), **{k: a[f"{which}/{k}"] for k in _RECORD_ARRAYS}}
+            design = None
+            if "design" in at:
+                d = json.loads(at["design"])
+                design = GearDesign(**{k: tuple(v) if isinstance(v, list) else v for k, v in d.items()})
+            return cls(names=tuple(json.loads(at["names"])), objective_name=str(at["objective"]), x=a["x"],
+                       x0=a["x0"], objective=a["objective"], margin=a["margin"], feasible=a["feasible"].astype(bool),
+                       history=a["history"], verified=tuple(json.loads(at["verified"])),
+                       evaluations=int(at["evaluations"]), units=tuple(json.loads(at["units"])), bounds=a["bounds"],
+                       min_margin=float(at["min_margin"]), fields=tuple(json.loads(at["fields"])), values=a["values"],
+                       before=recs.get("before"), after=recs.get("after"), base=r["params"], design=design,
+                       settings=r["settings"], seconds=float(at["seconds"]))  # fmt: skip
+        except KeyError as e:
+            raise _io.DamagedFile(f"{path} is damaged or incomplete: {e} is missing") from None
 
 
 class _Loss(eqx.Module):
-    names: tuple[str, ...] = eqx.field(static=True)
+    fields: tuple[str, ...] = eqx.field(static=True)
     objective: str = eqx.field(static=True)
     min_margin: float = eqx.field(static=True)
     penalty: float = eqx.field(static=True)
     period: int = eqx.field(static=True)
     n: int = eqx.field(static=True)
 
-    def __call__(self, u, lo, hi, p, y0):
-        x = lo + u * (hi - lo)
-        q = _unchecked({**p.to_dict(), **{k: x[i] for i, k in enumerate(self.names)}})
+    def __call__(self, v, p, y0):
+        q = _unchecked({**p.to_dict(), **{k: v[i] for i, k in enumerate(self.fields)}})
         s = _settled(q, y0, self.period, self.n, (1e-10, 1e-11, 40))
         m = _Measures(0.05)(q, s, self.period, self.n)
         obj = getattr(m, self.objective)
@@ -937,17 +1191,18 @@ class _Loss(eqx.Module):
 
 
 @eqx.filter_jit
-def _opt_step(loss, u, lo, hi, p, y0, state, opt):
-    (_, (obj, margin, y, ok)), g = jax.vmap(jax.value_and_grad(loss, has_aux=True), in_axes=(0, None, None, None, 0))(
-        u, lo, hi, p, y0
-    )
+def _loss_grad(loss, v, p, y0):
+    """The loss's gradient in the moved fields `v` `(starts, fields)`, under `vmap`."""
+    (_, (obj, margin, y, ok)), g = jax.vmap(jax.value_and_grad(loss, has_aux=True), in_axes=(0, None, 0))(v, p, y0)
     ok = ok & jnp.all(jnp.isfinite(g), axis=-1)
-    g = jnp.where(ok[:, None], g, 0.0)
+    return jnp.where(ok[:, None], g, 0.0), obj, margin, jnp.where(ok[:, None], y, y0), ok
+
+
+@eqx.filter_jit
+def _adam_step(opt, g, state, u, ok):
     updates, new_state = opt.update(g, state, u)
     u_new = jnp.clip(u + updates, 0.0, 1.0)
-    u_new = jnp.where(ok[:, None], u_new, u)
-    y_new = jnp.where(ok[:, None], y, y0)
-    return u_new, y_new, new_state, obj, margin, ok
+    return jnp.where(ok[:, None], u_new, u), new_state
 
 
 def optimize(
@@ -955,6 +1210,7 @@ def optimize(
     names: tuple[str, ...],
     *,
     bounds: tuple[tuple[float, float], ...],
+    design=None,
     objective: str = "mesh_force_rms",
     min_margin: float = 0.05,
     starts: int | ArrayLike = 8,
@@ -964,6 +1220,7 @@ def optimize(
     period: int = 1,
     seed: int = 0,
     verify: int = 3,
+    compare: bool = True,
     settings: SolverSettings | None = None,
     n_steps: int | None = None,
 ) -> OptimizeResult:
@@ -978,14 +1235,22 @@ def optimize(
 
     **Arguments:**
 
-    - `params`: the base point (scalar leaves); `names`: the parameters varied (scalar
-      fields of [`GearParams`][]); `bounds`: one `(low, high)` per name.
+    - `params`: the base point (scalar leaves); `names`: the parameters varied, scalar
+      fields of [`GearParams`][], or, with `design`, fields of [`GearDesign`][] in SI
+      units (`"bearing_stiffness"` in N/m, `"torque"` in N m, `"xi"`, ...; the keys of
+      `gearjax._design.DESIGN_UNITS`), or both; `bounds`: one `(low, high)` per name.
+    - `design`: the `GearDesign` that `params` was made from (e.g. a preset's
+      `design`). The `GearParams` fields that a design field moves (through
+      [`GearDesign.params`][]) are taken from the design; every other field is
+      `params`'s, so a preset's dimensionless overrides (its `omega`) stay.
     - `objective`: one of `gearjax.OBJECTIVES` (default `"mesh_force_rms"`).
     - `min_margin`: the least stability margin accepted (default 0.05).
     - `starts`: a number of starting points (the base point's values first, the rest
       uniformly random in the box, by `seed`) or an array `(starts, len(names))`.
     - `steps`, `learning_rate` (in units of the box), `penalty`.
     - `period`: the orbit's period; `verify`: how many of the best designs to verify.
+    - `compare`: also simulate the base point and the best design at `eps = 0` for
+      the before/after comparison (`OptimizeResult.before`, `.after`).
     - `settings`, `n_steps`: the integration (one static step count, by default the
       sweep's rule at the lowest `omega` reached).
 
@@ -993,70 +1258,93 @@ def optimize(
     """
     import optax
 
-    from ._analysis import classify, motion_label
-    from ._model import SCALAR_NAMES
-    from ._solve import simulate
-    from ._stability import lyapunov
+    from ._design import DESIGN_UNITS
 
+    t_start = time.perf_counter()
     _one_point(params, "optimize")
     names = tuple(names)
-    for k in names:
-        if k not in SCALAR_NAMES or k == "dynamic_phi":
-            raise ValueError(f"names must be scalar, continuous parameters, got {k!r}")
+    if not names or len(set(names)) != len(names):
+        raise ValueError(f"names must be one or more different parameter names, got {names!r}")
     if objective not in OBJECTIVES:
         raise ValueError(f"objective must be one of {', '.join(OBJECTIVES)}, got {objective!r}")
-    box = np.array([[float(v) for v in b] for b in bounds], dtype=float)
-    if box.shape != (len(names), 2) or not np.all(box[:, 0] < box[:, 1]):
+    try:
+        box = np.array([[float(v) for v in b] for b in bounds], dtype=float)
+    except (TypeError, ValueError):
+        raise ValueError(f"bounds must be one (low, high) per name, got {bounds!r}") from None
+    if box.shape != (len(names), 2) or not np.all(np.isfinite(box)) or not np.all(box[:, 0] < box[:, 1]):
         raise ValueError(f"bounds must be one (low, high) with low < high per name, got {bounds!r}")
-    for i, k in enumerate(names):
-        params.replace(**{k: box[i, 0]}), params.replace(**{k: box[i, 1]})
+    space = _Space(params, names, box, design)
+    for i, (k, si) in enumerate(zip(names, space.si)):
+        if not si:
+            params.replace(**{k: box[i, 0]}), params.replace(**{k: box[i, 1]})
     for label, v in (("steps", steps), ("verify", verify)):
         if isinstance(v, bool) or not isinstance(v, int | np.integer) or v < 0:
             raise ValueError(f"{label} must be an integer >= 0, got {v!r}")
+    if not (isinstance(min_margin, int | float) and math.isfinite(min_margin) and min_margin < 1):
+        raise ValueError(f"min_margin must be a number below 1, got {min_margin!r}")
     settings = _check_settings(settings)
     period = _check_period(period)
-    if isinstance(starts, int | np.integer):
+    if isinstance(starts, int | np.integer) and not isinstance(starts, bool):
+        if starts < 1:
+            raise ValueError(f"starts must be at least 1, got {starts!r}")
         x0 = np.random.default_rng(seed).uniform(box[:, 0], box[:, 1], (int(starts), len(names)))
-        x0[0] = np.clip([float(getattr(params, k)) for k in names], box[:, 0], box[:, 1])
+        here = []
+        for k, si in zip(names, space.si):
+            v = getattr(design, k) if si else getattr(params, k)
+            here.append(float("nan") if v is None else float(v))
+        x0[0] = np.where(np.isfinite(here), np.clip(here, box[:, 0], box[:, 1]), x0[0])
     else:
         x0 = np.asarray(starts, dtype=float)
         if x0.ndim != 2 or x0.shape[1] != len(names) or np.any(x0 < box[:, 0]) or np.any(x0 > box[:, 1]):
             raise ValueError(f"starts must be an array (starts, {len(names)}) inside the bounds")
-    if n_steps is None and "omega" in names:
-        n_steps = int(settings.steps(box[names.index("omega"), 0]))
+    if n_steps is None and "omega" in space.fields:
+        corners = np.array(np.meshgrid(*box, indexing="ij")).reshape(len(names), -1).T
+        lowest = min(space.values(c)[space.fields.index("omega")] for c in corners)
+        n_steps = int(settings.steps(lowest))
     n = steps_per_period(params, settings, n_steps)
     dtype = settings.jnp_dtype
     p = _cast(params, dtype)
-    lo, hi = jnp.asarray(box[:, 0], dtype), jnp.asarray(box[:, 1], dtype)
-    u = jnp.asarray((x0 - box[:, 0]) / (box[:, 1] - box[:, 0]), dtype)
-    batch = params.replace(**{k: x0[:, i] for i, k in enumerate(names)})
+    width = box[:, 1] - box[:, 0]
+    u = jnp.asarray((x0 - box[:, 0]) / width, dtype)
+    batch = params.replace(**{f: np.array([space.values(x)[j] for x in x0]) for j, f in enumerate(space.fields)})
     y = jnp.asarray(settle(batch, settings=settings), dtype)
-    loss = _Loss(names, objective, float(min_margin), float(penalty), period, n)
+    loss = _Loss(space.fields, objective, float(min_margin), float(penalty), period, n)
     opt = optax.adam(learning_rate)
     state = opt.init(u)
     history = []
     evaluations = 0
-    for _ in range(steps + 1):
-        with jax.numpy_dtype_promotion("standard"):  # optax mixes its int32 step count with floats
-            u_new, y, state, obj, margin, ok = _opt_step(loss, u, lo, hi, p, y, state, opt)
+    for it in range(steps + 1):
+        xs = box[:, 0] + np.asarray(u) * width
+        v = jnp.asarray(np.array([space.values(x) for x in xs]), dtype)
+        g_v, obj, margin, y, ok = _loss_grad(loss, v, p, y)
         history.append(np.stack([np.asarray(obj), np.asarray(margin)], axis=-1))
         evaluations += len(x0)
-        if len(history) <= steps:
-            u = u_new
+        if it == steps:
+            break
+        jac = np.array([space.jacobian(x) for x in xs])  # (starts, fields, names)
+        g_u = jnp.asarray(np.einsum("sf,sfk->sk", np.asarray(g_v), jac) * width, dtype)
+        with jax.numpy_dtype_promotion("standard"):  # optax mixes its int32 step count with floats
+            u, state = _adam_step(opt, g_u, state, u, ok)
     hist = np.array(history)
-    x = box[:, 0] + np.asarray(u) * (box[:, 1] - box[:, 0])
+    x = box[:, 0] + np.asarray(u) * width
     obj, margin = hist[-1, :, 0], hist[-1, :, 1]
     feasible = np.isfinite(obj) & (margin >= min_margin)
     violation = np.where(np.isfinite(margin), np.maximum(min_margin - margin, 0.0), np.inf)
     order = np.lexsort((np.where(feasible, obj, violation), ~feasible))
-    verified = []
-    for i in order[:verify]:
-        q0 = params.replace(eps=0.0, **{k: float(v) for k, v in zip(names, x[i])})
-        orbit = simulate(q0, n_periods=400, y0=np.asarray(y[i]), samples_per_period=1, settings=settings)
-        lam = lyapunov(q0, n_transient=300, n_periods=100, y0=np.asarray(y[i]), settings=settings)[0]
-        code, k = classify(np.asarray(orbit.poincare[-100:]), lam, int(orbit.status))
-        verified.append(motion_label(int(code), int(k)))
+    values = np.array([space.values(xi) for xi in x])
+    verified, after = [], None
+    for rank, i in enumerate(order[:max(verify, int(compare))]):
+        rec = _record(space.point(x[i]).replace(eps=0.0), np.asarray(y[i]), settings)
+        if rank < verify:
+            verified.append(rec["motion"])
+        if rank == 0 and compare:
+            after = rec
+    before = _record(params.replace(eps=0.0), None, settings) if compare else None
+    units = tuple(DESIGN_UNITS[k] if si else "" for k, si in zip(names, space.si))
     return OptimizeResult(
         names=names, objective_name=objective, x=x[order], x0=x0[order], objective=obj[order], margin=margin[order],
         feasible=feasible[order], history=hist[:, order], verified=tuple(verified), evaluations=evaluations,
+        units=units, bounds=box, min_margin=float(min_margin), fields=space.fields, values=values[order],
+        before=before, after=after, base=params, design=design, settings=settings,
+        seconds=time.perf_counter() - t_start,
     )  # fmt: skip

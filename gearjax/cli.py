@@ -212,6 +212,188 @@ def cmd_stable_range(args) -> int:
     return 0
 
 
+def _bounds_arg(text: str) -> tuple[str, float, float]:
+    name, sep, rng = text.partition("=")
+    try:
+        if not sep:
+            raise ValueError
+        lo, hi = (float(v) for v in rng.split(":"))
+    except ValueError:
+        raise CLIError(f"--bounds expects NAME=LOW:HIGH, got {text!r}") from None
+    if not (lo < hi):
+        raise CLIError(f"--bounds {text}: LOW must be below HIGH")
+    return name.strip(), lo, hi
+
+
+def _load_boundary(path):
+    from . import _io
+    from ._optimize import Boundary
+
+    try:
+        return Boundary.load(path)
+    except (OSError, _io.NotAGearjaxFile) as e:
+        raise CLIError(_one_line(e)) from None
+
+
+def _read_analysed_map(path):
+    from . import _io
+
+    try:
+        data = _io.read_sweep(path, states=False)
+        analysis = _io.read_analysis(path)
+    except (OSError, _io.NotAGearjaxFile) as e:
+        raise CLIError(_one_line(e)) from None
+    return data, analysis
+
+
+def cmd_boundary(args) -> int:
+    from . import _io, plot
+    from ._model import SCALAR_NAMES
+    from ._optimize import boundary
+
+    box = [_bounds_arg(t) for t in args.bounds or []]
+    if len(box) != 2 or box[0][0] == box[1][0]:
+        raise CLIError("give --bounds twice, for two different parameters (e.g. --bounds omega=1.5:1.7 "
+                       "--bounds F_e=0.5:0.7)")  # fmt: skip
+    for name, _, _ in box:
+        if name not in SCALAR_NAMES or name == "dynamic_phi":
+            raise CLIError(f"--bounds {name}: not a continuous scalar parameter; see `gearjax params`")
+    out = _h5_path(args.output)
+    try:
+        _io.check_new_output(out, overwrite=args.overwrite)
+    except (ValueError, OSError) as e:
+        raise CLIError(_one_line(e)) from None
+    png = None if args.no_png else (_png_path(args.png) if args.png else out.with_suffix(".png"))
+    over = _read_analysed_map(args.over) if args.over else None
+    params = _params_from_sets(args.set or [])
+    names = (box[0][0], box[1][0])
+    for name, lo, hi in box:
+        v = float(getattr(params, name))
+        if not lo <= v <= hi:
+            raise CLIError(f"the start {name} = {v:g} is outside --bounds {name}={lo:g}:{hi:g} (set it with --set)")
+    b = boundary(params, names, bounds=((box[0][1], box[0][2]), (box[1][1], box[1][2])), period=args.period,
+                 max_points=args.max_points, step=args.step, settings=_settings(args))  # fmt: skip
+    b.save(out, overwrite=args.overwrite, command_line=args.command_line)
+    kinds = ", ".join(f"{k} ({b.kinds.count(k)})" for k in dict.fromkeys(b.kinds))
+    print(f"traced {len(b.points)} points of margin = 0 in ({names[0]}, {names[1]}): {kinds}; stopped: {b.stop}")
+    print(f"  {b.evaluations} orbit solves, {b.integrations} period integrations, {b.seconds:.1f} s")
+    if png is not None:
+        try:
+            fig = plot.boundary_figure(b, over=over)
+        except ValueError as e:
+            raise CLIError(str(e)) from None
+        plot.save(fig, png)
+        print(f"wrote {out} and {png}")
+    else:
+        print(f"wrote {out}")
+    return 0
+
+
+_OPT_KEYS = {
+    "preset": str, "design": dict, "set": dict, "harmonics": int, "vary": dict, "objective": str,
+    "min_margin": float, "starts": int, "steps": int, "learning_rate": float, "penalty": float, "period": int,
+    "seed": int, "verify": int, "output": str, "png": str, "steps_per_period": int, "max_step": float,
+}  # fmt: skip
+
+
+def _optimize_config(path) -> dict:
+    import tomllib
+
+    p = Path(path)
+    if not p.is_file():
+        raise CLIError(f"config file {p} does not exist")
+    try:
+        with open(p, "rb") as f:
+            cfg = tomllib.load(f)
+    except tomllib.TOMLDecodeError as e:
+        raise CLIError(f"config file {p} is not valid TOML: {e}") from None
+    except (OSError, UnicodeDecodeError) as e:
+        raise CLIError(f"config file {p} cannot be read: {e}") from None
+    unknown = sorted(set(cfg) - set(_OPT_KEYS))
+    if unknown:
+        raise CLIError(f"config file {p}: unknown key(s) {', '.join(unknown)}; known: {', '.join(sorted(_OPT_KEYS))}")
+    for k, kind in _OPT_KEYS.items():
+        if k not in cfg:
+            continue
+        v = cfg[k]
+        ok = (isinstance(v, int) and not isinstance(v, bool)) if kind is int else (
+            _is_number(v) if kind is float else isinstance(v, kind))  # fmt: skip
+        if not ok:
+            what = {int: "an integer", float: "a number", str: "a string", dict: "a table"}[kind]
+            raise CLIError(f"config file {p}: {k!r} must be {what}, got {v!r}")
+    if not cfg.get("vary"):
+        raise CLIError(f"config file {p}: 'vary' must name the parameters optimised, e.g. vary.xi = [0.05, 0.3]")
+    for n, r in cfg["vary"].items():
+        if not (isinstance(r, list) and len(r) == 2 and all(_is_number(x) for x in r) and r[0] < r[1]):
+            raise CLIError(f"config file {p}: vary.{n} must be [low, high] with low < high, got {r!r}")
+    return cfg
+
+
+def cmd_optimize(args) -> int:
+    from . import _io, plot
+    from ._design import DESIGN_UNITS, GearDesign
+    from ._model import SCALAR_NAMES
+    from ._optimize import OBJECTIVES, optimize
+    from ._presets import preset
+
+    cfg = _optimize_config(args.config)
+    pr = None
+    if "preset" in cfg:
+        try:
+            pr = preset(cfg["preset"])
+        except ValueError as e:
+            raise CLIError(str(e)) from None
+    out = _h5_path(args.output or cfg.get("output", "optimize.h5"))
+    try:
+        _io.check_new_output(out, overwrite=args.overwrite)
+    except (ValueError, OSError) as e:
+        raise CLIError(_one_line(e)) from None
+    png = None if args.no_png else _png_path(args.png or cfg.get("png") or out.with_suffix(".png"))
+    params, design, _ = _base_params(args, cfg, pr)
+    names = tuple(cfg["vary"])
+    for k in names:
+        if k not in SCALAR_NAMES and k not in DESIGN_UNITS:
+            raise CLIError(f"vary.{k}: not a model parameter (`gearjax params`) nor a design field "
+                           f"({', '.join(DESIGN_UNITS)})")  # fmt: skip
+        if k not in SCALAR_NAMES and design is None:
+            design = GearDesign()
+    objective = cfg.get("objective", "mesh_force_rms")
+    if objective not in OBJECTIVES:
+        raise CLIError(f"objective must be one of {', '.join(OBJECTIVES)}, got {objective!r}")
+    if args.steps_per_period is None and "steps_per_period" in cfg:
+        args.steps_per_period = cfg["steps_per_period"]
+    if args.max_step is None and "max_step" in cfg:
+        args.max_step = float(cfg["max_step"])
+    kw = {k: cfg[k] for k in ("min_margin", "starts", "steps", "learning_rate", "penalty", "period", "seed", "verify")
+          if k in cfg}  # fmt: skip
+    if args.starts is not None:
+        kw["starts"] = args.starts
+    if args.steps is not None:
+        kw["steps"] = args.steps
+    try:
+        r = optimize(params, names, bounds=tuple(tuple(cfg["vary"][k]) for k in names), design=design,
+                     objective=objective, settings=_settings(args), **kw)  # fmt: skip
+    except (TypeError, ValueError) as e:
+        raise CLIError(_one_line(e)) from None
+    r.save(out, overwrite=args.overwrite, command_line=args.command_line)
+    ok = int(r.feasible.sum())
+    print(f"optimize {objective} over {', '.join(names)}: {ok} of {len(r.x)} starts feasible (margin >= "
+          f"{r.min_margin:g}); {r.evaluations} orbit solves, {r.seconds:.1f} s")
+    print(f"best design: {objective} {r.objective[0]:.6g}, margin {r.margin[0]:.4f}, at eps = 0: "
+          f"{r.verified[0] if r.verified else 'not verified'}")
+    print(r.describe(0))
+    if r.before is not None and r.after is not None:
+        b, a = r.before, r.after
+        print(f"before: {b['motion']} (lambda_1 {b['lyapunov']:.3g}), mesh-force RMS {b['mesh_force_rms']:.5g}; "
+              f"after: {a['motion']} (lambda_1 {a['lyapunov']:.3g}), mesh-force RMS {a['mesh_force_rms']:.5g}")
+    if png is not None:
+        plot.save(plot.optimize_figure(r), png)
+        print(f"wrote {out} and {png}")
+    else:
+        print(f"wrote {out}")
+    return 0
+
+
 def cmd_params(args) -> int:
     print(f"{'name':<12} {'reference':>12}  meaning")
     for name in REFERENCE:
@@ -890,6 +1072,16 @@ def cmd_plot(args) -> int:
             fig = plot.sweep_figure(data, quantities=quantities, overlay=overlay, mm=args.mm, analysis=analysis)
         except ValueError as e:
             raise CLIError(str(e)) from None
+    elif kind == "boundary":
+        over = _read_analysed_map(args.over) if args.over else None
+        try:
+            fig = plot.boundary_figure(_load_boundary(args.file), over=over)
+        except ValueError as e:
+            raise CLIError(str(e)) from None
+    elif kind == "optimize":
+        from ._optimize import OptimizeResult
+
+        fig = plot.optimize_figure(OptimizeResult.load(args.file))
     else:
         data = _io.read_orbit(args.file)
         comp = STATE_LABELS.index(quantities[0]) if quantities else 0
@@ -952,6 +1144,14 @@ def cmd_info(args) -> int:
                   "(--resume redoes them)")
         print("  status: " + ", ".join(f"{c} {_SHORT_STATUS.get(k, f'status {k}')}"
                                        for k, c in s["status_counts"].items()))
+    elif kind == "boundary":
+        print(f"  boundary in ({', '.join(json.loads(attr('names', '[]')))}), period {attr('period')}: "
+              f"{s['datasets'].get('points', ('?',))[0]} points, stopped: {attr('stop')}; "
+              f"{attr('evaluations')} orbit solves, {attr('integrations')} period integrations")
+    elif kind == "optimize":
+        print(f"  optimisation of {attr('objective')} over {', '.join(json.loads(attr('names', '[]')))} "
+              f"({attr('space')}): {s['datasets'].get('x', ('?',))[0]} starts, {attr('steps')} steps, "
+              f"margin >= {attr('min_margin')}")
     else:
         print(f"  omega {float(attr('param_omega', float('nan'))):g}: {s['n_samples']} samples, "
               f"{s['n_periods']} periods after {attr('n_transient')} transient; "
@@ -1113,6 +1313,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--label", help="legend label of FILE when overlaying (default its name)")
     p.add_argument("--mm", action="store_true", help="displacements in mm (when the file knows its length scale)")
     p.add_argument("--shown-periods", type=_positive_int, help="orbit: periods drawn in the time history")
+    p.add_argument("--over", metavar="SWEEP",
+                   help="boundary: draw it over the class map of this analysed 2-D sweep file")
     p.set_defaults(func=cmd_plot)
 
     p = sub.add_parser("info", help="what a gearjax file holds",
@@ -1182,6 +1384,53 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--tol", type=float, default=1e-6, help="resolution of each end (default 1e-6)")
     _add_solver_args(p)
     p.set_defaults(func=cmd_stable_range)
+
+    p = sub.add_parser("boundary", help="trace the edge of a stable region in a plane of two parameters",
+                       description="Follow the curve where the periodic orbit's stability margin (1 - max |Floquet "
+                                   "multiplier|) is zero through a plane of two parameters, by pseudo-arclength "
+                                   "continuation with autodiff derivatives, starting from the nearer end of the "
+                                   "first parameter's stable range around the --set point. Writes the polyline "
+                                   "to HDF5 and a PNG, over the class map of an analysed 2-D sweep with --over.")
+    p.add_argument("--set", action="append", metavar="NAME=VALUE",
+                   help="a parameter of the starting point, a stable orbit (repeatable)")
+    p.add_argument("--bounds", action="append", metavar="NAME=LOW:HIGH",
+                   help="one of the two parameters and its range (give it twice)")
+    p.add_argument("--period", type=_positive_int, default=1, help="the orbit's period in mesh periods (default 1)")
+    p.add_argument("--max-points", type=_positive_int, default=200, help="most points traced (default 200)")
+    p.add_argument("--step", type=_positive_float,
+                   help="first arclength step, in units of the box's sides (default 1/40 of its diagonal)")
+    p.add_argument("-o", "--output", default="boundary.h5", help="HDF5 output (default boundary.h5)")
+    p.add_argument("--over", metavar="SWEEP", help="an analysed 2-D grid sweep of the same two parameters: the "
+                                                   "figure draws the boundary over its class map")
+    p.add_argument("--png", help="PNG output (default: the output's name with .png)")
+    p.add_argument("--no-png", action="store_true", help="do not plot")
+    p.add_argument("--overwrite", action="store_true", help="replace an existing output file")
+    _add_solver_args(p)
+    p.set_defaults(func=cmd_boundary)
+
+    p = sub.add_parser("optimize", help="search for a stable, quiet design by gradient (config in TOML)",
+                       description="Minimise a vibration measure of the settled periodic orbit (mesh-force RMS, "
+                                   "transmission-error RMS or the separated fraction) over chosen parameters "
+                                   "within bounds, subject to a stability margin, by projected Adam from many "
+                                   "starts at once; the best designs are verified with the exact backlash. "
+                                   "The parameters may be dimensionless (xi, Kbxy, K1, ...) or GearDesign fields "
+                                   "in SI units (bearing_stiffness in N/m, torque in N m, ...). Writes HDF5 and a "
+                                   "PNG (objective history, before/after orbits). docs/optimization.md has an "
+                                   "example config.")
+    p.add_argument("--config", required=True, metavar="FILE.toml",
+                   help="the search: preset, design, set, vary (name = [low, high]), objective, min_margin, starts, "
+                        "steps, learning_rate, penalty, period, seed, verify, output, png, steps_per_period, "
+                        "max_step")
+    p.add_argument("--design", action="append", metavar="FIELD=VALUE", help="an SI design input (repeatable)")
+    p.add_argument("--set", action="append", metavar="NAME=VALUE", help="a dimensionless parameter (repeatable)")
+    p.add_argument("--starts", type=_positive_int, help="starting points (overrides the config)")
+    p.add_argument("--steps", type=_nonnegative_int, help="iterations (overrides the config)")
+    p.add_argument("-o", "--output", help="HDF5 output (default the config's output, else optimize.h5)")
+    p.add_argument("--png", help="PNG output (default: the output's name with .png)")
+    p.add_argument("--no-png", action="store_true", help="do not plot")
+    p.add_argument("--overwrite", action="store_true", help="replace an existing output file")
+    _add_solver_args(p)
+    p.set_defaults(func=cmd_optimize)
 
     p = sub.add_parser("params", help="list the model's parameters with reference values")
     p.set_defaults(func=cmd_params)

@@ -343,8 +343,10 @@ def classified_bifurcation_figure(values, samples, analysis: dict, *, name: str,
     return fig
 
 
-def class_map_figure(xv, yv, motion, period, *, xname: str, yname: str, title: str = ""):
-    """A 2-D map of motion classes (from `gearjax analyse`), with a legend."""
+def class_map_figure(xv, yv, motion, period, *, xname: str, yname: str, title: str = "", boundaries=()):
+    """A 2-D map of motion classes (from `gearjax analyse`), with a legend; each of
+    `boundaries` (a [`gearjax.Boundary`][] in the same two parameters, either order) is
+    drawn over it."""
     groups = _class_groups(motion, period)
     present = [lab for lab in _CLASS_COLOURS if (groups == lab).any()]
     code = np.zeros(groups.shape, int)
@@ -358,6 +360,70 @@ def class_map_figure(xv, yv, motion, period, *, xname: str, yname: str, title: s
                for lab in present]  # fmt: skip
     ax.legend(handles=handles, loc="upper left", bbox_to_anchor=(1.01, 1.0), title="motion (points)")
     ax.set(xlabel=param_label(xname), ylabel=param_label(yname), title=title or "Map of motion classes")
+    for b in boundaries:
+        _draw_boundary(ax, b, (xname, yname))
+    if boundaries:
+        ax.legend(handles=handles + ax.get_legend_handles_labels()[0], loc="upper left", bbox_to_anchor=(1.01, 1.0),
+                  title="motion (points)")  # fmt: skip
+    return fig
+
+
+_KIND_STYLES = {"period-doubling": ("k", "-"), "fold": ("navy", "--"), "Neimark-Sacker": ("darkgreen", "-.")}
+
+
+def _draw_boundary(ax, b, names) -> None:
+    """The polyline of a [`gearjax.Boundary`][] on axes whose x and y are `names`,
+    split where the critical multiplier changes type."""
+    if set(b.names) != set(names):
+        raise ValueError(f"the boundary is in ({', '.join(b.names)}), the map in ({', '.join(names)})")
+    pts = np.asarray(b.points, float)
+    if tuple(b.names) != tuple(names):
+        pts = pts[:, ::-1]
+    kinds = list(b.kinds)
+    start = 0
+    seen = set()
+    for i in range(1, len(kinds) + 1):
+        if i == len(kinds) or kinds[i] != kinds[start]:
+            colour, ls = _KIND_STYLES.get(kinds[start], ("m", ":"))
+            seg = pts[start:min(i + 1, len(pts))]
+            label = None if kinds[start] in seen else f"margin = 0: {kinds[start]}"
+            seen.add(kinds[start])
+            ax.plot(seg[:, 0], seg[:, 1], ls, color=colour, lw=2.2, label=label)
+            start = i
+    ax.plot(pts[[0, -1], 0], pts[[0, -1], 1], "o", color="k", ms=4)
+
+
+def boundary_figure(b, *, over: tuple | None = None, title: str = ""):
+    """The traced edge of the stable region ([`gearjax.Boundary`][]) in its box; with
+    `over = (data, analysis)` (an analysed 2-D grid sweep in the same parameters, as
+    `gearjax.read_analysis`), drawn over that sweep's map of motion classes."""
+    names = tuple(b.names)
+    cost = f"{b.evaluations} orbit solves, {b.integrations} period integrations"
+    title = title or (f"Edge of the stable period-{b.period} region (margin = 0)\n"
+                      f"traced: {len(b.points)} points, {cost}")
+    if over is not None:
+        data, analysis = over
+        spec = data["spec"]
+        varied = list(data["values"])
+        if spec["mode"] != "grid" or len(varied) != 2 or set(varied) != set(names):
+            raise ValueError(f"--over needs a 2-D grid sweep of {names[0]} and {names[1]}, got one of "
+                             f"{', '.join(varied)} ({spec['mode']})")  # fmt: skip
+        if analysis is None or not np.all(analysis["done"]):
+            raise ValueError("the sweep under the boundary must be analysed first (gearjax analyse FILE)")
+        shape = spec["grid_shape"]
+        first = {k: (np.asarray(analysis[k])[:, 0] if np.ndim(analysis[k]) == 2 else np.asarray(analysis[k]))
+                 for k in ("motion", "motion_period")}  # fmt: skip
+        return class_map_figure(np.asarray(spec["vary"][varied[0]]), np.asarray(spec["vary"][varied[1]]),
+                                first["motion"].reshape(shape), first["motion_period"].reshape(shape),
+                                xname=varied[0], yname=varied[1], title=title, boundaries=(b,))  # fmt: skip
+    fig, ax = plt.subplots(figsize=(9, 7), constrained_layout=True)
+    _draw_boundary(ax, b, names)
+    if b.bounds is not None:
+        (x0, x1), (y0, y1) = np.asarray(b.bounds, float)
+        ax.set(xlim=(x0, x1), ylim=(y0, y1))
+    ax.legend(loc="best")
+    ax.grid(alpha=0.3)
+    ax.set(xlabel=param_label(names[0]), ylabel=param_label(names[1]), title=title)
     return fig
 
 
@@ -447,3 +513,48 @@ def sweep_figure(data: dict, component: int = 0, analysis: dict | None = None, *
         return map_figure(xv, yv, counts.reshape(shape), xname=names[0], yname=names[1], max_count=n_rec)
     return sample_map_figure(data["values"][names[0]], data["values"][names[1]], counts,
                              xname=names[0], yname=names[1])
+
+
+def optimize_figure(r, *, title: str = ""):
+    """What [`gearjax.optimize`][] did: the objective and the stability margin of every
+    start at every iteration (the best design's in bold), and the base point's motion
+    beside the best design's (phase portrait with Poincare points, and time history),
+    both with the exact backlash."""
+    hist = np.asarray(r.history, float)
+    fig = plt.figure(figsize=(13, 9), constrained_layout=True)
+    grid = fig.add_gridspec(2, 2)
+    ax_obj, ax_mar = fig.add_subplot(grid[0, 0]), fig.add_subplot(grid[0, 1])
+    ax_ph, ax_t = fig.add_subplot(grid[1, 0]), fig.add_subplot(grid[1, 1])
+    it = np.arange(hist.shape[0])
+    for j in range(hist.shape[1])[::-1]:
+        best = j == 0
+        style = dict(color="C0" if best else "0.6", lw=2.0 if best else 0.8, zorder=3 if best else 2)
+        ax_obj.plot(it, hist[:, j, 0], **style, label="best design" if best else None)
+        ax_mar.plot(it, hist[:, j, 1], **style, label="best design" if best else None)
+    ax_mar.axhline(r.min_margin, color="C3", ls="--", lw=1, label=f"required margin {r.min_margin:g}")
+    ax_mar.axhline(0, color="0.3", lw=0.6)
+    ax_obj.set(xlabel="iteration", ylabel=r.objective_name.replace("_", " "),
+               title=f"Objective of {hist.shape[1]} starts (smoothed backlash)")  # fmt: skip
+    ax_mar.set(xlabel="iteration", ylabel="stability margin 1 - max|μ|", title="Stability margin")
+    for a in (ax_obj, ax_mar):
+        a.grid(alpha=0.3)
+        a.legend(loc="best", fontsize=8)
+    for which, colour in (("before", "0.45"), ("after", "C0")):
+        rec = getattr(r, which)
+        if rec is None:
+            continue
+        label = f"{which}: {rec['motion']}, mesh-force RMS {rec['mesh_force_rms']:.4g}"
+        ys, ts, pc = np.asarray(rec["ys"]), np.asarray(rec["ts"]), np.asarray(rec["poincare"])
+        ax_ph.plot(ys[:, 0], ys[:, 17], "-", color=colour, lw=0.7, label=label)
+        ax_ph.plot(pc[:, 0], pc[:, 17], "o", color="C3" if which == "after" else "k", ms=3, zorder=4)
+        ax_t.plot(ts - ts[0], ys[:, 0], "-", color=colour, lw=1.0, label=which)
+    ax_ph.set(xlabel=STATE_LABELS[0], ylabel=STATE_LABELS[17],
+              title="Phase portrait and Poincaré points, eps = 0 (exact backlash)")  # fmt: skip
+    ax_t.set(xlabel="τ (from the start of the last periods shown)", ylabel=STATE_LABELS[0], title="Time history")
+    for a in (ax_ph, ax_t):
+        a.grid(alpha=0.3)
+        a.legend(loc="best", fontsize=8)
+    design = ", ".join(f"{k} = {v:.4g}{' ' + u if u else ''}" for k, v, u in
+                       zip(r.names, r.x[0], r.units or [""] * len(r.names)))  # fmt: skip
+    fig.suptitle(title or f"optimize: {design} (margin {r.margin[0]:.3f})")
+    return fig

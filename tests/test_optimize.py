@@ -194,27 +194,103 @@ def test_stable_range_input_errors():
         gearjax.orbit_measures(BASE, width=0.0)
 
 
+BOX = ((1.5, 1.7), (0.5, 0.7))
+
+
+@pytest.fixture(scope="module")
+def traced():
+    """The edge of the stable period-1 region in (omega, F_e), traced once."""
+    return gearjax.boundary(BASE.replace(omega=1.6), ("omega", "F_e"), bounds=BOX, settings=S, max_points=40)
+
+
+def _edge_at(b, f):
+    order = np.argsort(b.points[:, 1])
+    return np.interp(f, b.points[order, 1], b.points[order, 0])
+
+
 @pytest.mark.slow
-def test_boundary_follows_the_stability_edge_of_a_grid():
+def test_boundary_follows_the_stability_edge_of_a_grid(traced):
     """The traced curve margin = 0 in (omega, F_e) separates stable from unstable
     periodic_orbit points: on every row of a brute-force grid it lies within one cell
     of the row's first stable omega."""
-    p = BASE.replace(omega=1.6)
-    box = ((1.5, 1.7), (0.5, 0.7))
-    b = gearjax.boundary(p, ("omega", "F_e"), bounds=box, settings=S, max_points=40)
+    b = traced
     assert b.points.shape[0] >= 5 and set(b.kinds) == {"period-doubling"}
     assert_allclose(b.margins, 0.0, atol=1e-8)
-    om = np.linspace(*box[0], 21)
-    fe = np.linspace(*box[1], 5)
+    assert b.stop == "bounds / bounds"  # it runs from edge to edge of the box
+    assert_allclose(np.sort(b.points[[0, -1], 1]), BOX[1], atol=1e-9)
+    om = np.linspace(*BOX[0], 21)
+    fe = np.linspace(*BOX[1], 5)
     grid = BASE.replace(omega=om[None, :], F_e=fe[:, None])
     orbit = gearjax.periodic_orbit(grid, settings=S)  # each point from its own settled state
     stable = np.asarray(orbit.stable)
     cell = om[1] - om[0]
-    order = np.argsort(b.points[:, 1])
     for i, f in enumerate(fe):
         first = om[np.argmax(stable[i])]  # the first stable omega of the row
-        edge = np.interp(f, b.points[order, 1], b.points[order, 0])
+        edge = _edge_at(b, f)
         assert first - cell <= edge <= first + 1e-12, (f, edge, first)
+
+
+@pytest.mark.slow
+def test_boundary_agrees_with_an_analysed_sweep_and_is_drawn_over_it(traced, tmp_path, capsys):
+    """The brute-force check of the issue: a 2-D sweep classified by `gearjax analyse`
+    (a point still settling onto a stable orbit counts as that orbit, as in `ranges`)
+    changes from period-2 to period-1 within one grid cell of the traced boundary on
+    every row. The boundary's file reads back equal, and `gearjax plot --over` draws it
+    over the sweep's class map."""
+    from gearjax._analysis import _labels
+    from gearjax.cli import main
+
+    b = traced
+    om, fe = np.linspace(*BOX[0], 21), np.linspace(*BOX[1], 5)
+    sweep_file = tmp_path / "map.h5"
+    gearjax.sweep(BASE, {"omega": om, "F_e": fe}, n_transient=300, n_record=100, settings=S, path=sweep_file)
+    a = gearjax.analyse(sweep_file)
+    labels = np.array(_labels(a["motion"], a["motion_period"], a["max_multiplier"])).reshape(21, 5)
+    cell = om[1] - om[0]
+    for i, f in enumerate(fe):
+        row = labels[:, i]
+        ones = np.flatnonzero(row == "period-1")
+        twos = np.flatnonzero(row == "period-2")
+        assert len(ones) and len(twos), row
+        # the last period-2 point and the first period-1 point bracket the edge, to a cell
+        lo, hi = om[twos.max()], om[ones.min()]
+        assert lo < hi <= lo + 2 * cell, row
+        edge = _edge_at(b, f)
+        assert lo - cell <= edge <= hi + cell, (f, edge, lo, hi)
+    path = tmp_path / "edge.h5"
+    b.save(path)
+    back = gearjax.Boundary.load(path)
+    assert back.names == b.names and back.kinds == b.kinds and back.stop == b.stop and back.period == 1
+    assert_allclose(back.points, b.points, rtol=0, atol=0)
+    assert_allclose(back.multipliers, b.multipliers, rtol=0, atol=0)
+    assert float(back.params.omega) == 1.6 and back.settings == S
+    with pytest.raises(FileExistsError):
+        b.save(path)
+    png = tmp_path / "edge.png"
+    assert main(["plot", str(path), "--over", str(sweep_file), "-o", str(png)]) == 0
+    assert png.stat().st_size > 20_000
+    assert main(["info", str(path)]) == 0
+    assert "boundary in (omega, F_e)" in capsys.readouterr().out
+    other = tmp_path / "other.h5"
+    gearjax.sweep(BASE, {"omega": om[:3], "xi": [0.1, 0.2]}, n_transient=5, n_record=5, settings=S, path=other)
+    gearjax.analyse(other)
+    assert main(["plot", str(path), "--over", str(other), "-o", str(png)]) == 2
+    assert "2-D grid sweep of omega and F_e" in capsys.readouterr().err
+
+
+def test_boundary_command_line_errors(capsys):
+    from gearjax.cli import main
+
+    assert main(["boundary", "--bounds", "omega=1.5:1.7"]) == 2
+    assert "give --bounds twice" in capsys.readouterr().err
+    assert main(["boundary", "--bounds", "omega=1.5:1.7", "--bounds", "F_e=0.7:0.5"]) == 2
+    assert "LOW must be below HIGH" in capsys.readouterr().err
+    assert main(["boundary", "--bounds", "omega=1.5:1.7", "--bounds", "harmonics=0:1"]) == 2
+    assert "not a continuous scalar parameter" in capsys.readouterr().err
+    assert main(["boundary", "--bounds", "omega=1.5:1.7", "--bounds", "F_e=0.7:0.9"]) == 2
+    assert "the start omega = 1 is outside --bounds omega" in capsys.readouterr().err
+    assert main(["boundary", "--bounds", "omega=1.5:1.7", "--bounds", "F_e=0.5:0.7", "-o", "x.png"]) == 2
+    assert ".h5" in capsys.readouterr().err
 
 
 @pytest.mark.slow
@@ -242,3 +318,77 @@ def test_stable_range_command_line_errors(capsys):
     assert "LOW:HIGH" in capsys.readouterr().err
     assert main(["stable-range", "--vary", "omega", "--around", "2.4", "--bounds", "2.5:3"]) == 2
     assert "contain omega = 2.4" in capsys.readouterr().err
+
+
+def test_design_space_maps_si_fields_with_their_jacobian():
+    """Optimising a GearDesign field in SI units: the fields it moves and their
+    derivatives, against the closed form (k_bxy enters Kbxy = k_bxy / k0 and the tilt
+    stiffnesses Kt_j = k_bxy L_j^2 / (2 I_xj w_n^2), linearly)."""
+    from gearjax._optimize import _Space
+
+    d = gearjax.GearDesign()
+    p = d.params().replace(omega=1.3, eps=0.05)
+    with pytest.raises(ValueError, match="moves Kbxy, which is optimised too"):
+        _Space(p, ("Kbxy", "bearing_stiffness"), np.array([[8.0, 30.0], [2e9, 7e9]]), d)
+    with pytest.raises(ValueError, match="design fields"):
+        _Space(p, ("no_such_field",), np.array([[0.0, 1.0]]), d)
+    space = _Space(p, ("bearing_stiffness", "xi"), np.array([[2e9, 7e9], [0.05, 0.3]]), d)
+    # the design's xi also moves the tilt damping (bearing damping = mesh damping c)
+    assert space.fields == ("Kbxy", "Kt1", "Kt2", "Ct1", "Ct2", "xi")
+    x = np.array([5e9, 0.2])
+    q = space.point(x)
+    ref = gearjax.GearDesign(bearing_stiffness=5e9, xi=0.2).params()
+    for f in space.fields:
+        assert_allclose(float(getattr(q, f)), float(getattr(ref, f)), rtol=1e-14)
+    assert float(q.omega) == 1.3 and float(q.eps) == 0.05  # the base point's own fields stay
+    jac = space.jacobian(x)
+    wn, m = d.natural_frequency, d.equivalent_mass
+    ix = d.I1 / 2, d.I2 / 2
+    dk = [1 / d.mesh_stiffness] + [L**2 / (2 * i * wn**2) for L, i in zip(d.shaft_lengths, ix)]
+    assert_allclose(jac[:3, 0], dk, rtol=1e-8)
+    assert_allclose(jac[3:, 0], 0.0, atol=1e-20)
+    dxi = [m * L**2 / (2 * i) for L, i in zip(d.shaft_lengths, ix)] + [1.0]
+    assert_allclose(jac[3:, 1], dxi, rtol=1e-8)
+    assert_allclose(jac[:3, 1], 0.0, atol=1e-12)
+
+
+def test_optimize_command_over_si_fields(tmp_path, capsys):
+    """`gearjax optimize --config opt.toml` with a GearDesign field in N/m: the HDF5 file
+    holds the designs in SI units, the moved fields' values are the design's own
+    conversion, the objective is that of an independent solve at the best design, and
+    the PNG and the before/after motions are written."""
+    from gearjax.cli import main
+
+    cfg = tmp_path / "opt.toml"
+    cfg.write_text(
+        'set = { eps = 0.05, omega = 1.3 }\nobjective = "mesh_force_rms"\nstarts = 2\nsteps = 2\n'
+        "learning_rate = 0.05\nverify = 1\nsteps_per_period = 64\nmax_step = 0.2\n"
+        "[vary]\nxi = [0.05, 0.3]\nbearing_stiffness = [2e9, 7e9]\n"
+    )
+    out = tmp_path / "opt.h5"
+    assert main(["optimize", "--config", str(cfg), "-o", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "bearing_stiffness = " in text and "N/m" in text and "before:" in text
+    assert (tmp_path / "opt.png").stat().st_size > 20_000
+    r = gearjax.OptimizeResult.load(out)
+    assert r.names == ("xi", "bearing_stiffness") and r.units == ("", "N/m")
+    assert r.history.shape == (3, 2, 2) and r.x.shape == (2, 2)
+    assert np.all((r.x >= r.bounds[:, 0]) & (r.x <= r.bounds[:, 1]))
+    ref = gearjax.GearDesign(xi=float(r.x[0, 0]), bearing_stiffness=float(r.x[0, 1])).params()
+    best = r.params()
+    for f in ("xi", "Kbxy", "Kt1", "Kt2"):
+        assert_allclose(float(getattr(best, f)), float(getattr(ref, f)), rtol=1e-12)
+    m = gearjax.orbit_measures(best, settings=S, n_steps=N)
+    if np.isfinite(r.objective[0]):
+        assert_allclose(float(m.mesh_force_rms), r.objective[0], rtol=1e-6)
+    assert r.before["motion"] and r.after["motion"] and r.before["ys"].shape[1] == 34
+    assert r.verified[0] == r.after["motion"]
+    assert main(["optimize", "--config", str(cfg), "-o", str(out)]) == 2  # exists
+    assert "exists" in capsys.readouterr().err
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[vary]\nxi = [0.3, 0.05]\n")
+    assert main(["optimize", "--config", str(bad)]) == 2
+    assert "low < high" in capsys.readouterr().err
+    bad.write_text("steps = 1.5\n[vary]\nxi = [0.05, 0.3]\n")
+    assert main(["optimize", "--config", str(bad)]) == 2
+    assert "'steps' must be an integer" in capsys.readouterr().err
