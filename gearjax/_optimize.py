@@ -1195,6 +1195,9 @@ def _loss_grad(loss, v, p, y0):
     """The loss's gradient in the moved fields `v` `(starts, fields)`, under `vmap`."""
     (_, (obj, margin, y, ok)), g = jax.vmap(jax.value_and_grad(loss, has_aux=True), in_axes=(0, None, 0))(v, p, y0)
     ok = ok & jnp.all(jnp.isfinite(g), axis=-1)
+    # A start whose Newton solve failed has no orbit: its measures are NaN (not the
+    # values at the last Newton iterate) and it keeps its place and state.
+    obj, margin = jnp.where(ok, obj, jnp.nan), jnp.where(ok, margin, jnp.nan)
     return jnp.where(ok[:, None], g, 0.0), obj, margin, jnp.where(ok[:, None], y, y0), ok
 
 

@@ -531,6 +531,11 @@ def optimize_figure(r, *, title: str = ""):
         style = dict(color="C0" if best else "0.6", lw=2.0 if best else 0.8, zorder=3 if best else 2)
         ax_obj.plot(it, hist[:, j, 0], **style, label="best design" if best else None)
         ax_mar.plot(it, hist[:, j, 1], **style, label="best design" if best else None)
+    lost = int(np.sum(~np.isfinite(hist[-1, :, 0])))
+    if lost:
+        ax_obj.plot([], [], " ", label=f"{lost} start(s) without a converged orbit (not drawn)")
+    if np.nanmin(hist[..., 0], initial=np.inf) > 0:
+        ax_obj.set_yscale("log")
     ax_mar.axhline(r.min_margin, color="C3", ls="--", lw=1, label=f"required margin {r.min_margin:g}")
     ax_mar.axhline(0, color="0.3", lw=0.6)
     ax_obj.set(xlabel="iteration", ylabel=r.objective_name.replace("_", " "),

@@ -3,9 +3,11 @@ from pathlib import Path
 import pytest
 
 NOTEBOOKS = sorted((Path(__file__).parent.parent / "notebooks").glob("*.ipynb"))
+SLOW = {"optimization.ipynb"}  # an optimisation run: minutes
 
 
-@pytest.mark.parametrize("path", NOTEBOOKS, ids=[p.name for p in NOTEBOOKS])
+@pytest.mark.parametrize("path", [pytest.param(p, marks=pytest.mark.slow) if p.name in SLOW else p for p in NOTEBOOKS],
+                         ids=[p.name for p in NOTEBOOKS])  # fmt: skip
 def test_notebook_executes(path, tmp_path):
     nbformat = pytest.importorskip("nbformat")
     nbclient = pytest.importorskip("nbclient")
@@ -19,6 +21,19 @@ def test_notebook_executes(path, tmp_path):
         # swing's one-way coupling: X is the same, bit for bit, with a uniform load.
         assert "F_M = 0.0089053, omega = 0.13463, Kbxy = 1.5" in outputs
         assert "max |X(nonuniform) - X(uniform)| = 0.0" in outputs
+        return
+    if path.name == "optimization.ipynb":
+        # From the chaotic Fig. 10 point to a stable period-1 design, quieter, checked by a
+        # fresh margin solve and by the exact backlash.
+        assert "before: chaotic" in outputs and "after:  period-1" in outputs
+        line = next(line for line in outputs.splitlines() if line.startswith("margin: optimiser"))
+        opt, fresh = (float(part.split()[-1]) for part in line.split(","))
+        assert opt >= 0.05 and abs(opt - fresh) <= 1e-6
+        assert "converged True" in outputs
+        exact = next(line for line in outputs.splitlines() if line.startswith("eps = 0:"))
+        assert float(exact.split("=")[-1]) < 1.0
+        factor = next(line for line in outputs.splitlines() if line.startswith("quieter by a factor"))
+        assert float(factor.split()[4]) > 1.0
         return
     assert "grad" in outputs and "finite differences" in outputs
     # The gradient through 150 periods of RK4 agrees with finite differences.
