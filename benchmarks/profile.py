@@ -82,15 +82,23 @@ def main(argv=None):
             Yo = np.empty_like(Y)
             C = np.asarray(consts).ravel().copy()
 
-            def direct():
+            def direct_each():
                 for i in range(n // 2):
-                    module.step(Y, C, 2 * i, Yo, B // _kernel.W)
-                    module.step(Yo, C, 2 * i + 1, Y, B // _kernel.W)
+                    module.step(Y, C, 2 * i, 1, Yo, B // _kernel.W)
+                    module.step(Yo, C, 2 * i + 1, 1, Y, B // _kernel.W)
 
-            add("fused kernel, called directly (numba)", best_of(direct), n)
+            def direct():
+                module.step(Y, C, 0, n, Yo, B // _kernel.W)
 
-        fused = jax.jit(lambda y: jax.lax.fori_loop(0, n, lambda i, y: _kernel.fused_step(y, consts, i, layout), y))
-        primal = add(f"fused kernel in a compiled loop, {dtype}", best_of(lambda: fused(y).block_until_ready()), n)
+            add("fused kernel, called directly (numba), one step per call", best_of(direct_each), n)
+            add("fused kernel, called directly (numba), all steps in one call", best_of(direct), n)
+
+        each = jax.jit(lambda y: jax.lax.fori_loop(0, n, lambda i, y: _kernel.fused_step(y, consts, i, layout), y))
+        add(f"fused kernel in a compiled loop, one step per call, {dtype}",
+            best_of(lambda: each(y).block_until_ready()), n)  # fmt: skip
+        fused = jax.jit(lambda y: _kernel.fused_steps(y, consts, 0, n, layout))
+        primal = add(f"fused kernel, the steps in one call (as a sweep's period), {dtype}",
+                     best_of(lambda: fused(y).block_until_ready()), n)  # fmt: skip
 
         def jax_body(i, carry):
             yy, cc, ss = carry
@@ -104,8 +112,7 @@ def main(argv=None):
         rng = np.random.default_rng(0)
         V = jnp.asarray(rng.normal(0, 1, (36 * m, B)), dtype)
         yt = _kernel.pack(jnp.concatenate([y0, c[None], s[None], V]))
-        tang = jax.jit(lambda y: jax.lax.fori_loop(0, n, lambda i, y: _kernel.tangent_step(y, consts, i, layout, m),
-                                                   y))  # fmt: skip
+        tang = jax.jit(lambda y: _kernel.tangent_steps(y, consts, 0, n, layout, m))
         t = add(f"fused tangent kernel, state + {m} tangents, {dtype}",
                 best_of(lambda: tang(yt).block_until_ready()), n)  # fmt: skip
         rows.append((f"  per tangent vector (fused), {dtype}", (t - primal) / m))

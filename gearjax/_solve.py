@@ -497,13 +497,8 @@ def _poincare_batch_fused(params, y0, n_transient, n_record, settings, component
     def period(carry):
         y, status = carry
         y = jnp.concatenate([y[:, :N_STATE], phase], axis=1)
-
-        def body(_, c):
-            y, i = c
-            y, _, _, i, _ = solver.step(_TERM, t0, t0, y, consts, i, False)
-            return y, i
-
-        y = jax.lax.fori_loop(0, nmax, body, (y, jnp.asarray(0, jnp.int32)))[0]
+        # The period's steps in one kernel call (FusedGearRK4's step, nmax times over).
+        y = _kernel.fused_steps(y, consts, 0, nmax, solver.layout)
         status = _update_status(status, _kernel.unpack(y[:, :N_STATE]), bound)
         ok = status.reshape(-1, 1, _kernel.W) == STATUS_OK
         return jnp.where(ok, y, jnp.nan), status
@@ -617,13 +612,13 @@ def map_periods(
         def period(k, Y):
             # Each period starts from the exact phase, as in the sweep.
             Z = jnp.concatenate([Y[:, :N_STATE], phase, Y[:, rows:]], axis=1)
-            Z = jax.lax.fori_loop(0, nmax, lambda i, Z: step(Z, i), Z)
+            Z = step(Z, nmax)  # the period's steps in one kernel call
             return jnp.where(k < live, Z, Y)
 
         return jax.lax.fori_loop(0, jnp.max(counts), period, Y)
 
     if m == 0:
-        Y = periods(_kernel.pack(head), lambda Z, i: _kernel.fused_step(Z, consts, i, layout))
+        Y = periods(_kernel.pack(head), lambda Z, k: _kernel.fused_steps(Z, consts, 0, k, layout))
         return _kernel.unpack(Y)[:N_STATE].T[:lanes]
     k = TANGENT_GROUP
     groups = -(-m // k)
@@ -634,7 +629,7 @@ def map_periods(
 
     def group(Vk):
         Y = _kernel.pack(jnp.concatenate([head, Vk.reshape(padded, -1).T]))
-        U = _kernel.unpack(periods(Y, lambda Z, i: _kernel.tangent_step(Z, consts, i, layout, k)))
+        U = _kernel.unpack(periods(Y, lambda Z, n: _kernel.tangent_steps(Z, consts, 0, n, layout, k)))
         return U[:N_STATE].T, U[rows:].T.reshape(padded, rows, k)[:, :N_STATE]
 
     # One group at a time (lax.map: one copy of the loop in the compiled graph).

@@ -68,6 +68,21 @@ def test_fused_step_equals_jax_step(fixed):
         assert not np.allclose(unpacked[:34, ~held], before[:34, ~held])
 
 
+@pytest.mark.parametrize("m", [0, 2])
+def test_several_steps_in_one_call_equal_single_steps(m):
+    """`fused_steps`/`tangent_steps` from step 1 for 4 steps (lanes whose own counts end
+    inside, before or after) equal four calls of one step each, to the last bit."""
+    y, consts, n, layout = _batch(48, m=m, seed=3)
+    one = (lambda z, i: _kernel.tangent_step(z, consts, i, layout, m)) if m else (
+        lambda z, i: _kernel.fused_step(z, consts, i, layout))  # fmt: skip
+    ref = y
+    for i in range(1, 5):
+        ref = one(ref, i)
+    many = _kernel.tangent_steps(y, consts, 1, 4, layout, m) if m else _kernel.fused_steps(y, consts, 1, 4, layout)
+    assert_array_equal(np.asarray(many), np.asarray(ref))
+    assert np.any(np.asarray(n) > 1) and np.any(np.asarray(n) <= 1)  # some lanes stop inside
+
+
 def test_constants_layout_follows_the_pytree():
     """Every leaf of the step's arguments has its rows, in flatten order: the packed
     constants unpack to the very arguments."""
@@ -268,13 +283,13 @@ def _target(layout):
     return name
 
 
-@pytest.mark.parametrize("bad", ["rows", "blocks", "dtype", "count", "result"])
+@pytest.mark.parametrize("bad", ["rows", "blocks", "dtype", "count", "result", "steps"])
 def test_ffi_boundary_rejects_bad_calls(bad):
     """Wrong shapes, dtypes or argument counts fail the call with the handler's own
     error, before any buffer is read."""
     y, consts, _, layout = _batch(32)
     name = _target(layout)
-    it = jnp.asarray(0, jnp.int32)
+    it = jnp.asarray([0, 1], jnp.int32)  # the first step and the number of steps
     out = jax.ShapeDtypeStruct(y.shape, y.dtype)
     args = (y, consts, it)
     if bad == "rows":
@@ -287,6 +302,8 @@ def test_ffi_boundary_rejects_bad_calls(bad):
         args = (y, it)
     elif bad == "result":
         out = jax.ShapeDtypeStruct((2, 35, _kernel.W), y.dtype)
+    elif bad == "steps":  # a bare step index, as before the kernel took several steps
+        args = (y, consts, jnp.asarray(0, jnp.int32))
     with pytest.raises(Exception, match="gearjax kernel: "):
         jax.block_until_ready(jax.ffi.ffi_call(name, out)(*args))
 

@@ -304,10 +304,11 @@ def step_source(spec: Spec) -> str:
     used = em.inputs_used([n for x in const_inputs for n in x.ravel()], out_names)
     nc = lay.rows
     nrow = nc - 1
-    args = "Y, C, dC, it, Yo, nblk" if spec.const_tangents else "Y, C, it, Yo, nblk"
+    args = "Y, C, dC, it, K, Yo, nblk" if spec.const_tangents else "Y, C, it, K, Yo, nblk"
     L = [
-        "@njit(cache=True, boundscheck=False, error_model='numpy')",
+        "@njit(cache=True, boundscheck=False, error_model='numpy', fastmath={'contract'})",
         f"def step({args}):",
+        f"    Z = np.empty({ns * W}, DTYPE)",
         "    for blk in range(nblk):",
         f"        yb = blk * {ns * W}",
         f"        cb = blk * {nc * W}",
@@ -315,14 +316,22 @@ def step_source(spec: Spec) -> str:
         f"        n_blk = C[cb + {nrow * W}]",
         f"        for l in range(1, {W}):",
         f"            n_blk = max(n_blk, C[cb + {nrow * W} + l])",
-        "        if it >= n_blk:",
+        # The block takes its K steps before the next block: its state and constants stay
+        # in the L1 cache between steps. Each step reads a copy of the block (Z) and
+        # writes the output, so that the loop over the W lanes (contiguous rows) reads
+        # and writes different arrays and vectorises.
+        f"        for j in range({ns * W}):",
+        "            Yo[yb + j] = Y[yb + j]",
+        "        for _s in range(K):",
+        "            _it = it + _s",
+        "            if _it >= n_blk:",  # every lane of the block has taken its steps
+        "                break",
         f"            for j in range({ns * W}):",
-        "                Yo[yb + j] = Y[yb + j]",
-        "            continue",
-        f"        for l in range({W}):",
+        "                Z[j] = Yo[yb + j]",
+        f"            for l in range({W}):",
     ]
-    inner = [f"active = it < C[cb + {nrow * W} + l]"]
-    inner += [f"{name} = Y[yb + {r * W} + l]" for r, name in enumerate(state_in)]
+    inner = [f"active = _it < C[cb + {nrow * W} + l]"]
+    inner += [f"{name} = Z[{r * W} + l]" for r, name in enumerate(state_in)]
     for buf, prefix in (("C", "c"), ("dC", "d")) if spec.const_tangents else (("C", "c"),):
         for k, (o, s) in enumerate(zip(lay.offsets, lay.shapes)):
             for e in range(math.prod(s)):
@@ -344,7 +353,7 @@ def step_source(spec: Spec) -> str:
         f"ONE = np.{lay.dtype}(1.0)",
         *[f"{k} = {v}" for k, v in em.constants.items()],
     ]
-    return "\n".join(head) + _HELPERS + "\n".join(L + ["            " + line for line in inner]) + "\n"
+    return "\n".join(head) + _HELPERS + "\n".join(L + ["                " + line for line in inner]) + "\n"
 
 
 def module_source(spec: Spec) -> str:
@@ -434,39 +443,54 @@ def load(spec: Spec):
     return _outside_traces(_compile, _SOURCES[key], f"{spec.tag}_{spec.layout.dtype}")
 
 
-def _call(spec: Spec, *arrays, it):
+def _call(spec: Spec, *arrays, it, count=1):
     name, _ = load(spec)
     y = arrays[0]
     call = jax.ffi.ffi_call(name, jax.ShapeDtypeStruct(y.shape, y.dtype), vmap_method="sequential")
-    return call(*arrays, jnp.asarray(it, jnp.int32))
+    return call(*arrays, jnp.stack([jnp.asarray(it, jnp.int32), jnp.asarray(count, jnp.int32)]))
 
 
-@functools.partial(jax.custom_jvp, nondiff_argnums=(3,))
-def fused_step(y, consts, it, layout: Layout):
-    """One RK4 step of a packed batch: `y` `(blocks, 36, W)`, `consts`
-    `(blocks, layout.rows, W)`, `it` the step index. Returns the new packed state.
-    Forward-mode derivatives (`jax.jvp`, `jax.jacfwd`) run the fused tangent kernel."""
-    return _call(Spec(layout), y, consts, it=it)
+@functools.partial(jax.custom_jvp, nondiff_argnums=(4,))
+def fused_steps(y, consts, it, count, layout: Layout):
+    """RK4 steps `it, ..., it + count - 1` of a packed batch, in one call: `y`
+    `(blocks, 36, W)`, `consts` `(blocks, layout.rows, W)`; a lane stops at its own step
+    count. Returns the new packed state. Forward-mode derivatives (`jax.jvp`,
+    `jax.jacfwd`) run the fused tangent kernel."""
+    return _call(Spec(layout), y, consts, it=it, count=count)
 
 
-@fused_step.defjvp
-def _fused_step_jvp(layout, primals, tangents):
-    y, consts, it = primals
-    dy, dconsts, _ = tangents
+@fused_steps.defjvp
+def _fused_steps_jvp(layout, primals, tangents):
+    y, consts, it, count = primals
+    dy, dconsts, _, _ = tangents
     spec = Spec(layout, 1, True)
     if not usable(spec):
-        f = functools.partial(reference_step, it=it, layout=layout)
-        return fused_step(y, consts, it, layout), jax.jvp(f, (y, consts), (dy, dconsts))[1]
-    out = _call(spec, jnp.concatenate([y, dy], axis=1), consts, dconsts, it=it)
+        def f(y, consts):
+            return jax.lax.fori_loop(it, it + count, lambda i, z: reference_step(z, consts, i, layout), y)
+
+        return fused_steps(y, consts, it, count, layout), jax.jvp(f, (y, consts), (dy, dconsts))[1]
+    out = _call(spec, jnp.concatenate([y, dy], axis=1), consts, dconsts, it=it, count=count)
     # The primal from its own call: under `jax.jacfwd` (a vmap over tangents) the
     # tangent call is batched, and the primal output must not be.
-    return fused_step(y, consts, it, layout), out[:, N_ROWS_STATE:]
+    return fused_steps(y, consts, it, count, layout), out[:, N_ROWS_STATE:]
+
+
+def fused_step(y, consts, it, layout: Layout):
+    """One RK4 step of a packed batch ([`fused_steps`][] with `count = 1`), `it` the
+    step index."""
+    return fused_steps(y, consts, it, 1, layout)
+
+
+def tangent_steps(y, consts, it, count, layout: Layout, m: int):
+    """RK4 steps `it, ..., it + count - 1` of a packed batch and of `m` tangent vectors
+    of it (constants held fixed): `y` `(blocks, 36 (1 + m), W)` as in the module's
+    layout. Returns the same."""
+    return _call(Spec(layout, m), y, consts, it=it, count=count)
 
 
 def tangent_step(y, consts, it, layout: Layout, m: int):
-    """One RK4 step of a packed batch and of `m` tangent vectors of it (constants held
-    fixed): `y` `(blocks, 36 (1 + m), W)` as in the module's layout. Returns the same."""
-    return _call(Spec(layout, m), y, consts, it=it)
+    """One step of [`tangent_steps`][]."""
+    return tangent_steps(y, consts, it, 1, layout, m)
 
 
 def reference_step(y, consts, it, layout: Layout):
@@ -522,15 +546,23 @@ def _check_batch(spec: Spec, seed: int = 0):
     if spec.const_tangents:
         dconsts = pack(jnp.asarray(rng.normal(0, 1, (layout.rows, lanes)), dt))
 
-        def ref(it):
+        def ref(it, z=y):
             f = functools.partial(reference_step, it=it, layout=layout)
-            out, dout = jax.jvp(f, (y[:, :N_ROWS_STATE], consts), (y[:, N_ROWS_STATE:], dconsts))
+            out, dout = jax.jvp(f, (z[:, :N_ROWS_STATE], consts), (z[:, N_ROWS_STATE:], dconsts))
             return jnp.concatenate([out, dout], axis=1)
 
         return (y, consts, dconsts), ref
     if m:
-        return (y, consts), lambda it: reference_tangent_step(y, consts, it, layout, m)
-    return (y, consts), lambda it: reference_step(y, consts, it, layout)
+        return (y, consts), lambda it, z=y: reference_tangent_step(z, consts, it, layout, m)
+    return (y, consts), lambda it, z=y: reference_step(z, consts, it, layout)
+
+
+def _repeat(reference, it, count):
+    """`count` steps of a first-use reference from step `it` (the state moves on)."""
+    out = reference(it)
+    for k in range(1, count):
+        out = reference(it + k, out)
+    return out
 
 
 @functools.cache
@@ -538,9 +570,10 @@ def _self_check(spec: Spec, source_key: str) -> None:
     del source_key  # part of the cache key only: a changed model is checked again
     buffers, reference = _check_batch(spec)
     tol = 1e-12 if spec.layout.dtype == "float64" else 2e-5
-    for it in (0, 1):
-        out = jax.jit(lambda *b, it=it: _call(spec, *b, it=it))(*buffers)
-        ref = jax.jit(reference, static_argnums=0)(it)
+    # one step at 0 and at 1, then three steps from 3 (the lanes' counts are 0, 1 and 5)
+    for it, count in ((0, 1), (1, 1), (3, 3)):
+        out = jax.jit(lambda *b, it=it, count=count: _call(spec, *b, it=it, count=count))(*buffers)
+        ref = jax.jit(functools.partial(_repeat, reference, count=count), static_argnums=0)(it)
         out, ref = np.asarray(out), np.asarray(ref)
         scale = np.max(np.abs(ref), axis=(0, 2), keepdims=True) + 1e-300
         err = float(np.max(np.abs(out - ref) / scale))

@@ -384,10 +384,12 @@ def _handle(f):
     Yo = carray(_ptr(_i64(out + B_DATA)), (nblk * ROWS[0] * W,), DTYPE)
     for k in range(NARGS):
         b = _i64(av + 8 * k)
-        code = _buffer_ok(b, DTYPE_CODE if k < NARGS - 1 else INT32_CODE, 3 if k < NARGS - 1 else 0)
+        code = _buffer_ok(b, DTYPE_CODE if k < NARGS - 1 else INT32_CODE, 3 if k < NARGS - 1 else 1)
         if code == 0 and k < NARGS - 1:
             if _dim(b, 0) != nblk or _dim(b, 1) != ROWS[k] or _dim(b, 2) != W:
                 code = 5
+        elif code == 0 and _dim(b, 0) != 2:  # (first step, number of steps)
+            code = 5
         if code != 0:
             for j in range(Yo.size):
                 Yo[j] = np.nan
@@ -404,8 +406,9 @@ def handler(frame):
 
 
 def handler_source(rows: tuple[int, ...], dtype: str, W: int) -> str:
-    """The handler of a kernel `step(*buffers, it, out, nblk)` whose array arguments
-    have `rows[k]` rows (the result has `rows[0]`), followed by the int32 step index."""
+    """The handler of a kernel `step(*buffers, it, K, out, nblk)` whose array arguments
+    have `rows[k]` rows (the result has `rows[0]`), followed by an int32 pair: the first
+    step index and the number of steps."""
     n_arrays = len(rows)
     consts = _constants()
     head = [f"{k} = {v}" for k, v in consts.items()]
@@ -416,6 +419,6 @@ def handler_source(rows: tuple[int, ...], dtype: str, W: int) -> str:
     head.append(f"MESSAGES = np.frombuffer({b''.join(texts)!r}, np.uint8)")
     head.append(f"MESSAGE_STARTS = np.array({starts!r}, np.int64)")
     bufs = [f"carray(_ptr(_i64(_i64(av + {8 * k}) + B_DATA)), (nblk * {r} * W,), DTYPE)" for k, r in enumerate(rows)]
-    it = f"carray(_ptr(_i64(_i64(av + {8 * n_arrays}) + B_DATA)), (1,), np.int32)[0]"
-    call = f"step({', '.join(bufs)}, {it}, Yo, nblk)"
+    it = f"carray(_ptr(_i64(_i64(av + {8 * n_arrays}) + B_DATA)), (2,), np.int32)"
+    call = f"steps = {it}\n    step({', '.join(bufs)}, steps[0], steps[1], Yo, nblk)"
     return "\n".join(head) + "\n" + _RUNTIME.replace("CALL_STEP", call)
