@@ -53,16 +53,19 @@ def study_scores(name, speeds, ratios, n_varied, n_transient, n_record):
     if vname != "F_e":
         axes["F_e"] = fe0 * np.asarray(ratios, float)
     axes[vname] = values
-    res = gearjax.sweep(pr.params, axes, n_transient=n_transient, n_record=n_record, components=["X", "dX"],
-                        progress=False)
+    res = gearjax.sweep(pr.params, axes, n_transient=n_transient, n_record=n_record, progress=False)
     shape = tuple(len(v) for v in axes.values())
-    s = np.asarray(res.poincare).reshape(shape[:-1] + (n_varied, n_record, 2))
+    s = np.asarray(res.poincare)[..., [0, 17]].reshape(shape[:-1] + (n_varied, n_record, 2))
+    flat = s.reshape(-1, n_record, 2)
+    ok = np.all(np.isfinite(flat.reshape(len(flat), -1)), axis=1)
+    scale = np.maximum(np.ptp(flat[ok].reshape(-1, 2), axis=0), 1e-12) if ok.any() else np.ones(2)
+    # the analysis's classes (gearjax analyse), as benchmarks/reproduction.py
+    labels, _ = classify(gearjax._sweep.batch_params(pr.params, res.values), res, scale, pr.model)
+    labels = np.array(labels, dtype=object).reshape(shape)
     out = {}
     for idx in itertools.product(*(range(n) for n in shape[:-1])):
         line = s[idx]
-        ok = np.all(np.isfinite(line.reshape(n_varied, -1)), axis=1)
-        scale = np.maximum(np.ptp(line[ok].reshape(-1, 2), axis=0), 1e-12) if ok.any() else np.ones(2)
-        classes = classify(line, scale)
+        classes = list(labels[idx])
         hits, total, _ = score(values, classes, pr.stated)
         for r in pr.stated:
             if r.motion == "jump":

@@ -56,14 +56,17 @@ def study(name, n_assumed, n_varied, n_transient, n_record):
         aname, assumed = "omega", np.linspace(0.3, 3.0, n_assumed)
     t = time.perf_counter()
     res = gearjax.sweep(pr.params, {aname: assumed, vname: values}, n_transient=n_transient, n_record=n_record,
-                        components=["X", "dX"], progress=False)
-    s = np.asarray(res.poincare).reshape(n_assumed, n_varied, n_record, 2)
+                        progress=False)  # fmt: skip
+    s = np.asarray(res.poincare)[..., [0, 17]].reshape(n_assumed, n_varied, n_record, 2)
+    flat = s.reshape(-1, n_record, 2)
+    ok = np.all(np.isfinite(flat.reshape(len(flat), -1)), axis=1)
+    scale = np.maximum(np.ptp(flat[ok].reshape(-1, 2), axis=0), 1e-12) if ok.any() else np.ones(2)
+    # the analysis's classes (gearjax analyse), as benchmarks/reproduction.py
+    labels, _ = classify(gearjax._sweep.batch_params(pr.params, res.values), res, scale, pr.model)
+    labels = np.array(labels, dtype=object).reshape(n_assumed, n_varied)
     rows = []
     for k, a in enumerate(assumed):
-        line = s[k]
-        ok = np.all(np.isfinite(line.reshape(n_varied, -1)), axis=1)
-        scale = np.maximum(np.ptp(line[ok].reshape(-1, 2), axis=0), 1e-12) if ok.any() else np.ones(2)
-        classes = classify(line, scale)
+        classes = list(labels[k])
         hits, total, detail = score(values, classes, pr.stated)
         rows.append(dict(value=float(a), hits=hits, total=total, detail=detail,
                          classes={c: classes.count(c) for c in sorted(set(classes))}))
