@@ -297,18 +297,7 @@ _OPT_KEYS = {
 
 
 def _optimize_config(path) -> dict:
-    import tomllib
-
-    p = Path(path)
-    if not p.is_file():
-        raise CLIError(f"config file {p} does not exist")
-    try:
-        with open(p, "rb") as f:
-            cfg = tomllib.load(f)
-    except tomllib.TOMLDecodeError as e:
-        raise CLIError(f"config file {p} is not valid TOML: {e}") from None
-    except (OSError, UnicodeDecodeError) as e:
-        raise CLIError(f"config file {p} cannot be read: {e}") from None
+    p, cfg = Path(path), _read_toml(path)
     unknown = sorted(set(cfg) - set(_OPT_KEYS))
     if unknown:
         raise CLIError(f"config file {p}: unknown key(s) {', '.join(unknown)}; known: {', '.join(sorted(_OPT_KEYS))}")
@@ -588,7 +577,7 @@ def _check_config(p: Path, cfg: dict) -> None:
         raise CLIError(f"{where}: 'mode' must be grid, paired, sobol or lhs, got {cfg['mode']!r}")
 
 
-def _load_config(path) -> dict:
+def _read_toml(path) -> dict:
     import tomllib
 
     p = Path(path)
@@ -596,11 +585,15 @@ def _load_config(path) -> dict:
         raise CLIError(f"config file {p} does not exist")
     try:
         with open(p, "rb") as f:
-            cfg = tomllib.load(f)
+            return tomllib.load(f)
     except tomllib.TOMLDecodeError as e:
         raise CLIError(f"config file {p} is not valid TOML: {e}") from None
     except (OSError, UnicodeDecodeError) as e:
         raise CLIError(f"config file {p} cannot be read: {e}") from None
+
+
+def _load_config(path) -> dict:
+    p, cfg = Path(path), _read_toml(path)
     known = {"vary", "set", "design", "transient", "record", "mode", "samples", "seed", "components", "chunk_size",
              "output", "continuation", "ics", "preset", "model", "harmonics", "max_transient", "extend"}
     unknown = sorted(set(cfg) - known)

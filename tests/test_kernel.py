@@ -68,7 +68,7 @@ def test_fused_step_equals_jax_step(fixed):
         assert not np.allclose(unpacked[:34, ~held], before[:34, ~held])
 
 
-@pytest.mark.parametrize("m", [0, 2])
+@pytest.mark.parametrize("m", [0, 1])  # the kernels the sweeps and the analysis use
 def test_several_steps_in_one_call_equal_single_steps(m):
     """`fused_steps`/`tangent_steps` from step 1 for 4 steps (lanes whose own counts end
     inside, before or after) equal four calls of one step each, to the last bit."""

@@ -352,6 +352,42 @@ def test_design_space_maps_si_fields_with_their_jacobian():
     assert_allclose(jac[:3, 1], 0.0, atol=1e-12)
 
 
+def test_optimize_result_file_and_figure(tmp_path):
+    """An `OptimizeResult` (here made by hand, with a lost start and SI units) reads back
+    from its HDF5 file field for field, and its figure is drawn."""
+    from gearjax import plot
+
+    rng = np.random.default_rng(0)
+    hist = rng.uniform(0.01, 0.1, (4, 3, 2))
+    hist[:, 2] = np.nan  # a start without an orbit
+    rec = {"ts": np.linspace(0, 10, 65), "ys": rng.normal(size=(65, 34)), "poincare": rng.normal(size=(5, 34)),
+           "motion": "period-1", "lyapunov": -0.02, "max_multiplier": 0.8, "mesh_force_rms": 0.01, "X_range": 0.2}
+    r = gearjax.OptimizeResult(
+        names=("xi", "bearing_stiffness"), objective_name="mesh_force_rms", x=rng.uniform(size=(3, 2)),
+        x0=rng.uniform(size=(3, 2)), objective=hist[-1, :, 0], margin=hist[-1, :, 1],
+        feasible=np.array([True, False, False]), history=hist, verified=("period-1",), evaluations=12,
+        units=("", "N/m"), bounds=np.array([[0.05, 0.3], [1e9, 8e9]]), fields=("xi", "Kbxy"),
+        values=rng.uniform(size=(3, 2)), before={**rec, "motion": "chaotic"}, after=rec, base=BASE,
+        design=gearjax.GearDesign(), settings=S, seconds=1.5,
+    )  # fmt: skip
+    path = tmp_path / "r.h5"
+    r.save(path)
+    back = gearjax.OptimizeResult.load(path)
+    for f in ("x", "x0", "objective", "margin", "history", "values", "bounds"):
+        assert_allclose(getattr(back, f), getattr(r, f), rtol=0, atol=0, equal_nan=True)
+    assert back.names == r.names and back.units == r.units and back.fields == r.fields
+    assert back.verified == r.verified and back.design == r.design and back.settings == S
+    assert back.before["motion"] == "chaotic" and back.after["mesh_force_rms"] == 0.01
+    assert_allclose(back.after["ys"], rec["ys"], rtol=0, atol=0)
+    assert float(back.params().Kbxy) == r.values[0, 1]
+    with pytest.raises(FileExistsError):
+        r.save(path)
+    png = tmp_path / "r.png"
+    plot.save(plot.optimize_figure(back), png)
+    assert png.stat().st_size > 20_000
+
+
+@pytest.mark.slow
 def test_optimize_command_over_si_fields(tmp_path, capsys):
     """`gearjax optimize --config opt.toml` with a GearDesign field in N/m: the HDF5 file
     holds the designs in SI units, the moved fields' values are the design's own
@@ -385,10 +421,24 @@ def test_optimize_command_over_si_fields(tmp_path, capsys):
     assert r.verified[0] == r.after["motion"]
     assert main(["optimize", "--config", str(cfg), "-o", str(out)]) == 2  # exists
     assert "exists" in capsys.readouterr().err
+
+
+def test_optimize_command_line_errors(tmp_path, capsys):
+    """Bad searches are refused with one line that names the problem, before any work."""
+    from gearjax.cli import main
+
     bad = tmp_path / "bad.toml"
-    bad.write_text("[vary]\nxi = [0.3, 0.05]\n")
-    assert main(["optimize", "--config", str(bad)]) == 2
-    assert "low < high" in capsys.readouterr().err
-    bad.write_text("steps = 1.5\n[vary]\nxi = [0.05, 0.3]\n")
-    assert main(["optimize", "--config", str(bad)]) == 2
-    assert "'steps' must be an integer" in capsys.readouterr().err
+    for text, message in (
+        ("[vary]\nxi = [0.3, 0.05]\n", "low < high"),
+        ("steps = 1.5\n[vary]\nxi = [0.05, 0.3]\n", "'steps' must be an integer"),
+        ("objective = \"loudness\"\n[vary]\nxi = [0.05, 0.3]\n", "objective must be one of"),
+        ("[vary]\nno_such = [0, 1]\n", "vary.no_such: not a model parameter"),
+        ("starts = 2\n", "'vary' must name the parameters"),
+        ("colour = 1\n[vary]\nxi = [0.05, 0.3]\n", "unknown key(s) colour"),
+    ):
+        bad.write_text(text)
+        assert main(["optimize", "--config", str(bad), "-o", str(tmp_path / "x.h5")]) == 2, text
+        assert message in capsys.readouterr().err, text
+    assert not (tmp_path / "x.h5").exists()
+    assert main(["optimize", "--config", str(tmp_path / "missing.toml")]) == 2
+    assert "does not exist" in capsys.readouterr().err
