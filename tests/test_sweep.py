@@ -238,6 +238,7 @@ def test_max_transient_bad_input(kw, match):
         sweep(GearParams(), {"omega": SETTLE_OMEGAS}, **{**SETTLE, **kw})
 
 
+@pytest.mark.slow  # a CLI kill and resume (22 s); tests/test_files.py has the fast ones
 def test_max_transient_killed_run_resumes_identical(tmp_path):
     """The transient is committed with its chunk: a run killed after its first chunk
     and resumed gives the uninterrupted run's file, bit for bit in every dataset."""
