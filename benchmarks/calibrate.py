@@ -30,7 +30,7 @@ from pathlib import Path
 import numpy as np
 
 import gearjax
-from benchmarks.reproduction import classify, diagram_statement
+from benchmarks.reproduction import classify_grid, diagram_statement
 from benchmarks.sensitivity import score
 
 RESULTS = Path(__file__).parent / "results"
@@ -40,6 +40,17 @@ OWN = ("fig9", "fig14")
 F = (1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 8.0, 10.0, 13.0, 16.0)
 W = (0.4, 0.6, 0.8, 1.0, 1.2, 1.4, 1.6, 1.8, 2.0, 2.4)
 R = (0.25, 0.5, 1.0, 2.0)
+
+
+def line_score(values, line, classes, stated):
+    """`(hits, total)` of the stated regimes along one line of a grid, its jumps
+    included."""
+    hits, total, _ = score(values, classes, stated)
+    for r in stated:
+        if r.motion == "jump":
+            hits += bool(diagram_statement(r, values, line, classes, [], []))
+            total += 1
+    return hits, total
 
 
 def study_scores(name, speeds, ratios, n_varied, n_transient, n_record):
@@ -55,22 +66,10 @@ def study_scores(name, speeds, ratios, n_varied, n_transient, n_record):
     axes[vname] = values
     res = gearjax.sweep(pr.params, axes, n_transient=n_transient, n_record=n_record, progress=False)
     shape = tuple(len(v) for v in axes.values())
-    s = np.asarray(res.poincare)[..., [0, 17]].reshape(shape[:-1] + (n_varied, n_record, 2))
-    flat = s.reshape(-1, n_record, 2)
-    ok = np.all(np.isfinite(flat.reshape(len(flat), -1)), axis=1)
-    scale = np.maximum(np.ptp(flat[ok].reshape(-1, 2), axis=0), 1e-12) if ok.any() else np.ones(2)
-    # the analysis's classes (gearjax analyse), as benchmarks/reproduction.py
-    labels, _ = classify(gearjax._sweep.batch_params(pr.params, res.values), res, scale, pr.model)
-    labels = np.array(labels, dtype=object).reshape(shape)
+    s, labels = classify_grid(pr, res, shape)  # the analysis's classes, as benchmarks/reproduction.py
     out = {}
     for idx in itertools.product(*(range(n) for n in shape[:-1])):
-        line = s[idx]
-        classes = list(labels[idx])
-        hits, total, _ = score(values, classes, pr.stated)
-        for r in pr.stated:
-            if r.motion == "jump":
-                hits += bool(diagram_statement(r, values, line, classes, [], []))
-                total += 1
+        hits, total = line_score(values, s[idx], list(labels[idx]), pr.stated)
         k = 0
         speed = float(axes["omega"][idx[k]]) if "omega" in axes and vname != "omega" else None
         k += speed is not None

@@ -31,8 +31,8 @@ from pathlib import Path
 import numpy as np
 
 import gearjax
-from benchmarks.reproduction import classify, diagram_statement
-from benchmarks.sensitivity import score
+from benchmarks.calibrate import line_score
+from benchmarks.reproduction import classify_grid
 from gearjax._presets import CALIBRATED
 
 RESULTS = Path(__file__).parent / "results"
@@ -50,21 +50,9 @@ def study_scores(name, n_varied, n_transient, n_record):
         ((vname, values),) = pr.vary.items()
         axes = {"Kb": np.asarray(STIFFNESS, float), vname: values}  # Kb = k_b / k0
         res = gearjax.sweep(pr.params, axes, n_transient=n_transient, n_record=n_record, progress=False)
-        s = np.asarray(res.poincare)[..., [0, 17]].reshape(len(STIFFNESS), n_varied, n_record, 2)
-        ok = np.all(np.isfinite(s.reshape(len(STIFFNESS) * n_varied, -1)), axis=1)
-        flat = s.reshape(-1, n_record, 2)
-        scale = np.maximum(np.ptp(flat[ok].reshape(-1, 2), axis=0), 1e-12) if ok.any() else np.ones(2)
-        # the analysis's classes (gearjax analyse), as benchmarks/reproduction.py
-        labels, _ = classify(gearjax._sweep.batch_params(pr.params, res.values), res, scale, pr.model)
-        labels = np.array(labels, dtype=object).reshape(len(STIFFNESS), n_varied)
+        s, labels = classify_grid(pr, res, (len(STIFFNESS), n_varied))  # as benchmarks/reproduction.py
         for i, kb in enumerate(STIFFNESS):
-            line, classes = s[i], list(labels[i])
-            hits, total, _ = score(values, classes, pr.stated)
-            for r in pr.stated:
-                if r.motion == "jump":
-                    hits += bool(diagram_statement(r, values, line, classes, [], []))
-                    total += 1
-            out[(mb, kb)] = (hits, total)
+            out[(mb, kb)] = line_score(values, s[i], list(labels[i]), pr.stated)
     return out
 
 

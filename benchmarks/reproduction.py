@@ -54,6 +54,19 @@ def classify(params, res, scale, model):
     return out, an
 
 
+def classify_grid(pr, res, shape):
+    """A grid sweep `res` around preset `pr`, of `shape` (the last axis the preset's
+    varied parameter): its (X, X') samples `(*shape, n_record, 2)` and each point's
+    label from `classify`, `(*shape,)`."""
+    n_record = np.asarray(res.poincare).shape[-2]
+    s = np.asarray(res.poincare)[..., [0, 17]].reshape(tuple(shape) + (n_record, 2))
+    flat = s.reshape(-1, n_record, 2)
+    ok = np.all(np.isfinite(flat.reshape(len(flat), -1)), axis=1)
+    scale = np.maximum(np.ptp(flat[ok].reshape(-1, 2), axis=0), 1e-12) if ok.any() else np.ones(2)
+    labels, _ = classify(gearjax._sweep.batch_params(pr.params, res.values), res, scale, pr.model)
+    return s, np.array(labels, dtype=object).reshape(shape)
+
+
 def agrees(stated: str, found: str) -> bool | None:
     """Whether a found class is the stated motion; None where the class cannot decide.
     Chaos needs `NP` (a near-periodic `QP<k>` is not chaos); "unstable" (not periodic)

@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 
 import gearjax
-from benchmarks.reproduction import agrees, classify
+from benchmarks.reproduction import agrees, classify_grid
 
 RESULTS = Path(__file__).parent / "results"
 STUDIES = ("fig9", "fig15", "fig21", "fig27", "fig31", "fig35", "fig40")
@@ -57,13 +57,7 @@ def study(name, n_assumed, n_varied, n_transient, n_record):
     t = time.perf_counter()
     res = gearjax.sweep(pr.params, {aname: assumed, vname: values}, n_transient=n_transient, n_record=n_record,
                         progress=False)  # fmt: skip
-    s = np.asarray(res.poincare)[..., [0, 17]].reshape(n_assumed, n_varied, n_record, 2)
-    flat = s.reshape(-1, n_record, 2)
-    ok = np.all(np.isfinite(flat.reshape(len(flat), -1)), axis=1)
-    scale = np.maximum(np.ptp(flat[ok].reshape(-1, 2), axis=0), 1e-12) if ok.any() else np.ones(2)
-    # the analysis's classes (gearjax analyse), as benchmarks/reproduction.py
-    labels, _ = classify(gearjax._sweep.batch_params(pr.params, res.values), res, scale, pr.model)
-    labels = np.array(labels, dtype=object).reshape(n_assumed, n_varied)
+    _, labels = classify_grid(pr, res, (n_assumed, n_varied))  # the analysis's classes
     rows = []
     for k, a in enumerate(assumed):
         classes = list(labels[k])

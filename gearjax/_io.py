@@ -212,11 +212,13 @@ def read_orbit(path) -> dict:
 
 
 def write_result(path, kind: str, params, settings, arrays: Mapping[str, object], attrs: Mapping[str, object], *,
-                 command_line: str | None = None) -> None:
+                 overwrite: bool = False, command_line: str | None = None) -> None:
     """Write a result file of `kind` ("boundary", "optimize"), atomically: the common
     header, the scalar `attrs` (JSON-encoded when not a number or a string) and the
-    `arrays` (a name with "/" makes groups, e.g. "after/ys")."""
-    path = Path(path)
+    `arrays` (a name with "/" makes groups, e.g. "after/ys"). `path` must name an
+    `.h5`/`.hdf5` file, and an existing one is replaced only with `overwrite`."""
+    path = check_output_path(path)
+    check_new_output(path, overwrite=overwrite)
     tmp = _part(path)
     try:
         with h5py.File(tmp, "w") as f:

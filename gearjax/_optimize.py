@@ -730,14 +730,12 @@ class Boundary:
         only with `overwrite`)."""
         from . import _io
 
-        path = _io.check_output_path(path)
-        _io.check_new_output(path, overwrite=overwrite)
         arrays = {"points": self.points, "multipliers": self.multipliers, "margins": self.margins,
                   "kinds": np.array(self.kinds, dtype=object).astype(str), "bounds": self.bounds}  # fmt: skip
         attrs = {"names": list(self.names), "evaluations": int(self.evaluations), "period": int(self.period),
                  "integrations": int(self.integrations), "stop": self.stop, "seconds": float(self.seconds)}  # fmt: skip
         _io.write_result(path, "boundary", self.params or GearParams(), self.settings or SolverSettings(), arrays,
-                         attrs, command_line=command_line)  # fmt: skip
+                         attrs, overwrite=overwrite, command_line=command_line)  # fmt: skip
 
     @classmethod
     def load(cls, path) -> "Boundary":
@@ -1123,8 +1121,6 @@ class OptimizeResult:
         """Write the result to the HDF5 file `path` (kind `"optimize"`, ``docs/hdf5.md``)."""
         from . import _io
 
-        path = _io.check_output_path(path)
-        _io.check_new_output(path, overwrite=overwrite)
         arrays = {"x": self.x, "x0": self.x0, "objective": self.objective, "margin": self.margin,
                   "feasible": self.feasible, "history": self.history, "bounds": self.bounds,
                   "values": self.values if self.values is not None else np.zeros((len(self.x), 0))}  # fmt: skip
@@ -1143,7 +1139,7 @@ class OptimizeResult:
                 arrays[f"{which}/{k}"] = rec[k]
             attrs[which] = {k: v for k, v in rec.items() if k not in _RECORD_ARRAYS}
         _io.write_result(path, "optimize", self.base or GearParams(), self.settings or SolverSettings(), arrays,
-                         attrs, command_line=command_line)  # fmt: skip
+                         attrs, overwrite=overwrite, command_line=command_line)  # fmt: skip
 
     @classmethod
     def load(cls, path) -> "OptimizeResult":

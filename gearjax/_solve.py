@@ -474,7 +474,7 @@ def poincare_batch(
 
 
 def _poincare_batch_fused(params, y0, n_transient, n_record, settings, components, tau0):
-    """[`poincare_batch`][] with [`FusedGearRK4`][]: the batch padded to whole blocks of
+    """[`poincare_batch`][] with [`FusedGearRK4`][]'s step: the batch padded to whole blocks of
     lanes and packed once; each period resets the phase rows to the period's start."""
     dtype = y0.dtype
     lanes = y0.shape[0]
@@ -489,7 +489,6 @@ def _poincare_batch_fused(params, y0, n_transient, n_record, settings, component
     args = (p, waveform_coefficients(p), ch, sh, h)
     layout = _kernel.Layout.of(args)
     consts = layout.constants(args, n)
-    solver = FusedGearRK4(layout)
     phase = _kernel.pack(jnp.stack([c0, s0]))
     bound = settings.divergence
     comps = np.arange(N_STATE) if components is None else np.asarray(components)
@@ -498,7 +497,7 @@ def _poincare_batch_fused(params, y0, n_transient, n_record, settings, component
         y, status = carry
         y = jnp.concatenate([y[:, :N_STATE], phase], axis=1)
         # The period's steps in one kernel call (FusedGearRK4's step, nmax times over).
-        y = _kernel.fused_steps(y, consts, 0, nmax, solver.layout)
+        y = _kernel.fused_steps(y, consts, 0, nmax, layout)
         status = _update_status(status, _kernel.unpack(y[:, :N_STATE]), bound)
         ok = status.reshape(-1, 1, _kernel.W) == STATUS_OK
         return jnp.where(ok, y, jnp.nan), status

@@ -246,8 +246,29 @@ def _read_analysed_map(path):
     return data, analysis
 
 
+def _add_result_outputs(p: argparse.ArgumentParser, output_help: str) -> None:
+    """`-o`, `--png`, `--no-png`, `--overwrite` of the commands that write one result file."""
+    p.add_argument("-o", "--output", help=output_help)
+    p.add_argument("--png", help="PNG output (default: the output's name with .png)")
+    p.add_argument("--no-png", action="store_true", help="do not plot")
+    p.add_argument("--overwrite", action="store_true", help="replace an existing output file")
+
+
+def _result_paths(args, output, png):
+    """The checked HDF5 output (refused when it exists, unless --overwrite) and PNG
+    (None with --no-png), before any work."""
+    from . import _io
+
+    out = _h5_path(output)
+    try:
+        _io.check_new_output(out, overwrite=args.overwrite)
+    except (ValueError, OSError) as e:
+        raise CLIError(_one_line(e)) from None
+    return out, (None if args.no_png else _png_path(png or out.with_suffix(".png")))
+
+
 def cmd_boundary(args) -> int:
-    from . import _io, plot
+    from . import plot
     from ._model import SCALAR_NAMES
     from ._optimize import boundary
 
@@ -258,12 +279,7 @@ def cmd_boundary(args) -> int:
     for name, _, _ in box:
         if name not in SCALAR_NAMES or name == "dynamic_phi":
             raise CLIError(f"--bounds {name}: not a continuous scalar parameter; see `gearjax params`")
-    out = _h5_path(args.output)
-    try:
-        _io.check_new_output(out, overwrite=args.overwrite)
-    except (ValueError, OSError) as e:
-        raise CLIError(_one_line(e)) from None
-    png = None if args.no_png else (_png_path(args.png) if args.png else out.with_suffix(".png"))
+    out, png = _result_paths(args, args.output, args.png)
     over = _read_analysed_map(args.over) if args.over else None
     params = _params_from_sets(args.set or [])
     names = (box[0][0], box[1][0])
@@ -319,7 +335,7 @@ def _optimize_config(path) -> dict:
 
 
 def cmd_optimize(args) -> int:
-    from . import _io, plot
+    from . import plot
     from ._design import DESIGN_UNITS, GearDesign
     from ._model import SCALAR_NAMES
     from ._optimize import OBJECTIVES, optimize
@@ -332,12 +348,7 @@ def cmd_optimize(args) -> int:
             pr = preset(cfg["preset"])
         except ValueError as e:
             raise CLIError(str(e)) from None
-    out = _h5_path(args.output or cfg.get("output", "optimize.h5"))
-    try:
-        _io.check_new_output(out, overwrite=args.overwrite)
-    except (ValueError, OSError) as e:
-        raise CLIError(_one_line(e)) from None
-    png = None if args.no_png else _png_path(args.png or cfg.get("png") or out.with_suffix(".png"))
+    out, png = _result_paths(args, args.output or cfg.get("output", "optimize.h5"), args.png or cfg.get("png"))
     params, design, _ = _base_params(args, cfg, pr)
     names = tuple(cfg["vary"])
     for k in names:
@@ -1392,12 +1403,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--max-points", type=_positive_int, default=200, help="most points traced (default 200)")
     p.add_argument("--step", type=_positive_float,
                    help="first arclength step, in units of the box's sides (default 1/40 of its diagonal)")
-    p.add_argument("-o", "--output", default="boundary.h5", help="HDF5 output (default boundary.h5)")
     p.add_argument("--over", metavar="SWEEP", help="an analysed 2-D grid sweep of the same two parameters: the "
                                                    "figure draws the boundary over its class map")
-    p.add_argument("--png", help="PNG output (default: the output's name with .png)")
-    p.add_argument("--no-png", action="store_true", help="do not plot")
-    p.add_argument("--overwrite", action="store_true", help="replace an existing output file")
+    _add_result_outputs(p, "HDF5 output (default boundary.h5)")
+    p.set_defaults(output="boundary.h5")
     _add_solver_args(p)
     p.set_defaults(func=cmd_boundary)
 
@@ -1418,10 +1427,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--set", action="append", metavar="NAME=VALUE", help="a dimensionless parameter (repeatable)")
     p.add_argument("--starts", type=_positive_int, help="starting points (overrides the config)")
     p.add_argument("--steps", type=_nonnegative_int, help="iterations (overrides the config)")
-    p.add_argument("-o", "--output", help="HDF5 output (default the config's output, else optimize.h5)")
-    p.add_argument("--png", help="PNG output (default: the output's name with .png)")
-    p.add_argument("--no-png", action="store_true", help="do not plot")
-    p.add_argument("--overwrite", action="store_true", help="replace an existing output file")
+    _add_result_outputs(p, "HDF5 output (default the config's output, else optimize.h5)")
     _add_solver_args(p)
     p.set_defaults(func=cmd_optimize)
 
