@@ -25,7 +25,9 @@ def run_gearjax(a):
     import jax.numpy as jnp
 
     import gearjax
-    from gearjax import GearParams, SolverSettings, _run, _sweep
+    from gearjax import GearParams, SolverSettings
+    from gearjax._sweep import _chunks as _sweep
+    from gearjax._sweep import _run as _run
 
     settings = SolverSettings(dtype=a.get("dtype", "float64"))
     omegas = np.asarray(a["omegas"])

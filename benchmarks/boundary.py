@@ -29,7 +29,7 @@ from pathlib import Path
 import numpy as np
 
 import gearjax
-from gearjax._analysis import _labels
+from gearjax._analysis._core import _labels
 
 BOX = ((1.5, 1.7), (0.5, 0.7))
 

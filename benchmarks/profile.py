@@ -53,8 +53,8 @@ def main(argv=None):
     import numpy as np
 
     from gearjax import GearParams, SolverSettings, _kernel
+    from gearjax._integrate._solve import _gear_rk4_step, phase_state, poincare_batch
     from gearjax._model import default_state, waveform_coefficients
-    from gearjax._solve import _gear_rk4_step, phase_state, poincare_batch
 
     B, n, m = a.lanes, a.steps, a.tangents
     rows = []

@@ -38,7 +38,7 @@ RESULTS = Path(__file__).parent / "results"
 def classify(params, res, scale, model):
     """The analysis's label of every point of a sweep result (see the module
     docstring), and the analysis itself."""
-    from gearjax._analysis import _labels
+    from gearjax._analysis._core import _labels
 
     samples = np.asarray(res.poincare)
     flat = samples.reshape((-1,) + samples.shape[-2:])
@@ -63,7 +63,7 @@ def classify_grid(pr, res, shape):
     flat = s.reshape(-1, n_record, 2)
     ok = np.all(np.isfinite(flat.reshape(len(flat), -1)), axis=1)
     scale = np.maximum(np.ptp(flat[ok].reshape(-1, 2), axis=0), 1e-12) if ok.any() else np.ones(2)
-    labels, _ = classify(gearjax._sweep.batch_params(pr.params, res.values), res, scale, pr.model)
+    labels, _ = classify(gearjax._sweep._chunks.batch_params(pr.params, res.values), res, scale, pr.model)
     return s, np.array(labels, dtype=object).reshape(shape)
 
 
@@ -120,7 +120,7 @@ def run_bifurcation(name, n_points, quick, done=None):
     s = np.asarray(res.poincare)[..., :2]
     ok = np.all(np.isfinite(s.reshape(len(s), -1)), axis=1)
     scale = np.maximum(np.ptp(s[ok].reshape(-1, 2), axis=0), 1e-12) if ok.any() else np.ones(2)
-    batch = gearjax._sweep.batch_params(pr.params, pr.vary)
+    batch = gearjax._sweep._chunks.batch_params(pr.params, pr.vary)
     classes, an = classify(batch, res, scale, pr.model)
     t_an = time.perf_counter() - t - elapsed
     settings = gearjax.SolverSettings(model=pr.model or "full")
@@ -169,7 +169,7 @@ def run_orbits(n_transient, quick):
         values = np.array([pr.value for pr in presets])
         res = gearjax.sweep(base, {varied: values}, mode="paired", n_transient=n_transient, n_record=nr,
                             components=["X", "dX"], progress=False, model=presets[0].model)
-        batch = gearjax._sweep.batch_params(base, {varied: values})
+        batch = gearjax._sweep._chunks.batch_params(base, {varied: values})
         scales = []
         for k, pr in enumerate(presets):
             orbit = gearjax.simulate(pr.params, n_periods=4, y0=np.asarray(res.final_state[k]),

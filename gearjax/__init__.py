@@ -42,23 +42,38 @@ import jax as _jax  # noqa: E402
 
 _jax.config.update("jax_enable_x64", True)
 
-from ._analysis import MOTION_NAMES as MOTION_NAMES  # noqa: E402
-from ._analysis import AnalysisOptions as AnalysisOptions
-from ._analysis import ClassifyOptions as ClassifyOptions
-from ._analysis import StableRange as StableRange  # noqa: E402
-from ._analysis import Transition as Transition
-from ._analysis import analyse_points as analyse_points
-from ._analysis import classify as classify
-from ._analysis import distinct_points as distinct_points
-from ._analysis import locate_transitions as locate_transitions
-from ._analysis import motion_label as motion_label
-from ._analysis import period as period
-from ._analysis import sample_period as sample_period
-from ._analysis import stable_ranges as stable_ranges
+from ._analysis._core import MOTION_NAMES as MOTION_NAMES  # noqa: E402
+from ._analysis._core import AnalysisOptions as AnalysisOptions
+from ._analysis._core import ClassifyOptions as ClassifyOptions
+from ._analysis._core import StableRange as StableRange  # noqa: E402
+from ._analysis._core import Transition as Transition
+from ._analysis._core import analyse_points as analyse_points
+from ._analysis._core import classify as classify
+from ._analysis._core import distinct_points as distinct_points
+from ._analysis._core import locate_transitions as locate_transitions
+from ._analysis._core import motion_label as motion_label
+from ._analysis._core import period as period
+from ._analysis._core import sample_period as sample_period
+from ._analysis._core import stable_ranges as stable_ranges
 from ._design import GearDesign as GearDesign  # noqa: E402
 from ._design import involute_contact_ratio as involute_contact_ratio
 from ._design import mesh_stiffness_harmonics as mesh_stiffness_harmonics
 from ._design import parabolic_mesh_stiffness as parabolic_mesh_stiffness
+from ._integrate._solve import RESULTS as RESULTS  # noqa: E402
+from ._integrate._solve import RK4 as RK4
+from ._integrate._solve import STATUS_CODES as STATUS_CODES
+from ._integrate._solve import STATUS_NAMES as STATUS_NAMES
+from ._integrate._solve import FusedGearRK4 as FusedGearRK4
+from ._integrate._solve import GearRK4 as GearRK4
+from ._integrate._solve import Orbit as Orbit
+from ._integrate._solve import SolverSettings as SolverSettings
+from ._integrate._solve import poincare_batch as poincare_batch
+from ._integrate._solve import poincare_point as poincare_point
+from ._integrate._solve import resolve_kernel as resolve_kernel
+from ._integrate._solve import simulate as simulate
+from ._integrate._solve import status_code as status_code
+from ._integrate._solve import status_result as status_result
+from ._integrate._solve import tangent_period as tangent_period
 from ._model import DESCRIPTIONS as DESCRIPTIONS  # noqa: E402
 from ._model import MODELS as MODELS
 from ._model import PARAM_NAMES as PARAM_NAMES
@@ -73,56 +88,41 @@ from ._model import energy as energy
 from ._model import mesh_deflection as mesh_deflection
 from ._model import mesh_force as mesh_force
 from ._model import vector_field as vector_field
-from ._optimize import OBJECTIVES as OBJECTIVES  # noqa: E402
-from ._optimize import Boundary as Boundary
-from ._optimize import OptimizeResult as OptimizeResult
-from ._optimize import OrbitMeasures as OrbitMeasures
-from ._optimize import StableInterval as StableInterval
-from ._optimize import boundary as boundary
-from ._optimize import mesh_force_rms as mesh_force_rms
-from ._optimize import optimize as optimize
-from ._optimize import orbit_measures as orbit_measures
-from ._optimize import poincare_samples as poincare_samples
-from ._optimize import separation_fraction as separation_fraction
-from ._optimize import stability_margin as stability_margin
-from ._optimize import stable_range as stable_range
-from ._optimize import steps_per_period as steps_per_period
-from ._optimize import transmission_error_rms as transmission_error_rms
+from ._orbits._stability import BIFURCATION_NAMES as BIFURCATION_NAMES  # noqa: E402
+from ._orbits._stability import PeriodicOrbit as PeriodicOrbit
+from ._orbits._stability import lyapunov as lyapunov
+from ._orbits._stability import lyapunov_exponents as lyapunov_exponents
+from ._orbits._stability import periodic_orbit as periodic_orbit
+from ._orbits._stability import settle as settle
 from ._presets import PRESETS as PRESETS  # noqa: E402
 from ._presets import Calibration as Calibration
 from ._presets import Preset as Preset
 from ._presets import Regime as Regime
 from ._presets import preset as preset
-from ._run import SweepResult as SweepResult  # noqa: E402
-from ._run import analyse as analyse
-from ._run import load as load
-from ._run import merge as merge
-from ._run import ranges as ranges
-from ._run import read_analysis as read_analysis
-from ._run import resume as resume
-from ._run import sweep as sweep
-from ._solve import RESULTS as RESULTS  # noqa: E402
-from ._solve import RK4 as RK4
-from ._solve import STATUS_CODES as STATUS_CODES
-from ._solve import STATUS_NAMES as STATUS_NAMES
-from ._solve import FusedGearRK4 as FusedGearRK4
-from ._solve import GearRK4 as GearRK4
-from ._solve import Orbit as Orbit
-from ._solve import SolverSettings as SolverSettings
-from ._solve import poincare_batch as poincare_batch
-from ._solve import poincare_point as poincare_point
-from ._solve import resolve_kernel as resolve_kernel
-from ._solve import simulate as simulate
-from ._solve import status_code as status_code
-from ._solve import status_result as status_result
-from ._solve import tangent_period as tangent_period
-from ._stability import BIFURCATION_NAMES as BIFURCATION_NAMES  # noqa: E402
-from ._stability import PeriodicOrbit as PeriodicOrbit
-from ._stability import lyapunov as lyapunov
-from ._stability import lyapunov_exponents as lyapunov_exponents
-from ._stability import periodic_orbit as periodic_orbit
-from ._stability import settle as settle
-from ._sweep import make_points as make_points  # noqa: E402
+from ._search._optimize import OBJECTIVES as OBJECTIVES  # noqa: E402
+from ._search._optimize import Boundary as Boundary
+from ._search._optimize import OptimizeResult as OptimizeResult
+from ._search._optimize import OrbitMeasures as OrbitMeasures
+from ._search._optimize import StableInterval as StableInterval
+from ._search._optimize import boundary as boundary
+from ._search._optimize import mesh_force_rms as mesh_force_rms
+from ._search._optimize import optimize as optimize
+from ._search._optimize import orbit_measures as orbit_measures
+from ._search._optimize import poincare_samples as poincare_samples
+from ._search._optimize import separation_fraction as separation_fraction
+from ._search._optimize import stability_margin as stability_margin
+from ._search._optimize import stable_range as stable_range
+from ._search._optimize import steps_per_period as steps_per_period
+from ._search._optimize import transmission_error_rms as transmission_error_rms
+from ._sweep._chunks import make_points as make_points  # noqa: E402
+from ._sweep._run import SweepResult as SweepResult  # noqa: E402
+from ._sweep._run import analyse as analyse
+from ._sweep._run import load as load
+from ._sweep._run import merge as merge
+from ._sweep._run import ranges as ranges
+from ._sweep._run import read_analysis as read_analysis
+from ._sweep._run import resume as resume
+from ._sweep._run import sweep as sweep
 
 
 def _version() -> str:

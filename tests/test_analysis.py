@@ -13,7 +13,7 @@ import pytest
 from numpy.testing import assert_allclose
 
 import gearjax
-from gearjax._analysis import (
+from gearjax._analysis._core import (
     CHAOTIC,
     DIVERGED,
     FAILED,
@@ -175,7 +175,7 @@ def test_analyse_resumes_after_a_kill(tmp_path):
     env = {**ENV, "GEARJAX_FAULT_KILL_AFTER_ANALYSIS_CHUNKS": "1"}
     r = run("analyse", str(out), "--no-png", "-q", "--batch-size", "4", env=env)
     assert r.returncode == -signal.SIGKILL
-    part = gearjax._io.read_analysis_arrays(out)
+    part = gearjax._io._core.read_analysis_arrays(out)
     assert gearjax.read_analysis(out)["done"].all() == False  # noqa: E712
     assert np.isfinite(part["lyapunov"]).sum() >= 1
     r = run("analyse", str(out), "--no-png", "-q", "--batch-size", "4")
@@ -209,7 +209,7 @@ def test_points_still_settling_onto_a_stable_orbit_join_its_range():
     """A point classed "not settled" whose approached period-1 orbit was found stable
     belongs to the period-1 range (the orbit exists and attracts); one whose orbit is
     unstable, or that approaches nothing found, splits it."""
-    P, N, C = gearjax._analysis.PERIODIC, gearjax._analysis.NOT_SETTLED, gearjax._analysis.CHAOTIC
+    P, N, C = gearjax._analysis._core.PERIODIC, gearjax._analysis._core.NOT_SETTLED, gearjax._analysis._core.CHAOTIC
     values = np.arange(7.0)
     motion = np.array([P, N, P, P, N, C, P])
     period = np.array([1, 1, 1, 1, 1, 0, 1])

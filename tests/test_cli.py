@@ -54,7 +54,7 @@ def test_orbit_from_sweep_point(sweep_file, tmp_path):
     r = run("orbit", "--from-sweep", str(sweep_file), "--point", "3", "--transient", "2", "--periods", "3",
             "-o", str(out), "-q")
     assert r.returncode == 0, r.stderr
-    orbit = gearjax._io.read_orbit(out)
+    orbit = gearjax._io._core.read_orbit(out)
     assert_allclose(float(orbit["params"].omega), np.linspace(0.5, 2.5, 6)[3])
     assert float(orbit["params"].F_M) == 0.0134
     assert orbit["ys"].shape == (3 * 64 + 1, 34)
@@ -68,7 +68,7 @@ def test_two_d_map(tmp_path):
     r = run("sweep", "--vary", "omega=1:2:3", "--vary", "F_e=0.2:0.6:2", "--transient", "2", "--record", "4",
             "--components", "X,dX", "-o", str(out), "-q")
     assert r.returncode == 0, r.stderr
-    data = gearjax._io.read_sweep(out)
+    data = gearjax._io._core.read_sweep(out)
     assert data["spec"]["grid_shape"] == [3, 2] and data["poincare"].shape == (6, 1, 4, 2)
     assert out.with_suffix(".png").exists()
 
@@ -261,7 +261,7 @@ def bad_files(sweep_file, tmp_path_factory):
     (d / "adir.h5").mkdir()
     with h5py.File(d / "foreign.h5", "w") as f:
         f["a"] = 1
-    from gearjax import _io
+    from gearjax._io import _core as _io
 
     interrupted = d / "interrupted.h5"
     with _io.WriterLock(interrupted):
@@ -279,7 +279,7 @@ def bad_files(sweep_file, tmp_path_factory):
 
 @pytest.mark.parametrize("argv, fragment", BAD_INPUTS, ids=[" ".join(a)[:60] for a, _ in BAD_INPUTS])
 def test_bad_input_refused_before_work(argv, fragment, bad_files, tmp_path, monkeypatch, capsys):
-    from gearjax import cli
+    from gearjax.cli import _main as cli
 
     monkeypatch.chdir(tmp_path)
     monkeypatch.setenv("GEARJAX_SCHEDULER_TIMEOUT", "1")
@@ -301,7 +301,7 @@ def test_bad_input_refused_before_work(argv, fragment, bad_files, tmp_path, monk
 def test_summary_counts_by_status_and_strict(tmp_path, monkeypatch, capsys):
     """K1 = 5 makes the mesh stiffness negative for part of each period: that point
     fails. The summary gives the count by status; only --strict makes it an error."""
-    from gearjax import cli
+    from gearjax.cli import _main as cli
 
     monkeypatch.chdir(tmp_path)
     args = ["sweep", "--vary", "K1=0.2,5.0,0.3", "--set", "xi=0", "--set", "Cb=0", "--set", "Cbxy=0", "--set",

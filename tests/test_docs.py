@@ -10,7 +10,7 @@ from pathlib import Path
 import pytest
 
 import gearjax
-from gearjax.cli import build_parser
+from gearjax.cli._main import build_parser
 
 ROOT = Path(__file__).resolve().parents[1]
 GUIDE = ROOT / "docs" / "guide.md"

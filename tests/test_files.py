@@ -19,7 +19,8 @@ import numpy as np
 import pytest
 
 import gearjax
-from gearjax import GearParams, _io
+from gearjax import GearParams
+from gearjax._io import _core as _io
 
 ENV = {**os.environ, "PYTHONUNBUFFERED": "1"}
 OMEGAS = "0.2,0.3,0.25,0.35,2.0,2.4"  # chunks {0, 2}, {1, 3}, {4, 5}: rows apart in the file
@@ -30,7 +31,7 @@ DATASETS = ("poincare", "final_state", "status", "chunk_done", "chunk_checksum",
 REPLAY = """
 import sys
 import numpy as np
-from gearjax import _io
+from gearjax._io import _core as _io
 d = np.load(sys.argv[2])
 for k in range(int(sys.argv[3])):
     _io.write_chunk(sys.argv[1], k, d[f"p{k}"], d[f"s{k}"], d[f"f{k}"], d[f"t{k}"])

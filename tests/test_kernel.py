@@ -17,10 +17,11 @@ from numpy.testing import assert_allclose, assert_array_equal
 from reference_impl import random_state
 
 import gearjax
-from gearjax import GearParams, SolverSettings, _io, _kernel, _model
+from gearjax import GearParams, SolverSettings, _kernel, _model
+from gearjax._integrate._solve import _layout, phase_state, poincare_batch, resolve_kernel, tangent_period
+from gearjax._io import _core as _io
 from gearjax._kernel import _ffi
 from gearjax._model import default_state, waveform_coefficients
-from gearjax._solve import _layout, phase_state, poincare_batch, resolve_kernel, tangent_period
 
 CPU = jax.default_backend() == "cpu"
 pytestmark = pytest.mark.skipif(not (CPU and _kernel.available()), reason="the fused kernel needs numba on a CPU")

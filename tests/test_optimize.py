@@ -17,7 +17,7 @@ from numpy.testing import assert_allclose
 
 import gearjax
 from gearjax._model import _unchecked
-from gearjax._stability import period_map
+from gearjax._orbits._stability import period_map
 
 S = gearjax.SolverSettings(min_steps_per_period=64, max_step=0.2)
 N = 64
@@ -237,8 +237,8 @@ def test_boundary_agrees_with_an_analysed_sweep_and_is_drawn_over_it(traced, tmp
     changes from period-2 to period-1 within one grid cell of the traced boundary on
     every row. The boundary's file reads back equal, and `gearjax plot --over` draws it
     over the sweep's class map."""
-    from gearjax._analysis import _labels
-    from gearjax.cli import main
+    from gearjax._analysis._core import _labels
+    from gearjax.cli._main import main
 
     b = traced
     om, fe = np.linspace(*BOX[0], 21), np.linspace(*BOX[1], 5)
@@ -279,7 +279,7 @@ def test_boundary_agrees_with_an_analysed_sweep_and_is_drawn_over_it(traced, tmp
 
 
 def test_boundary_command_line_errors(capsys):
-    from gearjax.cli import main
+    from gearjax.cli._main import main
 
     assert main(["boundary", "--bounds", "omega=1.5:1.7"]) == 2
     assert "give --bounds twice" in capsys.readouterr().err
@@ -310,7 +310,7 @@ def test_optimize_finds_a_stable_quieter_design():
 
 
 def test_stable_range_command_line_errors(capsys):
-    from gearjax.cli import main
+    from gearjax.cli._main import main
 
     assert main(["stable-range", "--vary", "harmonics", "--around", "1", "--bounds", "0:2"]) == 2
     assert "not a continuous scalar parameter" in capsys.readouterr().err
@@ -324,7 +324,7 @@ def test_design_space_maps_si_fields_with_their_jacobian():
     """Optimising a GearDesign field in SI units: the fields it moves and their
     derivatives, against the closed form (k_bxy enters Kbxy = k_bxy / k0 and the tilt
     stiffnesses Kt_j = k_bxy L_j^2 / (2 I_xj w_n^2), linearly)."""
-    from gearjax._optimize import _Space
+    from gearjax._search._optimize import _Space
 
     d = gearjax.GearDesign()
     p = d.params().replace(omega=1.3, eps=0.05)
@@ -393,7 +393,7 @@ def test_optimize_command_over_si_fields(tmp_path, capsys):
     holds the designs in SI units, the moved fields' values are the design's own
     conversion, the objective is that of an independent solve at the best design, and
     the PNG and the before/after motions are written."""
-    from gearjax.cli import main
+    from gearjax.cli._main import main
 
     cfg = tmp_path / "opt.toml"
     cfg.write_text(
@@ -425,7 +425,7 @@ def test_optimize_command_over_si_fields(tmp_path, capsys):
 
 def test_optimize_command_line_errors(tmp_path, capsys):
     """Bad searches are refused with one line that names the problem, before any work."""
-    from gearjax.cli import main
+    from gearjax.cli._main import main
 
     bad = tmp_path / "bad.toml"
     for text, message in (

@@ -170,7 +170,7 @@ def test_sweep_bad_input(kwargs, fragment, tmp_path):
 
 
 def test_period_classification():
-    from gearjax._analysis import distinct_points, period
+    from gearjax._analysis._core import distinct_points, period
 
     t = np.arange(12)
     p1 = np.stack([np.full(12, 0.3), np.full(12, -0.1)], axis=-1)
@@ -191,7 +191,7 @@ def test_max_transient_extends_the_points_still_settling(tmp_path):
     """Points whose samples still converge after 100 periods run on, chunk by chunk,
     until they repeat; each point's samples equal a plain sweep with that point's
     transient (an independent, uninterrupted integration), and the file keeps it."""
-    from gearjax._analysis import ClassifyOptions, sample_period
+    from gearjax._analysis._core import ClassifyOptions, sample_period
 
     path = tmp_path / "settle.h5"
     plain = sweep(GearParams(), {"omega": SETTLE_OMEGAS}, **SETTLE)
@@ -257,7 +257,7 @@ def test_max_transient_killed_run_resumes_identical(tmp_path):
     assert cli("-o", str(whole)).returncode == 0
     r = cli("-o", str(cut), env={"GEARJAX_FAULT_KILL_AFTER_CHUNKS": "1"})
     assert r.returncode == -9
-    assert gearjax._io.read_sweep(cut)["chunk_done"].tolist() == [True, False]
+    assert gearjax._io._core.read_sweep(cut)["chunk_done"].tolist() == [True, False]
     r = subprocess.run([sys.executable, "-m", "gearjax.cli", "sweep", "--resume", "-o", str(cut), "--no-png", "-q"],
                        capture_output=True, text=True)  # fmt: skip
     assert r.returncode == 0, r.stderr

@@ -31,8 +31,8 @@ import numpy as np
 import optimistix as optx
 from jaxtyping import Array, Bool, Complex, Float, Int
 
-from ._model import N_STATE, GearParams, _cast, default_state, hold_state
-from ._solve import SolverSettings, _period_steps, _step_plan
+from .._integrate._solve import SolverSettings, _period_steps, _step_plan
+from .._model import N_STATE, GearParams, _cast, default_state, hold_state
 
 BIFURCATION_NAMES: tuple[str, ...] = ("fold", "period-doubling", "Neimark-Sacker")
 """What the critical (largest-modulus) multiplier means when it crosses the unit
@@ -124,7 +124,7 @@ def batched_map(settings: SolverSettings):
     batch to `map_periods`; a batch of tangent vectors of one point (as `jax.jacfwd`
     makes) is folded into the frame's columns.
     """
-    from ._solve import map_periods
+    from .._integrate._solve import map_periods
 
     def lanes(a):
         return jax.tree.map(lambda x: jnp.asarray(x)[None], a)

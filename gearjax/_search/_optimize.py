@@ -38,9 +38,9 @@ import numpy as np
 import optimistix as optx
 from jaxtyping import Array, ArrayLike, Float
 
-from ._model import N_STATE, GearParams, _abs_e, _cast, _mesh_force, _unchecked, default_state, waveform_coefficients
-from ._solve import SolverSettings, _gear_rk4_step, phase_state
-from ._stability import BIFURCATION_NAMES, _check_period, _check_settings, bifurcation_type, settle
+from .._integrate._solve import SolverSettings, _gear_rk4_step, phase_state
+from .._model import N_STATE, GearParams, _abs_e, _cast, _mesh_force, _unchecked, default_state, waveform_coefficients
+from .._orbits._stability import BIFURCATION_NAMES, _check_period, _check_settings, bifurcation_type, settle
 
 # Static-step integration ----------------------------------------------------------
 
@@ -558,7 +558,7 @@ def stable_range(
 
     **Returns:** a [`StableInterval`][].
     """
-    from ._model import PARAM_NAMES, SCALAR_NAMES
+    from .._model import PARAM_NAMES, SCALAR_NAMES
 
     if not isinstance(params, GearParams):
         raise TypeError(f"params must be a GearParams, got {type(params).__name__}")
@@ -728,7 +728,7 @@ class Boundary:
     def save(self, path, *, overwrite: bool = False, command_line: str | None = None) -> None:
         """Write the boundary to the HDF5 file `path` (`.h5`/`.hdf5`; an existing file
         only with `overwrite`)."""
-        from . import _io
+        from .._io import _core as _io
 
         arrays = {"points": self.points, "multipliers": self.multipliers, "margins": self.margins,
                   "kinds": np.array(self.kinds, dtype=object).astype(str), "bounds": self.bounds}  # fmt: skip
@@ -740,7 +740,7 @@ class Boundary:
     @classmethod
     def load(cls, path) -> "Boundary":
         """Read a boundary file written by `save`."""
-        from . import _io
+        from .._io import _core as _io
 
         r = _io.read_result(path, "boundary")
         a, at = r["arrays"], r["attrs"]
@@ -807,7 +807,7 @@ def boundary(
 
     **Returns:** a [`Boundary`][].
     """
-    from ._model import SCALAR_NAMES
+    from .._model import SCALAR_NAMES
 
     t_start = time.perf_counter()
     if not (isinstance(names, tuple | list) and len(names) == 2 and names[0] != names[1]):
@@ -957,8 +957,8 @@ class _Space:
     error about 1e-10) through which the gradients in the model's fields are carried."""
 
     def __init__(self, params, names, box, design):
-        from ._design import DESIGN_UNITS, GearDesign, design_replace
-        from ._model import SCALAR_NAMES
+        from .._design import DESIGN_UNITS, GearDesign, design_replace
+        from .._model import SCALAR_NAMES
 
         if design is not None and not isinstance(design, GearDesign):
             raise TypeError(f"design must be a GearDesign, got {type(design).__name__}")
@@ -1030,9 +1030,9 @@ def _record(q, y0, settings, *, n_transient=300, n_record=100, shown=12, samples
     """A simulated motion for the before/after comparison: its class (samples and the
     largest Lyapunov exponent, as the analysis), the RMS of the dynamic mesh force over
     the `n_record` recorded periods, and the last `shown` periods densely."""
-    from ._analysis import _labels, analyse_points
-    from ._model import mesh_force
-    from ._solve import simulate
+    from .._analysis._core import _labels, analyse_points
+    from .._integrate._solve import simulate
+    from .._model import mesh_force
 
     orbit = simulate(q, n_periods=n_transient + n_record, y0=y0, samples_per_period=samples, settings=settings)
     ts, ys = np.asarray(orbit.ts), np.asarray(orbit.ys)
@@ -1119,7 +1119,7 @@ class OptimizeResult:
 
     def save(self, path, *, overwrite: bool = False, command_line: str | None = None) -> None:
         """Write the result to the HDF5 file `path` (kind `"optimize"`, ``docs/hdf5.md``)."""
-        from . import _io
+        from .._io import _core as _io
 
         arrays = {"x": self.x, "x0": self.x0, "objective": self.objective, "margin": self.margin,
                   "feasible": self.feasible, "history": self.history, "bounds": self.bounds,
@@ -1144,8 +1144,8 @@ class OptimizeResult:
     @classmethod
     def load(cls, path) -> "OptimizeResult":
         """Read a file written by `save`."""
-        from . import _io
-        from ._design import GearDesign
+        from .._design import GearDesign
+        from .._io import _core as _io
 
         r = _io.read_result(path, "optimize")
         a, at = r["arrays"], r["attrs"]
@@ -1257,7 +1257,7 @@ def optimize(
     """
     import optax
 
-    from ._design import DESIGN_UNITS
+    from .._design import DESIGN_UNITS
 
     t_start = time.perf_counter()
     _one_point(params, "optimize")

@@ -7,7 +7,7 @@ import sys
 import time
 from pathlib import Path
 
-from ._model import DESCRIPTIONS, PARAM_NAMES, REFERENCE, STATE_LABELS
+from .._model import DESCRIPTIONS, PARAM_NAMES, REFERENCE, STATE_LABELS
 
 
 class CLIError(Exception):
@@ -29,7 +29,7 @@ def parse_assignment(text: str) -> tuple[str, float]:
 
 
 def _params_from_sets(sets: list[str], base: dict | None = None):
-    from ._model import GearParams
+    from .._model import GearParams
 
     values = dict(base or {})
     for s in sets or []:
@@ -42,7 +42,7 @@ def _params_from_sets(sets: list[str], base: dict | None = None):
 
 
 def _settings(args, model=None):
-    from ._solve import SolverSettings
+    from .._integrate._solve import SolverSettings
 
     kw = {}
     if model is not None or getattr(args, "model", None):
@@ -102,7 +102,7 @@ def motion_text(ys, poincare) -> str:
     slowly converging orbit "not settled", or sees a spurious long period in it.)"""
     import numpy as np
 
-    from ._analysis import distinct_points, period
+    from .._analysis._core import distinct_points, period
 
     pts = np.asarray(poincare)[:, [0, 17]]
     if not np.all(np.isfinite(pts)):
@@ -117,7 +117,7 @@ def motion_text(ys, poincare) -> str:
 
 def floquet_text(params, y_end, period: int, settings) -> str:
     """The largest Floquet multiplier of the period-`period` orbit near `y_end`."""
-    from ._stability import periodic_orbit
+    from .._orbits._stability import periodic_orbit
 
     orbit = periodic_orbit(params, period=period, y0=y_end, settings=settings)
     if not bool(orbit.converged):
@@ -129,8 +129,9 @@ def floquet_text(params, y_end, period: int, settings) -> str:
 def cmd_orbit(args) -> int:
     import numpy as np
 
-    from . import _io, plot
-    from ._solve import STATUS_NAMES, simulate
+    from .. import plot
+    from .._integrate._solve import STATUS_NAMES, simulate
+    from .._io import _core as _io
 
     pr = _preset(args.preset, "orbit") if args.preset else None
     design = None
@@ -170,7 +171,7 @@ def cmd_orbit(args) -> int:
     title = f"{what}; {motion}\nlast {periods} of {transient + periods} mesh periods"
     scale, unit = 1.0, ""
     if args.mm:
-        from ._design import GearDesign
+        from .._design import GearDesign
 
         scale, unit = (design or GearDesign()).length_scale * 1e3, "mm"
     fig = plot.orbit_figure(orbit.ts, orbit.ys, orbit.poincare, omega=float(params.omega), title=title,
@@ -184,7 +185,7 @@ def cmd_orbit(args) -> int:
 
 
 def _point_from_sweep(path, index):
-    from . import _io
+    from .._io import _core as _io
 
     try:
         return _io.sweep_point_params(path, index)
@@ -193,13 +194,13 @@ def _point_from_sweep(path, index):
 
 
 def cmd_stable_range(args) -> int:
-    from ._optimize import stable_range
+    from .._search._optimize import stable_range
 
     try:
         lo, hi = (float(v) for v in args.bounds.split(":"))
     except ValueError:
         raise CLIError(f"--bounds expects LOW:HIGH, got {args.bounds!r}") from None
-    from ._model import SCALAR_NAMES
+    from .._model import SCALAR_NAMES
 
     if args.vary not in SCALAR_NAMES or args.vary == "dynamic_phi":
         raise CLIError(f"--vary {args.vary}: not a continuous scalar parameter; see `gearjax params`")
@@ -226,8 +227,8 @@ def _bounds_arg(text: str) -> tuple[str, float, float]:
 
 
 def _load_boundary(path):
-    from . import _io
-    from ._optimize import Boundary
+    from .._io import _core as _io
+    from .._search._optimize import Boundary
 
     try:
         return Boundary.load(path)
@@ -236,7 +237,7 @@ def _load_boundary(path):
 
 
 def _read_analysed_map(path):
-    from . import _io
+    from .._io import _core as _io
 
     try:
         data = _io.read_sweep(path, states=False)
@@ -257,7 +258,7 @@ def _add_result_outputs(p: argparse.ArgumentParser, output_help: str) -> None:
 def _result_paths(args, output, png):
     """The checked HDF5 output (refused when it exists, unless --overwrite) and PNG
     (None with --no-png), before any work."""
-    from . import _io
+    from .._io import _core as _io
 
     out = _h5_path(output)
     try:
@@ -268,9 +269,9 @@ def _result_paths(args, output, png):
 
 
 def cmd_boundary(args) -> int:
-    from . import plot
-    from ._model import SCALAR_NAMES
-    from ._optimize import boundary
+    from .. import plot
+    from .._model import SCALAR_NAMES
+    from .._search._optimize import boundary
 
     box = [_bounds_arg(t) for t in args.bounds or []]
     if len(box) != 2 or box[0][0] == box[1][0]:
@@ -335,11 +336,11 @@ def _optimize_config(path) -> dict:
 
 
 def cmd_optimize(args) -> int:
-    from . import plot
-    from ._design import DESIGN_UNITS, GearDesign
-    from ._model import SCALAR_NAMES
-    from ._optimize import OBJECTIVES, optimize
-    from ._presets import preset
+    from .. import plot
+    from .._design import DESIGN_UNITS, GearDesign
+    from .._model import SCALAR_NAMES
+    from .._presets import preset
+    from .._search._optimize import OBJECTIVES, optimize
 
     cfg = _optimize_config(args.config)
     pr = None
@@ -401,7 +402,7 @@ def cmd_params(args) -> int:
     return 0
 
 def _preset_names() -> str:
-    from ._presets import ALIASES, PRESETS
+    from .._presets import ALIASES, PRESETS
 
     return ", ".join(PRESETS + tuple(ALIASES) + ("map",))
 
@@ -412,7 +413,7 @@ _MAP_PRESET = dict(doc="2-D stability map: omega in [0.1, 3.0] by F_e in [0, 2] 
 
 def _preset(name: str, kind: str):
     """The library's preset `name`, checked to be of `kind` ("bifurcation" or "orbit")."""
-    from ._presets import preset
+    from .._presets import preset
 
     try:
         pr = preset(name)
@@ -429,7 +430,7 @@ def parse_design(text: str) -> tuple[str, object]:
     """`FIELD=VALUE` of a `GearDesign` field (SI units) to `(field, value)`."""
     import dataclasses
 
-    from ._design import GearDesign
+    from .._design import GearDesign
 
     if "=" not in text:
         raise CLIError(f"--design expects FIELD=VALUE, got {text!r}")
@@ -472,7 +473,7 @@ def _design_changes(cfg_design, items) -> dict:
 
 
 def _make_design(base, changes):
-    from ._design import GearDesign, design_replace
+    from .._design import GearDesign, design_replace
 
     try:
         return design_replace(base if base is not None else GearDesign(), **changes)
@@ -482,7 +483,7 @@ def _make_design(base, changes):
 
 def _harmonic_waveform(design, n: int) -> dict:
     """`harmonics`, `harmonic_phases` of the parabolic stiffness's first `n` harmonics (Eq. 23)."""
-    from ._design import GearDesign, mesh_stiffness_harmonics
+    from .._design import GearDesign, mesh_stiffness_harmonics
 
     d = design if design is not None else GearDesign()
     _, amps, phases = mesh_stiffness_harmonics(d.effective_contact_ratio, n)
@@ -618,7 +619,7 @@ def _load_config(path) -> dict:
 
 
 def _h5_path(text) -> Path:
-    from . import _io
+    from .._io import _core as _io
 
     try:
         return _io.check_output_path(text)
@@ -643,7 +644,7 @@ def _base_params(args, cfg: dict, pr=None):
 
     **Returns:** `(params, design, sets)`; `design` is None when no SI input was given.
     """
-    from ._model import GearParams
+    from .._model import GearParams
 
     design = None if pr is None else pr.design
     changes = _design_changes(cfg.get("design"), getattr(args, "design", None))
@@ -675,7 +676,7 @@ def _sweep_request(args) -> dict:
     """Merge preset, config file and flags (flags win) into one checked request."""
     import numpy as np
 
-    from ._design import DESIGN_UNITS, GearDesign, design_sweep
+    from .._design import DESIGN_UNITS, GearDesign, design_sweep
 
     req = {"vary": {}, "transient": 300, "record": 100, "mode": "grid", "samples": None,
            "seed": 0, "components": None, "chunk_size": 256, "output": "bifurcation.h5",
@@ -745,7 +746,7 @@ def _sweep_request(args) -> dict:
         n_points = 1
         for c in counts:
             n_points *= c
-    from ._run import check_size
+    from .._sweep._run import check_size
 
     n_ic = int(req["ics"])
     try:
@@ -796,7 +797,7 @@ def _sweep_request(args) -> dict:
 def _initial_conditions(params, n_ic: int, seed: int):
     import numpy as np
 
-    from ._model import default_state
+    from .._model import default_state
 
     y0 = np.asarray(default_state(params))
     if n_ic == 1:
@@ -831,8 +832,9 @@ def _status_counts(status) -> str:
 def cmd_sweep(args) -> int:
     import numpy as np
 
-    from . import _io, plot
-    from ._run import resume, sweep
+    from .. import plot
+    from .._io import _core as _io
+    from .._sweep._run import resume, sweep
 
     if args.resume:
         given = [flag for dest, flag in _RUN_FLAGS if getattr(args, dest, None) not in (None, False, [])]
@@ -884,7 +886,7 @@ def cmd_sweep(args) -> int:
         png = out.with_suffix(".png")
     analysis = None
     if getattr(args, "analyse", False) and not partial:
-        from ._analysis import AnalysisOptions
+        from .._analysis._core import AnalysisOptions
 
         analysis = _run_analysis(out, args, AnalysisOptions(), args.quiet)
     if png:
@@ -927,7 +929,7 @@ def _positive_float(text: str) -> float:
 
 
 def _analysis_options(args):
-    from ._analysis import AnalysisOptions, ClassifyOptions
+    from .._analysis._core import AnalysisOptions, ClassifyOptions
 
     return AnalysisOptions(
         classify=ClassifyOptions(max_period=args.max_period, rtol=args.rtol, lyapunov_tol=args.lyapunov_tol),
@@ -938,8 +940,8 @@ def _analysis_options(args):
 def _run_analysis(path, args, options, quiet) -> dict:
     import numpy as np
 
-    from ._analysis import motion_label
-    from ._run import analyse
+    from .._analysis._core import motion_label
+    from .._sweep._run import analyse
 
     t = time.perf_counter()
     try:
@@ -960,7 +962,8 @@ def _run_analysis(path, args, options, quiet) -> dict:
 
 
 def cmd_analyse(args) -> int:
-    from . import _io, plot
+    from .. import plot
+    from .._io import _core as _io
 
     path = Path(args.file)
     try:
@@ -981,8 +984,8 @@ def cmd_analyse(args) -> int:
 def cmd_ranges(args) -> int:
     import json
 
-    from . import _io
-    from ._run import ranges
+    from .._io import _core as _io
+    from .._sweep._run import ranges
 
     path = Path(args.file)
     try:
@@ -1032,8 +1035,8 @@ def _parse_shard(text):
 def cmd_merge(args) -> int:
     import numpy as np
 
-    from . import _io
-    from ._run import merge
+    from .._io import _core as _io
+    from .._sweep._run import merge
 
     out = _h5_path(args.output)
     try:
@@ -1047,7 +1050,8 @@ def cmd_merge(args) -> int:
 
 
 def cmd_plot(args) -> int:
-    from . import _io, plot
+    from .. import plot
+    from .._io import _core as _io
 
     try:
         kind = _io.file_kind(args.file)
@@ -1083,7 +1087,7 @@ def cmd_plot(args) -> int:
         except ValueError as e:
             raise CLIError(str(e)) from None
     elif kind == "optimize":
-        from ._optimize import OptimizeResult
+        from .._search._optimize import OptimizeResult
 
         fig = plot.optimize_figure(OptimizeResult.load(args.file))
     else:
@@ -1103,7 +1107,7 @@ def cmd_info(args) -> int:
 
     import numpy as np
 
-    from . import _io
+    from .._io import _core as _io
 
     try:
         s = _io.summary(args.file)
@@ -1180,7 +1184,7 @@ def _add_physics_args(p: argparse.ArgumentParser) -> None:
 
 
 def cmd_presets(args) -> int:
-    from ._presets import PRESETS, preset
+    from .._presets import PRESETS, preset
 
     for name in PRESETS:
         pr = preset(name)
@@ -1460,7 +1464,7 @@ def _one_line(e: BaseException) -> str:
 def main(argv: list[str] | None = None) -> int:
     import shlex
 
-    from . import _io
+    from .._io import _core as _io
 
     argv = list(sys.argv[1:] if argv is None else argv)
     parser = build_parser()
@@ -1485,6 +1489,3 @@ def main(argv: list[str] | None = None) -> int:
         print(f"gearjax {args.command}: interrupted{tail}", file=sys.stderr)
         return 130
 
-
-if __name__ == "__main__":
-    sys.exit(main())

@@ -36,8 +36,8 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, ArrayLike, Float, Int
 
-from . import _kernel, _model, _rk4
-from ._model import (
+from .. import _kernel, _model, _rk4
+from .._model import (
     N_STATE,
     GearParams,
     _cast,

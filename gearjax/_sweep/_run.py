@@ -13,10 +13,12 @@ import jax
 import numpy as np
 from jaxtyping import Array, Float, Int
 
-from . import _analysis, _io, _sweep
-from ._analysis import MOTION_NAMES, AnalysisOptions
-from ._model import GearParams
-from ._solve import SolverSettings, _check_count, resolve_kernel, with_model
+from .._analysis import _core as _analysis
+from .._analysis._core import MOTION_NAMES, AnalysisOptions
+from .._integrate._solve import SolverSettings, _check_count, resolve_kernel, with_model
+from .._io import _core as _io
+from .._model import GearParams
+from . import _chunks as _sweep
 
 
 class SweepResult(eqx.Module):
@@ -643,7 +645,7 @@ def ranges(path, *, motion_class: str = "period-1", tol: float = 1e-6, refine: b
     several). **Returns** a JSON-ready dict: `name`, `values`, `ranges` and
     `transitions`.
     """
-    from ._analysis import locate_transitions, stable_ranges
+    from .._analysis._core import locate_transitions, stable_ranges
 
     if not (np.isfinite(tol) and tol > 0):
         raise ValueError(f"tol must be a positive number, got {tol!r}")

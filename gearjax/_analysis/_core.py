@@ -311,7 +311,7 @@ def run_task(kind: str, points, params, final_state, plan, *, settings, options:
     """Run one batch of [`analysis_tasks`][] (padded to a power of two of lanes, so that
     batches share a few compilations). **Returns** `lyapunov`, `max_multiplier` and
     `bifurcation` for its points (NaN and -1 where the orbit was not found)."""
-    from . import _stability
+    from .._orbits import _stability as _stability
 
     points = np.asarray(points)
     lanes = _lanes(len(points), batch_size)
@@ -455,7 +455,7 @@ def locate_transitions(params, name: str, values, motion, period, max_multiplier
     `settings` the sweep's [`SolverSettings`][]; `batch_size`, `n_devices` for the
     Newton batches.
     """
-    from . import _stability
+    from .._orbits import _stability as _stability
 
     values = np.asarray(values, float)
     labels = _labels(motion, period, max_multiplier)

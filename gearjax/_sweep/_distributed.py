@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 
-from . import _sweep
+from . import _chunks as _sweep
 
 
 def _compute(task):

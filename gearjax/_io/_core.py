@@ -29,7 +29,7 @@ from pathlib import Path
 import h5py
 import numpy as np
 
-from ._model import PARAM_NAMES, STATE_LABELS, GearParams
+from .._model import PARAM_NAMES, STATE_LABELS, GearParams
 
 FORMAT = "gearjax"
 FORMAT_VERSION = 2  # 2: fixed structure, per-chunk checksums, `point_chunk`
@@ -58,7 +58,7 @@ def versions() -> dict[str, str]:
     import diffrax
     import jax
 
-    from . import __version__
+    from .. import __version__
 
     return {
         "gearjax": __version__,
@@ -121,7 +121,7 @@ def settings_to_attrs(settings) -> dict[str, object]:
 
 
 def settings_from_attrs(attrs):
-    from ._solve import SolverSettings
+    from .._integrate._solve import SolverSettings
 
     kw = {k[len("solver_") :]: v for k, v in attrs.items() if k.startswith("solver_")}
     conv = {}

@@ -14,8 +14,8 @@ import jax.numpy as jnp
 import numpy as np
 from jax.sharding import Mesh, PartitionSpec
 
-from ._model import N_STATE, PARAM_NAMES, SCALAR_NAMES, GearParams, default_state
-from ._solve import SolverSettings, _check_state, poincare_batch, poincare_point
+from .._integrate._solve import SolverSettings, _check_state, poincare_batch, poincare_point
+from .._model import N_STATE, PARAM_NAMES, SCALAR_NAMES, GearParams, default_state
 
 MODES = ("grid", "paired", "sobol", "lhs")
 
@@ -256,7 +256,7 @@ def run_continuation(params, y0, *, n_transient, n_record, components, settings)
 
 
 def check_components(components) -> tuple[int, ...] | None:
-    from ._model import STATE_LABELS
+    from .._model import STATE_LABELS
 
     if components is None:
         return None
@@ -281,7 +281,7 @@ def still_settling(samples: np.ndarray, status: np.ndarray, rtol: float) -> np.n
     """Which rows of a chunk `(rows, n_record, n_comp)` are still settling: finished
     well, with no period in their samples, yet lag-n differences that shrink steadily
     ([`gearjax.sample_period`][]'s `settling`, the classes' "not settled")."""
-    from ._analysis import ClassifyOptions, sample_period
+    from .._analysis._core import ClassifyOptions, sample_period
 
     options = ClassifyOptions(rtol=rtol)
     out = np.zeros(len(samples), bool)
