@@ -1,0 +1,55 @@
+"""File kinds of the result objects, as a registry.
+
+The numerical core (integration, orbits, analysis, search) never imports the file
+layer. A result class that can be saved names its file kind here; the file layer
+(`gearjax._io`) registers how each kind is written and read when it is imported, which
+`import gearjax` always does. `Result.save(path)` and `Result.load(path)` go through
+[`save`][] and [`load`][], and `gearjax info` / `gearjax plot` dispatch on the same table.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any
+
+_WRITERS: dict[str, Callable[..., None]] = {}
+_READERS: dict[str, Callable[[Any], Any]] = {}
+_KINDS: dict[type, str] = {}
+
+
+def register(kind: str, cls: type | None, write: Callable[..., None] | None, read: Callable[[Any], Any]) -> None:
+    """Register file kind `kind`: the class of its results (`None` for kinds with no result
+    class), the function that writes one (`write(result, path, **options)`), and the one
+    that reads one back (`read(path)`)."""
+    if cls is not None:
+        _KINDS[cls] = kind
+    if write is not None:
+        _WRITERS[kind] = write
+    _READERS[kind] = read
+
+
+def kind_of(result) -> str:
+    """The file kind of a result object."""
+    try:
+        return _KINDS[type(result)]
+    except KeyError:
+        raise TypeError(f"{type(result).__name__} has no file kind") from None
+
+
+def save(result, path, **options) -> None:
+    """Write `result` to the HDF5 file `path`, as its registered kind."""
+    _WRITERS[kind_of(result)](result, path, **options)
+
+
+def load(kind: str, path):
+    """Read the result of file kind `kind` from `path`."""
+    try:
+        reader = _READERS[kind]
+    except KeyError:
+        raise ValueError(f"unknown file kind {kind!r}; known: {', '.join(sorted(_READERS))}") from None
+    return reader(path)
+
+
+def kinds() -> tuple[str, ...]:
+    """The registered file kinds."""
+    return tuple(sorted(_READERS))
