@@ -391,4 +391,20 @@ def preset(name: str, *, n_points: int | None = None, calibration: Calibration |
         return _bifurcation(key, n_points, calibration)
     if key in ORBIT_PRESETS:
         return _orbit(key, calibration)
-    raise ValueError(f"unknown preset {name!r}; presets: {', '.join(PRESETS)} (aliases: {', '.join(ALIASES)})")
+    if key == MAP:
+        return _map()
+    raise ValueError(f"unknown preset {name!r}; presets: {', '.join(PRESETS)} (aliases: {', '.join(ALIASES)}), "
+                     f"{MAP}")
+
+
+MAP = "map"
+"""The name of the 2-D stability map preset (`gearjax sweep --preset map`), not a figure of the paper."""
+
+
+def _map() -> Preset:
+    """A 2-D stability map over omega by F_e at the reference point (`GearParams()`)."""
+    return Preset(
+        name=MAP, figure="Stability map", design=GearDesign(), params=GearParams(),
+        doc="2-D stability map: omega in [0.1, 3.0] by F_e in [0, 2] (not a figure of the paper)",
+        vary={"omega": np.linspace(0.1, 3.0, 120), "F_e": np.linspace(0.0, 2.0, 60)}, n_transient=200, n_record=64,
+    )  # fmt: skip

@@ -2,14 +2,13 @@
 sweep file; stable ranges and located bifurcations."""
 
 import json
-import os
 import signal
-import subprocess
-import sys
 
 import h5py
 import numpy as np
 import pytest
+from helpers import ENV
+from helpers import run_cli as run
 from numpy.testing import assert_allclose
 
 import gearjax
@@ -25,13 +24,6 @@ from gearjax._analysis._core import (
     classify,
     sample_period,
 )
-
-ENV = {**os.environ, "PYTHONUNBUFFERED": "1"}
-
-
-def run(*args, cwd=None, env=ENV):
-    return subprocess.run([sys.executable, "-m", "gearjax.cli", *args], capture_output=True, text=True,
-                          cwd=cwd, env=env, timeout=900)
 
 
 def _orbit_samples(period, n=100, comps=4, seed=0):
@@ -164,6 +156,16 @@ def test_ranges_locates_the_stability_loss(analysed, tmp_path):
         assert not bool(mo.stable)
 
 
+def test_ranges_json_to_stdout_alone(analysed):
+    """`--json -`: standard output is the JSON alone (it can be piped); the report goes to stderr."""
+    out, _ = analysed
+    r = run("ranges", str(out), "--json", "-", "--no-refine")
+    assert r.returncode == 0, r.stderr
+    table = json.loads(r.stdout)
+    assert table["name"] == "omega" and "transitions" in table
+    assert "ranges of period-1" in r.stderr
+
+
 @pytest.mark.slow
 def test_analyse_resumes_after_a_kill(tmp_path):
     out = tmp_path / "k.h5"
@@ -175,12 +177,12 @@ def test_analyse_resumes_after_a_kill(tmp_path):
     env = {**ENV, "GEARJAX_FAULT_KILL_AFTER_ANALYSIS_CHUNKS": "1"}
     r = run("analyse", str(out), "--no-png", "-q", "--batch-size", "4", env=env)
     assert r.returncode == -signal.SIGKILL
-    part = gearjax._io._core.read_analysis_arrays(out)
+    part = gearjax._io.read_analysis_arrays(out)
     assert gearjax.read_analysis(out)["done"].all() == False  # noqa: E712
     assert np.isfinite(part["lyapunov"]).sum() >= 1
-    r = run("analyse", str(out), "--no-png", "-q", "--batch-size", "4")
+    r = run("analyse", str(out), "--no-png", "-q", "--batch-size", "4", subprocess=True)
     assert r.returncode == 0, r.stderr
-    r = run("analyse", str(ref), "--no-png", "-q", "--batch-size", "4")
+    r = run("analyse", str(ref), "--no-png", "-q", "--batch-size", "4", subprocess=True)
     assert r.returncode == 0, r.stderr
     a, b = gearjax.read_analysis(out), gearjax.read_analysis(ref)
     for k in ("motion", "motion_period", "lyapunov", "max_multiplier", "bifurcation"):

@@ -1,22 +1,14 @@
-import os
 import shutil
 import signal
-import subprocess
-import sys
 
 import h5py
 import numpy as np
 import pytest
+from helpers import ENV
+from helpers import run_cli as run
 from numpy.testing import assert_allclose
 
 import gearjax
-
-ENV = {**os.environ, "PYTHONUNBUFFERED": "1"}
-
-
-def run(*args, cwd=None):
-    return subprocess.run([sys.executable, "-m", "gearjax.cli", *args], capture_output=True, text=True,
-                          cwd=cwd, env=ENV, timeout=600)
 
 
 @pytest.fixture(scope="module")
@@ -54,7 +46,7 @@ def test_orbit_from_sweep_point(sweep_file, tmp_path):
     r = run("orbit", "--from-sweep", str(sweep_file), "--point", "3", "--transient", "2", "--periods", "3",
             "-o", str(out), "-q")
     assert r.returncode == 0, r.stderr
-    orbit = gearjax._io._core.read_orbit(out)
+    orbit = gearjax._io.read_orbit(out)
     assert_allclose(float(orbit["params"].omega), np.linspace(0.5, 2.5, 6)[3])
     assert float(orbit["params"].F_M) == 0.0134
     assert orbit["ys"].shape == (3 * 64 + 1, 34)
@@ -63,12 +55,30 @@ def test_orbit_from_sweep_point(sweep_file, tmp_path):
     assert r.returncode == 0 and "orbit" in r.stdout
 
 
+def test_orbit_refuses_to_replace_a_file_without_overwrite(sweep_file, tmp_path):
+    """`orbit -o` an existing file (here a sweep file): refused like `sweep`, with the same
+    exit status and nothing touched; with --overwrite the file becomes the orbit."""
+    target = tmp_path / "run.h5"
+    shutil.copyfile(sweep_file, target)
+    before = target.read_bytes()
+    orbit = ("orbit", "--transient", "0", "--periods", "1", "-q")
+    r = run(*orbit, "-o", target)
+    s = run("sweep", "--vary", "omega=1:2:2", "-o", target)
+    assert r.returncode == s.returncode == 2
+    assert len(r.stderr.strip().splitlines()) == 1 and "exists" in r.stderr and "--overwrite" in r.stderr, r.stderr
+    assert target.read_bytes() == before and not target.with_suffix(".png").exists()
+    r = run(*orbit, "-o", target, "--overwrite")
+    assert r.returncode == 0, r.stderr
+    assert gearjax._io.file_kind(target) == "orbit"
+    assert target.with_suffix(".png").exists()
+
+
 def test_two_d_map(tmp_path):
     out = tmp_path / "map.h5"
     r = run("sweep", "--vary", "omega=1:2:3", "--vary", "F_e=0.2:0.6:2", "--transient", "2", "--record", "4",
             "--components", "X,dX", "-o", str(out), "-q")
     assert r.returncode == 0, r.stderr
-    data = gearjax._io._core.read_sweep(out)
+    data = gearjax._io.read_sweep(out)
     assert data["spec"]["grid_shape"] == [3, 2] and data["poincare"].shape == (6, 1, 4, 2)
     assert out.with_suffix(".png").exists()
 
@@ -83,7 +93,7 @@ def test_config_file(tmp_path):
 
 
 def test_help_is_complete():
-    r = run("--help")
+    r = run("--help", subprocess=True)  # also: `python -m gearjax.cli` runs
     assert r.returncode == 0
     for cmd in ("orbit", "sweep", "plot", "info"):
         assert cmd in r.stdout
@@ -140,8 +150,7 @@ def test_sigkill_then_resume_equals_uninterrupted(tmp_path):
     args = ["--vary", "omega=0.4:2.8:24", "--transient", "40", "--record", "5", "--chunk-size", "2",
             "--devices", "1", "--no-png", "-q"]
     env = {**ENV, "GEARJAX_FAULT_KILL_AFTER_CHUNKS": "3"}
-    proc = subprocess.run([sys.executable, "-m", "gearjax.cli", "sweep", *args, "-o", str(out)], env=env,
-                          capture_output=True, text=True, timeout=600)
+    proc = run("sweep", *args, "-o", str(out), env=env)
     assert proc.returncode == -signal.SIGKILL, proc.stderr
     # The killed file opens, holds the three finished chunks and marks the rest not run.
     with h5py.File(out, "r") as f:
@@ -149,10 +158,10 @@ def test_sigkill_then_resume_equals_uninterrupted(tmp_path):
         assert d.sum() == 3 and len(d) == 12
         status = f["status"][...]
         assert np.sum(status == -1) == 18 and np.sum(status == 0) == 6
-    r = run("sweep", "--resume", "-o", str(out), "--no-png", "-q")
+    r = run("sweep", "--resume", "-o", str(out), "--no-png", "-q", subprocess=True)
     assert r.returncode == 0, r.stderr
     ref = tmp_path / "ref.h5"
-    r = run("sweep", *args, "-o", str(ref))
+    r = run("sweep", *args, "-o", str(ref), subprocess=True)
     assert r.returncode == 0, r.stderr
     a, b = gearjax.load(out), gearjax.load(ref)
     assert np.all(a.status == 0)
@@ -261,7 +270,7 @@ def bad_files(sweep_file, tmp_path_factory):
     (d / "adir.h5").mkdir()
     with h5py.File(d / "foreign.h5", "w") as f:
         f["a"] = 1
-    from gearjax._io import _core as _io
+    from gearjax import _io
 
     interrupted = d / "interrupted.h5"
     with _io.WriterLock(interrupted):
@@ -279,7 +288,7 @@ def bad_files(sweep_file, tmp_path_factory):
 
 @pytest.mark.parametrize("argv, fragment", BAD_INPUTS, ids=[" ".join(a)[:60] for a, _ in BAD_INPUTS])
 def test_bad_input_refused_before_work(argv, fragment, bad_files, tmp_path, monkeypatch, capsys):
-    from gearjax.cli import _main as cli
+    from gearjax import cli
 
     monkeypatch.chdir(tmp_path)
     monkeypatch.setenv("GEARJAX_SCHEDULER_TIMEOUT", "1")
@@ -301,7 +310,7 @@ def test_bad_input_refused_before_work(argv, fragment, bad_files, tmp_path, monk
 def test_summary_counts_by_status_and_strict(tmp_path, monkeypatch, capsys):
     """K1 = 5 makes the mesh stiffness negative for part of each period: that point
     fails. The summary gives the count by status; only --strict makes it an error."""
-    from gearjax.cli import _main as cli
+    from gearjax import cli
 
     monkeypatch.chdir(tmp_path)
     args = ["sweep", "--vary", "K1=0.2,5.0,0.3", "--set", "xi=0", "--set", "Cb=0", "--set", "Cbxy=0", "--set",

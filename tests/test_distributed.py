@@ -1,8 +1,6 @@
-import subprocess
-import sys
-
 import numpy as np
 import pytest
+from helpers import SMALL_SWEEP, run_cli
 from numpy.testing import assert_array_equal
 
 import gearjax
@@ -45,22 +43,15 @@ def test_shards_then_merge_equal_single_process(single, tmp_path):
 
 @pytest.mark.slow
 def test_merge_cli_and_mismatch(tmp_path):
-    env_cmd = [sys.executable, "-m", "gearjax.cli"]
-    common = ["sweep", "--vary", "omega=1:2:4", "--transient", "2", "--record", "2", "--chunk-size", "1",
-              "--devices", "1", "-q"]
+    common = ["sweep", "--vary", "omega=1:2:4", *SMALL_SWEEP]
     for i in range(2):
-        r = subprocess.run(env_cmd + common + ["--shard", f"{i}/2", "-o", str(tmp_path / f"s{i}.h5")],
-                           capture_output=True, text=True)
+        r = run_cli(*common, "--shard", f"{i}/2", "-o", tmp_path / f"s{i}.h5")
         assert r.returncode == 0, r.stderr
-    r = subprocess.run(env_cmd + ["merge", str(tmp_path / "s0.h5"), str(tmp_path / "s1.h5"), "-o",
-                                  str(tmp_path / "m.h5")], capture_output=True, text=True)
+    r = run_cli("merge", tmp_path / "s0.h5", tmp_path / "s1.h5", "-o", tmp_path / "m.h5")
     assert r.returncode == 0, r.stderr
     assert np.all(gearjax.load(tmp_path / "m.h5").status == 0)
     other = tmp_path / "other.h5"
-    r = subprocess.run(env_cmd + ["sweep", "--vary", "omega=1:2:5", "--transient", "2", "--record", "2",
-                                  "--chunk-size", "1", "--devices", "1", "-q", "--shard", "0/2", "-o", str(other)],
-                       capture_output=True, text=True)
-    r = subprocess.run(env_cmd + ["merge", str(tmp_path / "s0.h5"), str(other), "-o", str(tmp_path / "bad.h5")],
-                       capture_output=True, text=True)
+    r = run_cli("sweep", "--vary", "omega=1:2:5", *SMALL_SWEEP, "--shard", "0/2", "-o", other)
+    r = run_cli("merge", tmp_path / "s0.h5", other, "-o", tmp_path / "bad.h5")
     assert r.returncode != 0 and "not a shard of the same sweep" in r.stderr
     assert not (tmp_path / "bad.h5").exists()

@@ -1,0 +1,107 @@
+"""`gearjax plot`: a figure of a gearjax file (sweep, orbit, boundary or optimisation)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from .._model import STATE_LABELS
+from ._args import png_path, positive_int
+from ._errors import CLIError, one_line
+from .boundary import boundary_figure, read_analysed_map
+
+
+def configure_parser(sub) -> None:
+    p = sub.add_parser("plot", help="plot a sweep or orbit file",
+                       description="Plot a gearjax file: a 1-D sweep as a bifurcation diagram, a 2-D sweep as a "
+                                   "map of the number of distinct Poincaré points, an orbit as phase portrait, "
+                                   "Poincaré map, time history and spectrum.")
+    p.add_argument("file", help="a gearjax HDF5 file")
+    p.add_argument("-o", "--output", help="PNG output (default: the file name with .png)")
+    p.add_argument("--component", help="state component to plot (default X; same as --quantity)")
+    p.add_argument("--quantity", metavar="Q[,Q...]",
+                   help="vertical quantities of a bifurcation diagram, one panel each: state names (X, Xb1, Yb1, "
+                        "...) or lam, the mesh deflection along the line of action (default X)")
+    p.add_argument("--overlay", action="append", metavar="FILE",
+                   help="another sweep over the same parameter, drawn in the same axes (repeatable)")
+    p.add_argument("--label", help="legend label of FILE when overlaying (default its name)")
+    p.add_argument("--mm", action="store_true", help="displacements in mm (when the file knows its length scale)")
+    p.add_argument("--shown-periods", type=positive_int, help="orbit: periods drawn in the time history")
+    p.add_argument("--over", metavar="SWEEP",
+                   help="boundary: draw it over the class map of this analysed 2-D sweep file")
+    p.set_defaults(func=execute)
+
+
+def _read_sweep(path, label):
+    from .. import _io
+
+    try:
+        data = _io.read_sweep(path, states=False)
+    except (OSError, _io.NotAGearjaxFile) as e:
+        raise CLIError(one_line(e)) from None
+    data["label"] = label
+    return data
+
+
+def _sweep(args, quantities):
+    from .. import _io, plot
+
+    data = _read_sweep(args.file, args.label or Path(args.file).stem)
+    overlay = [_read_sweep(other, Path(other).stem) for other in args.overlay or []]
+    analysis = _io.read_analysis(args.file)
+    if analysis is not None and not analysis["done"].all():
+        analysis = None  # a partial analysis: plot the samples alone
+    try:
+        return plot.sweep_figure(data, quantities=quantities, overlay=overlay, mm=args.mm, analysis=analysis)
+    except ValueError as e:
+        raise CLIError(str(e)) from None
+
+
+def _boundary(args, quantities):
+    from .. import _io
+    from .._search._optimize import Boundary
+
+    over = read_analysed_map(args.over) if args.over else None
+    try:
+        b = Boundary.load(args.file)
+    except (OSError, _io.NotAGearjaxFile) as e:
+        raise CLIError(one_line(e)) from None
+    return boundary_figure(b, over)
+
+
+def _optimize(args, quantities):
+    from .. import plot
+    from .._search._optimize import OptimizeResult
+
+    return plot.optimize_figure(OptimizeResult.load(args.file))
+
+
+def _orbit(args, quantities):
+    from .. import _io, plot
+
+    data = _io.read_orbit(args.file)
+    comp = STATE_LABELS.index(quantities[0]) if quantities else 0
+    if comp >= 17 or (quantities and quantities[0] == "lam"):
+        raise CLIError("orbit plots take a displacement component (the velocity is drawn against it)")
+    return plot.orbit_figure(data["ts"], data["ys"], data["poincare"], omega=float(data["params"].omega),
+                             component=comp, shown_periods=args.shown_periods)
+
+
+_FIGURES = {"sweep": _sweep, "boundary": _boundary, "optimize": _optimize, "orbit": _orbit}
+
+
+def execute(args) -> int:
+    from .. import _io, plot
+
+    try:
+        kind = _io.file_kind(args.file)
+    except (OSError, _io.NotAGearjaxFile) as e:
+        raise CLIError(one_line(e)) from None
+    out = png_path(args.output) if args.output else Path(args.file).with_suffix(".png")
+    quantities = [q.strip() for q in (args.quantity or args.component or "").split(",") if q.strip()] or None
+    for q in quantities or ():
+        if q != "lam" and q not in STATE_LABELS:
+            raise CLIError(f"unknown quantity {q!r}; known: lam, {', '.join(STATE_LABELS)}")
+    fig = _FIGURES.get(kind, _orbit)(args, quantities)
+    plot.save(fig, out)
+    print(f"wrote {out}")
+    return 0
