@@ -53,7 +53,7 @@ def main(argv=None):
     import numpy as np
 
     from gearjax import GearParams, SolverSettings, _kernel
-    from gearjax._integrate._solve import _gear_rk4_step, phase_state, poincare_batch
+    from gearjax._integrate import gear_rk4_step, phase_state, poincare_batch
     from gearjax._model import default_state, waveform_coefficients
 
     B, n, m = a.lanes, a.steps, a.tangents
@@ -102,7 +102,7 @@ def main(argv=None):
 
         def jax_body(i, carry):
             yy, cc, ss = carry
-            return _gear_rk4_step(p, wave, yy, h, cc, ss, ch, sh)
+            return gear_rk4_step(p, wave, yy, h, cc, ss, ch, sh)
 
         plain = jax.jit(lambda y: jax.lax.fori_loop(0, n, jax_body, (y, c, s))[0])
         jax_primal = add(f"JAX step (GearRK4) in a compiled loop, {dtype}",

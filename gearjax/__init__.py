@@ -59,21 +59,21 @@ from ._design import GearDesign as GearDesign  # noqa: E402
 from ._design import involute_contact_ratio as involute_contact_ratio
 from ._design import mesh_stiffness_harmonics as mesh_stiffness_harmonics
 from ._design import parabolic_mesh_stiffness as parabolic_mesh_stiffness
-from ._integrate._solve import RESULTS as RESULTS  # noqa: E402
-from ._integrate._solve import RK4 as RK4
-from ._integrate._solve import STATUS_CODES as STATUS_CODES
-from ._integrate._solve import STATUS_NAMES as STATUS_NAMES
-from ._integrate._solve import FusedGearRK4 as FusedGearRK4
-from ._integrate._solve import GearRK4 as GearRK4
-from ._integrate._solve import Orbit as Orbit
-from ._integrate._solve import SolverSettings as SolverSettings
-from ._integrate._solve import poincare_batch as poincare_batch
-from ._integrate._solve import poincare_point as poincare_point
-from ._integrate._solve import resolve_kernel as resolve_kernel
-from ._integrate._solve import simulate as simulate
-from ._integrate._solve import status_code as status_code
-from ._integrate._solve import status_result as status_result
-from ._integrate._solve import tangent_period as tangent_period
+from ._integrate import RESULTS as RESULTS  # noqa: E402
+from ._integrate import RK4 as RK4
+from ._integrate import STATUS_CODES as STATUS_CODES
+from ._integrate import STATUS_NAMES as STATUS_NAMES
+from ._integrate import FusedGearRK4 as FusedGearRK4
+from ._integrate import GearRK4 as GearRK4
+from ._integrate import Orbit as Orbit
+from ._integrate import SolverSettings as SolverSettings
+from ._integrate import poincare_batch as poincare_batch
+from ._integrate import poincare_point as poincare_point
+from ._integrate import resolve_kernel as resolve_kernel
+from ._integrate import simulate as simulate
+from ._integrate import status_code as status_code
+from ._integrate import status_result as status_result
+from ._integrate import tangent_period as tangent_period
 from ._model import DESCRIPTIONS as DESCRIPTIONS  # noqa: E402
 from ._model import MODELS as MODELS
 from ._model import PARAM_NAMES as PARAM_NAMES
@@ -123,6 +123,10 @@ from ._sweep._run import ranges as ranges
 from ._sweep._run import read_analysis as read_analysis
 from ._sweep._run import resume as resume
 from ._sweep._run import sweep as sweep
+from .errors import DamagedFile as DamagedFile  # noqa: E402
+from .errors import NotAGearjaxFile as NotAGearjaxFile
+from .errors import WriteFailed as WriteFailed
+from .errors import WriterRunning as WriterRunning
 
 
 def _version() -> str:

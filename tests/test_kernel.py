@@ -18,8 +18,8 @@ from reference_impl import random_state
 
 import gearjax
 from gearjax import GearParams, SolverSettings, _kernel, _model
-from gearjax._integrate._solve import _layout, phase_state, poincare_batch, resolve_kernel, tangent_period
-from gearjax._io import _core as _io
+from gearjax._integrate import kernel_layout, phase_state, poincare_batch, resolve_kernel, tangent_period
+from gearjax import _io
 from gearjax._kernel import _ffi
 from gearjax._model import default_state, waveform_coefficients
 
@@ -246,7 +246,7 @@ def test_traced_text_keeps_its_keys_ids_alive(monkeypatch):
     import gc
     import weakref
 
-    spec = _kernel.Spec(_layout(GearParams(), jnp.float64), 0)
+    spec = _kernel.Spec(kernel_layout(GearParams(), jnp.float64), 0)
     original = _model.phase_vector_field
 
     def patched(y, p, sin_t, cos_t, wave=None, model="full"):

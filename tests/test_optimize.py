@@ -17,7 +17,7 @@ from numpy.testing import assert_allclose
 
 import gearjax
 from gearjax._model import _unchecked
-from gearjax._orbits._stability import period_map
+from gearjax._integrate import period_map
 
 S = gearjax.SolverSettings(min_steps_per_period=64, max_step=0.2)
 N = 64

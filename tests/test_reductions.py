@@ -82,7 +82,7 @@ def test_reductions_reach_the_sweep_and_its_file(tmp_path):
     one = simulate(GearParams(omega=1.6), n_periods=5, samples_per_period=1, model="torsional")
     assert_allclose(res.poincare[1], np.asarray(one.poincare[3:]), rtol=1e-12, atol=1e-13)
     assert_array_equal(res.poincare[:, :, 1:17], 0.0)
-    data = gearjax._io._core.read_sweep(tmp_path / "t.h5")
+    data = gearjax._io.read_sweep(tmp_path / "t.h5")
     assert data["settings"].model == "torsional"
 
 
@@ -124,7 +124,7 @@ def test_reductions_reach_the_period_map():
     """The stability analysis integrates the reduction too: the torsional period map
     equals `simulate`'s, and its Jacobian has the removed DOFs' columns at zero (their
     Floquet multipliers are 0, not a spurious 1)."""
-    from gearjax._orbits._stability import period_map
+    from gearjax._integrate import period_map
 
     p = GearParams(omega=2.0)
     settings = SolverSettings(model="torsional")

@@ -67,7 +67,7 @@ class KernelUnavailable(Exception):
 
 def available() -> bool:
     """Whether numba, which compiles the fused kernel, is importable (the backend is
-    checked by `gearjax._solve.resolve_kernel`)."""
+    checked by `gearjax._integrate.resolve_kernel`)."""
     try:
         import numba  # noqa: F401
     except ImportError:

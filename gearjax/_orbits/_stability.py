@@ -31,8 +31,8 @@ import numpy as np
 import optimistix as optx
 from jaxtyping import Array, Bool, Complex, Float, Int
 
-from .._integrate._solve import SolverSettings, _period_steps, _step_plan
-from .._model import N_STATE, GearParams, _cast, default_state, hold_state
+from .._integrate import SolverSettings, period_map
+from .._model import N_STATE, GearParams, _cast, default_state
 
 BIFURCATION_NAMES: tuple[str, ...] = ("fold", "period-doubling", "Neimark-Sacker")
 """What the critical (largest-modulus) multiplier means when it crosses the unit
@@ -85,20 +85,6 @@ def _check_y0(y0, batch_shape, dtype):
         ) from None
 
 
-def period_map(p: GearParams, y: Float[Array, "34"], n_periods: int | Array, settings: SolverSettings):
-    """$P^n(y)$: the state after `n_periods` mesh periods from $\\tau = 0$ (one point).
-
-    `p` must hold scalar leaves already in the state's dtype. The step rule is the
-    sweep's (`settings.steps(omega)` steps of $T/n$ per period), so this is the very
-    map whose samples a sweep records.
-    """
-    n, nmax, h, t0 = _step_plan(p, settings, 0.0)
-    # A reduction (settings.model) holds its removed DOFs at zero: they are zero after
-    # the map whatever the input, so their multipliers are 0, not a spurious 1.
-    y = hold_state(y, settings.model, axis=-1)
-    return jax.lax.fori_loop(0, n_periods, lambda _, y: _period_steps(p, y, t0, h, n, nmax, settings.model), y)
-
-
 def _broadcast_batched(args, batched, size):
     """Give every unbatched leaf of `args` the leading batch axis `size`."""
     return jax.tree.map(lambda a, b: a if b else jnp.broadcast_to(a, (size,) + jnp.shape(a)), tuple(args),
@@ -124,7 +110,7 @@ def batched_map(settings: SolverSettings):
     batch to `map_periods`; a batch of tangent vectors of one point (as `jax.jacfwd`
     makes) is folded into the frame's columns.
     """
-    from .._integrate._solve import map_periods
+    from .._integrate import map_periods
 
     def lanes(a):
         return jax.tree.map(lambda x: jnp.asarray(x)[None], a)

@@ -38,7 +38,7 @@ import numpy as np
 import optimistix as optx
 from jaxtyping import Array, ArrayLike, Float
 
-from .._integrate._solve import SolverSettings, _gear_rk4_step, phase_state
+from .._integrate import SolverSettings, gear_rk4_step, phase_state
 from .._model import N_STATE, GearParams, _abs_e, _cast, _mesh_force, _unchecked, default_state, waveform_coefficients
 from .._orbits._stability import BIFURCATION_NAMES, _check_period, _check_settings, bifurcation_type, settle
 
@@ -81,7 +81,7 @@ def _steps(p: GearParams, y, h, n: int, dense: bool = False):
 
     def body(carry, _):
         y, c, s = carry
-        y1, c1, s1 = _gear_rk4_step(p, wave, y, h, c, s, ch, sh)
+        y1, c1, s1 = gear_rk4_step(p, wave, y, h, c, s, ch, sh)
         return (y1, c1, s1), ((y, s, c) if dense else None)
 
     (y, _, _), out = jax.lax.scan(body, (y, c, s), None, length=n)
@@ -728,7 +728,7 @@ class Boundary:
     def save(self, path, *, overwrite: bool = False, command_line: str | None = None) -> None:
         """Write the boundary to the HDF5 file `path` (`.h5`/`.hdf5`; an existing file
         only with `overwrite`)."""
-        from .._io import _core as _io
+        from .. import _io
 
         arrays = {"points": self.points, "multipliers": self.multipliers, "margins": self.margins,
                   "kinds": np.array(self.kinds, dtype=object).astype(str), "bounds": self.bounds}  # fmt: skip
@@ -740,7 +740,7 @@ class Boundary:
     @classmethod
     def load(cls, path) -> "Boundary":
         """Read a boundary file written by `save`."""
-        from .._io import _core as _io
+        from .. import _io
 
         r = _io.read_result(path, "boundary")
         a, at = r["arrays"], r["attrs"]
@@ -1031,7 +1031,7 @@ def _record(q, y0, settings, *, n_transient=300, n_record=100, shown=12, samples
     largest Lyapunov exponent, as the analysis), the RMS of the dynamic mesh force over
     the `n_record` recorded periods, and the last `shown` periods densely."""
     from .._analysis._core import _labels, analyse_points
-    from .._integrate._solve import simulate
+    from .._integrate import simulate
     from .._model import mesh_force
 
     orbit = simulate(q, n_periods=n_transient + n_record, y0=y0, samples_per_period=samples, settings=settings)
@@ -1119,7 +1119,7 @@ class OptimizeResult:
 
     def save(self, path, *, overwrite: bool = False, command_line: str | None = None) -> None:
         """Write the result to the HDF5 file `path` (kind `"optimize"`, ``docs/hdf5.md``)."""
-        from .._io import _core as _io
+        from .. import _io
 
         arrays = {"x": self.x, "x0": self.x0, "objective": self.objective, "margin": self.margin,
                   "feasible": self.feasible, "history": self.history, "bounds": self.bounds,
@@ -1145,7 +1145,7 @@ class OptimizeResult:
     def load(cls, path) -> "OptimizeResult":
         """Read a file written by `save`."""
         from .._design import GearDesign
-        from .._io import _core as _io
+        from .. import _io
 
         r = _io.read_result(path, "optimize")
         a, at = r["arrays"], r["attrs"]

@@ -14,7 +14,7 @@ import jax.numpy as jnp
 import numpy as np
 from jax.sharding import Mesh, PartitionSpec
 
-from .._integrate._solve import SolverSettings, _check_state, poincare_batch, poincare_point
+from .._integrate import SolverSettings, check_state, poincare_batch, poincare_point
 from .._model import N_STATE, PARAM_NAMES, SCALAR_NAMES, GearParams, default_state
 
 MODES = ("grid", "paired", "sobol", "lhs")
@@ -98,7 +98,7 @@ def initial_states(params: GearParams, y0, n_points: int) -> np.ndarray:
     `(34,)`, `(n_ic, 34)` (the same for every point) or `(points, n_ic, 34)`."""
     if y0 is None:
         return np.asarray(default_state(params))[:, None, :]
-    arr = _check_state(y0)
+    arr = check_state(y0)
     if arr.ndim == 1:
         arr = arr[None]
     if arr.ndim == 2:

@@ -15,8 +15,8 @@ from jaxtyping import Array, Float, Int
 
 from .._analysis import _core as _analysis
 from .._analysis._core import MOTION_NAMES, AnalysisOptions
-from .._integrate._solve import SolverSettings, _check_count, resolve_kernel, with_model
-from .._io import _core as _io
+from .._integrate import SolverSettings, check_count, resolve_kernel, with_model
+from .. import _io
 from .._model import GearParams
 from . import _chunks as _sweep
 
@@ -117,8 +117,8 @@ def check_size(n_points: int, *, n_ic: int = 1, n_second: int = 1, n_record: int
     need = 2 * n_points * per_point
     avail = _available_memory()
     if avail is not None and need > avail:
-        raise ValueError(f"the sweep is too large: {n_points} points need about {_io._human(need)} of memory, "
-                         f"{_io._human(avail)} available")
+        raise ValueError(f"the sweep is too large: {n_points} points need about {_io.human_bytes(need)} of memory, "
+                         f"{_io.human_bytes(avail)} available")
     if path is not None:
         n_chunks = -(-n_points // max(1, chunk_size))
         _io.check_space(path, _io.sweep_file_nbytes(n_points, n_ic, n_second, n_record, n_comp, n_chunks,
@@ -230,20 +230,20 @@ def sweep(
     settings = with_model(settings, model)
     if not isinstance(params, GearParams):
         raise TypeError(f"params must be a GearParams, got {type(params).__name__}")
-    _check_count("n_transient", n_transient, 0)
-    _check_count("n_record", n_record, 1)
-    _check_count("chunk_size", chunk_size, 1)
+    check_count("n_transient", n_transient, 0)
+    check_count("n_record", n_record, 1)
+    check_count("chunk_size", chunk_size, 1)
     if not keep_in_memory and path is None:
         raise ValueError("keep_in_memory=False needs a path to stream the results to")
     if max_transient is not None:
-        _check_count("max_transient", max_transient, 0)
+        check_count("max_transient", max_transient, 0)
         if max_transient < n_transient:
             raise ValueError(f"max_transient ({max_transient}) must be at least n_transient ({n_transient})")
         if continuation:
             raise ValueError("max_transient does not apply to a continuation sweep (each point starts from "
                              "its neighbour)")  # fmt: skip
         extend = n_transient if extend is None else extend
-        _check_count("extend", extend, 1)
+        check_count("extend", extend, 1)
     elif extend is not None:
         raise ValueError("extend is the step of max_transient: give max_transient too")
     if settings.method != "rk4":
@@ -534,9 +534,9 @@ def analyse(path, *, options: AnalysisOptions = AnalysisOptions(), chunk_size: i
     if not isinstance(options, AnalysisOptions):
         raise TypeError(f"options must be an AnalysisOptions, got {type(options).__name__}")
     _enable_compilation_cache()
-    _check_count("n_lyapunov", options.n_lyapunov, 1)
-    _check_count("max_period", options.classify.max_period, 1)
-    _check_count("newton_steps", options.newton_steps, 1)
+    check_count("n_lyapunov", options.n_lyapunov, 1)
+    check_count("max_period", options.classify.max_period, 1)
+    check_count("newton_steps", options.newton_steps, 1)
     if options.solver not in ("chord", "newton"):
         raise ValueError(f"options.solver must be 'chord' or 'newton', got {options.solver!r}")
     data = _io.read_sweep(path)
@@ -558,7 +558,7 @@ def analyse(path, *, options: AnalysisOptions = AnalysisOptions(), chunk_size: i
     if not 1 <= n_dev <= len(jax.devices()):
         raise ValueError(f"devices must be in [1, {len(jax.devices())}], got {devices!r}")
     if chunk_size is not None:
-        _check_count("chunk_size", chunk_size, 1)
+        check_count("chunk_size", chunk_size, 1)
     # Full batches amortise XLA's cost per operation; a small sweep gets one batch.
     n_rows = n_points * n_second
     size = min(256 if chunk_size is None else int(chunk_size), max(1 << (n_rows - 1).bit_length(), n_dev))

@@ -1,0 +1,208 @@
+"""The stroboscopic (period) map, written once: `period_steps` (the steps of one mesh
+period of a batch, as JAX operations), [`map_periods`][] (whole periods of a batch with
+or without tangents, in the fused kernels where [`resolve_kernel`][] says so),
+[`tangent_period`][] and `period_map` (one point)."""
+
+from __future__ import annotations
+
+import diffrax
+import jax
+import jax.numpy as jnp
+from jaxtyping import Array, Float, Int
+
+from .. import _kernel
+from .._model import N_STATE, GearParams, _cast, hold_state, vector_field, waveform_coefficients
+from ._lanes import fused_batch
+from ._settings import TANGENT_GROUP, SolverSettings, resolve_kernel
+from ._solvers import GearRK4, phase_state
+
+_TERM = diffrax.ODETerm(vector_field)
+
+
+def period_steps(p: GearParams, y, t0, h, n, nmax, model="full", *, dense: bool = False):
+    """`n` GearRK4 steps of size `h` from local time `t0`, for every lane of a batch: one
+    mesh period when `h = T / n`. The one step loop of every JAX-step integration.
+
+    `y` is `(34, batch)` (or `(34,)`); `n`, `h` have the batch shape. The loop runs
+    `nmax` times; a lane whose `n` is reached stops changing, so each point keeps its
+    own step count whatever batch it is in. With a static `nmax` (a Python int) the loop
+    is one `lax.scan`, which reverse-mode autodiff (`jax.grad`) differentiates; with
+    `n == nmax` static too, no lane is masked. A traced `nmax` gives a `fori_loop` with a
+    traced trip count (forward mode only). With `dense` (static `nmax` only), it also
+    returns the state and the `(sin, cos)` of the forcing phase at the start of every step.
+    """
+    state = phase_state(p, t0, h)
+    args = (p, waveform_coefficients(p))
+    solver = GearRK4(model=model)
+    masked = not (isinstance(n, int) and isinstance(nmax, int) and n == nmax)
+
+    def step(i, y, state):
+        y1, _, _, state1, _ = solver.step(_TERM, t0, t0 + h, y, args, state, False)
+        if masked:
+            active = i < n
+            y1 = jnp.where(active, y1, y)
+            state1 = tuple(jnp.where(active, a, b) for a, b in zip(state1, state))
+        return y1, state1
+
+    if isinstance(nmax, int):
+
+        def body(carry, i):
+            y, state = carry
+            y1, state1 = step(i, y, state)
+            return (y1, state1), ((y, state[1], state[0]) if dense else None)
+
+        (y, _), out = jax.lax.scan(body, (y, state), jnp.arange(nmax))
+        return (y, out) if dense else y
+    if dense:
+        raise ValueError("dense output needs a static step count")
+    return jax.lax.fori_loop(0, nmax, lambda i, c: step(i, *c), (y, state))[0]
+
+
+def step_plan(p, settings, tau0):
+    """Each lane's steps per period `n`, their largest, the step `h` and the start time."""
+    n = settings.steps(p.omega)
+    h = (2 * jnp.pi / p.omega) / n.astype(p.omega.dtype)
+    return n, jnp.max(n), h, jnp.asarray(tau0, p.omega.dtype)
+
+
+def tangent_period(
+    params: GearParams,
+    y: Float[Array, "batch 34"],
+    V: Float[Array, "batch 34 m"],
+    settings: SolverSettings = SolverSettings(),
+    *,
+    tau0: float = 0.0,
+):
+    """One mesh period of a batch of states and of `m` tangent vectors of each.
+
+    Integrates $y' = F(\\tau, y)$ and its variational equation $V' = \\partial_y F\\, V$
+    over one period $[\\tau_0, \\tau_0 + T]$ of each point, with the same fixed RK4
+    steps as [`poincare_batch`][] (`settings.steps(omega)` per period), so that
+    `V1` is the derivative of the Poincare map applied to `V`: with `V` the identity,
+    the monodromy matrix. On a CPU it runs the fused tangent kernel (the JVP of the
+    model step, generated from its jaxpr, on groups of [`TANGENT_GROUP`][] vectors,
+    the last group padded with zeros);
+    otherwise `jax.jvp` of the JAX step. No status checks: a point that blows up gives
+    non-finite values. [`map_periods`][] does several periods at once.
+
+    **Arguments:**
+
+    - `params`: a batch of parameter points (leaves broadcastable to `(batch,)`).
+    - `y`: the states at `tau0`, `(batch, 34)`.
+    - `V`: the tangent vectors, `(batch, 34, m)`.
+    - `settings`: a [`SolverSettings`][] with `method="rk4"`.
+    - `tau0`: the start time (the section's phase).
+
+    **Returns:** `(y1, V1)`, the state and the tangents one period later, shapes as given.
+    """
+    if V.ndim != 3 or V.shape[:2] != y.shape:
+        raise ValueError(f"V must have shape (batch, {N_STATE}, m) with y's batch, got {V.shape} for y {y.shape}")
+    return map_periods(params, y, V, jnp.ones(y.shape[:1], jnp.int32), settings, tau0=tau0)
+
+
+def map_periods(
+    params: GearParams,
+    y: Float[Array, "batch 34"],
+    V: Float[Array, "batch 34 m"] | None,
+    n_periods: Int[Array, " batch"],
+    settings: SolverSettings = SolverSettings(),
+    *,
+    tau0: float = 0.0,
+):
+    """`n_periods[i]` mesh periods of lane `i` of a batch: the stroboscopic map
+    $P^{n_i}$ of each state, and (with `V`) its derivative applied to `m` tangent
+    vectors, $\\partial P^{n_i}/\\partial y \\, V$ (constants held fixed).
+
+    The same fixed RK4 steps as [`poincare_batch`][], in the fused kernels where
+    [`resolve_kernel`][] says so (the state alone, or the state and one tangent per
+    call, [`TANGENT_GROUP`][]), else the JAX step and `jax.jvp`. The batch is packed
+    once; lanes whose count is reached stop changing, so each lane takes exactly its
+    own periods. No status checks.
+
+    **Arguments:** `params` (leaves broadcastable to `(batch,)`), `y` `(batch, 34)`,
+    `V` `(batch, 34, m)` or None, `n_periods` `(batch,)` integers, `settings`
+    (`method="rk4"`), `tau0` the section's phase.
+
+    **Returns:** `y1`, or `(y1, V1)` when `V` is given.
+    """
+    if settings.method != "rk4":
+        raise ValueError("map_periods integrates with fixed steps per period: settings.method must be 'rk4'")
+    if y.ndim != 2 or y.shape[-1] != N_STATE:
+        raise ValueError(f"y must have shape (batch, {N_STATE}), got {y.shape}")
+    if V is not None and (V.ndim != 3 or V.shape[:2] != y.shape):
+        raise ValueError(f"V must have shape (batch, {N_STATE}, m) with y's batch, got {V.shape} for y {y.shape}")
+    lanes = y.shape[0]
+    m = 0 if V is None else V.shape[-1]
+    dtype = y.dtype
+    p = _cast(params.broadcast((lanes,)), dtype)
+    counts = jnp.broadcast_to(jnp.asarray(n_periods, jnp.int32), (lanes,))
+    V = None if V is None else V.astype(dtype)
+    if resolve_kernel(settings, params, dtype, m=m) != "fused":
+        return _map_periods_jax(p, y, V, counts, settings, tau0)
+    b = fused_batch(p, lanes, settings, tau0)
+    padded, phase, consts, layout, nmax = b.padded, b.phase, b.consts, b.layout, b.nmax
+    y, counts = b.pad(y), b.pad(counts)
+    live = counts.reshape(-1, 1, _kernel.W)  # (blocks, 1, W)
+    head = jnp.concatenate([y.T, jnp.stack([b.c0, b.s0])])
+    rows = _kernel.N_ROWS_STATE
+
+    def periods(Y, step):
+        def period(k, Y):
+            # Each period starts from the exact phase, as in the sweep.
+            Z = jnp.concatenate([Y[:, :N_STATE], phase, Y[:, rows:]], axis=1)
+            Z = step(Z, nmax)  # the period's steps in one kernel call
+            return jnp.where(k < live, Z, Y)
+
+        return jax.lax.fori_loop(0, jnp.max(counts), period, Y)
+
+    if m == 0:
+        Y = periods(_kernel.pack(head), lambda Z, k: _kernel.fused_steps(Z, consts, 0, k, layout))
+        return _kernel.unpack(Y)[:N_STATE].T[:lanes]
+    k = TANGENT_GROUP
+    groups = -(-m // k)
+    V = jnp.concatenate([b.pad(V), jnp.zeros((padded, N_STATE, groups * k - m), dtype)], axis=2)  # whole groups
+    # (groups, padded, 36, k): each group's tangents, with zero phase rows.
+    Vg = V.reshape(padded, N_STATE, groups, k).transpose(2, 0, 1, 3)
+    Vg = jnp.concatenate([Vg, jnp.zeros((groups, padded, 2, k), dtype)], axis=2)
+
+    def group(Vk):
+        Y = _kernel.pack(jnp.concatenate([head, Vk.reshape(padded, -1).T]))
+        U = _kernel.unpack(periods(Y, lambda Z, n: _kernel.tangent_steps(Z, consts, 0, n, layout, k)))
+        return U[:N_STATE].T, U[rows:].T.reshape(padded, rows, k)[:, :N_STATE]
+
+    # One group at a time (lax.map: one copy of the loop in the compiled graph).
+    ys, Vs = jax.lax.map(group, Vg)
+    V1 = Vs.transpose(1, 2, 0, 3).reshape(padded, N_STATE, groups * k)
+    return ys[0][:lanes], V1[:lanes, :, :m]
+
+
+def _map_periods_jax(p, y, V, counts, settings, tau0):
+    """[`map_periods`][] with the JAX step, in the `(34, batch)` layout."""
+    n, nmax, h, t0 = step_plan(p, settings, tau0)
+
+    def f(yT):
+        def period(k, yT):
+            return jnp.where(k < counts, period_steps(p, yT, t0, h, n, nmax, settings.model), yT)
+
+        return jax.lax.fori_loop(0, jnp.max(counts), period, hold_state(yT, settings.model, axis=0))
+
+    yT = y.T
+    if V is None:
+        return f(yT).T
+    y1 = f(yT)
+    V1 = jax.vmap(lambda v: jax.jvp(f, (yT,), (v,))[1], in_axes=2, out_axes=2)(V.transpose(1, 0, 2))
+    return y1.T, V1.transpose(1, 0, 2)
+
+
+def period_map(p: GearParams, y: Float[Array, "34"], n_periods: int | Array, settings: SolverSettings):
+    """$P^n(y)$: the state after `n_periods` mesh periods from $\\tau = 0$ (one point).
+
+    `p` must hold scalar leaves already in the state's dtype. The step rule is the
+    sweep's (`settings.steps(omega)` steps of $T/n$ per period), so this is the very
+    map whose samples a sweep records.
+    """
+    n, nmax, h, t0 = step_plan(p, settings, 0.0)
+    # A reduction (settings.model) holds its removed DOFs at zero: they are zero after
+    # the map whatever the input, so their multipliers are 0, not a spurious 1.
+    y = hold_state(y, settings.model, axis=-1)
+    return jax.lax.fori_loop(0, n_periods, lambda _, y: period_steps(p, y, t0, h, n, nmax, settings.model), y)
