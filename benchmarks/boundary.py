@@ -29,7 +29,7 @@ from pathlib import Path
 import numpy as np
 
 import gearjax
-from gearjax._analysis._core import _labels
+from gearjax._analysis import point_labels
 
 BOX = ((1.5, 1.7), (0.5, 0.7))
 
@@ -74,7 +74,7 @@ def main(argv=None):
             t = time.perf_counter()
             a = gearjax.analyse(path, progress=False)
             t_analyse = time.perf_counter() - t
-        labels = np.array(_labels(a["motion"], a["motion_period"], a["max_multiplier"])).reshape(n_om, n_fe)
+        labels = np.array(point_labels(a["motion"], a["motion_period"], a["max_multiplier"])).reshape(n_om, n_fe)
         cell = om[1] - om[0]
         rows = []
         for i, f in enumerate(fe):

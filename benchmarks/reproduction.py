@@ -38,7 +38,7 @@ RESULTS = Path(__file__).parent / "results"
 def classify(params, res, scale, model):
     """The analysis's label of every point of a sweep result (see the module
     docstring), and the analysis itself."""
-    from gearjax._analysis._core import _labels
+    from gearjax._analysis import point_labels
 
     samples = np.asarray(res.poincare)
     flat = samples.reshape((-1,) + samples.shape[-2:])
@@ -46,7 +46,7 @@ def classify(params, res, scale, model):
     an = gearjax.analyse_points(params, flat, np.asarray(res.final_state).reshape(-1, 34),
                                 np.asarray(res.status).reshape(-1), settings=settings,
                                 n_devices=len(gearjax._jax.devices()))  # fmt: skip
-    labels = _labels(an["motion"], an["motion_period"], an["max_multiplier"])
+    labels = point_labels(an["motion"], an["motion_period"], an["max_multiplier"])
     coarse = gearjax.period(flat[..., :2], rtol=3e-2, scale=scale, max_period=8)
     out = []
     for lab, kc in zip(labels, coarse):

@@ -42,19 +42,19 @@ import jax as _jax  # noqa: E402
 
 _jax.config.update("jax_enable_x64", True)
 
-from ._analysis._core import MOTION_NAMES as MOTION_NAMES  # noqa: E402
-from ._analysis._core import AnalysisOptions as AnalysisOptions
-from ._analysis._core import ClassifyOptions as ClassifyOptions
-from ._analysis._core import StableRange as StableRange  # noqa: E402
-from ._analysis._core import Transition as Transition
-from ._analysis._core import analyse_points as analyse_points
-from ._analysis._core import classify as classify
-from ._analysis._core import distinct_points as distinct_points
-from ._analysis._core import locate_transitions as locate_transitions
-from ._analysis._core import motion_label as motion_label
-from ._analysis._core import period as period
-from ._analysis._core import sample_period as sample_period
-from ._analysis._core import stable_ranges as stable_ranges
+from ._analysis import MOTION_NAMES as MOTION_NAMES  # noqa: E402
+from ._analysis import AnalysisOptions as AnalysisOptions
+from ._analysis import ClassifyOptions as ClassifyOptions
+from ._analysis import StableRange as StableRange  # noqa: E402
+from ._analysis import Transition as Transition
+from ._analysis import analyse_points as analyse_points
+from ._analysis import classify as classify
+from ._analysis import distinct_points as distinct_points
+from ._analysis import locate_transitions as locate_transitions
+from ._analysis import motion_label as motion_label
+from ._analysis import period as period
+from ._analysis import sample_period as sample_period
+from ._analysis import stable_ranges as stable_ranges
 from ._design import GearDesign as GearDesign  # noqa: E402
 from ._design import involute_contact_ratio as involute_contact_ratio
 from ._design import mesh_stiffness_harmonics as mesh_stiffness_harmonics

@@ -300,7 +300,7 @@ _CLASS_COLOURS = {
 
 def _class_groups(motion, period):
     """Plot groups of motion classes: period-1 to 4 each, longer periods together."""
-    from ._analysis._core import motion_label
+    from ._analysis import motion_label
 
     labels = []
     for m, n in zip(np.ravel(motion), np.ravel(period)):
@@ -446,7 +446,7 @@ def sweep_figure(data: dict, component: int = 0, analysis: dict | None = None, *
       same panels (the paper's Figs. 9/14 and 35/40).
     - `mm`: displacements in mm, when the file knows its length scale.
     """
-    from ._analysis._core import distinct_points
+    from ._analysis import distinct_points
 
     spec = data["spec"]
     comps = list(data["components"])

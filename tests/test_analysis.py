@@ -12,7 +12,7 @@ from helpers import run_cli as run
 from numpy.testing import assert_allclose
 
 import gearjax
-from gearjax._analysis._core import (
+from gearjax._analysis import (
     CHAOTIC,
     DIVERGED,
     FAILED,
@@ -211,7 +211,7 @@ def test_points_still_settling_onto_a_stable_orbit_join_its_range():
     """A point classed "not settled" whose approached period-1 orbit was found stable
     belongs to the period-1 range (the orbit exists and attracts); one whose orbit is
     unstable, or that approaches nothing found, splits it."""
-    P, N, C = gearjax._analysis._core.PERIODIC, gearjax._analysis._core.NOT_SETTLED, gearjax._analysis._core.CHAOTIC
+    P, N, C = gearjax._analysis.PERIODIC, gearjax._analysis.NOT_SETTLED, gearjax._analysis.CHAOTIC
     values = np.arange(7.0)
     motion = np.array([P, N, P, P, N, C, P])
     period = np.array([1, 1, 1, 1, 1, 0, 1])

@@ -16,8 +16,8 @@ import pytest
 from numpy.testing import assert_allclose
 
 import gearjax
-from gearjax._model import _unchecked
 from gearjax._integrate import period_map
+from gearjax._model import _unchecked
 
 S = gearjax.SolverSettings(min_steps_per_period=64, max_step=0.2)
 N = 64
@@ -237,7 +237,7 @@ def test_boundary_agrees_with_an_analysed_sweep_and_is_drawn_over_it(traced, tmp
     changes from period-2 to period-1 within one grid cell of the traced boundary on
     every row. The boundary's file reads back equal, and `gearjax plot --over` draws it
     over the sweep's class map."""
-    from gearjax._analysis._core import _labels
+    from gearjax._analysis import point_labels
     from gearjax.cli._main import main
 
     b = traced
@@ -245,7 +245,7 @@ def test_boundary_agrees_with_an_analysed_sweep_and_is_drawn_over_it(traced, tmp
     sweep_file = tmp_path / "map.h5"
     gearjax.sweep(BASE, {"omega": om, "F_e": fe}, n_transient=300, n_record=100, settings=S, path=sweep_file)
     a = gearjax.analyse(sweep_file)
-    labels = np.array(_labels(a["motion"], a["motion_period"], a["max_multiplier"])).reshape(21, 5)
+    labels = np.array(point_labels(a["motion"], a["motion_period"], a["max_multiplier"])).reshape(21, 5)
     cell = om[1] - om[0]
     for i, f in enumerate(fe):
         row = labels[:, i]

@@ -1030,7 +1030,7 @@ def _record(q, y0, settings, *, n_transient=300, n_record=100, shown=12, samples
     """A simulated motion for the before/after comparison: its class (samples and the
     largest Lyapunov exponent, as the analysis), the RMS of the dynamic mesh force over
     the `n_record` recorded periods, and the last `shown` periods densely."""
-    from .._analysis._core import _labels, analyse_points
+    from .._analysis import analyse_points, point_labels
     from .._integrate import simulate
     from .._model import mesh_force
 
@@ -1044,7 +1044,7 @@ def _record(q, y0, settings, *, n_transient=300, n_record=100, shown=12, samples
     a = analyse_points(q.broadcast((1,)), pc[None], ys[-1][None], np.array([int(orbit.status)]), settings=settings)
     keep = slice(len(ts) - shown * samples - 1, None)
     return {"ts": ts[keep], "ys": ys[keep], "poincare": pc,
-            "motion": _labels(a["motion"], a["motion_period"], a["max_multiplier"])[0],
+            "motion": point_labels(a["motion"], a["motion_period"], a["max_multiplier"])[0],
             "lyapunov": float(a["lyapunov"][0]), "max_multiplier": float(a["max_multiplier"][0]),
             "mesh_force_rms": float(np.sqrt(np.mean((force - force.mean()) ** 2))),
             "X_range": float(np.ptp(ys[tail, 0]))}  # fmt: skip
@@ -1144,8 +1144,8 @@ class OptimizeResult:
     @classmethod
     def load(cls, path) -> "OptimizeResult":
         """Read a file written by `save`."""
-        from .._design import GearDesign
         from .. import _io
+        from .._design import GearDesign
 
         r = _io.read_result(path, "optimize")
         a, at = r["arrays"], r["attrs"]

@@ -281,7 +281,7 @@ def still_settling(samples: np.ndarray, status: np.ndarray, rtol: float) -> np.n
     """Which rows of a chunk `(rows, n_record, n_comp)` are still settling: finished
     well, with no period in their samples, yet lag-n differences that shrink steadily
     ([`gearjax.sample_period`][]'s `settling`, the classes' "not settled")."""
-    from .._analysis._core import ClassifyOptions, sample_period
+    from .._analysis import ClassifyOptions, sample_period
 
     options = ClassifyOptions(rtol=rtol)
     out = np.zeros(len(samples), bool)

@@ -13,10 +13,9 @@ import jax
 import numpy as np
 from jaxtyping import Array, Float, Int
 
-from .._analysis import _core as _analysis
-from .._analysis._core import MOTION_NAMES, AnalysisOptions
+from .. import _analysis, _io
+from .._analysis import MOTION_NAMES, AnalysisOptions
 from .._integrate import SolverSettings, check_count, resolve_kernel, with_model
-from .. import _io
 from .._model import GearParams
 from . import _chunks as _sweep
 
@@ -645,7 +644,7 @@ def ranges(path, *, motion_class: str = "period-1", tol: float = 1e-6, refine: b
     several). **Returns** a JSON-ready dict: `name`, `values`, `ranges` and
     `transitions`.
     """
-    from .._analysis._core import locate_transitions, stable_ranges
+    from .._analysis import locate_transitions, stable_ranges
 
     if not (np.isfinite(tol) and tol > 0):
         raise ValueError(f"tol must be a positive number, got {tol!r}")

@@ -38,7 +38,7 @@ def configure_parser(sub) -> None:
 
 
 def _options(args):
-    from .._analysis._core import AnalysisOptions, ClassifyOptions
+    from .._analysis import AnalysisOptions, ClassifyOptions
 
     return AnalysisOptions(
         classify=ClassifyOptions(max_period=args.max_period, rtol=args.rtol, lyapunov_tol=args.lyapunov_tol),
@@ -50,7 +50,7 @@ def run_analysis(path, args, options, quiet) -> dict:
     """Analyse the sweep file `path` and print the count of each motion class."""
     import numpy as np
 
-    from .._analysis._core import motion_label
+    from .._analysis import motion_label
     from .._sweep._run import analyse
 
     t = time.perf_counter()

@@ -58,7 +58,7 @@ def motion_text(ys, poincare) -> str:
     slowly converging orbit "not settled", or sees a spurious long period in it.)"""
     import numpy as np
 
-    from .._analysis._core import distinct_points, period
+    from .._analysis import distinct_points, period
 
     pts = np.asarray(poincare)[:, [0, 17]]
     if not np.all(np.isfinite(pts)):

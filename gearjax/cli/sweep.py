@@ -190,7 +190,7 @@ def execute(args) -> int:
         png = out.with_suffix(".png")
     analysis = None
     if getattr(args, "analyse", False) and not partial:
-        from .._analysis._core import AnalysisOptions
+        from .._analysis import AnalysisOptions
         from .analyse import run_analysis
 
         analysis = run_analysis(out, args, AnalysisOptions(), args.quiet)

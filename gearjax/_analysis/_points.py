@@ -1,0 +1,168 @@
+"""The analysis of a batch of sweep points: per point, a periodic orbit shot for (Newton
+or chord shooting, Floquet multipliers) or a Lyapunov exponent from tangent
+integration, and the motion class from both ([`analyse_points`][])."""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+
+from ._classify import NOT_SETTLED, ClassifyOptions, classify, sample_period
+
+
+class AnalysisOptions(NamedTuple):
+    """How [`analyse_points`][] works (see ``docs/analysis.md``).
+
+    - `classify`: the [`ClassifyOptions`][] thresholds.
+    - `n_lyapunov`: mesh periods of tangent integration for the Lyapunov exponent of
+      points without a periodic orbit (default 100), from the sweep's final state.
+    - `solver`: how the periodic orbits are found from the sweep's final states:
+      `"chord"` (default; the monodromy matrix at the start only, then cheap
+      iterations: the start is already close to the orbit) or `"newton"` (the
+      Jacobian at every iterate).
+    - `newton_steps`: the most iterations of the solver (default 40 for the chord
+      method; about 8 suit Newton's).
+    - `max_newton_period`: the longest period shot for (default 8 mesh periods);
+      points of longer period get their exponent from tangent integration.
+    """
+
+    classify: ClassifyOptions = ClassifyOptions()
+    n_lyapunov: int = 100
+    newton_steps: int = 40
+    max_newton_period: int = 8
+    solver: str = "chord"
+
+
+def analysis_plan(samples, status, options: AnalysisOptions = AnalysisOptions()):
+    """Per point, from the samples alone: the period to shoot for (`> 0`: Newton on a
+    period-n orbit; `0`: no period seen, or one longer than `max_newton_period`, so
+    tangent integration gives the exponent; `-1`: nothing to do, the point did not
+    finish). Deterministic, so a resumed analysis forms the
+    same chunks."""
+    s = np.asarray(samples, dtype=float)
+    st = np.asarray(status)
+    plan = np.full(len(s), -1, dtype=np.int32)
+    for i, x in enumerate(s):
+        if st[i] != 0 or not np.all(np.isfinite(x)):
+            continue
+        n, settling = sample_period(x, options.classify)
+        n = n or settling
+        plan[i] = n if n <= options.max_newton_period else 0
+    return plan
+
+
+def analysis_tasks(plan, omega, settings, batch_size: int = 256) -> list[tuple[str, np.ndarray]]:
+    """The batches of work of an analysis, deterministic (a resumed analysis forms the
+    same ones): `("orbit", points)`, Newton shooting for points with a period to shoot
+    for, and `("lyapunov", points)`, tangent integration for points without one.
+
+    XLA on a CPU pays a fixed cost per operation, so batches are full: points of one
+    period go together, sorted by step count; periods too rare to fill a batch share
+    one (each lane integrates its own period; the batch runs as long as its longest).
+    """
+    plan = np.asarray(plan)
+    steps = np.asarray(settings.steps(np.asarray(omega, dtype=float)))
+    tasks = []
+    # `plan` has already been capped at `max_newton_period` (see analysis_plan).
+
+    def batches(kind, idx):
+        idx = idx[np.argsort(-steps[idx], kind="stable")]
+        for i in range(0, len(idx), batch_size):
+            tasks.append((kind, np.sort(idx[i : i + batch_size])))
+
+    periods, counts = np.unique(plan[plan > 0], return_counts=True)
+    common = periods[counts >= batch_size // 4]
+    for n in common:
+        batches("orbit", np.flatnonzero(plan == n))
+    rare = np.flatnonzero((plan > 0) & ~np.isin(plan, common))
+    if len(rare):
+        batches("orbit", rare[np.argsort(plan[rare], kind="stable")])
+    batches("lyapunov", np.flatnonzero(plan == 0))
+    return tasks
+
+
+def _lanes(n: int, batch_size: int) -> int:
+    """Lanes for a batch of `n` points: a power of two from 32 (two devices' blocks of
+    the fused kernel) up to `batch_size`, so that a few compilations serve every batch
+    and a small batch does not pay for a full one."""
+    return max(min(batch_size, max(32, 1 << max(n - 1, 0).bit_length())), n)
+
+
+def run_task(kind: str, points, params, final_state, plan, *, settings, options: AnalysisOptions,
+             batch_size: int, n_devices: int = 1) -> dict[str, np.ndarray]:
+    """Run one batch of [`analysis_tasks`][] (padded to a power of two of lanes, so that
+    batches share a few compilations). **Returns** `lyapunov`, `max_multiplier` and
+    `bifurcation` for its points (NaN and -1 where the orbit was not found)."""
+    from .._orbits import _stability as _stability
+
+    points = np.asarray(points)
+    lanes = _lanes(len(points), batch_size)
+    omega = np.broadcast_to(np.asarray(params.omega, float), (len(final_state),))[points]
+    if kind == "lyapunov":
+        lyap = _stability.lyapunov_of_batch(params, final_state, points, options.n_lyapunov, settings, n_devices,
+                                            pad=lanes)  # fmt: skip
+        return dict(lyapunov=lyap, max_multiplier=np.full(len(points), np.nan),
+                    bifurcation=np.full(len(points), -1, np.int8))  # fmt: skip
+    _, ok, mu, kind_ = _stability.orbits_of_batch(params, final_state, plan, points, settings, n_devices,
+                                                  max_steps=options.newton_steps, pad=lanes,
+                                                  chord=options.solver == "chord")  # fmt: skip
+    n = np.asarray(plan)[points]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        lyap = np.where(ok, np.log(np.abs(mu)) * omega / (2 * np.pi * n), np.nan)
+    return dict(lyapunov=lyap, max_multiplier=np.where(ok, np.abs(mu), np.nan),
+                bifurcation=np.where(ok, kind_, -1).astype(np.int8))  # fmt: skip
+
+
+def fallback_points(plan, lyapunov) -> np.ndarray:
+    """Points whose orbit was not found (a period was seen, Newton failed): their
+    Lyapunov exponent comes from tangent integration instead."""
+    return np.flatnonzero((np.asarray(plan) > 0) & ~np.isfinite(np.asarray(lyapunov)))
+
+
+def finish_classes(samples, status, plan, lyapunov, options: AnalysisOptions):
+    """`(motion, motion_period)` from the samples and the exponents ([`classify`][]);
+    points that approach a period-n orbit keep that period (shown as not settled)."""
+    motion, period = classify(samples, lyapunov, status, options=options.classify)
+    approach = (motion == NOT_SETTLED) & (np.asarray(plan) > 0)
+    return motion, np.where(approach, plan, period).astype(np.int16)
+
+
+def analyse_points(params, samples, final_state, status, *, settings, options: AnalysisOptions = AnalysisOptions(),
+                   batch_size: int = 256, n_devices: int = 1) -> dict[str, np.ndarray]:
+    """Motion class, period, largest Lyapunov exponent and largest Floquet multiplier of
+    a batch of sweep points.
+
+    For each point whose samples show a period `n` (or approach one), the period-`n`
+    orbit is found by Newton shooting from the point's final state
+    ([`gearjax.periodic_orbit`][]); its largest multiplier gives `max_multiplier` and
+    the exponent $\\log|\\mu_1| / (nT)$. The other points (and those whose orbit Newton
+    does not find) get the exponent from `n_lyapunov` mesh periods of tangent
+    integration ([`gearjax.lyapunov`][]). Then [`classify`][].
+
+    **Arguments:** `params` a batch `(B,)` of [`GearParams`][]; `samples` `(B, n_record,
+    n_comp)`; `final_state` `(B, 34)`; `status` `(B,)`; `settings` the sweep's
+    [`SolverSettings`][]; `batch_size` lanes per compiled batch; `n_devices` to split
+    each batch over.
+
+    **Returns:** a dict of `(B,)` arrays: `motion`, `motion_period`, `lyapunov`,
+    `max_multiplier` (NaN where no orbit was found) and `bifurcation` (the critical
+    multiplier's type, -1 where none).
+    """
+    samples = np.asarray(samples, dtype=float)
+    final_state = np.asarray(final_state, dtype=float)
+    status = np.asarray(status)
+    plan = analysis_plan(samples, status, options)
+    B = len(samples)
+    out = dict(lyapunov=np.full(B, np.nan), max_multiplier=np.full(B, np.nan), bifurcation=np.full(B, -1, np.int8))
+    kw = dict(settings=settings, options=options, batch_size=batch_size, n_devices=n_devices)
+    tasks = analysis_tasks(plan, params.omega, settings, batch_size)
+    for kind, pts in tasks:
+        for k, v in run_task(kind, pts, params, final_state, plan, **kw).items():
+            out[k][pts] = v
+    rest = fallback_points(plan, out["lyapunov"])
+    for i in range(0, len(rest), batch_size):
+        pts = rest[i : i + batch_size]
+        out["lyapunov"][pts] = run_task("lyapunov", pts, params, final_state, plan, **kw)["lyapunov"]
+    out["motion"], out["motion_period"] = finish_classes(samples, status, plan, out["lyapunov"], options)
+    return out
