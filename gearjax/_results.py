@@ -15,17 +15,35 @@ from typing import Any
 _WRITERS: dict[str, Callable[..., None]] = {}
 _READERS: dict[str, Callable[[Any], Any]] = {}
 _KINDS: dict[type, str] = {}
+_HOOKS: dict[str, dict[str, Callable[..., Any]]] = {}
 
 
-def register(kind: str, cls: type | None, write: Callable[..., None] | None, read: Callable[[Any], Any]) -> None:
+def register(kind: str, cls: type | None, write: Callable[..., None] | None, read: Callable[[Any], Any],
+             **hooks: Callable[..., Any]) -> None:
     """Register file kind `kind`: the class of its results (`None` for kinds with no result
-    class), the function that writes one (`write(result, path, **options)`), and the one
-    that reads one back (`read(path)`)."""
+    class), the function that writes one (`write(result, path, **options)`, `None` for
+    kinds written otherwise), the one that reads one back (`read(path)`), and further
+    per-kind functions by name (`describe=...` for `gearjax info`, `plot=...` for
+    `gearjax plot`; see [`hook`][])."""
     if cls is not None:
         _KINDS[cls] = kind
     if write is not None:
         _WRITERS[kind] = write
     _READERS[kind] = read
+    _HOOKS.setdefault(kind, {}).update(hooks)
+
+
+def add_hook(kind: str, name: str, fn: Callable[..., Any]) -> None:
+    """Add the per-kind function `name` (e.g. `"plot"`) to the registered kind `kind`."""
+    if kind not in _READERS:
+        raise ValueError(f"unknown file kind {kind!r}; known: {', '.join(sorted(_READERS))}")
+    _HOOKS[kind][name] = fn
+
+
+def hook(kind: str, name: str) -> Callable[..., Any] | None:
+    """The per-kind function `name` of file kind `kind` (`"describe"`, `"plot"`), or
+    `None` when that kind has none."""
+    return _HOOKS.get(kind, {}).get(name)
 
 
 def kind_of(result) -> str:
@@ -38,7 +56,12 @@ def kind_of(result) -> str:
 
 def save(result, path, **options) -> None:
     """Write `result` to the HDF5 file `path`, as its registered kind."""
-    _WRITERS[kind_of(result)](result, path, **options)
+    kind = kind_of(result)
+    try:
+        writer = _WRITERS[kind]
+    except KeyError:
+        raise TypeError(f"results of file kind {kind!r} are not written with save()") from None
+    writer(result, path, **options)
 
 
 def load(kind: str, path):

@@ -17,10 +17,11 @@ from pathlib import Path
 import h5py
 import numpy as np
 import pytest
+from helpers import run_cli
 
 import gearjax
-from gearjax import GearParams
-from gearjax._io import _core as _io
+from gearjax import GearParams, _io
+from gearjax._io._atomic import Span as _Span
 
 ENV = {**os.environ, "PYTHONUNBUFFERED": "1"}
 OMEGAS = "0.2,0.3,0.25,0.35,2.0,2.4"  # chunks {0, 2}, {1, 3}, {4, 5}: rows apart in the file
@@ -31,7 +32,7 @@ DATASETS = ("poincare", "final_state", "status", "chunk_done", "chunk_checksum",
 REPLAY = """
 import sys
 import numpy as np
-from gearjax._io import _core as _io
+from gearjax import _io
 d = np.load(sys.argv[2])
 for k in range(int(sys.argv[3])):
     _io.write_chunk(sys.argv[1], k, d[f"p{k}"], d[f"s{k}"], d[f"f{k}"], d[f"t{k}"])
@@ -39,8 +40,7 @@ for k in range(int(sys.argv[3])):
 
 
 def cli(*args, env=None, cwd=None):
-    return subprocess.run([sys.executable, "-m", "gearjax.cli", *map(str, args)], capture_output=True, text=True,
-                          env={**ENV, **(env or {})}, cwd=cwd, timeout=600)
+    return run_cli(*args, env={**ENV, **(env or {})}, cwd=cwd, subprocess=True)
 
 
 def read_trace(path) -> list[tuple[int, str]]:
@@ -90,7 +90,7 @@ def test_structure_is_fixed_at_creation(ref, tmp_path):
         for n in names:
             ds = f[n]
             assert ds.chunks is None and ds.compression is None and ds.id.get_offset() is not None, n
-        spans = {n: _io._Span(f[n], ref["path"]) for n in ("poincare", "final_state", "status", "chunk_done",
+        spans = {n: _Span(f[n], ref["path"]) for n in ("poincare", "final_state", "status", "chunk_done",
                                                             "chunk_checksum")}
         rows = np.flatnonzero(f["point_chunk"][...] == 1)
     assert len(rows) == 2 and rows[1] - rows[0] > 1  # the chunk's points are apart: several writes
@@ -199,7 +199,7 @@ def test_strace_kill_at_every_pwrite_then_resume_is_identical(ref, tmp_path):
 def test_damaged_chunk_is_reported_and_redone(ref, tmp_path):
     path = copy_of(ref["path"], tmp_path / "d.h5")
     with h5py.File(path, "r", locking=False) as f:
-        span = _io._Span(f["poincare"], path)
+        span = _Span(f["poincare"], path)
         row = int(np.flatnonzero(f["point_chunk"][...] == 2)[0])
     with open(path, "r+b") as fh:
         fh.seek(span.offset + row * span.row + 8)

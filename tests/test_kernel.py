@@ -17,9 +17,8 @@ from numpy.testing import assert_allclose, assert_array_equal
 from reference_impl import random_state
 
 import gearjax
-from gearjax import GearParams, SolverSettings, _kernel, _model
+from gearjax import GearParams, SolverSettings, _io, _kernel, _model
 from gearjax._integrate import kernel_layout, phase_state, poincare_batch, resolve_kernel, tangent_period
-from gearjax import _io
 from gearjax._kernel import _ffi
 from gearjax._model import default_state, waveform_coefficients
 

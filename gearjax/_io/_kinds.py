@@ -1,0 +1,101 @@
+"""The file kinds, registered in `gearjax._results` with their writer, reader and
+description: what `Result.save`/`load`, `gearjax info` and `gearjax plot` dispatch on.
+
+| kind       | result class              | written by                          | read by            |
+|------------|---------------------------|-------------------------------------|--------------------|
+| `sweep`    | (a run, not one object)   | `gearjax.sweep` ([`SweepWriter`][]) | [`read_sweep`][]   |
+| `orbit`    | [`gearjax.Orbit`][]       | [`write_orbit`][]                   | [`read_orbit`][]   |
+| `boundary` | [`gearjax.Boundary`][]    | [`write_boundary`][]                | [`read_boundary`][] |
+| `optimize` | [`gearjax.OptimizeResult`][] | [`write_optimize`][]             | [`read_optimize`][] |
+
+The analysis of a sweep (`gearjax analyse`) is not a kind of its own: it is stored in
+the sweep file ([`read_analysis`][]).
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import h5py
+import numpy as np
+
+from .. import _results
+from .._integrate import Orbit
+from .._search._optimize import Boundary, OptimizeResult
+from ._header import damaged_error, open_gearjax
+from ._lock import writer_of
+from ._orbit_file import read_orbit, write_orbit
+from ._result_file import read_boundary, read_optimize, write_boundary, write_optimize
+from ._sweep_read import read_status, read_sweep
+from ._sweep_writer import verify_chunks
+
+
+def _describe_sweep(path) -> dict:
+    """A sweep's shape, varied ranges, progress (chunks done, those failing their
+    checksum, the live writer) and the count of each status among committed points."""
+    out = {}
+    with open_gearjax(path, kind="sweep") as f:
+        try:
+            varied = json.loads(f.attrs["varied"])
+            out["ranges"] = {n: (float(np.min(f[n])), float(np.max(f[n]))) for n in varied}
+            out["poincare_shape"] = tuple(f["poincare"].shape)
+            out["state_names"] = json.loads(f["state"].attrs["names"])
+        except (KeyError, OSError, ValueError) as e:
+            raise damaged_error(path, e) from None
+    done, bad = verify_chunks(path)
+    out["chunks_done"], out["n_chunks"], out["bad_chunks"] = int(done.sum()), len(done), bad
+    st = read_status(path)
+    out["status_counts"] = {int(k): int(c) for k, c in zip(*np.unique(st, return_counts=True))}
+    out["writer"] = writer_of(path)
+    return out
+
+
+def _describe_orbit(path) -> dict:
+    """An orbit's number of samples and of mesh periods."""
+    with open_gearjax(path, kind="orbit") as f:
+        try:
+            return {"n_samples": int(f["ys"].shape[0]), "n_periods": int(f["poincare"].shape[0])}
+        except (KeyError, OSError, ValueError) as e:
+            raise damaged_error(path, e) from None
+
+
+def _describe_datasets(path) -> dict:
+    """The shape of each dataset of a result file (names with "/" for groups)."""
+    datasets = {}
+    with open_gearjax(path) as f:
+        try:
+            f.visititems(lambda k, o: datasets.__setitem__(k, tuple(o.shape)) if isinstance(o, h5py.Dataset) else None)
+        except (KeyError, OSError, ValueError) as e:
+            raise damaged_error(path, e) from None
+    return {"datasets": datasets}
+
+
+def _save_orbit(orbit, path, **options) -> None:
+    write_orbit(path, orbit, **options)
+
+
+_results.register("sweep", None, None, read_sweep, describe=_describe_sweep)
+_results.register("orbit", Orbit, _save_orbit, read_orbit, describe=_describe_orbit)
+_results.register("boundary", Boundary, write_boundary, read_boundary, describe=_describe_datasets)
+_results.register("optimize", OptimizeResult, write_optimize, read_optimize, describe=_describe_datasets)
+
+
+def describe(path) -> dict:
+    """What `gearjax info` prints: `kind`, the root `attrs` and what the kind's
+    registered description adds (for a sweep: its shape, varied ranges, progress,
+    status counts and live writer; for an orbit: its length; else the datasets)."""
+    path = Path(path)
+    with open_gearjax(path) as f:
+        try:
+            attrs = dict(f.attrs)
+            kind = str(attrs["kind"])
+        except (KeyError, OSError, ValueError) as e:
+            raise damaged_error(path, e) from None
+    out = {"kind": kind, "attrs": attrs}
+    more = _results.hook(kind, "describe") or _describe_datasets
+    out.update(more(path))
+    return out
+
+
+summary = describe  # the older name, kept for callers

@@ -1,0 +1,134 @@
+"""Reading sweep files: the status, everything ([`read_sweep`][]), one point's parameters.
+Only committed chunks are read, so a file can be read while a run writes it."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import DamagedFile
+from ._header import damaged_error, open_gearjax, params_from_attrs, settings_from_attrs
+from ._sweep_file import STATUS_NOT_RUN, chunk_crc, chunk_groups
+
+
+def read_status(path) -> np.ndarray:
+    """`status` as `(points, n_second)`, with points of chunks not committed at -1."""
+    with open_gearjax(path, kind="sweep") as f:
+        try:
+            done = f["chunk_done"][...].astype(bool)
+            st = f["status"][...]
+            if "point_chunk" in f:
+                st[~done[f["point_chunk"][...]]] = STATUS_NOT_RUN
+        except (KeyError, OSError) as e:
+            raise damaged_error(path, e) from None
+    return st[:, None] if st.ndim == 1 else st
+
+
+def read_sweep(path, components=None, states: bool = True, damaged: str = "raise") -> dict:
+    """Everything a sweep file holds, as NumPy arrays and plain attributes.
+
+    Only committed chunks are read: the points of chunks not marked done read as not
+    run (NaN, status -1), so a file can be read while a run writes it.
+
+    - `components`: read only these recorded state indices of `poincare` (MODEL.md
+      indices; those not recorded are left out). `states=False` skips `final_state` and
+      `initial_state`. Both keep memory small for large files.
+    - `damaged`: when everything is read, committed chunks are checked against their
+      checksums: `"raise"` raises [`DamagedFile`][] naming them, `"mask"` reads them
+      as not run.
+    """
+    path = Path(path)
+    with open_gearjax(path, kind="sweep") as f:
+        try:
+            attrs = dict(f.attrs)
+            varied = json.loads(attrs["varied"])
+            done = f["chunk_done"][...].astype(bool)
+            point_chunk = f["point_chunk"][...] if "point_chunk" in f else None
+            recorded = f["state"][...].tolist()
+            full = components is None and states
+            if components is None:
+                comps, pc = recorded, f["poincare"][...]
+            else:
+                pos = [recorded.index(c) for c in components if c in recorded] or [0]
+                comps = [recorded[p] for p in pos]
+                pc = np.stack([f["poincare"][..., p] for p in pos], axis=-1)
+            single = f["poincare"].ndim == 3
+            fs = f["final_state"][...] if states else None
+            st = f["status"][...]
+            tr = f["transient"][...] if "transient" in f else None
+            ini = f["initial_state"][...] if states else None
+            values = {n: f[n][...] for n in varied}
+            if full and point_chunk is not None:
+                groups = chunk_groups(point_chunk, len(done))
+                crcs = f["chunk_checksum"][...]
+                arrays = (pc, fs, st) if tr is None else (pc, fs, st, tr)
+                bad = [k for k in np.flatnonzero(done).tolist() if chunk_crc(arrays, groups[k]) != int(crcs[k])]
+                if bad and damaged == "raise":
+                    raise DamagedFile(
+                        f"{path} is damaged: chunk(s) {', '.join(map(str, bad))} do not match their checksums; "
+                        f"`gearjax sweep --resume -o {path}` redoes them"
+                    )
+                done[bad] = False
+        except (KeyError, OSError, ValueError) as e:
+            if isinstance(e, DamagedFile):
+                raise
+            raise damaged_error(path, e) from None
+    if point_chunk is not None:
+        pending = ~done[point_chunk]
+        if pending.any():
+            pc = np.array(pc)
+            pc[pending] = np.nan
+            st[pending] = STATUS_NOT_RUN
+            if fs is not None:
+                fs[pending] = np.nan
+            if tr is not None:
+                tr[pending] = -1
+    # Internally every sweep has a second axis (initial conditions or directions).
+    if single:
+        pc, st = pc[:, None], st[:, None]
+        fs = None if fs is None else fs[:, None]
+        tr = None if tr is None else tr[:, None]
+    out = {
+        "poincare": pc,
+        "status": st,
+        "transient": tr,
+        "final_state": fs,
+        "initial_state": ini,
+        "chunk_done": done,
+        "point_chunk": point_chunk,
+        "values": values,
+        "components": comps,
+        "recorded": recorded,
+        "attrs": attrs,
+    }
+    try:
+        out["spec"] = {k: json.loads(attrs[k]) for k in ("mode", "grid_shape", "n_transient", "n_record",
+                                                          "continuation", "seed", "vary")}
+        out["spec"]["single"] = json.loads(attrs["single"]) if "single" in attrs else False
+        for k in ("labels", "max_transient", "settle_extend"):
+            if k in attrs:
+                out["spec"][k] = json.loads(attrs[k])
+        out["settings"] = settings_from_attrs(attrs)
+    except (KeyError, ValueError, TypeError) as e:
+        raise damaged_error(path, e) from None
+    out["base_params"] = params_from_attrs(attrs)
+    return out
+
+
+def sweep_point_params(path, index: int) -> dict:
+    """The parameter values of point `index` of a sweep file, by name."""
+    with open_gearjax(path, kind="sweep") as f:
+        try:
+            attrs = dict(f.attrs)
+            n = int(attrs["n_points"])
+            if not 0 <= index < n:
+                raise IndexError(f"point {index} is out of range: {path} holds {n} points")
+            values = params_from_attrs(attrs)
+            for name in json.loads(attrs["varied"]):
+                values[name] = float(f[name][index])
+        except (KeyError, OSError) as e:
+            raise damaged_error(path, e) from None
+    return values
+
