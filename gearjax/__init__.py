@@ -63,6 +63,7 @@ from ._integrate import RESULTS as RESULTS  # noqa: E402
 from ._integrate import RK4 as RK4
 from ._integrate import STATUS_CODES as STATUS_CODES
 from ._integrate import STATUS_NAMES as STATUS_NAMES
+from ._integrate import STATUS_NOT_RUN as STATUS_NOT_RUN
 from ._integrate import FusedGearRK4 as FusedGearRK4
 from ._integrate import GearRK4 as GearRK4
 from ._integrate import Orbit as Orbit
@@ -114,15 +115,18 @@ from ._search._optimize import stability_margin as stability_margin
 from ._search._optimize import stable_range as stable_range
 from ._search._optimize import steps_per_period as steps_per_period
 from ._search._optimize import transmission_error_rms as transmission_error_rms
-from ._sweep._chunks import make_points as make_points  # noqa: E402
-from ._sweep._run import SweepResult as SweepResult  # noqa: E402
-from ._sweep._run import analyse as analyse
-from ._sweep._run import load as load
-from ._sweep._run import merge as merge
-from ._sweep._run import ranges as ranges
-from ._sweep._run import read_analysis as read_analysis
-from ._sweep._run import resume as resume
-from ._sweep._run import sweep as sweep
+from ._sweep import AnalysisResult as AnalysisResult  # noqa: E402
+from ._sweep import RangesResult as RangesResult
+from ._sweep import SweepResult as SweepResult
+from ._sweep import SweepSpec as SweepSpec
+from ._sweep import analyse as analyse
+from ._sweep import load as load
+from ._sweep import make_points as make_points
+from ._sweep import merge as merge
+from ._sweep import ranges as ranges
+from ._sweep import read_analysis as read_analysis
+from ._sweep import resume as resume
+from ._sweep import sweep as sweep
 from .errors import DamagedFile as DamagedFile  # noqa: E402
 from .errors import NotAGearjaxFile as NotAGearjaxFile
 from .errors import WriteFailed as WriteFailed

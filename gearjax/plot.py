@@ -246,49 +246,74 @@ def sample_map_figure(xv, yv, counts, *, xname: str, yname: str, title: str = ""
     return fig
 
 
-def sweep_quantity(data: dict, name: str) -> np.ndarray:
-    """One quantity of a sweep file's Poincare samples, shape `(points, n_second, n_record)`.
+def _sweep_of(data):
+    """`(result, label)` of a sweep given as a [`gearjax.SweepResult`][] (as
+    [`gearjax.load`][] reads it; its label the file's name) or as the dict of
+    `gearjax._io.read_sweep` (its label `data["label"]`, if any); the result with its
+    axis after the points ([`gearjax.SweepResult.with_second_axis`][])."""
+    from ._sweep import SweepResult
 
+    if isinstance(data, SweepResult):
+        if data.spec is None or data.poincare is None:
+            raise ValueError("the sweep result has no samples in memory (or no spec): load it with gearjax.load")
+        from pathlib import Path
+
+        return data.with_second_axis(), "" if data.path is None else Path(data.path).stem
+    return SweepResult.from_data(data).with_second_axis(), data.get("label", "")
+
+
+def _analysis_first(analysis, keys) -> dict:
+    """The datasets `keys` of an analysis (an [`gearjax.AnalysisResult`][] or its dict)
+    for the first initial condition (or the upward direction)."""
+    return {k: (np.asarray(analysis[k])[:, 0] if np.ndim(analysis[k]) == 2 else np.asarray(analysis[k]))
+            for k in keys}  # fmt: skip
+
+
+def sweep_quantity(data, name: str) -> np.ndarray:
+    """One quantity of a sweep's Poincare samples, shape `(points, n_second, n_record)`.
+
+    `data` is a [`gearjax.SweepResult`][] (or the dict of `gearjax._io.read_sweep`).
     `name` is a state label (`"X"`, `"Xb1"`, `"dX"`, ...) or `"lam"`, the mesh deflection
     along the line of action ([`gearjax.mesh_deflection`][]; needs `X, X1, Y1, X2, Y2`).
     """
     from ._model import GearParams, mesh_deflection
 
-    comps = list(data["components"])
+    r, _ = _sweep_of(data)
+    comps = list(r.components)
     if name == "lam":
         need = [0, 1, 2, 9, 10]
         missing = [STATE_LABELS[c] for c in need if c not in comps]
         if missing:
             raise ValueError(f"lam needs the state entries {', '.join(missing)}, which were not recorded")
-        y = np.zeros(data["poincare"].shape[:-1] + (34,))
+        y = np.zeros(r.poincare.shape[:-1] + (34,))
         for k, c in enumerate(comps):
-            y[..., c] = data["poincare"][..., k]
-        base = {k: v for k, v in data.get("base_params", {}).items() if k in ("l0", "rho", "dynamic_phi")}
+            y[..., c] = r.poincare[..., k]
+        base = {k: getattr(r.spec.params, k) for k in ("l0", "rho", "dynamic_phi")}
         return np.asarray(mesh_deflection(y, GearParams(**base)))
     if name not in STATE_LABELS:
         raise ValueError(f"unknown quantity {name!r}; use a state name ({', '.join(STATE_LABELS[:17])}, ...) or lam")
     c = STATE_LABELS.index(name)
     if c not in comps:
         raise ValueError(f"state entry {name!r} was not recorded in this sweep")
-    return data["poincare"][..., comps.index(c)]
+    return r.poincare[..., comps.index(c)]
 
 
 QUANTITY_LABELS = {"X": "x1 = X (displacement along LOA)", "lam": "λ (mesh deflection along LOA)"}
 
 
-def _axis_of(data):
-    """The horizontal axis of a 1-D sweep: `(values, name, label)`, physical when the
-    file carries one (a sweep over a design quantity, or a preset's)."""
-    spec = data["spec"]
-    names = list(data["values"])
-    ax = (spec.get("labels") or {}).get("axis")
+def _axis_of(r):
+    """The horizontal axis of a 1-D sweep (a [`gearjax.SweepResult`][]): `(values,
+    name, label)`, physical when the file carries one (a sweep over a design quantity,
+    or a preset's)."""
+    names = list(r.values)
+    ax = r.spec.label("axis")
     if ax:
         unit = ax.get("unit", "")
         vals = np.asarray(ax["values"], float)
         if unit == "m":  # lengths in mm
             vals, unit = vals * 1e3, "mm"
         return vals, ax["name"], f"{ax['name']} [{unit}]" if unit else ax["name"]
-    return np.asarray(data["values"][names[0]], float), names[0], param_label(names[0])
+    return np.asarray(r.values[names[0]], float), names[0], param_label(names[0])
 
 
 _CLASS_COLOURS = {
@@ -395,7 +420,8 @@ def _draw_boundary(ax, b, names) -> None:
 
 def boundary_figure(b, *, over: tuple | None = None, title: str = ""):
     """The traced edge of the stable region ([`gearjax.Boundary`][]) in its box; with
-    `over = (data, analysis)` (an analysed 2-D grid sweep in the same parameters, as
+    `over = (sweep, analysis)` (an analysed 2-D grid sweep in the same parameters: a
+    [`gearjax.SweepResult`][] or `gearjax._io.read_sweep`'s dict, and
     `gearjax.read_analysis`), drawn over that sweep's map of motion classes."""
     names = tuple(b.names)
     cost = f"{b.evaluations} orbit solves, {b.integrations} period integrations"
@@ -403,17 +429,16 @@ def boundary_figure(b, *, over: tuple | None = None, title: str = ""):
                       f"traced: {len(b.points)} points, {cost}")
     if over is not None:
         data, analysis = over
-        spec = data["spec"]
-        varied = list(data["values"])
-        if spec["mode"] != "grid" or len(varied) != 2 or set(varied) != set(names):
+        spec = _sweep_of(data)[0].spec
+        varied = list(spec.names)
+        if spec.mode != "grid" or len(varied) != 2 or set(varied) != set(names):
             raise ValueError(f"--over needs a 2-D grid sweep of {names[0]} and {names[1]}, got one of "
-                             f"{', '.join(varied)} ({spec['mode']})")  # fmt: skip
+                             f"{', '.join(varied)} ({spec.mode})")  # fmt: skip
         if analysis is None or not np.all(analysis["done"]):
             raise ValueError("the sweep under the boundary must be analysed first (gearjax analyse FILE)")
-        shape = spec["grid_shape"]
-        first = {k: (np.asarray(analysis[k])[:, 0] if np.ndim(analysis[k]) == 2 else np.asarray(analysis[k]))
-                 for k in ("motion", "motion_period")}  # fmt: skip
-        return class_map_figure(np.asarray(spec["vary"][varied[0]]), np.asarray(spec["vary"][varied[1]]),
+        shape = spec.grid_shape
+        first = _analysis_first(analysis, ("motion", "motion_period"))
+        return class_map_figure(np.asarray(spec.vary[varied[0]]), np.asarray(spec.vary[varied[1]]),
                                 first["motion"].reshape(shape), first["motion_period"].reshape(shape),
                                 xname=varied[0], yname=varied[1], title=title, boundaries=(b,))  # fmt: skip
     fig, ax = plt.subplots(figsize=(9, 7), constrained_layout=True)
@@ -427,13 +452,15 @@ def boundary_figure(b, *, over: tuple | None = None, title: str = ""):
     return fig
 
 
-def sweep_figure(data: dict, component: int = 0, analysis: dict | None = None, *, quantities=None, marks=None,
+def sweep_figure(data, component: int = 0, analysis=None, *, quantities=None, marks=None,
                  overlay=None, mm: bool = False, title: str = ""):
-    """The natural figure of a sweep file's contents (see `gearjax.load`).
+    """The natural figure of a sweep: a [`gearjax.SweepResult`][] (`gearjax.load(path)`),
+    or the dict of `gearjax._io.read_sweep` as before.
 
     A 1-D sweep (or a sweep along a path of paired values with a physical axis) gives
     a bifurcation diagram, a 2-D grid a stability map, two sampled parameters a
-    scatter map. With `analysis` (`gearjax.read_analysis`), a 1-D sweep of one quantity
+    scatter map. With `analysis` (`gearjax.read_analysis`: an [`gearjax.AnalysisResult`][],
+    or its dict), a 1-D sweep of one quantity
     is coloured by motion class with the Lyapunov exponent beneath, and a 2-D grid is
     a map of motion classes.
 
@@ -442,37 +469,35 @@ def sweep_figure(data: dict, component: int = 0, analysis: dict | None = None, *
       `component`).
     - `marks`: label to value of the varied parameter, drawn as vertical lines
       (default the file's, from its preset).
-    - `overlay`: more sweep files' contents (dicts) over the same parameter, drawn in the
-      same panels (the paper's Figs. 9/14 and 35/40).
+    - `overlay`: more sweeps over the same parameter (results, labelled by their files'
+      names, or dicts with a `"label"`), drawn in the same panels (the paper's Figs. 9/14
+      and 35/40).
     - `mm`: displacements in mm, when the file knows its length scale.
     """
     from ._analysis import distinct_points
 
-    spec = data["spec"]
-    comps = list(data["components"])
+    data, own_label = _sweep_of(data)
+    spec = data.spec
+    comps = list(data.components)
     ci = _component_index(comps, component)
-    names = list(data["values"])
-    second = data["attrs"].get("second_axis", "initial_condition")
-    if isinstance(second, bytes):
-        second = second.decode()
-    second = second or "initial_condition"
-    samples = data["poincare"][..., ci]
+    names = list(data.values)
+    second = spec.second_axis or "initial_condition"
+    samples = data.poincare[..., ci]
     cname = STATE_LABELS[comps[ci]]
-    hints = spec.get("labels") or {}
+    hints = spec.labels or {}
     qs = list(quantities or hints.get("quantities") or [cname])
     if analysis is not None and not overlay and len(qs) == 1:
         samples, cname = sweep_quantity(data, qs[0]), qs[0]
-        first = {k: (np.asarray(v)[:, 0] if np.ndim(v) == 2 else np.asarray(v))
-                 for k, v in analysis.items() if k in ("motion", "motion_period", "lyapunov")}  # fmt: skip
+        first = _analysis_first(analysis, ("motion", "motion_period", "lyapunov"))
         if len(names) == 1:
-            return classified_bifurcation_figure(data["values"][names[0]], samples[:, 0], first, name=names[0],
+            return classified_bifurcation_figure(data.values[names[0]], samples[:, 0], first, name=names[0],
                                                  component_name=cname)  # fmt: skip
-        if spec["mode"] == "grid" and len(names) == 2:
-            shape = spec["grid_shape"]
-            return class_map_figure(np.asarray(spec["vary"][names[0]]), np.asarray(spec["vary"][names[1]]),
+        if spec.mode == "grid" and len(names) == 2:
+            shape = spec.grid_shape
+            return class_map_figure(np.asarray(spec.vary[names[0]]), np.asarray(spec.vary[names[1]]),
                                     first["motion"].reshape(shape), first["motion_period"].reshape(shape),
                                     xname=names[0], yname=names[1])  # fmt: skip
-    one_d = len(names) == 1 or (spec["mode"] == "paired" and hints.get("axis"))
+    one_d = len(names) == 1 or (spec.mode == "paired" and hints.get("axis"))
     if one_d:
         quantities = list(quantities or hints.get("quantities") or [STATE_LABELS[comps[ci]]])
         marks = hints.get("marks") if marks is None else marks
@@ -480,10 +505,10 @@ def sweep_figure(data: dict, component: int = 0, analysis: dict | None = None, *
         xvals, xname, xlabel = _axis_of(data)
         xscale = 1.0
         if xname != names[0] and marks:  # marks are in the varied parameter; map them onto the axis
-            base = np.asarray(data["values"][names[0]], float)
+            base = np.asarray(data.values[names[0]], float)
             order = np.argsort(base)
             marks = {k: float(np.interp(v, base[order], xvals[order])) for k, v in marks.items()}
-        length_mm = (spec.get("labels") or {}).get("length_mm")
+        length_mm = spec.label("length_mm")
         fig, axs = plt.subplots(len(quantities), 1, figsize=(11, 4.5 * len(quantities) + 1.5), squeeze=False,
                                 constrained_layout=True)
         for q, ax in zip(quantities, axs[:, 0]):
@@ -491,11 +516,11 @@ def sweep_figure(data: dict, component: int = 0, analysis: dict | None = None, *
             yscale, unit = 1.0, ""
             if mm and length_mm and not q.startswith("d"):
                 yscale, unit = float(length_mm), " [mm]"
-            ov = [(_axis_of(o)[0], sweep_quantity(o, q), o.get("label", "")) for o in (overlay or ())]
+            ov = [(_axis_of(o)[0], sweep_quantity(o, q), lab) for o, lab in map(_sweep_of, overlay or ())]
             ylabel = QUANTITY_LABELS.get(q, q) + unit
             bifurcation_figure(xvals, samples, name=xname, second_axis=second, component_name=q, marks=marks,
                                overlay=ov, xlabel=xlabel, ylabel=ylabel, xscale=xscale, yscale=yscale,
-                               label=data.get("label") if ov else None, ax=ax,
+                               label=(own_label or None) if ov else None, ax=ax,
                                title=title if q == quantities[0] else " ")
             rpm = hints.get("rpm_per_omega")
             if xname == "omega" and rpm and q == quantities[0]:  # the input speed of the design, on top
@@ -504,14 +529,14 @@ def sweep_figure(data: dict, component: int = 0, analysis: dict | None = None, *
         return fig
     # Classify on the torsional pair (X, X'): the swing and bearing states settle slowly.
     cls = [i for i, c in enumerate(comps) if c in (0, 17)] or [ci]
-    counts = distinct_points(data["poincare"][:, 0][..., cls])
-    n_rec = data["poincare"].shape[2]
-    if spec["mode"] == "grid" and len(names) == 2:
-        shape = spec["grid_shape"]
-        xv = np.asarray(spec["vary"][names[0]])
-        yv = np.asarray(spec["vary"][names[1]])
+    counts = distinct_points(data.poincare[:, 0][..., cls])
+    n_rec = data.poincare.shape[2]
+    if spec.mode == "grid" and len(names) == 2:
+        shape = spec.grid_shape
+        xv = np.asarray(spec.vary[names[0]])
+        yv = np.asarray(spec.vary[names[1]])
         return map_figure(xv, yv, counts.reshape(shape), xname=names[0], yname=names[1], max_count=n_rec)
-    return sample_map_figure(data["values"][names[0]], data["values"][names[1]], counts,
+    return sample_map_figure(data.values[names[0]], data.values[names[1]], counts,
                              xname=names[0], yname=names[1])
 
 

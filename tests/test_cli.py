@@ -78,8 +78,8 @@ def test_two_d_map(tmp_path):
     r = run("sweep", "--vary", "omega=1:2:3", "--vary", "F_e=0.2:0.6:2", "--transient", "2", "--record", "4",
             "--components", "X,dX", "-o", str(out), "-q")
     assert r.returncode == 0, r.stderr
-    data = gearjax._io.read_sweep(out)
-    assert data["spec"]["grid_shape"] == [3, 2] and data["poincare"].shape == (6, 1, 4, 2)
+    data = gearjax.load(out)
+    assert data.spec.grid_shape == (3, 2) and data.poincare.shape == (6, 4, 2)
     assert out.with_suffix(".png").exists()
 
 
@@ -274,8 +274,9 @@ def bad_files(sweep_file, tmp_path_factory):
 
     interrupted = d / "interrupted.h5"
     with _io.WriterLock(interrupted):
-        _io.create_sweep_file(interrupted, spec=dict(mode="grid", grid_shape=[1], n_transient=1, n_record=1,
-                                                     continuation=False, seed=0, single=True, vary={"omega": [1.0]}),
+        spec = gearjax.SweepSpec(params=gearjax.GearParams(), vary={"omega": [1.0]}, n_transient=1, n_record=1,
+                                 grid_shape=(1,))
+        _io.create_sweep_file(interrupted, spec=spec,
                               values={"omega": np.array([1.0])}, y0s=np.zeros((1, 1, 34)), n_record=1,
                               components=None, n_chunks=1, chunk_size=1, second_axis="", n_second=1,
                               base_params=gearjax.GearParams(), settings=gearjax.SolverSettings())

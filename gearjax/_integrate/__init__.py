@@ -54,7 +54,9 @@ from ._status import STATUS_DIVERGED as STATUS_DIVERGED
 from ._status import STATUS_MAX_STEPS as STATUS_MAX_STEPS
 from ._status import STATUS_NAMES as STATUS_NAMES
 from ._status import STATUS_NONFINITE as STATUS_NONFINITE
+from ._status import STATUS_NOT_RUN as STATUS_NOT_RUN
 from ._status import STATUS_OK as STATUS_OK
+from ._status import STATUS_SHORT_NAMES as STATUS_SHORT_NAMES
 from ._status import STATUS_SOLVER_FAILED as STATUS_SOLVER_FAILED
 from ._status import status_code as status_code
 from ._status import status_result as status_result

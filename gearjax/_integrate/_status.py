@@ -36,7 +36,20 @@ STATUS_NAMES = {
     STATUS_MAX_STEPS: "step limit reached",
     STATUS_SOLVER_FAILED: "solver failed",
 }
-"""A short name of each status code, for printing (``gearjax info``)."""
+"""A name of each status code, for printing (``gearjax info``)."""
+
+STATUS_NOT_RUN = -1
+"""The status code of a point not run yet (sweep files); never the outcome of a solve."""
+
+STATUS_SHORT_NAMES = {
+    STATUS_NOT_RUN: "not run",
+    STATUS_OK: "ok",
+    STATUS_NONFINITE: "non-finite",
+    STATUS_DIVERGED: "diverged",
+    STATUS_MAX_STEPS: "step limit",
+    STATUS_SOLVER_FAILED: "solver failed",
+}
+"""A one- or two-word name of each status code, `STATUS_NOT_RUN` included (reports, file descriptions)."""
 
 
 def status_result(code) -> RESULTS:

@@ -19,12 +19,12 @@ from pathlib import Path
 import h5py
 import numpy as np
 
+from .._integrate import STATUS_NOT_RUN
 from .._model import STATE_LABELS
 from ._atomic import fill_and_publish, fixed_dataset, part_path
 from ._header import write_header
 from ._points import create_point_dataset
 
-STATUS_NOT_RUN = -1
 _COMMITTED = ("poincare", "final_state", "status")
 #: Committed with a chunk when the file has it: the mesh periods each point ran before
 #: its recorded ones (sweeps that extend the transient of points still settling).
@@ -51,13 +51,14 @@ def chunk_crc(arrays, rows) -> int:
     return crc
 
 
-def create_sweep_file(path, *, spec: dict, values: dict, y0s, n_record: int, components, n_chunks: int,
+def create_sweep_file(path, *, spec, values: dict, y0s, n_record: int, components, n_chunks: int,
                       chunk_size: int, second_axis: str, n_second: int, base_params, settings,
                       point_chunk=None, devices: int = 1, shard=None, command_line: str | None = None,
                       point_datasets: Mapping[str, Mapping] | None = None, transient: bool = False) -> None:
     """Create an empty sweep file (NaN samples, status -1, no chunk done) with its
     whole structure: write it as `<path>.part`, allocate every byte, then rename it.
 
+    `spec` is the run's `gearjax.SweepSpec`: its `to_attrs()` become root attributes.
     `point_chunk[i]` is the chunk of point `i` (default: by position, `chunk_size` a
     chunk). `point_datasets` preallocates per-point datasets (see
     [`add_point_datasets`][]). `transient` adds the dataset `transient` (the mesh
@@ -82,8 +83,7 @@ def create_sweep_file(path, *, spec: dict, values: dict, y0s, n_record: int, com
     try:
         with h5py.File(tmp, "w", track_order=True) as f:
             write_header(f, "sweep", base_params, settings, skip=tuple(values), command_line=command_line)
-            for k, v in spec.items():
-                f.attrs[k] = json.dumps(v)
+            f.attrs.update(spec.to_attrs())
             f.attrs["varied"] = json.dumps(list(values))
             f.attrs["n_points"] = n_points
             f.attrs["chunk_size"] = chunk_size

@@ -8,9 +8,10 @@ from pathlib import Path
 
 import numpy as np
 
+from .._integrate import STATUS_NOT_RUN
 from ..errors import DamagedFile
 from ._header import damaged_error, open_gearjax, params_from_attrs, settings_from_attrs
-from ._sweep_file import STATUS_NOT_RUN, chunk_crc, chunk_groups
+from ._sweep_file import chunk_crc, chunk_groups
 
 
 def read_status(path) -> np.ndarray:
@@ -27,7 +28,9 @@ def read_status(path) -> np.ndarray:
 
 
 def read_sweep(path, components=None, states: bool = True, damaged: str = "raise") -> dict:
-    """Everything a sweep file holds, as NumPy arrays and plain attributes.
+    """Everything a sweep file holds, as NumPy arrays and plain attributes (the run's
+    description is `gearjax.SweepSpec.from_attrs(out["attrs"])`; `gearjax.load` gives
+    both as one typed result).
 
     Only committed chunks are read: the points of chunks not marked done read as not
     run (NaN, status -1), so a file can be read while a run writes it.
@@ -104,12 +107,6 @@ def read_sweep(path, components=None, states: bool = True, damaged: str = "raise
         "attrs": attrs,
     }
     try:
-        out["spec"] = {k: json.loads(attrs[k]) for k in ("mode", "grid_shape", "n_transient", "n_record",
-                                                          "continuation", "seed", "vary")}
-        out["spec"]["single"] = json.loads(attrs["single"]) if "single" in attrs else False
-        for k in ("labels", "max_transient", "settle_extend"):
-            if k in attrs:
-                out["spec"][k] = json.loads(attrs[k])
         out["settings"] = settings_from_attrs(attrs)
     except (KeyError, ValueError, TypeError) as e:
         raise damaged_error(path, e) from None

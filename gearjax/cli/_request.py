@@ -79,7 +79,7 @@ def _flag_vary(items) -> dict:
 
 def _check_size(req: dict) -> None:
     """Refuse a grid too large for this machine before making its values."""
-    from .._sweep._run import check_size
+    from .._sweep import check_size
 
     counts = [len(t) if not isinstance(t, str) else _range_count(t, req["mode"]) for t in req["vary"].values()]
     if req["mode"] in _SAMPLED:

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-SHORT_STATUS = {-1: "not run", 0: "ok", 1: "non-finite", 2: "diverged", 3: "step limit", 4: "solver failed"}
+from .._integrate import STATUS_SHORT_NAMES as SHORT_STATUS
 
 
 def status_name(code: int) -> str:

@@ -51,7 +51,7 @@ def run_analysis(path, args, options, quiet) -> dict:
     import numpy as np
 
     from .._analysis import motion_label
-    from .._sweep._run import analyse
+    from .._sweep import analyse
 
     t = time.perf_counter()
     try:
@@ -73,6 +73,7 @@ def run_analysis(path, args, options, quiet) -> dict:
 
 def execute(args) -> int:
     from .. import _io, plot
+    from .._sweep import load, read_analysis
 
     path = Path(args.file)
     try:
@@ -83,8 +84,8 @@ def execute(args) -> int:
     png = None if args.no_png else png_path(args.png or path.with_suffix(".png"))
     run_analysis(path, args, _options(args), args.quiet)
     if png:
-        plot.save(plot.sweep_figure(_io.read_sweep(path, components=[0, 17], states=False),
-                                    analysis=_io.read_analysis(path)), png)  # fmt: skip
+        plot.save(plot.sweep_figure(load(path, components=[0, 17], states=False),
+                                    analysis=read_analysis(path)), png)  # fmt: skip
         if not args.quiet:
             print(f"wrote {path} and {png}")
     return 0

@@ -20,7 +20,7 @@ def execute(args) -> int:
     import numpy as np
 
     from .. import _io
-    from .._sweep._run import merge
+    from .._sweep import merge
 
     out = h5_path(args.output)
     try:  # merge checks the output (not one of the inputs, not replaced without --overwrite) under its lock

@@ -58,13 +58,13 @@ def execute(args) -> int:
     import json
 
     from .. import _io
-    from .._sweep._run import ranges
+    from .._sweep import ranges
 
     path = Path(args.file)
     if args.json and args.json != "-" and not Path(args.json).parent.is_dir():
         raise CLIError(f"--json {args.json}: directory {Path(args.json).parent} does not exist")
     try:
-        table = ranges(path, motion_class=args.motion_class, tol=args.tol, refine=not args.no_refine)
+        table = ranges(path, motion_class=args.motion_class, tol=args.tol, refine=not args.no_refine).to_json()
     except (FileNotFoundError, _io.NotAGearjaxFile, ValueError) as e:
         raise CLIError(str(e)) from None
     # With `--json -` standard output is the JSON alone (it can be piped); the report goes to stderr.

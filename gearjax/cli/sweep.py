@@ -5,6 +5,7 @@ from __future__ import annotations
 import sys
 import time
 
+from .._integrate import STATUS_NOT_RUN
 from .._model import STATE_LABELS
 from ._args import add_physics_args, add_solver_args, h5_path, nonnegative_int, png_path, positive_int, settings
 from ._errors import CLIError, one_line
@@ -97,7 +98,7 @@ def _resume(args):
     import numpy as np
 
     from .. import _io
-    from .._sweep._run import resume
+    from .._sweep import resume
 
     given = [flag for dest, flag in _RUN_FLAGS if getattr(args, dest, None) not in (None, False, [])]
     if given:
@@ -117,13 +118,12 @@ def _resume(args):
                         keep_in_memory=False, scheduler=args.scheduler, command_line=args.command_line)
     except (ValueError, TypeError) as e:
         raise CLIError(one_line(e)) from None
-    return result, out, png, bool(np.any(np.asarray(result.status) == _io.STATUS_NOT_RUN))
+    return result, out, png, bool(np.any(np.asarray(result.status) == STATUS_NOT_RUN))
 
 
 def _run(args):
     """A new sweep from the request of the flags, config and preset: `(result, out, png, partial)`."""
-    from .._sweep._initial import initial_conditions
-    from .._sweep._run import sweep
+    from .._sweep import initial_conditions, sweep
 
     req = sweep_request(args)
     solver = settings(args, req["model"])
@@ -147,14 +147,15 @@ def _run(args):
 
 
 def _figure(out, png, args, analysis) -> int:
-    from .. import _io, plot
+    from .. import plot
+    from .._sweep import load
 
     try:
-        data = _io.read_sweep(out, states=False)
+        data = load(out, states=False)
         quantities = None
-        if not all(q == "lam" or STATE_LABELS.index(q) in data["components"]
-                   for q in (data["spec"].get("labels") or {}).get("quantities", ["X"])):
-            quantities = [STATE_LABELS[data["components"][0]]]
+        if not all(q == "lam" or STATE_LABELS.index(q) in data.components
+                   for q in data.spec.label("quantities", ["X"])):
+            quantities = [STATE_LABELS[data.components[0]]]
         plot.save(plot.sweep_figure(data, quantities=quantities, mm=args.mm, analysis=analysis), png)
     except OSError as e:
         print(f"gearjax sweep: error: could not write {png} ({e.strerror or e}); {out} is complete", file=sys.stderr)
@@ -180,8 +181,6 @@ def _summary(result, status, elapsed: float) -> str:
 def execute(args) -> int:
     import numpy as np
 
-    from .. import _io
-
     t = time.perf_counter()
     result, out, png, partial = _resume(args) if args.resume else _run(args)
     elapsed = time.perf_counter() - t
@@ -199,6 +198,6 @@ def execute(args) -> int:
     if not args.quiet:
         print(_summary(result, status, elapsed))
         print(f"wrote {out}" + (f" and {png}" if png else ""))
-    if args.strict and np.any((status != 0) & (status != _io.STATUS_NOT_RUN)):
+    if args.strict and np.any((status != 0) & (status != STATUS_NOT_RUN)):
         return 1
     return 0

@@ -1,0 +1,174 @@
+"""The analysis of a finished sweep file: [`analyse`][] (every point's motion class,
+period, multiplier and Lyapunov exponent, stored in the file), [`read_analysis`][],
+and the stable [`ranges`][] of a 1-D sweep."""
+
+from __future__ import annotations
+
+import jax
+import numpy as np
+
+from .. import _analysis, _io
+from .._analysis import MOTION_NAMES, AnalysisOptions, locate_transitions, stable_ranges
+from .._integrate import check_count
+from . import _chunks as _sweep
+from ._files import load, read_result
+from ._host import enable_compilation_cache, progress_bar
+from ._result import AnalysisResult, RangesResult
+
+
+def analyse(path, *, options: AnalysisOptions = AnalysisOptions(), chunk_size: int | None = None,
+            devices: int | None = None, redo: bool = False, progress: bool | None = None) -> AnalysisResult:
+    """Add the analysis of every point to a finished sweep file, chunk by chunk.
+
+    Each point's motion class, period, largest Lyapunov exponent and largest Floquet
+    multiplier ([`gearjax.analyse_points`][]) go to the datasets `motion`,
+    `motion_period`, `lyapunov`, `max_multiplier` and `bifurcation` (see
+    ``docs/hdf5.md``). Resumable like a sweep: chunks already analysed (with the same
+    options) are kept.
+
+    **Arguments:**
+
+    - `path`: a sweep file whose every chunk is done.
+    - `options`: an [`AnalysisOptions`][].
+    - `chunk_size`: points analysed together in one compiled batch (default 256).
+    - `devices`: how many devices to split each chunk over (default all).
+    - `redo`: replace an existing analysis made with other options.
+    - `progress`: a progress bar (default: when stderr is a terminal).
+
+    **Returns:** an [`AnalysisResult`][] (as [`read_analysis`][]), which indexes like
+    the dict earlier versions returned (`result["motion"]`).
+    """
+    if not isinstance(options, AnalysisOptions):
+        raise TypeError(f"options must be an AnalysisOptions, got {type(options).__name__}")
+    enable_compilation_cache()
+    check_count("n_lyapunov", options.n_lyapunov, 1)
+    check_count("max_period", options.classify.max_period, 1)
+    check_count("newton_steps", options.newton_steps, 1)
+    if options.solver not in ("chord", "newton"):
+        raise ValueError(f"options.solver must be 'chord' or 'newton', got {options.solver!r}")
+    data = _io.read_sweep(path)
+    done = data["chunk_done"]
+    if not done.all():
+        raise ValueError(f"{path}: the sweep is not finished ({int(done.sum())} of {len(done)} chunks); "
+                         f"finish it first with: gearjax sweep --resume -o {path}")  # fmt: skip
+    result = read_result(path, data).with_second_axis()
+    spec, settings = result.spec, result.spec.settings
+    if result.final_state is None or result.final_state.shape[-1] != 34:
+        raise ValueError(f"{path} has no final_state (34 entries per point), which the analysis starts from")
+    batch = _sweep.batch_params(spec.params, result.values)
+    status, final, samples = result.status, result.final_state, result.poincare
+    n_points, n_second = status.shape
+    ok = status == 0
+    if np.any(ok & ~np.all(np.isfinite(final), axis=-1)):
+        raise ValueError(f"{path}: final_state holds NaN at points whose status is ok; the file is damaged")
+    n_dev = len(jax.devices()) if devices is None else int(devices)
+    if not 1 <= n_dev <= len(jax.devices()):
+        raise ValueError(f"devices must be in [1, {len(jax.devices())}], got {devices!r}")
+    if chunk_size is not None:
+        check_count("chunk_size", chunk_size, 1)
+    # Full batches amortise XLA's cost per operation; a small sweep gets one batch.
+    n_rows = n_points * n_second
+    size = min(256 if chunk_size is None else int(chunk_size), max(1 << (n_rows - 1).bit_length(), n_dev))
+    # Every (point, initial condition) row is analysed; rows are point-major, and the
+    # batches hold whole points, so that each point is written once per batch.
+    host = jax.tree.map(lambda a: np.repeat(np.asarray(a), n_second, axis=0), batch)
+    rows_samples = samples.reshape((-1,) + samples.shape[2:])
+    rows_final = final.reshape(-1, 34)
+    rows_status = status.reshape(-1)
+    plan = _analysis.analysis_plan(rows_samples, rows_status, options)
+    point_plan = plan.reshape(n_points, n_second)[:, 0]
+    point_tasks = _analysis.analysis_tasks(point_plan, np.asarray(batch.omega), settings, max(size // n_second, 1))
+    opts = {"classify": options.classify._asdict(), "n_lyapunov": options.n_lyapunov,
+            "newton_steps": options.newton_steps, "max_newton_period": options.max_newton_period,
+            "solver": options.solver,
+            "batch_size": size}  # fmt: skip
+    second_axis = spec.second_axis or "initial_condition"
+    _io.prepare_analysis(path, options=opts, motion_names=MOTION_NAMES, n_second=n_second,
+                         second_axis=second_axis, redo=redo)  # fmt: skip
+    written = _io.read_analysis_arrays(path)["lyapunov_written"]
+    kw = dict(settings=settings, options=options, batch_size=size, n_devices=n_dev)
+    todo = [(k, pts) for k, pts in point_tasks if not written[pts].all()]
+    bar = progress_bar(sum(len(t[1]) for t in todo), progress, "analyse")
+
+    def rows_of(points):
+        return (np.asarray(points)[:, None] * n_second + np.arange(n_second)).ravel()
+
+    def to_points(values, n):
+        return np.asarray(values).reshape((n,) + ((n_second,) if n_second > 1 else ()))
+
+    try:
+        for _, pts in todo:
+            rows = rows_of(pts)
+            res = {k: np.empty(len(rows), v.dtype) for k, v in (("lyapunov", np.zeros(0)),
+                   ("max_multiplier", np.zeros(0)), ("bifurcation", np.zeros(0, np.int8)))}  # fmt: skip
+            for kind, sel in (("orbit", plan[rows] > 0), ("lyapunov", plan[rows] == 0), (None, plan[rows] < 0)):
+                if not sel.any():
+                    continue
+                if kind is None:  # not finished: nothing to compute
+                    res["lyapunov"][sel], res["max_multiplier"][sel], res["bifurcation"][sel] = np.nan, np.nan, -1
+                    continue
+                out = _analysis.run_task(kind, rows[sel], host, rows_final, plan, **kw)
+                for k in res:
+                    res[k][sel] = out[k]
+            _io.write_analysis(path, pts, {k: to_points(v, len(pts)) for k, v in res.items()}, commit=True)
+            if bar is not None:
+                bar.update(len(pts))
+    finally:
+        if bar is not None:
+            bar.close()
+    lyap = _io.read_analysis_arrays(path)["lyapunov"].reshape(-1).copy()
+    rest = _analysis.fallback_points(plan, lyap)
+    rest_points = np.unique(rest // n_second)
+    for i in range(0, len(rest_points), max(size // n_second, 1)):
+        pts = rest_points[i : i + max(size // n_second, 1)]
+        rows = rows_of(pts)
+        redo_rows = rows[np.isin(rows, rest)]
+        lyap[redo_rows] = _analysis.run_task("lyapunov", redo_rows, host, rows_final, plan, **kw)["lyapunov"]
+        _io.write_analysis(path, pts, {"lyapunov": to_points(lyap[rows], len(pts))})
+    motion, period = _analysis.finish_classes(rows_samples, rows_status, plan, lyap, options)
+    _io.write_analysis(path, np.arange(n_points), {"motion": to_points(motion, n_points),
+                                                   "motion_period": to_points(period, n_points)})  # fmt: skip
+    return AnalysisResult.from_data(_io.read_analysis(path), status=result.status)
+
+
+def read_analysis(path) -> AnalysisResult | None:
+    """The analysis of a sweep file (see [`analyse`][]) as an [`AnalysisResult`][]
+    (which indexes like the dict earlier versions returned), or None if it has none."""
+    return AnalysisResult.from_data(_io.read_analysis(path), status=_io.read_status(path))
+
+
+def ranges(path, *, motion_class: str = "period-1", tol: float = 1e-6, refine: bool = True) -> RangesResult:
+    """The stable ranges and located transitions of an analysed 1-D sweep file.
+
+    [`gearjax.stable_ranges`][] and [`gearjax.locate_transitions`][] on the file's
+    data (the first initial condition, or the upward direction, when there are
+    several).
+
+    **Returns:** a [`RangesResult`][]; its `to_json()` is the JSON-ready dict earlier
+    versions returned (`name`, `values`, `ranges`, `transitions`), and it indexes like
+    that dict (`result["ranges"]`).
+    """
+    if not (np.isfinite(tol) and tol > 0):
+        raise ValueError(f"tol must be a positive number, got {tol!r}")
+    result = load(path).with_second_axis()
+    spec = result.spec
+    analysis = read_analysis(path)
+    if analysis is None or not analysis.done.all():
+        raise ValueError(f"{path} is not analysed (or only partly): run `gearjax analyse {path}` first")
+    names = list(spec.names)
+    if len(names) != 1 or spec.mode != "grid":
+        raise ValueError(f"{path} is not a 1-D grid sweep (it varies {', '.join(names)}): ranges need one parameter")
+    name = names[0]
+    values = result.values[name]
+    order = np.argsort(values, kind="stable")
+    motion, period, mult = (analysis.first(k)[order] for k in ("motion", "motion_period", "max_multiplier"))
+    fs = result.final_state[:, 0][order]
+    enable_compilation_cache()
+    # The analysis's batch size: its compiled Newton batch serves the refinement too.
+    kw = dict(settings=spec.settings, tol=tol, refine=refine, batch_size=int(analysis.options["batch_size"]),
+              n_devices=len(jax.devices()))
+    trans = locate_transitions(spec.params, name, values[order], motion, period, mult, fs, **kw)
+    rng = stable_ranges(spec.params, name, values[order], motion, period, mult, fs, motion_class=motion_class,
+                        transitions=trans, **kw)
+    return RangesResult(path=str(path), name=name, motion_class=motion_class, values=values[order],
+                        status=result.status[:, 0][order], ranges=tuple(rng), transitions=tuple(trans))

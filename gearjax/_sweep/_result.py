@@ -1,0 +1,190 @@
+"""The results of a sweep, of its analysis and of its ranges: [`SweepResult`][],
+[`AnalysisResult`][], [`RangesResult`][]. Per-point statuses are the codes of
+`gearjax.STATUS_CODES` (`gearjax.STATUS_NOT_RUN` for points not run)."""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Mapping
+
+import equinox as eqx
+import numpy as np
+from jaxtyping import Array, Float, Int
+
+from .._analysis import StableRange, Transition
+from ._spec import SweepSpec
+
+
+class SweepResult(eqx.Module):
+    """What a [`sweep`][] returns, and what [`load`][] reads back from a file.
+
+    **Fields:**
+
+    - `poincare`: `(points, n_record, n_components)`, the stroboscopic samples of the
+      last `n_record` periods. With several initial conditions (`y0` of shape
+      `(n_ic, 34)` or `(points, n_ic, 34)`) an axis after the points runs over them:
+      `(points, n_ic, n_record, n_components)`; with `continuation=True` it runs over
+      the direction (0 upward, 1 downward).
+    - `values`: the varied parameters, one array of length `points` each.
+    - `status`: `(points,)` per-point status (0 ok; see `gearjax.STATUS_NAMES`; -1,
+      `gearjax.STATUS_NOT_RUN`, not run yet), or `(points, n_ic)`.
+    - `final_state`: `(points, 34)` (or `(points, n_ic, 34)`), the full state at the end.
+    - `grid_shape`: the shape of the grid (points are in C order over it).
+    - `components`: the state indices recorded; `path`: the HDF5 file, if any.
+    - `transient`: `(points,)` (or `(points, n_ic)`), the mesh periods each point ran
+      before its recorded ones, when the sweep extended the transient of points still
+      settling (`max_transient`); else None (every point ran `n_transient`).
+    - `spec`: the [`SweepSpec`][] that was run (the plots read their labels from it).
+
+    With `keep_in_memory=False` the samples live only in the file: `poincare` and
+    `final_state` are `None` (read them with [`load`][]).
+    """
+
+    poincare: Float[Array, "points ic samples components"] | None
+    values: dict
+    status: Int[Array, "points ic"]
+    final_state: Float[Array, "points ic 34"] | None
+    grid_shape: tuple = eqx.field(static=True)
+    components: tuple = eqx.field(static=True)
+    path: str | None = eqx.field(static=True, default=None)
+    transient: Int[Array, "points ic"] | None = None
+    spec: SweepSpec | None = None
+
+    @classmethod
+    def from_data(cls, data: Mapping, path=None) -> SweepResult:
+        """The result of a sweep file's contents as [`gearjax._io.read_sweep`][] reads
+        them (every array with its second axis), with its spec from the attributes."""
+        pc, st, fs, tr = data["poincare"], data["status"], data["final_state"], data["transient"]
+        spec = SweepSpec.from_attrs(data["attrs"], components=data["recorded"], n_second=st.shape[1])
+        if spec.single:
+            pc, st = pc[:, 0], st[:, 0]
+            fs = None if fs is None else fs[:, 0]
+            tr = None if tr is None else tr[:, 0]
+        return cls(poincare=pc, values=data["values"], status=st, final_state=fs, grid_shape=spec.grid_shape,
+                   components=tuple(data["components"]), path=None if path is None else str(path), transient=tr,
+                   spec=spec)  # fmt: skip
+
+    def with_second_axis(self) -> SweepResult:
+        """This result with the axis after the points that a sweep of one start drops
+        (`spec.single`): `poincare` `(points, n_second, n_record, n_components)` and so on
+        (itself when it has that axis)."""
+        if np.ndim(self.status) == 2:
+            return self
+
+        def add(a):
+            return None if a is None else np.asarray(a)[:, None]
+
+        return dataclasses.replace(self, poincare=add(self.poincare), status=add(self.status),
+                                   final_state=add(self.final_state), transient=add(self.transient))  # fmt: skip
+
+
+class _Keyed(eqx.Module):
+    """Indexing by the keys of the dicts these results replaced (`result["motion"]`)."""
+
+    def __getitem__(self, key: str):
+        if key not in self.keys():
+            raise KeyError(key)
+        return self._items()[key]
+
+    def keys(self):
+        return self._items().keys()
+
+    def _items(self) -> dict:
+        raise NotImplementedError
+
+
+class AnalysisResult(_Keyed):
+    """The analysis of a sweep file's points ([`analyse`][], [`read_analysis`][]).
+
+    Per point (and initial condition or direction, as the sweep's `status`):
+
+    - `motion`: the motion class, an index into `names` (-1 not analysed);
+      `motion_period`: its period in mesh periods.
+    - `max_multiplier`: the largest Floquet multiplier modulus (NaN: no orbit);
+      `bifurcation`: the type of the critical multiplier (0 fold, 1 period-doubling,
+      2 Neimark-Sacker; -1 none); `lyapunov`: the largest Lyapunov exponent per unit
+      of $\\tau$.
+    - `done`: whether the point's class is written (the analysis's last step).
+    - `names`: the motion classes; `options`: the analysis options, as stored.
+    - `status`: the sweep's per-point status (`gearjax.STATUS_CODES`), or None when
+      not read.
+
+    The result indexes like the dict it replaced: `result["motion"]`, `result["done"]`.
+    """
+
+    motion: np.ndarray
+    motion_period: np.ndarray
+    max_multiplier: np.ndarray
+    bifurcation: np.ndarray
+    lyapunov: np.ndarray
+    done: np.ndarray
+    names: tuple = eqx.field(static=True)
+    options: dict = eqx.field(static=True)
+    status: np.ndarray | None = None
+
+    @classmethod
+    def from_data(cls, data: Mapping | None, status=None) -> AnalysisResult | None:
+        """From [`gearjax._io.read_analysis`][]'s dict (None stays None)."""
+        if data is None:
+            return None
+        return cls(motion=data["motion"], motion_period=data["motion_period"], max_multiplier=data["max_multiplier"],
+                   bifurcation=data["bifurcation"], lyapunov=data["lyapunov"], done=data["done"],
+                   names=tuple(data["names"]), options=dict(data["options"]), status=status)  # fmt: skip
+
+    def _items(self) -> dict:
+        return {"motion": self.motion, "motion_period": self.motion_period, "max_multiplier": self.max_multiplier,
+                "bifurcation": self.bifurcation, "lyapunov": self.lyapunov, "names": list(self.names),
+                "options": self.options, "done": self.done}  # fmt: skip
+
+    def first(self, key: str) -> np.ndarray:
+        """Dataset `key` of the first initial condition (or the upward direction)."""
+        a = np.asarray(getattr(self, key))
+        return a[:, 0] if a.ndim == 2 else a
+
+
+def _transition_json(t: Transition | None) -> dict | None:
+    if t is None:
+        return None
+    mu = t.multiplier
+    return {"value": float(t.value), "resolution": float(t.resolution), "left": t.left, "right": t.right,
+            "kind": t.kind, "multiplier": None if np.isnan(mu.real) else f"{mu.real:+.6f}{mu.imag:+.6f}j"}  # fmt: skip
+
+
+class RangesResult(_Keyed):
+    """The stable ranges and located transitions of an analysed 1-D sweep ([`ranges`][]).
+
+    **Fields:**
+
+    - `path`: the sweep file; `name`: the varied parameter; `motion_class`: the class
+      whose ranges these are.
+    - `values`: the parameter's values, increasing; `status`: the sweep's status at
+      each (`gearjax.STATUS_CODES`).
+    - `ranges`: the [`gearjax.StableRange`][]s; `transitions`: the
+      [`gearjax.Transition`][]s.
+
+    [`RangesResult.to_json`][] gives the JSON-ready dict (`gearjax ranges --json`),
+    and the result indexes like it: `result["ranges"]`, `result["transitions"]`.
+    """
+
+    path: str = eqx.field(static=True)
+    name: str = eqx.field(static=True)
+    motion_class: str = eqx.field(static=True)
+    values: np.ndarray
+    status: np.ndarray
+    ranges: tuple[StableRange, ...]
+    transitions: tuple[Transition, ...]
+
+    def to_json(self) -> dict:
+        """The JSON-ready dict: `file`, `name`, `motion_class`, `values`, `ranges`
+        (each `lo`, `hi`, `n_points`, `label`, `lo_end`, `hi_end`), `transitions`."""
+        return {
+            "file": self.path, "name": self.name, "motion_class": self.motion_class,
+            "values": np.asarray(self.values).tolist(),
+            "ranges": [{"lo": r.lo, "hi": r.hi, "n_points": r.n_points, "label": r.label,
+                        "lo_end": _transition_json(r.lo_end), "hi_end": _transition_json(r.hi_end)}
+                       for r in self.ranges],
+            "transitions": [_transition_json(t) for t in self.transitions],
+        }  # fmt: skip
+
+    def _items(self) -> dict:
+        return self.to_json()
