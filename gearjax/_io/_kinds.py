@@ -22,7 +22,7 @@ import numpy as np
 
 from .. import _results
 from .._integrate import Orbit
-from .._search._optimize import Boundary, OptimizeResult
+from .._search import Boundary, OptimizeResult
 from ._header import damaged_error, open_gearjax
 from ._lock import writer_of
 from ._orbit_file import read_orbit, write_orbit

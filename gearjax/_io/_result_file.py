@@ -90,7 +90,7 @@ def read_boundary(path, cls=None):
     """Read a boundary file written by [`write_boundary`][], as a [`gearjax.Boundary`][]
     (or `cls`)."""
     if cls is None:
-        from .._search._optimize import Boundary as cls
+        from .._search import Boundary as cls
     r = read_result(path, "boundary")
     a, at = r["arrays"], r["attrs"]
     try:
@@ -136,7 +136,7 @@ def read_optimize(path, cls=None):
     from .._design import GearDesign
 
     if cls is None:
-        from .._search._optimize import OptimizeResult as cls
+        from .._search import OptimizeResult as cls
     r = read_result(path, "optimize")
     a, at = r["arrays"], r["attrs"]
     try:
