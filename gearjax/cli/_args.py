@@ -11,24 +11,23 @@ from .._model import PARAM_NAMES
 from ._errors import CLIError, one_line
 
 
-def positive_int(text: str) -> int:
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
-    if v < 1:
-        raise argparse.ArgumentTypeError(f"must be >= 1, got {v}")
-    return v
+def _int_at_least(lo: int):
+    def parse(text: str) -> int:
+        try:
+            v = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
+        if v < lo:
+            raise argparse.ArgumentTypeError(f"must be >= {lo}, got {v}")
+        return v
+
+    return parse
 
 
-def nonnegative_int(text: str) -> int:
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
-    if v < 0:
-        raise argparse.ArgumentTypeError(f"must be >= 0, got {v}")
-    return v
+positive_int = _int_at_least(1)
+positive_int.__name__ = "positive_int"
+nonnegative_int = _int_at_least(0)
+nonnegative_int.__name__ = "nonnegative_int"
 
 
 def positive_float(text: str) -> float:
@@ -179,6 +178,16 @@ def cli_preset(name: str, kind: str):
         raise CLIError(f"preset {name!r} is a{'n' if pr.kind == 'orbit' else ''} {pr.kind} preset; "
                        f"run it with `{cmd} --preset {name}`")
     return pr
+
+
+def read_file(read, path, *args, **kwargs):
+    """`read(path, ...)` of a gearjax file, a missing, foreign or damaged file as a one-line error."""
+    from .. import _io
+
+    try:
+        return read(path, *args, **kwargs)
+    except (OSError, _io.NotAGearjaxFile) as e:
+        raise CLIError(one_line(e)) from None
 
 
 def point_from_sweep(path, index) -> dict:

@@ -2,9 +2,17 @@
 
 from __future__ import annotations
 
-from ._args import add_result_outputs, add_solver_args, params_from_sets, positive_float, positive_int, result_paths
+from ._args import (
+    add_result_outputs,
+    add_solver_args,
+    params_from_sets,
+    positive_float,
+    positive_int,
+    read_file,
+    result_paths,
+)
 from ._args import settings as solver_settings
-from ._errors import CLIError, one_line
+from ._errors import CLIError
 from .stable_range import check_continuous
 
 
@@ -48,12 +56,7 @@ def read_analysed_map(path):
     """A sweep file's samples and analysis, to draw a boundary over."""
     from .. import _io
 
-    try:
-        data = _io.read_sweep(path, states=False)
-        analysis = _io.read_analysis(path)
-    except (OSError, _io.NotAGearjaxFile) as e:
-        raise CLIError(one_line(e)) from None
-    return data, analysis
+    return read_file(_io.read_sweep, path, states=False), read_file(_io.read_analysis, path)
 
 
 def boundary_figure(b, over):
@@ -72,7 +75,7 @@ def wrote(out, png) -> str:
 
 def execute(args) -> int:
     from .. import plot
-    from .._search._optimize import boundary
+    from .._search import boundary
 
     box = [_bounds_arg(t) for t in args.bounds or []]
     if len(box) != 2 or box[0][0] == box[1][0]:

@@ -5,7 +5,7 @@ from __future__ import annotations
 import json
 
 from .._model import DESCRIPTIONS, REFERENCE
-from ._errors import CLIError, one_line
+from ._args import read_file
 from ._text import status_name
 
 
@@ -83,10 +83,7 @@ _BODIES = {"sweep": _sweep, "boundary": _boundary, "optimize": _optimize, "orbit
 def execute(args) -> int:
     from .. import _io
 
-    try:
-        s = _io.summary(args.file)
-    except (OSError, _io.NotAGearjaxFile) as e:
-        raise CLIError(one_line(e)) from None
+    s = read_file(_io.summary, args.file)
 
     def attr(key, default="?"):
         return s["attrs"].get(key, default)

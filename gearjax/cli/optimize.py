@@ -56,7 +56,7 @@ def execute(args) -> int:
     from .. import plot
     from .._design import DESIGN_UNITS, GearDesign
     from .._model import SCALAR_NAMES
-    from .._search._optimize import OBJECTIVES, optimize
+    from .._search import OBJECTIVES, optimize
 
     cfg = optimize_config(args.config)
     pr = None

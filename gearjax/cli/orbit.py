@@ -73,7 +73,7 @@ def motion_text(ys, poincare) -> str:
 
 def floquet_text(params, y_end, period: int, settings) -> str:
     """The largest Floquet multiplier of the period-`period` orbit near `y_end`."""
-    from .._orbits._stability import periodic_orbit
+    from .._orbits import periodic_orbit
 
     orbit = periodic_orbit(params, period=period, y0=y_end, settings=settings)
     if not bool(orbit.converged):

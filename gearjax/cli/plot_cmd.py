@@ -5,8 +5,8 @@ from __future__ import annotations
 from pathlib import Path
 
 from .._model import STATE_LABELS
-from ._args import png_path, positive_int
-from ._errors import CLIError, one_line
+from ._args import png_path, positive_int, read_file
+from ._errors import CLIError
 from .boundary import boundary_figure, read_analysed_map
 
 
@@ -34,10 +34,7 @@ def configure_parser(sub) -> None:
 def _read_sweep(path, label):
     from .. import _io
 
-    try:
-        data = _io.read_sweep(path, states=False)
-    except (OSError, _io.NotAGearjaxFile) as e:
-        raise CLIError(one_line(e)) from None
+    data = read_file(_io.read_sweep, path, states=False)
     data["label"] = label
     return data
 
@@ -57,20 +54,15 @@ def _sweep(args, quantities):
 
 
 def _boundary(args, quantities):
-    from .. import _io
-    from .._search._optimize import Boundary
+    from .._search import Boundary
 
     over = read_analysed_map(args.over) if args.over else None
-    try:
-        b = Boundary.load(args.file)
-    except (OSError, _io.NotAGearjaxFile) as e:
-        raise CLIError(one_line(e)) from None
-    return boundary_figure(b, over)
+    return boundary_figure(read_file(Boundary.load, args.file), over)
 
 
 def _optimize(args, quantities):
     from .. import plot
-    from .._search._optimize import OptimizeResult
+    from .._search import OptimizeResult
 
     return plot.optimize_figure(OptimizeResult.load(args.file))
 
@@ -92,10 +84,7 @@ _FIGURES = {"sweep": _sweep, "boundary": _boundary, "optimize": _optimize, "orbi
 def execute(args) -> int:
     from .. import _io, plot
 
-    try:
-        kind = _io.file_kind(args.file)
-    except (OSError, _io.NotAGearjaxFile) as e:
-        raise CLIError(one_line(e)) from None
+    kind = read_file(_io.file_kind, args.file)
     out = png_path(args.output) if args.output else Path(args.file).with_suffix(".png")
     quantities = [q.strip() for q in (args.quantity or args.component or "").split(",") if q.strip()] or None
     for q in quantities or ():

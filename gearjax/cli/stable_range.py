@@ -26,14 +26,14 @@ def configure_parser(sub) -> None:
 
 def check_continuous(name: str, flag: str) -> None:
     """Refuse a parameter that is not a continuous scalar (a gradient needs one)."""
-    from .._model import SCALAR_NAMES
+    from .._model import is_continuous
 
-    if name not in SCALAR_NAMES or name == "dynamic_phi":
+    if not is_continuous(name):
         raise CLIError(f"{flag} {name}: not a continuous scalar parameter; see `gearjax params`")
 
 
 def execute(args) -> int:
-    from .._search._optimize import stable_range
+    from .._search import stable_range
 
     try:
         lo, hi = (float(v) for v in args.bounds.split(":"))
