@@ -248,11 +248,13 @@ def sample_map_figure(xv, yv, counts, *, xname: str, yname: str, title: str = ""
 
 def _sweep_of(data):
     """`(result, label)` of a sweep given as a [`gearjax.SweepResult`][] (as
-    [`gearjax.load`][] reads it; its label the file's name) or as the dict of
-    `gearjax._io.read_sweep` (its label `data["label"]`, if any); the result with its
-    axis after the points ([`gearjax.SweepResult.with_second_axis`][])."""
+    [`gearjax.load`][] reads it; its label the file's name), a `(label, result)` pair,
+    or the dict of `gearjax._io.read_sweep` (its label `data["label"]`, if any); the
+    result with its axis after the points ([`gearjax.SweepResult.with_second_axis`][])."""
     from ._sweep import SweepResult
 
+    if isinstance(data, tuple) and len(data) == 2 and isinstance(data[0], str):
+        return _sweep_of(data[1])[0], data[0]
     if isinstance(data, SweepResult):
         if data.spec is None or data.poincare is None:
             raise ValueError("the sweep result has no samples in memory (or no spec): load it with gearjax.load")
@@ -453,7 +455,7 @@ def boundary_figure(b, *, over: tuple | None = None, title: str = ""):
 
 
 def sweep_figure(data, component: int = 0, analysis=None, *, quantities=None, marks=None,
-                 overlay=None, mm: bool = False, title: str = ""):
+                 overlay=None, mm: bool = False, title: str = "", label: str | None = None):
     """The natural figure of a sweep: a [`gearjax.SweepResult`][] (`gearjax.load(path)`),
     or the dict of `gearjax._io.read_sweep` as before.
 
@@ -470,13 +472,15 @@ def sweep_figure(data, component: int = 0, analysis=None, *, quantities=None, ma
     - `marks`: label to value of the varied parameter, drawn as vertical lines
       (default the file's, from its preset).
     - `overlay`: more sweeps over the same parameter (results, labelled by their files'
-      names, or dicts with a `"label"`), drawn in the same panels (the paper's Figs. 9/14
-      and 35/40).
+      names; `(label, result)` pairs; or dicts with a `"label"`), drawn in the same panels
+      (the paper's Figs. 9/14 and 35/40).
+    - `label`: the legend label of `data` beside an overlay (default: its file's name).
     - `mm`: displacements in mm, when the file knows its length scale.
     """
     from ._analysis import distinct_points
 
     data, own_label = _sweep_of(data)
+    own_label = own_label if label is None else label
     spec = data.spec
     comps = list(data.components)
     ci = _component_index(comps, component)

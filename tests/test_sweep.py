@@ -170,7 +170,7 @@ def test_sweep_bad_input(kwargs, fragment, tmp_path):
 
 
 def test_period_classification():
-    from gearjax._analysis._core import distinct_points, period
+    from gearjax._analysis import distinct_points, period
 
     t = np.arange(12)
     p1 = np.stack([np.full(12, 0.3), np.full(12, -0.1)], axis=-1)
@@ -191,7 +191,7 @@ def test_max_transient_extends_the_points_still_settling(tmp_path):
     """Points whose samples still converge after 100 periods run on, chunk by chunk,
     until they repeat; each point's samples equal a plain sweep with that point's
     transient (an independent, uninterrupted integration), and the file keeps it."""
-    from gearjax._analysis._core import ClassifyOptions, sample_period
+    from gearjax._analysis import ClassifyOptions, sample_period
 
     path = tmp_path / "settle.h5"
     plain = sweep(GearParams(), {"omega": SETTLE_OMEGAS}, **SETTLE)
@@ -257,10 +257,84 @@ def test_max_transient_killed_run_resumes_identical(tmp_path):
     assert cli("-o", str(whole)).returncode == 0
     r = cli("-o", str(cut), env={"GEARJAX_FAULT_KILL_AFTER_CHUNKS": "1"})
     assert r.returncode == -9
-    assert gearjax._io._core.read_sweep(cut)["chunk_done"].tolist() == [True, False]
+    assert gearjax._io.read_sweep(cut)["chunk_done"].tolist() == [True, False]
     r = subprocess.run([sys.executable, "-m", "gearjax.cli", "sweep", "--resume", "-o", str(cut), "--no-png", "-q"],
                        capture_output=True, text=True)  # fmt: skip
     assert r.returncode == 0, r.stderr
     with h5py.File(whole) as a, h5py.File(cut) as b:
         for name in ("poincare", "final_state", "status", "transient", "chunk_done", "chunk_checksum"):
             np.testing.assert_array_equal(a[name][...], b[name][...], err_msg=name)
+
+
+OLD_FILES = __import__("pathlib").Path(__file__).parent / "data"
+"""Sweep files written by gearjax at commit 444f39a (before SweepSpec): 6 points of
+`omega` in [0.5, 2.5], 5 + 4 periods, components X and dX, chunks of 2; the partial one
+was killed after its first chunk."""
+
+
+def test_spec_writes_the_attributes_files_hold(base_run):
+    result, path = base_run
+    spec = result.spec
+    assert isinstance(spec, gearjax.SweepSpec) and spec.grid_shape == (12,) and spec.names == ("omega",)
+    with h5py.File(path, "r", locking=False) as f:
+        attrs = dict(f.attrs)
+    for k, v in spec.to_attrs().items():
+        assert attrs[k] == v, k
+    back = gearjax.load(path).spec
+    assert back.to_attrs() == spec.to_attrs()
+    assert back.settings == spec.settings and back.recorded == spec.recorded
+    assert float(back.params.F_M) == float(spec.params.F_M)
+
+
+@pytest.mark.parametrize("kw, match", [
+    (dict(grid_shape=(3,)), "does not fit vary"),
+    (dict(mode="spiral"), "mode must be one of"),
+    (dict(vary={"omega": [1.0, 2.0], "F_e": [0.1, 0.2]}, grid_shape=(2, 2), continuation=True, single=False),
+     "continuation needs a 1-D grid"),
+    (dict(n_ic=2), "single means one initial condition"),
+    (dict(max_transient=10), "go together"),
+    (dict(labels={"colour": "red"}), "unknown labels key"),
+])  # fmt: skip
+def test_spec_is_checked(kw, match):
+    args = dict(params=GearParams(), vary={"omega": [1.0, 2.0]}, n_transient=1, n_record=1, grid_shape=(2,))
+    with pytest.raises(ValueError, match=match):
+        gearjax.SweepSpec(**{**args, **kw})
+
+
+def test_old_file_loads_resumes_analyses_and_plots(tmp_path):
+    import shutil
+
+    import gearjax.plot as gplot
+
+    old = gearjax.load(OLD_FILES / "old_sweep_444f39a.h5")
+    assert old.spec.mode == "grid" and old.spec.single and old.spec.components == (0, 17)
+    assert old.spec.n_transient == 5 and old.spec.n_record == 4 and old.poincare.shape == (6, 4, 2)
+    assert_allclose(old.values["omega"], np.linspace(0.5, 2.5, 6))
+    assert np.all(old.status == 0)
+    part = tmp_path / "partial.h5"
+    shutil.copy(OLD_FILES / "old_partial_444f39a.h5", part)
+    assert gearjax.load(part).status.tolist() == [0, 0, -1, -1, -1, -1]
+    done = gearjax.resume(part, progress=False)
+    # the same chunks through the same step: the resumed points equal the uninterrupted run's
+    assert_allclose(done.poincare, old.poincare, rtol=1e-12, atol=1e-12)
+    assert np.all(done.status == 0) and done.spec.to_attrs() == old.spec.to_attrs()
+    analysis = gearjax.analyse(part, progress=False)
+    assert isinstance(analysis, gearjax.AnalysisResult)
+    np.testing.assert_array_equal(analysis["motion"], analysis.motion)
+    assert analysis.done.all() and np.all(analysis.status == 0)
+    assert gearjax.read_analysis(part).options == analysis.options
+    table = gearjax.ranges(part)
+    assert isinstance(table, gearjax.RangesResult) and table["name"] == "omega"
+    assert table.to_json()["values"] == sorted(old.values["omega"].tolist())
+    for data in (gearjax.load(part), gearjax._io.read_sweep(part)):
+        gplot.save(gplot.sweep_figure(data, analysis=analysis), tmp_path / "a.png")
+        gplot.save(gplot.sweep_figure(data, overlay=[old]), tmp_path / "b.png")
+    assert (tmp_path / "a.png").stat().st_size > 0
+
+
+def test_one_status_table():
+    from gearjax._integrate import STATUS_CODES, STATUS_SHORT_NAMES
+    from gearjax.cli._text import SHORT_STATUS
+
+    assert SHORT_STATUS is STATUS_SHORT_NAMES and gearjax._io.STATUS_NOT_RUN == gearjax.STATUS_NOT_RUN == -1
+    assert sorted(STATUS_SHORT_NAMES) == [-1, *range(len(STATUS_CODES))]
