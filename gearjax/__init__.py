@@ -89,32 +89,32 @@ from ._model import energy as energy
 from ._model import mesh_deflection as mesh_deflection
 from ._model import mesh_force as mesh_force
 from ._model import vector_field as vector_field
-from ._orbits._stability import BIFURCATION_NAMES as BIFURCATION_NAMES  # noqa: E402
-from ._orbits._stability import PeriodicOrbit as PeriodicOrbit
-from ._orbits._stability import lyapunov as lyapunov
-from ._orbits._stability import lyapunov_exponents as lyapunov_exponents
-from ._orbits._stability import periodic_orbit as periodic_orbit
-from ._orbits._stability import settle as settle
+from ._orbits import BIFURCATION_NAMES as BIFURCATION_NAMES  # noqa: E402
+from ._orbits import PeriodicOrbit as PeriodicOrbit
+from ._orbits import lyapunov as lyapunov
+from ._orbits import lyapunov_exponents as lyapunov_exponents
+from ._orbits import periodic_orbit as periodic_orbit
+from ._orbits import settle as settle
 from ._presets import PRESETS as PRESETS  # noqa: E402
 from ._presets import Calibration as Calibration
 from ._presets import Preset as Preset
 from ._presets import Regime as Regime
 from ._presets import preset as preset
-from ._search._optimize import OBJECTIVES as OBJECTIVES  # noqa: E402
-from ._search._optimize import Boundary as Boundary
-from ._search._optimize import OptimizeResult as OptimizeResult
-from ._search._optimize import OrbitMeasures as OrbitMeasures
-from ._search._optimize import StableInterval as StableInterval
-from ._search._optimize import boundary as boundary
-from ._search._optimize import mesh_force_rms as mesh_force_rms
-from ._search._optimize import optimize as optimize
-from ._search._optimize import orbit_measures as orbit_measures
-from ._search._optimize import poincare_samples as poincare_samples
-from ._search._optimize import separation_fraction as separation_fraction
-from ._search._optimize import stability_margin as stability_margin
-from ._search._optimize import stable_range as stable_range
-from ._search._optimize import steps_per_period as steps_per_period
-from ._search._optimize import transmission_error_rms as transmission_error_rms
+from ._search import OBJECTIVES as OBJECTIVES  # noqa: E402
+from ._search import Boundary as Boundary
+from ._search import OptimizeResult as OptimizeResult
+from ._search import OrbitMeasures as OrbitMeasures
+from ._search import StableInterval as StableInterval
+from ._search import boundary as boundary
+from ._search import mesh_force_rms as mesh_force_rms
+from ._search import optimize as optimize
+from ._search import orbit_measures as orbit_measures
+from ._search import poincare_samples as poincare_samples
+from ._search import separation_fraction as separation_fraction
+from ._search import stability_margin as stability_margin
+from ._search import stable_range as stable_range
+from ._search import steps_per_period as steps_per_period
+from ._search import transmission_error_rms as transmission_error_rms
 from ._sweep import AnalysisResult as AnalysisResult  # noqa: E402
 from ._sweep import RangesResult as RangesResult
 from ._sweep import SweepResult as SweepResult

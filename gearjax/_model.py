@@ -151,6 +151,24 @@ SCALAR_NAMES: tuple[str, ...] = tuple(REFERENCE)
 WAVEFORM_NAMES: tuple[str, ...] = ("harmonics", "harmonic_phases")
 PARAM_NAMES: tuple[str, ...] = SCALAR_NAMES + WAVEFORM_NAMES
 
+
+def is_continuous(name: str) -> bool:
+    """Whether `name` is a continuous parameter: a scalar field that a gradient or a
+    continuation can move (every scalar field but the 0/1 switch `dynamic_phi`)."""
+    return name in SCALAR_NAMES and name != "dynamic_phi"
+
+
+CONTINUOUS_NAMES: tuple[str, ...] = tuple(n for n in SCALAR_NAMES if is_continuous(n))
+
+
+def check_continuous(name: str, what: str = "name") -> str:
+    """`name`, or a `ValueError` (naming the argument `what`) when it is not
+    [`is_continuous`][]."""
+    if not is_continuous(name):
+        raise ValueError(f"{what} must be a scalar, continuous parameter ({', '.join(CONTINUOUS_NAMES)}), "
+                         f"got {name!r}")  # fmt: skip
+    return name
+
 _NONNEGATIVE = (
     "K1", "Kb", "Kbxy", "Kt1", "Kt2",  # stiffness
     "xi", "Cb", "Cbxy", "Ct1", "Ct2",  # damping

@@ -324,7 +324,7 @@ def test_design_space_maps_si_fields_with_their_jacobian():
     """Optimising a GearDesign field in SI units: the fields it moves and their
     derivatives, against the closed form (k_bxy enters Kbxy = k_bxy / k0 and the tilt
     stiffnesses Kt_j = k_bxy L_j^2 / (2 I_xj w_n^2), linearly)."""
-    from gearjax._search._optimize import _Space
+    from gearjax._search import _Space
 
     d = gearjax.GearDesign()
     p = d.params().replace(omega=1.3, eps=0.05)

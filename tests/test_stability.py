@@ -9,7 +9,7 @@ import scipy.linalg
 from numpy.testing import assert_allclose
 
 import gearjax
-from gearjax._orbits._stability import bifurcation_type
+from gearjax._orbits import bifurcation_type
 
 FINE = gearjax.SolverSettings(min_steps_per_period=2048, kernel="jax")
 

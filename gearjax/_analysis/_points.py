@@ -8,6 +8,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from .._orbits import Shooting
 from ._classify import NOT_SETTLED, ClassifyOptions, classify, sample_period
 
 
@@ -29,7 +30,7 @@ class AnalysisOptions(NamedTuple):
 
     classify: ClassifyOptions = ClassifyOptions()
     n_lyapunov: int = 100
-    newton_steps: int = 40
+    newton_steps: int = Shooting().max_steps
     max_newton_period: int = 8
     solver: str = "chord"
 
@@ -94,19 +95,19 @@ def run_task(kind: str, points, params, final_state, plan, *, settings, options:
     """Run one batch of [`analysis_tasks`][] (padded to a power of two of lanes, so that
     batches share a few compilations). **Returns** `lyapunov`, `max_multiplier` and
     `bifurcation` for its points (NaN and -1 where the orbit was not found)."""
-    from .._orbits import _stability as _stability
+    from .._orbits import lyapunov_of_batch, orbits_of_batch
 
     points = np.asarray(points)
     lanes = _lanes(len(points), batch_size)
     omega = np.broadcast_to(np.asarray(params.omega, float), (len(final_state),))[points]
     if kind == "lyapunov":
-        lyap = _stability.lyapunov_of_batch(params, final_state, points, options.n_lyapunov, settings, n_devices,
-                                            pad=lanes)  # fmt: skip
+        lyap = lyapunov_of_batch(params, final_state, points, options.n_lyapunov, settings, n_devices,
+                                 pad=lanes)  # fmt: skip
         return dict(lyapunov=lyap, max_multiplier=np.full(len(points), np.nan),
                     bifurcation=np.full(len(points), -1, np.int8))  # fmt: skip
-    _, ok, mu, kind_ = _stability.orbits_of_batch(params, final_state, plan, points, settings, n_devices,
-                                                  max_steps=options.newton_steps, pad=lanes,
-                                                  chord=options.solver == "chord")  # fmt: skip
+    shooting = Shooting(max_steps=options.newton_steps, chord=options.solver == "chord")
+    _, ok, mu, kind_ = orbits_of_batch(params, final_state, plan, points, settings, n_devices, shooting=shooting,
+                                       pad=lanes)
     n = np.asarray(plan)[points]
     with np.errstate(divide="ignore", invalid="ignore"):
         lyap = np.where(ok, np.log(np.abs(mu)) * omega / (2 * np.pi * n), np.nan)

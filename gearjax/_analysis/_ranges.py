@@ -67,7 +67,7 @@ def locate_transitions(params, name: str, values, motion, period, max_multiplier
 
     Where one side of a grid cell is a stable periodic orbit, its orbit is continued
     into the cell and the parameter at which its largest multiplier reaches 1 is found
-    to `tol` by multisection ([`gearjax._stability.locate_crossings`][]: Newton solves
+    to `tol` by multisection ([`gearjax._orbits.locate_crossings`][]: Newton solves
     started from that side's orbit at many values of the cell at once); the critical
     multiplier there names the bifurcation. See [`Transition`][].
 
@@ -77,7 +77,7 @@ def locate_transitions(params, name: str, values, motion, period, max_multiplier
     `settings` the sweep's [`SolverSettings`][]; `batch_size`, `n_devices` for the
     Newton batches.
     """
-    from .._orbits import _stability as _stability
+    from .._orbits import locate_crossings
 
     values = np.asarray(values, float)
     labels = point_labels(motion, period, max_multiplier)
@@ -99,7 +99,7 @@ def locate_transitions(params, name: str, values, motion, period, max_multiplier
         brackets.append((values[side], far, np.asarray(final_state[side], float), int(period[side])))
         where.append((len(out), labels[i], labels[i + 1]))
         out.append(None)
-    found = _stability.locate_crossings(params, name, brackets, settings=settings, tol=tol, batch_size=batch_size,
+    found = locate_crossings(params, name, brackets, settings=settings, tol=tol, batch_size=batch_size,
                                         n_devices=n_devices)  # fmt: skip
     for (k, left, right), (value, res, kind, mu) in zip(where, found):
         out[k] = Transition(float(value), float(res), left, right, kind, mu)

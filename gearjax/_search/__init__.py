@@ -1,1 +1,33 @@
+"""Differentiable measures of the settled motion, and searches that follow their gradients.
 
+- [`poincare_samples`][]: the stroboscopic samples of a trajectory, differentiable in
+  reverse mode (`jax.grad`) with respect to every field of [`GearParams`][] and the
+  initial state (a static step count, [`steps_per_period`][]).
+- [`stability_margin`][]: $1 - \\max_i|\\mu_i|$ of the Floquet multipliers of a periodic
+  orbit. The orbit is differentiated implicitly (optimistix's `ImplicitAdjoint`
+  through the one [`Shooting`][] solver) and the critical multiplier by first-order
+  eigenvalue perturbation ([`critical_multiplier`][]).
+- [`orbit_measures`][], [`mesh_force_rms`][], [`transmission_error_rms`][],
+  [`separation_fraction`][]: quantities of the settled orbit (one period sampled at
+  every RK4 step).
+- [`stable_range`][]: the interval of one parameter on which an orbit stays stable;
+  [`boundary`][]: the edge of the stable region in a plane of two parameters;
+  [`optimize`][]: a design search with the margin as a constraint.
+"""
+
+from ._boundary import Boundary as Boundary
+from ._boundary import boundary as boundary
+from ._design_space import _Space as _Space
+from ._margin import stability_margin as stability_margin
+from ._measures import OBJECTIVES as OBJECTIVES
+from ._measures import OrbitMeasures as OrbitMeasures
+from ._measures import mesh_force_rms as mesh_force_rms
+from ._measures import orbit_measures as orbit_measures
+from ._measures import separation_fraction as separation_fraction
+from ._measures import transmission_error_rms as transmission_error_rms
+from ._optimize import OptimizeResult as OptimizeResult
+from ._optimize import optimize as optimize
+from ._stable_range import StableInterval as StableInterval
+from ._stable_range import stable_range as stable_range
+from ._static import poincare_samples as poincare_samples
+from ._static import steps_per_period as steps_per_period

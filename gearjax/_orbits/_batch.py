@@ -1,0 +1,85 @@
+"""Orbits and Lyapunov exponents of chosen points of a sweep's batch, as the analysis
+of a sweep runs them: padded to a few sizes, sharded over devices, the batch's
+integrations together in the fused kernels ([`batched_map`][])."""
+
+from __future__ import annotations
+
+import functools
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from .._model import GearParams, _cast
+from ._batched_map import batched_map, sharded
+from ._lyapunov import gear_exponents
+from ._multipliers import bifurcation_type, sorted_eigenvalues
+from ._shooting import Shooting
+
+
+def _pad_to(idx: np.ndarray, n_devices: int, size: int | None = None) -> np.ndarray:
+    """`idx` padded (repeating its last entry) to `size` entries (default: a power of
+    two), a multiple of `n_devices`: calls of one size share one compilation."""
+    size = max(len(idx), size or 1 << max(len(idx) - 1, 0).bit_length(), n_devices)
+    size = -(-size // n_devices) * n_devices
+    extra = size - len(idx)
+    return np.concatenate([idx, np.repeat(idx[-1:], extra)]) if extra else idx
+
+
+def _take(params: GearParams, idx: np.ndarray, dtype) -> GearParams:
+    n = params.batch_shape[0]
+    return _cast(jax.tree.map(lambda a: jnp.asarray(np.asarray(a))[idx], params.broadcast((n,))), dtype)
+
+
+class _FusedMap(eqx.Module):
+    """$P^n$ of [`batched_map`][] as `fn(y, (p, n))` for [`Shooting.solve`][]."""
+
+    settings: object = eqx.field(static=True)
+
+    def __call__(self, y, args):
+        p, n = args
+        return batched_map(self.settings)[0](p, y, n)
+
+
+@functools.lru_cache(maxsize=16)
+def _orbit_batch_function(settings, n_devices, shooting):
+    def f(p, y0, period):
+        def one(p, y, n):
+            sol = shooting.solve(_FusedMap(settings), y, (p, n))
+            return sol.value, sol.ok, sorted_eigenvalues(sol.monodromy)[0]
+
+        y, ok, mu = jax.vmap(one)(p, y0, period)
+        return y, ok, mu, bifurcation_type(mu)
+
+    return sharded(f, n_devices)
+
+
+def orbits_of_batch(params, y0, period, which, settings, n_devices=1, *, shooting: Shooting = Shooting(), pad=None):
+    """[`Shooting`][] (Newton or the chord method) for the points `which` of a batch
+    `(B,)`, each with its own period `period[i]` (from `y0[i]`), through
+    [`batched_map`][]: the batch's integrations run together in the fused kernels.
+    **Returns** `(y, converged, critical multiplier, its type)` for those points.
+    `pad`: run `pad` lanes (one compilation per size)."""
+    dtype = settings.jnp_dtype
+    idx = _pad_to(np.asarray(which), n_devices, pad)
+    f = _orbit_batch_function(settings, n_devices, shooting)
+    out = f(_take(params, idx, dtype), jnp.asarray(np.asarray(y0)[idx], dtype),
+            jnp.asarray(np.asarray(period)[idx], jnp.int32))  # fmt: skip
+    return tuple(np.asarray(a)[: len(which)] for a in out)
+
+
+@functools.lru_cache(maxsize=16)
+def _lyapunov_batch_function(n_periods, settings, n_devices):
+    def f(p, y0):
+        return jax.vmap(lambda p, y: gear_exponents(settings, p, y, n_transient=0, n_iter=n_periods)[0])(p, y0)
+
+    return sharded(f, n_devices)
+
+
+def lyapunov_of_batch(params, y0, which, n_periods, settings, n_devices=1, pad=None):
+    """The largest Lyapunov exponent of the points `which` of a batch, from `y0`."""
+    dtype = settings.jnp_dtype
+    idx = _pad_to(np.asarray(which), n_devices, pad)
+    f = _lyapunov_batch_function(int(n_periods), settings, n_devices)
+    return np.asarray(f(_take(params, idx, dtype), jnp.asarray(np.asarray(y0)[idx], dtype)))[: len(which)]

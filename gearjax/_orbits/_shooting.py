@@ -1,0 +1,98 @@
+"""The one shooting solver for periodic orbits: a root of $P^n(y) - y$."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import lineax as lx
+import optimistix as optx
+from jaxtyping import Array, Bool, Float, Int
+
+
+class ShootingSolution(eqx.Module):
+    """What [`Shooting.solve`][] returns.
+
+    - `value`: the state on the orbit (the last iterate where `ok` is False);
+      differentiable in the map's `args` by the implicit function theorem.
+    - `monodromy`: $\\partial P^n/\\partial y$ at `value`, or None when not asked for.
+    - `ok`: the root finder succeeded, the residual is within the acceptance test and
+      (with the monodromy) the matrix is finite.
+    - `residual`: $\\max|P^n(y) - y|$ at `value`.
+    - `num_steps`: the root finder's iterations.
+    """
+
+    value: Float[Array, " n"]
+    monodromy: Float[Array, "n n"] | None
+    ok: Bool[Array, ""]
+    residual: Float[Array, ""]
+    num_steps: Int[Array, ""]
+
+
+class Shooting(eqx.Module):
+    """Shooting for a periodic orbit: the root of $P^n(y) - y$ by `optimistix`.
+
+    Newton's method (the Jacobian of the map at every iterate by forward mode, the
+    linear solve by `lineax`'s LU), or with `chord` the chord method (the Jacobian at
+    the start only: cheap iterations from a start close to the orbit). The solution
+    is differentiated by the implicit function theorem (`optimistix.ImplicitAdjoint`,
+    LU), so the iterations are never unrolled. It is accepted where the root finder
+    succeeded and $\\max|P^n(y) - y| \\le 10^3\\,\\mathrm{atol}\\,(1 + \\max|y|)$.
+
+    **Arguments:**
+
+    - `rtol`, `atol`: the root finder's termination, on the step and the residual.
+    - `max_steps`: the most iterations.
+    - `chord`: the chord method instead of Newton's.
+    """
+
+    rtol: float = eqx.field(static=True, default=1e-10)
+    atol: float = eqx.field(static=True, default=1e-11)
+    max_steps: int = eqx.field(static=True, default=40)
+    chord: bool = eqx.field(static=True, default=False)
+
+    def __check_init__(self):
+        for name in ("rtol", "atol"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int | float) or not v > 0:
+                raise ValueError(f"Shooting.{name} must be a positive number, got {v!r}")
+        if isinstance(self.max_steps, bool) or not isinstance(self.max_steps, int) or self.max_steps < 1:
+            raise ValueError(f"Shooting.max_steps must be an integer >= 1, got {self.max_steps!r}")
+
+    @property
+    def root_finder(self) -> optx.AbstractRootFinder:
+        """The `optimistix` root finder: `Newton` or `Chord`, with `lineax.LU`."""
+        return (optx.Chord if self.chord else optx.Newton)(rtol=self.rtol, atol=self.atol, linear_solver=lx.LU())
+
+    def solve(self, fn: Callable[[Array, Any], Array], y0: Float[Array, " n"], args: Any = None, *,
+              monodromy: bool = True) -> ShootingSolution:  # fmt: skip
+        """Solve $P^n(y) = y$ from `y0`, `fn(y, args)` being $P^n(y)$.
+
+        **Arguments:**
+
+        - `fn`: the period map, a pure JAX function of the state and `args`.
+        - `y0`: the start (not differentiated).
+        - `args`: what the map depends on (e.g. the parameters): the solution is
+          differentiable in it.
+        - `monodromy`: also the matrix $\\partial P^n/\\partial y$ at the solution.
+
+        **Returns:** a [`ShootingSolution`][].
+        """
+
+        def residual(y, args):
+            return fn(y, args) - y
+
+        sol = optx.root_find(residual, self.root_finder, jax.lax.stop_gradient(y0), args=args,
+                             max_steps=self.max_steps, throw=False,
+                             adjoint=optx.ImplicitAdjoint(linear_solver=lx.LU()))  # fmt: skip
+        y = sol.value
+        r = jnp.max(jnp.abs(residual(jax.lax.stop_gradient(y), jax.lax.stop_gradient(args))))
+        ok = (sol.result == optx.RESULTS.successful) & (r <= 1e3 * self.atol * (1.0 + jnp.max(jnp.abs(y))))
+        m = None
+        if monodromy:
+            m = jax.jacfwd(lambda y: fn(y, args))(y)
+            ok = ok & jnp.all(jnp.isfinite(m))
+        return ShootingSolution(value=y, monodromy=m, ok=ok, residual=r, num_steps=sol.stats["num_steps"])

@@ -1,0 +1,255 @@
+"""The edge of the stable region in a plane of two parameters, traced by
+pseudo-arclength continuation of the stability margin's zero."""
+
+from __future__ import annotations
+
+import time
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jaxtyping import ArrayLike, Float
+
+from .. import _results
+from .._integrate import SolverSettings
+from .._model import GearParams, _cast, _unchecked, check_continuous
+from .._orbits import BIFURCATION_NAMES, bifurcation_type, check_period, check_settings, critical_multiplier
+from ._margin import DEFAULT_SHOOTING, settled
+from ._stable_range import stable_range
+from ._static import StaticMap, steps_per_period
+
+
+class Boundary(eqx.Module):
+    """A stretch of the edge of the stable region in a plane of two parameters.
+
+    **Fields:**
+
+    - `names`: the two parameters; `points`: `(k, 2)`, the polyline on which the margin
+      is zero (to the corrector's tolerance), in the order traced.
+    - `multipliers`: `(k,)` complex, the critical multiplier at each point, and
+      `kinds`: its type there (`gearjax.BIFURCATION_NAMES`).
+    - `margins`: `(k,)`, the margin at each point (zero to the tolerance).
+    - `evaluations`, `integrations`: orbit solves and mesh periods integrated (as
+      [`StableInterval`][]), the start's search included.
+    - `stop`: why the trace ended, in each direction from the start (`"bounds"`: the
+      box's edge; `"closed"`: back at the start; `"max_points"`; `"lost"`: the
+      corrector failed at the smallest step), as `"backward / forward"`.
+    - `bounds`: `(2, 2)`, the box traced in; `period`: the orbit's period;
+      `params`, `settings`: the starting point and the integration; `seconds`: the
+      wall time of the trace.
+
+    `save(path)` writes it to HDF5 (kind `"boundary"`, ``docs/hdf5.md``) and
+    `Boundary.load(path)` reads it back; `gearjax plot` draws it, over the class map of
+    an analysed 2-D sweep with `--over`.
+    """
+
+    names: tuple[str, str]
+    points: np.ndarray
+    multipliers: np.ndarray
+    kinds: tuple[str, ...]
+    margins: np.ndarray
+    evaluations: int
+    integrations: int
+    stop: str
+    bounds: np.ndarray | None = None
+    period: int = 1
+    params: GearParams | None = None
+    settings: SolverSettings | None = None
+    seconds: float = float("nan")
+
+    def save(self, path, *, overwrite: bool = False, command_line: str | None = None) -> None:
+        """Write the boundary to the HDF5 file `path` (`.h5`/`.hdf5`; an existing file
+        only with `overwrite`), by the file layer's writer of kind `"boundary"`."""
+        _results.save(self, path, overwrite=overwrite, command_line=command_line)
+
+    @classmethod
+    def load(cls, path) -> Boundary:
+        """Read a boundary file written by `save`."""
+        return _results.load("boundary", path)
+
+
+@eqx.filter_jit
+def _margin_plane(p, names, x, y0, fn, shooting):
+    """The margin, orbit and critical multiplier at `names = x`, and their Jacobians
+    in `x` (forward mode)."""
+
+    def f(x):
+        q = _unchecked({**p.to_dict(), **{k: x[i] for i, k in enumerate(names)}})
+        s = settled(q, y0, fn, shooting)
+        mod, re, im = critical_multiplier(fn, s.y, q)
+        return (1.0 - mod, s.y), (re, im, s.converged, s.newton_steps)
+
+    jac, aux = jax.jacfwd(f, has_aux=True)(x)
+    (m, y), _ = f(x)  # XLA shares this with the Jacobian's primal computation
+    return m, jac[0], y, jac[1], aux
+
+
+def boundary(
+    params: GearParams,
+    names: tuple[str, str],
+    *,
+    bounds: tuple[tuple[float, float], tuple[float, float]],
+    period: int = 1,
+    step: float | None = None,
+    max_points: int = 200,
+    y0: Float[ArrayLike, "34"] | None = None,
+    settings: SolverSettings | None = None,
+    n_steps: int | None = None,
+    tol: float = 1e-8,
+) -> Boundary:
+    """The curve margin = 0 through the plane of parameters `names`, by pseudo-arclength
+    continuation.
+
+    The start is the nearer end of [`stable_range`][] of `names[0]` from the given
+    (stable) point. From each point $x$ on the curve the predictor steps along the
+    tangent $t \\perp \\nabla m$ (the gradient by forward-mode autodiff through the
+    implicit orbit and the critical multiplier), $x_p = x + h t$; the corrector is
+    Newton's method on $m(x) = 0$, $t \\cdot (x - x_p) = 0$, with the orbit continued
+    along. The step $h$ grows after quick corrections and halves after failed ones.
+    Where two multipliers' curves cross (a corner of the stable region) the trace
+    follows the margin, i.e. turns onto the other curve.
+
+    **Arguments:**
+
+    - `params`: a stable point (scalar leaves); `names`: two scalar parameters.
+    - `bounds`: `((lo_a, hi_a), (lo_b, hi_b))`, the box traced in (the trace stops at
+      its edge).
+    - `period`: the orbit's period; `step`: the first arclength step (default 1/40 of
+      the box's diagonal, in units scaled by the box's sides); `max_points`.
+    - `y0`, `settings`, `n_steps`: as [`stable_range`][].
+    - `tol`: the corrector's tolerance on $|m|$.
+
+    **Returns:** a [`Boundary`][].
+    """
+    t_start = time.perf_counter()
+    if not (isinstance(names, tuple | list) and len(names) == 2 and names[0] != names[1]):
+        raise ValueError(f"names must be two different parameter names, got {names!r}")
+    for k in names:
+        check_continuous(k, "each of names")
+    try:
+        box = np.array([[float(v) for v in b] for b in bounds], dtype=float)
+    except (TypeError, ValueError):
+        raise ValueError(f"bounds must be ((lo_a, hi_a), (lo_b, hi_b)), got {bounds!r}") from None
+    x0 = np.array([float(getattr(params, k)) for k in names])
+    if box.shape != (2, 2) or not np.all(box[:, 0] < box[:, 1]) or not np.all((box[:, 0] <= x0) & (x0 <= box[:, 1])):
+        raise ValueError(f"bounds must be ((lo_a, hi_a), (lo_b, hi_b)) with lo < hi, containing {dict(zip(names, x0))}")
+    settings = check_settings(settings)
+    period = check_period(period)
+    if n_steps is None and "omega" in names:
+        n_steps = int(settings.steps(box[list(names).index("omega"), 0]))
+    n = steps_per_period(params, settings, n_steps)
+    r = stable_range(params, names[0], bounds=tuple(box[0]), period=period, y0=y0, settings=settings, n_steps=n)
+    ends = [(abs(e - x0[0]), e, ys) for e, kind, ys in ((r.lo, r.lo_kind, r.lo_state), (r.hi, r.hi_kind, r.hi_state))
+            if kind != "bound"]  # fmt: skip
+    if not ends:
+        raise ValueError(f"the orbit is stable on the whole of {names[0]} in {tuple(box[0])}: no boundary to trace")
+    _, a_start, y_start = min(ends, key=lambda e: e[0])
+    dtype = settings.jnp_dtype
+    p = _cast(params, dtype)
+    fn, shooting = StaticMap(period, n), DEFAULT_SHOOTING
+    scale = box[:, 1] - box[:, 0]
+    counts = {"evaluations": r.evaluations, "integrations": r.integrations}
+    keys = tuple(names)
+
+    def ev(x, y):
+        m, dm, yy, dy, (re, im, ok, k) = _margin_plane(p, keys, jnp.asarray(x, dtype), jnp.asarray(y, dtype),
+                                                      fn, shooting)  # fmt: skip
+        counts["evaluations"] += 1
+        counts["integrations"] += period * (int(k) + 5)
+        m, dm, dy = float(m), np.asarray(dm), np.asarray(dy)
+        valid = bool(ok) and np.isfinite(m) and np.all(np.isfinite(dm)) and np.all(np.isfinite(dy))
+        return m, dm, np.asarray(yy), dy, complex(float(re), float(im)), valid
+
+    def correct(xp, t, y, dy_at, x_at):
+        """Newton on (m(x), t.(x - xp)) = 0 from xp; **returns** the converged state or None."""
+        x = xp.copy()
+        for _ in range(8):
+            m, dm, yy, dyy, mu, ok = ev(x, y + dy_at @ (x - x_at))
+            if not ok:
+                return None
+            if abs(m) < tol:
+                return x, m, dm, yy, dyy, mu
+            jac = np.array([dm * scale, t])  # in scaled coordinates u = x / scale
+            rhs = -np.array([m, t @ ((x - xp) / scale)])
+            try:
+                du = np.linalg.solve(jac, rhs)
+            except np.linalg.LinAlgError:
+                return None
+            x = x + du * scale
+            y, dy_at, x_at = yy, dyy, x - du * scale
+        return None
+
+    # The start: the end of the stable range, corrected onto m = 0 along names[1] = const.
+    x = np.array([a_start, x0[1]])
+    m, dm, y, dy, mu, ok = ev(x, y_start)
+    got = correct(x, np.array([0.0, 1.0]), y, dy, x) if ok else None
+    if got is None:
+        raise ValueError(f"could not put the start ({names[0]} = {a_start:.7g}) onto the boundary")
+    h0 = (np.sqrt(2.0) / 40) if step is None else float(step)
+
+    def tangent(dm):
+        g = dm * scale
+        return np.array([-g[1], g[0]]) / np.linalg.norm(g)
+
+    def outside(x):
+        return bool(np.any(x < box[:, 0] - 1e-9 * scale) or np.any(x > box[:, 1] + 1e-9 * scale))
+
+    def to_edge(x, y, dy, beyond):
+        """Where the curve leaves the box, between `x` (inside) and `beyond`: the
+        coordinate that leaves first is held at its edge and the other corrected."""
+        d = beyond - x
+        with np.errstate(divide="ignore", invalid="ignore"):
+            frac = np.where(d > 0, (box[:, 1] - x) / d, np.where(d < 0, (box[:, 0] - x) / d, np.inf))
+        k = int(np.argmin(frac))
+        if frac[k] < 1e-9:  # already on the edge
+            return None
+        xe = x + min(frac[k], 1.0) * d
+        xe[k] = box[k, 1] if d[k] > 0 else box[k, 0]
+        got = correct(xe, np.eye(2)[k], y, dy, x)
+        return None if got is None or outside(got[0]) else got
+
+    def trace(start, sign, limit):
+        x, m, dm, y, dy, mu = start
+        t, h = sign * tangent(dm), h0
+        pts, mus, margins = [], [], []
+
+        def add(got):
+            pts.append(got[0].copy())
+            mus.append(got[5])
+            margins.append(got[1])
+
+        while len(pts) < limit:
+            xp = x + h * t * scale
+            got = None if outside(xp) else correct(xp, t, y, dy, x)
+            if outside(xp) or (got is not None and outside(got[0])):
+                edge = to_edge(x, y, dy, xp if got is None else got[0])
+                if edge is not None:
+                    add(edge)
+                return pts, mus, margins, "bounds"
+            if got is None:
+                h /= 2
+                if h < 1e-6:
+                    return pts, mus, margins, "lost"
+                continue
+            x, m, dm, y, dy, mu = got
+            t_new = tangent(dm)
+            t = t_new if t_new @ t >= 0 else -t_new
+            add(got)
+            h = min(1.5 * h, 0.2)
+            if len(pts) > 3 and np.linalg.norm((x - start[0]) / scale) < 0.5 * h:
+                return pts, mus, margins, "closed"
+        return pts, mus, margins, "max_points"
+
+    fwd = trace(got, 1.0, max_points - 1)
+    pts, mus, margins = [got[0]] + fwd[0], [got[5]] + fwd[1], [got[1]] + fwd[2]
+    stop = fwd[3]
+    if stop != "closed" and len(pts) < max_points:
+        back = trace(got, -1.0, max_points - len(pts))
+        pts, mus, margins = back[0][::-1] + pts, back[1][::-1] + mus, back[2][::-1] + margins
+        stop = f"{back[3]} / {stop}"
+    mus = np.array(mus)
+    kinds = tuple(BIFURCATION_NAMES[int(k)] for k in np.asarray(bifurcation_type(jnp.asarray(mus))))
+    return Boundary(names=keys, points=np.array(pts), multipliers=mus, kinds=kinds, margins=np.array(margins),
+                    stop=stop, bounds=box, period=period, params=params, settings=settings,
+                    seconds=time.perf_counter() - t_start, **counts)  # fmt: skip

@@ -1,0 +1,115 @@
+"""Differentiable measures of a settled periodic orbit: the stability margin and the
+vibration (mesh force, transmission error, tooth separation) over one period sampled
+at every RK4 step, from one orbit solve."""
+
+from __future__ import annotations
+
+import math
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+from jaxtyping import Array, ArrayLike, Float
+
+from .._integrate import SolverSettings
+from .._model import GearParams, _abs_e, _mesh_force, waveform_coefficients
+from .._orbits import Shooting
+from ._margin import DEFAULT_SHOOTING, margin, orbit_function
+from ._static import orbit_samples
+
+OBJECTIVES: tuple[str, ...] = ("mesh_force_rms", "transmission_error_rms", "separation_fraction")
+"""What [`optimize`][] can minimise: fields of [`OrbitMeasures`][]."""
+
+
+def _mesh_quantities(p, s, fn):
+    ys, sin_t, cos_t = orbit_samples(p, s.y, fn.period, fn.n)
+    wave = waveform_coefficients(p)
+    lam, _, force, _, _ = jax.vmap(lambda y, s_, c_: _mesh_force(y, p, s_, c_, wave))(ys, sin_t, cos_t)
+    return lam, force
+
+
+def _rms_dev(x):
+    return jnp.sqrt(jnp.mean((x - jnp.mean(x)) ** 2))
+
+
+class OrbitMeasures(eqx.Module):
+    """Differentiable measures of a settled periodic orbit, from one Newton solve.
+
+    **Fields** (shape: the batch shape; NaN where Newton did not converge):
+
+    - `margin`: $1 - \\max_i|\\mu_i|$, as [`stability_margin`][].
+    - `mesh_force_rms`: the RMS of the dynamic mesh force,
+      $\\sqrt{\\langle (P - \\langle P\\rangle)^2\\rangle}$ ($\\langle P\\rangle = F_M$ on a
+      periodic orbit, so this is the RMS of $P - F_M$).
+    - `transmission_error_rms`: the RMS of the dynamic transmission error,
+      $\\sqrt{\\langle (\\lambda - \\langle\\lambda\\rangle)^2\\rangle}$, $\\lambda$ the mesh
+      deflection along the line of action.
+    - `separation_fraction`: the fraction of the period with the teeth separated,
+      smoothed: the mean of $\\tfrac12(1 + \\tanh((B - |\\lambda|_\\epsilon)/w))$, 1 inside the
+      backlash ($|\\lambda| < B$) and 0 in drive- or back-side contact.
+
+    Averages are over every RK4 step of the orbit's `period` mesh periods (the
+    trapezoidal rule of a periodic function).
+    """
+
+    margin: Array
+    mesh_force_rms: Array
+    transmission_error_rms: Array
+    separation_fraction: Array
+
+
+class _Measures(eqx.Module):
+    width: float = eqx.field(static=True)
+
+    def __call__(self, p, s, fn):
+        lam, force = _mesh_quantities(p, s, fn)
+        frac = jnp.mean(0.5 * (1.0 + jnp.tanh((p.B - _abs_e(lam, p.eps)) / self.width)))
+        return OrbitMeasures(margin(p, s, fn), _rms_dev(force), _rms_dev(lam), frac)
+
+
+def orbit_measures(
+    params: GearParams,
+    *,
+    period: int = 1,
+    width: float = 0.05,
+    y0: Float[ArrayLike, "*batch 34"] | None = None,
+    settings: SolverSettings | None = None,
+    n_steps: int | None = None,
+    rtol: float = DEFAULT_SHOOTING.rtol,
+    atol: float = DEFAULT_SHOOTING.atol,
+    max_steps: int = DEFAULT_SHOOTING.max_steps,
+) -> OrbitMeasures:
+    """The stability margin and the vibration measures of the period-`period` orbit,
+    from one Newton solve: objective and constraints of a design search together.
+
+    Differentiable as [`stability_margin`][]: the orbit implicitly, the period sampled
+    at every RK4 step by reverse mode through the steps, e.g.
+    `jax.grad(lambda p: gearjax.orbit_measures(p).mesh_force_rms)(params)`.
+
+    **Arguments:** as [`stability_margin`][], and `width` (> 0), the smoothing width of
+    the separated fraction in the units of $\\lambda$ (the half backlash is `B`).
+
+    **Returns:** an [`OrbitMeasures`][].
+    """
+    if isinstance(width, bool) or not (isinstance(width, int | float) and math.isfinite(width) and width > 0):
+        raise ValueError(f"width must be a positive number, got {width!r}")
+    shooting = Shooting(rtol=rtol, atol=atol, max_steps=max_steps)
+    return orbit_function(_Measures(float(width)), params, period, y0, settings, n_steps, shooting)
+
+
+def mesh_force_rms(params: GearParams, **kwargs) -> Float[Array, "*batch"]:
+    """`orbit_measures(params, **kwargs).mesh_force_rms`: the RMS of the dynamic mesh
+    force over the settled orbit (see [`OrbitMeasures`][])."""
+    return orbit_measures(params, **kwargs).mesh_force_rms
+
+
+def transmission_error_rms(params: GearParams, **kwargs) -> Float[Array, "*batch"]:
+    """`orbit_measures(params, **kwargs).transmission_error_rms`: the RMS of the dynamic
+    transmission error over the settled orbit (see [`OrbitMeasures`][])."""
+    return orbit_measures(params, **kwargs).transmission_error_rms
+
+
+def separation_fraction(params: GearParams, **kwargs) -> Float[Array, "*batch"]:
+    """`orbit_measures(params, **kwargs).separation_fraction`: the smoothed fraction of
+    the period with the teeth separated (see [`OrbitMeasures`][])."""
+    return orbit_measures(params, **kwargs).separation_fraction

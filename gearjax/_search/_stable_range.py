@@ -1,0 +1,272 @@
+"""The interval of one parameter on which a periodic orbit stays stable, each end
+located by safeguarded Newton iteration on the differentiable stability margin."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jaxtyping import ArrayLike, Float
+
+from .._integrate import SolverSettings
+from .._model import GearParams, _cast, _unchecked, check_continuous
+from .._orbits import (
+    BIFURCATION_NAMES,
+    bifurcation_name,
+    check_params,
+    check_period,
+    check_settings,
+    critical_multiplier,
+    settle,
+)
+from ._margin import DEFAULT_SHOOTING, settled
+from ._static import StaticMap, one_point, steps_per_period
+
+_END_KINDS = BIFURCATION_NAMES + ("bound", "orbit lost")
+
+
+class StableInterval(eqx.Module):
+    """The interval of one parameter on which a periodic orbit stays stable.
+
+    **Fields:**
+
+    - `name`, `value`: the parameter and the given point; `period`: the orbit's period.
+    - `lo`, `hi`: the ends, each the last stable point found, within `tol` of the
+      boundary (the next point across it was evaluated and is unstable), or the bound.
+    - `lo_kind`, `hi_kind`: what happens there: `"fold"`, `"period-doubling"`,
+      `"Neimark-Sacker"` (the critical multiplier's type, `gearjax.BIFURCATION_NAMES`),
+      `"bound"` (stable up to the bound) or `"orbit lost"` (Newton lost the orbit with
+      no multiplier near the unit circle).
+    - `lo_multiplier`, `hi_multiplier`: the critical multiplier at each end.
+    - `tol`: the resolution in the parameter.
+    - `evaluations`: orbit solves (each with the margin's derivative).
+    - `integrations`: mesh periods integrated, counting one integration of the map with
+      its tangent vectors (up to 34, by forward mode) as one; the starting transient
+      included.
+    - `lo_state`, `hi_state`: the orbit's state at $\\tau = 0$ at each end.
+    """
+
+    name: str
+    value: float
+    period: int
+    lo: float
+    hi: float
+    lo_kind: str
+    hi_kind: str
+    lo_multiplier: complex
+    hi_multiplier: complex
+    tol: float
+    evaluations: int
+    integrations: int
+    lo_state: np.ndarray | None = eqx.field(repr=False, default=None)
+    hi_state: np.ndarray | None = eqx.field(repr=False, default=None)
+
+    def grid_integrations(self, n_transient: int = 300, n_record: int = 100) -> int:
+        """Mesh periods a grid sweep at spacing `tol` over `(lo, hi)` would integrate
+        (`n_transient + n_record` per point), for comparison."""
+        return int(math.ceil((self.hi - self.lo) / self.tol) + 1) * (n_transient + n_record)
+
+    def describe(self) -> str:
+        def end(x, kind, mu):
+            if kind in ("bound", "orbit lost"):
+                return f"{x:.7f} ({kind})"
+            return f"{x:.7f} ({kind}, critical multiplier {mu:.4f}, |mu| {abs(mu):.6f})"
+
+        lo = end(self.lo, self.lo_kind, self.lo_multiplier)
+        hi = end(self.hi, self.hi_kind, self.hi_multiplier)
+        return (f"period-{self.period} orbit stable for {self.name} in [{lo}, {hi}] around {self.name} = "
+                f"{self.value:g}, to {self.tol:g}; {self.evaluations} orbit solves, {self.integrations} period "
+                f"integrations (a grid at that spacing: {self.grid_integrations():.2e})")  # fmt: skip
+
+
+@dataclasses.dataclass
+class _Eval:
+    s: float
+    y: np.ndarray
+    dy: np.ndarray
+    m: float
+    dm: float
+    mu: complex
+    valid: bool
+
+    @property
+    def good(self):
+        return self.valid and self.m > 0
+
+
+@eqx.filter_jit
+def _margin_along(p, name, theta, y0, fn, shooting):
+    """The margin, the orbit and the critical multiplier at `name = theta`, and their
+    derivatives in `theta` (forward mode through the implicit orbit)."""
+
+    def f(theta):
+        q = _unchecked({**p.to_dict(), name: theta})
+        s = settled(q, y0, fn, shooting)
+        mod, re, im = critical_multiplier(fn, s.y, q)
+        return (1.0 - mod, s.y, re, im), (s.converged, s.newton_steps)
+
+    (out, dout, aux) = jax.jvp(f, (theta,), (jnp.ones_like(theta),), has_aux=True)
+    return out, dout, aux
+
+
+def stable_range(
+    params: GearParams,
+    name: str,
+    *,
+    bounds: tuple[float, float],
+    period: int = 1,
+    y0: Float[ArrayLike, "34"] | None = None,
+    settings: SolverSettings | None = None,
+    n_steps: int | None = None,
+    tol: float = 1e-6,
+    step: float | None = None,
+) -> StableInterval:
+    """The largest interval of parameter `name` around the given point on which its
+    period-`period` orbit stays stable.
+
+    From the given point the orbit is continued in both directions (Newton shooting
+    from the tangent predictor $y + (dy^*/ds)\\,\\Delta s$, as in [`stability_margin`][]),
+    with steps limited by the Newton prediction of the margin's zero,
+    $\\Delta s = -m / m'$ ($m' = dm/ds$ by forward-mode autodiff through the implicit
+    orbit and the critical multiplier). Once the margin changes sign (or the orbit is
+    lost), the end is located by safeguarded Newton iteration on the margin inside the
+    bracket (halved Newton steps where the critical multiplier is real and positive,
+    since at a fold $m \\propto \\sqrt{s_f - s}$; bisection where Newton leaves the
+    bracket), until the bracket is narrower than `tol`.
+
+    **Arguments:**
+
+    - `params`: one parameter point (scalar leaves), stable there.
+    - `name`: the parameter varied (a scalar field of [`GearParams`][]).
+    - `bounds`: `(low, high)`, containing the point's value.
+    - `period`: the orbit's period in mesh periods.
+    - `y0`: a Newton start for the given point; default the state after 300 mesh periods.
+    - `settings`, `n_steps`: the integration (one static step count for the whole
+      search; by default the sweep's rule at the largest count over the bounds).
+    - `tol`: the resolution of each end in the parameter.
+    - `step`: the first continuation step (default 1/20 of the bounds' width).
+
+    **Returns:** a [`StableInterval`][].
+    """
+    check_params(params)
+    one_point(params, "stable_range")
+    check_continuous(name)
+    try:
+        lo_b, hi_b = (float(b) for b in bounds)
+    except (TypeError, ValueError):
+        raise ValueError(f"bounds must be two numbers (low, high), got {bounds!r}") from None
+    value = float(getattr(params, name))
+    if not (math.isfinite(lo_b) and math.isfinite(hi_b) and lo_b <= value <= hi_b and lo_b < hi_b):
+        raise ValueError(f"bounds must be finite with low < high and contain {name} = {value:g}, got {bounds!r}")
+    if not (isinstance(tol, int | float) and tol > 0):
+        raise ValueError(f"tol must be a positive number, got {tol!r}")
+    period = check_period(period)
+    settings = check_settings(settings)
+    for b in (lo_b, hi_b):  # the bounds themselves must be valid parameter values
+        params.replace(**{name: b})
+    if n_steps is None and name == "omega":
+        n_steps = int(settings.steps(lo_b))
+    n = steps_per_period(params, settings, n_steps)
+    dtype = settings.jnp_dtype
+    p = _cast(params, dtype)
+    fn, shooting = StaticMap(period, n), DEFAULT_SHOOTING
+    width = hi_b - lo_b
+    step0 = width / 20 if step is None else float(step)
+    counts = {"evaluations": 0, "integrations": 0}
+
+    def ev(s, y):
+        out, dout, (ok, k) = _margin_along(p, name, jnp.asarray(s, dtype), jnp.asarray(y, dtype), fn, shooting)
+        counts["evaluations"] += 1
+        counts["integrations"] += period * (int(k) + 5)
+        m, yy, re, im = (np.asarray(a) for a in out)
+        dm, dy = float(dout[0]), np.asarray(dout[1])
+        valid = bool(ok) and np.isfinite(float(m)) and np.isfinite(dm) and bool(np.all(np.isfinite(dy)))
+        return _Eval(float(s), yy, dy, float(m), dm, complex(float(re), float(im)), valid)
+
+    if y0 is None:
+        y0 = settle(params, settings=settings)
+        counts["integrations"] += 300
+    start = ev(value, np.asarray(y0))
+    if not start.valid:
+        raise ValueError(f"no period-{period} orbit found at {name} = {value:g} (Newton did not converge)")
+    if not start.good:
+        raise ValueError(f"the period-{period} orbit at {name} = {value:g} is unstable (margin {start.m:.3g}, "
+                         f"critical multiplier {start.mu:.4f}): no stable range contains it")  # fmt: skip
+
+    ends = []
+    for direction, bound in ((-1.0, lo_b), (1.0, hi_b)):
+        a, kind = _search(ev, start, direction, bound, tol, step0, width / 4)
+        ends.append((a, kind))
+    (lo, lo_kind), (hi, hi_kind) = ends
+    return StableInterval(
+        name=name, value=value, period=period, lo=lo.s, hi=hi.s, lo_kind=lo_kind, hi_kind=hi_kind,
+        lo_multiplier=lo.mu, hi_multiplier=hi.mu, tol=float(tol), lo_state=lo.y, hi_state=hi.y, **counts,
+    )  # fmt: skip
+
+
+def _fold_like(e: _Eval) -> bool:
+    return abs(e.mu.imag) <= 1e-7 * abs(e.mu) and e.mu.real > 0
+
+
+def _newton_target(e: _Eval) -> float | None:
+    """Where Newton's method puts the margin's zero from `e` (half the step for a
+    real positive multiplier: $m \\propto \\sqrt{\\cdot}$ at a fold)."""
+    if not e.valid or e.dm == 0:
+        return None
+    k = 0.5 if _fold_like(e) else 1.0
+    return e.s - k * e.m / e.dm
+
+
+def _search(ev, start: _Eval, direction: float, bound: float, tol: float, step: float, max_step: float):
+    """Continue from `start` towards `bound` until the margin's zero is bracketed to
+    `tol`: **returns** `(last stable evaluation, kind of the end)`."""
+    a, b, last = start, None, start
+
+    def predict(x):
+        return a.y + a.dy * (x - a.s)
+
+    while True:
+        if b is None:
+            if a.s == bound:
+                return a, "bound"
+            ds = min(step, abs(bound - a.s))
+            target = _newton_target(a)
+            if target is not None and (target - a.s) * direction > 0 and abs(target - a.s) <= ds:
+                d = abs(target - a.s)
+                ds = d + tol / 3 if d < tol / 4 else d
+                ds = min(ds, abs(bound - a.s))
+            x = bound if ds == abs(bound - a.s) else a.s + direction * ds
+        else:
+            if abs(b.s - a.s) <= tol:
+                break
+            target = _newton_target(last)
+            x = None
+            if target is not None:
+                if abs(target - last.s) < tol / 4:  # converged: step across the zero to close the bracket
+                    target += (direction if last is a else -direction) * tol / 3
+                if (target - a.s) * direction > 0 and (b.s - target) * direction > 0:
+                    x = target
+            if x is None:
+                x = 0.5 * (a.s + b.s)
+        e = ev(x, predict(x))
+        if e.good:
+            a = e
+            if b is None:
+                step = min(1.5 * step, max_step)
+        elif b is None and not e.valid and abs(x - a.s) > tol and step > 16 * tol:
+            step = abs(x - a.s) / 4  # Newton lost the orbit: retry closer before calling it an end
+            continue
+        else:
+            b = e
+        last = e if e.valid else a
+    if b.valid and abs(b.mu) >= 1.0:
+        kind = bifurcation_name(b.mu)
+    elif abs(abs(a.mu) - 1.0) < 1e-2:
+        kind = bifurcation_name(a.mu)
+    else:
+        kind = "orbit lost"
+    return a, kind
