@@ -1,0 +1,23 @@
+"""Figures of gearjax results (matplotlib, `Agg` backend; the only package that imports it).
+
+Conventions follow Jin et al. (2022): `x1` is the dimensionless displacement `X`
+along the line of action, `x2` its velocity `X'`, `t` the dimensionless time. The
+figures of sweeps take a [`gearjax.SweepResult`][] (`gearjax.load(path)`) and an
+[`gearjax.AnalysisResult`][] (`gearjax.read_analysis(path)`).
+"""
+
+from ._bifurcation import bifurcation_figure as bifurcation_figure
+from ._bifurcation import classified_bifurcation_figure as classified_bifurcation_figure
+from ._boundary import boundary_figure as boundary_figure
+from ._labels import QUANTITY_LABELS as QUANTITY_LABELS
+from ._labels import param_label as param_label
+from ._labels import save as save
+from ._maps import class_map_figure as class_map_figure
+from ._maps import map_figure as map_figure
+from ._maps import sample_map_figure as sample_map_figure
+from ._optimize import optimize_figure as optimize_figure
+from ._orbit import orbit_figure as orbit_figure
+from ._orbit import poincare_clusters as poincare_clusters
+from ._orbit import spectrum as spectrum
+from ._sweep_figure import sweep_figure as sweep_figure
+from ._sweep_figure import sweep_quantity as sweep_quantity
