@@ -37,7 +37,7 @@ def _describe_sweep(path) -> dict:
     out = {}
     with open_gearjax(path, kind="sweep") as f:
         try:
-            varied = json.loads(f.attrs["varied"])
+            varied = json.loads(dict(f.attrs)["varied"])  # a missing attribute as KeyError("varied")
             out["ranges"] = {n: (float(np.min(f[n])), float(np.max(f[n]))) for n in varied}
             out["poincare_shape"] = tuple(f["poincare"].shape)
             out["state_names"] = json.loads(f["state"].attrs["names"])

@@ -54,9 +54,9 @@ def _bounds_arg(text: str) -> tuple[str, float, float]:
 
 def read_analysed_map(path):
     """A sweep file's samples and analysis, to draw a boundary over."""
-    from .. import _io
+    from .._sweep import load, read_analysis
 
-    return read_file(_io.read_sweep, path, states=False), read_file(_io.read_analysis, path)
+    return read_file(load, path, states=False), read_file(read_analysis, path)
 
 
 def boundary_figure(b, over):

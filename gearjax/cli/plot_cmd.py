@@ -32,20 +32,20 @@ def configure_parser(sub) -> None:
 
 
 def _read_sweep(path, label):
-    from .. import _io
+    """`(label, SweepResult)` of a sweep file, as the sweep figure takes it."""
+    from .._sweep import load
 
-    data = read_file(_io.read_sweep, path, states=False)
-    data["label"] = label
-    return data
+    return label, read_file(load, path, states=False)
 
 
 def _sweep(args, quantities):
-    from .. import _io, plot
+    from .. import plot
+    from .._sweep import read_analysis
 
     data = _read_sweep(args.file, args.label or Path(args.file).stem)
     overlay = [_read_sweep(other, Path(other).stem) for other in args.overlay or []]
-    analysis = _io.read_analysis(args.file)
-    if analysis is not None and not analysis["done"].all():
+    analysis = read_analysis(args.file)
+    if analysis is not None and not analysis.done.all():
         analysis = None  # a partial analysis: plot the samples alone
     try:
         return plot.sweep_figure(data, quantities=quantities, overlay=overlay, mm=args.mm, analysis=analysis)
