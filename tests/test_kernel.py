@@ -266,7 +266,7 @@ def test_self_check_mismatch_falls_back(monkeypatch, tmp_path):
     sweep file records the step that ran."""
     _kernel._self_check.cache_clear()
     real = _kernel.reference_step
-    monkeypatch.setattr(_kernel, "reference_step", lambda y, c, it, lay: real(y, c, it, lay) * (1 + 1e-6))
+    monkeypatch.setattr(_kernel._reference, "reference_step", lambda y, c, it, lay: real(y, c, it, lay) * (1 + 1e-6))
     try:
         with pytest.warns(RuntimeWarning, match="differs from the JAX step"):
             r = gearjax.sweep(GearParams(), {"omega": [1.0, 2.0]}, n_transient=1, n_record=1,

@@ -1,0 +1,109 @@
+"""The first use of a kernel in a process: compared with the JAX step on a small batch."""
+
+from __future__ import annotations
+
+import functools
+import warnings
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from .. import _model
+from .._model import N_STATE
+from . import _reference
+from ._compile import KernelUnavailable, _call, load
+from ._layout import N_ROWS_STATE, W, pack
+from ._source import Spec, _outside_traces, traced_text
+
+
+def _check_batch(spec: Spec, seed: int = 0):
+    """A small batch near the reference point (two blocks, the layout's dtype, random
+    tangents): `(buffers, reference function)` for the first-use check."""
+    layout, m = spec.layout, spec.m
+    rng = np.random.default_rng(seed)
+    lanes = 2 * W
+    dt = jnp.dtype(layout.dtype)
+    template = jax.tree.unflatten(layout.treedef, [np.zeros((lanes,) + s) for s in layout.shapes])
+    nh = int(np.shape(template[0].harmonics)[-1])
+    p = _model.GearParams(omega=rng.uniform(0.3, 3.0, lanes), harmonics=[1.0] + [0.2] * (nh - 1),
+                          harmonic_phases=[0.1 * k for k in range(nh)]).broadcast((lanes,))  # fmt: skip
+    p = jax.tree.map(lambda a: jnp.asarray(a, dt), p)
+    h = (2 * jnp.pi / p.omega) / 256
+    args = (p, _model.waveform_coefficients(p), jnp.cos(0.5 * p.omega * h), jnp.sin(0.5 * p.omega * h), h)
+    leaves = jax.tree.leaves(args)
+    if tuple(tuple(a.shape[1:]) for a in leaves) != layout.shapes:
+        raise KernelUnavailable("the model's parameters have leaves the first-use check does not know")
+    args = jax.tree.unflatten(layout.treedef, leaves)
+    n = jnp.asarray(np.r_[np.full(lanes - 3, 5), 0, 0, 1], jnp.int32)
+    consts = layout.constants(args, n)
+    y = np.zeros((N_ROWS_STATE, lanes))
+    y[:N_STATE] = rng.normal(0, 0.05, (N_STATE, lanes))
+    y[0] += 1.0
+    th = rng.uniform(0, 2 * np.pi, lanes)
+    y[N_STATE], y[N_STATE + 1] = np.cos(th), np.sin(th)
+    rows = [y] + [rng.normal(0, 1, (N_ROWS_STATE, lanes)) for _ in range(m)]
+    y = pack(jnp.asarray(np.concatenate(rows), dt))
+    if spec.const_tangents:
+        dconsts = pack(jnp.asarray(rng.normal(0, 1, (layout.rows, lanes)), dt))
+
+        def ref(it, z=y):
+            f = functools.partial(_reference.reference_step, it=it, layout=layout)
+            out, dout = jax.jvp(f, (z[:, :N_ROWS_STATE], consts), (z[:, N_ROWS_STATE:], dconsts))
+            return jnp.concatenate([out, dout], axis=1)
+
+        return (y, consts, dconsts), ref
+    if m:
+        return (y, consts), lambda it, z=y: _reference.reference_tangent_step(z, consts, it, layout, m)
+    return (y, consts), lambda it, z=y: _reference.reference_step(z, consts, it, layout)
+
+
+def _repeat(reference, it, count):
+    """`count` steps of a first-use reference from step `it` (the state moves on)."""
+    out = reference(it)
+    for k in range(1, count):
+        out = reference(it + k, out)
+    return out
+
+
+@functools.cache
+def _self_check(spec: Spec, source_key: str) -> None:
+    del source_key  # part of the cache key only: a changed model is checked again
+    buffers, reference = _check_batch(spec)
+    tol = 1e-12 if spec.layout.dtype == "float64" else 2e-5
+    # one step at 0 and at 1, then three steps from 3 (the lanes' counts are 0, 1 and 5)
+    for it, count in ((0, 1), (1, 1), (3, 3)):
+        out = jax.jit(lambda *b, it=it, count=count: _call(spec, *b, it=it, count=count))(*buffers)
+        ref = jax.jit(functools.partial(_repeat, reference, count=count), static_argnums=0)(it)
+        out, ref = np.asarray(out), np.asarray(ref)
+        scale = np.max(np.abs(ref), axis=(0, 2), keepdims=True) + 1e-300
+        err = float(np.max(np.abs(out - ref) / scale))
+        if not (np.isfinite(out).all() and err <= tol):
+            raise KernelUnavailable(f"the fused {spec.tag} kernel differs from the JAX step by {err:.3g} "
+                                    f"(relative; the check allows {tol:g})")  # fmt: skip
+
+
+def check(spec: Spec) -> None:
+    """Make sure the kernel of `spec` can be used in this process: generate, compile,
+    register it and compare it with the JAX step on a small batch (once per process
+    and model). Raises [`KernelUnavailable`][] with the reason."""
+    try:
+        load(spec)
+        _outside_traces(_self_check, spec, traced_text(spec))
+    except KernelUnavailable:
+        raise
+    except Exception as e:  # noqa: BLE001 - any failure of the fast path falls back
+        raise KernelUnavailable(f"{type(e).__name__}: {e}") from e
+
+
+def usable(spec: Spec, *, warn: bool = True) -> bool:
+    """[`check`][] as a bool; when it fails, a warning says why and that gearjax uses
+    the JAX step instead."""
+    try:
+        check(spec)
+    except KernelUnavailable as e:
+        if warn:
+            warnings.warn(f"gearjax: the fused CPU kernel is not used ({e}); using the JAX step instead",
+                          RuntimeWarning, stacklevel=3)  # fmt: skip
+        return False
+    return True

@@ -1,0 +1,102 @@
+"""Compiling a generated kernel with numba and registering it with XLA."""
+
+from __future__ import annotations
+
+import functools
+import hashlib
+import importlib.util
+import os
+import sys
+import tempfile
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+
+from . import _ffi
+from ._emit import Unsupported
+from ._source import Spec, _outside_traces, module_source, traced_text
+
+
+class KernelUnavailable(Exception):
+    """The fused kernel cannot be used here (see the message); gearjax uses the JAX step."""
+
+
+def available() -> bool:
+    """Whether numba, which compiles the fused kernel, is importable (the backend is
+    checked by `gearjax._integrate.resolve_kernel`)."""
+    try:
+        import numba  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+def _kernel_dir() -> Path:
+    root = os.environ.get("GEARJAX_KERNEL_DIR")
+    if root is None:
+        root = Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "gearjax" / "kernels"
+    path = Path(root)
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+        probe = path / f".write-test-{os.getpid()}"
+        probe.write_text("")
+        probe.unlink()
+    except OSError:
+        path = Path(tempfile.gettempdir()) / f"gearjax-kernels-{os.getuid()}"
+        path.mkdir(parents=True, exist_ok=True)
+    return path
+
+
+@functools.cache
+def _header_checked() -> None:
+    _ffi.check_header()
+
+
+@functools.cache
+def _compile(src: str, tag: str):
+    """Write, import (numba compiles or loads from its cache) and register one module."""
+    digest = hashlib.sha1(src.encode()).hexdigest()[:16]
+    name = f"gearjax_{tag}_{digest}"
+    path = _kernel_dir() / f"{name}.py"
+    if not path.exists() or path.read_text() != src:
+        tmp = path.with_suffix(f".{os.getpid()}.tmp")
+        tmp.write_text(src)
+        os.replace(tmp, path)
+    spec = importlib.util.spec_from_file_location(name, path)
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[name] = module
+    spec.loader.exec_module(module)
+    jax.ffi.register_ffi_target(name, jax.ffi.pycapsule(module.handler.address), platform="cpu")
+    return name, module
+
+
+# The in-memory cache is keyed by the jaxpr's text, so that a model changed in this
+# process (a patched `_model`) gets a new kernel.
+_SOURCES: dict[tuple[Spec, str], str] = {}
+
+
+def load(spec: Spec):
+    """The registered kernel of `spec`: `(target name, module)`. Raises
+    [`KernelUnavailable`][] when the header does not match the FFI mirrors or the
+    jaxpr holds a primitive the emitter does not translate."""
+    if not available():
+        raise KernelUnavailable("numba is not installed")
+    try:
+        _header_checked()
+    except _ffi.HeaderMismatch as e:
+        raise KernelUnavailable(f"the installed jaxlib's FFI header differs from the kernel's mirrors: {e}") from e
+    key = (spec, traced_text(spec))
+    if key not in _SOURCES:
+        try:
+            _SOURCES[key] = _outside_traces(module_source, spec)
+        except Unsupported as e:
+            raise KernelUnavailable(f"the model step cannot be generated as a kernel: {e}") from e
+    return _outside_traces(_compile, _SOURCES[key], f"{spec.tag}_{spec.layout.dtype}")
+
+
+def _call(spec: Spec, *arrays, it, count=1):
+    name, _ = load(spec)
+    y = arrays[0]
+    call = jax.ffi.ffi_call(name, jax.ShapeDtypeStruct(y.shape, y.dtype), vmap_method="sequential")
+    return call(*arrays, jnp.stack([jnp.asarray(it, jnp.int32), jnp.asarray(count, jnp.int32)]))

@@ -1,0 +1,216 @@
+"""The kernel's source: the one-lane step traced to a jaxpr and written out as numba code."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import threading
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from .. import _model, _rk4
+from . import _ffi
+from ._emit import Emitter
+from ._layout import N_ROWS_STATE, Layout, W, model_step
+
+
+def _outside_traces(fn, *args):
+    """`fn(*args)` in a fresh thread: JAX's tracing state is per thread, so the kernel's
+    generation and first-use check run eagerly even when the first use is inside `jit`."""
+    box = {}
+
+    def run():
+        try:
+            box["value"] = fn(*args)
+        except BaseException as e:  # noqa: BLE001 - re-raised in the caller's thread
+            box["error"] = e
+
+    t = threading.Thread(target=run, name="gearjax-kernel")
+    t.start()
+    t.join()
+    if "error" in box:
+        raise box["error"]
+    return box["value"]
+
+
+@dataclasses.dataclass(frozen=True)
+class Spec:
+    """Which kernel: `m = 0` the step; `m >= 1` the step of the state and `m` tangent
+    vectors of it; `const_tangents` adds the constants' tangent (one per tangent
+    vector, `m = 1`) as a second input, for `fused_step`'s JVP rule."""
+
+    layout: Layout
+    m: int = 0
+    const_tangents: bool = False
+
+    @property
+    def state_rows(self) -> int:
+        return N_ROWS_STATE * (1 + self.m)
+
+    @property
+    def buffer_rows(self) -> tuple[int, ...]:
+        c = self.layout.rows
+        return (self.state_rows, c, c) if self.const_tangents else (self.state_rows, c)
+
+    @property
+    def tag(self) -> str:
+        return "step" if self.m == 0 else f"tangent{self.m}" + ("c" if self.const_tangents else "")
+
+
+def traced(spec: Spec):
+    """The jaxpr the kernel of `spec` is generated from (one lane)."""
+    lay = spec.layout
+    dt = jnp.dtype(lay.dtype)
+    y = jax.ShapeDtypeStruct((N_ROWS_STATE,), dt)
+    leaves = [jax.ShapeDtypeStruct(s, dt) for s in lay.shapes]
+
+    def primal(y, leaves):
+        return model_step(y, jax.tree.unflatten(lay.treedef, leaves))
+
+    if spec.m == 0:
+        return jax.make_jaxpr(primal)(y, leaves)
+    V = jax.ShapeDtypeStruct((N_ROWS_STATE, spec.m), dt)
+    if spec.const_tangents:
+        if spec.m != 1:
+            raise ValueError("constant tangents are generated for one tangent vector")
+
+        def f(y, V, leaves, dleaves):
+            out, dout = jax.jvp(primal, (y, leaves), (V[:, 0], dleaves))
+            return out, dout[:, None]
+
+        return jax.make_jaxpr(f)(y, V, leaves, leaves)
+
+    def g(y, V, leaves):
+        pairs = [jax.jvp(lambda y: primal(y, leaves), (y,), (V[:, j],)) for j in range(spec.m)]
+        return pairs[0][0], jnp.stack([d for _, d in pairs], axis=1)
+
+    return jax.make_jaxpr(g)(y, V, leaves)
+
+
+_TRACED: dict = {}
+
+
+def _model_objects() -> tuple:
+    """What the traced step depends on: every object in the model's modules (a
+    monkeypatched function changes it)."""
+    return tuple((m.__name__, k, v) for m in (_model, _rk4) for k, v in vars(m).items()) + (model_step,)
+
+
+def traced_text(spec: Spec) -> str:
+    """`str(traced(spec))`, the key of the generated source, traced once per process
+    for each spec and state of the model's modules (tracing the tangent step and
+    printing its jaxpr take about half a second, and every call site asks).
+
+    The cache is keyed by the objects' ids, and each entry holds the objects
+    themselves, so that no id in a live key can be reused by a new object (a patched
+    function made after an earlier patch was collected would otherwise hit the old
+    entry)."""
+    objects = _model_objects()
+    key = (spec, tuple((name, k, id(v)) for name, k, v in objects[:-1]) + (id(objects[-1]),))
+    if key not in _TRACED:
+        _TRACED[key] = (_outside_traces(lambda: str(traced(spec))), objects)
+    return _TRACED[key][0]
+
+
+def _names(prefix, shape):
+    out = np.empty(shape, dtype=object)
+    for k, i in enumerate(np.ndindex(shape)):
+        out[i] = f"{prefix}{k}"
+    return out
+
+
+_HELPERS = '''
+
+@njit(inline="always")
+def _fmax(a, b):
+    return a if (a > b or a != a) else b
+
+
+@njit(inline="always")
+def _fmin(a, b):
+    return a if (a < b or a != a) else b
+
+'''
+
+
+def step_source(spec: Spec) -> str:
+    """The numba source of the kernel `step(Y, C, [dC,] it, Yo, nblk)` of `spec`."""
+    lay = spec.layout
+    jaxpr = traced(spec)
+    em = Emitter()
+    ns = spec.state_rows
+    y_names = _names("y", (N_ROWS_STATE,))
+    inputs = [y_names]
+    state_in = list(y_names)
+    if spec.m:
+        v_names = _names("t", (N_ROWS_STATE, spec.m))
+        inputs.append(v_names)
+        state_in += list(v_names.ravel())  # row 36 + i * m + j
+    const_inputs = [_names(f"c{k}_", s) for k, s in enumerate(lay.shapes)]
+    if spec.const_tangents:
+        const_inputs += [_names(f"d{k}_", s) for k, s in enumerate(lay.shapes)]
+    inputs += const_inputs
+    outs = em.run(jaxpr, inputs)
+    out_names = list(outs[0].ravel()) + (list(outs[1].ravel()) if spec.m else [])
+    assert len(out_names) == ns
+    body = em.live_lines(out_names)
+    used = em.inputs_used([n for x in const_inputs for n in x.ravel()], out_names)
+    nc = lay.rows
+    nrow = nc - 1
+    args = "Y, C, dC, it, K, Yo, nblk" if spec.const_tangents else "Y, C, it, K, Yo, nblk"
+    L = [
+        "@njit(cache=True, boundscheck=False, error_model='numpy', fastmath={'contract'})",
+        f"def step({args}):",
+        f"    Z = np.empty({ns * W}, DTYPE)",
+        "    for blk in range(nblk):",
+        f"        yb = blk * {ns * W}",
+        f"        cb = blk * {nc * W}",
+        # a block whose lanes have all taken their steps is copied, not computed
+        f"        n_blk = C[cb + {nrow * W}]",
+        f"        for l in range(1, {W}):",
+        f"            n_blk = max(n_blk, C[cb + {nrow * W} + l])",
+        # The block takes its K steps before the next block: its state and constants stay
+        # in the L1 cache between steps. Each step reads a copy of the block (Z) and
+        # writes the output, so that the loop over the W lanes (contiguous rows) reads
+        # and writes different arrays and vectorises.
+        f"        for j in range({ns * W}):",
+        "            Yo[yb + j] = Y[yb + j]",
+        "        for _s in range(K):",
+        "            _it = it + _s",
+        "            if _it >= n_blk:",  # every lane of the block has taken its steps
+        "                break",
+        f"            for j in range({ns * W}):",
+        "                Z[j] = Yo[yb + j]",
+        f"            for l in range({W}):",
+    ]
+    inner = [f"active = _it < C[cb + {nrow * W} + l]"]
+    inner += [f"{name} = Z[{r * W} + l]" for r, name in enumerate(state_in)]
+    for buf, prefix in (("C", "c"), ("dC", "d")) if spec.const_tangents else (("C", "c"),):
+        for k, (o, s) in enumerate(zip(lay.offsets, lay.shapes)):
+            for e in range(math.prod(s)):
+                name = f"{prefix}{k}_{e}"
+                if name in used:
+                    inner.append(f"{name} = {buf}[cb + {(o + e) * W} + l]")
+    inner += body
+    inner += [f"Yo[yb + {r * W} + l] = {o} if active else {i}" for r, (o, i) in enumerate(zip(out_names, state_in))]
+    head = [
+        f'"""Generated by gearjax._kernel from the jaxpr of the model step: {spec.tag}, {lay.dtype}. Do not edit."""',
+        "import numpy as np",
+        "from llvmlite import ir",
+        "from numba import carray, cfunc, njit, types",
+        "from numba.core import cgutils",
+        "from numba.extending import intrinsic",
+        "",
+        f"W = {W}",
+        f"DTYPE = np.{lay.dtype}",
+        f"ONE = np.{lay.dtype}(1.0)",
+        *[f"{k} = {v}" for k, v in em.constants.items()],
+    ]
+    return "\n".join(head) + _HELPERS + "\n".join(L + ["                " + line for line in inner]) + "\n"
+
+
+def module_source(spec: Spec) -> str:
+    """The whole generated module: the step, then the checked FFI handler."""
+    return step_source(spec) + "\n" + _ffi.handler_source(spec.buffer_rows, spec.layout.dtype, W)
