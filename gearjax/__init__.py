@@ -127,20 +127,8 @@ from ._sweep import ranges as ranges
 from ._sweep import read_analysis as read_analysis
 from ._sweep import resume as resume
 from ._sweep import sweep as sweep
+from ._version import __version__ as __version__  # noqa: E402
 from .errors import DamagedFile as DamagedFile  # noqa: E402
 from .errors import NotAGearjaxFile as NotAGearjaxFile
 from .errors import WriteFailed as WriteFailed
 from .errors import WriterRunning as WriterRunning
-
-
-def _version() -> str:
-    from importlib.metadata import PackageNotFoundError, version
-
-    try:
-        return version("gearjax")
-    except PackageNotFoundError:  # running from a source tree that is not installed
-        return "0+unknown"
-
-
-__version__: str = _version()
-"""The installed package's version (from its metadata)."""

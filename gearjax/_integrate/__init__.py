@@ -30,7 +30,6 @@ from ._lanes import pad_lanes as pad_lanes
 from ._period_map import map_periods as map_periods
 from ._period_map import period_map as period_map
 from ._period_map import period_steps as period_steps
-from ._period_map import step_plan as step_plan
 from ._period_map import tangent_period as tangent_period
 from ._section import poincare_batch as poincare_batch
 from ._section import poincare_point as poincare_point
@@ -40,6 +39,7 @@ from ._settings import check_count as check_count
 from ._settings import check_state as check_state
 from ._settings import kernel_layout as kernel_layout
 from ._settings import resolve_kernel as resolve_kernel
+from ._settings import step_plan as step_plan
 from ._settings import with_model as with_model
 from ._simulate import Orbit as Orbit
 from ._simulate import simulate as simulate

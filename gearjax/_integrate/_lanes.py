@@ -11,6 +11,7 @@ import jax.numpy as jnp
 
 from .. import _kernel
 from .._model import GearParams, waveform_coefficients
+from ._settings import step_plan
 from ._solvers import phase_state
 
 
@@ -49,8 +50,6 @@ class FusedBatch(NamedTuple):
 def fused_batch(p: GearParams, lanes: int, settings, tau0) -> FusedBatch:
     """`p` (leaves of shape `(lanes, ...)`, in the state's dtype) packed for the fused
     kernels with the step rule of `settings` (`settings.steps(omega)` steps per period)."""
-    from ._period_map import step_plan
-
     padded = -(-lanes // _kernel.W) * _kernel.W
     p = pad_lanes(p, padded)
     n, nmax, h, t0 = step_plan(p, settings, tau0)

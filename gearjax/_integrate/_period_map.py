@@ -13,7 +13,7 @@ from jaxtyping import Array, Float, Int
 from .. import _kernel
 from .._model import N_STATE, GearParams, _cast, hold_state, vector_field, waveform_coefficients
 from ._lanes import fused_batch
-from ._settings import TANGENT_GROUP, SolverSettings, resolve_kernel
+from ._settings import TANGENT_GROUP, SolverSettings, resolve_kernel, step_plan
 from ._solvers import GearRK4, phase_state
 
 _TERM = diffrax.ODETerm(vector_field)
@@ -56,13 +56,6 @@ def period_steps(p: GearParams, y, t0, h, n, nmax, model="full", *, dense: bool 
     if dense:
         raise ValueError("dense output needs a static step count")
     return jax.lax.fori_loop(0, nmax, lambda i, c: step(i, *c), (y, state))[0]
-
-
-def step_plan(p, settings, tau0):
-    """Each lane's steps per period `n`, their largest, the step `h` and the start time."""
-    n = settings.steps(p.omega)
-    h = (2 * jnp.pi / p.omega) / n.astype(p.omega.dtype)
-    return n, jnp.max(n), h, jnp.asarray(tau0, p.omega.dtype)
 
 
 def tangent_period(

@@ -11,8 +11,8 @@ from jaxtyping import Array, Float
 from .. import _kernel
 from .._model import N_STATE, GearParams, _cast, hold_state
 from ._lanes import fused_batch
-from ._period_map import period_steps, step_plan
-from ._settings import SolverSettings, resolve_kernel
+from ._period_map import period_steps
+from ._settings import SolverSettings, resolve_kernel, step_plan
 from ._status import STATUS_OK, update_status
 
 

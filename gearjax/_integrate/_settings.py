@@ -214,3 +214,10 @@ def check_state(y0, name="y0") -> np.ndarray:
     if not np.all(np.isfinite(arr)):
         raise ValueError(f"{name} must be finite (it holds NaN or inf)")
     return arr
+
+
+def step_plan(p, settings, tau0):
+    """Each lane's steps per period `n`, their largest, the step `h` and the start time."""
+    n = settings.steps(p.omega)
+    h = (2 * jnp.pi / p.omega) / n.astype(p.omega.dtype)
+    return n, jnp.max(n), h, jnp.asarray(tau0, p.omega.dtype)

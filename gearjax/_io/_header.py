@@ -26,7 +26,7 @@ def versions() -> dict[str, str]:
     import diffrax
     import jax
 
-    from .. import __version__
+    from .._version import __version__
 
     return {
         "gearjax": __version__,
