@@ -6,8 +6,8 @@ import math
 import h5py
 import numpy as np
 import pytest
+from helpers import run_cli as run
 from numpy.testing import assert_allclose
-from test_cli import run
 
 import gearjax
 from gearjax._design import design_sweep
@@ -121,7 +121,7 @@ def test_cli_toml_design_harmonics_and_model(tmp_path):
                    '[vary]\nomega = "1.0,2.0"\n[design]\ntorque = 27.0\n')
     r = run("sweep", "--config", str(cfg), "-q", "--no-png", cwd=tmp_path)
     assert r.returncode == 0, r.stderr
-    data = gearjax._io._core.read_sweep(tmp_path / "c.h5")
+    data = gearjax._io.read_sweep(tmp_path / "c.h5")
     assert data["settings"].model == "torsional"
     assert_allclose(float(data["base_params"]["F_M"]), fm(27.0), rtol=1e-12)
     _, amps, _ = gearjax.mesh_stiffness_harmonics(1.672, 8)
@@ -143,7 +143,7 @@ def test_cli_presets_run(tmp_path):
     r = run("orbit", "--preset", "fig16", "--transient", "3", "--periods", "4", "-o", str(tmp_path / "o.h5"))
     assert r.returncode == 0, r.stderr
     assert "period-" in r.stdout or "not periodic" in r.stdout
-    orbit = gearjax._io._core.read_orbit(tmp_path / "o.h5")
+    orbit = gearjax._io.read_orbit(tmp_path / "o.h5")
     assert float(orbit["params"].K1) == 0.0
     assert_allclose(float(orbit["params"].omega), 0.13463, rtol=4e-5)
     r = run("orbit", "--preset", "fig15")
