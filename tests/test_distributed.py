@@ -15,6 +15,7 @@ def single(tmp_path_factory):
     return gearjax.sweep(GearParams(), {"omega": OMEGAS}, devices=1, **KW)
 
 
+@pytest.mark.slow  # a Dask LocalCluster of two worker processes (30 s)
 def test_dask_local_cluster_equals_single_process(single, tmp_path):
     distributed = pytest.importorskip("distributed")
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as c:

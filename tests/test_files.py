@@ -112,6 +112,7 @@ def test_structure_is_fixed_at_creation(ref, tmp_path):
     assert not (tmp_path / "x.h5.lock").exists()
 
 
+@pytest.mark.slow  # a killed writer at each write of a commit: 3 processes (35 s)
 def test_kill_at_every_write_of_a_commit_then_resume_is_identical(ref, tmp_path):
     """SIGKILL at each raw write of the second chunk's commit (the write itself torn in
     half), then `resume`: identical to the uninterrupted run each time."""
@@ -249,6 +250,7 @@ def tmpfs(tmp_path):
         subprocess.run(["umount", str(d)], capture_output=True)
 
 
+@pytest.mark.slow  # a tmpfs filled up mid-run, in subprocesses (32 s)
 def test_full_disk(ref, tmp_path, tmpfs):
     """On a real small tmpfs: a file that does not fit is refused before work; a run
     whose disk fills up after its file was created still completes (every byte was
@@ -285,6 +287,7 @@ def test_read_only_directory(tmpfs):
     assert list(ro.iterdir()) == []
 
 
+@pytest.mark.slow  # six CLI processes around a held lock (53 s)
 def test_second_writer_is_refused_and_readers_do_not_stop_a_writer(ref, tmp_path):
     out = tmp_path / "w.h5"
     r = cli("sweep", *ARGS, "-o", out, env={"GEARJAX_FAULT_KILL_AFTER_CHUNKS": "1"})

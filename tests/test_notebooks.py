@@ -3,7 +3,11 @@ from pathlib import Path
 import pytest
 
 NOTEBOOKS = sorted((Path(__file__).parent.parent / "notebooks").glob("*.ipynb"))
-SLOW = {"optimization.ipynb"}  # an optimisation run: minutes
+SLOW = {
+    "optimization.ipynb",  # an optimisation run: minutes
+    "paper_figures.ipynb",  # ten reduced sweeps of the paper's studies (90 s)
+    "explore.ipynb",  # a sweep, an orbit and a gradient through 150 periods, in a kernel of its own (40 s)
+}
 
 
 @pytest.mark.parametrize("path", [pytest.param(p, marks=pytest.mark.slow) if p.name in SLOW else p for p in NOTEBOOKS],

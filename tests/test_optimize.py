@@ -54,6 +54,7 @@ def test_poincare_samples_are_the_sweep_map():
     assert_allclose(got, orbit.poincare[2:], rtol=0, atol=1e-10)
 
 
+@pytest.mark.slow  # compiles the reverse pass and 40 forward solves (37 s)
 def test_poincare_samples_gradient_matches_finite_differences():
     w = np.random.default_rng(0).standard_normal((3, 34))
 

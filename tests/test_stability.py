@@ -151,6 +151,7 @@ def test_period_one_lyapunov_equals_log_multiplier_over_period(period_one):
     assert_allclose(lam, [expected, expected], rtol=2e-2)
 
 
+@pytest.mark.slow  # three compiles of the shooting solver (48 s)
 def test_orbit_vmap_equals_loop_and_jit_equals_eager():
     p = gearjax.GearParams(omega=np.array([2.2, 2.6]))
     y0 = gearjax.settle(p, n_periods=200)
