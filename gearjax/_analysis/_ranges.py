@@ -3,14 +3,13 @@
 
 from __future__ import annotations
 
-from typing import NamedTuple
-
+import equinox as eqx
 import numpy as np
 
 from ._classify import MOTION_NAMES, NOT_SETTLED, PERIODIC, motion_label
 
 
-class Transition(NamedTuple):
+class Transition(eqx.Module):
     """A change of motion between two neighbouring points of a 1-D sweep.
 
     - `value`: where it happens, refined to `resolution` when a periodic orbit loses
@@ -34,7 +33,7 @@ class Transition(NamedTuple):
     multiplier: complex
 
 
-class StableRange(NamedTuple):
+class StableRange(eqx.Module):
     """An interval `(lo, hi)` of a 1-D sweep where the motion is of the chosen class
     (and, for periodic classes, its orbit stable); each end is a [`Transition`][] or
     `None` at the ends of the sweep."""

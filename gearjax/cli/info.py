@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 
+from .. import _results
 from .._model import DESCRIPTIONS, REFERENCE
 from ._args import read_file
 from ._text import status_name
@@ -77,7 +78,9 @@ def _orbit(s: dict, attr) -> None:
           f"status {status_name(status) if status in range(-1, 5) else '?'}")
 
 
-_BODIES = {"sweep": _sweep, "boundary": _boundary, "optimize": _optimize, "orbit": _orbit}
+# `gearjax info` dispatches on the registry of file kinds: each kind's text is its "info" hook.
+for _kind, _text in {"sweep": _sweep, "boundary": _boundary, "optimize": _optimize, "orbit": _orbit}.items():
+    _results.add_hook(_kind, "info", _text)
 
 
 def execute(args) -> int:
@@ -89,5 +92,5 @@ def execute(args) -> int:
         return s["attrs"].get(key, default)
 
     _header(args.file, s, attr)
-    _BODIES.get(s["kind"], _orbit)(s, attr)
+    (_results.hook(s["kind"], "info") or _orbit)(s, attr)
     return 0

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from .. import _results
 from .._model import STATE_LABELS
 from ._args import png_path, positive_int, read_file
 from ._errors import CLIError
@@ -78,7 +79,9 @@ def _orbit(args, quantities):
                              component=comp, shown_periods=args.shown_periods)
 
 
-_FIGURES = {"sweep": _sweep, "boundary": _boundary, "optimize": _optimize, "orbit": _orbit}
+# `gearjax plot` dispatches on the registry of file kinds: each kind's figure is its "plot" hook.
+for _kind, _figure in {"sweep": _sweep, "boundary": _boundary, "optimize": _optimize, "orbit": _orbit}.items():
+    _results.add_hook(_kind, "plot", _figure)
 
 
 def execute(args) -> int:
@@ -90,7 +93,7 @@ def execute(args) -> int:
     for q in quantities or ():
         if q != "lam" and q not in STATE_LABELS:
             raise CLIError(f"unknown quantity {q!r}; known: lam, {', '.join(STATE_LABELS)}")
-    fig = _FIGURES.get(kind, _orbit)(args, quantities)
+    fig = (_results.hook(kind, "plot") or _orbit)(args, quantities)
     plot.save(fig, out)
     print(f"wrote {out}")
     return 0
