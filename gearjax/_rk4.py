@@ -1,7 +1,7 @@
 """The classical fourth-order Runge-Kutta step, written once.
 
 Every integrator of gearjax takes its RK4 step from here: the diffrax solvers
-`gearjax.RK4` and `gearjax.GearRK4`, the batched period loops of `gearjax._solve`, and
+`gearjax.RK4` and `gearjax.GearRK4`, the batched period loops of `gearjax._integrate` (`period_steps`), and
 the fused CPU kernel, which `gearjax._kernel` generates from the jaxpr of
 [`phase_step`][] (so the kernel's arithmetic is this module's, in this order).
 """

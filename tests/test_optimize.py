@@ -1,4 +1,4 @@
-"""Reverse-mode gradients, the stability margin and stable ranges (gearjax._optimize).
+"""Reverse-mode gradients, the stability margin and stable ranges (gearjax._search).
 
 Gradients are checked against central finite differences of the same discrete map;
 the margin against `periodic_orbit`'s multipliers (an independent code path: the

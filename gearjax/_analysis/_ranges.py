@@ -3,13 +3,14 @@
 
 from __future__ import annotations
 
-import equinox as eqx
+from typing import NamedTuple
+
 import numpy as np
 
 from ._classify import MOTION_NAMES, NOT_SETTLED, PERIODIC, motion_label
 
 
-class Transition(eqx.Module):
+class Transition(NamedTuple):
     """A change of motion between two neighbouring points of a 1-D sweep.
 
     - `value`: where it happens, refined to `resolution` when a periodic orbit loses
@@ -33,7 +34,7 @@ class Transition(eqx.Module):
     multiplier: complex
 
 
-class StableRange(eqx.Module):
+class StableRange(NamedTuple):
     """An interval `(lo, hi)` of a 1-D sweep where the motion is of the chosen class
     (and, for periodic classes, its orbit stable); each end is a [`Transition`][] or
     `None` at the ends of the sweep."""

@@ -9,6 +9,7 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 import lineax as lx
+import numpy as np
 import optimistix as optx
 from jaxtyping import Array, Bool, Float, Int
 
@@ -32,6 +33,16 @@ class ShootingSolution(eqx.Module):
     num_steps: Int[Array, ""]
 
 
+
+def _as_float(v):
+    """NumPy scalars as Python floats (static fields must not hold arrays); others as given,
+    for `__check_init__` to judge."""
+    return float(v) if isinstance(v, np.integer | np.floating) else v
+
+
+def _as_int(v):
+    return int(v) if isinstance(v, np.integer) else v
+
 class Shooting(eqx.Module):
     """Shooting for a periodic orbit: the root of $P^n(y) - y$ by `optimistix`.
 
@@ -49,9 +60,9 @@ class Shooting(eqx.Module):
     - `chord`: the chord method instead of Newton's.
     """
 
-    rtol: float = eqx.field(static=True, default=1e-10)
-    atol: float = eqx.field(static=True, default=1e-11)
-    max_steps: int = eqx.field(static=True, default=40)
+    rtol: float = eqx.field(static=True, default=1e-10, converter=_as_float)
+    atol: float = eqx.field(static=True, default=1e-11, converter=_as_float)
+    max_steps: int = eqx.field(static=True, default=40, converter=_as_int)
     chord: bool = eqx.field(static=True, default=False)
 
     def __check_init__(self):
@@ -59,8 +70,9 @@ class Shooting(eqx.Module):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int | float) or not v > 0:
                 raise ValueError(f"Shooting.{name} must be a positive number, got {v!r}")
-        if isinstance(self.max_steps, bool) or not isinstance(self.max_steps, int) or self.max_steps < 1:
-            raise ValueError(f"Shooting.max_steps must be an integer >= 1, got {self.max_steps!r}")
+        n = self.max_steps
+        if isinstance(n, bool) or not isinstance(n, int) or n < 1:
+            raise ValueError(f"Shooting.max_steps must be an integer >= 1, got {n!r}")
 
     @property
     def root_finder(self) -> optx.AbstractRootFinder:

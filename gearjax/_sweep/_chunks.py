@@ -1,6 +1,6 @@
 """Parameter sweeps: grids and samples of points, chunking, vmap, devices.
 
-Pure JAX and NumPy; storage and progress reach it as callbacks (see `gearjax._run`).
+Pure JAX and NumPy; storage and progress reach it as callbacks (see `gearjax._sweep._run`).
 """
 
 from __future__ import annotations

@@ -4,6 +4,7 @@
 
 from __future__ import annotations
 
+import collections.abc
 import dataclasses
 from collections.abc import Mapping
 
@@ -79,15 +80,33 @@ class SweepResult(eqx.Module):
 
 
 class _Keyed(eqx.Module):
-    """Indexing by the keys of the dicts these results replaced (`result["motion"]`)."""
+    """A read-only mapping with the keys of the dicts these results replaced
+    (`result["motion"]`, `"motion" in result`, `result.get(...)`, `dict(result.items())`;
+    not `.values()`, a field of [`RangesResult`][]); the fields are the typed way in."""
 
     def __getitem__(self, key: str):
-        if key not in self.keys():
+        items = self._items()
+        if key not in items:
             raise KeyError(key)
-        return self._items()[key]
+        return items[key]
+
+    def __iter__(self):
+        return iter(self._items())
+
+    def __len__(self) -> int:
+        return len(self._items())
+
+    def __contains__(self, key) -> bool:
+        return key in self._items()
+
+    def get(self, key, default=None):
+        return self._items().get(key, default)
 
     def keys(self):
         return self._items().keys()
+
+    def items(self):
+        return self._items().items()
 
     def _items(self) -> dict:
         raise NotImplementedError
@@ -188,3 +207,6 @@ class RangesResult(_Keyed):
 
     def _items(self) -> dict:
         return self.to_json()
+
+
+collections.abc.Mapping.register(_Keyed)  # read-only mappings, like the dicts they replaced

@@ -59,6 +59,10 @@ def check_labels(labels: Mapping | None, n_points: int) -> dict | None:
     return out
 
 
+def _seed(v):
+    return None if v is None else int(v)
+
+
 class SweepSpec(eqx.Module):
     """What a sweep runs: the base point, what varies and how, the sizes and settings.
 
@@ -93,7 +97,7 @@ class SweepSpec(eqx.Module):
     n_record: int = eqx.field(converter=int)
     grid_shape: tuple = eqx.field(converter=_shape)
     mode: str = "grid"
-    seed: int = eqx.field(default=0, converter=int)
+    seed: int | None = eqx.field(default=0, converter=_seed)
     n_ic: int = eqx.field(default=1, converter=int)
     single: bool = eqx.field(default=True, converter=bool)
     continuation: bool = eqx.field(default=False, converter=bool)
