@@ -212,3 +212,14 @@ def test_chaotic_point_exponent_agrees_with_separation_of_two_trajectories():
         k = np.flatnonzero((d > 1e-8) & (d < 1e-3))
         rates.append(np.polyfit(T * (k + 1), np.log(d[k]), 1)[0])
     assert_allclose(np.median(rates), lam, rtol=0.35)
+
+
+def test_shooting_options_are_checked_and_take_numpy_scalars():
+    from gearjax._orbits import Shooting
+
+    s = Shooting(rtol=np.float32(1e-8), atol=np.float64(1e-9), max_steps=np.int64(12))
+    assert (type(s.rtol), type(s.atol), type(s.max_steps)) == (float, float, int) and s.max_steps == 12
+    for bad, fragment in [(dict(rtol=0.0), "rtol must be a positive"), (dict(atol="1e-9"), "atol must be"),
+                          (dict(max_steps=True), "max_steps must be an integer"), (dict(max_steps=0), ">= 1")]:
+        with pytest.raises(ValueError, match=fragment):
+            Shooting(**bad)

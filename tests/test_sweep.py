@@ -326,6 +326,11 @@ def test_old_file_loads_resumes_analyses_and_plots(tmp_path):
     table = gearjax.ranges(part)
     assert isinstance(table, gearjax.RangesResult) and table["name"] == "omega"
     assert table.to_json()["values"] == sorted(old.values["omega"].tolist())
+    # Read-only mappings with the old dicts' keys, as the code written against them expects.
+    assert "ranges" in table and "nope" not in table and table.get("nope", 1) == 1
+    assert dict(table.items()) == table.to_json() and sorted(table) == sorted(table.keys())
+    assert "motion" in analysis and len(analysis) == len(list(analysis.keys()))
+    assert all(isinstance(t, tuple) for t in (*table.ranges, *table.transitions))  # NamedTuples, as before
     for data in (gearjax.load(part), gearjax._io.read_sweep(part)):
         gplot.save(gplot.sweep_figure(data, analysis=analysis), tmp_path / "a.png")
         gplot.save(gplot.sweep_figure(data, overlay=[old]), tmp_path / "b.png")
