@@ -94,7 +94,7 @@ def parse_shard(text):
 
 
 def _resume(args):
-    """Finish the interrupted sweep file -o: `(result, out, png, partial)`."""
+    """Finish the interrupted sweep file -o: `(result, out, png, partial, seconds of the run)`."""
     import numpy as np
 
     from .. import _io
@@ -113,16 +113,19 @@ def _resume(args):
     if bad and not args.quiet:
         print(f"gearjax sweep: note: chunk(s) {', '.join(map(str, bad))} of {out} do not match their "
               "checksums: they are redone", file=sys.stderr)
+    t = time.perf_counter()
     try:
         result = resume(out, progress=None if not args.quiet else False, devices=args.devices,
                         keep_in_memory=False, scheduler=args.scheduler, command_line=args.command_line)
     except (ValueError, TypeError) as e:
         raise CLIError(one_line(e)) from None
-    return result, out, png, bool(np.any(np.asarray(result.status) == STATUS_NOT_RUN))
+    partial = bool(np.any(np.asarray(result.status) == STATUS_NOT_RUN))
+    return result, out, png, partial, time.perf_counter() - t
 
 
 def _run(args):
-    """A new sweep from the request of the flags, config and preset: `(result, out, png, partial)`."""
+    """A new sweep from the request of the flags, config and preset: `(result, out, png, partial,
+    seconds of the run)`."""
     from .._sweep import initial_conditions, sweep
 
     req = sweep_request(args)
@@ -131,6 +134,7 @@ def _run(args):
     png = png_path(args.png) if args.png else None
     shard = parse_shard(args.shard)
     y0 = initial_conditions(req["params"], int(req["ics"]), int(req["seed"]))
+    t = time.perf_counter()
     try:
         result = sweep(
             req["params"], req["vary"], n_transient=int(req["transient"]), n_record=int(req["record"]),
@@ -143,7 +147,7 @@ def _run(args):
         )  # fmt: skip
     except (ValueError, TypeError) as e:
         raise CLIError(one_line(e)) from None
-    return result, out, png, shard is not None
+    return result, out, png, shard is not None, time.perf_counter() - t
 
 
 def _figure(out, png, args, analysis) -> int:
@@ -181,9 +185,8 @@ def _summary(result, status, elapsed: float) -> str:
 def execute(args) -> int:
     import numpy as np
 
-    t = time.perf_counter()
-    result, out, png, partial = _resume(args) if args.resume else _run(args)
-    elapsed = time.perf_counter() - t
+    # The summary's time is the run's alone, as before: not the request, nor resume's checksum pass.
+    result, out, png, partial, elapsed = _resume(args) if args.resume else _run(args)
     status = np.asarray(result.status)
     if png is None and not args.no_png and not partial:
         png = out.with_suffix(".png")
