@@ -15,6 +15,10 @@ What importing gearjax changes in JAX:
   kept as it is, and the user's other flags are kept too; `GEARJAX_HOST_DEVICES=0`
   turns this off (JAX's default: one CPU device). The flag has no effect if JAX's
   CPU backend started before gearjax was imported.
+- the compilation cache: it switches on JAX's persistent compilation cache in
+  `$GEARJAX_CACHE_DIR/jax` (default `~/.cache/gearjax/jax`), unless one is set already
+  (`JAX_COMPILATION_CACHE_DIR`); `GEARJAX_NO_CACHE=1` leaves it off. A new process then
+  loads the programs an earlier one compiled.
 """
 
 import os as _os
@@ -41,6 +45,10 @@ _host_device_flags()
 import jax as _jax  # noqa: E402
 
 _jax.config.update("jax_enable_x64", True)
+
+from ._cache import enable_compilation_cache as _enable_compilation_cache  # noqa: E402
+
+_enable_compilation_cache()
 
 from ._analysis import MOTION_NAMES as MOTION_NAMES  # noqa: E402
 from ._analysis import AnalysisOptions as AnalysisOptions

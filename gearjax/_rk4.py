@@ -61,3 +61,27 @@ def phase_step(f: Callable, y, h, c, s, ch, sh):
     ce, se = cm * ch - sm * sh, sm * ch + cm * sh
     y1 = step(lambda y, a: f(y, *a), y, h, (s, c), (sm, cm), (se, ce))
     return y1, ce, se
+
+
+def rolled_phase_step(f: Callable, y, h, c, s, ch, sh):
+    """[`phase_step`][] with its four stages as one loop (`lax.scan`) over one
+    evaluation of `f`: the same step (to rounding: the weights are summed stage by
+    stage), with a quarter of the program, which is what compilation time and the
+    size of derivative programs follow."""
+    cm, sm = c * ch - s * sh, s * ch + c * sh
+    ce, se = cm * ch - sm * sh, sm * ch + cm * sh
+    half = 0.5 * h
+    zero = jax.numpy.zeros_like(h)
+    nodes = jax.numpy.stack([zero, half, half, h])  # y + nodes[i] * k_{i-1}
+    weights = jax.numpy.stack([h / 6.0, h / 3.0, h / 3.0, h / 6.0])
+    sins, coss = jax.numpy.stack([s, sm, sm, se]), jax.numpy.stack([c, cm, cm, ce])
+
+    def stage(carry, x):
+        k, acc = carry
+        a, b, si, co = x
+        k = f(y + a * k, si, co)
+        return (k, acc + b * k), None
+
+    zeros = jax.numpy.zeros_like(y)
+    (_, acc), _ = jax.lax.scan(stage, (zeros, zeros), (nodes, weights, sins, coss))
+    return y + acc, ce, se

@@ -398,7 +398,7 @@ def test_optimize_command_over_si_fields(tmp_path, capsys):
 
     cfg = tmp_path / "opt.toml"
     cfg.write_text(
-        'set = { eps = 0.05, omega = 1.3 }\nobjective = "mesh_force_rms"\nstarts = 2\nsteps = 2\n'
+        'set = { eps = 0.05, omega = 1.8 }\nobjective = "mesh_force_rms"\nstarts = 2\nsteps = 2\n'
         "learning_rate = 0.05\nverify = 1\nsteps_per_period = 64\nmax_step = 0.2\n"
         "[vary]\nxi = [0.05, 0.3]\nbearing_stiffness = [2e9, 7e9]\n"
     )
@@ -415,9 +415,12 @@ def test_optimize_command_over_si_fields(tmp_path, capsys):
     best = r.params()
     for f in ("xi", "Kbxy", "Kt1", "Kt2"):
         assert_allclose(float(getattr(best, f)), float(getattr(ref, f)), rtol=1e-12)
+    # At omega = 1.8 every design of the box has a stable period-1 orbit, which the
+    # independent solve, started from the settled motion, finds (at omega = 1.3 the best
+    # designs' orbits are unstable and only the optimiser's continued start reaches them).
     m = gearjax.orbit_measures(best, settings=S, n_steps=N)
-    if np.isfinite(r.objective[0]):
-        assert_allclose(float(m.mesh_force_rms), r.objective[0], rtol=1e-6)
+    assert np.isfinite(r.objective[0])
+    assert_allclose(float(m.mesh_force_rms), r.objective[0], rtol=1e-6)
     assert r.before["motion"] and r.after["motion"] and r.before["ys"].shape[1] == 34
     assert r.verified[0] == r.after["motion"]
     assert main(["optimize", "--config", str(cfg), "-o", str(out)]) == 2  # exists

@@ -3,12 +3,14 @@
 
 from __future__ import annotations
 
+import functools
+
 import jax
 import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
-from .. import _kernel
+from .. import _kernel, _model
 from .._model import N_STATE, GearParams, _cast, hold_state
 from ._lanes import fused_batch
 from ._period_map import period_steps
@@ -35,7 +37,19 @@ def poincare_batch(
     the fused kernel (see [`resolve_kernel`][]; the default on a CPU) the steps run in
     [`FusedGearRK4`][]'s compiled kernel; otherwise in pure JAX ([`GearRK4`][]).
     """
-    if resolve_kernel(settings, params, y0.dtype) == "fused":
+    fused = resolve_kernel(settings, params, y0.dtype) == "fused"
+    components = None if components is None else tuple(int(c) for c in components)
+    return _poincare_batch(fused, _model.phase_vector_field, params, y0, n_transient, n_record, settings, components,
+                           tau0)  # fmt: skip
+
+
+@functools.partial(jax.jit, static_argnums=(0, 1, 4, 5, 6, 7, 8))
+def _poincare_batch(fused, model_fn, params, y0, n_transient, n_record, settings, components, tau0):
+    # One compiled program per sizes and settings, whatever the parameter values (and
+    # inlined where a caller's own program calls it); `model_fn`, the model's function,
+    # is a key only, so that a changed model (a patched `_model`) is traced anew.
+    del model_fn
+    if fused:
         return _poincare_batch_fused(params, y0, n_transient, n_record, settings, components, tau0)
     p = _cast(params, y0.dtype)
     n, nmax, h, t0 = step_plan(p, settings, tau0)

@@ -4,6 +4,7 @@ one place that decides which step a batch runs."""
 from __future__ import annotations
 
 import dataclasses
+import functools
 import warnings
 
 import equinox as eqx
@@ -157,11 +158,24 @@ class SolverSettings(eqx.Module):
 TANGENT_GROUP = 1
 
 
+def _with_waveform(p):
+    return p, waveform_coefficients(p)
+
+
 def kernel_layout(params: GearParams, dtype) -> _kernel.Layout:
+    """The packed constants' layout for a batch of `params` (it depends on the shapes of
+    the leaves beyond the batch axes only, and is worked out once per shape)."""
     p = params.broadcast(params.batch_shape)
     nb = len(p.batch_shape)
-    shapes = jax.eval_shape(lambda p: (p, waveform_coefficients(p)), p)
-    leaves = jax.tree.map(lambda a: np.zeros((1,) + a.shape[nb:], dtype), shapes)
+    leaves, tree = jax.tree.flatten(p)
+    return _layout_of(tree, tuple(np.shape(a)[nb:] for a in leaves), jnp.dtype(dtype))
+
+
+@functools.lru_cache(maxsize=64)
+def _layout_of(tree, shapes, dtype) -> _kernel.Layout:
+    one = jax.tree.unflatten(tree, [np.zeros((1,) + s, dtype) for s in shapes])
+    out = jax.eval_shape(_with_waveform, one)
+    leaves = jax.tree.map(lambda a: np.zeros(a.shape, dtype), out)
     return _kernel.layout_for(*leaves, dtype)
 
 

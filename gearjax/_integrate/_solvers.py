@@ -4,10 +4,12 @@ step compiled into one CPU loop over a batch, `gearjax._kernel`)."""
 
 from __future__ import annotations
 
+import functools
 from typing import ClassVar
 
 import diffrax
 import equinox as eqx
+import jax
 import jax.numpy as jnp
 
 from .. import _kernel, _model, _rk4
@@ -120,9 +122,23 @@ def phase_state(p: GearParams, t0, h):
 
 def gear_rk4_step(p, wave, y, h, c, s, ch, sh, model="full"):
     """`gearjax._rk4.phase_step` over the model's `phase_vector_field` (looked up at
-    call time, so a changed model is the model stepped)."""
+    call time, so a changed model is the model stepped).
 
-    def f(y, sin_t, cos_t):
-        return _model.phase_vector_field(y, p, sin_t, cos_t, wave, model)
+    The step is one `jax.jit` function, called from every loop that steps the model:
+    JAX traces it once per input signature and reuses that jaxpr, and its derivative
+    and batched forms, wherever the step appears again (in Newton's iterations, the
+    monodromy, a gradient). Without it every loop re-traces the 375-operation vector
+    field four times over, and `vmap` of a loop re-batches it to a fixed point."""
+    return _jitted_step(_model.phase_vector_field, model)(p, wave, y, h, c, s, ch, sh)
 
-    return _rk4.phase_step(f, y, h, c, s, ch, sh)
+
+@functools.lru_cache(maxsize=32)
+def _jitted_step(vf, model):
+    # Keyed by the vector-field function, so that a patched model gets its own step.
+    def step(p, wave, y, h, c, s, ch, sh):
+        def f(y, sin_t, cos_t):
+            return vf(y, p, sin_t, cos_t, wave, model)
+
+        return _rk4.rolled_phase_step(f, y, h, c, s, ch, sh)
+
+    return jax.jit(step)

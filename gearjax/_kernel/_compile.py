@@ -13,6 +13,7 @@ from pathlib import Path
 import jax
 import jax.numpy as jnp
 
+from .._cache import cache_root
 from . import _ffi
 from ._emit import Unsupported
 from ._source import Spec, _outside_traces, module_source, traced_text
@@ -34,9 +35,7 @@ def available() -> bool:
 
 def _kernel_dir() -> Path:
     root = os.environ.get("GEARJAX_KERNEL_DIR")
-    if root is None:
-        root = Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "gearjax" / "kernels"
-    path = Path(root)
+    path = Path(root) if root else cache_root() / "kernels"
     try:
         path.mkdir(parents=True, exist_ok=True)
         probe = path / f".write-test-{os.getpid()}"

@@ -67,3 +67,14 @@ def flat(params: GearParams, dtype):
     size = int(np.prod(shape)) if shape else 1
     out = jax.tree.map(lambda a: a.reshape((size,) + a.shape[len(shape) :]), b)
     return _cast(out, dtype), shape
+
+
+def map_points(fn, *args):
+    """`jax.vmap(fn)(*args)` over the leading axis of `args`; for a batch of one, `fn`
+    of that point with the axis put back. `vmap` of a loop batches its body until the
+    batched carries settle, which for the integration loops inside a Newton solve costs
+    seconds of tracing; one point (the common call) needs none of it."""
+    if jax.tree.leaves(args)[0].shape[0] == 1:
+        out = fn(*jax.tree.map(lambda a: a[0], args))
+        return jax.tree.map(lambda a: a[None], out)
+    return jax.vmap(fn)(*args)

@@ -3,13 +3,12 @@
 from __future__ import annotations
 
 import equinox as eqx
-import jax
 import jax.numpy as jnp
 from jaxtyping import Array, Bool, Complex, Float, Int
 
 from .._integrate import SolverSettings, period_map
 from .._model import N_STATE, GearParams, default_state
-from ._inputs import check_params, check_period, check_settings, check_y0, flat
+from ._inputs import check_params, check_period, check_settings, check_y0, flat, map_points
 from ._multipliers import BIFURCATION_MEANING, bifurcation_type, sorted_eigenvalues
 from ._shooting import Shooting
 
@@ -30,7 +29,7 @@ def settle(params: GearParams, *, n_periods: int = 300, y0=None, settings: Solve
 
 @eqx.filter_jit
 def _settle_batch(flat, y, n_periods, settings):
-    return jax.vmap(lambda p, y: period_map(p, y, n_periods, settings))(flat, y)
+    return map_points(lambda p, y: period_map(p, y, n_periods, settings), flat, y)
 
 
 class PeriodicOrbit(eqx.Module):
@@ -113,7 +112,7 @@ def _orbits(flat, y0, period, settings, shooting):
         sol = shooting.solve(_PeriodMap(period, settings), y, p)
         return sol.value, sorted_eigenvalues(sol.monodromy), sol.monodromy, sol.ok, sol.residual
 
-    return jax.vmap(one)(flat, y0)
+    return map_points(one, flat, y0)
 
 
 def periodic_orbit(

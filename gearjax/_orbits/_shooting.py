@@ -101,10 +101,19 @@ class Shooting(eqx.Module):
                              max_steps=self.max_steps, throw=False,
                              adjoint=optx.ImplicitAdjoint(linear_solver=lx.LU()))  # fmt: skip
         y = sol.value
-        r = jnp.max(jnp.abs(residual(jax.lax.stop_gradient(y), jax.lax.stop_gradient(args))))
-        ok = (sol.result == optx.RESULTS.successful) & (r <= 1e3 * self.atol * (1.0 + jnp.max(jnp.abs(y))))
         m = None
         if monodromy:
-            m = jax.jacfwd(lambda y: fn(y, args))(y)
+            # The map's value comes with its Jacobian (one forward pass, one copy of the
+            # integration in the compiled program).
+            def with_value(y):
+                fy = fn(y, args)
+                return fy, fy
+
+            m, fy = jax.jacfwd(with_value, has_aux=True)(y)
+        else:
+            fy = fn(jax.lax.stop_gradient(y), jax.lax.stop_gradient(args))
+        r = jnp.max(jnp.abs(jax.lax.stop_gradient(fy) - jax.lax.stop_gradient(y)))
+        ok = (sol.result == optx.RESULTS.successful) & (r <= 1e3 * self.atol * (1.0 + jnp.max(jnp.abs(y))))
+        if monodromy:
             ok = ok & jnp.all(jnp.isfinite(m))
         return ShootingSolution(value=y, monodromy=m, ok=ok, residual=r, num_steps=sol.stats["num_steps"])

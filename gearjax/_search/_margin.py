@@ -12,6 +12,7 @@ from jaxtyping import Array, ArrayLike, Float
 from .._integrate import SolverSettings
 from .._model import N_STATE, GearParams, _cast
 from .._orbits import Shooting, check_params, check_period, critical_multiplier, settle
+from ._forward import jacobian_jvp
 from ._static import StaticMap, prepare
 
 DEFAULT_SHOOTING = Shooting()
@@ -62,6 +63,7 @@ def orbit_function(fn, params, period, y0, settings, n_steps, shooting: Shooting
 
 @eqx.filter_jit
 def _orbit_function_jit(fn, p, start, pmap, shooting):
+    @jacobian_jvp
     def one(p, y0):
         s = settled(p, y0, pmap, shooting)
         out = fn(p, s, pmap)

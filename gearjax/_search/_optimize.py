@@ -3,6 +3,7 @@ stability margin as a penalised constraint, over dimensionless or SI design fiel
 
 from __future__ import annotations
 
+import functools
 import math
 import time
 
@@ -148,6 +149,15 @@ def _loss_grad(loss, v, p, y0):
     return jnp.where(ok[:, None], g, 0.0), obj, margin, jnp.where(ok[:, None], y, y0), ok
 
 
+@functools.cache
+def _adam():
+    """Adam with its rate in its state: one optimiser object, so that its step compiles
+    once whatever the rate."""
+    import optax
+
+    return optax.inject_hyperparams(optax.adam)(learning_rate=0.02)
+
+
 @eqx.filter_jit
 def _adam_step(opt, g, state, u, ok):
     updates, new_state = opt.update(g, state, u)
@@ -206,7 +216,6 @@ def optimize(
 
     **Returns:** an [`OptimizeResult`][].
     """
-    import optax
 
     from .._design import DESIGN_UNITS
 
@@ -258,8 +267,9 @@ def optimize(
     batch = params.replace(**{f: np.array([space.values(x)[j] for x in x0]) for j, f in enumerate(space.fields)})
     y = jnp.asarray(settle(batch, settings=settings), dtype)
     loss = _Loss(space.fields, objective, float(min_margin), float(penalty), StaticMap(period, n))
-    opt = optax.adam(learning_rate)
+    opt = _adam()
     state = opt.init(u)
+    state.hyperparams["learning_rate"] = jnp.asarray(learning_rate, dtype)
     history = []
     evaluations = 0
     for it in range(steps + 1):

@@ -5,23 +5,11 @@ from __future__ import annotations
 
 import os
 import sys
-from pathlib import Path
 
-import jax
 import numpy as np
 
 from .. import _io
-
-
-def enable_compilation_cache() -> None:
-    if jax.config.jax_compilation_cache_dir is None and not os.environ.get("GEARJAX_NO_CACHE"):
-        cache = Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "gearjax" / "jax"
-        try:
-            cache.mkdir(parents=True, exist_ok=True)
-        except OSError:
-            return
-        jax.config.update("jax_compilation_cache_dir", str(cache))
-        jax.config.update("jax_persistent_cache_min_compile_time_secs", 1.0)
+from .._cache import enable_compilation_cache as enable_compilation_cache
 
 
 def progress_bar(total: int, enabled: bool | None, desc: str):

@@ -1,0 +1,177 @@
+"""Time to first result: every public entry point, cold and warm, in fresh processes.
+
+    python -m benchmarks.latency [--only NAME ...] [--no-docs] [--json PATH]
+
+For each entry point below, three numbers, each from a new Python process as a
+notebook user would see them:
+
+- **cold**: the first call with empty on-disk caches (a new `GEARJAX_CACHE_DIR`, so
+  neither JAX's compilation cache nor the fused kernels' numba cache hold anything);
+- **warm**: the first call in a second process that finds the caches the first left;
+- **again**: the same call once more in that process, with new parameter values (what
+  the call costs once compiled).
+
+The import is timed in every process (the `import gearjax` column is the warm
+process's). The work of each call is small (one orbit, 200 points, 50 periods): what
+is measured is the time before the first answer. Writes its table between the
+``<!-- latency -->`` markers of ``docs/performance.md`` and the raw numbers to
+``benchmarks/results/latency.json``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import re
+import subprocess
+import sys
+import tempfile
+import textwrap
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+
+SETUP = """
+import numpy as np
+import jax
+import gearjax as gj
+P = gj.GearParams(omega=2.4, eps=0.05)
+"""
+
+# name -> (label in the table, the first call, the call again with new values).
+ENTRIES = {
+    "simulate": ("`simulate(GearParams(omega=2.0), n_periods=50)`",
+                 "gj.simulate(gj.GearParams(omega=2.0), n_periods=50).poincare",
+                 "gj.simulate(gj.GearParams(omega=2.1), n_periods=50).poincare"),
+    "sweep": ("`sweep` of 200 points, 40 + 10 periods",
+              "gj.sweep(gj.GearParams(), {'omega': np.linspace(1.0, 3.0, 200)}, n_transient=40, n_record=10,"
+              " progress=False).samples",
+              "gj.sweep(gj.GearParams(), {'omega': np.linspace(1.1, 3.1, 200)}, n_transient=40, n_record=10,"
+              " progress=False).samples"),
+    "periodic_orbit": ("`periodic_orbit(GearParams(omega=2.4, eps=0.05))`",
+                       "gj.periodic_orbit(P).multipliers",
+                       "gj.periodic_orbit(P.replace(omega=2.45)).multipliers"),
+    "lyapunov": ("`lyapunov(..., n_transient=50, n_periods=50)`",
+                 "gj.lyapunov(P, n_transient=50, n_periods=50)",
+                 "gj.lyapunov(P.replace(omega=2.45), n_transient=50, n_periods=50)"),
+    "analyse_points": ("`analyse_points` of 8 points, 100 + 64 periods",
+                       "_analyse(np.linspace(1.0, 3.0, 8))",
+                       "_analyse(np.linspace(1.1, 3.1, 8))"),
+    "stability_margin": ("`stability_margin(params)`",
+                         "gj.stability_margin(P)",
+                         "gj.stability_margin(P.replace(omega=2.45))"),
+    "grad_margin": ("`jax.grad(stability_margin)(params)`",
+                    "jax.grad(gj.stability_margin)(P).omega",
+                    "jax.grad(gj.stability_margin)(P.replace(omega=2.45)).omega"),
+    "stable_range": ("`stable_range(..., \"omega\", bounds=(1, 3))`",
+                     "gj.stable_range(P.replace(omega=2.0), 'omega', bounds=(1.0, 3.0)).lower",
+                     "gj.stable_range(P.replace(omega=2.1), 'omega', bounds=(1.0, 3.0)).lower"),
+    "boundary": ("`boundary(..., (\"omega\", \"F_e\"), bounds=((1.5, 1.7), (0.5, 0.7)))`",
+                 "gj.boundary(gj.GearParams(omega=1.6, F_e=0.6), ('omega', 'F_e'),"
+                 " bounds=((1.5, 1.7), (0.5, 0.7))).points",
+                 "gj.boundary(gj.GearParams(omega=1.6, F_e=0.62), ('omega', 'F_e'),"
+                 " bounds=((1.5, 1.7), (0.5, 0.7))).points"),
+    "optimize": ("`optimize` of 2 starts, 3 steps, over `xi`",
+                 "gj.optimize(P, ('xi',), bounds=((0.05, 0.3),), starts=2, steps=3, verify=0, compare=False).x",
+                 "gj.optimize(P.replace(omega=2.45), ('xi',), bounds=((0.05, 0.3),), starts=2, steps=3, verify=0,"
+                 " compare=False).x"),
+}
+
+# Helpers some entries need, defined in the timed process before the clock starts.
+HELPERS = """
+def _analyse(omegas):
+    pts = gj.GearParams(eps=0.05).replace(omega=np.asarray(omegas))
+    res = gj.sweep(gj.GearParams(eps=0.05), {'omega': np.asarray(omegas)}, n_transient=100, n_record=64,
+                   progress=False)
+    return gj.analyse_points(res.params, res.samples, res.final_state, res.status,
+                             settings=gj.SolverSettings())['motion']
+"""
+
+DRIVER = """
+import json, sys, time
+t0 = time.perf_counter()
+import gearjax
+t_import = time.perf_counter() - t0
+{setup}
+{helpers}
+def _ready(x):
+    jax.block_until_ready(x)
+    return x
+{prepare}
+t = time.perf_counter(); _ready({first}); t_first = time.perf_counter() - t
+t = time.perf_counter(); _ready({again}); t_again = time.perf_counter() - t
+print("LATENCY " + json.dumps(dict(import_s=t_import, first_s=t_first, again_s=t_again)))
+"""
+
+
+def run_one(name: str, cache: Path, timeout: float) -> dict:
+    label, first, again = ENTRIES[name]
+    prepare = ""
+    if name == "analyse_points":
+        # The sweep inside `_analyse` is not what is timed: run a different-sized one first
+        # would warm analyse_points' programs too, so only the sweep's cache is warmed here.
+        prepare = ""
+    src = DRIVER.format(setup=SETUP, helpers=HELPERS, prepare=prepare, first=first, again=again)
+    env = {**os.environ, "GEARJAX_CACHE_DIR": str(cache), "XDG_CACHE_HOME": str(cache / "xdg")}
+    for k in ("GEARJAX_KERNEL_DIR", "JAX_COMPILATION_CACHE_DIR", "GEARJAX_NO_CACHE"):
+        env.pop(k, None)
+    out = subprocess.run([sys.executable, "-c", textwrap.dedent(src)], capture_output=True, text=True, env=env,
+                         cwd=ROOT, timeout=timeout)  # fmt: skip
+    for line in out.stdout.splitlines():
+        if line.startswith("LATENCY "):
+            return json.loads(line[len("LATENCY "):])
+    raise RuntimeError(f"{name} failed:\n{out.stderr[-3000:]}")
+
+
+def import_time(cache: Path) -> float:
+    env = {**os.environ, "GEARJAX_CACHE_DIR": str(cache)}
+    src = "import time; t = time.perf_counter(); import gearjax; print(time.perf_counter() - t)"
+    return float(subprocess.run([sys.executable, "-c", src], capture_output=True, text=True, env=env,
+                                check=True).stdout.split()[-1])  # fmt: skip
+
+
+def table(rows: dict, imports: dict) -> str:
+    lines = ["| call | cold | warm | again, new values |", "|---|---|---|---|",
+             f"| `import gearjax` | {imports['cold']:.1f} s | {imports['warm']:.1f} s | |"]  # fmt: skip
+    for name, r in rows.items():
+        lines.append(f"| {ENTRIES[name][0]} | {r['cold']['first_s']:.1f} s | {r['warm']['first_s']:.1f} s | "
+                     f"{r['warm']['again_s']:.2f} s |")
+    return "\n".join(lines)
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--only", nargs="*", choices=list(ENTRIES), help="time only these entry points")
+    ap.add_argument("--no-docs", action="store_true", help="do not write docs/performance.md")
+    ap.add_argument("--json", default=str(ROOT / "benchmarks" / "results" / "latency.json"))
+    ap.add_argument("--timeout", type=float, default=600)
+    a = ap.parse_args(argv)
+    names = a.only or list(ENTRIES)
+    rows = {}
+    with tempfile.TemporaryDirectory() as tmp:
+        first_cache = Path(tmp) / "import"
+        imports = {"cold": import_time(first_cache), "warm": import_time(first_cache)}
+        for name in names:
+            cache = Path(tmp) / name  # empty: cold
+            cold = run_one(name, cache, a.timeout)
+            warm = run_one(name, cache, a.timeout)
+            rows[name] = {"cold": cold, "warm": warm}
+            print(f"{name:18s} cold {cold['first_s']:6.1f} s  warm {warm['first_s']:6.1f} s  "
+                  f"again {warm['again_s']:6.2f} s  (import {warm['import_s']:.1f} s)", flush=True)
+    text = table(rows, imports)
+    print(text)
+    Path(a.json).write_text(json.dumps({"imports": imports, "rows": rows}, indent=1))
+    if not a.no_docs and not a.only:
+        doc = ROOT / "docs" / "performance.md"
+        body = doc.read_text()
+        block = f"<!-- latency -->\n{text}\n<!-- /latency -->"
+        if "<!-- latency -->" in body:
+            body = re.sub(r"<!-- latency -->.*?<!-- /latency -->", lambda _: block, body, flags=re.S)
+        else:
+            body += "\n## Time to first result\n\n" + block + "\n"
+        doc.write_text(body)
+
+
+if __name__ == "__main__":
+    main()

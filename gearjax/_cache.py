@@ -1,0 +1,50 @@
+"""Where gearjax keeps what it compiles, between processes.
+
+Two caches live under one folder, `$GEARJAX_CACHE_DIR` (default
+`$XDG_CACHE_HOME/gearjax`, i.e. `~/.cache/gearjax`):
+
+- `jax/`: JAX's persistent compilation cache, switched on when gearjax is imported
+  (unless the user has set `jax_compilation_cache_dir` already, e.g. with
+  `JAX_COMPILATION_CACHE_DIR`), so that a second process loads every compiled program
+  of gearjax's entry points instead of compiling it again;
+- `kernels/`: the generated fused CPU kernels and numba's cache of their machine code
+  (`$GEARJAX_KERNEL_DIR` moves this one alone).
+
+`GEARJAX_NO_CACHE=1` switches JAX's cache off (numba's is kept: it is keyed by the
+kernel's source). A folder that cannot be written is skipped (a temporary folder is used
+for the kernels).
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+
+def cache_root() -> Path:
+    """`$GEARJAX_CACHE_DIR`, or `$XDG_CACHE_HOME/gearjax` (default `~/.cache/gearjax`)."""
+    root = os.environ.get("GEARJAX_CACHE_DIR")
+    if root:
+        return Path(root).expanduser()
+    return Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "gearjax"
+
+
+def enable_compilation_cache() -> str | None:
+    """Switch on JAX's persistent compilation cache in `cache_root()/jax` (idempotent);
+    returns the folder in use, or None when it is off."""
+    import jax
+
+    current = jax.config.jax_compilation_cache_dir
+    if current is not None:
+        return current
+    if os.environ.get("GEARJAX_NO_CACHE"):
+        return None
+    path = cache_root() / "jax"
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+    except OSError:
+        return None
+    jax.config.update("jax_compilation_cache_dir", str(path))
+    # Programs that compile in under half a second are cheaper to compile than to look up.
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.5)
+    return str(path)
