@@ -55,9 +55,8 @@ ENTRIES = {
     "lyapunov": ("`lyapunov(..., n_transient=50, n_periods=50)`",
                  "gj.lyapunov(P, n_transient=50, n_periods=50)",
                  "gj.lyapunov(P.replace(omega=2.45), n_transient=50, n_periods=50)"),
-    "analyse_points": ("`analyse_points` of 8 points, 100 + 64 periods",
-                       "_analyse(np.linspace(1.0, 3.0, 8))",
-                       "_analyse(np.linspace(1.1, 3.1, 8))"),
+    "analyse_points": ("`analyse_points` of 8 points (classes, periods, exponents, multipliers)",
+                       "_analyse(0)", "_analyse(1)"),
     "stability_margin": ("`stability_margin(params)`",
                          "gj.stability_margin(P)",
                          "gj.stability_margin(P.replace(omega=2.45))"),
@@ -78,15 +77,19 @@ ENTRIES = {
                  " compare=False).x"),
 }
 
-# Helpers some entries need, defined in the timed process before the clock starts.
+# Run before the clock starts: the inputs of `analyse_points` (two sweeps of 8 points,
+# 100 + 64 periods), so that what is timed is the analysis alone.
 HELPERS = """
-def _analyse(omegas):
-    pts = gj.GearParams(eps=0.05).replace(omega=np.asarray(omegas))
-    res = gj.sweep(gj.GearParams(eps=0.05), {'omega': np.asarray(omegas)}, n_transient=100, n_record=64,
-                   progress=False)
-    return gj.analyse_points(res.params, res.samples, res.final_state, res.status,
-                             settings=gj.SolverSettings())['motion']
+_inputs = []
+for _omegas in (np.linspace(1.0, 3.0, 8), np.linspace(1.1, 3.1, 8)):
+    _pts = gj.GearParams(eps=0.05).replace(omega=_omegas)
+    _s, _y, _st = gj.poincare_batch(_pts, np.zeros((8, 34)), 100, 64, gj.SolverSettings())
+    _inputs.append((_pts, np.asarray(_s), np.asarray(_y), np.asarray(_st)))
+
+def _analyse(i):
+    return gj.analyse_points(*_inputs[i], settings=gj.SolverSettings())["motion"]
 """
+
 
 DRIVER = """
 import json, sys, time
@@ -98,7 +101,7 @@ t_import = time.perf_counter() - t0
 def _ready(x):
     jax.block_until_ready(x)
     return x
-{prepare}
+
 t = time.perf_counter(); _ready({first}); t_first = time.perf_counter() - t
 t = time.perf_counter(); _ready({again}); t_again = time.perf_counter() - t
 print("LATENCY " + json.dumps(dict(import_s=t_import, first_s=t_first, again_s=t_again)))
@@ -107,12 +110,8 @@ print("LATENCY " + json.dumps(dict(import_s=t_import, first_s=t_first, again_s=t
 
 def run_one(name: str, cache: Path, timeout: float) -> dict:
     label, first, again = ENTRIES[name]
-    prepare = ""
-    if name == "analyse_points":
-        # The sweep inside `_analyse` is not what is timed: run a different-sized one first
-        # would warm analyse_points' programs too, so only the sweep's cache is warmed here.
-        prepare = ""
-    src = DRIVER.format(setup=SETUP, helpers=HELPERS, prepare=prepare, first=first, again=again)
+    helpers = HELPERS if name == "analyse_points" else ""
+    src = DRIVER.format(setup=SETUP, helpers=helpers, first=first, again=again)
     env = {**os.environ, "GEARJAX_CACHE_DIR": str(cache), "XDG_CACHE_HOME": str(cache / "xdg")}
     for k in ("GEARJAX_KERNEL_DIR", "JAX_COMPILATION_CACHE_DIR", "GEARJAX_NO_CACHE"):
         env.pop(k, None)

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+import math
 import warnings
 
 import equinox as eqx
@@ -183,7 +184,10 @@ def resolve_kernel(settings: SolverSettings, params: GearParams | None = None, d
     """Which step a batch with these settings runs: `"fused"` or `"jax"` (the one place
     where `kernel="auto"` is decided).
 
-    `"jax"` gives `"jax"`. Otherwise the fused kernel is used when JAX's default backend
+    `"jax"` gives `"jax"`. With `"auto"`, tangents (`m >= 1`) of a batch of fewer points
+    than one block of lanes (`gearjax._kernel.W`, 16) take the JAX step: there the fused
+    tangent kernel saves little and its first compilation takes about a minute.
+    Otherwise the fused kernel is used when JAX's default backend
     is the CPU, numba is installed, and the kernel for these parameters (`params`, by
     default the reference point; `dtype`, default `settings.dtype`; `m` tangent vectors,
     0 for the plain step) passes `gearjax._kernel.check`: generated from the model's
@@ -201,6 +205,10 @@ def resolve_kernel(settings: SolverSettings, params: GearParams | None = None, d
                              "use kernel='auto' or 'jax'")  # fmt: skip
         return "jax"
     if not _kernel.available():
+        return "jax"
+    if m and settings.kernel == "auto" and params is not None and math.prod(params.batch_shape) < _kernel.W:
+        # Fewer points than one block of lanes: the fused tangent kernel would leave most
+        # lanes idle, and its first compilation (numba, once per machine) takes a minute.
         return "jax"
     dtype = jnp.dtype(settings.dtype if dtype is None else dtype)
     layout = kernel_layout(GearParams() if params is None else params, dtype)
