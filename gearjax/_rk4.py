@@ -3,7 +3,9 @@
 Every integrator of gearjax takes its RK4 step from here: the diffrax solvers
 `gearjax.RK4` and `gearjax.GearRK4`, the batched period loops of `gearjax._integrate` (`period_steps`), and
 the fused CPU kernel, which `gearjax._kernel` generates from the jaxpr of
-[`phase_step`][] (so the kernel's arithmetic is this module's, in this order).
+[`phase_step`][] (so the kernel's arithmetic is this module's, in this order). The JAX
+step of the orbits and searches is [`rolled_phase_step`][], the same step with its
+stages as a loop (the weighted sum taken stage by stage: equal to rounding).
 """
 
 from __future__ import annotations
@@ -70,11 +72,16 @@ def rolled_phase_step(f: Callable, y, h, c, s, ch, sh):
     size of derivative programs follow."""
     cm, sm = c * ch - s * sh, s * ch + c * sh
     ce, se = cm * ch - sm * sh, sm * ch + cm * sh
+    jnp = jax.numpy
+    dtype = jnp.result_type(y, h)
+    h = jnp.asarray(h, dtype)
     half = 0.5 * h
-    zero = jax.numpy.zeros_like(h)
-    nodes = jax.numpy.stack([zero, half, half, h])  # y + nodes[i] * k_{i-1}
-    weights = jax.numpy.stack([h / 6.0, h / 3.0, h / 3.0, h / 6.0])
-    sins, coss = jax.numpy.stack([s, sm, sm, se]), jax.numpy.stack([c, cm, cm, ce])
+    nodes = jnp.stack([jnp.zeros_like(h), half, half, h])  # y + nodes[i] * k_{i-1}
+    weights = jnp.stack([h / 6.0, h / 3.0, h / 3.0, h / 6.0])
+    phases = jnp.broadcast_arrays(s, sm, se, c, cm, ce)
+    sins = jnp.stack([phases[0], phases[1], phases[1], phases[2]])
+    coss = jnp.stack([phases[3], phases[4], phases[4], phases[5]])
+    y = jnp.asarray(y, dtype)
 
     def stage(carry, x):
         k, acc = carry

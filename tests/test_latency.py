@@ -73,7 +73,11 @@ CALLS = {
 }
 
 
-@pytest.mark.parametrize("name", list(CALLS))
+# The searches compile the largest programs (tens of seconds each): behind `slow`.
+SLOW = {"stable_range", "optimize"}
+
+
+@pytest.mark.parametrize("name", [pytest.param(n, marks=pytest.mark.slow) if n in SLOW else n for n in CALLS])
 def test_new_values_do_not_retrace(name, events):
     f = CALLS[name]
     events.during(lambda: f(P))

@@ -19,7 +19,7 @@ from ._solvers import GearRK4, phase_state
 _TERM = diffrax.ODETerm(vector_field)
 
 
-def period_steps(p: GearParams, y, t0, h, n, nmax, model="full", *, dense: bool = False):
+def period_steps(p: GearParams, y, t0, h, n, nmax, model="full", *, dense: bool = False, rolled: bool = True):
     """`n` GearRK4 steps of size `h` from local time `t0`, for every lane of a batch: one
     mesh period when `h = T / n`. The one step loop of every JAX-step integration.
 
@@ -30,10 +30,13 @@ def period_steps(p: GearParams, y, t0, h, n, nmax, model="full", *, dense: bool 
     `n == nmax` static too, no lane is masked. A traced `nmax` gives a `fori_loop` with a
     traced trip count (forward mode only). With `dense` (static `nmax` only), it also
     returns the state and the `(sin, cos)` of the forcing phase at the start of every step.
+    `rolled` (default) takes the step with its stages as a loop, a small program for the
+    orbits, searches and their derivatives; `rolled=False` the stages written out, for
+    long forward-only integrations of a batch (see `gear_rk4_step`).
     """
     state = phase_state(p, t0, h)
     args = (p, waveform_coefficients(p))
-    solver = GearRK4(model=model)
+    solver = GearRK4(model=model, rolled=rolled)
     masked = not (isinstance(n, int) and isinstance(nmax, int) and n == nmax)
 
     def step(i, y, state):
@@ -130,7 +133,7 @@ def map_periods(
     p = _cast(params.broadcast((lanes,)), dtype)
     counts = jnp.broadcast_to(jnp.asarray(n_periods, jnp.int32), (lanes,))
     V = None if V is None else V.astype(dtype)
-    if resolve_kernel(settings, params, dtype, m=m) != "fused":
+    if resolve_kernel(settings, p, dtype, m=m) != "fused":
         return _map_periods_jax(p, y, V, counts, settings, tau0)
     b = fused_batch(p, lanes, settings, tau0)
     padded, phase, consts, layout, nmax = b.padded, b.phase, b.consts, b.layout, b.nmax

@@ -39,16 +39,21 @@ def poincare_batch(
     """
     fused = resolve_kernel(settings, params, y0.dtype) == "fused"
     components = None if components is None else tuple(int(c) for c in components)
-    return _poincare_batch(fused, _model.phase_vector_field, params, y0, n_transient, n_record, settings, components,
-                           tau0)  # fmt: skip
+    # A Python count is a static argument (one program per count); a traced one (under a
+    # caller's jit) stays traced.
+    static = isinstance(n_transient, int | np.integer)
+    return _poincare_batch(fused, _model.phase_vector_field, int(n_transient) if static else None, params, y0,
+                           None if static else n_transient, n_record, settings, components, tau0)  # fmt: skip
 
 
-@functools.partial(jax.jit, static_argnums=(0, 1, 4, 5, 6, 7, 8))
-def _poincare_batch(fused, model_fn, params, y0, n_transient, n_record, settings, components, tau0):
+@functools.partial(jax.jit, static_argnums=(0, 1, 2, 6, 7, 8))
+def _poincare_batch(fused, model_fn, static_transient, params, y0, n_transient, n_record, settings, components, tau0):
     # One compiled program per sizes and settings, whatever the parameter values (and
     # inlined where a caller's own program calls it); `model_fn`, the model's function,
     # is a key only, so that a changed model (a patched `_model`) is traced anew.
     del model_fn
+    if static_transient is not None:
+        n_transient = static_transient
     if fused:
         return _poincare_batch_fused(params, y0, n_transient, n_record, settings, components, tau0)
     p = _cast(params, y0.dtype)
@@ -58,7 +63,7 @@ def _poincare_batch(fused, model_fn, params, y0, n_transient, n_record, settings
 
     def period(carry):
         y, status = carry
-        y = period_steps(p, y, t0, h, n, nmax, settings.model)
+        y = period_steps(p, y, t0, h, n, nmax, settings.model, rolled=False)  # bulk: the faster step
         status = update_status(status, y, bound)
         y = jnp.where(status == STATUS_OK, y, jnp.nan)
         return y, status

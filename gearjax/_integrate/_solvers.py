@@ -48,16 +48,19 @@ class GearRK4(diffrax.AbstractSolver):
     The equations depend on time only through $\\theta = \\omega\\tau$. This solver
     carries $(\\cos\\theta, \\sin\\theta)$ and the half-step rotation in its state and
     advances them by rotation, so a step evaluates no trigonometric function; its four
-    stages are unrolled. Fixed steps only (`diffrax.ConstantStepSize`). The term's vector
-    field is not called: the solver evaluates [`gearjax.vector_field`][]'s physics
-    through `phase_vector_field`, with `args = (params, waveform_coefficients(params))`
-    (already in the state's dtype). It also works on a batch laid out as `(34, batch)`.
-    `model` selects the full model or a reduction (`gearjax.MODELS`).
+    stages are one loop (`gearjax._rk4.rolled_phase_step`). Fixed steps only
+    (`diffrax.ConstantStepSize`). The term's vector field is not called: the solver
+    evaluates [`gearjax.vector_field`][]'s physics through `phase_vector_field`, with
+    `args = (params, waveform_coefficients(params))` (already in the state's dtype).
+    It also works on a batch laid out as `(34, batch)`.
+    `model` selects the full model or a reduction (`gearjax.MODELS`); `rolled=False`
+    writes the stages out (a larger program that runs about twice as fast).
     """
 
     term_structure: ClassVar = diffrax.AbstractTerm
     interpolation_cls: ClassVar = diffrax.LocalLinearInterpolation
     model: str = eqx.field(static=True, default="full")
+    rolled: bool = eqx.field(static=True, default=True)
 
     def order(self, terms):
         return 4
@@ -68,7 +71,7 @@ class GearRK4(diffrax.AbstractSolver):
     def step(self, terms, t0, t1, y0, args, solver_state, made_jump):
         del made_jump
         c, s, ch, sh = solver_state
-        y1, c1, s1 = gear_rk4_step(args[0], args[1], y0, t1 - t0, c, s, ch, sh, self.model)
+        y1, c1, s1 = gear_rk4_step(args[0], args[1], y0, t1 - t0, c, s, ch, sh, self.model, self.rolled)
         return y1, None, dict(y0=y0, y1=y1), (c1, s1, ch, sh), diffrax.RESULTS.successful
 
     def func(self, terms, t0, y0, args):
@@ -120,25 +123,30 @@ def phase_state(p: GearParams, t0, h):
     return jnp.cos(th), jnp.sin(th), jnp.cos(half), jnp.sin(half)
 
 
-def gear_rk4_step(p, wave, y, h, c, s, ch, sh, model="full"):
-    """`gearjax._rk4.phase_step` over the model's `phase_vector_field` (looked up at
-    call time, so a changed model is the model stepped).
+def gear_rk4_step(p, wave, y, h, c, s, ch, sh, model="full", rolled=True):
+    """One RK4 step of the model's `phase_vector_field` (looked up at call time, so a
+    changed model is the model stepped): `gearjax._rk4.rolled_phase_step` (the stages
+    as a loop over one evaluation), or with `rolled=False` `gearjax._rk4.phase_step`
+    (the stages written out: a program four times larger that runs about twice as
+    fast, for long forward-only integrations of batches).
 
     The step is one `jax.jit` function, called from every loop that steps the model:
     JAX traces it once per input signature and reuses that jaxpr, and its derivative
     and batched forms, wherever the step appears again (in Newton's iterations, the
-    monodromy, a gradient). Without it every loop re-traces the 375-operation vector
-    field four times over, and `vmap` of a loop re-batches it to a fixed point."""
-    return _jitted_step(_model.phase_vector_field, model)(p, wave, y, h, c, s, ch, sh)
+    monodromy, a gradient). Only a change of `phase_vector_field` itself is seen: a
+    function it calls, patched in a running process, is not re-traced."""
+    return _jitted_step(_model.phase_vector_field, model, rolled)(p, wave, y, h, c, s, ch, sh)
 
 
 @functools.lru_cache(maxsize=32)
-def _jitted_step(vf, model):
+def _jitted_step(vf, model, rolled):
     # Keyed by the vector-field function, so that a patched model gets its own step.
+    rk4 = _rk4.rolled_phase_step if rolled else _rk4.phase_step
+
     def step(p, wave, y, h, c, s, ch, sh):
         def f(y, sin_t, cos_t):
             return vf(y, p, sin_t, cos_t, wave, model)
 
-        return _rk4.rolled_phase_step(f, y, h, c, s, ch, sh)
+        return rk4(f, y, h, c, s, ch, sh)
 
     return jax.jit(step)

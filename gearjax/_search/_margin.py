@@ -97,8 +97,10 @@ def stability_margin(
     multiplier is $d\\mu = z^T (dM)\\,v / z^T v$ from its right and left eigenvectors,
     $dM$ the derivative of $M$ along $dp$ and $dy^*$ (second derivatives of the map by
     nested forward mode). Forward mode (`jax.jvp`) and reverse mode (`jax.grad`) both
-    work, and so does `jax.vmap`. The margin is continuous in the parameters but has a
-    kink where two multipliers exchange the largest modulus.
+    work, and so does `jax.vmap`; both are computed in forward mode, `jax.grad` by
+    applying the forward-mode Jacobian in the fields that carry a tangent (a program
+    a third the size of reverse mode through the solve). The margin is continuous in
+    the parameters but has a kink where two multipliers exchange the largest modulus.
 
     **Arguments:**
 

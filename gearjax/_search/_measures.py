@@ -83,7 +83,8 @@ def orbit_measures(
     from one Newton solve: objective and constraints of a design search together.
 
     Differentiable as [`stability_margin`][]: the orbit implicitly, the period sampled
-    at every RK4 step by reverse mode through the steps, e.g.
+    at every RK4 step by forward mode through the steps, and `jax.grad` through the
+    forward-mode Jacobian (see [`stability_margin`][]), e.g.
     `jax.grad(lambda p: gearjax.orbit_measures(p).mesh_force_rms)(params)`.
 
     **Arguments:** as [`stability_margin`][], and `width` (> 0), the smoothing width of

@@ -18,6 +18,7 @@ from .._integrate import SolverSettings
 from .._model import GearParams, _cast, _unchecked
 from .._orbits import Shooting, check_count, check_period, check_settings, settle
 from ._design_space import _Space
+from ._forward import jacobian_jvp
 from ._margin import DEFAULT_SHOOTING, settled
 from ._measures import OBJECTIVES, _Measures
 from ._static import StaticMap, one_point, steps_per_period
@@ -131,17 +132,25 @@ class _Loss(eqx.Module):
 
     def __call__(self, v, p, y0):
         q = _unchecked({**p.to_dict(), **{k: v[i] for i, k in enumerate(self.fields)}})
-        s = settled(q, y0, self.fn, self.shooting)
-        m = _Measures(0.05)(q, s, self.fn)
-        obj = getattr(m, self.objective)
-        short = jax.nn.relu(self.min_margin - m.margin)
-        return obj + self.penalty * short**2, (obj, m.margin, s.y, s.converged)
+
+        @jacobian_jvp  # the derivative in the moved fields, by forward mode
+        def terms(q, y0):
+            s = settled(q, y0, self.fn, self.shooting)
+            m = _Measures(0.05)(q, s, self.fn)
+            return getattr(m, self.objective), m.margin, s.y, s.converged
+
+        obj, margin, y, ok = terms(q, y0)
+        short = jax.nn.relu(self.min_margin - margin)
+        return obj + self.penalty * short**2, (obj, margin, y, ok)
 
 
 @eqx.filter_jit
 def _loss_grad(loss, v, p, y0):
     """The loss's gradient in the moved fields `v` `(starts, fields)`, under `vmap`."""
-    (_, (obj, margin, y, ok)), g = jax.vmap(jax.value_and_grad(loss, has_aux=True), in_axes=(0, None, 0))(v, p, y0)
+    # One start after another (`lax.map`): `vmap` of the Newton loops would batch them to
+    # a fixed point at trace time, for little gain on a CPU.
+    vg = jax.value_and_grad(loss, has_aux=True)
+    (_, (obj, margin, y, ok)), g = jax.lax.map(lambda a: vg(a[0], p, a[1]), (v, y0))
     ok = ok & jnp.all(jnp.isfinite(g), axis=-1)
     # A start whose Newton solve failed has no orbit: its measures are NaN (not the
     # values at the last Newton iterate) and it keeps its place and state.
