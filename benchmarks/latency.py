@@ -2,6 +2,9 @@
 
     python -m benchmarks.latency [--only NAME ...] [--no-docs] [--json PATH]
 
+With `--only`, the named entry points are timed again and merged into the numbers of
+the last run in the JSON file (the docs' table is rewritten once every entry is there).
+
 For each entry point below, three numbers, each from a new Python process as a
 notebook user would see them:
 
@@ -46,9 +49,9 @@ ENTRIES = {
                  "gj.simulate(gj.GearParams(omega=2.1), n_periods=50).poincare"),
     "sweep": ("`sweep` of 200 points, 40 + 10 periods",
               "gj.sweep(gj.GearParams(), {'omega': np.linspace(1.0, 3.0, 200)}, n_transient=40, n_record=10,"
-              " progress=False).samples",
+              " progress=False).poincare",
               "gj.sweep(gj.GearParams(), {'omega': np.linspace(1.1, 3.1, 200)}, n_transient=40, n_record=10,"
-              " progress=False).samples"),
+              " progress=False).poincare"),
     "periodic_orbit": ("`periodic_orbit(GearParams(omega=2.4, eps=0.05))`",
                        "gj.periodic_orbit(P).multipliers",
                        "gj.periodic_orbit(P.replace(omega=2.45)).multipliers"),
@@ -64,12 +67,13 @@ ENTRIES = {
                     "jax.grad(gj.stability_margin)(P).omega",
                     "jax.grad(gj.stability_margin)(P.replace(omega=2.45)).omega"),
     "stable_range": ("`stable_range(..., \"omega\", bounds=(1, 3))`",
-                     "gj.stable_range(P.replace(omega=2.0), 'omega', bounds=(1.0, 3.0)).lower",
-                     "gj.stable_range(P.replace(omega=2.1), 'omega', bounds=(1.0, 3.0)).lower"),
-    "boundary": ("`boundary(..., (\"omega\", \"F_e\"), bounds=((1.5, 1.7), (0.5, 0.7)))`",
-                 "gj.boundary(gj.GearParams(omega=1.6, F_e=0.6), ('omega', 'F_e'),"
+                     "gj.stable_range(P.replace(omega=2.0), 'omega', bounds=(1.0, 3.0)).lo",
+                     "gj.stable_range(P.replace(omega=2.1), 'omega', bounds=(1.0, 3.0)).lo"),
+    "boundary": ("`boundary(..., (\"omega\", \"F_e\"), bounds=((1.5, 1.7), (0.5, 0.7)))`"
+                 " from omega 1.6, F_e 0.6, eps 0.05",
+                 "gj.boundary(gj.GearParams(eps=0.05, omega=1.6, F_e=0.6), ('omega', 'F_e'),"
                  " bounds=((1.5, 1.7), (0.5, 0.7))).points",
-                 "gj.boundary(gj.GearParams(omega=1.6, F_e=0.62), ('omega', 'F_e'),"
+                 "gj.boundary(gj.GearParams(eps=0.05, omega=1.6, F_e=0.62), ('omega', 'F_e'),"
                  " bounds=((1.5, 1.7), (0.5, 0.7))).points"),
     "optimize": ("`optimize` of 2 starts, 3 steps, over `xi`",
                  "gj.optimize(P, ('xi',), bounds=((0.05, 0.3),), starts=2, steps=3, verify=0, compare=False).x",
@@ -153,15 +157,25 @@ def main(argv=None):
         imports = {"cold": import_time(first_cache), "warm": import_time(first_cache)}
         for name in names:
             cache = Path(tmp) / name  # empty: cold
-            cold = run_one(name, cache, a.timeout)
-            warm = run_one(name, cache, a.timeout)
+            try:
+                cold = run_one(name, cache, a.timeout)
+                warm = run_one(name, cache, a.timeout)
+            except (RuntimeError, subprocess.TimeoutExpired) as e:
+                print(f"{name}: {e}", flush=True)
+                continue
             rows[name] = {"cold": cold, "warm": warm}
             print(f"{name:18s} cold {cold['first_s']:6.1f} s  warm {warm['first_s']:6.1f} s  "
                   f"again {warm['again_s']:6.2f} s  (import {warm['import_s']:.1f} s)", flush=True)
+    if a.only and Path(a.json).exists():
+        # Merge into the last full run's numbers (the table keeps ENTRIES' order).
+        old = json.loads(Path(a.json).read_text())
+        merged = {**old["rows"], **rows}
+        rows = {k: merged[k] for k in ENTRIES if k in merged}
+        imports = old["imports"]
     text = table(rows, imports)
     print(text)
     Path(a.json).write_text(json.dumps({"imports": imports, "rows": rows}, indent=1))
-    if not a.no_docs and not a.only:
+    if not a.no_docs and set(rows) == set(ENTRIES):
         doc = ROOT / "docs" / "performance.md"
         body = doc.read_text()
         block = f"<!-- latency -->\n{text}\n<!-- /latency -->"
