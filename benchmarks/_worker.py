@@ -26,14 +26,14 @@ def run_gearjax(a):
 
     import gearjax
     from gearjax import GearParams, SolverSettings
+    from gearjax._cache import enable_compilation_cache
     from gearjax._sweep import _chunks as _sweep
-    from gearjax._sweep import _host
 
     settings = SolverSettings(dtype=a.get("dtype", "float64"))
     omegas = np.asarray(a["omegas"])
     chunk = a.get("chunk_size", 256)
     n_dev = a.get("devices") or len(jax.devices())
-    _host.enable_compilation_cache()
+    enable_compilation_cache()
     # Compile the chunk function on its own, to time it (it lands in the persistent cache).
     t = time.perf_counter()
     f = _sweep._chunk_function(a["transient"], a["record"], (0, 17), settings, n_dev)

@@ -11,7 +11,7 @@ from jaxtyping import Array, ArrayLike, Float
 
 from .._integrate import SolverSettings
 from .._model import N_STATE, GearParams, _cast
-from .._orbits import Shooting, check_params, check_period, critical_multiplier, settle
+from .._orbits import Shooting, check_params, check_period, critical_multiplier, map_points, settle
 from ._forward import jacobian_jvp
 from ._static import StaticMap, prepare
 
@@ -70,10 +70,8 @@ def _orbit_function_jit(fn, p, start, pmap, shooting):
         return jax.tree.map(lambda a: jnp.where(s.converged, a, jnp.nan), out)
 
     batch = p.batch_shape
-    if batch == ():
-        return one(p, start)
     flat = jax.tree.map(lambda a: a.reshape((-1,) + a.shape[len(batch):]), p.broadcast(batch))  # fmt: skip
-    out = jax.vmap(one)(flat, start.reshape(-1, N_STATE))
+    out = map_points(one, flat, start.reshape(-1, N_STATE))
     return jax.tree.map(lambda a: a.reshape(batch), out)
 
 

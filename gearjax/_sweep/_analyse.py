@@ -12,7 +12,7 @@ from .._analysis import MOTION_NAMES, AnalysisOptions, locate_transitions, stabl
 from .._integrate import check_count
 from . import _chunks as _sweep
 from ._files import load, read_result
-from ._host import enable_compilation_cache, progress_bar
+from ._host import progress_bar
 from ._result import AnalysisResult, RangesResult
 
 
@@ -40,7 +40,6 @@ def analyse(path, *, options: AnalysisOptions = AnalysisOptions(), chunk_size: i
     """
     if not isinstance(options, AnalysisOptions):
         raise TypeError(f"options must be an AnalysisOptions, got {type(options).__name__}")
-    enable_compilation_cache()
     check_count("n_lyapunov", options.n_lyapunov, 1)
     check_count("max_period", options.classify.max_period, 1)
     check_count("newton_steps", options.newton_steps, 1)
@@ -163,7 +162,6 @@ def ranges(path, *, motion_class: str = "period-1", tol: float = 1e-6, refine: b
     order = np.argsort(values, kind="stable")
     motion, period, mult = (analysis.first(k)[order] for k in ("motion", "motion_period", "max_multiplier"))
     fs = result.final_state[:, 0][order]
-    enable_compilation_cache()
     # The analysis's batch size: its compiled Newton batch serves the refinement too.
     kw = dict(settings=spec.settings, tol=tol, refine=refine, batch_size=int(analysis.options["batch_size"]),
               n_devices=len(jax.devices()))

@@ -1,4 +1,4 @@
-"""The machine a sweep runs on: the compilation cache, progress bars, the check that a
+"""The machine a sweep runs on: progress bars, the check that a
 sweep fits memory and disk, and the Dask client."""
 
 from __future__ import annotations
@@ -9,7 +9,6 @@ import sys
 import numpy as np
 
 from .. import _io
-from .._cache import enable_compilation_cache as enable_compilation_cache
 
 
 def progress_bar(total: int, enabled: bool | None, desc: str):

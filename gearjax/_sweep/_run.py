@@ -15,7 +15,7 @@ from .._integrate import STATUS_NOT_RUN, SolverSettings, check_count, resolve_ke
 from .._model import GearParams
 from . import _chunks as _sweep
 from ._files import read_result
-from ._host import check_size, connect, enable_compilation_cache, planned_points, progress_bar
+from ._host import check_size, connect, planned_points, progress_bar
 from ._result import SweepResult
 from ._spec import SweepSpec, check_labels
 
@@ -202,7 +202,6 @@ def _execute(spec: SweepSpec, batch, y0s, values, chunk_size, n_dev, writer, pro
              scheduler=None, prior=None) -> SweepResult:
     """Run the chunks of `spec` not in `skip` (here, or on Dask workers), committing
     each to `writer`; `prior` holds the results of a file being resumed."""
-    enable_compilation_cache()
     n_points, n_second = y0s.shape[0], spec.n_second
     n_record, comps, settings, settling = spec.n_record, spec.components, spec.settings, spec.settles
     n_comp = len(spec.recorded)
