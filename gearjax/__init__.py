@@ -19,9 +19,18 @@ What importing gearjax changes in JAX:
   `$GEARJAX_CACHE_DIR/jax` (default `~/.cache/gearjax/jax`), unless one is set already
   (`JAX_COMPILATION_CACHE_DIR`); `GEARJAX_NO_CACHE=1` leaves it off. A new process then
   loads the programs an earlier one compiled.
+
+Importing gearjax is quick: the names below are loaded on first use (PEP 562), so
+`import gearjax` costs a few milliseconds and the first `gearjax.<name>` imports
+JAX and the part of gearjax that defines it. The settings above are made at import
+all the same: float64 and the device count through JAX's environment variables
+when JAX is not imported yet (`JAX_ENABLE_X64`, `XLA_FLAGS`, read when JAX starts),
+directly when it is; the compilation cache when gearjax's numerical modules load.
 """
 
 import os as _os
+import sys as _sys
+from typing import TYPE_CHECKING
 
 
 def _host_device_flags() -> None:
@@ -40,103 +49,225 @@ def _host_device_flags() -> None:
     _os.environ["XLA_FLAGS"] = (flags + f" --xla_force_host_platform_device_count={n}").strip()
 
 
+def _float64() -> None:
+    """float64 in JAX: set now where JAX is loaded, else when it starts."""
+    if "jax" in _sys.modules:
+        _sys.modules["jax"].config.update("jax_enable_x64", True)
+    else:
+        _os.environ["JAX_ENABLE_X64"] = "1"
+
+
 _host_device_flags()
+_float64()
 
-import jax as _jax  # noqa: E402
-
-_jax.config.update("jax_enable_x64", True)
-
-from ._cache import enable_compilation_cache as _enable_compilation_cache  # noqa: E402
-
-_enable_compilation_cache()
-
-from ._analysis import MOTION_NAMES as MOTION_NAMES  # noqa: E402
-from ._analysis import AnalysisOptions as AnalysisOptions
-from ._analysis import ClassifyOptions as ClassifyOptions
-from ._analysis import StableRange as StableRange  # noqa: E402
-from ._analysis import Transition as Transition
-from ._analysis import analyse_points as analyse_points
-from ._analysis import classify as classify
-from ._analysis import distinct_points as distinct_points
-from ._analysis import locate_transitions as locate_transitions
-from ._analysis import motion_label as motion_label
-from ._analysis import period as period
-from ._analysis import sample_period as sample_period
-from ._analysis import stable_ranges as stable_ranges
-from ._design import GearDesign as GearDesign  # noqa: E402
-from ._design import involute_contact_ratio as involute_contact_ratio
-from ._design import mesh_stiffness_harmonics as mesh_stiffness_harmonics
-from ._design import parabolic_mesh_stiffness as parabolic_mesh_stiffness
-from ._integrate import RESULTS as RESULTS  # noqa: E402
-from ._integrate import RK4 as RK4
-from ._integrate import STATUS_CODES as STATUS_CODES
-from ._integrate import STATUS_NAMES as STATUS_NAMES
-from ._integrate import STATUS_NOT_RUN as STATUS_NOT_RUN
-from ._integrate import FusedGearRK4 as FusedGearRK4
-from ._integrate import GearRK4 as GearRK4
-from ._integrate import Orbit as Orbit
-from ._integrate import SolverSettings as SolverSettings
-from ._integrate import poincare_batch as poincare_batch
-from ._integrate import poincare_point as poincare_point
-from ._integrate import resolve_kernel as resolve_kernel
-from ._integrate import simulate as simulate
-from ._integrate import status_code as status_code
-from ._integrate import status_result as status_result
-from ._integrate import tangent_period as tangent_period
-from ._model import DESCRIPTIONS as DESCRIPTIONS  # noqa: E402
-from ._model import MODELS as MODELS
-from ._model import PARAM_NAMES as PARAM_NAMES
-from ._model import REFERENCE as REFERENCE
-from ._model import STATE_LABELS as STATE_LABELS
-from ._model import STATE_NAMES as STATE_NAMES
-from ._model import GearParams as GearParams
-from ._model import backlash as backlash
-from ._model import backlash_potential as backlash_potential
-from ._model import default_state as default_state
-from ._model import energy as energy
-from ._model import mesh_deflection as mesh_deflection
-from ._model import mesh_force as mesh_force
-from ._model import vector_field as vector_field
-from ._orbits import BIFURCATION_NAMES as BIFURCATION_NAMES  # noqa: E402
-from ._orbits import PeriodicOrbit as PeriodicOrbit
-from ._orbits import lyapunov as lyapunov
-from ._orbits import lyapunov_exponents as lyapunov_exponents
-from ._orbits import periodic_orbit as periodic_orbit
-from ._orbits import settle as settle
-from ._presets import PRESETS as PRESETS  # noqa: E402
-from ._presets import Calibration as Calibration
-from ._presets import Preset as Preset
-from ._presets import Regime as Regime
-from ._presets import preset as preset
-from ._search import OBJECTIVES as OBJECTIVES  # noqa: E402
-from ._search import Boundary as Boundary
-from ._search import OptimizeResult as OptimizeResult
-from ._search import OrbitMeasures as OrbitMeasures
-from ._search import StableInterval as StableInterval
-from ._search import boundary as boundary
-from ._search import mesh_force_rms as mesh_force_rms
-from ._search import optimize as optimize
-from ._search import orbit_measures as orbit_measures
-from ._search import poincare_samples as poincare_samples
-from ._search import separation_fraction as separation_fraction
-from ._search import stability_margin as stability_margin
-from ._search import stable_range as stable_range
-from ._search import steps_per_period as steps_per_period
-from ._search import transmission_error_rms as transmission_error_rms
-from ._sweep import AnalysisResult as AnalysisResult  # noqa: E402
-from ._sweep import RangesResult as RangesResult
-from ._sweep import SweepResult as SweepResult
-from ._sweep import SweepSpec as SweepSpec
-from ._sweep import analyse as analyse
-from ._sweep import load as load
-from ._sweep import make_points as make_points
-from ._sweep import merge as merge
-from ._sweep import ranges as ranges
-from ._sweep import read_analysis as read_analysis
-from ._sweep import resume as resume
-from ._sweep import sweep as sweep
 from ._version import __version__ as __version__  # noqa: E402
-from .errors import DamagedFile as DamagedFile  # noqa: E402
-from .errors import NotAGearjaxFile as NotAGearjaxFile
-from .errors import WriteFailed as WriteFailed
-from .errors import WriterRunning as WriterRunning
+
+#: Where each public name is defined (loaded on first use).
+_EXPORTS: dict[str, str] = {
+    "MOTION_NAMES": "._analysis",
+    "AnalysisOptions": "._analysis",
+    "ClassifyOptions": "._analysis",
+    "StableRange": "._analysis",
+    "Transition": "._analysis",
+    "analyse_points": "._analysis",
+    "classify": "._analysis",
+    "distinct_points": "._analysis",
+    "locate_transitions": "._analysis",
+    "motion_label": "._analysis",
+    "period": "._analysis",
+    "sample_period": "._analysis",
+    "stable_ranges": "._analysis",
+    "GearDesign": "._design",
+    "involute_contact_ratio": "._design",
+    "mesh_stiffness_harmonics": "._design",
+    "parabolic_mesh_stiffness": "._design",
+    "RESULTS": "._integrate",
+    "RK4": "._integrate",
+    "STATUS_CODES": "._integrate",
+    "STATUS_NAMES": "._integrate",
+    "STATUS_NOT_RUN": "._integrate",
+    "FusedGearRK4": "._integrate",
+    "GearRK4": "._integrate",
+    "Orbit": "._integrate",
+    "SolverSettings": "._integrate",
+    "poincare_batch": "._integrate",
+    "poincare_point": "._integrate",
+    "resolve_kernel": "._integrate",
+    "simulate": "._integrate",
+    "status_code": "._integrate",
+    "status_result": "._integrate",
+    "tangent_period": "._integrate",
+    "DESCRIPTIONS": "._model",
+    "MODELS": "._model",
+    "PARAM_NAMES": "._model",
+    "REFERENCE": "._model",
+    "STATE_LABELS": "._model",
+    "STATE_NAMES": "._model",
+    "GearParams": "._model",
+    "backlash": "._model",
+    "backlash_potential": "._model",
+    "default_state": "._model",
+    "energy": "._model",
+    "mesh_deflection": "._model",
+    "mesh_force": "._model",
+    "vector_field": "._model",
+    "BIFURCATION_NAMES": "._orbits",
+    "PeriodicOrbit": "._orbits",
+    "lyapunov": "._orbits",
+    "lyapunov_exponents": "._orbits",
+    "periodic_orbit": "._orbits",
+    "settle": "._orbits",
+    "PRESETS": "._presets",
+    "Calibration": "._presets",
+    "Preset": "._presets",
+    "Regime": "._presets",
+    "preset": "._presets",
+    "OBJECTIVES": "._search",
+    "Boundary": "._search",
+    "OptimizeResult": "._search",
+    "OrbitMeasures": "._search",
+    "StableInterval": "._search",
+    "boundary": "._search",
+    "mesh_force_rms": "._search",
+    "optimize": "._search",
+    "orbit_measures": "._search",
+    "poincare_samples": "._search",
+    "separation_fraction": "._search",
+    "stability_margin": "._search",
+    "stable_range": "._search",
+    "steps_per_period": "._search",
+    "transmission_error_rms": "._search",
+    "AnalysisResult": "._sweep",
+    "RangesResult": "._sweep",
+    "SweepResult": "._sweep",
+    "SweepSpec": "._sweep",
+    "analyse": "._sweep",
+    "load": "._sweep",
+    "make_points": "._sweep",
+    "merge": "._sweep",
+    "ranges": "._sweep",
+    "read_analysis": "._sweep",
+    "resume": "._sweep",
+    "sweep": "._sweep",
+    "DamagedFile": ".errors",
+    "NotAGearjaxFile": ".errors",
+    "WriteFailed": ".errors",
+    "WriterRunning": ".errors",
+}
+_SUBMODULES = ("cli", "errors", "plot")
+
+__all__ = sorted(_EXPORTS)
+
+
+def __getattr__(name: str):
+    if name in _EXPORTS:
+        import importlib
+
+        value = getattr(importlib.import_module(_EXPORTS[name], __name__), name)
+        # The file layer registers the result kinds (`save`/`load`, `gearjax info`) when
+        # it is imported; every public name comes with it, as when gearjax loaded eagerly.
+        importlib.import_module("._io", __name__)
+        globals()[name] = value  # later lookups skip this function
+        return value
+    if name in _SUBMODULES:
+        import importlib
+
+        importlib.import_module("._io", __name__)
+        return importlib.import_module(f".{name}", __name__)
+    raise AttributeError(f"module 'gearjax' has no attribute {name!r}")
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(_EXPORTS) | set(_SUBMODULES))
+
+
+if TYPE_CHECKING:  # what static tools (type checkers, IDEs) see
+    from ._analysis import MOTION_NAMES as MOTION_NAMES
+    from ._analysis import AnalysisOptions as AnalysisOptions
+    from ._analysis import ClassifyOptions as ClassifyOptions
+    from ._analysis import StableRange as StableRange
+    from ._analysis import Transition as Transition
+    from ._analysis import analyse_points as analyse_points
+    from ._analysis import classify as classify
+    from ._analysis import distinct_points as distinct_points
+    from ._analysis import locate_transitions as locate_transitions
+    from ._analysis import motion_label as motion_label
+    from ._analysis import period as period
+    from ._analysis import sample_period as sample_period
+    from ._analysis import stable_ranges as stable_ranges
+    from ._design import GearDesign as GearDesign
+    from ._design import involute_contact_ratio as involute_contact_ratio
+    from ._design import mesh_stiffness_harmonics as mesh_stiffness_harmonics
+    from ._design import parabolic_mesh_stiffness as parabolic_mesh_stiffness
+    from ._integrate import RESULTS as RESULTS
+    from ._integrate import RK4 as RK4
+    from ._integrate import STATUS_CODES as STATUS_CODES
+    from ._integrate import STATUS_NAMES as STATUS_NAMES
+    from ._integrate import STATUS_NOT_RUN as STATUS_NOT_RUN
+    from ._integrate import FusedGearRK4 as FusedGearRK4
+    from ._integrate import GearRK4 as GearRK4
+    from ._integrate import Orbit as Orbit
+    from ._integrate import SolverSettings as SolverSettings
+    from ._integrate import poincare_batch as poincare_batch
+    from ._integrate import poincare_point as poincare_point
+    from ._integrate import resolve_kernel as resolve_kernel
+    from ._integrate import simulate as simulate
+    from ._integrate import status_code as status_code
+    from ._integrate import status_result as status_result
+    from ._integrate import tangent_period as tangent_period
+    from ._model import DESCRIPTIONS as DESCRIPTIONS
+    from ._model import MODELS as MODELS
+    from ._model import PARAM_NAMES as PARAM_NAMES
+    from ._model import REFERENCE as REFERENCE
+    from ._model import STATE_LABELS as STATE_LABELS
+    from ._model import STATE_NAMES as STATE_NAMES
+    from ._model import GearParams as GearParams
+    from ._model import backlash as backlash
+    from ._model import backlash_potential as backlash_potential
+    from ._model import default_state as default_state
+    from ._model import energy as energy
+    from ._model import mesh_deflection as mesh_deflection
+    from ._model import mesh_force as mesh_force
+    from ._model import vector_field as vector_field
+    from ._orbits import BIFURCATION_NAMES as BIFURCATION_NAMES
+    from ._orbits import PeriodicOrbit as PeriodicOrbit
+    from ._orbits import lyapunov as lyapunov
+    from ._orbits import lyapunov_exponents as lyapunov_exponents
+    from ._orbits import periodic_orbit as periodic_orbit
+    from ._orbits import settle as settle
+    from ._presets import PRESETS as PRESETS
+    from ._presets import Calibration as Calibration
+    from ._presets import Preset as Preset
+    from ._presets import Regime as Regime
+    from ._presets import preset as preset
+    from ._search import OBJECTIVES as OBJECTIVES
+    from ._search import Boundary as Boundary
+    from ._search import OptimizeResult as OptimizeResult
+    from ._search import OrbitMeasures as OrbitMeasures
+    from ._search import StableInterval as StableInterval
+    from ._search import boundary as boundary
+    from ._search import mesh_force_rms as mesh_force_rms
+    from ._search import optimize as optimize
+    from ._search import orbit_measures as orbit_measures
+    from ._search import poincare_samples as poincare_samples
+    from ._search import separation_fraction as separation_fraction
+    from ._search import stability_margin as stability_margin
+    from ._search import stable_range as stable_range
+    from ._search import steps_per_period as steps_per_period
+    from ._search import transmission_error_rms as transmission_error_rms
+    from ._sweep import AnalysisResult as AnalysisResult
+    from ._sweep import RangesResult as RangesResult
+    from ._sweep import SweepResult as SweepResult
+    from ._sweep import SweepSpec as SweepSpec
+    from ._sweep import analyse as analyse
+    from ._sweep import load as load
+    from ._sweep import make_points as make_points
+    from ._sweep import merge as merge
+    from ._sweep import ranges as ranges
+    from ._sweep import read_analysis as read_analysis
+    from ._sweep import resume as resume
+    from ._sweep import sweep as sweep
+    from .errors import DamagedFile as DamagedFile
+    from .errors import NotAGearjaxFile as NotAGearjaxFile
+    from .errors import WriteFailed as WriteFailed
+    from .errors import WriterRunning as WriterRunning

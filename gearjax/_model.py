@@ -17,6 +17,12 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, ArrayLike, Float
 
+from ._cache import enable_compilation_cache
+
+# gearjax's numerical modules all import this one: JAX's persistent compilation cache
+# is on from the first program any of them compiles (see `gearjax._cache`).
+enable_compilation_cache()
+
 STATE_NAMES: tuple[str, ...] = (
     "X", "X1", "Y1", "Xb1", "Yb1", "Xb2", "Yb2", "thx1", "thy1",
     "X2", "Y2", "Xb3", "Yb3", "Xb4", "Yb4", "thx2", "thy2",

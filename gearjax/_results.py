@@ -3,7 +3,7 @@
 The numerical core (integration, orbits, analysis, search) never imports the file
 layer. A result class that can be saved names its file kind here; the file layer
 (`gearjax._io`) registers how each kind is written and read when it is imported, which
-`import gearjax` always does. `Result.save(path)` and `Result.load(path)` go through
+the first use of any name of `gearjax` does. `Result.save(path)` and `Result.load(path)` go through
 [`save`][] and [`load`][], and `gearjax info` / `gearjax plot` dispatch on the same table.
 """
 
@@ -34,10 +34,9 @@ def register(kind: str, cls: type | None, write: Callable[..., None] | None, rea
 
 
 def add_hook(kind: str, name: str, fn: Callable[..., Any]) -> None:
-    """Add the per-kind function `name` (e.g. `"plot"`) to the registered kind `kind`."""
-    if kind not in _READERS:
-        raise ValueError(f"unknown file kind {kind!r}; known: {', '.join(sorted(_READERS))}")
-    _HOOKS[kind][name] = fn
+    """Add the per-kind function `name` (e.g. `"plot"`) to the kind `kind` (registered
+    now or later: the command line adds its hooks before the file layer is loaded)."""
+    _HOOKS.setdefault(kind, {})[name] = fn
 
 
 def hook(kind: str, name: str) -> Callable[..., Any] | None:

@@ -86,3 +86,31 @@ def test_import_respects_the_users_xla_flags():
     n, flags = _devices({"XLA_FLAGS": "--xla_cpu_use_thunk_runtime=true"})
     assert flags.startswith("--xla_cpu_use_thunk_runtime=true --xla_force_host_platform_device_count=")
     assert n == min(os.cpu_count(), 64)
+
+
+def _run(code, **env):
+    env = {**{k: v for k, v in os.environ.items() if k not in ("JAX_ENABLE_X64", "JAX_COMPILATION_CACHE_DIR")}, **env}
+    return subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True).stdout.split()
+
+
+def test_import_is_lazy_and_still_sets_float64_and_the_cache(tmp_path):
+    # `import gearjax` loads neither JAX nor the numerics; the first name does, with
+    # float64 and the compilation cache in place
+    code = ("import sys, gearjax; print('jax' in sys.modules, 'gearjax._model' in sys.modules); "
+            "p = gearjax.GearParams(); import jax, jax.numpy as jnp; "
+            "print(jnp.asarray(1.0).dtype, jax.config.jax_compilation_cache_dir)")  # fmt: skip
+    out = _run(code, GEARJAX_CACHE_DIR=str(tmp_path), GEARJAX_NO_CACHE="")
+    assert out == ["False", "False", "float64", str(tmp_path / "jax")]
+    # JAX imported before gearjax: float64 is switched on at import, as before
+    out = _run("import jax, jax.numpy as jnp, gearjax; print(jnp.asarray(1.0).dtype)")
+    assert out == ["float64"]
+
+
+def test_every_public_name_resolves_and_is_listed():
+    for name in gearjax.__all__:
+        assert getattr(gearjax, name) is not None, name
+    assert set(gearjax.__all__) <= set(dir(gearjax))
+    assert {"plot", "errors", "cli"} <= set(dir(gearjax))
+    assert gearjax.errors.DamagedFile is gearjax.DamagedFile
+    with pytest.raises(AttributeError, match="no attribute 'no_such_name'"):
+        gearjax.no_such_name  # noqa: B018

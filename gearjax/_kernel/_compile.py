@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import hashlib
 import importlib.util
@@ -52,20 +53,45 @@ def _header_checked() -> None:
     _ffi.check_header()
 
 
+@contextlib.contextmanager
+def _locked(path: Path):
+    """An exclusive lock on `path` (POSIX `flock`; none where it is unavailable)."""
+    try:
+        import fcntl
+    except ImportError:  # not POSIX
+        yield
+        return
+    try:
+        f = open(path, "a")
+    except OSError:  # a folder we cannot write: go on unlocked
+        yield
+        return
+    with f:
+        fcntl.flock(f, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(f, fcntl.LOCK_UN)
+
+
 @functools.cache
 def _compile(src: str, tag: str):
     """Write, import (numba compiles or loads from its cache) and register one module."""
     digest = hashlib.sha1(src.encode()).hexdigest()[:16]
     name = f"gearjax_{tag}_{digest}"
     path = _kernel_dir() / f"{name}.py"
-    if not path.exists() or path.read_text() != src:
-        tmp = path.with_suffix(f".{os.getpid()}.tmp")
-        tmp.write_text(src)
-        os.replace(tmp, path)
-    spec = importlib.util.spec_from_file_location(name, path)
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[name] = module
-    spec.loader.exec_module(module)
+    # One process compiles a kernel at a time: the others wait for it and load numba's
+    # cache of its machine code (several workers of a test run or a Dask cluster that
+    # start together would otherwise each compile it, for tens of seconds each).
+    with _locked(path.with_suffix(".lock")):
+        if not path.exists() or path.read_text() != src:
+            tmp = path.with_suffix(f".{os.getpid()}.tmp")
+            tmp.write_text(src)
+            os.replace(tmp, path)
+        spec = importlib.util.spec_from_file_location(name, path)
+        module = importlib.util.module_from_spec(spec)
+        sys.modules[name] = module
+        spec.loader.exec_module(module)
     jax.ffi.register_ffi_target(name, jax.ffi.pycapsule(module.handler.address), platform="cpu")
     return name, module
 
