@@ -381,3 +381,17 @@ def test_kernel_setting_is_checked():
         assert resolve_kernel(SolverSettings()) == "fused"
     assert resolve_kernel(SolverSettings(kernel="jax")) == "jax"
     assert not SolverSettings(kernel="jax").fused
+
+
+def test_kernel_compilation_is_locked_across_processes(tmp_path):
+    # while one process compiles a kernel it holds the kernel's lock file, which
+    # another open of it (another process, or here another file description) cannot take
+    fcntl = pytest.importorskip("fcntl")
+    from gearjax._kernel._compile import _locked
+
+    lock = tmp_path / "k.lock"
+    with _locked(lock), open(lock, "a") as other:
+        with pytest.raises(BlockingIOError):
+            fcntl.flock(other, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    with open(lock, "a") as other:
+        fcntl.flock(other, fcntl.LOCK_EX | fcntl.LOCK_NB)  # released afterwards
