@@ -23,6 +23,8 @@ from ._batch import lyapunov_of_batch as lyapunov_of_batch
 from ._batch import orbits_of_batch as orbits_of_batch
 from ._batched_map import batched_map as batched_map
 from ._batched_map import sharded as sharded
+from ._cacheable import cacheable as cacheable
+from ._cacheable import nan_on_error as nan_on_error
 from ._crossings import locate_crossings as locate_crossings
 from ._inputs import check_count as check_count
 from ._inputs import check_params as check_params

@@ -14,7 +14,7 @@ from jaxtyping import ArrayLike, Float
 from .. import _results
 from .._integrate import SolverSettings
 from .._model import GearParams, _cast, _unchecked, check_continuous
-from .._orbits import BIFURCATION_NAMES, bifurcation_type, check_period, check_settings, critical_multiplier
+from .._orbits import BIFURCATION_NAMES, bifurcation_type, cacheable, check_period, check_settings, critical_multiplier
 from ._margin import DEFAULT_SHOOTING, settled
 from ._stable_range import stable_range
 from ._static import StaticMap, steps_per_period
@@ -69,6 +69,7 @@ class Boundary(eqx.Module):
         return _results.load("boundary", path)
 
 
+@cacheable
 @eqx.filter_jit
 def _margin_plane(p, names, x, y0, fn, shooting):
     """The margin, orbit and critical multiplier at `names = x`, and their Jacobians

@@ -12,6 +12,63 @@ def _inexact(a) -> bool:
     return jnp.issubdtype(jnp.result_type(a), jnp.inexact)
 
 
+def active_fields(d_leaves) -> tuple[bool, ...]:
+    """Which tangent leaves carry a tangent (are not symbolic zeros)."""
+    return tuple(not isinstance(t, SymbolicZero) for t in d_leaves)
+
+
+def value_and_jacobian(f, active: tuple[bool, ...]):
+    """`f(p, y0)` and its Jacobian in the leaves of `p` marked `active`, by forward mode
+    (one pass, vectorised over those leaves' elements): `g(p, y0) -> (out, jac)`, `jac`
+    with the outputs' structure, each leaf a list (one entry per active field, of
+    shape `out_leaf.shape + field.shape`). Outputs that are not floating point get a
+    zero Jacobian."""
+
+    def g(p, y0):
+        leaves, tree = jax.tree.flatten(p)
+        idx = [i for i, a in enumerate(active) if a]
+
+        def of_active(xs):
+            full = list(leaves)
+            for i, x in zip(idx, xs):
+                full[i] = x
+            out = f(jax.tree.unflatten(tree, full), y0)
+            return jax.tree.map(lambda a: a if _inexact(a) else jnp.zeros((), jnp.float32), out), out
+
+        jac, out = jax.jacfwd(of_active, has_aux=True)([leaves[i] for i in idx])
+        return out, jac
+
+    return g
+
+
+def apply_jacobian(out, jac, d_leaves, active, batch_ndim: int = 0):
+    """The tangent of `out` along the tangent leaves `d_leaves`, from `jac` (as
+    [`value_and_jacobian`][] gives it); with `batch_ndim` leading batch axes shared by
+    the outputs, the Jacobian and the tangents (one Jacobian per point)."""
+    d_active = [d for d, a in zip(d_leaves, active) if a]
+
+    def contract(j, d):
+        return jnp.tensordot(j, d, axes=jnp.ndim(d)) if jnp.ndim(d) else j * d
+
+    for _ in range(batch_ndim):
+        contract = jax.vmap(contract)
+
+    def apply(j, a):
+        if not _inexact(a):
+            return np.zeros(np.shape(a), jax.dtypes.float0)
+        terms = [contract(jj, jnp.asarray(d, jj.dtype)) for jj, d in zip(j, d_active)]
+        return sum(terms[1:], terms[0]).astype(a.dtype)
+
+    jac_leaves = jax.tree.leaves(jac, is_leaf=lambda x: isinstance(x, list))
+    out_leaves, out_tree = jax.tree.flatten(out)
+    return jax.tree.unflatten(out_tree, [apply(j, a) for j, a in zip(jac_leaves, out_leaves)])
+
+
+def zero_tangent(out):
+    return jax.tree.map(lambda a: np.zeros(np.shape(a), jax.dtypes.float0) if not _inexact(a)
+                        else jnp.zeros_like(a), out)  # fmt: skip
+
+
 def jacobian_jvp(f):
     """`f(p, y0)` (one parameter point, a Newton start) whose derivatives in `p` are
     taken through its forward-mode Jacobian.
@@ -36,35 +93,13 @@ def jacobian_jvp(f):
 
     def g_jvp(primals, tangents):
         p, y0 = primals
-        dp, _ = tangents
-        leaves, tree = jax.tree.flatten(p)
-        d_leaves = jax.tree.leaves(dp, is_leaf=lambda x: isinstance(x, SymbolicZero))
-        active = [i for i, t in enumerate(d_leaves) if not isinstance(t, SymbolicZero)]
-
-        def of_active(xs):
-            full = list(leaves)
-            for i, x in zip(active, xs):
-                full[i] = x
-            out = f(jax.tree.unflatten(tree, full), y0)
-            return jax.tree.map(lambda a: a if _inexact(a) else jnp.zeros((), jnp.float32), out), out
-
-        if not active:
+        d_leaves = jax.tree.leaves(tangents[0], is_leaf=lambda x: isinstance(x, SymbolicZero))
+        active = active_fields(d_leaves)
+        if not any(active):
             out = f(p, y0)
-            return out, jax.tree.map(lambda a: np.zeros(np.shape(a), jax.dtypes.float0) if not _inexact(a)
-                                     else jnp.zeros_like(a), out)  # fmt: skip
-        jac, out = jax.jacfwd(of_active, has_aux=True)([leaves[i] for i in active])
-
-        def apply(j, a):
-            if not _inexact(a):
-                return np.zeros(np.shape(a), jax.dtypes.float0)
-            terms = [jnp.tensordot(jj, jnp.asarray(d_leaves[i], jj.dtype), axes=jnp.ndim(d_leaves[i]))
-                     for jj, i in zip(j, active)]  # fmt: skip
-            return sum(terms[1:], terms[0]).astype(a.dtype)
-
-        # `jac` has the outputs' structure, each leaf a list (one entry per active field).
-        jac_leaves = jax.tree.leaves(jac, is_leaf=lambda x: isinstance(x, list))
-        out_leaves, out_tree = jax.tree.flatten(out)
-        return out, jax.tree.unflatten(out_tree, [apply(j, a) for j, a in zip(jac_leaves, out_leaves)])
+            return out, zero_tangent(out)
+        out, jac = value_and_jacobian(f, active)(p, y0)
+        return out, apply_jacobian(out, jac, d_leaves, active)
 
     g.defjvp(g_jvp, symbolic_zeros=True)
     return g

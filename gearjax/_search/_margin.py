@@ -4,15 +4,18 @@ the critical multiplier by eigenvalue perturbation ([`critical_multiplier`][])."
 
 from __future__ import annotations
 
+import functools
+
 import equinox as eqx
 import jax
 import jax.numpy as jnp
+from jax.custom_derivatives import SymbolicZero
 from jaxtyping import Array, ArrayLike, Float
 
 from .._integrate import SolverSettings
 from .._model import N_STATE, GearParams, _cast
-from .._orbits import Shooting, check_params, check_period, critical_multiplier, map_points, settle
-from ._forward import jacobian_jvp
+from .._orbits import Shooting, cacheable, check_params, check_period, critical_multiplier, map_points, settle
+from ._forward import active_fields, apply_jacobian, value_and_jacobian, zero_tangent
 from ._static import StaticMap, prepare
 
 DEFAULT_SHOOTING = Shooting()
@@ -52,27 +55,59 @@ def _default_start(params, y0, settings, n_settle=300):
 
 def orbit_function(fn, params, period, y0, settings, n_steps, shooting: Shooting):
     """`fn(p, settled, map)` of the orbit of every point of `params` (`vmap`ped over a
-    batch); NaN where the orbit was not found."""
+    batch); NaN where the orbit was not found.
+
+    Differentiable in `params` by its forward-mode Jacobian ([`value_and_jacobian`][]),
+    computed by one compiled program: the rule of `jax.jvp` sits here, outside `jit`,
+    so that `jax.grad` called eagerly (a notebook's `jax.grad(stability_margin)(p)`)
+    runs that program and a product with the tangent, instead of linearising the
+    traced solve operation by operation (which took most of a minute)."""
     check_params(params)
     period = check_period(period)
     settings, n = prepare(params, settings, n_steps)
     start = _default_start(params, y0, settings)
     p = _cast(params, settings.jnp_dtype)
-    return _orbit_function_jit(fn, p, start, StaticMap(period, n), shooting)
+    return _orbit_value(fn, StaticMap(period, n), shooting, p, start)
 
 
+@functools.partial(jax.custom_jvp, nondiff_argnums=(0, 1, 2))
+def _orbit_value(fn, pmap, shooting, p, start):
+    return _orbit_function_jit(fn, p, start, pmap, shooting, None)
+
+
+def _orbit_value_jvp(fn, pmap, shooting, primals, tangents):
+    p, start = primals
+    d_leaves = jax.tree.leaves(tangents[0], is_leaf=lambda x: isinstance(x, SymbolicZero))
+    active = active_fields(d_leaves)
+    if not any(active):
+        out = _orbit_value(fn, pmap, shooting, p, start)
+        return out, zero_tangent(out)
+    out, jac = _orbit_function_jit(fn, p, start, pmap, shooting, active)
+    batch = p.batch_shape
+    pb = jax.tree.leaves(p.broadcast(batch))
+    d_full = [d if isinstance(d, SymbolicZero) else jnp.broadcast_to(d, a.shape) for d, a in zip(d_leaves, pb)]
+    return out, apply_jacobian(out, jac, d_full, active, batch_ndim=len(batch))
+
+
+_orbit_value.defjvp(_orbit_value_jvp, symbolic_zeros=True)
+
+
+@cacheable
 @eqx.filter_jit
-def _orbit_function_jit(fn, p, start, pmap, shooting):
-    @jacobian_jvp
+def _orbit_function_jit(fn, p, start, pmap, shooting, active):
+    """The function of every point (`active` None), or `(value, Jacobian)` in the
+    `active` leaves of `p`."""
+
     def one(p, y0):
         s = settled(p, y0, pmap, shooting)
         out = fn(p, s, pmap)
         return jax.tree.map(lambda a: jnp.where(s.converged, a, jnp.nan), out)
 
+    point = one if active is None else value_and_jacobian(one, active)
     batch = p.batch_shape
     flat = jax.tree.map(lambda a: a.reshape((-1,) + a.shape[len(batch):]), p.broadcast(batch))  # fmt: skip
-    out = map_points(one, flat, start.reshape(-1, N_STATE))
-    return jax.tree.map(lambda a: a.reshape(batch), out)
+    out = map_points(point, flat, start.reshape(-1, N_STATE))
+    return jax.tree.map(lambda a: a.reshape(batch + a.shape[1:]), out)
 
 
 def stability_margin(

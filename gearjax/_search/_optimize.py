@@ -16,7 +16,7 @@ from jaxtyping import ArrayLike
 from .. import _results
 from .._integrate import SolverSettings
 from .._model import GearParams, _cast, _unchecked
-from .._orbits import Shooting, check_count, check_period, check_settings, settle
+from .._orbits import Shooting, cacheable, check_count, check_period, check_settings, settle
 from ._design_space import _Space
 from ._forward import jacobian_jvp
 from ._margin import DEFAULT_SHOOTING, settled
@@ -144,6 +144,7 @@ class _Loss(eqx.Module):
         return obj + self.penalty * short**2, (obj, margin, y, ok)
 
 
+@cacheable
 @eqx.filter_jit
 def _loss_grad(loss, v, p, y0):
     """The loss's gradient in the moved fields `v` `(starts, fields)`, under `vmap`."""

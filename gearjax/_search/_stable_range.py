@@ -17,6 +17,7 @@ from .._model import GearParams, _cast, _unchecked, check_continuous
 from .._orbits import (
     BIFURCATION_NAMES,
     bifurcation_name,
+    cacheable,
     check_params,
     check_period,
     check_settings,
@@ -98,6 +99,7 @@ class _Eval:
         return self.valid and self.m > 0
 
 
+@cacheable
 @eqx.filter_jit
 def _margin_along(p, name, theta, y0, fn, shooting):
     """The margin, the orbit and the critical multiplier at `name = theta`, and their
