@@ -8,7 +8,8 @@ the last run in the JSON file (the docs' table is rewritten once every entry is 
 For each entry point below, three numbers, each from a new Python process as a
 notebook user would see them:
 
-- **cold**: the first call with empty on-disk caches (a new `GEARJAX_CACHE_DIR`, so
+- **cold**: the first call (with the first use of a gearjax name, which loads JAX:
+  `import gearjax` itself is lazy) with empty on-disk caches (a new `GEARJAX_CACHE_DIR`, so
   neither JAX's compilation cache nor the fused kernels' numba cache hold anything);
 - **warm**: the first call in a second process that finds the caches the first left;
 - **again**: the same call once more in that process, with new parameter values (what
@@ -95,20 +96,25 @@ def _analyse(i):
 """
 
 
+# `import gearjax` is lazy: the setup's first name loads JAX and the numerics, and that
+# load counts in the first call's time (the time from `import gearjax` to the answer);
+# `analyse_points`'s input sweeps (its helpers) are run before the clock starts again.
 DRIVER = """
 import json, sys, time
 t0 = time.perf_counter()
 import gearjax
 t_import = time.perf_counter() - t0
+t = time.perf_counter()
 {setup}
+t_load = time.perf_counter() - t
 {helpers}
 def _ready(x):
     jax.block_until_ready(x)
     return x
 
-t = time.perf_counter(); _ready({first}); t_first = time.perf_counter() - t
+t = time.perf_counter(); _ready({first}); t_first = time.perf_counter() - t + t_load
 t = time.perf_counter(); _ready({again}); t_again = time.perf_counter() - t
-print("LATENCY " + json.dumps(dict(import_s=t_import, first_s=t_first, again_s=t_again)))
+print("LATENCY " + json.dumps(dict(import_s=t_import, load_s=t_load, first_s=t_first, again_s=t_again)))
 """
 
 
@@ -136,7 +142,11 @@ def import_time(cache: Path) -> float:
 
 def table(rows: dict, imports: dict) -> str:
     lines = ["| call | cold | warm | again, new values |", "|---|---|---|---|",
-             f"| `import gearjax` | {imports['cold']:.1f} s | {imports['warm']:.1f} s | |"]  # fmt: skip
+             f"| `import gearjax` (lazy) | {imports['cold']:.2f} s | {imports['warm']:.2f} s | |"]  # fmt: skip
+    loads = [r for r in rows.values() if "load_s" in r["cold"]]
+    if loads:  # the first name loads JAX and gearjax's numerics; counted in every row below
+        lines.append(f"| its first name (loads JAX; part of every row below) | {loads[0]['cold']['load_s']:.1f} s | "
+                     f"{loads[0]['warm']['load_s']:.1f} s | |")
     for name, r in rows.items():
         lines.append(f"| {ENTRIES[name][0]} | {r['cold']['first_s']:.1f} s | {r['warm']['first_s']:.1f} s | "
                      f"{r['warm']['again_s']:.2f} s |")
@@ -165,7 +175,8 @@ def main(argv=None):
                 continue
             rows[name] = {"cold": cold, "warm": warm}
             print(f"{name:18s} cold {cold['first_s']:6.1f} s  warm {warm['first_s']:6.1f} s  "
-                  f"again {warm['again_s']:6.2f} s  (import {warm['import_s']:.1f} s)", flush=True)
+                  f"again {warm['again_s']:6.2f} s  (import {warm['import_s']:.2f} s, load {warm['load_s']:.1f} s)",
+                  flush=True)
     if a.only and Path(a.json).exists():
         # Merge into the last full run's numbers (the table keeps ENTRIES' order).
         old = json.loads(Path(a.json).read_text())

@@ -102,6 +102,7 @@ _EXPORTS: dict[str, str] = {
     "PARAM_NAMES": "._model",
     "REFERENCE": "._model",
     "STATE_LABELS": "._model",
+    "CHART_COMPONENTS": "._model",
     "STATE_NAMES": "._model",
     "GearParams": "._model",
     "backlash": "._model",
@@ -215,6 +216,7 @@ if TYPE_CHECKING:  # what static tools (type checkers, IDEs) see
     from ._integrate import status_code as status_code
     from ._integrate import status_result as status_result
     from ._integrate import tangent_period as tangent_period
+    from ._model import CHART_COMPONENTS as CHART_COMPONENTS
     from ._model import DESCRIPTIONS as DESCRIPTIONS
     from ._model import MODELS as MODELS
     from ._model import PARAM_NAMES as PARAM_NAMES

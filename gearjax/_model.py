@@ -36,6 +36,13 @@ SWING_DOFS = (7, 8, 15, 16)
 STATE_LABELS: tuple[str, ...] = STATE_NAMES + tuple(f"d{n}" for n in STATE_NAMES)
 """Names of all 34 state entries: positions, then ``d<name>`` for velocities."""
 
+CHART_COMPONENTS: tuple[str, ...] = ("X", "X1", "Y1", "X2", "Y2", "dX", "dX1", "dY1", "dX2", "dY2")
+"""The state entries a sweep records by default (`sweep(components="chart")`): the
+relative displacement along the line of action and the gear centres' displacements,
+with their velocities, which give the mesh deflection $\\lambda$ and $\\dot\\lambda$
+(`plot` `"lam"`), the phase portraits and Poincare maps of the figures, and the
+classification of the analysis; 10 of the 34 (`components="all"` keeps every one)."""
+
 MODELS: dict[str, tuple[int, ...]] = {
     "full": tuple(range(N_DOF)),
     "bending-torsion": (0, 1, 2, 9, 10),

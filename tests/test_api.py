@@ -90,7 +90,8 @@ def test_import_respects_the_users_xla_flags():
 
 def _run(code, **env):
     env = {**{k: v for k, v in os.environ.items() if k not in ("JAX_ENABLE_X64", "JAX_COMPILATION_CACHE_DIR")}, **env}
-    return subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True).stdout.split()
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True)
+    return out.stdout.split()
 
 
 def test_import_is_lazy_and_still_sets_float64_and_the_cache(tmp_path):

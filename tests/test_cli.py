@@ -24,7 +24,9 @@ def sweep_file(tmp_path_factory):
 def test_sweep_writes_hdf5_and_png(sweep_file):
     assert sweep_file.exists() and sweep_file.with_suffix(".png").stat().st_size > 10_000
     data = gearjax.load(sweep_file)
-    assert data.poincare.shape == (6, 4, 34)
+    # the chart's 10 state entries by default (gearjax.CHART_COMPONENTS)
+    assert data.poincare.shape == (6, 4, 10)
+    assert [gearjax.STATE_LABELS[c] for c in data.components] == list(gearjax.CHART_COMPONENTS)
     assert_allclose(data.values["omega"], np.linspace(0.5, 2.5, 6))
     with h5py.File(sweep_file) as f:
         assert f.attrs["param_F_M"] == 0.0134

@@ -118,7 +118,7 @@ def test_cli_toml_design_harmonics_and_model(tmp_path):
     what the file records."""
     cfg = tmp_path / "run.toml"
     cfg.write_text('transient = 2\nrecord = 2\nharmonics = 8\nmodel = "torsional"\noutput = "c.h5"\n'
-                   '[vary]\nomega = "1.0,2.0"\n[design]\ntorque = 27.0\n')
+                   'components = "all"\n[vary]\nomega = "1.0,2.0"\n[design]\ntorque = 27.0\n')
     r = run("sweep", "--config", str(cfg), "-q", "--no-png", cwd=tmp_path)
     assert r.returncode == 0, r.stderr
     data = gearjax._io.read_sweep(tmp_path / "c.h5")

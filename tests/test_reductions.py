@@ -78,7 +78,7 @@ def test_reductions_reach_the_sweep_and_its_file(tmp_path):
     `simulate`'s Poincare samples, and `resume` reads the model back from the file."""
     omegas = np.array([0.9, 1.6])
     res = gearjax.sweep(GearParams(), {"omega": omegas}, n_transient=3, n_record=2, model="torsional",
-                        path=tmp_path / "t.h5", progress=False)
+                        path=tmp_path / "t.h5", progress=False, components="all")
     one = simulate(GearParams(omega=1.6), n_periods=5, samples_per_period=1, model="torsional")
     assert_allclose(res.poincare[1], np.asarray(one.poincare[3:]), rtol=1e-12, atol=1e-13)
     assert_array_equal(res.poincare[:, :, 1:17], 0.0)

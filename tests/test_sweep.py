@@ -24,7 +24,7 @@ def kernel(request):
 def base_run(tmp_path_factory, kernel):
     path = tmp_path_factory.mktemp("sweep") / "run.h5"
     result = sweep(GearParams(), {"omega": OMEGAS}, n_transient=N_TR, n_record=N_REC, chunk_size=4, path=path,
-                   settings=SolverSettings(kernel=kernel))  # fmt: skip
+                   settings=SolverSettings(kernel=kernel), components="all")  # fmt: skip
     return result, path
 
 
@@ -53,10 +53,10 @@ def test_chunk_size_and_devices_do_not_change_results(base_run, kernel):
     assert len(jax.devices()) >= 2, "gearjax should expose both CPU cores as devices"
     st = SolverSettings(kernel=kernel)
     one = sweep(GearParams(), {"omega": OMEGAS}, n_transient=N_TR, n_record=N_REC, chunk_size=12, devices=1,
-                settings=st)
+                settings=st, components="all")
     assert_allclose(one.poincare, result.poincare, rtol=1e-13, atol=1e-13)
     two = sweep(GearParams(), {"omega": OMEGAS}, n_transient=N_TR, n_record=N_REC, chunk_size=5, devices=2,
-                settings=st)
+                settings=st, components="all")
     assert_allclose(two.poincare, result.poincare, rtol=1e-13, atol=1e-13)
 
 
@@ -127,7 +127,7 @@ def test_several_initial_conditions_and_components(kernel):
 def test_continuation_runs_both_ways(kernel):
     om = np.linspace(1.8, 2.6, 5)
     result = sweep(GearParams(), {"omega": om}, n_transient=N_TR, n_record=N_REC, continuation=True,
-                   settings=SolverSettings(kernel=kernel))
+                   settings=SolverSettings(kernel=kernel), components="all")
     assert result.poincare.shape == (5, 2, N_REC, 34)
     # Upward: point 0 starts from the default state, point 1 from point 0's final state.
     first = simulate(GearParams(omega=om[0]), n_periods=N_TR + N_REC, samples_per_period=1)
@@ -343,3 +343,22 @@ def test_one_status_table():
 
     assert SHORT_STATUS is STATUS_SHORT_NAMES and gearjax._io.STATUS_NOT_RUN == gearjax.STATUS_NOT_RUN == -1
     assert sorted(STATUS_SHORT_NAMES) == [-1, *range(len(STATUS_CODES))]
+
+
+def test_default_records_the_chart_components(base_run, tmp_path):
+    # by default a sweep keeps the 10 state entries the figures and the analysis use
+    # (the samples of all 34 are the same numbers, column for column)
+    full, _ = base_run
+    chart = [gearjax.STATE_LABELS.index(c) for c in gearjax.CHART_COMPONENTS]
+    r = sweep(GearParams(), {"omega": OMEGAS[:4]}, n_transient=N_TR, n_record=N_REC, chunk_size=4,
+              path=tmp_path / "c.h5")
+    assert r.components == tuple(chart) and r.poincare.shape == (4, N_REC, 10)
+    assert_allclose(r.poincare, full.poincare[:4][..., chart], rtol=0, atol=1e-12)
+    assert gearjax.load(tmp_path / "c.h5").components == tuple(chart)
+    # a figure's quantities are kept too; "all" keeps all 34; a bad word is refused
+    r = sweep(GearParams(), {"omega": OMEGAS[:2]}, n_transient=2, n_record=2, labels={"quantities": ["Xb1", "lam"]})
+    assert r.components == tuple(chart) + (gearjax.STATE_LABELS.index("Xb1"),)
+    assert sweep(GearParams(), {"omega": OMEGAS[:2]}, n_transient=2, n_record=2, components="all").components == \
+        tuple(range(34))
+    with pytest.raises(ValueError, match="components must be 'chart', 'all'"):
+        sweep(GearParams(), {"omega": OMEGAS[:2]}, n_transient=2, n_record=2, components="some")

@@ -50,9 +50,11 @@ from ._space import human_bytes as human_bytes
 from ._space import sweep_file_nbytes as sweep_file_nbytes
 from ._sweep_file import STATUS_NOT_RUN as STATUS_NOT_RUN
 from ._sweep_file import create_sweep_file as create_sweep_file
+from ._sweep_read import read_poincare as read_poincare
 from ._sweep_read import read_status as read_status
 from ._sweep_read import read_sweep as read_sweep
 from ._sweep_read import sweep_point_params as sweep_point_params
+from ._sweep_read import verify_sweep as verify_sweep
 from ._sweep_writer import SweepWriter as SweepWriter
 from ._sweep_writer import verify_chunks as verify_chunks
 from ._sweep_writer import write_chunk as write_chunk

@@ -129,3 +129,51 @@ def sweep_point_params(path, index: int) -> dict:
             raise damaged_error(path, e) from None
     return values
 
+
+
+def verify_sweep(path) -> None:
+    """Check every committed chunk of a sweep file against its checksum, reading one
+    chunk at a time (memory stays flat however large the file); raises
+    [`DamagedFile`][] naming the bad chunks, as [`read_sweep`][] does."""
+    path = Path(path)
+    with open_gearjax(path, kind="sweep") as f:
+        try:
+            if "point_chunk" not in f:
+                return
+            done = f["chunk_done"][...].astype(bool)
+            groups = chunk_groups(f["point_chunk"][...], len(done))
+            crcs = f["chunk_checksum"][...]
+            names = ["poincare", "final_state", "status"] + (["transient"] if "transient" in f else [])
+            bad = []
+            for k in np.flatnonzero(done).tolist():
+                rows = groups[k]
+                if len(rows) == 0:
+                    continue
+                lo, hi = int(rows[0]), int(rows[-1]) + 1
+                # a chunk's rows are read as one slice (they are contiguous but for
+                # continuation sweeps), then picked
+                arrays = [f[n][lo:hi][rows - lo] for n in names]
+                if chunk_crc(arrays, slice(None)) != int(crcs[k]):
+                    bad.append(k)
+        except (KeyError, OSError, ValueError) as e:
+            raise damaged_error(path, e) from None
+    if bad:
+        raise DamagedFile(f"{path} is damaged: chunk(s) {', '.join(map(str, bad))} do not match their checksums; "
+                          f"`gearjax sweep --resume -o {path}` redoes them")  # fmt: skip
+
+
+def read_poincare(path, start: int, stop: int) -> np.ndarray:
+    """The Poincare samples of points `start:stop` (every recorded component), as
+    `(points, n_second, n_record, components)`, points of chunks not committed as NaN:
+    a block of a large file, for analyses that stream it."""
+    with open_gearjax(path, kind="sweep") as f:
+        try:
+            pc = f["poincare"][start:stop]
+            if "point_chunk" in f:
+                done = f["chunk_done"][...].astype(bool)
+                pending = ~done[f["point_chunk"][start:stop]]
+                if pending.any():
+                    pc[pending] = np.nan
+        except (KeyError, OSError, ValueError) as e:
+            raise damaged_error(path, e) from None
+    return pc[:, None] if pc.ndim == 3 else pc

@@ -15,6 +15,10 @@ from ._files import load, read_result
 from ._host import progress_bar
 from ._result import AnalysisResult, RangesResult
 
+#: Samples read at once by [`analyse`][] (a block of points): its memory does not grow
+#: with the number of points.
+_BLOCK_BYTES = 64 * 2**20
+
 
 def analyse(path, *, options: AnalysisOptions = AnalysisOptions(), chunk_size: int | None = None,
             devices: int | None = None, redo: bool = False, progress: bool | None = None) -> AnalysisResult:
@@ -45,17 +49,20 @@ def analyse(path, *, options: AnalysisOptions = AnalysisOptions(), chunk_size: i
     check_count("newton_steps", options.newton_steps, 1)
     if options.solver not in ("chord", "newton"):
         raise ValueError(f"options.solver must be 'chord' or 'newton', got {options.solver!r}")
-    data = _io.read_sweep(path)
+    # Everything but the samples, which are streamed a block of points at a time, so
+    # that memory does not grow with the sweep (10^5 points hold gigabytes of samples).
+    data = _io.read_sweep(path, components=())
     done = data["chunk_done"]
     if not done.all():
         raise ValueError(f"{path}: the sweep is not finished ({int(done.sum())} of {len(done)} chunks); "
                          f"finish it first with: gearjax sweep --resume -o {path}")  # fmt: skip
+    _io.verify_sweep(path)
     result = read_result(path, data).with_second_axis()
     spec, settings = result.spec, result.spec.settings
     if result.final_state is None or result.final_state.shape[-1] != 34:
         raise ValueError(f"{path} has no final_state (34 entries per point), which the analysis starts from")
     batch = _sweep.batch_params(spec.params, result.values)
-    status, final, samples = result.status, result.final_state, result.poincare
+    status, final = result.status, result.final_state
     n_points, n_second = status.shape
     ok = status == 0
     if np.any(ok & ~np.all(np.isfinite(final), axis=-1)):
@@ -71,10 +78,20 @@ def analyse(path, *, options: AnalysisOptions = AnalysisOptions(), chunk_size: i
     # Every (point, initial condition) row is analysed; rows are point-major, and the
     # batches hold whole points, so that each point is written once per batch.
     host = jax.tree.map(lambda a: np.repeat(np.asarray(a), n_second, axis=0), batch)
-    rows_samples = samples.reshape((-1,) + samples.shape[2:])
     rows_final = final.reshape(-1, 34)
     rows_status = status.reshape(-1)
-    plan = _analysis.analysis_plan(rows_samples, rows_status, options)
+    n_comp = len(spec.recorded)
+    block = max(1, _BLOCK_BYTES // (8 * n_second * spec.n_record * n_comp))
+    blocks = [(b, min(b + block, n_points)) for b in range(0, n_points, block)]
+
+    def block_rows(b0, b1):  # the samples of points b0:b1, one row per (point, initial condition)
+        pc = _io.read_poincare(path, b0, b1)
+        return slice(b0 * n_second, b1 * n_second), pc.reshape((-1,) + pc.shape[2:])
+
+    plan = np.full(n_points * n_second, -1, np.int32)
+    for b0, b1 in blocks:
+        rows, samples = block_rows(b0, b1)
+        plan[rows] = _analysis.analysis_plan(samples, rows_status[rows], options)
     point_plan = plan.reshape(n_points, n_second)[:, 0]
     point_tasks = _analysis.analysis_tasks(point_plan, np.asarray(batch.omega), settings, max(size // n_second, 1))
     opts = {"classify": options.classify._asdict(), "n_lyapunov": options.n_lyapunov,
@@ -124,9 +141,11 @@ def analyse(path, *, options: AnalysisOptions = AnalysisOptions(), chunk_size: i
         redo_rows = rows[np.isin(rows, rest)]
         lyap[redo_rows] = _analysis.run_task("lyapunov", redo_rows, host, rows_final, plan, **kw)["lyapunov"]
         _io.write_analysis(path, pts, {"lyapunov": to_points(lyap[rows], len(pts))})
-    motion, period = _analysis.finish_classes(rows_samples, rows_status, plan, lyap, options)
-    _io.write_analysis(path, np.arange(n_points), {"motion": to_points(motion, n_points),
-                                                   "motion_period": to_points(period, n_points)})  # fmt: skip
+    for b0, b1 in blocks:
+        rows, samples = block_rows(b0, b1)
+        motion, period = _analysis.finish_classes(samples, rows_status[rows], plan[rows], lyap[rows], options)
+        _io.write_analysis(path, np.arange(b0, b1), {"motion": to_points(motion, b1 - b0),
+                                                     "motion_period": to_points(period, b1 - b0)})  # fmt: skip
     return AnalysisResult.from_data(_io.read_analysis(path), status=result.status)
 
 

@@ -255,11 +255,18 @@ def run_continuation(params, y0, *, n_transient, n_record, components, settings)
     return samples, final, status
 
 
-def check_components(components) -> tuple[int, ...] | None:
-    from .._model import STATE_LABELS
+def check_components(components, extra=()) -> tuple[int, ...] | None:
+    """The state indices to record (None: all 34): `"all"` or None, `"chart"` (the
+    default, [`gearjax.CHART_COMPONENTS`][], with the state entries of `extra` that
+    it lacks, e.g. the quantities a figure draws), or names and indices."""
+    from .._model import CHART_COMPONENTS, STATE_LABELS
 
-    if components is None:
+    if components is None or (isinstance(components, str) and components == "all"):
         return None
+    if isinstance(components, str) and components == "chart":
+        components = list(CHART_COMPONENTS) + [q for q in extra if q in STATE_LABELS and q not in CHART_COMPONENTS]
+    elif isinstance(components, str):
+        raise ValueError(f"components must be 'chart', 'all' or a list of state names or indices, got {components!r}")
     out = []
     for c in components:
         if isinstance(c, str):

@@ -29,7 +29,7 @@ def sweep(
     mode: str = "grid",
     n_samples: int | None = None,
     seed: int = 0,
-    components=None,
+    components="chart",
     y0=None,
     continuation: bool = False,
     chunk_size: int = 256,
@@ -57,7 +57,11 @@ def sweep(
     - `mode`: `"grid"` (all combinations of the listed values: one name is a 1-D
       sweep, two a 2-D map), `"paired"` (points given explicitly), `"sobol"` or
       `"lhs"` (`n_samples` space-filling samples over `(low, high)` bounds, `seed`).
-    - `components`: record only these state entries (names or indices); default all 34.
+    - `components`: the state entries recorded: `"chart"` (default) the 10 of
+      [`gearjax.CHART_COMPONENTS`][] (what the figures and the analysis use: $\\lambda$,
+      the phase portraits, the classes), with any state entry named in
+      `labels["quantities"]`; `"all"` (or None) every one of the 34; or a list of names or
+      indices. The final state of every point is kept whole whatever this says.
     - `y0`: initial state(s): `(34,)`, `(n_ic, 34)` for several initial conditions per
       point (coexisting attractors), or `(points, n_ic, 34)`. Default ``MODEL.md``'s.
     - `continuation`: sweep a 1-D grid upward and downward, each point starting from
@@ -127,7 +131,8 @@ def sweep(
         raise ValueError("sweep integrates with fixed steps per period: settings.method must be 'rk4'")
     if path is not None:
         path = _io.check_output_path(path)
-    comps = _sweep.check_components(components)
+    shown = labels.get("quantities") if isinstance(labels, Mapping) else None
+    comps = _sweep.check_components(components, extra=[shown] if isinstance(shown, str) else shown or ())
     n_ic = 1 if y0 is None or np.ndim(y0) < 2 else int(np.shape(y0)[-2])
     check_size(planned_points(vary, mode, n_samples), n_ic=n_ic, n_second=2 if continuation else n_ic,
                n_record=n_record, n_comp=34 if comps is None else len(comps), n_varied=len(vary or ()),

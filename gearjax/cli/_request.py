@@ -93,7 +93,7 @@ def _check_size(req: dict) -> None:
     n_ic = int(req["ics"])
     try:
         check_size(n_points, n_ic=n_ic, n_second=2 if req["continuation"] else n_ic, n_record=int(req["record"]),
-                   n_comp=len(req["components"]) if req["components"] else 34, n_varied=len(req["vary"]),
+                   n_comp=_n_components(req), n_varied=len(req["vary"]),
                    chunk_size=int(req["chunk_size"]), path=req["output"], keep_in_memory=False)
     except (ValueError, OSError) as e:
         raise CLIError(one_line(e)) from None
@@ -138,10 +138,21 @@ def _split(text: str) -> list[str]:
     return [c.strip() for c in text.split(",") if c.strip()]
 
 
+def _n_components(req) -> int:
+    """How many state entries the request records (34 where it records them all)."""
+    from .._sweep._chunks import check_components
+
+    try:
+        comps = check_components(req["components"], extra=req["labels"].get("quantities") or ())
+    except ValueError as e:
+        raise CLIError(one_line(e)) from None
+    return 34 if comps is None else len(comps)
+
+
 def sweep_request(args) -> dict:
     """Merge preset, config file and flags (flags win) into one checked request."""
     req = {"vary": {}, "transient": 300, "record": 100, "mode": "grid", "samples": None,
-           "seed": 0, "components": None, "chunk_size": 256, "output": "bifurcation.h5",
+           "seed": 0, "components": "chart", "chunk_size": 256, "output": "bifurcation.h5",
            "continuation": False, "ics": 1, "labels": {}, "model": None, "max_transient": None, "extend": None}
     cfg = sweep_config(args.config) if args.config else {}
     name = args.preset or cfg.get("preset")
@@ -178,8 +189,8 @@ def sweep_request(args) -> dict:
     if args.continuation:
         req["continuation"] = True
     if args.components:
-        req["components"] = _split(args.components)
-    elif isinstance(req["components"], str):
+        req["components"] = args.components
+    if isinstance(req["components"], str) and req["components"] not in ("chart", "all"):
         req["components"] = _split(req["components"])
     for vname in req["vary"]:
         if vname in user_set:

@@ -54,7 +54,9 @@ def configure_parser(sub) -> None:
                         "pass N mesh periods; the periods each point ran go to the dataset `transient`")
     p.add_argument("--extend", type=positive_int, metavar="N",
                    help="mesh periods added per extension with --max-transient (default: --transient)")
-    p.add_argument("--components", help="record only these state entries, e.g. X,dX (default all 34)")
+    p.add_argument("--components", help=("the state entries recorded: chart (default: X, X1, Y1, X2, Y2 and their "
+                                         "velocities, what the figures and the analysis use, with the preset's "
+                                         "quantities), all (the 34), or a list, e.g. X,dX"))
     p.add_argument("--ics", type=positive_int, help="initial conditions per point (default 1)")
     p.add_argument("--continuation", action="store_true",
                    help="sweep upward and downward, each point starting from its neighbour")
