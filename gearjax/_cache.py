@@ -45,6 +45,8 @@ def enable_compilation_cache() -> str | None:
     except OSError:
         return None
     jax.config.update("jax_compilation_cache_dir", str(path))
-    # Programs that compile in under half a second are cheaper to compile than to look up.
-    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.5)
+    # An entry point's first call compiles dozens of small programs (the eager
+    # operations around its main program, 10-50 ms each), which the cache serves
+    # faster than XLA compiles them; only the tiniest are left out.
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.05)
     return str(path)

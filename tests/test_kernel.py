@@ -265,6 +265,8 @@ def test_self_check_mismatch_falls_back(monkeypatch, tmp_path):
     """A kernel that disagrees with the JAX step on first use is not used, and the
     sweep file records the step that ran."""
     _kernel._self_check.cache_clear()
+    # the comparison is remembered per source and machine: make it run here
+    monkeypatch.setenv("GEARJAX_KERNEL_CHECK", "always")
     real = _kernel.reference_step
     monkeypatch.setattr(_kernel._reference, "reference_step", lambda y, c, it, lay: real(y, c, it, lay) * (1 + 1e-6))
     try:
@@ -395,3 +397,26 @@ def test_kernel_compilation_is_locked_across_processes(tmp_path):
             fcntl.flock(other, fcntl.LOCK_EX | fcntl.LOCK_NB)
     with open(lock, "a") as other:
         fcntl.flock(other, fcntl.LOCK_EX | fcntl.LOCK_NB)  # released afterwards
+
+
+def test_a_passed_check_is_remembered_per_source_and_machine(monkeypatch):
+    # the comparison with the JAX step runs once per kernel source and machine (a
+    # marker beside the kernel's file); GEARJAX_KERNEL_CHECK=always runs it every time
+    from gearjax._kernel import _check
+
+    spec = _kernel.Spec(kernel_layout(GearParams(), "float64"))
+    _check.check(spec)  # compiles if needed, leaves the marker
+    _, module = _kernel.load(spec)
+    marker = _check._checked_marker(module)
+    assert marker.read_text() == _check._machine()
+    calls = []
+    monkeypatch.setattr(_check, "_self_check", lambda *a: calls.append(a))
+    _check.check(spec)
+    assert calls == []
+    monkeypatch.setenv("GEARJAX_KERNEL_CHECK", "always")
+    _check.check(spec)
+    assert len(calls) == 1
+    monkeypatch.delenv("GEARJAX_KERNEL_CHECK")
+    marker.write_text("another machine")  # other versions or CPU: compared again
+    _check.check(spec)
+    assert len(calls) == 2 and marker.read_text() == _check._machine()

@@ -2,8 +2,12 @@
 
 from __future__ import annotations
 
+import contextlib
 import functools
+import json
+import os
 import warnings
+from pathlib import Path
 
 import jax
 import jax.numpy as jnp
@@ -83,13 +87,46 @@ def _self_check(spec: Spec, source_key: str) -> None:
                                     f"(relative; the check allows {tol:g})")  # fmt: skip
 
 
+def _machine() -> str:
+    """What a passed check depends on besides the kernel's source (which names its
+    file): the versions of the libraries that compile and call it, and the CPU numba
+    compiles for."""
+    import platform
+
+    import jaxlib
+    import llvmlite
+    import llvmlite.binding as llvm
+    import numba
+
+    return json.dumps({"jax": jax.__version__, "jaxlib": jaxlib.__version__, "numba": numba.__version__,
+                       "llvmlite": llvmlite.__version__, "machine": platform.machine(),
+                       "cpu": llvm.get_host_cpu_name(), "features": llvm.get_host_cpu_features().flatten()})
+
+
+def _checked_marker(module) -> Path:
+    return Path(module.__file__).with_suffix(".checked")
+
+
 def check(spec: Spec) -> None:
     """Make sure the kernel of `spec` can be used in this process: generate, compile,
-    register it and compare it with the JAX step on a small batch (once per process
-    and model). Raises [`KernelUnavailable`][] with the reason."""
+    register it and compare it with the JAX step on a small batch. Raises
+    [`KernelUnavailable`][] with the reason.
+
+    The comparison runs once per kernel source and machine: a passed check leaves a
+    marker beside the kernel's file (its source's hash names the file; the marker
+    holds the versions of jax, jaxlib, numba and llvmlite and the CPU), and a later
+    process that finds it does not compare again (it saves the seconds of tracing the
+    JAX reference). `GEARJAX_KERNEL_CHECK=always` compares in every process."""
     try:
-        load(spec)
-        _outside_traces(_self_check, spec, traced_text(spec))
+        _, module = load(spec)
+        marker, machine = _checked_marker(module), _machine()
+        always = os.environ.get("GEARJAX_KERNEL_CHECK", "") == "always"
+        if always or not (marker.exists() and marker.read_text() == machine):
+            _outside_traces(_self_check, spec, traced_text(spec))
+            with contextlib.suppress(OSError):  # a folder we cannot write: check again next time
+                tmp = marker.with_suffix(f".{os.getpid()}.tmp")
+                tmp.write_text(machine)
+                os.replace(tmp, marker)
     except KernelUnavailable:
         raise
     except Exception as e:  # noqa: BLE001 - any failure of the fast path falls back
