@@ -7,7 +7,7 @@ mesh periods, analysed, with the period-doubling boundary traced by `boundary` o
 Measures, in one process and beside the 2,000-point reference diagram run first (so
 that both see the same machine): the sweep's and the analysis's wall time, the
 process's peak memory (`ru_maxrss`), the file's size, and the cost per point-period
-and per point-step of each. Writes ``docs/figures/chart.png`` (the class map at full
+and per point-step of each. Writes ``docs/img/chart.png`` (the class map at full
 resolution with the traced boundary), ``benchmarks/results/chart.json``, and the table
 between the ``<!-- chart -->`` markers of ``docs/performance.md``.
 """
@@ -92,12 +92,13 @@ def main(argv=None):
                         bounds=(tuple(a.omega), tuple(a.F_e)))
         t_boundary = time.perf_counter() - t
         fig = plot.boundary_figure(b, over=(gj.load(path, states=False), analysis),
-                                   title=f"{n:,} points, omega x F_e (eps = {a.eps}): motion classes, and the edge "
-                                         f"of the stable period-1 region traced by gearjax.boundary")  # fmt: skip
-        figure = ROOT / "docs" / "figures" / "chart.png"
+                                   title=f"{a.n} x {a.n} = {n:,} points (eps = {a.eps}, 300 + 100 periods): motion "
+                                         f"classes\nand the edge of the stable period-1 region, traced by "
+                                         f"gearjax.boundary")  # fmt: skip
+        figure = ROOT / "docs" / "img" / "chart.png"
         if not a.no_docs:
             figure.parent.mkdir(exist_ok=True)
-            plot.save(fig, figure, dpi=110)
+            plot.save(fig, figure)
         out["chart"] = dict(
             points=n, grid=[a.n, a.n], omega=list(a.omega), F_e=list(a.F_e), eps=a.eps, periods=periods,
             sweep_seconds=t_sweep, analyse_seconds=t_analyse, total_seconds=t_sweep + t_analyse,

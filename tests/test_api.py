@@ -115,3 +115,10 @@ def test_every_public_name_resolves_and_is_listed():
     assert gearjax.errors.DamagedFile is gearjax.DamagedFile
     with pytest.raises(AttributeError, match="no attribute 'no_such_name'"):
         gearjax.no_such_name  # noqa: B018
+
+
+def test_periodic_orbit_reports_its_outcome_in_the_one_enumeration():
+    found = gearjax.periodic_orbit(GearParams(omega=2.4, eps=0.05))
+    assert found.result == RESULTS.successful and int(gearjax.status_code(found.result)) == 0
+    lost = gearjax.periodic_orbit(GearParams(omega=2.4, eps=0.05), max_steps=1, y0=np.full(34, 5.0))
+    assert not bool(lost.converged) and lost.result == RESULTS.solver_failed

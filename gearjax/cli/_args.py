@@ -30,6 +30,15 @@ nonnegative_int = _int_at_least(0)
 nonnegative_int.__name__ = "nonnegative_int"
 
 
+
+def add_command(sub, name: str, *, help: str, doc: str | None, **kwargs) -> argparse.ArgumentParser:
+    """The parser of the command `name`: its `--help` description is the body of the
+    command module's docstring `doc` (the paragraphs after its first line), so that the
+    module documents the command once."""
+    body = (doc or "").partition("\n\n")[2]
+    text = "\n\n".join(" ".join(par.split()) for par in body.split("\n\n") if par.strip())
+    return sub.add_parser(name, help=help, description=text or help, **kwargs)
+
 def positive_float(text: str) -> float:
     try:
         v = float(text)

@@ -1,24 +1,24 @@
-"""`gearjax analyse`: classify every point of a sweep file."""
+"""`gearjax analyse`: classify every point of a sweep file.
+
+Add to a finished sweep file each point's motion class (period-n, quasi-periodic,
+chaotic, not settled, diverged, failed), its period, its largest Lyapunov exponent and
+the largest Floquet multiplier of its periodic orbit (datasets motion, motion_period,
+lyapunov, max_multiplier; docs/analysis.md gives the rule). Resumable: an interrupted
+analysis continues where it stopped.
+"""
 
 from __future__ import annotations
 
 import time
 from pathlib import Path
 
-from ._args import png_path, positive_float, positive_int
+from ._args import add_command, png_path, positive_float, positive_int
 from ._errors import CLIError
 
 
 def configure_parser(sub) -> None:
-    p = sub.add_parser(
-        "analyse", help="classify every point of a sweep file: motion, period, Lyapunov exponent, Floquet multiplier",
-        description=(
-            "Add to a finished sweep file each point's motion class (period-n, quasi-periodic, chaotic, not "
-            "settled, diverged, failed), its period, its largest Lyapunov exponent and the largest Floquet "
-            "multiplier of its periodic orbit (datasets motion, motion_period, lyapunov, max_multiplier; "
-            "docs/analysis.md gives the rule). Resumable: an interrupted analysis continues where it stopped."
-        ),
-    )  # fmt: skip
+    p = add_command(sub, "analyse", doc=__doc__,
+                    help="classify every point of a sweep file: motion, period, Lyapunov exponent, Floquet multiplier")
     p.add_argument("file", help="a sweep file (gearjax sweep -o FILE)")
     p.add_argument("--lyapunov-periods", type=positive_int, default=100,
                    help="mesh periods of tangent integration for points without a periodic orbit (default 100)")

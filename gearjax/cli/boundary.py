@@ -1,41 +1,37 @@
-"""`gearjax boundary`: trace the edge of a stable region in a plane of two parameters."""
+"""`gearjax boundary`: trace the edge of a stable region in a plane of two parameters.
+
+Follow the curve where the periodic orbit's stability margin (1 - max |Floquet
+multiplier|) is zero through a plane of two parameters, by pseudo-arclength continuation
+with autodiff derivatives, starting from the nearer end of the first parameter's stable
+range around the --set point. Writes the polyline to HDF5 and a PNG, over the class map
+of an analysed 2-D sweep with --over.
+"""
 
 from __future__ import annotations
 
-from ._args import (
-    add_result_outputs,
-    add_solver_args,
-    params_from_sets,
-    positive_float,
-    positive_int,
-    read_file,
-    result_paths,
-)
+from . import _args
 from ._args import settings as solver_settings
 from ._errors import CLIError
 from .stable_range import check_continuous
 
 
 def configure_parser(sub) -> None:
-    p = sub.add_parser("boundary", help="trace the edge of a stable region in a plane of two parameters",
-                       description="Follow the curve where the periodic orbit's stability margin (1 - max |Floquet "
-                                   "multiplier|) is zero through a plane of two parameters, by pseudo-arclength "
-                                   "continuation with autodiff derivatives, starting from the nearer end of the "
-                                   "first parameter's stable range around the --set point. Writes the polyline "
-                                   "to HDF5 and a PNG, over the class map of an analysed 2-D sweep with --over.")
+    p = _args.add_command(sub, "boundary", doc=__doc__,
+                          help="trace the edge of a stable region in a plane of two parameters")
     p.add_argument("--set", action="append", metavar="NAME=VALUE",
                    help="a parameter of the starting point, a stable orbit (repeatable)")
     p.add_argument("--bounds", action="append", metavar="NAME=LOW:HIGH",
                    help="one of the two parameters and its range (give it twice)")
-    p.add_argument("--period", type=positive_int, default=1, help="the orbit's period in mesh periods (default 1)")
-    p.add_argument("--max-points", type=positive_int, default=200, help="most points traced (default 200)")
-    p.add_argument("--step", type=positive_float,
+    p.add_argument("--period", type=_args.positive_int, default=1,
+                   help="the orbit's period in mesh periods (default 1)")
+    p.add_argument("--max-points", type=_args.positive_int, default=200, help="most points traced (default 200)")
+    p.add_argument("--step", type=_args.positive_float,
                    help="first arclength step, in units of the box's sides (default 1/40 of its diagonal)")
     p.add_argument("--over", metavar="SWEEP", help="an analysed 2-D grid sweep of the same two parameters: the "
                                                    "figure draws the boundary over its class map")
-    add_result_outputs(p, "HDF5 output (default boundary.h5)")
+    _args.add_result_outputs(p, "HDF5 output (default boundary.h5)")
     p.set_defaults(output="boundary.h5")
-    add_solver_args(p)
+    _args.add_solver_args(p)
     p.set_defaults(func=execute)
 
 
@@ -56,7 +52,7 @@ def read_analysed_map(path):
     """A sweep file's samples and analysis, to draw a boundary over."""
     from .._sweep import load, read_analysis
 
-    return read_file(load, path, states=False), read_file(read_analysis, path)
+    return _args.read_file(load, path, states=False), _args.read_file(read_analysis, path)
 
 
 def boundary_figure(b, over):
@@ -83,9 +79,9 @@ def execute(args) -> int:
                        "--bounds F_e=0.5:0.7)")  # fmt: skip
     for name, _, _ in box:
         check_continuous(name, "--bounds")
-    out, png = result_paths(args, args.output, args.png)
+    out, png = _args.result_paths(args, args.output, args.png)
     over = read_analysed_map(args.over) if args.over else None
-    params = params_from_sets(args.set or [])
+    params = _args.params_from_sets(args.set or [])
     names = (box[0][0], box[1][0])
     for name, lo, hi in box:
         v = float(getattr(params, name))

@@ -1,8 +1,18 @@
-"""`gearjax optimize`: search for a stable, quiet design by gradient (config in TOML)."""
+"""`gearjax optimize`: search for a stable, quiet design by gradient (config in TOML).
+
+Minimise a vibration measure of the settled periodic orbit (mesh-force RMS,
+transmission-error RMS or the separated fraction) over chosen parameters within bounds,
+subject to a stability margin, by projected Adam from many starts at once; the best
+designs are verified with the exact backlash. The parameters may be dimensionless (xi,
+Kbxy, K1, ...) or GearDesign fields in SI units (bearing_stiffness in N/m, torque in N
+m, ...). Writes HDF5 and a PNG (objective history, before/after orbits).
+docs/optimization.md has an example config.
+"""
 
 from __future__ import annotations
 
 from ._args import (
+    add_command,
     add_result_outputs,
     add_solver_args,
     base_params,
@@ -17,15 +27,7 @@ from .boundary import wrote
 
 
 def configure_parser(sub) -> None:
-    p = sub.add_parser("optimize", help="search for a stable, quiet design by gradient (config in TOML)",
-                       description="Minimise a vibration measure of the settled periodic orbit (mesh-force RMS, "
-                                   "transmission-error RMS or the separated fraction) over chosen parameters "
-                                   "within bounds, subject to a stability margin, by projected Adam from many "
-                                   "starts at once; the best designs are verified with the exact backlash. "
-                                   "The parameters may be dimensionless (xi, Kbxy, K1, ...) or GearDesign fields "
-                                   "in SI units (bearing_stiffness in N/m, torque in N m, ...). Writes HDF5 and a "
-                                   "PNG (objective history, before/after orbits). docs/optimization.md has an "
-                                   "example config.")
+    p = add_command(sub, "optimize", help="search for a stable, quiet design by gradient (config in TOML)", doc=__doc__)
     p.add_argument("--config", required=True, metavar="FILE.toml",
                    help="the search: preset, design, set, vary (name = [low, high]), objective, min_margin, starts, "
                         "steps, learning_rate, penalty, period, seed, verify, output, png, steps_per_period, "

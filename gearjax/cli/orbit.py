@@ -1,52 +1,39 @@
-"""`gearjax orbit`: integrate one parameter point; write its time history and a figure."""
+"""`gearjax orbit`: integrate one parameter point; write its time history and a figure.
+
+Integrate one parameter point (the reference point unless --set or --from-sweep says
+otherwise), discard a transient, and write the time history to HDF5 and a PNG with the
+phase portrait, Poincaré map, time history and spectrum.
+"""
 
 from __future__ import annotations
 
 import time
 
-from ._args import (
-    add_physics_args,
-    add_solver_args,
-    base_params,
-    cli_preset,
-    nonnegative_int,
-    params_from_sets,
-    point_from_sweep,
-    positive_int,
-    result_paths,
-    settings,
-)
+from . import _args
 from ._errors import CLIError
 
 
 def configure_parser(sub) -> None:
-    p = sub.add_parser(
-        "orbit",
-        help="integrate one parameter point; write HDF5 and a PNG of its orbit",
-        description=(
-            "Integrate one parameter point (the reference point unless --set or --from-sweep "
-            "says otherwise), discard a transient, and write the time history to HDF5 and a PNG "
-            "with the phase portrait, Poincaré map, time history and spectrum."
-        ),
-    )
+    p = _args.add_command(sub, "orbit", doc=__doc__,
+                          help="integrate one parameter point; write HDF5 and a PNG of its orbit")
     p.add_argument("--preset", help="an orbit figure of the paper: fig10 ... fig13, fig16 ... fig20, fig22 ... "
                    "fig25, fig28 ... fig30, fig32 ... fig34, fig36 ... fig39")
-    add_physics_args(p)
+    _args.add_physics_args(p)
     p.add_argument("--from-sweep", metavar="FILE", help="take the parameters of a point of a sweep file")
-    p.add_argument("--point", type=nonnegative_int, default=0, help="the point index in --from-sweep (default 0)")
-    p.add_argument("--transient", type=nonnegative_int, help="mesh periods discarded (default 300)")
-    p.add_argument("--periods", type=positive_int, help="mesh periods recorded (default 100)")
-    p.add_argument("--shown-periods", type=positive_int,
+    p.add_argument("--point", type=_args.nonnegative_int, default=0, help="the point index in --from-sweep (default 0)")
+    p.add_argument("--transient", type=_args.nonnegative_int, help="mesh periods discarded (default 300)")
+    p.add_argument("--periods", type=_args.positive_int, help="mesh periods recorded (default 100)")
+    p.add_argument("--shown-periods", type=_args.positive_int,
                    help="mesh periods drawn in the time history (default 6, as the paper's figures)")
     p.add_argument("--floquet", action="store_true",
                    help="for a periodic orbit, find it by Newton shooting and put its largest Floquet multiplier "
                         "in the title (a minute on a CPU)")
-    p.add_argument("--samples-per-period", type=positive_int, default=64, help="samples per period (default 64)")
+    p.add_argument("--samples-per-period", type=_args.positive_int, default=64, help="samples per period (default 64)")
     p.add_argument("-o", "--output", default="orbit.h5", help="HDF5 output (default orbit.h5)")
     p.add_argument("--png", help="PNG output (default: the HDF5 name with .png)")
     p.add_argument("--overwrite", action="store_true", help="replace an existing output file")
     p.add_argument("-q", "--quiet", action="store_true", help="print nothing")
-    add_solver_args(p)
+    _args.add_solver_args(p)
     p.set_defaults(func=execute)
 
 
@@ -98,19 +85,19 @@ def execute(args) -> int:
     from .. import _io, plot
     from .._integrate import STATUS_NAMES, simulate
 
-    pr = cli_preset(args.preset, "orbit") if args.preset else None
+    pr = _args.cli_preset(args.preset, "orbit") if args.preset else None
     design = None
     if args.from_sweep:
         if pr is not None:
             raise CLIError("give one of --preset and --from-sweep")
-        params = params_from_sets(args.set, point_from_sweep(args.from_sweep, args.point))
+        params = _args.params_from_sets(args.set, _args.point_from_sweep(args.from_sweep, args.point))
     else:
-        params, design, _ = base_params(args, {}, pr)
+        params, design, _ = _args.base_params(args, {}, pr)
     transient = args.transient if args.transient is not None else (pr.n_transient if pr else 300)
     periods = args.periods if args.periods is not None else (pr.n_record if pr else 100)
     shown = args.shown_periods if args.shown_periods is not None else (pr.shown_periods if pr else 6)
-    solver = settings(args, pr.model if pr else None)
-    out, png = result_paths(args, args.output, args.png)
+    solver = _args.settings(args, pr.model if pr else None)
+    out, png = _args.result_paths(args, args.output, args.png)
     t = time.perf_counter()
     y0 = None
     if transient:

@@ -1,27 +1,26 @@
-"""`gearjax ranges`: stable parameter ranges and located bifurcations of an analysed 1-D sweep."""
+"""`gearjax ranges`: stable parameter ranges and located bifurcations of an analysed 1-D sweep.
+
+Print the intervals of a 1-D sweep where the motion is of one class (default: stable
+period-1 motion), like the paper's 'reasonable parameter ranges', and every change of
+motion along the sweep. Where a periodic orbit loses stability, the point is refined by
+multisection on max|multiplier| = 1, continuing the orbit from the neighbouring grid
+point, and the bifurcation is named (fold, period-doubling, Neimark-Sacker).
+"""
 
 from __future__ import annotations
 
 import sys
 from pathlib import Path
 
-from ._args import positive_float
+from ._args import add_command, positive_float
 from ._errors import CLIError
 
 _CROSSINGS = ("fold", "period-doubling", "Neimark-Sacker")
 
 
 def configure_parser(sub) -> None:
-    p = sub.add_parser(
-        "ranges", help="stable parameter ranges and located bifurcations of an analysed 1-D sweep",
-        description=(
-            "Print the intervals of a 1-D sweep where the motion is of one class (default: stable period-1 "
-            "motion), like the paper's 'reasonable parameter ranges', and every change of motion along the "
-            "sweep. Where a periodic orbit loses stability, the point is refined by multisection on "
-            "max|multiplier| = 1, continuing the orbit from the neighbouring grid point, and the "
-            "bifurcation is named (fold, period-doubling, Neimark-Sacker)."
-        ),
-    )  # fmt: skip
+    p = add_command(sub, "ranges", help="stable parameter ranges and located bifurcations of an analysed 1-D sweep",
+                    doc=__doc__)
     p.add_argument("file", help="an analysed 1-D sweep file (gearjax analyse FILE)")
     p.add_argument("--class", dest="motion_class", default="period-1",
                    help="the motion class of the ranges: period-N, quasi-periodic, chaotic, ... (default period-1)")

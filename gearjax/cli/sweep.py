@@ -1,4 +1,14 @@
-"""`gearjax sweep`: a parameter sweep (bifurcation diagram or stability map) streamed to HDF5."""
+"""`gearjax sweep`: a parameter sweep (bifurcation diagram or stability map) streamed to HDF5.
+
+Integrate many parameter points at once and record their Poincaré sections, chunk by
+chunk, to HDF5 (and a PNG). With no --vary, --config or --preset it runs the reference
+bifurcation diagram (paper Fig. 9: omega in [0.1, 3.0], 2000 points, 300 + 100 periods).
+Presets (the paper's bifurcation diagrams, in its SI units): fig9 (alias reference),
+fig14, fig15, fig21, fig26, fig27, fig31, fig35, fig40, and map (a 2-D stability map);
+`gearjax presets` lists them with the values the paper states. --vary takes a
+dimensionless parameter (`gearjax params`) or a GearDesign field in SI units (torque,
+speed_rpm, te_amplitude, bearing_stiffness, ...).
+"""
 
 from __future__ import annotations
 
@@ -7,7 +17,16 @@ import time
 
 from .._integrate import STATUS_NOT_RUN
 from .._model import STATE_LABELS
-from ._args import add_physics_args, add_solver_args, h5_path, nonnegative_int, png_path, positive_int, settings
+from ._args import (
+    add_command,
+    add_physics_args,
+    add_solver_args,
+    h5_path,
+    nonnegative_int,
+    png_path,
+    positive_int,
+    settings,
+)
 from ._errors import CLIError, one_line
 from ._request import sweep_request
 from ._text import status_counts
@@ -24,19 +43,8 @@ _RUN_FLAGS = (("vary", "--vary"), ("set", "--set"), ("mode", "--mode"), ("sample
 
 
 def configure_parser(sub) -> None:
-    p = sub.add_parser(
-        "sweep",
-        help="a parameter sweep (bifurcation diagram or stability map) streamed to HDF5",
-        description=(
-            "Integrate many parameter points at once and record their Poincaré sections, chunk by "
-            "chunk, to HDF5 (and a PNG). With no --vary, --config or --preset it runs the reference "
-            "bifurcation diagram (paper Fig. 9: omega in [0.1, 3.0], 2000 points, 300 + 100 periods). "
-            "Presets (the paper's bifurcation diagrams, in its SI units): fig9 (alias reference), fig14, fig15, "
-            "fig21, fig26, fig27, fig31, fig35, fig40, and map (a 2-D stability map); `gearjax presets` lists "
-            "them with the values the paper states. --vary takes a dimensionless parameter (`gearjax params`) "
-            "or a GearDesign field in SI units (torque, speed_rpm, te_amplitude, bearing_stiffness, ...)."
-        ),
-    )
+    p = add_command(sub, "sweep", help="a parameter sweep (bifurcation diagram or stability map) streamed to HDF5",
+                    doc=__doc__)
     p.add_argument("--vary", action="append", metavar="NAME=RANGE",
                    help="a varied parameter: LOW:HIGH:COUNT (grid), V1,V2,... (list) or LOW:HIGH (sampled "
                         "modes); give two for a 2-D map. NAME is a dimensionless parameter or a design field in "
