@@ -27,6 +27,7 @@ import json
 import time
 from pathlib import Path
 
+import jax
 import numpy as np
 
 import gearjax
@@ -45,7 +46,7 @@ def classify(params, res, scale, model):
     settings = gearjax.SolverSettings(model=model or "full")
     an = gearjax.analyse_points(params, flat, np.asarray(res.final_state).reshape(-1, 34),
                                 np.asarray(res.status).reshape(-1), settings=settings,
-                                n_devices=len(gearjax._jax.devices()))  # fmt: skip
+                                n_devices=len(jax.devices()))  # fmt: skip
     labels = point_labels(an["motion"], an["motion_period"], an["max_multiplier"])
     coarse = gearjax.period(flat[..., :2], rtol=3e-2, scale=scale, max_period=8)
     out = []
@@ -59,7 +60,8 @@ def classify_grid(pr, res, shape):
     varied parameter): its (X, X') samples `(*shape, n_record, 2)` and each point's
     label from `classify`, `(*shape,)`."""
     n_record = np.asarray(res.poincare).shape[-2]
-    s = np.asarray(res.poincare)[..., [0, 17]].reshape(tuple(shape) + (n_record, 2))
+    cols = [list(res.components).index(c) for c in (0, 17)]  # X and X' wherever they were recorded
+    s = np.asarray(res.poincare)[..., cols].reshape(tuple(shape) + (n_record, 2))
     flat = s.reshape(-1, n_record, 2)
     ok = np.all(np.isfinite(flat.reshape(len(flat), -1)), axis=1)
     scale = np.maximum(np.ptp(flat[ok].reshape(-1, 2), axis=0), 1e-12) if ok.any() else np.ones(2)
@@ -126,7 +128,7 @@ def run_bifurcation(name, n_points, quick, done=None):
     settings = gearjax.SolverSettings(model=pr.model or "full")
     ranges = gearjax.stable_ranges(pr.params, vname, values, an["motion"], an["motion_period"], an["max_multiplier"],
                                    np.asarray(res.final_state), settings=settings,
-                                   n_devices=len(gearjax._jax.devices()))  # fmt: skip
+                                   n_devices=len(jax.devices()))  # fmt: skip
     found_ranges = [dict(lo=r.lo, hi=r.hi, n_points=r.n_points,
                          lo_end=None if r.lo_end is None else r.lo_end.kind,
                          hi_end=None if r.hi_end is None else r.hi_end.kind) for r in ranges]  # fmt: skip
