@@ -221,3 +221,28 @@ def test_points_still_settling_onto_a_stable_orbit_join_its_range():
                                    **kw)  # fmt: skip
     assert [(r.lo, r.hi, r.n_points) for r in ranges] == [(0.0, 3.5, 4), (5.5, 6.0, 1)]
     assert ranges[0].hi_end.left == "period-1" and ranges[0].hi_end.right == "not settled"
+
+
+def test_analyse_streams_the_samples_in_blocks(analysed, tmp_path, monkeypatch):
+    # `analyse` reads the samples a block of points at a time (memory flat in the number
+    # of points): blocks of 5 points (three blocks, the last short) give the same analysis
+    # as one block, and a damaged chunk is still found before any work
+    import shutil
+
+    from gearjax._sweep import _analyse
+
+    out, _ = analysed
+    whole, blocks = tmp_path / "whole.h5", tmp_path / "blocks.h5"
+    shutil.copy(out, whole)
+    shutil.copy(out, blocks)
+    opts = gearjax.AnalysisOptions(n_lyapunov=101)  # other options than the file's: analysed anew
+    one = gearjax.analyse(whole, redo=True, options=opts)
+    n_record, n_comp = 60, len(gearjax.load(out).components)
+    monkeypatch.setattr(_analyse, "_BLOCK_BYTES", 5 * 8 * n_record * n_comp)
+    three = gearjax.analyse(blocks, redo=True, options=opts)
+    for k in ("motion", "motion_period", "lyapunov", "max_multiplier", "bifurcation"):
+        np.testing.assert_array_equal(three[k], one[k])
+    with h5py.File(blocks, "r+") as f:
+        f["poincare"][7, 3, 0] += 1.0  # point 7 is in chunk 1 (chunks of 4)
+    with pytest.raises(gearjax.DamagedFile, match=r"chunk\(s\) 1 do not match"):
+        gearjax.analyse(blocks, redo=True)
