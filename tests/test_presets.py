@@ -148,7 +148,14 @@ def test_cli_presets_run(tmp_path):
     assert_allclose(float(orbit["params"].omega), 0.13463, rtol=4e-5)
     r = run("orbit", "--preset", "fig15")
     assert r.returncode == 2 and "bifurcation preset" in r.stderr
-    r = run("plot", str(out), "--quantity", "lam,Xb1", "--overlay", str(out), "-o", str(tmp_path / "p.png"))
+    # the default sweep records the chart's states (lam's among them), not the bearings
+    r = run("plot", str(out), "--quantity", "lam,Xb1", "-o", str(tmp_path / "p.png"))
+    assert r.returncode == 2 and "state entry 'Xb1' was not recorded" in r.stderr
+    full = tmp_path / "f15all.h5"
+    r = run("sweep", "--preset", "fig15", "--vary", "K1=0:0.45:3", "--transient", "2", "--record", "2",
+            "--components", "all", "-o", str(full), "-q")
+    assert r.returncode == 0, r.stderr
+    r = run("plot", str(full), "--quantity", "lam,Xb1", "--overlay", str(full), "-o", str(tmp_path / "p.png"))
     assert r.returncode == 0, r.stderr
 
 
