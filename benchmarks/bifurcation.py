@@ -28,7 +28,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import re
 import shutil
 import subprocess
 import sys
@@ -37,6 +36,8 @@ import time
 from pathlib import Path
 
 import numpy as np
+
+from benchmarks._docs import write_block
 
 ROOT = Path(__file__).resolve().parent.parent
 RESULTS = ROOT / "benchmarks" / "results"
@@ -274,12 +275,7 @@ def render(out) -> str:
 
 
 def update_docs(table: str) -> None:
-    doc = ROOT / "docs" / "performance.md"
-    text = doc.read_text() if doc.exists() else "<!-- results -->\n<!-- /results -->\n"
-    block = f"<!-- results -->\n{table}\n<!-- /results -->"
-    text = re.sub(r"<!-- results -->.*<!-- /results -->", lambda _: block, text, flags=re.S)
-    doc.write_text(text)
-
+    write_block("results", table, "Results")
 
 if __name__ == "__main__":
     main()

@@ -16,13 +16,14 @@ from __future__ import annotations
 
 import argparse
 import json
-import re
 import resource
 import tempfile
 import time
 from pathlib import Path
 
 import numpy as np
+
+from benchmarks._docs import write_block
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -133,15 +134,7 @@ def main(argv=None):
     classes = ", ".join(f"{k} {v:,}" for k, v in c["classes"].items() if v)
     lines += ["", f"Classes: {classes}. Boundary: {c['boundary_points']} points in {c['boundary_seconds']:.0f} s "
                   f"(stopped: {c['boundary_status']}; crossing: {', '.join(c['boundary_kinds'])})."]  # fmt: skip
-    doc = ROOT / "docs" / "performance.md"
-    body = doc.read_text()
-    block = "<!-- chart -->\n" + "\n".join(lines) + "\n<!-- /chart -->"
-    if "<!-- chart -->" in body:
-        body = re.sub(r"<!-- chart -->.*?<!-- /chart -->", lambda _: block, body, flags=re.S)
-    else:
-        body += "\n## A 10^5-point stability chart\n\n" + block + "\n"
-    doc.write_text(body)
-
+    write_block("chart", "\n".join(lines), "A 10^5-point stability chart")
 
 if __name__ == "__main__":
     main()

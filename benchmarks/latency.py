@@ -27,12 +27,13 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import re
 import subprocess
 import sys
 import tempfile
 import textwrap
 from pathlib import Path
+
+from benchmarks._docs import write_block
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -187,15 +188,7 @@ def main(argv=None):
     print(text)
     Path(a.json).write_text(json.dumps({"imports": imports, "rows": rows}, indent=1))
     if not a.no_docs and set(rows) == set(ENTRIES):
-        doc = ROOT / "docs" / "performance.md"
-        body = doc.read_text()
-        block = f"<!-- latency -->\n{text}\n<!-- /latency -->"
-        if "<!-- latency -->" in body:
-            body = re.sub(r"<!-- latency -->.*?<!-- /latency -->", lambda _: block, body, flags=re.S)
-        else:
-            body += "\n## Time to first result\n\n" + block + "\n"
-        doc.write_text(body)
-
+        write_block("latency", text, "Time to first result")
 
 if __name__ == "__main__":
     main()

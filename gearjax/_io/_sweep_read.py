@@ -14,6 +14,12 @@ from ._header import damaged_error, open_gearjax, params_from_attrs, settings_fr
 from ._sweep_file import chunk_crc, chunk_groups
 
 
+def _damaged_chunks(path, bad) -> DamagedFile:
+    """The error of a sweep file whose committed chunks `bad` do not match their checksums."""
+    return DamagedFile(f"{path} is damaged: chunk(s) {', '.join(map(str, bad))} do not match their checksums; "
+                       f"`gearjax sweep --resume -o {path}` redoes them")  # fmt: skip
+
+
 def read_status(path) -> np.ndarray:
     """`status` as `(points, n_second)`, with points of chunks not committed at -1."""
     with open_gearjax(path, kind="sweep") as f:
@@ -69,10 +75,7 @@ def read_sweep(path, components=None, states: bool = True, damaged: str = "raise
                 arrays = (pc, fs, st) if tr is None else (pc, fs, st, tr)
                 bad = [k for k in np.flatnonzero(done).tolist() if chunk_crc(arrays, groups[k]) != int(crcs[k])]
                 if bad and damaged == "raise":
-                    raise DamagedFile(
-                        f"{path} is damaged: chunk(s) {', '.join(map(str, bad))} do not match their checksums; "
-                        f"`gearjax sweep --resume -o {path}` redoes them"
-                    )
+                    raise _damaged_chunks(path, bad)
                 done[bad] = False
         except (KeyError, OSError, ValueError) as e:
             if isinstance(e, DamagedFile):
@@ -158,8 +161,7 @@ def verify_sweep(path) -> None:
         except (KeyError, OSError, ValueError) as e:
             raise damaged_error(path, e) from None
     if bad:
-        raise DamagedFile(f"{path} is damaged: chunk(s) {', '.join(map(str, bad))} do not match their checksums; "
-                          f"`gearjax sweep --resume -o {path}` redoes them")  # fmt: skip
+        raise _damaged_chunks(path, bad)
 
 
 def read_poincare(path, start: int, stop: int) -> np.ndarray:

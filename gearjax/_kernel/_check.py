@@ -87,6 +87,7 @@ def _self_check(spec: Spec, source_key: str) -> None:
                                     f"(relative; the check allows {tol:g})")  # fmt: skip
 
 
+@functools.cache
 def _machine() -> str:
     """What a passed check depends on besides the kernel's source (which names its
     file): the versions of the libraries that compile and call it, and the CPU numba

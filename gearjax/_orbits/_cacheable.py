@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import contextlib
 import functools
+import os
 import threading
 
 _LOCK = threading.RLock()
@@ -22,8 +23,6 @@ def nan_on_error():
     (its Newton solves run with `throw=False`), so its own programs take the NaN form
     of the check and can be cached. Other code's programs are not affected: the
     setting holds only while gearjax's functions trace."""
-    import os
-
     try:
         from equinox import _errors
     except ImportError:  # an equinox without this setting: nothing to change
