@@ -378,9 +378,15 @@ def _unchecked(fields: dict[str, Any]) -> GearParams:
 
 def default_state(params: GearParams, dtype=None) -> Float[Array, "*batch 34"]:
     """``MODEL.md``'s initial state: engaged at rest, every entry zero but X = B + F_M."""
-    x0 = jnp.broadcast_to(jnp.asarray(params.B + params.F_M, dtype=dtype), params.batch_shape)
-    y0 = jnp.zeros(x0.shape + (N_STATE,), dtype=x0.dtype)
-    return y0.at[..., 0].set(x0)
+    if _is_traced(params.B) or _is_traced(params.F_M):
+        x0 = jnp.broadcast_to(jnp.asarray(params.B + params.F_M, dtype=dtype), params.batch_shape)
+        y0 = jnp.zeros(x0.shape + (N_STATE,), dtype=x0.dtype)
+        return y0.at[..., 0].set(x0)
+    # Concrete values: in NumPy, as eager jnp operations would each compile a program.
+    dtype = jnp.dtype(dtype) if dtype is not None else jnp.result_type(float)
+    y0 = np.zeros(params.batch_shape + (N_STATE,), dtype=dtype)
+    y0[..., 0] = np.asarray(params.B, dtype) + np.asarray(params.F_M, dtype)
+    return jnp.asarray(y0)
 
 
 def _abs_e(u, eps):

@@ -146,10 +146,12 @@ class SolverSettings(eqx.Module):
     def steps(self, omega: ArrayLike, multiple: int = 1) -> Int[Array, "*batch"]:
         """RK4 steps per mesh period at `omega`, rounded up to a multiple of `multiple`:
         $\\max(n_\\min, \\lceil T / h_\\max \\rceil)$ with $T = 2\\pi/\\omega$."""
-        omega = jnp.asarray(omega)
-        n = jnp.maximum(self.min_steps_per_period, jnp.ceil(2 * jnp.pi / (omega * self.max_step)))
-        n = multiple * jnp.ceil(n / multiple)
-        return n.astype(jnp.int32)
+        # NumPy for concrete values: eager jnp operations would each compile a program.
+        xp = jnp if isinstance(omega, jax.core.Tracer) else np
+        omega = xp.asarray(omega)
+        n = xp.maximum(self.min_steps_per_period, xp.ceil(2 * np.pi / (omega * self.max_step)))
+        n = multiple * xp.ceil(n / multiple)
+        return jnp.asarray(n.astype(np.int32))
 
 
 #: Tangent vectors per call of the fused tangent kernel: `tangent_period` with more

@@ -34,6 +34,7 @@ their machine code beside them.
 from . import _ffi as _ffi
 from ._check import _self_check as _self_check
 from ._check import check as check
+from ._check import register_checked as register_checked
 from ._check import usable as usable
 from ._compile import KernelUnavailable as KernelUnavailable
 from ._compile import available as available

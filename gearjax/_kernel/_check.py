@@ -4,8 +4,10 @@ from __future__ import annotations
 
 import contextlib
 import functools
+import hashlib
 import json
 import os
+import re
 import warnings
 from pathlib import Path
 
@@ -143,5 +145,32 @@ def usable(spec: Spec, *, warn: bool = True) -> bool:
         if warn:
             warnings.warn(f"gearjax: the fused CPU kernel is not used ({e}); using the JAX step instead",
                           RuntimeWarning, stacklevel=3)  # fmt: skip
+        return False
+    return True
+
+
+def register_checked(name: str) -> bool:
+    """Register the kernel `name` (an FFI target `gearjax_<tag>_<hash>`) from its file in
+    the kernel folder, where its first-use check passed on this machine: what a program
+    exported by another process needs before it runs (gearjax/_orbits/_cacheable.py).
+    False where there is no such file or passed check, its source does not hash to its
+    name, it does not compile, or `GEARJAX_KERNEL_CHECK=always` asks for the check."""
+    from ._compile import _compile, _kernel_dir
+
+    match = re.fullmatch(r"gearjax_(.+)_([0-9a-f]{16})", name)
+    if match is None or os.environ.get("GEARJAX_KERNEL_CHECK", "") == "always":
+        return False
+    tag, digest = match.groups()
+    path = _kernel_dir() / f"{name}.py"
+    try:
+        src = path.read_text()
+        passed = path.with_suffix(".checked").read_text() == _machine()
+    except OSError:
+        return False
+    if not passed or hashlib.sha1(src.encode()).hexdigest()[:16] != digest:
+        return False
+    try:
+        _outside_traces(_compile, src, tag)
+    except Exception:  # noqa: BLE001 - not usable here: the caller traces as usual
         return False
     return True

@@ -52,7 +52,7 @@ def _orbit_batch_function(settings, n_devices, shooting):
         y, ok, mu = jax.vmap(one)(p, y0, period)
         return y, ok, mu, bifurcation_type(mu)
 
-    return sharded(f, n_devices)
+    return sharded(f, n_devices, f"{__name__}.orbits_of_batch({settings!r}, {shooting!r})")
 
 
 def orbits_of_batch(params, y0, period, which, settings, n_devices=1, *, shooting: Shooting = Shooting(), pad=None):
@@ -74,7 +74,7 @@ def _lyapunov_batch_function(n_periods, settings, n_devices):
     def f(p, y0):
         return jax.vmap(lambda p, y: gear_exponents(settings, p, y, n_transient=0, n_iter=n_periods)[0])(p, y0)
 
-    return sharded(f, n_devices)
+    return sharded(f, n_devices, f"{__name__}.lyapunov_of_batch({n_periods}, {settings!r})")
 
 
 def lyapunov_of_batch(params, y0, which, n_periods, settings, n_devices=1, pad=None):

@@ -11,6 +11,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._integrate import SolverSettings, map_periods
+from ._cacheable import exported
 
 
 def _broadcast_batched(args, batched, size):
@@ -83,14 +84,17 @@ def batched_map(settings: SolverSettings):
     return P, tangent
 
 
-def sharded(f: Callable, n_devices: int) -> Callable:
+def sharded(f: Callable, n_devices: int, name: str | None = None) -> Callable:
     """`f(*batched)`, jit-compiled, with its arguments split into `n_devices` equal
     parts along their leading axis, each run on its own device: the calls are
     dispatched asynchronously, so the devices (host cores) work at once, with no
     collective between them (`shard_map` would do, but lineax's solves do not trace
     inside it, and a partitioned while loop can stall the CPU client). **Returns** the
-    outputs concatenated back, as NumPy arrays."""
+    outputs concatenated back, as NumPy arrays. With `name` (naming all that `f` closes
+    over), its program is [`exported`][] so that a new process does not trace it again."""
     g = jax.jit(f)
+    if name is not None:
+        g = exported(g, name)
     devices = jax.devices()[:n_devices]
 
     def run(*args):

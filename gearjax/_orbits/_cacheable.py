@@ -1,13 +1,24 @@
-"""Compiled programs that the persistent compilation cache can keep: no host callbacks."""
+"""Compiled programs that a new process finds ready: no host callbacks (so that JAX's
+persistent compilation cache keeps them), and exported programs (so that it does not
+trace them again)."""
 
 from __future__ import annotations
 
 import contextlib
 import functools
+import hashlib
+import logging
 import os
+import pickle
+import re
+import sys
 import threading
+from pathlib import Path
+
+import numpy as np
 
 _LOCK = threading.RLock()
+_log = logging.getLogger(__name__)
 
 
 @contextlib.contextmanager
@@ -40,13 +51,246 @@ def nan_on_error():
             _errors.EQX_ON_ERROR = old
 
 
-def cacheable(fn):
-    """`fn` (a jitted function) called under [`nan_on_error`][], so that the program it
-    traces can go to the persistent compilation cache."""
+# --- exported programs -------------------------------------------------------------
+#
+# JAX's persistent cache keeps compiled programs, but finding one still costs the trace
+# and the lowering of the program (its key is the lowered module): for the searches'
+# derivative programs (Newton's Jacobian, the monodromy and its derivative, nested
+# forward mode) that is 3-8 s of Python in every new process, for a program that then
+# loads from disk in milliseconds. `jax.export` serialises the lowered program; loading
+# it skips the trace, and the compile it then needs is found in the persistent cache.
+
+_PROGRAMS: dict = {}  # key -> (Exported, output treedef); None where exporting failed
+_ADDRESS = re.compile(r" at 0x[0-9a-fA-F]+")
+# What a trace depends on besides gearjax's source and the arguments.
+_CONFIG = ("jax_enable_x64", "jax_numpy_dtype_promotion", "jax_default_matmul_precision", "jax_numpy_rank_promotion")
+_UNSTABLE = ("<locals>", "<lambda>", " object>")
+
+
+@functools.cache
+def _fingerprint() -> str:
+    """gearjax's source and the versions of the libraries whose code its programs trace."""
+    import importlib.metadata as md
+
+    h = hashlib.sha256()
+    root = Path(__file__).resolve().parent.parent
+    for path in sorted(root.rglob("*.py")):
+        h.update(str(path.relative_to(root)).encode())
+        h.update(path.read_bytes())
+    for dist in ("jax", "jaxlib", "equinox", "lineax", "optimistix", "diffrax", "numpy", "numba"):
+        try:
+            h.update(f"{dist}={md.version(dist)};".encode())
+        except md.PackageNotFoundError:
+            h.update(f"{dist};".encode())
+    h.update(sys.version.encode())
+    return h.hexdigest()
+
+
+def _model_functions() -> str:
+    """The model's functions as they are now: a test or a user may replace one
+    (`monkeypatch`), and a program traced from the replacement is another program."""
+    from .. import _model
+
+    def own(name, f):
+        return getattr(f, "__module__", None) == _model.__name__ and getattr(f, "__qualname__", None) == name
+
+    names = sorted(name for name, f in vars(_model).items() if callable(f) and own(name, f))
+    return ",".join(names)
+
+
+def program_dir() -> Path | None:
+    """Where exported programs are kept: `$GEARJAX_CACHE_DIR/programs`; None when the
+    caches are off (`GEARJAX_NO_CACHE=1`) or JAX's compilation cache is off (the program
+    would then be compiled again in every process anyway)."""
+    import jax
+
+    from .._cache import cache_root
+
+    if os.environ.get("GEARJAX_NO_CACHE") or jax.config.jax_compilation_cache_dir is None:
+        return None
+    return cache_root() / "programs"
+
+
+def _key(name, treedef, statics, arrays) -> str | None:
+    """The key of the program `name` traces from arguments of this structure, these
+    static leaves and these array shapes; None where the structure cannot be named
+    stably across processes (a closure, an object without a value-based repr)."""
+    import jax
+
+    text = "|".join(
+        [
+            name,
+            _ADDRESS.sub("", str(treedef)),
+            _ADDRESS.sub("", repr(statics)),
+            ";".join(f"{a.dtype}{np.shape(a)}" for a in arrays),
+            ";".join(f"{k}={getattr(jax.config, k, None)}" for k in _CONFIG),
+            jax.default_backend(),
+            _model_functions(),
+            _fingerprint(),
+        ]
+    )
+    if any(s in text for s in _UNSTABLE):
+        return None
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
+def _is_array(x) -> bool:
+    import jax
+
+    return isinstance(x, jax.Array | np.ndarray | np.generic)
+
+
+_TARGET = re.compile(r'custom_call\s*@([\w.$-]+)|call_target_name\s*=\s*"([^"]+)"')
+
+
+def _kernel_targets(exp) -> tuple[str, ...] | None:
+    """The fused kernels (FFI targets `gearjax_*`) an exported program calls, or None
+    where it calls another custom target JAX does not guarantee to stay stable."""
+    from jax._src.export import _export
+
+    stable = getattr(_export, "_CUSTOM_CALL_TARGETS_GUARANTEED_STABLE", set())
+    names = {a or b for a, b in _TARGET.findall(exp.mlir_module())}
+    if any(not n.startswith("gearjax_") and n not in stable for n in names):
+        return None
+    return tuple(sorted(n for n in names if n.startswith("gearjax_")))
+
+
+def _export(fn, treedef, leaves, mask, arrays):
+    """Trace `fn` once, as a function of its array leaves, and export it: `(Exported,
+    output treedef, kernel targets)`, or None where it cannot be kept."""
+    import jax
+    from jax import export
+
+    holder = {}
+
+    def flat(*arrs):
+        it = iter(arrs)
+        args = jax.tree.unflatten(treedef, [next(it) if m else leaf for leaf, m in zip(leaves, mask)])
+        out = fn(*args)
+        out_leaves, holder["tree"] = jax.tree.flatten(out)
+        return out_leaves
+
+    specs = [jax.ShapeDtypeStruct(np.shape(a), a.dtype) for a in arrays]
+    # The fused kernels are FFI custom calls: allowed here, and checked below.
+    allow = [export.DisabledSafetyCheck.custom_call("ALL")]
+    exp = export.export(jax.jit(flat), disabled_checks=allow)(*specs)
+    targets = _kernel_targets(exp)
+    if targets is None:
+        return None
+    return exp, holder["tree"], targets
+
+
+def _load(path: Path):
+    from jax import export
+
+    with open(path, "rb") as f:
+        blob, tree, targets = pickle.load(f)
+    return export.deserialize(bytearray(blob)), tree, targets
+
+
+def _save(path: Path, exp, tree, targets) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    blob = bytes(exp.serialize())
+    tmp = path.with_suffix(f".{os.getpid()}.tmp")
+    try:
+        with open(tmp, "wb") as f:
+            pickle.dump((blob, tree, targets), f)
+        os.replace(tmp, path)  # whole or absent, whoever writes at the same time
+    finally:
+        tmp.unlink(missing_ok=True)
+
+
+def _ready(targets) -> bool:
+    """Register the fused kernels a loaded program calls (each from its file in the
+    kernel folder, where it passed its first-use check on this machine)."""
+    if not targets:
+        return True
+    from .. import _kernel
+
+    return all(_kernel.register_checked(name) for name in targets)
+
+
+def _program(name, fn, args):
+    """The exported program of `fn(*args)` as `(jitted call, output treedef)` and the
+    array arguments, or `(None, None)` to call `fn` as it is (under a transformation, a
+    structure without a stable name, the caches off, or a program that cannot be
+    exported or whose kernels are not at hand)."""
+    import jax
+
+    folder = program_dir()
+    if folder is None:
+        return None, None
+    leaves, treedef = jax.tree.flatten(args)
+    if any(isinstance(x, jax.core.Tracer) for x in leaves):
+        return None, None
+    mask = [_is_array(x) for x in leaves]
+    arrays = [x for x, m in zip(leaves, mask) if m]
+    statics = [x for x, m in zip(leaves, mask) if not m]
+    key = _key(name, treedef, statics, arrays)
+    if key is None:
+        return None, None
+    with _LOCK:
+        if key not in _PROGRAMS:
+            _PROGRAMS[key] = _find(key, folder / f"{key}.jaxexport", fn, treedef, leaves, mask, arrays)
+        prog = _PROGRAMS[key]
+    return (prog, arrays) if prog is not None else (None, None)
+
+
+def _find(key, path, fn, treedef, leaves, mask, arrays):
+    """Load the program of `key` from `path`, or export and write it."""
+    import jax
+
+    prog = None
+    try:
+        prog = _load(path)
+    except FileNotFoundError:
+        pass
+    except Exception as e:  # noqa: BLE001 - a damaged or foreign file: export again
+        _log.debug("exported program %s not loaded: %r", path, e)
+    if prog is not None and not _ready(prog[2]):
+        return None  # its kernels are not at hand: trace as usual (which checks them)
+    if prog is None:
+        try:
+            prog = _export(fn, treedef, leaves, mask, arrays)
+        except Exception as e:  # noqa: BLE001 - not exportable: trace as usual
+            _log.debug("%s not exported: %r", key, e)
+            return None
+        if prog is None:
+            return None
+        try:
+            _save(path, *prog)
+        except Exception as e:  # noqa: BLE001 - unwritable, or no serialiser: kept in memory
+            _log.debug("exported program %s not written: %r", path, e)
+    exp, tree, _ = prog
+    # Called eagerly, `Exported.call` lowers the program again (and reads it from the
+    # persistent cache) on every call: jitted once, it is looked up in memory.
+    return jax.jit(exp.call), tree
+
+
+def exported(fn, name: str):
+    """`fn` (jitted) with its program kept in the cache folder under `name` (which
+    must name everything `fn` closes over) and the structure, static leaves and
+    shapes of its arguments: a process that finds it calls the exported program
+    without tracing `fn` (and its compiled form comes from JAX's persistent cache).
+    Programs are keyed by gearjax's source and the versions of the libraries they
+    trace too, so an edit or an upgrade makes new ones."""
 
     @functools.wraps(fn)
-    def wrapper(*args, **kwargs):
+    def wrapper(*args):
+        import jax
+
         with nan_on_error():
-            return fn(*args, **kwargs)
+            prog, arrays = _program(name, fn, args)
+            if prog is None:
+                return fn(*args)
+            call, tree = prog
+            return jax.tree.unflatten(tree, call(*arrays))
 
     return wrapper
+
+
+def cacheable(fn):
+    """`fn` (a jitted module-level function) traced under [`nan_on_error`][], so that
+    its program can go to the persistent compilation cache, and [`exported`][] under
+    its qualified name, so that a new process does not trace it again."""
+    return exported(fn, f"{fn.__module__}.{fn.__qualname__}")

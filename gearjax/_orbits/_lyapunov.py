@@ -14,6 +14,7 @@ from jaxtyping import Array, Float
 from .._integrate import SolverSettings
 from .._model import N_STATE, GearParams, default_state
 from ._batched_map import batched_map
+from ._cacheable import cacheable
 from ._inputs import check_count, check_params, check_settings, check_y0, flat
 
 
@@ -138,6 +139,7 @@ def lyapunov(
     return out.reshape(shape + (int(k),))
 
 
+@cacheable
 @eqx.filter_jit
 def _lyapunov_batch(flat, y0, n_transient, n_periods, k, settings, n_align):
     def one(p, y):

@@ -33,7 +33,9 @@ def bifurcation_type(mu: Complex[Array, "*batch"], rtol: float = 1e-7) -> Int[Ar
 
 def bifurcation_name(mu: complex) -> str:
     """The entry of [`BIFURCATION_NAMES`][] for the multiplier `mu` (one, concrete)."""
-    return BIFURCATION_NAMES[int(bifurcation_type(jnp.asarray(mu)))]
+    mu = complex(mu)  # as bifurcation_type, in Python: no program compiled for one number
+    real = abs(mu.imag) <= 1e-7 * abs(mu)
+    return BIFURCATION_NAMES[(0 if mu.real >= 0 else 1) if real else 2]
 
 
 def _order(ev):

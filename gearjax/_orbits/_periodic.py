@@ -8,6 +8,7 @@ from jaxtyping import Array, Bool, Complex, Float, Int
 
 from .._integrate import RESULTS, SolverSettings, period_map
 from .._model import N_STATE, GearParams, default_state
+from ._cacheable import cacheable
 from ._inputs import check_params, check_period, check_settings, check_y0, flat, map_points
 from ._multipliers import BIFURCATION_MEANING, bifurcation_type, sorted_eigenvalues
 from ._shooting import Shooting
@@ -27,6 +28,7 @@ def settle(params: GearParams, *, n_periods: int = 300, y0=None, settings: Solve
     return out.reshape(shape + (N_STATE,))
 
 
+@cacheable
 @eqx.filter_jit
 def _settle_batch(flat, y, n_periods, settings):
     return map_points(lambda p, y: period_map(p, y, n_periods, settings), flat, y)
@@ -113,6 +115,7 @@ class _PeriodMap(eqx.Module):
         return period_map(p, y, self.period, self.settings)
 
 
+@cacheable
 @eqx.filter_jit
 def _orbits(flat, y0, period, settings, shooting):
     def one(p, y):
