@@ -17,7 +17,8 @@ from gearjax._kernel._compile import _kernel_dir
 from gearjax._orbits import _cacheable
 
 # Each run: one orbit and its multipliers (the JAX step), the margin's derivative (the
-# searches' derivative program), and the analysis of 16 points (the fused kernels).
+# searches' derivative program), the orbit's measures (a module as output), and the
+# analysis of 16 points (the fused kernels).
 RUN = """
 import json, sys
 import numpy as np
@@ -34,11 +35,12 @@ S = gj.SolverSettings(min_steps_per_period=32, max_step=0.5)
 P = gj.GearParams(omega=2.4, eps=0.05)
 orb = gj.periodic_orbit(P, settings=S)
 g = jax.grad(gj.stability_margin)(P, settings=S)
+m = gj.orbit_measures(P, settings=S)  # an equinox module out of an exported program
 pts = P.replace(omega=np.linspace(2.0, 2.6, 16))
 s, y, st = gj.poincare_batch(pts, np.zeros((16, 34)), 40, 8, S)
 an = gj.analyse_points(pts, np.asarray(s), np.asarray(y), np.asarray(st), settings=S,
                        options=gj.AnalysisOptions(n_lyapunov=8, max_newton_period=2))
-out = dict(mu=np.abs(np.asarray(orb.multipliers)).tolist(), g=float(g.omega),
+out = dict(mu=np.abs(np.asarray(orb.multipliers)).tolist(), g=float(g.omega), rms=float(m.mesh_force_rms),
            mult=np.nan_to_num(an["max_multiplier"]).tolist(), motion=np.asarray(an["motion"]).tolist(),
            programs=len(_cacheable._PROGRAMS))
 print("RESULT " + json.dumps(out))
@@ -68,6 +70,7 @@ def test_a_new_process_runs_the_exported_programs_untraced(tmp_path):
     assert second["programs"] == first["programs"]
     np.testing.assert_allclose(second["mu"], first["mu"], rtol=1e-12)
     np.testing.assert_allclose(second["g"], first["g"], rtol=1e-10)
+    np.testing.assert_allclose(second["rms"], first["rms"], rtol=1e-12)
     np.testing.assert_allclose(second["mult"], first["mult"], rtol=1e-10)
     assert second["motion"] == first["motion"]
     # A damaged file is exported again, not trusted.

@@ -183,18 +183,25 @@ def _export(fn, treedef, leaves, mask, arrays):
 def _load(path: Path):
     from jax import export
 
+    import jax
+
     with open(path, "rb") as f:
-        blob, tree, targets = pickle.load(f)
-    return export.deserialize(bytearray(blob)), tree, targets
+        blob, skeleton, targets = pickle.load(f)
+    return export.deserialize(bytearray(blob)), jax.tree.structure(skeleton), targets
 
 
 def _save(path: Path, exp, tree, targets) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
+    import jax
+
     blob = bytes(exp.serialize())
+    # The output's structure as an instance with zeros for leaves: a pickled treedef
+    # does not keep the sentinels of equinox's modules (`MISSING`), an instance does.
+    skeleton = jax.tree.unflatten(tree, [0] * tree.num_leaves)
     tmp = path.with_suffix(f".{os.getpid()}.tmp")
     try:
         with open(tmp, "wb") as f:
-            pickle.dump((blob, tree, targets), f)
+            pickle.dump((blob, skeleton, targets), f)
         os.replace(tmp, path)  # whole or absent, whoever writes at the same time
     finally:
         tmp.unlink(missing_ok=True)
