@@ -181,9 +181,8 @@ def _export(fn, treedef, leaves, mask, arrays):
 
 
 def _load(path: Path):
-    from jax import export
-
     import jax
+    from jax import export
 
     with open(path, "rb") as f:
         blob, skeleton, targets = pickle.load(f)

@@ -13,10 +13,18 @@ from jaxtyping import ArrayLike, Float
 
 from .. import _results
 from .._integrate import SolverSettings
-from .._model import GearParams, _cast, _unchecked, check_continuous
-from .._orbits import BIFURCATION_NAMES, bifurcation_type, cacheable, check_period, check_settings, critical_multiplier
+from .._model import N_STATE, GearParams, _cast, _unchecked, check_continuous
+from .._orbits import (
+    BIFURCATION_NAMES,
+    bifurcation_type,
+    cacheable,
+    check_period,
+    check_settings,
+    critical_multiplier,
+    settle,
+)
 from ._margin import DEFAULT_SHOOTING, settled
-from ._stable_range import stable_range
+from ._stable_range import _Eval, _search
 from ._static import StaticMap, steps_per_period
 
 
@@ -140,27 +148,23 @@ def boundary(
     if n_steps is None and "omega" in names:
         n_steps = int(settings.steps(box[list(names).index("omega"), 0]))
     n = steps_per_period(params, settings, n_steps)
-    r = stable_range(params, names[0], bounds=tuple(box[0]), period=period, y0=y0, settings=settings, n_steps=n)
-    ends = [(abs(e - x0[0]), e, ys) for e, kind, ys in ((r.lo, r.lo_kind, r.lo_state), (r.hi, r.hi_kind, r.hi_state))
-            if kind != "bound"]  # fmt: skip
-    if not ends:
-        raise ValueError(f"the orbit is stable on the whole of {names[0]} in {tuple(box[0])}: no boundary to trace")
-    _, a_start, y_start = min(ends, key=lambda e: e[0])
     dtype = settings.jnp_dtype
     p = _cast(params, dtype)
     fn, shooting = StaticMap(period, n), DEFAULT_SHOOTING
     scale = box[:, 1] - box[:, 0]
-    counts = {"evaluations": r.evaluations, "integrations": r.integrations}
+    counts = {"evaluations": 0, "integrations": 0}
     keys = tuple(names)
 
     def ev(x, y):
-        m, dm, yy, dy, (re, im, ok, k) = _margin_plane(p, keys, jnp.asarray(x, dtype), jnp.asarray(y, dtype),
+        m, dm, yy, dy, (re, im, ok, k) = _margin_plane(p, keys, np.asarray(x, dtype), np.asarray(y, dtype),
                                                       fn, shooting)  # fmt: skip
         counts["evaluations"] += 1
         counts["integrations"] += period * (int(k) + 5)
         m, dm, dy = float(m), np.asarray(dm), np.asarray(dy)
         valid = bool(ok) and np.isfinite(m) and np.all(np.isfinite(dm)) and np.all(np.isfinite(dy))
         return m, dm, np.asarray(yy), dy, complex(float(re), float(im)), valid
+
+    a_start, y_start = _start(params, names, x0, box, y0, period, settings, ev, counts)
 
     def correct(xp, t, y, dy_at, x_at):
         """Newton on (m(x), t.(x - xp)) = 0 from xp; **returns** the converged state or None."""
@@ -254,3 +258,43 @@ def boundary(
     return Boundary(names=keys, points=np.array(pts), multipliers=mus, kinds=kinds, margins=np.array(margins),
                     stop=stop, bounds=box, period=period, params=params, settings=settings,
                     seconds=time.perf_counter() - t_start, **counts)  # fmt: skip
+
+
+def _start(params, names, x0, box, y0, period, settings, ev, counts):
+    """The nearer end of the stable range of `names[0]` from `x0` (the search of
+    [`stable_range`][], on the plane's own evaluations `ev`, so that one compiled
+    program serves the whole trace): `(value, state there)`. The corrector then puts
+    it onto the boundary, so it is located to 1e-4 of the box's side only; the second
+    direction is searched only as far as the first direction's end."""
+    name = names[0]
+    if y0 is None:
+        y0 = settle(params, settings=settings)
+        counts["integrations"] += 300
+    y0 = np.asarray(y0)
+    if y0.shape != (N_STATE,):
+        raise ValueError(f"y0 must have shape ({N_STATE},), got {y0.shape}")
+
+    def ev_line(s, y):
+        m, dm, yy, dy, mu, ok = ev(np.array([s, x0[1]]), y)
+        return _Eval(float(s), yy, dy[:, 0], m, float(dm[0]), mu, bool(ok))
+
+    start = ev_line(x0[0], y0)
+    if not start.valid:
+        raise ValueError(f"no period-{period} orbit found at {name} = {x0[0]:g} (Newton did not converge)")
+    if not start.good:
+        raise ValueError(f"the period-{period} orbit at {name} = {x0[0]:g} is unstable (margin {start.m:.3g}, "
+                         f"critical multiplier {start.mu:.4f}): no stable range contains it")  # fmt: skip
+    width = box[0, 1] - box[0, 0]
+    tol = 1e-4 * width
+    best = None
+    for direction, bound in ((-1.0, box[0, 0]), (1.0, box[0, 1])):
+        if best is not None:  # no farther than the end found already
+            bound = max(bound, x0[0] - best[0]) if direction < 0 else min(bound, x0[0] + best[0])
+            if bound == x0[0]:
+                continue
+        a, kind = _search(ev_line, start, direction, bound, tol, width / 20, width / 4)
+        if kind != "bound" and (best is None or abs(a.s - x0[0]) < best[0]):
+            best = (abs(a.s - x0[0]), a.s, a.y)
+    if best is None:
+        raise ValueError(f"the orbit is stable on the whole of {name} in {tuple(box[0])}: no boundary to trace")
+    return best[1], best[2]
