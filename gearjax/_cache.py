@@ -1,16 +1,19 @@
 """Where gearjax keeps what it compiles, between processes.
 
-Two caches live under one folder, `$GEARJAX_CACHE_DIR` (default
+Three caches live under one folder, `$GEARJAX_CACHE_DIR` (default
 `$XDG_CACHE_HOME/gearjax`, i.e. `~/.cache/gearjax`):
 
 - `jax/`: JAX's persistent compilation cache, switched on when gearjax is imported
   (unless the user has set `jax_compilation_cache_dir` already, e.g. with
   `JAX_COMPILATION_CACHE_DIR`), so that a second process loads every compiled program
   of gearjax's entry points instead of compiling it again;
+- `programs/`: gearjax's large programs exported with `jax.export` on their first call
+  (`gearjax/_orbits/_cacheable.py`), so that a second process does not trace them
+  again (used while JAX's cache is on);
 - `kernels/`: the generated fused CPU kernels and numba's cache of their machine code
   (`$GEARJAX_KERNEL_DIR` moves this one alone).
 
-`GEARJAX_NO_CACHE=1` switches JAX's cache off (numba's is kept: it is keyed by the
+`GEARJAX_NO_CACHE=1` switches JAX's cache and the exported programs off (numba's is kept: it is keyed by the
 kernel's source). A folder that cannot be written is skipped (a temporary folder is used
 for the kernels).
 """
