@@ -89,6 +89,9 @@ _EXPORTS: dict[str, str] = {
     "FusedGearRK4": "._integrate",
     "GearRK4": "._integrate",
     "Orbit": "._integrate",
+    "CONTACT_REGIMES": "._integrate",
+    "MESH_ORDERS": "._integrate",
+    "MeshMeasures": "._integrate",
     "SolverSettings": "._integrate",
     "poincare_batch": "._integrate",
     "poincare_point": "._integrate",
@@ -117,6 +120,7 @@ _EXPORTS: dict[str, str] = {
     "lyapunov": "._orbits",
     "lyapunov_exponents": "._orbits",
     "periodic_orbit": "._orbits",
+    "mesh_measures": "._orbits",
     "settle": "._orbits",
     "PRESETS": "._presets",
     "Calibration": "._presets",
@@ -200,6 +204,8 @@ if TYPE_CHECKING:  # what static tools (type checkers, IDEs) see
     from ._design import involute_contact_ratio as involute_contact_ratio
     from ._design import mesh_stiffness_harmonics as mesh_stiffness_harmonics
     from ._design import parabolic_mesh_stiffness as parabolic_mesh_stiffness
+    from ._integrate import CONTACT_REGIMES as CONTACT_REGIMES
+    from ._integrate import MESH_ORDERS as MESH_ORDERS
     from ._integrate import RESULTS as RESULTS
     from ._integrate import RK4 as RK4
     from ._integrate import STATUS_CODES as STATUS_CODES
@@ -207,6 +213,7 @@ if TYPE_CHECKING:  # what static tools (type checkers, IDEs) see
     from ._integrate import STATUS_NOT_RUN as STATUS_NOT_RUN
     from ._integrate import FusedGearRK4 as FusedGearRK4
     from ._integrate import GearRK4 as GearRK4
+    from ._integrate import MeshMeasures as MeshMeasures
     from ._integrate import Orbit as Orbit
     from ._integrate import SolverSettings as SolverSettings
     from ._integrate import poincare_batch as poincare_batch
@@ -235,6 +242,7 @@ if TYPE_CHECKING:  # what static tools (type checkers, IDEs) see
     from ._orbits import PeriodicOrbit as PeriodicOrbit
     from ._orbits import lyapunov as lyapunov
     from ._orbits import lyapunov_exponents as lyapunov_exponents
+    from ._orbits import mesh_measures as mesh_measures
     from ._orbits import periodic_orbit as periodic_orbit
     from ._orbits import settle as settle
     from ._presets import PRESETS as PRESETS

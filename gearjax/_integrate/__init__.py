@@ -27,6 +27,10 @@ hold them as small integer codes ([`STATUS_CODES`][]).
 from ._lanes import FusedBatch as FusedBatch
 from ._lanes import fused_batch as fused_batch
 from ._lanes import pad_lanes as pad_lanes
+from ._mesh import CONTACT_REGIMES as CONTACT_REGIMES
+from ._mesh import MESH_ORDERS as MESH_ORDERS
+from ._mesh import SWEEP_DATASETS as SWEEP_DATASETS
+from ._mesh import MeshMeasures as MeshMeasures
 from ._period_map import map_periods as map_periods
 from ._period_map import period_map as period_map
 from ._period_map import period_steps as period_steps

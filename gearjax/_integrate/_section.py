@@ -10,11 +10,12 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
-from .. import _kernel, _model
-from .._model import N_STATE, GearParams, _cast, hold_state
+from .. import _kernel, _model, _observe
+from .._model import N_STATE, GearParams, _cast, hold_state, waveform_coefficients
 from ._lanes import fused_batch
 from ._period_map import period_steps
 from ._settings import SolverSettings, resolve_kernel, step_plan
+from ._solvers import gear_rk4_step, phase_state
 from ._status import STATUS_OK, update_status
 
 
@@ -26,6 +27,7 @@ def poincare_batch(
     settings: SolverSettings,
     components: tuple[int, ...] | None = None,
     tau0: float = 0.0,
+    observe: bool = False,
 ):
     """The stroboscopic section of a batch of parameter points, with fixed RK4 steps.
 
@@ -36,18 +38,25 @@ def poincare_batch(
     A point that goes non-finite or diverges gets NaN samples from then on. With
     the fused kernel (see [`resolve_kernel`][]; the default on a CPU) the steps run in
     [`FusedGearRK4`][]'s compiled kernel; otherwise in pure JAX ([`GearRK4`][]).
+
+    With `observe`, the recorded periods also update the accumulators of
+    `gearjax._observe` after every step (in the fused `observe` kernel, or after each
+    JAX step), returned fourth as `(batch, gearjax._observe.N_ROWS)`: turn them into
+    measures with `gearjax._observe.finish`.
     """
-    fused = resolve_kernel(settings, params, y0.dtype) == "fused"
+    fused = resolve_kernel(settings, params, y0.dtype, observe=observe) == "fused"
     components = None if components is None else tuple(int(c) for c in components)
     # A Python count is a static argument (one program per count); a traced one (under a
     # caller's jit) stays traced.
     static = isinstance(n_transient, int | np.integer)
     return _poincare_batch(fused, _model.phase_vector_field, int(n_transient) if static else None, params, y0,
-                           None if static else n_transient, n_record, settings, components, tau0)  # fmt: skip
+                           None if static else n_transient, n_record, settings, components, tau0,
+                           bool(observe))  # fmt: skip
 
 
-@functools.partial(jax.jit, static_argnums=(0, 1, 2, 6, 7, 8))
-def _poincare_batch(fused, model_fn, static_transient, params, y0, n_transient, n_record, settings, components, tau0):
+@functools.partial(jax.jit, static_argnums=(0, 1, 2, 6, 7, 8, 10))
+def _poincare_batch(fused, model_fn, static_transient, params, y0, n_transient, n_record, settings, components, tau0,
+                    observe=False):  # fmt: skip
     # One compiled program per sizes and settings, whatever the parameter values (and
     # inlined where a caller's own program calls it); `model_fn`, the model's function,
     # is a key only, so that a changed model (a patched `_model`) is traced anew.
@@ -55,7 +64,7 @@ def _poincare_batch(fused, model_fn, static_transient, params, y0, n_transient, 
     if static_transient is not None:
         n_transient = static_transient
     if fused:
-        return _poincare_batch_fused(params, y0, n_transient, n_record, settings, components, tau0)
+        return _poincare_batch_fused(params, y0, n_transient, n_record, settings, components, tau0, observe)
     p = _cast(params, y0.dtype)
     n, nmax, h, t0 = step_plan(p, settings, tau0)
     bound = settings.divergence
@@ -70,6 +79,8 @@ def _poincare_batch(fused, model_fn, static_transient, params, y0, n_transient, 
 
     carry = (hold_state(y0, settings.model, axis=-1).T, jnp.zeros(y0.shape[:1], jnp.int32))
     carry = jax.lax.fori_loop(0, n_transient, lambda _, c: period(c), carry)
+    if observe:
+        return _record_observed(p, carry, n, nmax, h, t0, n_record, settings, comps)
 
     def record(c, _):
         c = period(c)
@@ -80,7 +91,37 @@ def _poincare_batch(fused, model_fn, static_transient, params, y0, n_transient, 
     return jnp.moveaxis(samples, -1, 0), y_end.T, status
 
 
-def _poincare_batch_fused(params, y0, n_transient, n_record, settings, components, tau0):
+def _record_observed(p, carry, n, nmax, h, t0, n_record, settings, comps):
+    """The recorded periods of the JAX path with the observations after every step."""
+    wave = waveform_coefficients(p)
+    c0, s0, ch, sh = phase_state(p, t0, h)
+    bound = settings.divergence
+
+    def record(c, j):
+        y, status, acc = c
+        acc = _observe.set_period(acc, j, n_record)
+
+        def body(i, c):
+            y, cc, ss, acc = c
+            y1, c1, s1 = gear_rk4_step(p, wave, y, h, cc, ss, ch, sh, settings.model, False)
+            acc1 = _observe.observe(y1, s1, c1, acc, p, wave)
+            active = i < n
+            return (jnp.where(active, y1, y), jnp.where(active, c1, cc), jnp.where(active, s1, ss),
+                    jnp.where(active, acc1, acc))  # fmt: skip
+
+        y, _, _, acc = jax.lax.fori_loop(0, nmax, body, (y, c0, s0, acc))
+        status = update_status(status, y, bound)
+        ok = status == STATUS_OK
+        y, acc = jnp.where(ok, y, jnp.nan), jnp.where(ok, acc, jnp.nan)
+        return (y, status, acc), (y if comps is None else y[comps])
+
+    y, status = carry
+    acc = _observe.observe_start(y, s0, c0, p, h, wave)
+    (y_end, status, acc), samples = jax.lax.scan(record, (y, status, acc), jnp.arange(n_record))
+    return jnp.moveaxis(samples, -1, 0), y_end.T, status, acc.T
+
+
+def _poincare_batch_fused(params, y0, n_transient, n_record, settings, components, tau0, observe=False):
     """[`poincare_batch`][] with [`FusedGearRK4`][]'s step: the batch padded to whole blocks of
     lanes and packed once; each period resets the phase rows to the period's start."""
     dtype = y0.dtype
@@ -102,15 +143,42 @@ def _poincare_batch_fused(params, y0, n_transient, n_record, settings, component
     y = _kernel.pack(jnp.concatenate([b.pad(y0).T, jnp.stack([b.c0, b.s0])]))
     carry = (y, jnp.zeros((padded,), jnp.int32))
     carry = jax.lax.fori_loop(0, n_transient, lambda _, c: period(c), carry)
+    acc = None
+    if observe:
+        y, status = carry
+        start = _observe.observe_start(_kernel.unpack(y)[:N_STATE], b.s0, b.c0, b.p, b.h)
+        base = _kernel.N_ROWS_STATE
+        ow = _observe.WEIGHT
 
-    def record(c, _):
-        c = period(c)
-        return c, c[0][:, comps]
+        def record(c, j):
+            y, status = c
+            r = _observe.period_rows(j, n_record).astype(dtype)
+            y = y.at[:, base + _observe.ROT_C].set(r[0]).at[:, base + _observe.ROT_S].set(r[1])
+            y = y.at[:, base + ow : base + ow + 4].set(r[2:, None])
+            y = jnp.concatenate([y[:, :N_STATE], phase, y[:, base:]], axis=1)
+            # The period's steps and their observations in one kernel call.
+            y = _kernel.observed_steps(y, consts, 0, nmax, layout)
+            status = update_status(status, _kernel.unpack(y[:, :N_STATE]), bound)
+            ok = status.reshape(-1, 1, _kernel.W) == STATUS_OK
+            y = jnp.where(ok, y, jnp.nan)
+            return (y, status), y[:, comps]
 
-    (y_end, status), samples = jax.lax.scan(record, carry, None, length=n_record)
+        y = jnp.concatenate([y, _kernel.pack(start)], axis=1)
+        (y_end, status), samples = jax.lax.scan(record, (y, status), jnp.arange(n_record))
+        acc = _kernel.unpack(y_end[:, base:]).T[:lanes]
+        y_end = y_end[:, :base]
+    else:
+
+        def record(c, _):
+            c = period(c)
+            return c, c[0][:, comps]
+
+        (y_end, status), samples = jax.lax.scan(record, carry, None, length=n_record)
     # samples: (n_record, blocks, n_comp, W) -> (lanes, n_record, n_comp)
     samples = samples.transpose(1, 3, 0, 2).reshape(padded, n_record, len(comps))
     y_end = _kernel.unpack(y_end)[:N_STATE].T
+    if observe:
+        return samples[:lanes], y_end[:lanes], status[:lanes], acc
     return samples[:lanes], y_end[:lanes], status[:lanes]
 
 

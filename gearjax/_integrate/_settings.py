@@ -182,7 +182,8 @@ def _layout_of(tree, shapes, dtype) -> _kernel.Layout:
     return _kernel.layout_for(*leaves, dtype)
 
 
-def resolve_kernel(settings: SolverSettings, params: GearParams | None = None, dtype=None, *, m: int = 0) -> str:
+def resolve_kernel(settings: SolverSettings, params: GearParams | None = None, dtype=None, *, m: int = 0,
+                   observe: bool = False) -> str:
     """Which step a batch with these settings runs: `"fused"` or `"jax"` (the one place
     where `kernel="auto"` is decided).
 
@@ -192,7 +193,8 @@ def resolve_kernel(settings: SolverSettings, params: GearParams | None = None, d
     Otherwise the fused kernel is used when JAX's default backend
     is the CPU, numba is installed, and the kernel for these parameters (`params`, by
     default the reference point; `dtype`, default `settings.dtype`; `m` tangent vectors,
-    0 for the plain step) passes `gearjax._kernel.check`: generated from the model's
+    0 for the plain step; `observe`: the step with the run's observations) passes
+    `gearjax._kernel.check`: generated from the model's
     jaxpr, compiled, registered with XLA, and equal to the JAX step on a small batch
     (once per process and model). When that check fails, a `RuntimeWarning` says why
     and the answer is `"jax"`. `kernel="fused"` on another backend raises `ValueError`.
@@ -214,7 +216,7 @@ def resolve_kernel(settings: SolverSettings, params: GearParams | None = None, d
         return "jax"
     dtype = jnp.dtype(settings.dtype if dtype is None else dtype)
     layout = kernel_layout(GearParams() if params is None else params, dtype)
-    spec = _kernel.Spec(layout, TANGENT_GROUP if m else 0)
+    spec = _kernel.Spec(layout, TANGENT_GROUP if m else 0, observe=observe)
     return "fused" if _kernel.usable(spec) else "jax"
 
 

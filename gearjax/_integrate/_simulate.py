@@ -13,6 +13,7 @@ import numpy as np
 from jaxtyping import Array, ArrayLike, Float, Int
 
 from .._model import N_STATE, GearParams, _cast, default_state, hold_state, vector_field
+from ._mesh import MeshMeasures, orbit_measures_of_samples
 from ._period_map import period_steps
 from ._settings import SolverSettings, check_count, check_state, with_model
 from ._status import RESULTS, status_code, status_result, update_status
@@ -56,6 +57,15 @@ class Orbit(eqx.Module):
     def result(self) -> RESULTS:
         """The outcome as a [`RESULTS`][] item."""
         return status_result(self.status)
+
+    def mesh_measures(self, n_periods: int | None = None) -> MeshMeasures:
+        """The [`MeshMeasures`][] of the last `n_periods` periods (default: all), from
+        the samples of the orbit (the accumulators of a run, updated at every sample)."""
+        total = (len(self.ts) - 1) // self.samples_per_period
+        n = total if n_periods is None else int(n_periods)
+        if not 1 <= n <= total:
+            raise ValueError(f"n_periods must be between 1 and the orbit's {total} periods, got {n_periods!r}")
+        return orbit_measures_of_samples(self.ys, self.ts, self.params, self.samples_per_period, n)
 
 
 def simulate(

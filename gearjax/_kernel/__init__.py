@@ -45,8 +45,10 @@ from ._layout import W as W
 from ._layout import constants as constants
 from ._layout import layout_for as layout_for
 from ._layout import model_step as model_step
+from ._layout import observed_model_step as observed_model_step
 from ._layout import pack as pack
 from ._layout import unpack as unpack
+from ._reference import reference_observed_step as reference_observed_step
 from ._reference import reference_step as reference_step
 from ._reference import reference_tangent_step as reference_tangent_step
 from ._source import Spec as Spec
@@ -56,5 +58,6 @@ from ._source import traced as traced
 from ._source import traced_text as traced_text
 from ._steps import fused_step as fused_step
 from ._steps import fused_steps as fused_steps
+from ._steps import observed_steps as observed_steps
 from ._steps import tangent_step as tangent_step
 from ._steps import tangent_steps as tangent_steps

@@ -15,7 +15,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .. import _model
+from .. import _model, _observe
 from .._model import N_STATE
 from . import _reference
 from ._compile import KernelUnavailable, _call, load
@@ -48,6 +48,16 @@ def _check_batch(spec: Spec, seed: int = 0):
     y[0] += 1.0
     th = rng.uniform(0, 2 * np.pi, lanes)
     y[N_STATE], y[N_STATE + 1] = np.cos(th), np.sin(th)
+    if spec.observe:
+        # Accumulators as a recording that has run a few steps: history, rotators, weights.
+        acc = np.array(_observe.observe_start(jnp.asarray(y[:N_STATE], dt), jnp.asarray(y[N_STATE + 1], dt),
+                                              jnp.asarray(y[N_STATE], dt), p, h))  # fmt: skip
+        acc[_observe.COUNT] = 3.0
+        acc[_observe.LAM_1] += rng.normal(0, 0.01, lanes)
+        acc[_observe.P_1] += rng.normal(0, 0.01, lanes)
+        acc[_observe.FOURIER :] = rng.normal(0, 1, acc[_observe.FOURIER :].shape)
+        y = pack(jnp.asarray(np.concatenate([y, acc]), dt))
+        return (y, consts), lambda it, z=y: _reference.reference_observed_step(z, consts, it, layout)
     rows = [y] + [rng.normal(0, 1, (N_ROWS_STATE, lanes)) for _ in range(m)]
     y = pack(jnp.asarray(np.concatenate(rows), dt))
     if spec.const_tangents:

@@ -11,7 +11,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .. import _model, _rk4
+from .. import _model, _observe, _rk4
 from .._model import N_STATE
 
 #: Lanes per block: LLVM vectorises the inner loop over a block (16 lanes, that is
@@ -32,6 +32,15 @@ def model_step(y, args):
 
     y1, c1, s1 = _rk4.phase_step(f, y[:N_STATE], h, y[N_STATE], y[N_STATE + 1], ch, sh)
     return jnp.concatenate([y1, jnp.stack([c1, s1])])
+
+
+def observed_model_step(y, args):
+    """[`model_step`][], then `gearjax._observe.observe` of the new state on the rows
+    after the 36 (the accumulators): `y` is `(36 + _observe.N_ROWS, ...)`."""
+    p, wave, _, _, _ = args
+    y1 = model_step(y[:N_ROWS_STATE], args)
+    acc = _observe.observe(y1[:N_STATE], y1[N_STATE + 1], y1[N_STATE], y[N_ROWS_STATE:], p, wave)
+    return jnp.concatenate([y1, acc])
 
 
 @dataclasses.dataclass(frozen=True)

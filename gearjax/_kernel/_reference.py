@@ -7,7 +7,7 @@ import functools
 import jax
 import jax.numpy as jnp
 
-from ._layout import N_ROWS_STATE, Layout, W, model_step, pack, unpack
+from ._layout import N_ROWS_STATE, Layout, W, model_step, observed_model_step, pack, unpack
 
 
 def reference_step(y, consts, it, layout: Layout):
@@ -27,3 +27,11 @@ def reference_tangent_step(y, consts, it, layout: Layout, m: int):
     pairs = [jax.jvp(f, (ys,), (V[:, :, j],)) for j in range(m)]
     dV = jnp.stack([d for _, d in pairs], axis=2).reshape(blocks, N_ROWS_STATE * m, W)
     return jnp.concatenate([pairs[0][0], dV], axis=1)
+
+
+def reference_observed_step(y, consts, it, layout: Layout):
+    """[`observed_steps`][]'s step in JAX (the batched [`observed_model_step`][])."""
+    Y, C = unpack(y), unpack(consts)
+    args, n = layout.arguments(C)
+    new = observed_model_step(Y, args)
+    return pack(jnp.where(jnp.asarray(it, n.dtype) < n, new, Y))

@@ -10,10 +10,10 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .. import _model, _rk4
+from .. import _model, _observe, _rk4
 from . import _ffi
 from ._emit import Emitter
-from ._layout import N_ROWS_STATE, Layout, W, model_step
+from ._layout import N_ROWS_STATE, Layout, W, model_step, observed_model_step
 
 
 def _outside_traces(fn, *args):
@@ -39,15 +39,23 @@ def _outside_traces(fn, *args):
 class Spec:
     """Which kernel: `m = 0` the step; `m >= 1` the step of the state and `m` tangent
     vectors of it; `const_tangents` adds the constants' tangent (one per tangent
-    vector, `m = 1`) as a second input, for `fused_step`'s JVP rule."""
+    vector, `m = 1`) as a second input, for `fused_step`'s JVP rule; `observe` (with
+    `m = 0`) the step followed by `gearjax._observe.observe` on the accumulator rows
+    after the state ([`observed_model_step`][])."""
 
     layout: Layout
     m: int = 0
     const_tangents: bool = False
+    observe: bool = False
+
+    @property
+    def base_rows(self) -> int:
+        """Rows of the primal state: 36, and the accumulators when observing."""
+        return N_ROWS_STATE + (_observe.N_ROWS if self.observe else 0)
 
     @property
     def state_rows(self) -> int:
-        return N_ROWS_STATE * (1 + self.m)
+        return self.base_rows + N_ROWS_STATE * self.m
 
     @property
     def buffer_rows(self) -> tuple[int, ...]:
@@ -56,6 +64,8 @@ class Spec:
 
     @property
     def tag(self) -> str:
+        if self.observe:
+            return "observe"
         return "step" if self.m == 0 else f"tangent{self.m}" + ("c" if self.const_tangents else "")
 
 
@@ -63,8 +73,14 @@ def traced(spec: Spec):
     """The jaxpr the kernel of `spec` is generated from (one lane)."""
     lay = spec.layout
     dt = jnp.dtype(lay.dtype)
-    y = jax.ShapeDtypeStruct((N_ROWS_STATE,), dt)
+    y = jax.ShapeDtypeStruct((spec.base_rows,), dt)
     leaves = [jax.ShapeDtypeStruct(s, dt) for s in lay.shapes]
+    if spec.observe:
+        if spec.m or spec.const_tangents:
+            raise ValueError("the observing kernel has no tangents")
+        return jax.make_jaxpr(lambda y, leaves: observed_model_step(y, jax.tree.unflatten(lay.treedef, leaves)))(
+            y, leaves
+        )
 
     def primal(y, leaves):
         return model_step(y, jax.tree.unflatten(lay.treedef, leaves))
@@ -95,7 +111,7 @@ _TRACED: dict = {}
 def _model_objects() -> tuple:
     """What the traced step depends on: every object in the model's modules (a
     monkeypatched function changes it)."""
-    return tuple((m.__name__, k, v) for m in (_model, _rk4) for k, v in vars(m).items()) + (model_step,)
+    return tuple((m.__name__, k, v) for m in (_model, _rk4, _observe) for k, v in vars(m).items()) + (model_step,)
 
 
 def traced_text(spec: Spec) -> str:
@@ -141,7 +157,7 @@ def step_source(spec: Spec) -> str:
     jaxpr = traced(spec)
     em = Emitter()
     ns = spec.state_rows
-    y_names = _names("y", (N_ROWS_STATE,))
+    y_names = _names("y", (spec.base_rows,))
     inputs = [y_names]
     state_in = list(y_names)
     if spec.m:

@@ -56,3 +56,10 @@ def tangent_steps(y, consts, it, count, layout: Layout, m: int):
 def tangent_step(y, consts, it, layout: Layout, m: int):
     """One step of [`tangent_steps`][]."""
     return tangent_steps(y, consts, it, 1, layout, m)
+
+
+def observed_steps(y, consts, it, count, layout: Layout):
+    """[`fused_steps`][] with the observation after each step: `y` `(blocks, 36 +
+    gearjax._observe.N_ROWS, W)`, the accumulator rows after the state. Not
+    differentiable (the accumulators are measures of a run, not of its derivative)."""
+    return _call(Spec(layout, observe=True), y, consts, it=it, count=count)

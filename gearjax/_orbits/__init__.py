@@ -35,6 +35,7 @@ from ._inputs import map_points as map_points
 from ._lyapunov import gear_exponents as gear_exponents
 from ._lyapunov import lyapunov as lyapunov
 from ._lyapunov import lyapunov_exponents as lyapunov_exponents
+from ._mesh import mesh_measures as mesh_measures
 from ._multipliers import BIFURCATION_MEANING as BIFURCATION_MEANING
 from ._multipliers import BIFURCATION_NAMES as BIFURCATION_NAMES
 from ._multipliers import bifurcation_name as bifurcation_name
