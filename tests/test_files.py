@@ -27,15 +27,17 @@ ENV = {**os.environ, "PYTHONUNBUFFERED": "1"}
 OMEGAS = "0.2,0.3,0.25,0.35,2.0,2.4"  # chunks {0, 2}, {1, 3}, {4, 5}: rows apart in the file
 ARGS = ["--vary", f"omega={OMEGAS}", "--transient", "4", "--record", "3", "--chunk-size", "2", "--devices", "1",
         "--no-png", "-q"]
+MESH = gearjax._integrate.SWEEP_DATASETS  # the mesh measures, committed with each chunk
 DATASETS = ("poincare", "final_state", "status", "chunk_done", "chunk_checksum", "point_chunk", "initial_state",
-            "omega", "point", "sample", "state", "chunk")
+            "omega", "point", "sample", "state", "chunk", *MESH)
 REPLAY = """
 import sys
 import numpy as np
-from gearjax import _io
+from gearjax import _integrate, _io
 d = np.load(sys.argv[2])
 for k in range(int(sys.argv[3])):
-    _io.write_chunk(sys.argv[1], k, d[f"p{k}"], d[f"s{k}"], d[f"f{k}"], d[f"t{k}"])
+    mesh = {n: d[f"m{k}_{n}"] for n in _integrate.SWEEP_DATASETS}
+    _io.write_chunk(sys.argv[1], k, d[f"p{k}"], d[f"s{k}"], d[f"f{k}"], d[f"t{k}"], mesh=mesh)
 """
 
 
@@ -72,6 +74,7 @@ def ref(tmp_path_factory):
         rows = np.flatnonzero(data["point_chunk"] == k)
         arrays.update({f"p{k}": rows, f"s{k}": data["poincare"][rows], f"f{k}": data["final_state"][rows],
                        f"t{k}": data["status"][rows]})
+        arrays.update({f"m{k}_{n}": data["mesh"][n][rows] for n in MESH})
     np.savez(d / "chunks.npz", **arrays)
     return dict(dir=d, path=d / "ref.h5", empty=d / "empty.h5", writes=writes, npz=d / "chunks.npz", data=data)
 
@@ -91,17 +94,17 @@ def test_structure_is_fixed_at_creation(ref, tmp_path):
             ds = f[n]
             assert ds.chunks is None and ds.compression is None and ds.id.get_offset() is not None, n
         spans = {n: _Span(f[n], ref["path"]) for n in ("poincare", "final_state", "status", "chunk_done",
-                                                            "chunk_checksum")}
+                                                            "chunk_checksum", *MESH)}
         rows = np.flatnonzero(f["point_chunk"][...] == 1)
     assert len(rows) == 2 and rows[1] - rows[0] > 1  # the chunk's points are apart: several writes
     path = copy_of(ref["empty"], tmp_path / "x.h5")
     before = np.fromfile(path, np.uint8)
     d = np.load(ref["npz"])
-    _io.write_chunk(path, 1, d["p1"], d["s1"], d["f1"], d["t1"])
+    _io.write_chunk(path, 1, d["p1"], d["s1"], d["f1"], d["t1"], mesh={n: d[f"m1_{n}"] for n in MESH})
     after = np.fromfile(path, np.uint8)
     assert before.shape == after.shape
     allowed = np.zeros(len(before), bool)
-    for name in ("poincare", "final_state", "status"):
+    for name in ("poincare", "final_state", "status", *MESH):
         s = spans[name]
         for r in rows:
             allowed[s.offset + r * s.row : s.offset + (r + 1) * s.row] = True

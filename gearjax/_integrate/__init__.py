@@ -30,7 +30,10 @@ from ._lanes import pad_lanes as pad_lanes
 from ._mesh import CONTACT_REGIMES as CONTACT_REGIMES
 from ._mesh import MESH_ORDERS as MESH_ORDERS
 from ._mesh import SWEEP_DATASETS as SWEEP_DATASETS
+from ._mesh import SWEEP_FIELDS as SWEEP_FIELDS
 from ._mesh import MeshMeasures as MeshMeasures
+from ._mesh import empty_columns as empty_columns
+from ._mesh import sweep_columns as sweep_columns
 from ._period_map import map_periods as map_periods
 from ._period_map import period_map as period_map
 from ._period_map import period_steps as period_steps

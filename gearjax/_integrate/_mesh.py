@@ -154,3 +154,38 @@ def orbit_measures_of_samples(ys, ts, params: GearParams, samples_per_period: in
 
     acc = jax.lax.scan(period, acc, jnp.arange(n_periods))[0]
     return MeshMeasures.from_accumulators(np.asarray(acc), n_periods, samples_per_period, np.asarray(p.F_M))
+
+
+#: What each sweep dataset holds: its `MeshMeasures` field and description.
+SWEEP_FIELDS = {
+    "contact_regime": ("regime", "contact regime: 0 no impact, 1 single-sided impact, 2 double-sided impact, "
+                                 "-1 failed or not run"),
+    "dynamic_factor": ("dynamic_factor", "dynamic factor K_v: largest dynamic mesh force P over F_M"),
+    "separated_fraction": ("separated_fraction", "fraction of the recorded time with the teeth apart (|lam| < B)"),
+    "back_contact_fraction": ("back_contact_fraction", "fraction of the recorded time in back-side contact "
+                                                       "(lam <= -B)"),
+    "mesh_force_max": ("mesh_force_max", "largest dynamic mesh force P = K f(lam) + xi lam' (units of k0 b_c)"),
+    "mesh_force_rms": ("mesh_force_rms", "RMS of P about its mean (units of k0 b_c)"),
+    "dte_rms": ("dte_rms", "RMS of the mesh deflection lam about its mean: the dynamic transmission error "
+                           "(units of b_c)"),
+    "dte_pp": ("dte_pp", "peak-to-peak mesh deflection lam (units of b_c)"),
+    "orders": ("orders", "amplitude of lam at the mesh orders of the order scale (units of b_c)"),
+}
+
+
+def sweep_columns(acc, omega, F_M, n_record: int, settings) -> dict[str, np.ndarray]:
+    """The sweep datasets of [`SWEEP_DATASETS`][] from accumulators `(*shape, N_ROWS)`
+    of points with these `omega` and `F_M` (`shape`), `n_record` periods each."""
+    n_steps = np.asarray(settings.steps(np.asarray(omega, float)))
+    m = MeshMeasures.from_accumulators(acc, n_record, n_steps, F_M)
+    out = {name: np.asarray(getattr(m, field)) for name, (field, _) in SWEEP_FIELDS.items()}
+    out["contact_regime"] = out["contact_regime"].astype(np.int8)
+    return out
+
+
+def empty_columns(shape) -> dict[str, np.ndarray]:
+    """The sweep datasets of points not run: NaN, and regime -1."""
+    out = {name: np.full(tuple(shape) + ((len(MESH_ORDERS),) if name == "orders" else ()), np.nan)
+           for name in SWEEP_DATASETS}  # fmt: skip
+    out["contact_regime"] = np.full(tuple(shape), -1, np.int8)
+    return out

@@ -182,8 +182,9 @@ def _poincare_batch_fused(params, y0, n_transient, n_record, settings, component
     return samples[:lanes], y_end[:lanes], status[:lanes]
 
 
-def poincare_point(params, y0, n_transient, n_record, settings, components=None, tau0=0.0):
-    """[`poincare_batch`][] for one point: `(samples, final_state, status)`."""
+def poincare_point(params, y0, n_transient, n_record, settings, components=None, tau0=0.0, observe=False):
+    """[`poincare_batch`][] for one point: `(samples, final_state, status)` (and the
+    accumulators of the mesh measures, with `observe`)."""
     p = jax.tree.map(lambda a: jnp.asarray(a)[None], params)
-    s, y, st = poincare_batch(p, y0[None], n_transient, n_record, settings, components, tau0)
-    return s[0], y[0], st[0]
+    out = poincare_batch(p, y0[None], n_transient, n_record, settings, components, tau0, observe=observe)
+    return tuple(a[0] for a in out)

@@ -19,16 +19,17 @@ from pathlib import Path
 import h5py
 import numpy as np
 
-from .._integrate import STATUS_NOT_RUN
+from .._integrate import MESH_ORDERS, STATUS_NOT_RUN, SWEEP_DATASETS, SWEEP_FIELDS
 from .._model import STATE_LABELS
 from ._atomic import fill_and_publish, fixed_dataset, part_path
 from ._header import write_header
 from ._points import create_point_dataset
 
 _COMMITTED = ("poincare", "final_state", "status")
-#: Committed with a chunk when the file has it: the mesh periods each point ran before
-#: its recorded ones (sweeps that extend the transient of points still settling).
-_OPTIONAL = ("transient",)
+#: Committed with a chunk when the file has them: the mesh periods each point ran before
+#: its recorded ones (sweeps that extend the transient of points still settling), and
+#: the mesh measures (sweeps that observe them, `gearjax._integrate.SWEEP_DATASETS`).
+_OPTIONAL = ("transient", *SWEEP_DATASETS)
 
 
 def committed_datasets(f) -> tuple[str, ...]:
@@ -54,7 +55,8 @@ def chunk_crc(arrays, rows) -> int:
 def create_sweep_file(path, *, spec, values: dict, y0s, n_record: int, components, n_chunks: int,
                       chunk_size: int, second_axis: str, n_second: int, base_params, settings,
                       point_chunk=None, devices: int = 1, shard=None, command_line: str | None = None,
-                      point_datasets: Mapping[str, Mapping] | None = None, transient: bool = False) -> None:
+                      point_datasets: Mapping[str, Mapping] | None = None, transient: bool = False,
+                      mesh: bool = False) -> None:
     """Create an empty sweep file (NaN samples, status -1, no chunk done) with its
     whole structure: write it as `<path>.part`, allocate every byte, then rename it.
 
@@ -63,8 +65,9 @@ def create_sweep_file(path, *, spec, values: dict, y0s, n_record: int, component
     chunk). `point_datasets` preallocates per-point datasets (see
     [`add_point_datasets`][]). `transient` adds the dataset `transient` (the mesh
     periods before the recorded ones, per point; committed with each chunk), for
-    sweeps that extend the transient of points still settling. The caller holds the
-    [`WriterLock`][].
+    sweeps that extend the transient of points still settling. `mesh` adds the mesh
+    measures' datasets (`SWEEP_DATASETS`, committed with each chunk) and the scale
+    `order` (the mesh orders of `orders`). The caller holds the [`WriterLock`][].
     """
     path = Path(path)
     n_points = len(next(iter(values.values())))
@@ -122,6 +125,21 @@ def create_sweep_file(path, *, spec, values: dict, y0s, n_record: int, component
                 for k, d in enumerate(("point", *second_dim)):
                     tr.dims[k].attach_scale(scales[d])
                 fills.append(("transient", -1))
+            if mesh:
+                order = fixed_dataset(f, "order", np.asarray(MESH_ORDERS, float), dtype="<f8")
+                order.make_scale("order")
+                order.attrs["description"] = "mesh order k/m (multiples of the mesh frequency) of `orders`"
+                for name, (_, text) in SWEEP_FIELDS.items():
+                    extra = (len(MESH_ORDERS),) if name == "orders" else ()
+                    regime = name == "contact_regime"
+                    ds = fixed_dataset(f, name, shape=(n_points, *second, *extra), dtype="i1" if regime else "<f8",
+                                       fill=-1 if regime else np.nan)  # fmt: skip
+                    ds.attrs["description"] = text
+                    for k, d in enumerate(("point", *second_dim)):
+                        ds.dims[k].attach_scale(scales[d])
+                    if extra:
+                        ds.dims[len(second) + 1].attach_scale(order)
+                    fills.append((name, -1 if regime else np.nan))
             ini = fixed_dataset(f, "initial_state", np.asarray(y0s), dtype="<f8")
             ini.attrs["description"] = "initial state of each point and initial condition"
             for name, v in values.items():
@@ -141,7 +159,8 @@ def create_sweep_file(path, *, spec, values: dict, y0s, n_record: int, component
             done.attrs["description"] = "1 once a chunk of points is committed (after its data and checksum)"
             crc = fixed_dataset(f, "chunk_checksum", np.zeros(n_chunks), dtype="<u4")
             crc.dims[0].attach_scale(scales["chunk"])
-            crc.attrs["description"] = ("CRC-32 of a committed chunk's rows of poincare, final_state and status, "
+            crc.attrs["description"] = ("CRC-32 of a committed chunk's rows of poincare, final_state and status "
+                                        "(then transient and the mesh measures where the file has them), "
                                         "points in increasing order")
             f.create_group("written")
             for name, ps in (point_datasets or {}).items():

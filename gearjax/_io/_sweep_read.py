@@ -8,10 +8,10 @@ from pathlib import Path
 
 import numpy as np
 
-from .._integrate import STATUS_NOT_RUN
+from .._integrate import STATUS_NOT_RUN, SWEEP_DATASETS
 from ..errors import DamagedFile
 from ._header import damaged_error, open_gearjax, params_from_attrs, settings_from_attrs
-from ._sweep_file import chunk_crc, chunk_groups
+from ._sweep_file import chunk_crc, chunk_groups, committed_datasets
 
 
 def _damaged_chunks(path, bad) -> DamagedFile:
@@ -67,12 +67,14 @@ def read_sweep(path, components=None, states: bool = True, damaged: str = "raise
             fs = f["final_state"][...] if states else None
             st = f["status"][...]
             tr = f["transient"][...] if "transient" in f else None
+            mesh_names = [n for n in SWEEP_DATASETS if n in f]
+            mesh = {n: f[n][...] for n in mesh_names} or None
             ini = f["initial_state"][...] if states else None
             values = {n: f[n][...] for n in varied}
             if full and point_chunk is not None:
                 groups = chunk_groups(point_chunk, len(done))
                 crcs = f["chunk_checksum"][...]
-                arrays = (pc, fs, st) if tr is None else (pc, fs, st, tr)
+                arrays = [pc, fs, st] + ([] if tr is None else [tr]) + [mesh[n] for n in mesh_names]
                 bad = [k for k in np.flatnonzero(done).tolist() if chunk_crc(arrays, groups[k]) != int(crcs[k])]
                 if bad and damaged == "raise":
                     raise _damaged_chunks(path, bad)
@@ -91,12 +93,16 @@ def read_sweep(path, components=None, states: bool = True, damaged: str = "raise
                 fs[pending] = np.nan
             if tr is not None:
                 tr[pending] = -1
+            for name, v in (mesh or {}).items():
+                v[pending] = -1 if name == "contact_regime" else np.nan
     # Internally every sweep has a second axis (initial conditions or directions).
     if single:
         pc, st = pc[:, None], st[:, None]
         fs = None if fs is None else fs[:, None]
         tr = None if tr is None else tr[:, None]
+        mesh = None if mesh is None else {k: v[:, None] for k, v in mesh.items()}
     out = {
+        "mesh": mesh,
         "poincare": pc,
         "status": st,
         "transient": tr,
@@ -146,7 +152,7 @@ def verify_sweep(path) -> None:
             done = f["chunk_done"][...].astype(bool)
             groups = chunk_groups(f["point_chunk"][...], len(done))
             crcs = f["chunk_checksum"][...]
-            names = ["poincare", "final_state", "status"] + (["transient"] if "transient" in f else [])
+            names = list(committed_datasets(f))
             bad = []
             for k in np.flatnonzero(done).tolist():
                 rows = groups[k]

@@ -60,13 +60,14 @@ class SweepWriter:
     def __exit__(self, *exc):
         self.close()
 
-    def commit(self, index: int, points, samples, final, status, transient=None) -> None:
+    def commit(self, index: int, points, samples, final, status, transient=None, mesh=None) -> None:
         """Write chunk `index`: its point indices and arrays shaped `(k, n_second, ...)`
         (the engine's layout; the second axis is dropped for files without one).
         `transient` `(k, n_second)`, for files that have the dataset (default: the
-        sweep's `n_transient` for every point)."""
+        sweep's `n_transient` for every point); `mesh`, the mesh measures' datasets by
+        name, for files that have them."""
         try:
-            was_done = self._commit(int(index), points, samples, final, status, transient)
+            was_done = self._commit(int(index), points, samples, final, status, transient, mesh)
         except OSError as e:
             raise WriteFailed(
                 f"writing chunk {index} of {self.path} failed ({e.strerror or e}); {self.n_safe} of "
@@ -76,13 +77,19 @@ class SweepWriter:
         self.n_safe += 0 if was_done else 1
         inject_fault_after_commit()
 
-    def _commit(self, index, points, samples, final, status, transient=None) -> bool:
+    def _commit(self, index, points, samples, final, status, transient=None, mesh=None) -> bool:
         if not 0 <= index < self.n_chunks:
             raise ValueError(f"chunk {index} is out of range: {self.path} has {self.n_chunks} chunks")
         pts = np.asarray(points, dtype=np.int64)
         arrays = [np.asarray(samples), np.asarray(final), np.asarray(status)]
-        if "transient" in self.committed:
-            arrays.append(np.full(np.shape(status), self.n_transient) if transient is None else np.asarray(transient))
+        for name in self.committed[3:]:
+            if name == "transient":
+                arrays.append(np.full(np.shape(status), self.n_transient) if transient is None
+                              else np.asarray(transient))  # fmt: skip
+            elif mesh is None or name not in mesh:
+                raise ValueError(f"chunk {index}: {self.path} keeps the mesh measures, and {name} was not given")
+            else:
+                arrays.append(np.asarray(mesh[name]))
         if self.single:
             arrays = [a[:, 0] for a in arrays]
         order = np.argsort(pts, kind="stable")
@@ -108,11 +115,11 @@ class SweepWriter:
         return was_done
 
 
-def write_chunk(path, index: int, points, samples, final, status) -> None:
+def write_chunk(path, index: int, points, samples, final, status, transient=None, mesh=None) -> None:
     """Commit one finished chunk (its increasing point indices and results; arrays
     shaped `(k, n_second, ...)`) to a sweep file, holding the file's writer lock."""
     with WriterLock(path), SweepWriter(path) as w:
-        w.commit(index, points, samples, final, status)
+        w.commit(index, points, samples, final, status, transient, mesh)
 
 
 def verify_chunks(path) -> tuple[np.ndarray, list[int]]:

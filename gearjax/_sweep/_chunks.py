@@ -116,9 +116,9 @@ def host_devices() -> list:
 
 
 @functools.lru_cache(maxsize=32)
-def _chunk_function(n_transient, n_record, components, settings, n_devices):
+def _chunk_function(n_transient, n_record, components, settings, n_devices, observe=False):
     def f(p, y0):
-        return poincare_batch(p, y0, n_transient, n_record, settings, components)
+        return poincare_batch(p, y0, n_transient, n_record, settings, components, observe=observe)
 
     if n_devices > 1:
         mesh = Mesh(np.array(jax.devices()[:n_devices]), ("d",))
@@ -147,10 +147,14 @@ class ChunkTask(eqx.Module):
     components: tuple | None = eqx.field(static=True)
     settings: SolverSettings = eqx.field(static=True)
     n_devices: int = eqx.field(static=True)
+    observe: bool = eqx.field(static=True, default=False)
 
     def compute(self):
+        """`(samples, final, status)`, and the mesh measures' accumulators `(rows,
+        gearjax._observe.N_ROWS)` fourth when `observe`."""
         dtype = self.settings.jnp_dtype
-        f = _chunk_function(self.n_transient, self.n_record, self.components, self.settings, self.n_devices)
+        f = _chunk_function(self.n_transient, self.n_record, self.components, self.settings, self.n_devices,
+                            self.observe)  # fmt: skip
         order = balanced_order(np.asarray(self.settings.steps(np.asarray(self.params.omega))), self.n_devices)
         p = jax.tree.map(lambda a: jnp.asarray(np.asarray(a)[order], dtype), self.params)
         out = f(p, jnp.asarray(self.y0[order], dtype))
@@ -167,7 +171,8 @@ def balanced_order(n_steps: np.ndarray, n_devices: int) -> np.ndarray:
     return np.concatenate([ranked[d::n_devices] for d in range(n_devices)])
 
 
-def chunk_tasks(params, y0s, *, n_transient, n_record, components, settings, chunk_size, n_devices, skip=()):
+def chunk_tasks(params, y0s, *, n_transient, n_record, components, settings, chunk_size, n_devices, skip=(),
+                observe=False):
     """`(index, points, task)` for every chunk not in `skip` (see [`chunk_indices`][]).
 
     Each chunk holds `chunk_size` points (the last is padded by repeating a point, so
@@ -191,68 +196,69 @@ def chunk_tasks(params, y0s, *, n_transient, n_record, components, settings, chu
         task = ChunkTask(
             params=jax.tree.map(lambda a: a[flat_points], host), y0=y0s[flat_points, flat_ics],
             n_transient=n_transient, n_record=n_record, components=components, settings=settings,
-            n_devices=n_devices,
+            n_devices=n_devices, observe=observe,
         )  # fmt: skip
         yield index, idx, task
 
 
 def unpack_chunk(out, k: int, n_ic: int, n_record: int):
-    """The first `k` points of a chunk's output, shaped `(k, n_ic, ...)`."""
-    samples, final, status = out
-    return (
+    """The first `k` points of a chunk's output, shaped `(k, n_ic, ...)` (the
+    accumulators too, when the chunk observed)."""
+    samples, final, status = out[:3]
+    res = (
         samples[: k * n_ic].reshape(k, n_ic, n_record, -1),
         final[: k * n_ic].reshape(k, n_ic, N_STATE),
         status[: k * n_ic].reshape(k, n_ic),
     )
+    return res + tuple(a[: k * n_ic].reshape(k, n_ic, -1) for a in out[3:])
 
 
 def run_chunks(params, y0s, *, n_transient, n_record, components, settings, chunk_size, n_devices,
-               skip: Sequence[int] = (), on_chunk: Callable | None = None):
+               skip: Sequence[int] = (), on_chunk: Callable | None = None, observe: bool = False):
     """Integrate every chunk of points not in `skip` here; call `on_chunk` as each finishes.
 
     `params` is a batch of `points`, `y0s` has shape `(points, n_ic, 34)`.
     `on_chunk(index, points, samples, final, status)` gets the chunk's point indices and
-    arrays of shape `(k, n_ic, n_record, n_comp)`, `(k, n_ic, 34)`, `(k, n_ic)`.
+    arrays of shape `(k, n_ic, n_record, n_comp)`, `(k, n_ic, 34)`, `(k, n_ic)`; with
+    `observe`, also the accumulators of the mesh measures `(k, n_ic, rows)`.
     """
     n_ic = y0s.shape[1]
     for index, idx, task in chunk_tasks(params, y0s, n_transient=n_transient, n_record=n_record,
                                         components=components, settings=settings, chunk_size=chunk_size,
-                                        n_devices=n_devices, skip=skip):  # fmt: skip
+                                        n_devices=n_devices, skip=skip, observe=observe):  # fmt: skip
         result = unpack_chunk(task.compute(), len(idx), n_ic, n_record)
         if on_chunk is not None:
             on_chunk(index, idx, *result)
 
 
 @functools.lru_cache(maxsize=8)
-def _continuation_function(n_transient, n_record, components, settings):
+def _continuation_function(n_transient, n_record, components, settings, observe=False):
     def one_direction(ps, y0):
         def body(y, p):
-            samples, y_end, status = poincare_point(p, y, n_transient, n_record, settings, components)
+            out = poincare_point(p, y, n_transient, n_record, settings, components, observe=observe)
+            y_end, status = out[1], out[2]
             # A failed point restarts its neighbour from the default state.
             y_next = jnp.where(status == 0, y_end, default_state(p, y.dtype))
-            return y_next, (samples, y_end, status)
+            return y_next, out
 
         return jax.lax.scan(body, y0, ps)[1]
 
     return eqx.filter_jit(jax.vmap(one_direction))
 
 
-def run_continuation(params, y0, *, n_transient, n_record, components, settings):
+def run_continuation(params, y0, *, n_transient, n_record, components, settings, observe=False):
     """Sweep a 1-D grid upward and downward, each point starting from its neighbour's
     final state. **Returns** `(samples, final, status)` with a direction axis of
-    length 2 (0: upward, 1: downward) after the point axis."""
+    length 2 (0: upward, 1: downward) after the point axis (and the accumulators of the
+    mesh measures fourth, with `observe`)."""
     n = params.batch_shape[0]
     dtype = settings.jnp_dtype
     order = np.stack([np.arange(n), np.arange(n)[::-1]])
     p = jax.tree.map(lambda a: jnp.asarray(np.asarray(a)[order], dtype), params)
     y = jnp.asarray(np.stack([y0[0, 0], y0[-1, 0]]), dtype)
-    f = _continuation_function(n_transient, n_record, components, settings)
-    samples, final, status = (np.asarray(a) for a in f(p, y))
+    f = _continuation_function(n_transient, n_record, components, settings, observe)
     back = np.argsort(order[1])
-    samples = np.stack([samples[0], samples[1][back]], axis=1)
-    final = np.stack([final[0], final[1][back]], axis=1)
-    status = np.stack([status[0], status[1][back]], axis=1)
-    return samples, final, status
+    return tuple(np.stack([a[0], a[1][back]], axis=1) for a in (np.asarray(x) for x in f(p, y)))
 
 
 def check_components(components, extra=()) -> tuple[int, ...] | None:
@@ -300,7 +306,7 @@ def still_settling(samples: np.ndarray, status: np.ndarray, rtol: float) -> np.n
 
 
 def settle_rows(params, samples, final, status, *, n_transient, n_record, components, settings, n_devices,
-                max_transient: int, extend: int, lanes: int):
+                max_transient: int, extend: int, lanes: int, acc=None):
     """Extend the transient of the rows of a chunk that are still settling.
 
     Rows `(rows,)` of a chunk (flattened points and initial conditions, `params` with
@@ -309,9 +315,11 @@ def settle_rows(params, samples, final, status, *, n_transient, n_record, compon
     `max_transient`, those rows are integrated on from their final state, `extend`
     periods then `n_record` recorded ones, in batches of `lanes` (the chunk's compiled
     size). **Returns** `(samples, final, status, transient)`, the last the periods each
-    row ran before its recorded ones.
+    row ran before its recorded ones (and the rows' accumulators of the mesh measures
+    fifth, observed again with the new recorded periods, when `acc` is given).
     """
     samples, final, status = np.array(samples), np.array(final), np.array(status)
+    acc = None if acc is None else np.array(acc)
     transient = np.full(len(status), n_transient, np.int32)
     rtol = 1e-6 if settings.dtype == "float64" else 1e-4
     host = jax.tree.map(np.asarray, params)
@@ -324,9 +332,13 @@ def settle_rows(params, samples, final, status, *, n_transient, n_record, compon
             padded = np.concatenate([rows, np.full(lanes - len(rows), rows[-1])])
             task = ChunkTask(params=jax.tree.map(lambda a: a[padded], host), y0=final[padded], n_transient=extend,
                              n_record=n_record, components=components, settings=settings,
-                             n_devices=n_devices)  # fmt: skip
-            s, f, st = task.compute()
+                             n_devices=n_devices, observe=acc is not None)  # fmt: skip
+            out = task.compute()
             k = len(rows)
-            samples[rows], final[rows], status[rows] = s[:k], f[:k], st[:k]
+            samples[rows], final[rows], status[rows] = out[0][:k], out[1][:k], out[2][:k]
+            if acc is not None:
+                acc[rows] = out[3][:k]
             transient[rows] += n_record + extend
+    if acc is not None:
+        return samples, final, status, transient, acc
     return samples, final, status, transient

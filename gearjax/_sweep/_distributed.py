@@ -17,7 +17,8 @@ def _compute(task):
 
 
 def run_chunks_dask(params, y0s, *, client, n_transient, n_record, components, settings, chunk_size,
-                    n_devices: int = 1, skip: Sequence[int] = (), on_chunk: Callable | None = None):
+                    n_devices: int = 1, skip: Sequence[int] = (), on_chunk: Callable | None = None,
+                    observe: bool = False):
     """Like `gearjax._sweep.run_chunks`, with the chunks computed by a Dask `client`
     (a `distributed.Client`, or a scheduler address such as ``tcp://host:8786``).
     `n_devices` is the number of JAX devices each worker splits a chunk over."""
@@ -31,7 +32,7 @@ def run_chunks_dask(params, y0s, *, client, n_transient, n_record, components, s
         futures = {}
         for index, idx, task in _sweep.chunk_tasks(
             params, y0s, n_transient=n_transient, n_record=n_record, components=components, settings=settings,
-            chunk_size=chunk_size, n_devices=n_devices, skip=skip,
+            chunk_size=chunk_size, n_devices=n_devices, skip=skip, observe=observe,
         ):
             fut = client.submit(_compute, task, pure=False, key=f"gearjax-chunk-{index}-{id(task)}")
             futures[fut] = (index, idx)

@@ -36,6 +36,11 @@ class SweepResult(eqx.Module):
       before its recorded ones, when the sweep extended the transient of points still
       settling (`max_transient`); else None (every point ran `n_transient`).
     - `spec`: the [`SweepSpec`][] that was run (the plots read their labels from it).
+    - `mesh`: the mesh measures of each point (`sweep(..., measures=True)`, the default):
+      a dict of the datasets `contact_regime`, `dynamic_factor`, `separated_fraction`,
+      `back_contact_fraction`, `mesh_force_max`, `mesh_force_rms`, `dte_rms`, `dte_pp`
+      (each `(points,)` or `(points, n_ic)`) and `orders` (an axis of
+      `gearjax.MESH_ORDERS` last); None for sweeps without them.
 
     With `keep_in_memory=False` the samples live only in the file: `poincare` and
     `final_state` are `None` (read them with [`load`][]).
@@ -50,20 +55,23 @@ class SweepResult(eqx.Module):
     path: str | None = eqx.field(static=True, default=None)
     transient: Int[Array, "points ic"] | None = None
     spec: SweepSpec | None = None
+    mesh: dict | None = None
 
     @classmethod
     def from_data(cls, data: Mapping, path=None) -> SweepResult:
         """The result of a sweep file's contents as [`gearjax._io.read_sweep`][] reads
         them (every array with its second axis), with its spec from the attributes."""
         pc, st, fs, tr = data["poincare"], data["status"], data["final_state"], data["transient"]
+        mesh = data.get("mesh")
         spec = SweepSpec.from_attrs(data["attrs"], components=data["recorded"], n_second=st.shape[1])
         if spec.single:
             pc, st = pc[:, 0], st[:, 0]
             fs = None if fs is None else fs[:, 0]
             tr = None if tr is None else tr[:, 0]
+            mesh = None if mesh is None else {k: v[:, 0] for k, v in mesh.items()}
         return cls(poincare=pc, values=data["values"], status=st, final_state=fs, grid_shape=spec.grid_shape,
                    components=tuple(data["components"]), path=None if path is None else str(path), transient=tr,
-                   spec=spec)  # fmt: skip
+                   spec=spec, mesh=mesh)  # fmt: skip
 
     def with_second_axis(self) -> SweepResult:
         """This result with the axis after the points that a sweep of one start drops
@@ -75,8 +83,10 @@ class SweepResult(eqx.Module):
         def add(a):
             return None if a is None else np.asarray(a)[:, None]
 
+        mesh = None if self.mesh is None else {k: add(v) for k, v in self.mesh.items()}
         return dataclasses.replace(self, poincare=add(self.poincare), status=add(self.status),
-                                   final_state=add(self.final_state), transient=add(self.transient))  # fmt: skip
+                                   final_state=add(self.final_state), transient=add(self.transient),
+                                   mesh=mesh)  # fmt: skip
 
 
 class _Keyed(eqx.Module):

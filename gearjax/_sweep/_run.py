@@ -11,7 +11,15 @@ import jax
 import numpy as np
 
 from .. import _io
-from .._integrate import STATUS_NOT_RUN, SolverSettings, check_count, resolve_kernel, with_model
+from .._integrate import (
+    STATUS_NOT_RUN,
+    SolverSettings,
+    check_count,
+    empty_columns,
+    resolve_kernel,
+    sweep_columns,
+    with_model,
+)
 from .._model import GearParams
 from . import _chunks as _sweep
 from ._files import read_result
@@ -46,6 +54,7 @@ def sweep(
     labels: Mapping[str, object] | None = None,
     max_transient: int | None = None,
     extend: int | None = None,
+    measures: bool = True,
 ) -> SweepResult:
     """Integrate many parameter points at once and take their Poincare sections.
 
@@ -101,6 +110,11 @@ def sweep(
       `max_transient` mesh periods; the samples kept are the last ones, and the
       periods each point ran go to `transient` (committed with the chunk). Default
       None: every point runs `n_transient`. Not with `continuation`.
+    - `measures`: observe the mesh at every step of the recorded periods and keep, per
+      point, the measures of [`gearjax.mesh_measures`][] (default): `SweepResult.mesh`
+      and the datasets `contact_regime`, `dynamic_factor`, `separated_fraction`,
+      `back_contact_fraction`, `mesh_force_max`, `mesh_force_rms`, `dte_rms`, `dte_pp`
+      and `orders` (point x order). `False` records the samples alone (a little faster).
 
     **Returns:** a [`SweepResult`][].
 
@@ -170,7 +184,7 @@ def sweep(
         params=params, vary=vary, n_transient=n_transient, n_record=n_record, grid_shape=shape, mode=mode, seed=seed,
         n_ic=y0s.shape[1], single=single, continuation=continuation, components=comps, settings=settings,
         labels=check_labels(labels, n_points), max_transient=None if max_transient is None else int(max_transient),
-        settle_extend=None if max_transient is None else int(max(extend, 1)),
+        settle_extend=None if max_transient is None else int(max(extend, 1)), measures=bool(measures),
     )  # fmt: skip
     client, own_client = connect(scheduler)
     try:
@@ -185,6 +199,7 @@ def sweep(
                 second_axis=spec.second_axis, n_second=spec.n_second, base_params=params, settings=settings,
                 point_chunk=_point_chunks(batch, settings, chunk_size, n_points, continuation),
                 devices=n_dev, shard=shard, command_line=command_line, transient=spec.settles,
+                mesh=spec.measures,
             )  # fmt: skip
             with _io.SweepWriter(path) as writer:
                 return _execute(spec, batch, y0s, values, chunk_size, n_dev, writer, progress, skip=skip,
@@ -209,6 +224,7 @@ def _execute(spec: SweepSpec, batch, y0s, values, chunk_size, n_dev, writer, pro
     each to `writer`; `prior` holds the results of a file being resumed."""
     n_points, n_second = y0s.shape[0], spec.n_second
     n_record, comps, settings, settling = spec.n_record, spec.components, spec.settings, spec.settles
+    observe = spec.measures
     n_comp = len(spec.recorded)
     poincare = np.full((n_points, n_second, n_record, n_comp), np.nan) if keep else None
     final = np.full((n_points, n_second, 34), np.nan) if keep else None
@@ -220,53 +236,70 @@ def _execute(spec: SweepSpec, batch, y0s, values, chunk_size, n_dev, writer, pro
             poincare, final = np.array(prior.poincare), np.array(prior.final_state)
         if settling and prior.transient is not None:
             transient = np.array(prior.transient)
+    mesh = None
+    if observe:
+        mesh = empty_columns((n_points, n_second))
+        if prior is not None and prior.mesh is not None:
+            mesh = {k: np.array(v) for k, v in prior.mesh.items()}
     n_chunks = -(-n_points // chunk_size)
     bar = progress_bar(n_points if not skip else (n_chunks - len(skip)) * chunk_size, progress, "sweep")
-    host = jax.tree.map(np.asarray, batch) if settling else None
+    host = jax.tree.map(np.asarray, batch) if (settling or observe) else None
     lanes = -(-chunk_size * n_second // n_dev) * n_dev
 
-    def on_chunk(index, idx, s, fs, st):
+    def on_chunk(index, idx, s, fs, st, acc=None):
         tr = None
+        k = len(idx)
         if settling:  # extend the transient of the chunk's points still settling, then commit them
             rows = np.repeat(np.asarray(idx), n_second)
-            k = len(idx)
-            s, fs, st, tr = _sweep.settle_rows(
+            out = _sweep.settle_rows(
                 jax.tree.map(lambda a: a[rows], host), s.reshape(k * n_second, *s.shape[2:]),
                 fs.reshape(k * n_second, 34), st.reshape(-1), n_transient=spec.n_transient, n_record=n_record,
                 components=comps, settings=settings, n_devices=n_dev, max_transient=spec.max_transient,
-                extend=spec.settle_extend, lanes=lanes,
+                extend=spec.settle_extend, lanes=lanes, acc=None if acc is None else acc.reshape(k * n_second, -1),
             )  # fmt: skip
+            s, fs, st, tr = out[:4]
             s, fs = s.reshape(k, n_second, *s.shape[1:]), fs.reshape(k, n_second, 34)
             st, tr = st.reshape(k, n_second), tr.reshape(k, n_second)
+            if acc is not None:
+                acc = out[4].reshape(k, n_second, -1)
             transient[idx] = tr
+        columns = None
+        if observe:
+            omega = np.broadcast_to(np.asarray(host.omega)[idx, None], (k, n_second))
+            f_m = np.broadcast_to(np.asarray(host.F_M)[idx, None], (k, n_second))
+            acc = np.where((st == 0)[..., None], acc, np.nan)
+            columns = sweep_columns(acc, omega, f_m, n_record, settings)
+            for name, v in columns.items():
+                mesh[name][idx] = v
         status[idx] = st
         if keep:
             poincare[idx], final[idx] = s, fs
         if writer is not None:
-            writer.commit(index, idx, s, fs, st, tr)
+            writer.commit(index, idx, s, fs, st, tr, mesh=columns)
         if bar is not None:
             bar.update(len(idx))
 
     try:
         if spec.continuation:
             if not skip:
-                s, fs, st = _sweep.run_continuation(
+                out = _sweep.run_continuation(
                     batch, y0s, n_transient=spec.n_transient, n_record=n_record,
-                    components=comps, settings=settings,
+                    components=comps, settings=settings, observe=observe,
                 )  # fmt: skip
-                on_chunk(0, np.arange(n_points), s, fs, st)
+                on_chunk(0, np.arange(n_points), *out)
         elif scheduler is not None:
             from ._distributed import run_chunks_dask
 
             run_chunks_dask(
                 batch, y0s, client=scheduler, n_transient=spec.n_transient, n_record=n_record,
                 components=comps, settings=settings, chunk_size=chunk_size, n_devices=n_dev, skip=skip,
-                on_chunk=on_chunk,
+                on_chunk=on_chunk, observe=observe,
             )  # fmt: skip
         else:
             _sweep.run_chunks(
                 batch, y0s, n_transient=spec.n_transient, n_record=n_record, components=comps,
                 settings=settings, chunk_size=chunk_size, n_devices=n_dev, skip=skip, on_chunk=on_chunk,
+                observe=observe,
             )  # fmt: skip
     finally:
         if bar is not None:
@@ -276,9 +309,11 @@ def _execute(spec: SweepSpec, batch, y0s, values, chunk_size, n_dev, writer, pro
         final = None if final is None else final[:, 0]
         status = status[:, 0]
         transient = None if transient is None else transient[:, 0]
+        mesh = None if mesh is None else {k: v[:, 0] for k, v in mesh.items()}
     return SweepResult(
         poincare=poincare, values=values, status=status, final_state=final, grid_shape=spec.grid_shape,
         components=spec.recorded, path=None if writer is None else str(writer.path), transient=transient, spec=spec,
+        mesh=mesh,
     )  # fmt: skip
 
 

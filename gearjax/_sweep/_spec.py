@@ -18,7 +18,7 @@ from ._chunks import MODES
 LABEL_KEYS = ("axis", "length_mm", "rpm_per_omega", "marks", "quantities", "title")
 #: The root attributes a spec writes, in the order files have always held them.
 _ATTRS = ("mode", "grid_shape", "n_transient", "n_record", "continuation", "seed", "single", "vary")
-_OPTIONAL_ATTRS = ("labels", "max_transient", "settle_extend")
+_OPTIONAL_ATTRS = ("labels", "max_transient", "settle_extend", "measures")
 
 
 def _vary(vary) -> dict:
@@ -89,6 +89,9 @@ class SweepSpec(eqx.Module):
     - `labels`: how plots label the result (see [`gearjax.sweep`][]), or None.
     - `max_transient`, `settle_extend`: the transient's limit and step for points still
       settling, or None.
+    - `measures`: whether the recorded periods observe the mesh measures
+      ([`gearjax.mesh_measures`][]: contact regime, dynamic factor, transmission error,
+      mesh orders), written as datasets; False for files written before them.
     """
 
     params: GearParams
@@ -106,6 +109,7 @@ class SweepSpec(eqx.Module):
     labels: dict | None = None
     max_transient: int | None = None
     settle_extend: int | None = None
+    measures: bool = eqx.field(default=False, converter=bool)
 
     def __check_init__(self):
         if not isinstance(self.params, GearParams):
@@ -189,7 +193,8 @@ class SweepSpec(eqx.Module):
         values = dict(mode=self.mode, grid_shape=list(self.grid_shape), n_transient=self.n_transient,
                       n_record=self.n_record, continuation=self.continuation, seed=self.seed, single=self.single,
                       vary={k: list(v) for k, v in self.vary.items()}, labels=self.labels,
-                      max_transient=self.max_transient, settle_extend=self.settle_extend)  # fmt: skip
+                      max_transient=self.max_transient, settle_extend=self.settle_extend,
+                      measures=True if self.measures else None)  # fmt: skip
         return {k: json.dumps(values[k]) for k in _ATTRS + _OPTIONAL_ATTRS if values[k] is not None}
 
     @classmethod
