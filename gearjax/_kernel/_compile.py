@@ -74,9 +74,31 @@ def _locked(path: Path):
             fcntl.flock(f, fcntl.LOCK_UN)
 
 
+#: LLVM's limits on the run-time alias checks its loop vectoriser may insert, raised:
+#: a kernel's loop over the lanes of a block reads every row of a copy of the block and
+#: writes every row of the output (146 rows for the observing kernel), and past the
+#: default limits (8 and 128 checks, 100 merge comparisons) LLVM leaves the loop
+#: scalar, five times slower. Raising them only lets more loops vectorise; they are
+#: process-wide options of LLVM, set before gearjax's first kernel compiles.
+_LLVM_OPTIONS = ("-vectorize-memory-check-threshold=100000", "-runtime-memory-check-threshold=100000",
+                 "-memory-check-merge-threshold=100000")  # fmt: skip
+
+
+@functools.cache
+def _llvm_options() -> None:
+    import llvmlite.binding as llvm
+
+    for option in _LLVM_OPTIONS:
+        try:
+            llvm.set_option("gearjax", option)
+        except Exception:  # noqa: BLE001 - an LLVM without the option: its defaults stand
+            pass
+
+
 @functools.cache
 def _compile(src: str, tag: str):
     """Write, import (numba compiles or loads from its cache) and register one module."""
+    _llvm_options()
     digest = hashlib.sha1(src.encode()).hexdigest()[:16]
     name = f"gearjax_{tag}_{digest}"
     path = _kernel_dir() / f"{name}.py"
