@@ -114,12 +114,14 @@ def execute(args) -> int:
         from .._design import GearDesign
 
         scale, unit = (design or GearDesign()).length_scale * 1e3, "mm"
+    mesh = orbit.mesh_measures()
     fig = plot.orbit_figure(orbit.ts, orbit.ys, orbit.poincare, omega=float(params.omega),
                             title=_title(pr, params, motion, transient, periods), shown_periods=shown, scale=scale,
-                            unit=unit)  # fmt: skip
+                            unit=unit, params=params, mesh=mesh)  # fmt: skip
     plot.save(fig, png)
     status = int(orbit.status)
     if not args.quiet:
         print(f"orbit: {transient + periods} periods in {elapsed:.1f} s, status {STATUS_NAMES[status]}; {motion}")
+        print(f"mesh: {mesh.describe()}")
         print(f"wrote {out} and {png}")
     return 0 if status == 0 else 1

@@ -29,6 +29,15 @@ def configure_parser(sub) -> None:
     p.add_argument("--shown-periods", type=positive_int, help="orbit: periods drawn in the time history")
     p.add_argument("--over", metavar="SWEEP",
                    help="boundary: draw it over the class map of this analysed 2-D sweep file")
+    p.add_argument("--rpm", action="store_true",
+                   help="mesh measures against input speed in rpm (a sweep over omega of a run with a design, or "
+                        "over speed_rpm)")
+    p.add_argument("--regimes", action="store_true",
+                   help="the contact regimes: a 2-D sweep's regime map, or a 1-D sweep's dynamic factor and DTE "
+                        "RMS with the regimes shaded")
+    p.add_argument("--orders", action="store_true",
+                   help="the order map (waterfall) of a 1-D sweep: the mesh deflection's amplitude at the mesh "
+                        "orders k/m against speed")
     p.set_defaults(func=execute)
 
 
@@ -39,11 +48,36 @@ def _read_sweep(path, label):
     return label, read_file(load, path, states=False)
 
 
+#: Quantities of a sweep's mesh measures, drawn against speed with the regimes shaded.
+MESH_QUANTITIES = ("dynamic_factor", "dte_rms", "dte_pp", "mesh_force_max", "mesh_force_rms", "separated_fraction",
+                   "back_contact_fraction")  # fmt: skip
+
+
+def _mesh(args, quantities, data):
+    from .. import plot
+
+    result = data[1]
+    try:
+        if args.orders:
+            return plot.order_map_figure(result, rpm=args.rpm)
+        if args.regimes and len(result.values) == 2 and result.spec.mode == "grid":
+            return plot.regime_map_figure(result)
+        return plot.dynamic_factor_figure(result, quantities=quantities or ("dynamic_factor", "dte_rms"),
+                                          rpm=args.rpm)  # fmt: skip
+    except ValueError as e:
+        raise CLIError(str(e)) from None
+
+
 def _sweep(args, quantities):
     from .. import plot
     from .._sweep import read_analysis
 
     data = _read_sweep(args.file, args.label or Path(args.file).stem)
+    mesh_q = [q for q in quantities or () if q in MESH_QUANTITIES]
+    if mesh_q and len(mesh_q) != len(quantities):
+        raise CLIError("--quantity mixes mesh measures and state quantities: draw them in separate figures")
+    if mesh_q or args.regimes or args.orders or args.rpm:
+        return _mesh(args, mesh_q or None, data)
     overlay = [_read_sweep(other, Path(other).stem) for other in args.overlay or []]
     analysis = read_analysis(args.file)
     if analysis is not None and not analysis.done.all():
@@ -91,8 +125,11 @@ def execute(args) -> int:
     out = png_path(args.output) if args.output else Path(args.file).with_suffix(".png")
     quantities = [q.strip() for q in (args.quantity or args.component or "").split(",") if q.strip()] or None
     for q in quantities or ():
-        if q != "lam" and q not in STATE_LABELS:
-            raise CLIError(f"unknown quantity {q!r}; known: lam, {', '.join(STATE_LABELS)}")
+        if q != "lam" and q not in STATE_LABELS and q not in MESH_QUANTITIES:
+            raise CLIError(f"unknown quantity {q!r}; known: lam, {', '.join(STATE_LABELS)}, and the mesh measures "
+                           f"{', '.join(MESH_QUANTITIES)}")  # fmt: skip
+    if (args.rpm or args.regimes or args.orders) and kind != "sweep":
+        raise CLIError("--rpm, --regimes and --orders draw a sweep's mesh measures; this is a " + kind + " file")
     fig = (_results.hook(kind, "plot") or _orbit)(args, quantities)
     plot.save(fig, out)
     print(f"wrote {out}")

@@ -56,6 +56,9 @@ def configure_parser(sub) -> None:
     p.add_argument("--seed", type=nonnegative_int, help="seed of the sampler and of extra initial conditions")
     p.add_argument("--transient", type=nonnegative_int, help="mesh periods discarded (default 300)")
     p.add_argument("--record", type=positive_int, help="mesh periods recorded (default 100)")
+    p.add_argument("--no-measures", action="store_true",
+                   help="record the Poincare samples only, not the mesh measures (contact regime, dynamic factor, "
+                        "transmission error, mesh orders) that a sweep keeps by default")
     p.add_argument("--max-transient", type=nonnegative_int, metavar="N",
                    help="extend the transient of points still settling (no period yet, differences shrinking), "
                         "chunk by chunk, --extend periods at a time, until they settle or their transient would "
@@ -153,7 +156,7 @@ def _run(args):
             chunk_size=int(req["chunk_size"]), settings=solver, devices=args.devices, path=out,
             overwrite=args.overwrite, keep_in_memory=False, progress=None if not args.quiet else False,
             scheduler=args.scheduler, shard=shard, command_line=args.command_line, labels=req["labels"] or None,
-            max_transient=req["max_transient"], extend=req["extend"],
+            max_transient=req["max_transient"], extend=req["extend"], measures=not args.no_measures,
         )  # fmt: skip
     except (ValueError, TypeError) as e:
         raise CLIError(one_line(e)) from None

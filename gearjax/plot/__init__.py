@@ -15,6 +15,9 @@ from ._labels import save as save
 from ._maps import class_map_figure as class_map_figure
 from ._maps import map_figure as map_figure
 from ._maps import sample_map_figure as sample_map_figure
+from ._mesh import dynamic_factor_figure as dynamic_factor_figure
+from ._mesh import order_map_figure as order_map_figure
+from ._mesh import regime_map_figure as regime_map_figure
 from ._optimize import optimize_figure as optimize_figure
 from ._orbit import orbit_figure as orbit_figure
 from ._orbit import poincare_clusters as poincare_clusters

@@ -45,7 +45,7 @@ def poincare_clusters(points, tol: float):
 
 def orbit_figure(ts, ys, poincare, *, omega: float, title: str = "", component: int = 0,
                  shown_periods: int | None = None, accuracy: float = 1e-6, resolution: float = 1e-3,
-                 scale: float = 1.0, unit: str = ""):
+                 scale: float = 1.0, unit: str = "", params=None, mesh=None):
     """Phase portrait, Poincare map, time history and spectrum of one orbit.
 
     The layout of the paper's Figs. 10-13, with the spectrum added. `component` picks
@@ -60,6 +60,11 @@ def orbit_figure(ts, ys, poincare, *, omega: float, title: str = "", component: 
       is written on the map, instead of a cloud of rounding on offset axes.
     - `scale`, `unit`: displacements are drawn as `scale * value` (e.g. mm); velocities
       stay dimensionless.
+    - `params`: the orbit's [`gearjax.GearParams`][]: the time history is then of the mesh
+      deflection $\lambda$, with $\pm B$ marked (contact lost between them, back-side
+      contact below $-B$).
+    - `mesh`: its [`gearjax.MeshMeasures`][] (`Orbit.mesh_measures()`): the contact regime
+      and the dynamic factor go into the title.
     """
     ts, ys, poincare = map(np.asarray, (ts, ys, poincare))
     i, j = component, component + 17
@@ -91,9 +96,22 @@ def orbit_figure(ts, ys, poincare, *, omega: float, title: str = "", component: 
     if shown_periods is not None and len(ts) > 1:
         period = 2 * np.pi / omega
         keep = ts >= ts[-1] - shown_periods * period - 1e-9 * period
-    ax.plot(ts[keep], scale * ys[keep, i], lw=0.8, color="C0")
     shown = "" if shown_periods is None else f" (last {shown_periods} periods)"
-    ax.set(xlabel="t (dimensionless time)", ylabel=xl, title="Time history" + shown)
+    if params is not None and i == 0:
+        from .._model import mesh_deflection
+
+        lam = np.asarray(mesh_deflection(ys[keep], params))
+        b = float(params.B)
+        ax.plot(ts[keep], scale * lam, lw=0.8, color="C0")
+        for v, text in ((b, "+B"), (-b, "−B")):
+            ax.axhline(scale * v, color="C3", ls="--", lw=0.8)
+            ax.annotate(text, (ts[keep][0], scale * v), xytext=(2, 2), textcoords="offset points", color="C3",
+                        fontsize=8)  # fmt: skip
+        ax.set(xlabel="t (dimensionless time)", ylabel="λ (mesh deflection)" + (f" [{unit}]" if unit else ""),
+               title="Mesh deflection" + shown)  # fmt: skip
+    else:
+        ax.plot(ts[keep], scale * ys[keep, i], lw=0.8, color="C0")
+        ax.set(xlabel="t (dimensionless time)", ylabel=xl, title="Time history" + shown)
     ax = axes[1, 1]
     freq, amp = spectrum(ts, ys[:, i])
     ax.semilogy(freq / omega, np.maximum(amp, 1e-12), lw=0.7, color="C2")
@@ -110,5 +128,11 @@ def orbit_figure(ts, ys, poincare, *, omega: float, title: str = "", component: 
         a.grid(alpha=0.3)
     for a in axes.flat[:3]:
         a.ticklabel_format(useOffset=False, style="plain")
-    fig.suptitle(title or f"ω = {omega:g}")
+    title = title or f"ω = {omega:g}"
+    if mesh is not None:
+        r = int(np.asarray(mesh.regime))
+        from .._integrate import CONTACT_REGIMES
+
+        title += f"; {CONTACT_REGIMES[r] if r >= 0 else 'failed'}, K_v = {float(mesh.dynamic_factor):.3g}"
+    fig.suptitle(title)
     return fig

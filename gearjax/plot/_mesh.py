@@ -1,0 +1,168 @@
+"""The figures a gear engineer draws from a sweep's mesh measures: the dynamic factor and
+the dynamic transmission error against speed with the contact regime shaded, the map of
+contact regimes, and the order map (waterfall)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .._integrate import CONTACT_REGIMES, MESH_ORDERS
+from ._labels import param_label
+from ._mpl import plt
+
+#: One colour per contact regime (no impact, single-sided, double-sided), and failed.
+REGIME_COLOURS = ("#4daf4a", "#ff7f00", "#e41a1c")
+FAILED_COLOUR = "0.6"
+
+_LABELS = {
+    "dynamic_factor": "dynamic factor $K_v$",
+    "dte_rms": "DTE RMS",
+    "dte_pp": "DTE peak to peak",
+    "mesh_force_max": "largest mesh force $P$",
+    "mesh_force_rms": "mesh force RMS",
+    "separated_fraction": "time with the teeth apart",
+    "back_contact_fraction": "time in back-side contact",
+}
+
+
+def _mesh_of(result):
+    """`(result with the second axis, its mesh dict)`, or a `ValueError`."""
+    from ._sweep_figure import sweep_of
+
+    r, _ = sweep_of(result)
+    if r.mesh is None:
+        raise ValueError("this sweep has no mesh measures (it was run with measures=False, or before gearjax "
+                         "recorded them): run it again to draw them")  # fmt: skip
+    return r, {k: np.asarray(v)[:, 0] for k, v in r.mesh.items()}
+
+
+def _speed_axis(r, rpm: bool):
+    """`(x, label, resonance)` of a 1-D sweep's axis, in input rpm when asked (a sweep
+    over `omega` of a run with a design, which records its rpm per unit of omega, or
+    over `speed_rpm`); `resonance` is where omega = 1 falls on it (None if unknown)."""
+    from ._sweep_figure import axis_of
+
+    x, name, label = axis_of(r)
+    per = r.spec.label("rpm_per_omega")
+    if rpm:
+        if per and "omega" in r.values:
+            return np.asarray(r.values["omega"], float) * per, "input speed [rpm]", per
+        if name == "speed_rpm":
+            return x, "input speed [rpm]", per
+        raise ValueError("rpm needs a sweep over omega of a run with a design (a preset, or --design), or over "
+                         "speed_rpm")  # fmt: skip
+    return x, label, 1.0 if name == "omega" else None
+
+
+def _shade(ax, x, regime):
+    """Shade runs of equal contact regime along the horizontal axis."""
+    order = np.argsort(x)
+    x, regime = x[order], regime[order]
+    edges = np.concatenate([[x[0]], 0.5 * (x[1:] + x[:-1]), [x[-1]]])
+    start = 0
+    for i in range(1, len(x) + 1):
+        if i == len(x) or regime[i] != regime[start]:
+            r = int(regime[start])
+            colour = REGIME_COLOURS[r] if r >= 0 else FAILED_COLOUR
+            ax.axvspan(edges[start], edges[i], color=colour, alpha=0.15, lw=0)
+            start = i
+
+
+def _legend_patches():
+    from matplotlib.patches import Patch
+
+    return [Patch(color=c, alpha=0.4, label=n) for c, n in zip(REGIME_COLOURS, CONTACT_REGIMES)]
+
+
+def dynamic_factor_figure(result, *, quantities=("dynamic_factor", "dte_rms"), rpm: bool = False, design=None,
+                          title: str = ""):
+    """The dynamic factor and the DTE RMS (or other mesh measures, one panel each)
+    against speed for a 1-D sweep (a [`gearjax.SweepResult`][] with mesh measures),
+    the contact regime shaded along the axis and the mesh resonance ($\\omega = 1$)
+    marked. `rpm`: speed in input rpm (a sweep over `omega` of a run with a design, or
+    over `speed_rpm`); `design`: a [`gearjax.GearDesign`][] to give the DTE in µm and
+    forces in N."""
+    r, mesh = _mesh_of(result)
+    if len(r.values) != 1 and not r.spec.label("axis"):
+        raise ValueError("the dynamic factor figure takes a 1-D sweep")
+    x, xlabel, resonance = _speed_axis(r, rpm)
+    fig, axs = plt.subplots(len(quantities), 1, figsize=(10, 3.4 * len(quantities) + 0.8), sharex=True,
+                            squeeze=False, constrained_layout=True)  # fmt: skip
+    regime = mesh["contact_regime"]
+    order = np.argsort(x)
+    for q, ax in zip(quantities, axs[:, 0]):
+        y = np.asarray(mesh[q], float)
+        unit = ""
+        if design is not None and q.startswith("dte"):
+            y, unit = np.asarray(design.to_mm(y)) * 1e3, " [µm]"
+        elif design is not None and q.startswith("mesh_force"):
+            y, unit = np.asarray(design.to_newton(y)), " [N]"
+        _shade(ax, x, regime)
+        ax.plot(x[order], y[order], "-", lw=1.0, color="k")
+        ax.set_ylabel(_LABELS.get(q, q) + unit)
+        ax.grid(alpha=0.3)
+        if resonance is not None and x.min() <= resonance <= x.max():
+            ax.axvline(resonance, color="C0", ls="--", lw=1)
+            if q == quantities[0]:
+                where = f"{resonance:.0f} rpm" if rpm else "ω = 1"
+                ax.annotate(f"mesh resonance ({where})", (resonance, 1), xycoords=("data", "axes fraction"),
+                            xytext=(4, -12), textcoords="offset points", color="C0", fontsize=8)  # fmt: skip
+    axs[0, 0].legend(handles=_legend_patches(), loc="upper right", fontsize=8, title="contact regime")
+    axs[-1, 0].set_xlabel(xlabel)
+    fig.suptitle(title or r.spec.label("title", "") or "Dynamic factor and transmission error")
+    return fig
+
+
+def regime_map_figure(result, *, title: str = ""):
+    """A 2-D grid sweep coloured by contact regime (the Kahraman-Singh map)."""
+    from matplotlib.colors import ListedColormap
+
+    r, mesh = _mesh_of(result)
+    names = list(r.values)
+    if r.spec.mode != "grid" or len(names) != 2:
+        raise ValueError("the regime map takes a 2-D grid sweep")
+    shape = r.spec.grid_shape
+    xv, yv = np.asarray(r.spec.vary[names[0]]), np.asarray(r.spec.vary[names[1]])
+    reg = mesh["contact_regime"].reshape(shape).astype(float)
+    reg[reg < 0] = np.nan
+    fig, ax = plt.subplots(figsize=(8, 6), constrained_layout=True)
+    cmap = ListedColormap(REGIME_COLOURS)
+    cmap.set_bad(FAILED_COLOUR)
+    ax.pcolormesh(xv, yv, reg.T, cmap=cmap, vmin=-0.5, vmax=2.5, shading="nearest")
+    ax.set(xlabel=param_label(names[0]), ylabel=param_label(names[1]))
+    ax.legend(handles=_legend_patches(), loc="upper right", fontsize=8, framealpha=0.9)
+    counts = ", ".join(f"{n} {int(np.sum(mesh['contact_regime'] == k))}" for k, n in enumerate(CONTACT_REGIMES))
+    fig.suptitle(title or f"Contact regimes ({counts})")
+    return fig
+
+
+def order_map_figure(result, *, rpm: bool = False, floor: float = 1e-6, title: str = ""):
+    """The order map (waterfall) of a 1-D sweep: the amplitude of the mesh deflection at
+    each mesh order ([`gearjax.MESH_ORDERS`][]) against speed, on a logarithmic colour
+    scale (amplitudes below `floor` times the largest are drawn at it)."""
+    from matplotlib.colors import LogNorm
+
+    r, mesh = _mesh_of(result)
+    if len(r.values) != 1 and not r.spec.label("axis"):
+        raise ValueError("the order map takes a 1-D sweep")
+    x, xlabel, _ = _speed_axis(r, rpm)
+    amp = np.asarray(mesh["orders"], float)
+    order = np.argsort(x)
+    top = np.nanmax(amp) if np.isfinite(amp).any() else 1.0
+    amp = np.clip(np.nan_to_num(amp, nan=0.0), floor * top, None)
+    fig, ax = plt.subplots(figsize=(10, 5.5), constrained_layout=True)
+    rows = np.arange(len(MESH_ORDERS))
+    mesh_ = ax.pcolormesh(x[order], rows, amp[order].T, norm=LogNorm(vmin=floor * top, vmax=top),
+                          shading="nearest", cmap="magma")  # fmt: skip
+    ax.set_yticks(rows, [_order_label(q) for q in MESH_ORDERS], fontsize=7)
+    ax.set(xlabel=xlabel, ylabel="mesh order")
+    fig.colorbar(mesh_, ax=ax, label="amplitude of λ")
+    fig.suptitle(title or "Order map of the mesh deflection")
+    return fig
+
+
+def _order_label(q: float) -> str:
+    from fractions import Fraction
+
+    f = Fraction(q).limit_denominator(4)
+    return str(f.numerator) if f.denominator == 1 else f"{f.numerator}/{f.denominator}"
