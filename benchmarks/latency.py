@@ -77,6 +77,9 @@ ENTRIES = {
                  " bounds=((1.5, 1.7), (0.5, 0.7))).points",
                  "gj.boundary(gj.GearParams(eps=0.05, omega=1.6, F_e=0.62), ('omega', 'F_e'),"
                  " bounds=((1.5, 1.7), (0.5, 0.7))).points"),
+    "mesh_measures": ("`mesh_measures(params, n_transient=50, n_periods=20)`",
+                      "gj.mesh_measures(P, n_transient=50, n_periods=20).dynamic_factor",
+                      "gj.mesh_measures(P.replace(omega=2.45), n_transient=50, n_periods=20).dynamic_factor"),
     "optimize": ("`optimize` of 2 starts, 3 steps, over `xi`",
                  "gj.optimize(P, ('xi',), bounds=((0.05, 0.3),), starts=2, steps=3, verify=0, compare=False).x",
                  "gj.optimize(P.replace(omega=2.45), ('xi',), bounds=((0.05, 0.3),), starts=2, steps=3, verify=0,"

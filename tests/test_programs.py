@@ -28,8 +28,10 @@ import gearjax as gj
 from gearjax._orbits import _cacheable
 exported = []
 if sys.argv[1] == "load":  # no trace may happen: every program must come from the files
+    class Traced(BaseException):  # not an Exception: the store's fallbacks do not catch it
+        pass
     def _no_export(*a, **k):
-        raise AssertionError("traced again")
+        raise Traced("traced again")
     _cacheable._export = _no_export
 S = gj.SolverSettings(min_steps_per_period=32, max_step=0.5)
 P = gj.GearParams(omega=2.4, eps=0.05)
@@ -60,6 +62,45 @@ def _run(mode, cache, extra_env=None):
     return json.loads(line[len("RESULT "):])
 
 
+class Traced(BaseException):
+    """Raised by a patched exporter: not an `Exception`, so that the store's fallbacks
+    (which trace as usual when exporting fails) do not swallow it."""
+
+
+def test_programs_load_from_their_files_untraced(tmp_path, monkeypatch):
+    """In this process: the programs exported by a first call, forgotten, are loaded
+    from their files by the second (exporting again would raise) with the same numbers."""
+    import gearjax._cache as cache
+
+    monkeypatch.setattr(cache, "cache_root", lambda: tmp_path)
+    S = gearjax.SolverSettings(min_steps_per_period=32, max_step=0.5)
+    P = gearjax.GearParams(omega=2.4, eps=0.05)
+
+    def run():
+        return (np.asarray(gearjax.periodic_orbit(P, settings=S).multipliers),
+                float(jax.grad(gearjax.stability_margin)(P, settings=S).omega),
+                float(gearjax.orbit_measures(P, settings=S).mesh_force_rms))  # fmt: skip
+
+    saved = dict(_cacheable._PROGRAMS)  # other tests' programs, in memory: put back after
+    _cacheable._PROGRAMS.clear()
+    try:
+        first = run()
+        assert len(list((tmp_path / "programs").glob("*.jaxexport"))) >= 3
+        _cacheable._PROGRAMS.clear()
+
+        def no_export(*args, **kwargs):
+            raise Traced("traced again")
+
+        monkeypatch.setattr(_cacheable, "_export", no_export)
+        second = run()
+    finally:
+        _cacheable._PROGRAMS.clear()
+        _cacheable._PROGRAMS.update(saved)
+    np.testing.assert_allclose(second[0], first[0], rtol=1e-12)
+    np.testing.assert_allclose(second[1:], first[1:], rtol=1e-12)
+
+
+@pytest.mark.slow  # three new processes, each tracing or loading every program (40 s)
 def test_a_new_process_runs_the_exported_programs_untraced(tmp_path):
     first = _run("export", tmp_path)
     files = sorted((tmp_path / "programs").glob("*.jaxexport"))

@@ -61,7 +61,7 @@ def orbit_figure(ts, ys, poincare, *, omega: float, title: str = "", component: 
     - `scale`, `unit`: displacements are drawn as `scale * value` (e.g. mm); velocities
       stay dimensionless.
     - `params`: the orbit's [`gearjax.GearParams`][]: the time history is then of the mesh
-      deflection $\lambda$, with $\pm B$ marked (contact lost between them, back-side
+      deflection $\\lambda$, with $\\pm B$ marked (contact lost between them, back-side
       contact below $-B$).
     - `mesh`: its [`gearjax.MeshMeasures`][] (`Orbit.mesh_measures()`): the contact regime
       and the dynamic factor go into the title.
