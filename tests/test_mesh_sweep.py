@@ -100,3 +100,13 @@ def test_the_orbit_command_names_the_regime_and_kv(tmp_path):
     assert r.returncode == 0, r.stderr
     assert "mesh: " in r.stdout and "K_v" in r.stdout
     assert any(name in r.stdout for name in gearjax.CONTACT_REGIMES)
+
+
+def test_a_sweep_over_speed_in_rpm_draws_against_rpm(tmp_path):
+    r = run_cli("sweep", "--design", "torque=8.1", "--vary", "speed_rpm=2000:20000:6", "--transient", "5",
+                "--record", "2", "-q", "--no-png", "-o", tmp_path / "rpm.h5")  # fmt: skip
+    assert r.returncode == 0, r.stderr
+    result = gearjax.load(tmp_path / "rpm.h5")
+    assert result.spec.label("axis")["name"] == "speed_rpm" and result.mesh is not None
+    out = run_cli("plot", tmp_path / "rpm.h5", "--quantity", "dynamic_factor", "--rpm", "-o", tmp_path / "k.png")
+    assert out.returncode == 0, out.stderr

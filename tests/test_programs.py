@@ -76,16 +76,14 @@ def test_programs_load_from_their_files_untraced(tmp_path, monkeypatch):
     S = gearjax.SolverSettings(min_steps_per_period=32, max_step=0.5)
     P = gearjax.GearParams(omega=2.4, eps=0.05)
 
-    def run():
-        return (np.asarray(gearjax.periodic_orbit(P, settings=S).multipliers),
-                float(jax.grad(gearjax.stability_margin)(P, settings=S).omega),
-                float(gearjax.orbit_measures(P, settings=S).mesh_force_rms))  # fmt: skip
+    def run():  # the orbit and its settling (the derivative programs: the slow test below)
+        return np.asarray(gearjax.periodic_orbit(P, settings=S).multipliers)
 
     saved = dict(_cacheable._PROGRAMS)  # other tests' programs, in memory: put back after
     _cacheable._PROGRAMS.clear()
     try:
         first = run()
-        assert len(list((tmp_path / "programs").glob("*.jaxexport"))) >= 3
+        assert len(list((tmp_path / "programs").glob("*.jaxexport"))) >= 2
         _cacheable._PROGRAMS.clear()
 
         def no_export(*args, **kwargs):
@@ -96,8 +94,7 @@ def test_programs_load_from_their_files_untraced(tmp_path, monkeypatch):
     finally:
         _cacheable._PROGRAMS.clear()
         _cacheable._PROGRAMS.update(saved)
-    np.testing.assert_allclose(second[0], first[0], rtol=1e-12)
-    np.testing.assert_allclose(second[1:], first[1:], rtol=1e-12)
+    np.testing.assert_allclose(second, first, rtol=1e-12)
 
 
 @pytest.mark.slow  # three new processes, each tracing or loading every program (40 s)
@@ -143,9 +140,9 @@ def test_the_key_names_what_a_trace_depends_on(monkeypatch):
 def test_no_store_under_a_transformation_or_with_the_caches_off(monkeypatch):
     P = gearjax.GearParams(omega=2.4, eps=0.05)
     S = gearjax.SolverSettings(min_steps_per_period=32, max_step=0.5)
-    eager = gearjax.stability_margin(P, settings=S)
-    jitted = jax.jit(lambda p: gearjax.stability_margin(p, settings=S))(P)  # traced: the plain path
-    np.testing.assert_allclose(jitted, eager, rtol=1e-10)
+    eager = gearjax.settle(P, n_periods=3, settings=S)
+    jitted = jax.jit(lambda p: gearjax.settle(p, n_periods=3, settings=S))(P)  # traced: the plain path
+    np.testing.assert_allclose(jitted, eager, rtol=1e-12)
     monkeypatch.setenv("GEARJAX_NO_CACHE", "1")
     assert _cacheable.program_dir() is None
 
