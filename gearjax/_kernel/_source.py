@@ -176,6 +176,10 @@ def step_source(spec: Spec) -> str:
     nc = lay.rows
     nrow = nc - 1
     args = "Y, C, dC, it, K, Yo, nblk" if spec.const_tangents else "Y, C, it, K, Yo, nblk"
+    # The observing kernel reads each step's input from the output itself (each lane
+    # reads all its rows before it writes any): its 146 rows would make the per-step
+    # copy the larger part of its memory traffic (157 against 184 ns per point-step).
+    inplace = spec.observe
     L = [
         "@njit(cache=True, boundscheck=False, error_model='numpy', fastmath={'contract'})",
         f"def step({args}):",
@@ -197,12 +201,12 @@ def step_source(spec: Spec) -> str:
         "            _it = it + _s",
         "            if _it >= n_blk:",  # every lane of the block has taken its steps
         "                break",
-        f"            for j in range({ns * W}):",
-        "                Z[j] = Yo[yb + j]",
+        *([] if inplace else [f"            for j in range({ns * W}):", "                Z[j] = Yo[yb + j]"]),
         f"            for l in range({W}):",
     ]
     inner = [f"active = _it < C[cb + {nrow * W} + l]"]
-    inner += [f"{name} = Z[{r * W} + l]" for r, name in enumerate(state_in)]
+    src = "Yo[yb + {} + l]" if inplace else "Z[{} + l]"
+    inner += [f"{name} = {src.format(r * W)}" for r, name in enumerate(state_in)]
     for buf, prefix in (("C", "c"), ("dC", "d")) if spec.const_tangents else (("C", "c"),):
         for k, (o, s) in enumerate(zip(lay.offsets, lay.shapes)):
             for e in range(math.prod(s)):
