@@ -82,7 +82,7 @@ def main(argv=None) -> None:
             f"| with the mesh measures (default) | {min(observed):.1f} s | **{res['ratio']:.2f}x** |",
             f"| first compile of the `observe` kernel (once per machine) | {compile_s:.0f} s | |",
         ])
-        write_block("mesh", table, "## The mesh measures' cost")
+        write_block("mesh", table, "The mesh measures' cost")
 
 
 if __name__ == "__main__":
