@@ -142,3 +142,21 @@ def test_the_orders_and_their_windows():
     assert np.all(np.isnan(np.asarray(m.orders)[q != np.round(q)]))
     assert np.all(np.isfinite(np.asarray(m.orders)[q == np.round(q)]))
     assert jax.tree.structure(m) == jax.tree.structure(m)  # a pytree (equinox module)
+
+
+def test_an_adaptive_orbit_measures_its_samples():
+    """With `"adaptive"` settings `Orbit.mesh_measures` takes the orbit's samples: started
+    on the linear torsional steady state, the closed forms hold there too."""
+    omega = 0.5
+    A = _linear(omega)
+    phi = math.atan2(XI * omega, 1 - omega**2)
+    y0 = np.zeros(34)
+    y0[0], y0[17] = B + F_M - A * math.sin(phi), A * omega * math.cos(phi)
+    s = gearjax.SolverSettings(method="adaptive", model="torsional")
+    orbit = gearjax.simulate(_torsional(omega), n_periods=4, y0=y0, samples_per_period=256, settings=s)
+    m = orbit.mesh_measures()
+    assert int(m.regime) == 0
+    np.testing.assert_allclose(float(m.dte_rms), A / math.sqrt(2), rtol=1e-6)
+    np.testing.assert_allclose(float(m.dte_pp), 2 * A, rtol=1e-6)
+    with pytest.raises(ValueError, match="n_periods"):
+        orbit.mesh_measures(5)

@@ -59,13 +59,32 @@ class Orbit(eqx.Module):
         return status_result(self.status)
 
     def mesh_measures(self, n_periods: int | None = None) -> MeshMeasures:
-        """The [`MeshMeasures`][] of the last `n_periods` periods (default: all), from
-        the samples of the orbit (the accumulators of a run, updated at every sample)."""
+        """The [`MeshMeasures`][] of the last `n_periods` periods (default: all).
+
+        With fixed RK4 steps (the default), those periods are integrated again from the
+        orbit's state at their start with the observations after every step, as
+        [`gearjax.mesh_measures`][] and sweeps take them (the sweep's step rule; the
+        same trajectory to the integration's accuracy). With `"adaptive"` settings they
+        are taken from the orbit's samples (the same accumulators, updated at every
+        sample)."""
         total = (len(self.ts) - 1) // self.samples_per_period
         n = total if n_periods is None else int(n_periods)
         if not 1 <= n <= total:
             raise ValueError(f"n_periods must be between 1 and the orbit's {total} periods, got {n_periods!r}")
-        return orbit_measures_of_samples(self.ys, self.ts, self.params, self.samples_per_period, n)
+        if self.settings.method != "rk4":
+            return orbit_measures_of_samples(self.ys, self.ts, self.params, self.samples_per_period, n)
+        from ._section import poincare_batch
+
+        start = len(self.ts) - 1 - n * self.samples_per_period
+        dtype = self.settings.jnp_dtype
+        p = jax.tree.map(lambda a: jnp.asarray(a, dtype)[None], self.params)
+        y = jnp.asarray(self.ys[start], dtype)[None]
+        _, _, status, acc = poincare_batch(p, y, 0, n, self.settings, (0,), tau0=float(self.ts[start]),
+                                           observe=True)  # fmt: skip
+        acc = np.where(np.asarray(status)[:, None] == 0, np.asarray(acc), np.nan)
+        n_steps = np.asarray(self.settings.steps(np.asarray(p.omega)))
+        m = MeshMeasures.from_accumulators(acc, n, n_steps, np.asarray(p.F_M))
+        return jax.tree.map(lambda a: a[0], m)
 
 
 def simulate(
