@@ -74,6 +74,16 @@ class MeshMeasures(eqx.Module):
         out["regime"] = np.where(failed, -1, out["regime"]).astype(np.int8)
         return cls(**{k: out[k] for k in _FIELDS}, n_periods=int(n_periods))
 
+    @classmethod
+    def of_run(cls, acc, status, n_periods: int, omega, F_M, settings) -> MeshMeasures:
+        """The measures of a run's accumulators `acc` (`(*batch, N_ROWS)`) whose points
+        (`omega`, `F_M`, `status`, `(*batch,)`) took `settings.steps(omega)` steps per
+        period for `n_periods` periods; a point that failed (status not 0) has NaN
+        measures and regime -1."""
+        acc = np.where((np.asarray(status) == 0)[..., None], np.asarray(acc, float), np.nan)
+        n_steps = np.asarray(settings.steps(np.asarray(omega, float)))
+        return cls.from_accumulators(acc, n_periods, n_steps, F_M)
+
     @property
     def regime_names(self):
         """The contact regime of each point by name (`"failed"` where the run failed)."""
@@ -173,11 +183,11 @@ SWEEP_FIELDS = {
 }
 
 
-def sweep_columns(acc, omega, F_M, n_record: int, settings) -> dict[str, np.ndarray]:
+def sweep_columns(acc, status, omega, F_M, n_record: int, settings) -> dict[str, np.ndarray]:
     """The sweep datasets of [`SWEEP_DATASETS`][] from accumulators `(*shape, N_ROWS)`
-    of points with these `omega` and `F_M` (`shape`), `n_record` periods each."""
-    n_steps = np.asarray(settings.steps(np.asarray(omega, float)))
-    m = MeshMeasures.from_accumulators(acc, n_record, n_steps, F_M)
+    of points with these `status`, `omega` and `F_M` (`shape`), `n_record` periods each
+    ([`MeshMeasures.of_run`][])."""
+    m = MeshMeasures.of_run(acc, status, n_record, omega, F_M, settings)
     out = {name: np.asarray(getattr(m, field)) for name, (field, _) in SWEEP_FIELDS.items()}
     out["contact_regime"] = out["contact_regime"].astype(np.int8)
     return out

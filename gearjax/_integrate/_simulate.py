@@ -81,9 +81,7 @@ class Orbit(eqx.Module):
         y = jnp.asarray(self.ys[start], dtype)[None]
         _, _, status, acc = poincare_batch(p, y, 0, n, self.settings, (0,), tau0=float(self.ts[start]),
                                            observe=True)  # fmt: skip
-        acc = np.where(np.asarray(status)[:, None] == 0, np.asarray(acc), np.nan)
-        n_steps = np.asarray(self.settings.steps(np.asarray(p.omega)))
-        m = MeshMeasures.from_accumulators(acc, n, n_steps, np.asarray(p.F_M))
+        m = MeshMeasures.of_run(acc, status, n, np.asarray(p.omega), np.asarray(p.F_M), self.settings)
         return jax.tree.map(lambda a: a[0], m)
 
 

@@ -3,6 +3,7 @@ mesh-order spectrum, observed at every step of its recorded periods."""
 
 from __future__ import annotations
 
+import jax
 import numpy as np
 from jaxtyping import ArrayLike, Float
 
@@ -45,9 +46,5 @@ def mesh_measures(
     p, shape = flat(params, dtype)
     y = default_state(p, dtype) if y0 is None else check_y0(y0, shape, dtype).reshape(-1, 34)
     _, _, status, acc = poincare_batch(p, y, n_transient, n_periods, settings, (0,), observe=True)
-    n_steps = np.asarray(settings.steps(np.asarray(p.omega)))
-    acc = np.where(np.asarray(status)[:, None] == 0, np.asarray(acc), np.nan)
-    m = MeshMeasures.from_accumulators(acc, n_periods, n_steps, np.asarray(p.F_M))
-    import jax
-
+    m = MeshMeasures.of_run(acc, status, n_periods, np.asarray(p.omega), np.asarray(p.F_M), settings)
     return jax.tree.map(lambda a: a.reshape(shape + a.shape[1:]), m)

@@ -267,8 +267,7 @@ def _execute(spec: SweepSpec, batch, y0s, values, chunk_size, n_dev, writer, pro
         if observe:
             omega = np.broadcast_to(np.asarray(host.omega)[idx, None], (k, n_second))
             f_m = np.broadcast_to(np.asarray(host.F_M)[idx, None], (k, n_second))
-            acc = np.where((st == 0)[..., None], acc, np.nan)
-            columns = sweep_columns(acc, omega, f_m, n_record, settings)
+            columns = sweep_columns(acc, st, omega, f_m, n_record, settings)
             for name, v in columns.items():
                 mesh[name][idx] = v
         status[idx] = st
