@@ -129,6 +129,9 @@ _EXPORTS: dict[str, str] = {
     "preset": "._presets",
     "OBJECTIVES": "._search",
     "Boundary": "._search",
+    "Branch": "._search",
+    "SpecialPoint": "._search",
+    "continuation": "._search",
     "OptimizeResult": "._search",
     "OrbitMeasures": "._search",
     "StableInterval": "._search",
@@ -252,10 +255,13 @@ if TYPE_CHECKING:  # what static tools (type checkers, IDEs) see
     from ._presets import preset as preset
     from ._search import OBJECTIVES as OBJECTIVES
     from ._search import Boundary as Boundary
+    from ._search import Branch as Branch
     from ._search import OptimizeResult as OptimizeResult
     from ._search import OrbitMeasures as OrbitMeasures
+    from ._search import SpecialPoint as SpecialPoint
     from ._search import StableInterval as StableInterval
     from ._search import boundary as boundary
+    from ._search import continuation as continuation
     from ._search import mesh_force_rms as mesh_force_rms
     from ._search import optimize as optimize
     from ._search import orbit_measures as orbit_measures

@@ -14,6 +14,9 @@ from ._analysis_file import prepare_analysis as prepare_analysis
 from ._analysis_file import read_analysis as read_analysis
 from ._analysis_file import read_analysis_arrays as read_analysis_arrays
 from ._analysis_file import write_analysis as write_analysis
+from ._branch_file import read_branch as read_branch
+from ._branch_file import read_branch_design as read_branch_design
+from ._branch_file import write_branch as write_branch
 from ._header import FORMAT as FORMAT
 from ._header import FORMAT_VERSION as FORMAT_VERSION
 from ._header import file_kind as file_kind

@@ -156,7 +156,7 @@ def open_gearjax(path, kind: str | None = None) -> h5py.File:
 
 
 def file_kind(path) -> str:
-    """`"sweep"`, `"orbit"`, `"boundary"` or `"optimize"`, checking that `path` is a gearjax file."""
+    """`"sweep"`, `"orbit"`, `"boundary"`, `"optimize"` or `"branch"`, checking that `path` is a gearjax file."""
     with open_gearjax(path) as f:
         return str(f.attrs["kind"])
 

@@ -7,6 +7,7 @@ description: what `Result.save`/`load`, `gearjax info` and `gearjax plot` dispat
 | `orbit`    | [`gearjax.Orbit`][]       | [`write_orbit`][]                   | [`read_orbit`][]   |
 | `boundary` | [`gearjax.Boundary`][]    | [`write_boundary`][]                | [`read_boundary`][] |
 | `optimize` | [`gearjax.OptimizeResult`][] | [`write_optimize`][]             | [`read_optimize`][] |
+| `branch`   | [`gearjax.Branch`][]      | [`write_branch`][]                  | [`read_branch`][]  |
 
 The analysis of a sweep (`gearjax analyse`) is not a kind of its own: it is stored in
 the sweep file ([`read_analysis`][]).
@@ -22,7 +23,8 @@ import numpy as np
 
 from .. import _results
 from .._integrate import Orbit
-from .._search import Boundary, OptimizeResult
+from .._search import Boundary, Branch, OptimizeResult
+from ._branch_file import read_branch, write_branch
 from ._header import damaged_error, open_gearjax
 from ._lock import writer_of
 from ._orbit_file import read_orbit, write_orbit
@@ -79,6 +81,7 @@ _results.register("sweep", None, None, read_sweep, describe=_describe_sweep)
 _results.register("orbit", Orbit, _save_orbit, read_orbit, describe=_describe_orbit)
 _results.register("boundary", Boundary, write_boundary, read_boundary, describe=_describe_datasets)
 _results.register("optimize", OptimizeResult, write_optimize, read_optimize, describe=_describe_datasets)
+_results.register("branch", Branch, write_branch, read_branch, describe=_describe_datasets)
 
 
 def describe(path) -> dict:

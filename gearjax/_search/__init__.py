@@ -12,11 +12,16 @@
   every RK4 step).
 - [`stable_range`][]: the interval of one parameter on which an orbit stays stable;
   [`boundary`][]: the edge of the stable region in a plane of two parameters;
-  [`optimize`][]: a design search with the margin as a constraint.
+  [`optimize`][]: a design search with the margin as a constraint;
+  [`continuation`][]: branches of periodic orbits through folds, with their special
+  points and the branches born at period doublings ([`Branch`][]).
 """
 
 from ._boundary import Boundary as Boundary
 from ._boundary import boundary as boundary
+from ._branch import Branch as Branch
+from ._branch import SpecialPoint as SpecialPoint
+from ._continuation import continuation as continuation
 from ._design_space import _Space as _Space
 from ._margin import stability_margin as stability_margin
 from ._measures import OBJECTIVES as OBJECTIVES

@@ -189,6 +189,16 @@ def cli_preset(name: str, kind: str):
     return pr
 
 
+def cli_preset_any(name: str):
+    """The library's preset `name`, of either kind."""
+    from .._presets import preset
+
+    try:
+        return preset(name)
+    except ValueError as e:
+        raise CLIError(str(e)) from None
+
+
 def read_file(read, path, *args, **kwargs):
     """`read(path, ...)` of a gearjax file, a missing, foreign or damaged file as a one-line error."""
     from .. import _io

@@ -8,6 +8,7 @@ import sys
 from . import (
     analyse,
     boundary,
+    continue_cmd,
     info,
     merge,
     optimize,
@@ -22,7 +23,8 @@ from . import (
 from ._errors import report
 
 # In the order `gearjax --help` lists them.
-COMMANDS = (orbit, sweep, merge, plot_cmd, info, presets, analyse, ranges, stable_range, boundary, optimize, params)
+COMMANDS = (orbit, sweep, merge, plot_cmd, info, presets, analyse, ranges, stable_range, boundary, continue_cmd,
+            optimize, params)
 
 
 class _Parser(argparse.ArgumentParser):

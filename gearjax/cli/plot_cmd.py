@@ -28,7 +28,8 @@ def configure_parser(sub) -> None:
     p.add_argument("--mm", action="store_true", help="displacements in mm (when the file knows its length scale)")
     p.add_argument("--shown-periods", type=positive_int, help="orbit: periods drawn in the time history")
     p.add_argument("--over", metavar="SWEEP",
-                   help="boundary: draw it over the class map of this analysed 2-D sweep file")
+                   help="boundary: draw it over the class map of this analysed 2-D sweep file; branch: over this "
+                        "1-D sweep's brute-force diagram (up and down, with sweep --continuation)")
     p.add_argument("--rpm", action="store_true",
                    help="mesh measures against input speed in rpm (a sweep over omega of a run with a design, or "
                         "over speed_rpm)")
@@ -47,6 +48,9 @@ def _read_sweep(path, label):
 
     return label, read_file(load, path, states=False)
 
+
+#: Quantities of a branch besides the state labels (`gearjax.Branch.quantity`).
+BRANCH_QUANTITIES = ("x_range", "x_min", "x_max", "lam_rms", "dte_rms", "dynamic_factor")
 
 #: Quantities of a sweep's mesh measures, drawn against speed with the regimes shaded.
 MESH_QUANTITIES = ("dynamic_factor", "dte_rms", "dte_pp", "mesh_force_max", "mesh_force_rms", "separated_fraction",
@@ -95,6 +99,15 @@ def _boundary(args, quantities):
     return boundary_figure(read_file(Boundary.load, args.file), over)
 
 
+def _branch(args, quantities):
+    from .. import _io
+    from .._search import Branch
+    from .continue_cmd import branch_figure
+
+    args.quantity = quantities[0] if quantities else "X"
+    return branch_figure(read_file(Branch.load, args.file), args, read_file(_io.read_branch_design, args.file))
+
+
 def _optimize(args, quantities):
     from .. import plot
     from .._search import OptimizeResult
@@ -114,7 +127,8 @@ def _orbit(args, quantities):
 
 
 # `gearjax plot` dispatches on the registry of file kinds: each kind's figure is its "plot" hook.
-for _kind, _figure in {"sweep": _sweep, "boundary": _boundary, "optimize": _optimize, "orbit": _orbit}.items():
+for _kind, _figure in {"sweep": _sweep, "boundary": _boundary, "optimize": _optimize, "orbit": _orbit,
+                       "branch": _branch}.items():
     _results.add_hook(_kind, "plot", _figure)
 
 
@@ -125,10 +139,11 @@ def execute(args) -> int:
     out = png_path(args.output) if args.output else Path(args.file).with_suffix(".png")
     quantities = [q.strip() for q in (args.quantity or args.component or "").split(",") if q.strip()] or None
     for q in quantities or ():
-        if q != "lam" and q not in STATE_LABELS and q not in MESH_QUANTITIES:
+        if q != "lam" and q not in STATE_LABELS and q not in MESH_QUANTITIES and not (kind == "branch" and q in
+                                                                                     BRANCH_QUANTITIES):
             raise CLIError(f"unknown quantity {q!r}; known: lam, {', '.join(STATE_LABELS)}, and the mesh measures "
                            f"{', '.join(MESH_QUANTITIES)}")  # fmt: skip
-    if (args.rpm or args.regimes or args.orders) and kind != "sweep":
+    if (args.rpm and kind not in ("sweep", "branch")) or ((args.regimes or args.orders) and kind != "sweep"):
         raise CLIError("--rpm, --regimes and --orders draw a sweep's mesh measures; this is a " + kind + " file")
     fig = (_results.hook(kind, "plot") or _orbit)(args, quantities)
     plot.save(fig, out)

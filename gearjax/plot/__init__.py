@@ -9,6 +9,7 @@ figures of sweeps take a [`gearjax.SweepResult`][] (`gearjax.load(path)`) and an
 from ._bifurcation import bifurcation_figure as bifurcation_figure
 from ._bifurcation import classified_bifurcation_figure as classified_bifurcation_figure
 from ._boundary import boundary_figure as boundary_figure
+from ._branch import branch_figure as branch_figure
 from ._labels import QUANTITY_LABELS as QUANTITY_LABELS
 from ._labels import param_label as param_label
 from ._labels import save as save

@@ -1,0 +1,485 @@
+"""Pseudo-arclength continuation of periodic orbits in one parameter: branches through
+folds, their stable and unstable parts alike, special points located on them, and
+branch switching at period doublings ([`continuation`][])."""
+
+from __future__ import annotations
+
+import math
+import time
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jaxtyping import ArrayLike, Float
+from scipy.optimize import brentq
+
+from .._integrate import SolverSettings, period_steps
+from .._model import (
+    N_STATE,
+    GearParams,
+    _cast,
+    _mesh_force,
+    _unchecked,
+    check_continuous,
+    hold_state,
+    waveform_coefficients,
+)
+from .._orbits import Shooting, cacheable, check_params, check_period, check_settings, settle
+from ._branch import Branch, SpecialPoint
+from ._static import one_point, step_size, steps_per_period
+
+_N = N_STATE + 1  # unknowns of the continuation: the state and the parameter
+_SHOOTING = Shooting()
+
+
+def _period_map(p, y, period: int, n: int, model: str):
+    """$P^{period}(y)$: `period * n` static RK4 steps of the model `model` (the DOFs it
+    removes held at zero, so that their multipliers are 0)."""
+    k = period * n
+    return period_steps(p, hold_state(y, model), 0.0, step_size(p, n), k, k, model)
+
+
+class _Extended(eqx.Module):
+    """The corrector's map of $u = (y, p)$ as [`Shooting.solve`][] takes it:
+    $u \\mapsto (P^n(y; p),\\; p + t\\cdot(u - u_p))$, whose fixed points are the orbits
+    on the hyperplane through the predictor $u_p$ normal to the tangent $t$."""
+
+    name: str = eqx.field(static=True)
+    period: int = eqx.field(static=True)
+    n: int = eqx.field(static=True)
+    model: str = eqx.field(static=True)
+
+    def __call__(self, u, args):
+        p, t, u_pred = args
+        q = _unchecked({**p.to_dict(), self.name: u[-1]})
+        y = _period_map(q, u[:-1], self.period, self.n, self.model)
+        return jnp.concatenate([y, (u[-1] + t @ (u - u_pred))[None]])
+
+
+@cacheable
+@eqx.filter_jit
+def _correct(p, u_pred, t, ext, shooting):
+    """Newton from the predictor `u_pred` on the hyperplane normal to `t`: the point, the
+    Jacobian $[\\partial_y P^n, \\partial_p P^n]$ `(34, 35)` there, whether it was accepted,
+    the residual and Newton's iterations."""
+    sol = shooting.solve(ext, u_pred, (p, t, u_pred), monodromy=True)
+    return sol.value, sol.monodromy[:-1], sol.ok, sol.residual, sol.num_steps
+
+
+@cacheable
+@eqx.filter_jit
+def _measures(p, name, values, states, period, n, model):
+    """Per point: the Poincare states `(period, 34)`, the range of X, the RMS of lam (and
+    about its mean), the largest mesh force over F_M, and the contact regime, at every
+    RK4 step of the orbit's `period` mesh periods."""
+
+    def one(value, y):
+        q = _unchecked({**p.to_dict(), name: value})
+        wave = waveform_coefficients(q)
+        _, (ys, sin_t, cos_t) = period_steps(q, y, 0.0, step_size(q, n), period * n, period * n, model, dense=True)
+        lam, _, force, _, _ = jax.vmap(lambda y, s, c: _mesh_force(y, q, s, c, wave))(ys, sin_t, cos_t)
+        sep = jnp.any(jnp.abs(lam) < q.B)
+        back = jnp.any(lam <= -q.B)
+        regime = jnp.where(back, 2, jnp.where(sep, 1, 0))
+        mean = jnp.mean(lam)
+        return (ys[::n], jnp.min(ys[:, 0]), jnp.max(ys[:, 0]), jnp.sqrt(jnp.mean(lam**2)),
+                jnp.sqrt(jnp.mean((lam - mean) ** 2)), jnp.max(force) / q.F_M, regime)  # fmt: skip
+
+    return jax.vmap(one)(values, states)
+
+
+def _sorted(ev: np.ndarray) -> np.ndarray:
+    """Eigenvalues largest modulus first (of a complex pair, positive imaginary part first)."""
+    return ev[np.lexsort((-ev.imag, -np.round(np.abs(ev), 12)))]
+
+
+class _Point:
+    """A point of a branch: `u = (y, p)`, the Jacobian `J`, and (once finished) the unit
+    tangent `t` and the sorted multipliers `mu`."""
+
+    __slots__ = ("u", "J", "steps", "t", "mu")
+
+    def __init__(self, u, J, steps):
+        self.u, self.J, self.steps = u, J, steps
+        self.t = self.mu = None
+
+    @property
+    def value(self) -> float:
+        return float(self.u[-1])
+
+    @property
+    def M(self) -> np.ndarray:
+        return self.J[:, :N_STATE]
+
+    def finish(self, t_prev) -> _Point:
+        """Its tangent, oriented along `t_prev` (the null vector of the Jacobian of
+        $P^n(y;p) - y$, normalised by $t_{prev}\\cdot t = 1$), and its multipliers."""
+        A = np.vstack([self.J - np.eye(N_STATE, _N), t_prev[None]])
+        b = np.zeros(_N)
+        b[-1] = 1.0
+        t = np.linalg.solve(A, b)
+        self.t = t / np.linalg.norm(t)
+        self.mu = _sorted(np.linalg.eigvals(self.M))
+        return self
+
+
+def _n_complex_outside(mu) -> int:
+    return int(np.sum((np.abs(mu.imag) > 1e-7 * np.abs(mu)) & (np.abs(mu) > 1.0)))
+
+
+def _ns_test(pt) -> float:
+    c = pt.mu[np.abs(pt.mu.imag) > 1e-7 * np.abs(pt.mu)]
+    return float(np.max(np.abs(c)) - 1.0) if len(c) else -1.0
+
+
+#: Test functions of the special points: kind -> (phi(point), does the segment (a, b) hold a zero?).
+_TESTS = {
+    "fold": (lambda pt: float(pt.t[-1]), lambda a, b: a.t[-1] * b.t[-1] < 0),
+    "period-doubling": (lambda pt: float(np.linalg.det(pt.M + np.eye(N_STATE))),
+                        lambda a, b: np.linalg.det(a.M + np.eye(N_STATE)) * np.linalg.det(b.M + np.eye(N_STATE)) < 0),
+    "Neimark-Sacker": (_ns_test, lambda a, b: _n_complex_outside(a.mu) != _n_complex_outside(b.mu)),
+}  # fmt: skip
+
+
+def _critical(kind: str, mu: np.ndarray) -> complex:
+    """The multiplier of `kind` on the unit circle: the real one nearest +1 or -1, or
+    the complex one (positive imaginary part) nearest the circle."""
+    real = np.abs(mu.imag) <= 1e-7 * np.abs(mu)
+    if kind == "fold" and real.any():
+        return complex(mu[real][np.argmin(np.abs(mu[real] - 1.0))])
+    if kind == "period-doubling" and real.any():
+        return complex(mu[real][np.argmin(np.abs(mu[real] + 1.0))])
+    c = mu[~real & (mu.imag > 0)]
+    pool = c if len(c) else mu
+    return complex(pool[np.argmin(np.abs(np.abs(pool) - 1.0))])
+
+
+class _Tracer:
+    """The continuation of one branch (one period): the corrector, the predictor-corrector
+    loop with its adaptive step, and the location of special points."""
+
+    def __init__(self, p, name, period, n, model, box, h0, h_max, counts, dtype):
+        self.p, self.name, self.period, self.n = p, name, period, n
+        self.ext = _Extended(name, period, n, model)
+        self.box, self.h0, self.h_max, self.counts, self.dtype = box, h0, h_max, counts, dtype
+        self.h_min = 1e-7 * (box[1] - box[0])
+        self.ends: list[SpecialPoint] = []  # a child: its parent's period doublings, where it merges back
+        self.merged: SpecialPoint | None = None  # the one it merged back at
+
+    def merges(self, s: SpecialPoint) -> SpecialPoint | None:
+        """The parent's period doubling that the special point `s` of a child is (the
+        child's orbit collapsing back onto the parent's there, which the child's test
+        functions see as a fold), or None."""
+        for e in self.ends:
+            scale = 1.0 + np.max(np.abs(e.state))
+            if abs(s.value - e.value) < 1e-6 * (1 + abs(e.value)) and np.max(np.abs(s.state - e.state)) < 1e-4 * scale:
+                return e
+        return None
+
+    def correct(self, u_pred, t) -> _Point | None:
+        u, J, ok, r, k = _correct(self.p, jnp.asarray(u_pred, self.dtype), jnp.asarray(t, self.dtype), self.ext,
+                                  _SHOOTING)  # fmt: skip
+        k = int(k)
+        self.counts["evaluations"] += 1
+        self.counts["integrations"] += self.period * (k + 2)
+        u, J = np.asarray(u, float), np.asarray(J, float)
+        if not bool(ok) or not (np.all(np.isfinite(u)) and np.all(np.isfinite(J))):
+            return None
+        return _Point(u, J, k)
+
+    def at_value(self, u_guess, value) -> _Point | None:
+        """The orbit at the parameter `value` (the hyperplane p = value) from `u_guess`."""
+        e = np.zeros(_N)
+        e[-1] = 1.0
+        u = np.array(u_guess, float)
+        u[-1] = value
+        return self.correct(u, e)
+
+    def trace(self, a: _Point, max_points: int):
+        """Points from `a` (finished) along its tangent until the bounds, `max_points`
+        or a lost corrector: **returns** `(points, special points, stop)`."""
+        lo, hi = self.box
+        pts, special = [a], []
+        h, start = self.h0, a
+        while len(pts) < max_points:
+            p_next = a.value + h * a.t[-1]
+            if p_next > hi or p_next < lo:  # the last point, on the bound
+                edge = hi if p_next > hi else lo
+                b = self.at_value(a.u + ((edge - a.value) / a.t[-1]) * a.t, edge)
+                if b is not None and np.linalg.norm(b.u - a.u) < 2 * h:
+                    b.finish(a.t)
+                    special += self.locate(a, b, len(pts) - 1)
+                    pts.append(b)
+                    return pts, special, "bounds"
+                h /= 2
+                if h < self.h_min:
+                    return pts, special, "bounds"
+                continue
+            b = self.correct(a.u + h * a.t, a.t)
+            if b is not None:
+                b.finish(a.t)
+            if b is None or b.t @ a.t < 0.9 or np.linalg.norm(b.u - a.u) > 2 * h:
+                h /= 2
+                if h < self.h_min:
+                    return pts, special, "newton failed"
+                continue
+            found = self.locate(a, b, len(pts) - 1)
+            merged = [x for x, _ in found if self.merges(x) is not None]
+            if merged:  # a child back on its parent: it ends there, at that period doubling
+                self.merged = self.merges(merged[0])
+                special += [(x, q) for x, q in found if self.merges(x) is None]
+                pts.append(next(q for x, q in found if x is merged[0]))
+                return pts, special, "parent"
+            special += found
+            pts.append(b)
+            a = b
+            h = min(1.5 * h, self.h_max) if b.steps <= 3 else (0.7 * h if b.steps > 6 else h)
+            if len(pts) > 10 and np.linalg.norm(b.u - start.u) < 0.5 * h:
+                return pts, special, "closed"
+        return pts, special, "max_points"
+
+    def locate(self, a: _Point, b: _Point, index: int) -> list[tuple[SpecialPoint, _Point]]:
+        """The special points between the consecutive points `a` and `b`: each test
+        function's zero, by Brent's method in the arclength along `a`'s tangent (each
+        evaluation a corrector solve on the hyperplane at that arclength)."""
+        out = []
+        h = float(a.t @ (b.u - a.u))
+        for kind, (phi, changes) in _TESTS.items():
+            if not changes(a, b):
+                continue
+            found = {}
+
+            def f(s):
+                if s <= 0.0:
+                    return phi(a)
+                if s >= h:
+                    return phi(b)
+                pt = self.correct(a.u + s * a.t, a.t)
+                if pt is None:
+                    raise _Lost
+                found[s] = pt.finish(a.t)
+                return phi(pt)
+
+            try:
+                s = brentq(f, 0.0, h, xtol=1e-11, rtol=4 * np.finfo(float).eps, maxiter=80)
+            except (_Lost, ValueError, RuntimeError):
+                continue
+            pt = found.get(s) or (a if s <= 0 else b)
+            res = abs(phi(pt))
+            if kind == "Neimark-Sacker" and res > 1e-6:  # a jump of the test function, not a zero
+                continue
+            mu = _critical(kind, pt.mu)
+            out.append((SpecialPoint(kind=kind, value=pt.value, state=pt.u[:-1].copy(), multiplier=mu,
+                                     angle=float(np.angle(mu)), index=index, residual=float(res)), pt))  # fmt: skip
+        return out
+
+
+class _Lost(Exception):
+    """The corrector failed while a special point was being located."""
+
+
+def continuation(
+    params: GearParams,
+    name: str,
+    *,
+    bounds: tuple[float, float],
+    period: int = 1,
+    y0: Float[ArrayLike, "34"] | None = None,
+    settings: SolverSettings | None = None,
+    step: float | None = None,
+    max_points: int = 500,
+    switch: bool = True,
+    max_period: int = 8,
+    direction: str = "both",
+    n_steps: int | None = None,
+) -> Branch:
+    """The branch of period-`period` orbits through `params`, continued in the parameter
+    `name` by pseudo-arclength continuation, through folds and along its unstable parts.
+
+    The unknowns are $u = (y, p)$, the orbit's state at $\\tau = 0$ and the parameter.
+    From a point $u$ with unit tangent $t$ (the null vector of the Jacobian of
+    $P^n(y; p) - y$, by forward-mode autodiff through the RK4 steps) the predictor is
+    $u + h\\,t$ and the corrector Newton's method (optimistix, through the one
+    [`Shooting`][] solver) on $P^n(y;p) = y$, $t\\cdot(u - u_p) = 0$. The step $h$ (an
+    arclength in the space of $(y, p)$) grows after quick corrections and halves after
+    failed ones or where the tangent turns by more than about 25 degrees.
+
+    Between consecutive points, test functions locate the special points (Brent's method
+    in the arclength, each evaluation a corrector solve): folds where $dp/ds$ changes
+    sign, period doublings where $\\det(M + I)$ does, Neimark-Sacker points where a complex
+    pair of multipliers crosses the unit circle. With `switch`, at each period doubling
+    the branch of the doubled period is started along the critical eigenvector $v$
+    ($M v = -v$): Newton for a fixed point of $P^{2n}$ at $v\\cdot(y - y^*) = h_0$, then
+    continued away from its birth (its first point is the birth itself), and so on up to
+    `max_period`.
+
+    **Arguments:**
+
+    - `params`: the starting point (scalar leaves); `name`: the parameter varied (a
+      scalar, continuous field).
+    - `bounds`: `(low, high)`, containing the start: each end of the branch stops there.
+    - `period`: the orbit's period in mesh periods.
+    - `y0`: a Newton start at `params`; default the state after 300 mesh periods.
+    - `settings`: a [`SolverSettings`][] (`method="rk4"`; its `model` is followed);
+      `n_steps`: RK4 steps per mesh period, the same for the whole tree (default the
+      sweep's rule at the lower bound when `name` is `omega`, else at `params`).
+    - `step`: the first arclength step (default 1/100 of the bounds' width; at most 1/20).
+    - `max_points`: the most points of each branch.
+    - `switch`, `max_period`: branch switching at period doublings, up to this period.
+    - `direction`: `"both"` (default), `"down"` or `"up"` in the parameter from the start.
+
+    **Returns:** a [`Branch`][] (its `children` the branches born at period doublings).
+    """
+    t_start = time.perf_counter()
+    check_params(params)
+    one_point(params, "continuation")
+    check_continuous(name)
+    try:
+        lo, hi = (float(b) for b in bounds)
+    except (TypeError, ValueError):
+        raise ValueError(f"bounds must be two numbers (low, high), got {bounds!r}") from None
+    value = float(getattr(params, name))
+    if not (math.isfinite(lo) and math.isfinite(hi) and lo < hi and lo <= value <= hi):
+        raise ValueError(f"bounds must be finite with low < high and contain {name} = {value:g}, got {bounds!r}")
+    for v in (lo, hi):  # the bounds must be valid parameter values
+        params.replace(**{name: v})
+    period = check_period(period)
+    if isinstance(max_period, bool) or not isinstance(max_period, int | np.integer) or max_period < period:
+        raise ValueError(f"max_period must be an integer >= period ({period}), got {max_period!r}")
+    if isinstance(max_points, bool) or not isinstance(max_points, int | np.integer) or max_points < 2:
+        raise ValueError(f"max_points must be an integer >= 2, got {max_points!r}")
+    if direction not in ("both", "down", "up"):
+        raise ValueError(f"direction must be 'both', 'down' or 'up', got {direction!r}")
+    width = hi - lo
+    if step is not None and not (isinstance(step, int | float) and math.isfinite(step) and step > 0):
+        raise ValueError(f"step must be a positive number, got {step!r}")
+    h0 = width / 100 if step is None else min(float(step), width / 20)
+    settings = check_settings(settings)
+    if n_steps is None and name == "omega":
+        n_steps = int(settings.steps(lo))
+    n = steps_per_period(params, settings, n_steps)
+    dtype = settings.jnp_dtype
+    p = _cast(params, dtype)
+    if y0 is None:
+        y0 = settle(params, settings=settings)
+    y0 = np.asarray(y0, float)
+    if y0.shape != (N_STATE,) or not np.all(np.isfinite(y0)):
+        raise ValueError(f"y0 must be a finite state of shape ({N_STATE},), got shape {y0.shape}")
+    counts = {"evaluations": 0, "integrations": 0}
+
+    def tracer(per):
+        return _Tracer(p, name, per, n, settings.model, (lo, hi), h0, width / 20, counts, dtype)
+
+    root = tracer(period)
+    start = root.at_value(np.append(y0, value), value)
+    if start is None:
+        raise ValueError(f"no period-{period} orbit found at {name} = {value:g} (Newton did not converge from y0)")
+    e = np.zeros(_N)
+    e[-1] = 1.0
+    start.finish(e)
+
+    def grow(tr: _Tracer, runs: list, birth: int, born: _Point | None) -> Branch:
+        """The branch of the `runs` (`[(first point, sign)]`, one or two ways from a start),
+        then, with `switch`, the branches born at its period doublings."""
+        traced = []
+        for first, sign in runs:
+            a = _Point(first.u, first.J, first.steps)
+            a.t, a.mu = sign * first.t, first.mu
+            traced.append(tr.trace(a, max_points if len(runs) == 1 else (max_points + 1) // 2))
+        if born is not None:  # a child: its birth, then one way away from it
+            pts, special, stop = traced[0]
+            pts, stop = [born] + pts, f"start / {stop}"
+            special = [(_reindex(s, s.index + 1), q) for s, q in special]
+        elif len(traced) == 1:
+            pts, special, stop = traced[0][0], traced[0][1], f"start / {traced[0][2]}"
+        else:  # the second way reversed (tangents too), then the first: one branch, in order
+            (fw, fs, fstop), (bw, bs, bstop) = traced
+            k = len(bw) - 1
+            for q in bw:
+                q.t = -q.t
+            pts = bw[::-1] + fw[1:]
+            special = [(_reindex(s, k - 1 - s.index), q) for s, q in bs[::-1]]
+            special += [(_reindex(s, s.index + k), q) for s, q in fs]
+            stop = f"{bstop} / {fstop}"
+        children = []
+        pds = [(i, s, q) for i, (s, q) in enumerate(special) if s.kind == "period-doubling"]
+        done = set()
+        for i, s, q in pds if switch and 2 * tr.period <= max_period else ():
+            if i in done:  # a child born elsewhere merged back here: the same branch
+                continue
+            child = tracer(2 * tr.period)
+            child.ends = [e for j, e, _ in pds if j != i]
+            c = _switch(child, q, i, grow)
+            if c is not None:
+                children.append(c)
+                done |= {j for j, e, _ in pds if e is child.merged}
+        return _branch(tr, pts, [s for s, _ in special], tuple(children), stop, birth, name, n, p)
+
+    signs = {"both": (1.0, -1.0), "up": (1.0,), "down": (-1.0,)}[direction]
+    tree = grow(root, [(start, s) for s in signs], -1, None)
+    return _finish_tree(tree, params, settings, (lo, hi), n, counts, time.perf_counter() - t_start)
+
+
+def _reindex(s: SpecialPoint, index: int) -> SpecialPoint:
+    return eqx.tree_at(lambda x: x.index, s, int(index))
+
+
+def _switch(child: _Tracer, q: _Point, birth: int, grow) -> Branch | None:
+    """The branch of doubled period born at the period doubling `q`, or None
+    where no start off the parent's branch was found."""
+    ev, V = np.linalg.eig(q.M)
+    i = int(np.argmin(np.abs(ev + 1.0)))
+    v = np.real(V[:, i])
+    v /= np.linalg.norm(v)
+    tv = np.append(v, 0.0)
+    t_y, t_p = q.t[:-1], q.t[-1]
+    for delta in (child.h0, child.h0 / 4, child.h0 / 16, 4 * child.h0):
+        b = child.correct(q.u + delta * tv, tv)
+        if b is None:
+            continue
+        # On the child, not back on the parent (also a fixed point of the doubled map):
+        # off the parent's tangent line by about delta.
+        on_parent = q.u[:-1] + (t_y / t_p) * (b.value - q.value) if abs(t_p) > 1e-12 else q.u[:-1]
+        if np.linalg.norm(b.u[:-1] - on_parent) > 0.5 * delta:
+            b.finish(tv)
+            born = _Point(q.u.copy(), _doubled_jacobian(q.J), 0)
+            born.t = tv
+            born.mu = _sorted(np.linalg.eigvals(born.M))
+            return grow(child, [(b, 1.0)], birth, born)
+    return None
+
+
+def _doubled_jacobian(J: np.ndarray) -> np.ndarray:
+    """$[\\partial_y P^{2n}, \\partial_p P^{2n}]$ at a fixed point of $P^n$ from
+    $[\\partial_y P^n, \\partial_p P^n]$ there (the chain rule)."""
+    M, Jp = J[:, :N_STATE], J[:, N_STATE]
+    return np.hstack([M @ M, (M @ Jp + Jp)[:, None]])
+
+
+def _branch(tr: _Tracer, pts, special, children, stop, birth, name, n, p) -> Branch:
+    k = len(pts)
+    m = max(16, 1 << (k - 1).bit_length())  # padded to a power of two: few shapes to compile
+    values = np.array([q.value for q in pts])
+    states = np.array([q.u[:-1] for q in pts])
+    pad = m - k
+    vv = np.concatenate([values, np.repeat(values[-1:], pad)])
+    ss = np.concatenate([states, np.repeat(states[-1:], pad, axis=0)])
+    out = _measures(p, name, jnp.asarray(vv, tr.dtype), jnp.asarray(ss, tr.dtype), tr.period, n, tr.ext.model)
+    poincare, x_min, x_max, lam_rms, dte_rms, kv, regime = (np.asarray(a)[:k] for a in out)
+    tr.counts["integrations"] += k * tr.period
+    mu = np.array([q.mu for q in pts])
+    return Branch(name=name, period=tr.period, values=values, states=states, tangents=np.array([q.t for q in pts]),
+                  multipliers=mu, stable=np.max(np.abs(mu), axis=1) < 1.0, poincare=poincare, x_min=x_min,
+                  x_max=x_max, lam_rms=lam_rms, dte_rms=dte_rms, dynamic_factor=kv,
+                  regime=regime.astype(np.int8), special=tuple(special), children=children, stop=stop,
+                  birth=birth)  # fmt: skip
+
+
+def _finish_tree(b: Branch, params, settings, bounds, n, counts, seconds) -> Branch:
+    """The tree with its shared fields set on every branch (the costs are the whole tree's)."""
+    children = tuple(_finish_tree(c, params, settings, bounds, n, counts, seconds) for c in b.children)
+    return eqx.tree_at(lambda x: (x.children, x.bounds, x.n_steps, x.params, x.settings, x.evaluations,
+                                  x.integrations, x.seconds), b,
+                       (children, tuple(bounds), int(n), params, settings, int(counts["evaluations"]),
+                        int(counts["integrations"]), float(seconds)), is_leaf=lambda x: x is None)  # fmt: skip

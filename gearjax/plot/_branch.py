@@ -1,0 +1,113 @@
+"""The figure of a continued branch ([`gearjax.Branch`][]) and the branches born from it,
+alone or over a brute-force bifurcation diagram."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ._labels import param_label
+from ._mpl import plt
+
+_MARKERS = {"fold": ("o", "tab:red"), "period-doubling": ("s", "tab:purple"), "Neimark-Sacker": ("D", "tab:green")}
+_QUANTITY_LABELS = {"x_range": "range of X (min and max over the orbit)", "lam_rms": "RMS of λ",
+                    "dte_rms": "DTE RMS (λ about its mean)", "dynamic_factor": "dynamic factor $K_v$",
+                    "x_min": "min X over the orbit", "x_max": "max X over the orbit"}  # fmt: skip
+
+
+def _runs(mask):
+    """`(start, stop)` of the runs of equal values of `mask`, each run extended by one
+    point into the next so that the pieces join."""
+    out, i = [], 0
+    while i < len(mask):
+        j = i
+        while j + 1 < len(mask) and mask[j + 1] == mask[i]:
+            j += 1
+        out.append((i, min(j + 2, len(mask)), bool(mask[i])))
+        i = j + 1
+    return out
+
+
+def _sweep_layer(ax, over, quantity, scale):
+    """The brute-force diagram's points of `quantity` (a state label), per direction of
+    a continuation sweep (up and down) or initial condition."""
+    from ._sweep_figure import sweep_of, sweep_quantity
+
+    r, label = sweep_of(over)
+    names = list(r.values)
+    if len(names) != 1:
+        raise ValueError(f"--over needs a 1-D sweep, got one over {', '.join(names)}")
+    x = np.asarray(r.values[names[0]], float) * scale
+    q = sweep_quantity(over, quantity)  # (points, n_second, n_record)
+    second = r.spec.second_axis if r.spec.second_axis else ""
+    colours = ("0.55", "tab:orange", "tab:cyan", "tab:olive")
+    for k in range(q.shape[1]):
+        name = (f"sweep {('up', 'down')[k]}" if second == "direction" and q.shape[1] == 2
+                else f"sweep (start {k})" if q.shape[1] > 1 else "brute-force sweep")  # fmt: skip
+        xs = np.repeat(x, q.shape[2])
+        ax.plot(xs, q[:, k, :].ravel(), ",", ms=1, color=colours[k % len(colours)], alpha=0.8, rasterized=True)
+        ax.plot([], [], "o", ms=3, color=colours[k % len(colours)], label=f"{name}: {label}" if label else name)
+    return names[0]
+
+
+def branch_figure(branch, *, over=None, quantity: str = "X", rpm: bool = False, design=None, title: str = ""):
+    """The branch tree: each branch's `quantity` (a state label at its Poincare points,
+    one curve per point of the period, or a measure) against the parameter, stable
+    parts solid and unstable dashed, one colour per period, special points marked and
+    named. `over`: a 1-D sweep (a [`gearjax.SweepResult`][] or `(label, result)`) drawn
+    beneath (its `quantity` must be a state label); `rpm` (with `design`, a branch in
+    `omega`): against input speed in rpm."""
+    from .._model import STATE_LABELS
+
+    if rpm:
+        if design is None or branch.name != "omega":
+            raise ValueError("rpm needs a branch in omega and the design of its run")
+        scale, xlabel = 1.0 / float(design.rpm_to_omega(1.0)), "input speed [rpm]"
+    else:
+        scale, xlabel = 1.0, param_label(branch.name)
+    fig, ax = plt.subplots(figsize=(11, 6), constrained_layout=True)
+    if over is not None:
+        if quantity not in STATE_LABELS:
+            raise ValueError(f"--over draws the sweep's Poincare samples: give a state label, not {quantity!r}")
+        swept = _sweep_layer(ax, over, quantity, scale)
+        if swept != branch.name:
+            raise ValueError(f"the sweep is over {swept}, the branch over {branch.name}")
+    colours = ("k", "tab:blue", "tab:red", "tab:green", "tab:purple")
+    seen_kinds, seen_periods = set(), set()
+    for b in branch.walk():
+        x = np.asarray(b.values) * scale
+        y = b.quantity(quantity)
+        c = colours[int(np.log2(b.period)) % len(colours)] if b.period & (b.period - 1) == 0 else "tab:brown"
+        first = b.period not in seen_periods
+        seen_periods.add(b.period)
+        for i, j, stable in _runs(np.asarray(b.stable)):
+            for col in range(y.shape[1]):
+                ax.plot(x[i:j], y[i:j, col], "-" if stable else "--", color=c, lw=1.6 if stable else 1.1,
+                        label=f"period {b.period}" if first and col == 0 else None)  # fmt: skip
+                first = False
+        for s in b.special:
+            m, mc = _MARKERS.get(s.kind, ("x", "k"))
+            k = s.index
+            frac = 0.0 if b.values[k + 1] == b.values[k] else (s.value - b.values[k]) / (b.values[k + 1] - b.values[k])
+            frac = float(np.clip(frac, 0, 1))
+            ys = y[k] + frac * (y[k + 1] - y[k])
+            for v in ys:
+                ax.plot(s.value * scale, v, m, color=mc, ms=7, mfc="none", mew=1.6,
+                        label=s.kind if s.kind not in seen_kinds else None)  # fmt: skip
+                seen_kinds.add(s.kind)
+            ax.annotate(f"{_short(s.kind)} {s.value * scale:.4g}", (s.value * scale, float(np.max(ys))),
+                        textcoords="offset points", xytext=(4, 6), fontsize=8, color=mc)  # fmt: skip
+    ylabel = f"{quantity} at the Poincaré section" if quantity in STATE_LABELS else _QUANTITY_LABELS.get(quantity,
+                                                                                                           quantity)
+    n_br = sum(1 for _ in branch.walk())
+    cost = f"{branch.evaluations} corrector solves, {branch.seconds:.0f} s"
+    title = title or (f"Branch of period-{branch.period} orbits in {branch.name}"
+                      f"{f' and {n_br - 1} born from it' if n_br > 1 else ''} (solid: stable, dashed: unstable)\n"
+                      f"{cost}")  # fmt: skip
+    ax.set(xlabel=xlabel, ylabel=ylabel, title=title)
+    ax.grid(alpha=0.3)
+    ax.legend(loc="best", fontsize=8)
+    return fig
+
+
+def _short(kind: str) -> str:
+    return {"fold": "LP", "period-doubling": "PD", "Neimark-Sacker": "NS"}.get(kind, kind)
