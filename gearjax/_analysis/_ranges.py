@@ -65,8 +65,8 @@ def locate_transitions(params, name: str, values, motion, period, max_multiplier
                        n_devices: int = 1) -> list[Transition]:
     """Every change of motion along a 1-D sweep, located.
 
-    Where one side of a grid cell is a stable periodic orbit, its orbit is continued
-    into the cell and the parameter at which its largest multiplier reaches 1 is found
+    Where one side of a grid cell is a stable periodic orbit (both sides: the one of lower
+    period), its orbit is continued into the cell and the parameter at which its largest multiplier reaches 1 is found
     to `tol` by multisection ([`gearjax._orbits.locate_crossings`][]: Newton solves
     started from that side's orbit at many values of the cell at once); the critical
     multiplier there names the bifurcation. See [`Transition`][].
@@ -94,7 +94,14 @@ def locate_transitions(params, name: str, values, motion, period, max_multiplier
             kind = "attractor change" if all(settled[j] for j in (i, i + 1)) else "class change"
             out.append(Transition(0.5 * (a + b), 0.5 * (b - a), labels[i], labels[i + 1], kind, complex("nan")))
             continue
-        side = i if stable[0] else i + 1  # continue the stable orbit into the cell
+        # Continue the stable orbit into the cell; where both sides are stable orbits of
+        # different periods, the lower period's: a period-2n orbit continued towards its
+        # period doubling collapses onto the period-n orbit counted twice, which stays
+        # stable, so only the period-n orbit's multiplier shows the crossing.
+        if all(stable) and int(period[i]) != int(period[i + 1]):
+            side = i if int(period[i]) < int(period[i + 1]) else i + 1
+        else:
+            side = i if stable[0] else i + 1
         far = b if side == i else a
         brackets.append((values[side], far, np.asarray(final_state[side], float), int(period[side])))
         where.append((len(out), labels[i], labels[i + 1]))

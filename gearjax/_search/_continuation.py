@@ -14,6 +14,7 @@ import numpy as np
 from jaxtyping import ArrayLike, Float
 from scipy.optimize import brentq
 
+from .. import _observe
 from .._integrate import SolverSettings, period_steps
 from .._model import (
     N_STATE,
@@ -67,12 +68,20 @@ def _correct(p, u_pred, t, ext, shooting):
     return sol.value, sol.monodromy[:-1], sol.ok, sol.residual, sol.num_steps
 
 
+def _extreme(x):
+    """The largest value of the periodic samples `x`, refined by the parabola through the
+    largest sample and its two neighbours (cyclically): $O(h^4)$ rather than $O(h^2)$."""
+    k = jnp.argmax(x)
+    n = x.shape[0]
+    return _observe._vertex(x[(k - 1) % n], x[k], x[(k + 1) % n])
+
+
 @cacheable
 @eqx.filter_jit
 def _measures(p, name, values, states, period, n, model):
     """Per point: the Poincare states `(period, 34)`, the range of X, the RMS of lam (and
-    about its mean), the largest mesh force over F_M, and the contact regime, at every
-    RK4 step of the orbit's `period` mesh periods."""
+    about its mean), the largest mesh force over F_M, and the contact regime, from every
+    RK4 step of the orbit's `period` mesh periods (the extremes refined by parabolas)."""
 
     def one(value, y):
         q = _unchecked({**p.to_dict(), name: value})
@@ -83,8 +92,9 @@ def _measures(p, name, values, states, period, n, model):
         back = jnp.any(lam <= -q.B)
         regime = jnp.where(back, 2, jnp.where(sep, 1, 0))
         mean = jnp.mean(lam)
-        return (ys[::n], jnp.min(ys[:, 0]), jnp.max(ys[:, 0]), jnp.sqrt(jnp.mean(lam**2)),
-                jnp.sqrt(jnp.mean((lam - mean) ** 2)), jnp.max(force) / q.F_M, regime)  # fmt: skip
+        x = ys[:, 0]
+        return (ys[::n], -_extreme(-x), _extreme(x), jnp.sqrt(jnp.mean(lam**2)), jnp.sqrt(jnp.mean((lam - mean) ** 2)),
+                _extreme(force) / q.F_M, regime)  # fmt: skip
 
     return jax.vmap(one)(values, states)
 
@@ -124,22 +134,50 @@ class _Point:
         return self
 
 
-def _n_complex_outside(mu) -> int:
-    return int(np.sum((np.abs(mu.imag) > 1e-7 * np.abs(mu)) & (np.abs(mu) > 1.0)))
+def _det_plus(pt) -> float:
+    return float(np.linalg.det(pt.M + np.eye(N_STATE)))
 
 
-def _ns_test(pt) -> float:
-    c = pt.mu[np.abs(pt.mu.imag) > 1e-7 * np.abs(pt.mu)]
-    return float(np.max(np.abs(c)) - 1.0) if len(c) else -1.0
+def _complex_upper(mu):
+    return mu[(np.abs(mu.imag) > 1e-7 * np.abs(mu)) & (mu.imag > 0)]
 
 
-#: Test functions of the special points: kind -> (phi(point), does the segment (a, b) hold a zero?).
-_TESTS = {
-    "fold": (lambda pt: float(pt.t[-1]), lambda a, b: a.t[-1] * b.t[-1] < 0),
-    "period-doubling": (lambda pt: float(np.linalg.det(pt.M + np.eye(N_STATE))),
-                        lambda a, b: np.linalg.det(a.M + np.eye(N_STATE)) * np.linalg.det(b.M + np.eye(N_STATE)) < 0),
-    "Neimark-Sacker": (_ns_test, lambda a, b: _n_complex_outside(a.mu) != _n_complex_outside(b.mu)),
-}  # fmt: skip
+class _NeimarkSacker:
+    """The test of a complex pair through the unit circle between two points: a complex
+    multiplier of `a` whose nearest complex multiplier at `b` lies on the other side of
+    the circle; its test function is $|\\mu| - 1$ of the complex multiplier nearest the
+    last one seen (continuous while the pair stays complex)."""
+
+    def __init__(self):
+        self.ref = None
+
+    def changes(self, a, b) -> bool:
+        ca, cb = _complex_upper(a.mu), _complex_upper(b.mu)
+        for m in ca:
+            if len(cb):
+                n = cb[np.argmin(np.abs(cb - m))]
+                if (abs(m) - 1.0) * (abs(n) - 1.0) < 0 and abs(n - m) < 0.5:
+                    self.ref = m
+                    return True
+        return False
+
+    def __call__(self, pt) -> float:
+        c = _complex_upper(pt.mu)
+        if not len(c):
+            return float("nan")
+        m = c[np.argmin(np.abs(c - self.ref))]
+        return float(abs(m) - 1.0)
+
+
+def _tests():
+    """The test functions of the special points: kind -> (phi(point), does the segment
+    (a, b) hold a zero?)."""
+    ns = _NeimarkSacker()
+    return {
+        "fold": (lambda pt: float(pt.t[-1]), lambda a, b: a.t[-1] * b.t[-1] < 0),
+        "period-doubling": (_det_plus, lambda a, b: _det_plus(a) * _det_plus(b) < 0),
+        "Neimark-Sacker": (ns, ns.changes),
+    }
 
 
 def _critical(kind: str, mu: np.ndarray) -> complex:
@@ -202,6 +240,8 @@ class _Tracer:
         lo, hi = self.box
         pts, special = [a], []
         h, start = self.h0, a
+        if (a.value <= lo and a.t[-1] < 0) or (a.value >= hi and a.t[-1] > 0):  # started on a bound, outwards
+            return pts, special, "bounds"
         while len(pts) < max_points:
             p_next = a.value + h * a.t[-1]
             if p_next > hi or p_next < lo:  # the last point, on the bound
@@ -245,7 +285,7 @@ class _Tracer:
         evaluation a corrector solve on the hyperplane at that arclength)."""
         out = []
         h = float(a.t @ (b.u - a.u))
-        for kind, (phi, changes) in _TESTS.items():
+        for kind, (phi, changes) in _tests().items():
             if not changes(a, b):
                 continue
             found = {}
@@ -262,8 +302,8 @@ class _Tracer:
                 return phi(pt)
 
             try:
-                s = brentq(f, 0.0, h, xtol=1e-11, rtol=4 * np.finfo(float).eps, maxiter=80)
-            except (_Lost, ValueError, RuntimeError):
+                s = brentq(f, 0.0, h, xtol=1e-11, rtol=4 * np.finfo(float).eps, maxiter=40)
+            except (_Lost, ValueError, RuntimeError):  # lost, or not converged: not located
                 continue
             pt = found.get(s) or (a if s <= 0 else b)
             res = abs(phi(pt))

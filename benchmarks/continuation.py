@@ -1,0 +1,124 @@
+"""Continuation against brute force, and the figures of docs/continuation.md:
+
+    python -m benchmarks.continuation          # a few minutes on 2 cores
+
+- the reference model (`GearParams(eps=0.05)`): its period-1 branch continued from
+  omega = 3.0 down to 0.5 with branch switching at period doublings (up to period 8):
+  corrector solves, mesh periods integrated, wall time, and every special point found;
+  against an analysed brute-force sweep of the same interval that shows the same
+  picture (500 points, 300 + 64 periods, then `analyse`: classes, exponents,
+  multipliers); the figure `docs/img/branch_reference.png` (the tree over that diagram);
+- the torsional pair with impacts (`K1 = 0`, a smoothed backlash): its response curve
+  with the folds, against up and down brute-force sweeps (`continuation=True`), the
+  hysteresis between the folds shaded: `docs/img/branch_hysteresis.png`.
+
+Writes `benchmarks/results/continuation.json` and the table between the
+``<!-- continuation -->`` markers of ``docs/performance.md``.
+"""
+
+from __future__ import annotations
+
+import json
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from benchmarks._docs import write_block
+
+ROOT = Path(__file__).resolve().parent.parent
+XI, F_M, F_E, EPS, B = 0.12, 0.1, 0.02, 0.02, 1.0
+
+
+def hysteresis(img: Path) -> dict:
+    import gearjax as gj
+
+    s = gj.SolverSettings(model="torsional")
+    p = gj.GearParams(omega=0.8, K1=0.0, eps=EPS, xi=XI, F_M=F_M, F_e=F_E, B=B)
+    t = time.perf_counter()
+    br = gj.continuation(p, "omega", bounds=(0.8, 1.0), settings=s)
+    t_branch = time.perf_counter() - t
+    step = 0.002
+    grid = np.arange(0.86, 0.96 + step / 2, step)
+    t = time.perf_counter()
+    sw = gj.sweep(p, {"omega": grid}, n_transient=150, n_record=4, continuation=True, settings=s, progress=False)
+    t_sweep = time.perf_counter() - t
+    folds = sorted(f.value for f in br.special_points("fold"))
+    fig = gj.plot.branch_figure(br, over=("up and down", sw), quantity="X",
+                                title="Torsional pair with impacts (K1 = 0, eps = 0.02): response curve and "
+                                      "hysteresis\nbranch: solid stable, dashed unstable; dots: brute-force sweeps")
+    ax = fig.axes[0]
+    ax.axvspan(folds[0], folds[1], color="tab:orange", alpha=0.15, label="hysteresis (between the folds)")
+    ax.set_xlim(0.86, 0.96)
+    ax.legend(loc="best", fontsize=8)
+    gj.plot.save(fig, img / "branch_hysteresis.png")
+    X = sw.poincare[..., -1, 0]
+    dX = sw.poincare[..., -1, list(sw.components).index(17)]
+    A = np.hypot(X - (B + F_M), dX / grid[:, None])
+    jumps = {"up": float(grid[np.argmax(np.abs(np.diff(A[:, 0])))]),
+             "down": float(grid[np.argmax(np.abs(np.diff(A[:, 1]))) + 1])}  # fmt: skip
+    return {"folds": folds, "jump_speeds": jumps, "sweep_step": step, "branch_points": len(br),
+            "branch_seconds": t_branch, "sweep_seconds": t_sweep, "evaluations": br.evaluations}  # fmt: skip
+
+
+def reference(img: Path) -> dict:
+    import gearjax as gj
+
+    p = gj.GearParams(omega=3.0, eps=0.05)
+    t = time.perf_counter()
+    br = gj.continuation(p, "omega", bounds=(0.5, 3.0), direction="down", max_period=8)
+    t_branch = time.perf_counter() - t
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "ref.h5"
+        t = time.perf_counter()
+        gj.sweep(gj.GearParams(eps=0.05), {"omega": np.linspace(0.5, 3.0, 500)}, n_transient=300, n_record=64,
+                 path=path, progress=False)  # fmt: skip
+        t_sweep = time.perf_counter() - t
+        t = time.perf_counter()
+        gj.analyse(path, progress=False)
+        t_analyse = time.perf_counter() - t
+        sweep = gj.load(path)
+        fig = gj.plot.branch_figure(br, over=("brute-force sweep (500 points)", sweep), quantity="X")
+        gj.plot.save(fig, img / "branch_reference.png")
+    tree = []
+    for b in br.walk():
+        tree.append({"period": b.period, "points": len(b), "range": [float(b.values.min()), float(b.values.max())],
+                     "stable_points": int(b.stable.sum()), "stop": b.stop,
+                     "special": [{"kind": s.kind, "value": s.value, "multiplier": [s.multiplier.real,
+                                                                                   s.multiplier.imag]}
+                                 for s in b.special]})  # fmt: skip
+    return {"branch_seconds": t_branch, "evaluations": br.evaluations, "integrations": br.integrations,
+            "sweep_seconds": t_sweep, "analyse_seconds": t_analyse, "sweep_periods": 500 * 364, "tree": tree}
+
+
+def main() -> None:
+    img = ROOT / "docs" / "img"
+    img.mkdir(parents=True, exist_ok=True)
+    h = hysteresis(img)
+    r = reference(img)
+    out = {"hysteresis": h, "reference": r}
+    res = ROOT / "benchmarks" / "results"
+    res.mkdir(exist_ok=True)
+    (res / "continuation.json").write_text(json.dumps(out, indent=2))
+    n_br = len(r["tree"])
+    rows = [
+        "| | wall time | work |",
+        "|---|---|---|",
+        f"| reference branch, omega 3.0 -> 0.5, switching to period 8 ({n_br} branches) | "
+        f"{r['branch_seconds']:.0f} s | {r['evaluations']} corrector solves, {r['integrations']} mesh periods "
+        "(each with 35 tangents) |",
+        f"| brute-force sweep, 500 points, 300 + 64 periods | {r['sweep_seconds']:.0f} s | "
+        f"{r['sweep_periods']} mesh periods |",
+        f"| its analysis (classes, exponents, multipliers) | {r['analyse_seconds']:.0f} s | |",
+        f"| torsional response curve, omega 0.8 -> 1.0 | {h['branch_seconds']:.1f} s | {h['evaluations']} corrector "
+        f"solves: folds at {h['folds'][0]:.5f} and {h['folds'][1]:.5f} |",
+        f"| its up and down sweeps, step {h['sweep_step']} | {h['sweep_seconds']:.1f} s | jumps at "
+        f"{h['jump_speeds']['up']:.3f} (up) and {h['jump_speeds']['down']:.3f} (down) |",
+    ]
+    write_block("continuation", "\n".join(rows), "Continuation against brute force")
+    print(json.dumps(out, indent=2))
+
+
+if __name__ == "__main__":
+    main()
