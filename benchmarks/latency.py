@@ -80,6 +80,9 @@ ENTRIES = {
     "mesh_measures": ("`mesh_measures(params, n_transient=50, n_periods=20)`",
                       "gj.mesh_measures(P, n_transient=50, n_periods=20).dynamic_factor",
                       "gj.mesh_measures(P.replace(omega=2.45), n_transient=50, n_periods=20).dynamic_factor"),
+    "continuation": ("`continuation(..., \"omega\", bounds=(2.3, 2.5), switch=False)`",
+                     "gj.continuation(P, 'omega', bounds=(2.3, 2.5), switch=False).values",
+                     "gj.continuation(P.replace(omega=2.45), 'omega', bounds=(2.35, 2.55), switch=False).values"),
     "optimize": ("`optimize` of 2 starts, 3 steps, over `xi`",
                  "gj.optimize(P, ('xi',), bounds=((0.05, 0.3),), starts=2, steps=3, verify=0, compare=False).x",
                  "gj.optimize(P.replace(omega=2.45), ('xi',), bounds=((0.05, 0.3),), starts=2, steps=3, verify=0,"

@@ -65,6 +65,10 @@ from ._version import __version__ as __version__  # noqa: E402
 #: Where each public name is defined (loaded on first use).
 _EXPORTS: dict[str, str] = {
     "MOTION_NAMES": "._analysis",
+    "Attractors": "._analysis",
+    "Basins": "._analysis",
+    "attractors": "._analysis",
+    "basins": "._analysis",
     "AnalysisOptions": "._analysis",
     "ClassifyOptions": "._analysis",
     "StableRange": "._analysis",
@@ -192,10 +196,14 @@ def __dir__() -> list[str]:
 if TYPE_CHECKING:  # what static tools (type checkers, IDEs) see
     from ._analysis import MOTION_NAMES as MOTION_NAMES
     from ._analysis import AnalysisOptions as AnalysisOptions
+    from ._analysis import Attractors as Attractors
+    from ._analysis import Basins as Basins
     from ._analysis import ClassifyOptions as ClassifyOptions
     from ._analysis import StableRange as StableRange
     from ._analysis import Transition as Transition
     from ._analysis import analyse_points as analyse_points
+    from ._analysis import attractors as attractors
+    from ._analysis import basins as basins
     from ._analysis import classify as classify
     from ._analysis import distinct_points as distinct_points
     from ._analysis import locate_transitions as locate_transitions

@@ -1,6 +1,14 @@
 """The analysis of sweeps: motion classes from Poincare samples, periodic orbits and
-Lyapunov exponents per point, stable ranges and located transitions."""
+Lyapunov exponents per point, stable ranges and located transitions; coexisting
+attractors, their fractions and basins."""
 
+from ._attractors import FAILED_LABEL as FAILED_LABEL
+from ._attractors import Attractors as Attractors
+from ._attractors import Basins as Basins
+from ._attractors import attractors as attractors
+from ._attractors import basins as basins
+from ._attractors import label_trajectories as label_trajectories
+from ._attractors import sample_ics as sample_ics
 from ._classify import CHAOTIC as CHAOTIC
 from ._classify import DIVERGED as DIVERGED
 from ._classify import FAILED as FAILED

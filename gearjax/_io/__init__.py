@@ -14,6 +14,10 @@ from ._analysis_file import prepare_analysis as prepare_analysis
 from ._analysis_file import read_analysis as read_analysis
 from ._analysis_file import read_analysis_arrays as read_analysis_arrays
 from ._analysis_file import write_analysis as write_analysis
+from ._attractor_file import read_attractors as read_attractors
+from ._attractor_file import read_basins as read_basins
+from ._attractor_file import write_attractors as write_attractors
+from ._attractor_file import write_basins as write_basins
 from ._branch_file import read_branch as read_branch
 from ._branch_file import read_branch_design as read_branch_design
 from ._branch_file import write_branch as write_branch

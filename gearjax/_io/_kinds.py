@@ -8,6 +8,8 @@ description: what `Result.save`/`load`, `gearjax info` and `gearjax plot` dispat
 | `boundary` | [`gearjax.Boundary`][]    | [`write_boundary`][]                | [`read_boundary`][] |
 | `optimize` | [`gearjax.OptimizeResult`][] | [`write_optimize`][]             | [`read_optimize`][] |
 | `branch`   | [`gearjax.Branch`][]      | [`write_branch`][]                  | [`read_branch`][]  |
+| `attractors` | [`gearjax.Attractors`][] | [`write_attractors`][]            | [`read_attractors`][] |
+| `basins`   | [`gearjax.Basins`][]      | [`write_basins`][]                  | [`read_basins`][]  |
 
 The analysis of a sweep (`gearjax analyse`) is not a kind of its own: it is stored in
 the sweep file ([`read_analysis`][]).
@@ -22,8 +24,10 @@ import h5py
 import numpy as np
 
 from .. import _results
+from .._analysis import Attractors, Basins
 from .._integrate import Orbit
 from .._search import Boundary, Branch, OptimizeResult
+from ._attractor_file import read_attractors, read_basins, write_attractors, write_basins
 from ._branch_file import read_branch, write_branch
 from ._header import damaged_error, open_gearjax
 from ._lock import writer_of
@@ -82,6 +86,8 @@ _results.register("orbit", Orbit, _save_orbit, read_orbit, describe=_describe_or
 _results.register("boundary", Boundary, write_boundary, read_boundary, describe=_describe_datasets)
 _results.register("optimize", OptimizeResult, write_optimize, read_optimize, describe=_describe_datasets)
 _results.register("branch", Branch, write_branch, read_branch, describe=_describe_datasets)
+_results.register("attractors", Attractors, write_attractors, read_attractors, describe=_describe_datasets)
+_results.register("basins", Basins, write_basins, read_basins, describe=_describe_datasets)
 
 
 def describe(path) -> dict:

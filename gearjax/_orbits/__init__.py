@@ -31,6 +31,7 @@ from ._inputs import check_params as check_params
 from ._inputs import check_period as check_period
 from ._inputs import check_settings as check_settings
 from ._inputs import check_y0 as check_y0
+from ._inputs import flat as flat
 from ._inputs import map_points as map_points
 from ._lyapunov import gear_exponents as gear_exponents
 from ._lyapunov import lyapunov as lyapunov

@@ -7,6 +7,7 @@ import sys
 
 from . import (
     analyse,
+    attractors_cmd,
     boundary,
     continue_cmd,
     info,
@@ -24,7 +25,7 @@ from ._errors import report
 
 # In the order `gearjax --help` lists them.
 COMMANDS = (orbit, sweep, merge, plot_cmd, info, presets, analyse, ranges, stable_range, boundary, continue_cmd,
-            optimize, params)
+            attractors_cmd, optimize, params)
 
 
 class _Parser(argparse.ArgumentParser):

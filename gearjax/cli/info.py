@@ -65,6 +65,27 @@ def _boundary(s: dict, attr) -> None:
           f"{attr('evaluations')} orbit solves, {attr('integrations')} period integrations")
 
 
+def _branch(s: dict, attr) -> None:
+    tree = json.loads(attr("tree", "[]"))
+    for node in tree:
+        n = s["datasets"].get(f"branches/{node['id']}/values", ("?",))[0]
+        k = s["datasets"].get(f"branches/{node['id']}/special/value", ("?",))[0]
+        depth = node["id"].count(".")
+        print(f"  {'  ' * depth}branch {node['id']}: period {node['period']}, {n} points, {k} special points, "
+              f"ends: {node['stop']}")
+    print(f"  continued in {attr('name')}; {attr('evaluations')} corrector solves, {attr('integrations')} period "
+          f"integrations")
+
+
+def _attractors(s: dict, attr) -> None:
+    prefix = "attractors/" if s["kind"] == "basins" else ""
+    k = s["datasets"].get(f"{prefix}motion", ("?",))[0]
+    n = s["datasets"].get(f"{prefix}labels", ("?",))[0]
+    grid = f", image {s['datasets'].get('image')}" if s["kind"] == "basins" else ""
+    print(f"  {k} attractor(s) from {n} initial conditions{grid}; {attr('n_transient')} + {attr('n_record')} periods; "
+          f"diverged or failed: {attr('failed_fraction')}")
+
+
 def _optimize(s: dict, attr) -> None:
     print(f"  optimisation of {attr('objective')} over {', '.join(json.loads(attr('names', '[]')))} "
           f"({attr('space')}): {s['datasets'].get('x', ('?',))[0]} starts, {attr('steps')} steps, "
@@ -79,7 +100,8 @@ def _orbit(s: dict, attr) -> None:
 
 
 # `gearjax info` dispatches on the registry of file kinds: each kind's text is its "info" hook.
-for _kind, _text in {"sweep": _sweep, "boundary": _boundary, "optimize": _optimize, "orbit": _orbit}.items():
+for _kind, _text in {"sweep": _sweep, "boundary": _boundary, "optimize": _optimize, "orbit": _orbit,
+                     "branch": _branch, "attractors": _attractors, "basins": _attractors}.items():
     _results.add_hook(_kind, "info", _text)
 
 

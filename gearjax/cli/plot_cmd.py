@@ -108,6 +108,20 @@ def _branch(args, quantities):
     return branch_figure(read_file(Branch.load, args.file), args, read_file(_io.read_branch_design, args.file))
 
 
+def _attractors(args, quantities):
+    from .. import plot
+    from .._analysis import Attractors
+
+    return plot.attractors_figure(read_file(Attractors.load, args.file))
+
+
+def _basins(args, quantities):
+    from .. import plot
+    from .._analysis import Basins
+
+    return plot.basin_figure(read_file(Basins.load, args.file))
+
+
 def _optimize(args, quantities):
     from .. import plot
     from .._search import OptimizeResult
@@ -128,7 +142,7 @@ def _orbit(args, quantities):
 
 # `gearjax plot` dispatches on the registry of file kinds: each kind's figure is its "plot" hook.
 for _kind, _figure in {"sweep": _sweep, "boundary": _boundary, "optimize": _optimize, "orbit": _orbit,
-                       "branch": _branch}.items():
+                       "branch": _branch, "attractors": _attractors, "basins": _basins}.items():
     _results.add_hook(_kind, "plot", _figure)
 
 

@@ -30,6 +30,7 @@ def _runs(mask):
 def _sweep_layer(ax, over, quantity, scale):
     """The brute-force diagram's points of `quantity` (a state label), per direction of
     a continuation sweep (up and down) or initial condition."""
+    from .._model import STATE_LABELS
     from ._sweep_figure import sweep_of, sweep_quantity
 
     r, label = sweep_of(over)
@@ -37,15 +38,27 @@ def _sweep_layer(ax, over, quantity, scale):
     if len(names) != 1:
         raise ValueError(f"--over needs a 1-D sweep, got one over {', '.join(names)}")
     x = np.asarray(r.values[names[0]], float) * scale
-    q = sweep_quantity(over, quantity)  # (points, n_second, n_record)
+    if quantity in STATE_LABELS:
+        q = sweep_quantity(over, quantity)  # (points, n_second, n_record)
+    elif quantity in ("dynamic_factor", "dte_rms"):
+        if r.mesh is None or quantity not in r.mesh:
+            raise ValueError(f"the sweep has no mesh measures to draw {quantity} from (run it with measures)")
+        q = np.asarray(r.mesh[quantity], float)
+        q = q.reshape(q.shape[0], -1)[:, :, None]  # (points, n_second, 1)
+    else:
+        raise ValueError(f"--over draws a state label or dynamic_factor / dte_rms of the sweep, not {quantity!r}")
     second = r.spec.second_axis if r.spec.second_axis else ""
-    colours = ("0.55", "tab:orange", "tab:cyan", "tab:olive")
+    colours = ("0.45", "tab:orange", "tab:cyan", "tab:olive")
+    markers = ("^", "v", "o", "s")
+    size = 14 if q.shape[0] * q.shape[2] <= 2000 else 3
     for k in range(q.shape[1]):
-        name = (f"sweep {('up', 'down')[k]}" if second == "direction" and q.shape[1] == 2
-                else f"sweep (start {k})" if q.shape[1] > 1 else "brute-force sweep")  # fmt: skip
+        if second == "direction" and q.shape[1] == 2:
+            name = f"brute-force sweep {('up', 'down')[k]}"
+        else:
+            name = f"brute-force sweep (start {k})" if q.shape[1] > 1 else (label or "brute-force sweep")
         xs = np.repeat(x, q.shape[2])
-        ax.plot(xs, q[:, k, :].ravel(), ",", ms=1, color=colours[k % len(colours)], alpha=0.8, rasterized=True)
-        ax.plot([], [], "o", ms=3, color=colours[k % len(colours)], label=f"{name}: {label}" if label else name)
+        ax.scatter(xs, q[:, k, :].ravel(), s=size, marker=markers[k % 4], color=colours[k % 4], alpha=0.7,
+                   linewidths=0, rasterized=True, label=name, zorder=1)  # fmt: skip
     return names[0]
 
 
@@ -54,7 +67,8 @@ def branch_figure(branch, *, over=None, quantity: str = "X", rpm: bool = False, 
     one curve per point of the period, or a measure) against the parameter, stable
     parts solid and unstable dashed, one colour per period, special points marked and
     named. `over`: a 1-D sweep (a [`gearjax.SweepResult`][] or `(label, result)`) drawn
-    beneath (its `quantity` must be a state label); `rpm` (with `design`, a branch in
+    beneath: its Poincare samples of a state label, or its mesh measures `dynamic_factor`
+    and `dte_rms` (one per point and direction); `rpm` (with `design`, a branch in
     `omega`): against input speed in rpm."""
     from .._model import STATE_LABELS
 
@@ -66,8 +80,6 @@ def branch_figure(branch, *, over=None, quantity: str = "X", rpm: bool = False, 
         scale, xlabel = 1.0, param_label(branch.name)
     fig, ax = plt.subplots(figsize=(11, 6), constrained_layout=True)
     if over is not None:
-        if quantity not in STATE_LABELS:
-            raise ValueError(f"--over draws the sweep's Poincare samples: give a state label, not {quantity!r}")
         swept = _sweep_layer(ax, over, quantity, scale)
         if swept != branch.name:
             raise ValueError(f"the sweep is over {swept}, the branch over {branch.name}")

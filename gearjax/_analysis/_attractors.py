@@ -1,0 +1,385 @@
+"""Coexisting attractors of one parameter point, the fraction of initial conditions that
+reach each, and basins of attraction on a slice of the state space
+([`attractors`][], [`basins`][])."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+
+import equinox as eqx
+import numpy as np
+
+from .._integrate import MeshMeasures, SolverSettings, poincare_batch
+from .._model import CHART_COMPONENTS, N_STATE, STATE_LABELS, GearParams, default_state
+from .._orbits import check_count, check_params, check_settings, flat
+from ._classify import MOTION_NAMES, NOT_SETTLED, PERIODIC, classify, motion_label
+from ._points import analyse_points
+
+#: The attractor label of initial conditions whose integration diverged or failed.
+FAILED_LABEL = -1
+
+
+class Attractors(eqx.Module):
+    """The attractors that a set of initial conditions of one parameter point reaches.
+
+    **Fields** (`k` attractors, in a canonical order: periodic ones by period, then by
+    the largest X of their Poincare set; then the non-periodic ones):
+
+    - `motion`, `period`: each attractor's class (an index into `gearjax.MOTION_NAMES`)
+      and period in mesh periods (0 when not periodic), from the analysis of its
+      representative trajectory ([`analyse_points`][]: Floquet multipliers of its orbit,
+      or its largest Lyapunov exponent); `lyapunov`, `max_multiplier` the same analysis'.
+    - `regime`: each attractor's contact regime (`gearjax.CONTACT_REGIMES`), from the
+      representative's recorded periods; `dynamic_factor` its $K_v$.
+    - `states`: `(k, 34)`, a state on each attractor (the representative's final state);
+      `poincare`: `(k, n_record, n_comp)`, its Poincare set (the entries `components`).
+    - `labels`: `(n,)`, the attractor of every initial condition (`-1`: its integration
+      diverged or failed).
+    - `fractions`, `errors`: `(k,)`, the fraction of the initial conditions on each and its
+      binomial standard error $\\sqrt{f(1-f)/n}$; `failed_fraction` those labelled -1.
+    - `ics`: `(n, 34)`, the initial conditions; `params`; `n_transient`, `n_record`;
+      `components`; `tol`, `set_tol`: the matching tolerances.
+
+    Two trajectories are on the same attractor when their Poincare sets match: for
+    periodic ones (period `n` by the analysis' rule, [`sample_period`][]) the last `n`
+    samples, in any cyclic order, agree within `tol` of each component's range over all
+    trajectories (at least $10^{-3}(1 + |x|)$) (a trajectory still settling onto a period-`n` orbit within `10 tol`);
+    for the others the *median Hausdorff distance* of their sets in the normalised
+    `(X, dX)` plane, $\\max(\\mathrm{med}_a \\min_b |a-b|, \\mathrm{med}_b \\min_a |a-b|)$, is
+    below `set_tol`. Trajectories are compared in a canonical order (not the order
+    given), so the labels do not depend on the order of the initial conditions or on how
+    they are batched.
+    """
+
+    motion: np.ndarray
+    period: np.ndarray
+    regime: np.ndarray
+    dynamic_factor: np.ndarray
+    lyapunov: np.ndarray
+    max_multiplier: np.ndarray
+    states: np.ndarray
+    poincare: np.ndarray
+    labels: np.ndarray
+    fractions: np.ndarray
+    errors: np.ndarray
+    failed_fraction: float
+    ics: np.ndarray
+    params: GearParams
+    n_transient: int = eqx.field(static=True)
+    n_record: int = eqx.field(static=True)
+    components: tuple[int, ...] = eqx.field(static=True)
+    tol: float = eqx.field(static=True, default=1e-3)
+    set_tol: float = eqx.field(static=True, default=0.05)
+
+    def __len__(self) -> int:
+        return len(self.motion)
+
+    def names(self) -> list[str]:
+        """Each attractor's class as a label: `"period-2"`, `"chaotic"`, ..."""
+        return [motion_label(int(m), int(n)) for m, n in zip(self.motion, self.period)]
+
+    def save(self, path, *, overwrite: bool = False, command_line: str | None = None, settings=None) -> None:
+        """Write to the HDF5 file `path` (kind `"attractors"`)."""
+        from .. import _results
+
+        _results.save(self, path, overwrite=overwrite, command_line=command_line, settings=settings)
+
+    @classmethod
+    def load(cls, path) -> Attractors:
+        from .. import _results
+
+        return _results.load("attractors", path)
+
+    def describe(self) -> str:
+        from .._integrate import CONTACT_REGIMES
+
+        n = len(self.labels)
+        lines = [f"{len(self)} attractor(s) from {n} initial conditions:"]
+        for i, name in enumerate(self.names()):
+            reg = CONTACT_REGIMES[int(self.regime[i])] if self.regime[i] >= 0 else "?"
+            lines.append(f"  {i}: {name}, {reg}, K_v {self.dynamic_factor[i]:.3f}: "
+                         f"{self.fractions[i]:.4f} +- {self.errors[i]:.4f}")  # fmt: skip
+        if self.failed_fraction:
+            lines.append(f"  diverged or failed: {self.failed_fraction:.4f}")
+        return "\n".join(lines)
+
+
+def sample_ics(params: GearParams, n: int, bounds: Mapping[str, tuple[float, float]] | None, seed: int = 0):
+    """`n` initial conditions (Sobol, scrambled with `seed`) within `bounds`, a mapping of
+    state labels to intervals; the other entries at the default state."""
+    from scipy.stats import qmc
+
+    base = np.asarray(default_state(params), float)
+    if not bounds:
+        bounds = {"X": (float(base[0]) - 2.0, float(base[0]) + 2.0), "dX": (-2.0, 2.0)}
+    names = list(bounds)
+    idx = []
+    for k in names:
+        if k not in STATE_LABELS:
+            raise ValueError(f"unknown state label {k!r} in bounds; known: {', '.join(STATE_LABELS)}")
+        lo, hi = (float(v) for v in bounds[k])
+        if not (np.isfinite(lo) and np.isfinite(hi) and lo < hi):
+            raise ValueError(f"bounds[{k!r}] must be finite (low, high) with low < high, got {bounds[k]!r}")
+        idx.append(STATE_LABELS.index(k))
+    u = qmc.Sobol(d=len(names), scramble=True, seed=seed).random(n)
+    ics = np.tile(base, (n, 1))
+    for j, (k, i) in enumerate(zip(names, idx)):
+        lo, hi = (float(v) for v in bounds[k])
+        ics[:, i] = lo + (hi - lo) * u[:, j]
+    return ics
+
+
+def _canonical(orbit: np.ndarray) -> np.ndarray:
+    """A periodic orbit's `n` Poincare points, rotated so that the one of largest X comes
+    first: the same vector whatever the phase of its period."""
+    k = int(np.argmax(orbit[:, 0]))
+    return np.roll(orbit, -k, axis=0).ravel()
+
+
+def _set_distance(a: np.ndarray, b: np.ndarray) -> float:
+    d = np.linalg.norm(a[:, None, :] - b[None, :, :], axis=-1)
+    return float(max(np.median(d.min(axis=1)), np.median(d.min(axis=0))))
+
+
+def label_trajectories(samples, status, *, tol: float = 1e-3, set_tol: float = 0.05, components=None):
+    """The attractor of every trajectory from its Poincare samples `(n, n_record, n_comp)`
+    (see [`Attractors`][] for the rule): `(labels, representatives, motion, period)`,
+    labels `-1` for trajectories that failed, representatives one index per attractor."""
+    x = np.asarray(samples, float)
+    st = np.asarray(status)
+    n = len(x)
+    ok = (st == 0) & np.all(np.isfinite(x), axis=(1, 2))
+    motion, period = classify(x, None, st)
+    labels = np.full(n, FAILED_LABEL, np.int64)
+    if not ok.any():
+        return labels, [], motion, period
+    # Each entry's range over all trajectories, at least 1e-3 of its size: one attractor
+    # alone (a range at rounding level) must not split into copies.
+    flat_x = x[ok].reshape(-1, x.shape[-1])
+    scale = np.maximum(np.ptp(flat_x, axis=0), 1e-3 * (1.0 + np.median(np.abs(flat_x), axis=0)))
+    z = x / scale
+    comps = list(components) if components is not None else list(range(x.shape[-1]))
+    planar = [comps.index(c) for c in (0, 17) if c in comps] or [0]
+    clusters: list[tuple[str, int, int, np.ndarray]] = []  # (kind, period, representative, key)
+    periodic = [i for i in range(n) if ok[i] and motion[i] == PERIODIC and period[i] > 0]
+    settling = [i for i in range(n) if ok[i] and motion[i] == NOT_SETTLED and period[i] > 0]
+    rest = [i for i in range(n) if ok[i] and i not in set(periodic) | set(settling)]
+    keys = {i: _canonical(z[i, -int(period[i]):]) for i in periodic + settling}
+
+    def canon_order(idx):
+        return sorted(idx, key=lambda i: (int(period[i]), tuple(np.round(keys[i], 6))))
+
+    for group, t in ((periodic, tol), (settling, 10 * tol)):
+        for i in canon_order(group):
+            for c, (kind, per, rep, key) in enumerate(clusters):
+                if kind == "periodic" and per == period[i] and np.max(np.abs(key - keys[i])) < t:
+                    labels[i] = c
+                    break
+            else:
+                if group is settling and motion[i] == NOT_SETTLED:
+                    pass  # a settling trajectory of an orbit no trajectory reached: its own attractor
+                clusters.append(("periodic", int(period[i]), i, keys[i]))
+                labels[i] = len(clusters) - 1
+    sets = {i: z[i][:, planar] for i in rest}
+    for i in sorted(rest, key=lambda i: (float(np.mean(sets[i][:, 0])), float(np.mean(sets[i][:, -1])))):
+        for c, (kind, per, rep, key) in enumerate(clusters):
+            if kind == "set" and _set_distance(sets[i], key) < set_tol:
+                labels[i] = c
+                break
+        else:
+            clusters.append(("set", 0, i, sets[i]))
+            labels[i] = len(clusters) - 1
+    reps = [rep for _, _, rep, _ in clusters]
+    return labels, reps, motion, period
+
+
+def attractors(
+    params: GearParams,
+    *,
+    n_ics: int = 1000,
+    ics=None,
+    bounds: Mapping[str, tuple[float, float]] | None = None,
+    n_transient: int = 300,
+    n_record: int = 64,
+    settings: SolverSettings | None = None,
+    seed: int = 0,
+    tol: float = 1e-3,
+    set_tol: float = 0.05,
+    chunk_size: int = 8192,
+) -> Attractors:
+    """The distinct attractors that initial conditions of one parameter point reach, and
+    the fraction of them on each.
+
+    The initial conditions (given as `ics`, or `n_ics` Sobol points in `bounds`) run as
+    one batch per `chunk_size` in the fused kernel ([`poincare_batch`][], `n_transient`
+    periods, then `n_record` recorded with the mesh measures); each trajectory is
+    labelled by matching Poincare sets ([`Attractors`][]), and one representative per
+    attractor is analysed ([`analyse_points`][]) for its class and period.
+
+    **Arguments:**
+
+    - `params`: one parameter point (scalar leaves).
+    - `n_ics`, `ics`: how many initial conditions to sample, or the states themselves
+      `(n, 34)`.
+    - `bounds`: where to sample: a mapping of state labels (`gearjax.STATE_LABELS`) to
+      intervals, e.g. `{"X": (-2, 3), "dX": (-2, 2)}`; the other entries at the default
+      state (default `X` within 2 of its default, `dX` in (-2, 2)).
+    - `n_transient`, `n_record`: mesh periods discarded, then recorded.
+    - `settings`: a [`SolverSettings`][] (`method="rk4"`); `seed`: the Sobol scrambling.
+    - `tol`, `set_tol`: the matching tolerances ([`Attractors`][]).
+    - `chunk_size`: initial conditions per batch (the result does not depend on it).
+
+    **Returns:** [`Attractors`][].
+    """
+    check_params(params)
+    if params.batch_shape != ():
+        raise ValueError(f"attractors takes one parameter point (scalar leaves); params has batch shape "
+                         f"{params.batch_shape}")  # fmt: skip
+    n_transient = check_count("n_transient", n_transient, 0)
+    n_record = check_count("n_record", n_record, 2)
+    settings = check_settings(settings)
+    for name, v in (("tol", tol), ("set_tol", set_tol)):
+        if not (isinstance(v, int | float) and np.isfinite(v) and v > 0):
+            raise ValueError(f"{name} must be a positive number, got {v!r}")
+    if ics is None:
+        n_ics = check_count("n_ics", n_ics, 1)
+        ics = sample_ics(params, n_ics, bounds, seed)
+    else:
+        if bounds is not None:
+            raise ValueError("give ics or bounds, not both")
+        ics = np.asarray(ics, float)
+        if ics.ndim != 2 or ics.shape[1] != N_STATE or len(ics) == 0:
+            raise ValueError(f"ics must be an array of states (n, {N_STATE}), got shape {ics.shape}")
+        if not np.all(np.isfinite(ics)):
+            raise ValueError("ics must be finite")
+    chunk_size = check_count("chunk_size", chunk_size, 1)
+    n = len(ics)
+    comps = tuple(STATE_LABELS.index(c) for c in CHART_COMPONENTS)
+    dtype = settings.jnp_dtype
+    samples, final, status, acc = [], [], [], []
+    for i in range(0, n, chunk_size):
+        y = ics[i : i + chunk_size]
+        m = len(y)
+        pad = max(16, 1 << (m - 1).bit_length()) - m if m < chunk_size else 0  # few shapes to compile
+        yy = np.concatenate([y, np.repeat(y[-1:], pad, axis=0)]) if pad else y
+        p, _ = flat(params.broadcast((len(yy),)), dtype)
+        s, f, st, a = poincare_batch(p, yy, n_transient, n_record, settings, comps, observe=True)
+        samples.append(np.asarray(s)[:m])
+        final.append(np.asarray(f)[:m])
+        status.append(np.asarray(st)[:m])
+        acc.append(np.asarray(a)[:m])
+    samples, final, status, acc = (np.concatenate(a) for a in (samples, final, status, acc))
+    labels, reps, _, _ = label_trajectories(samples, status, tol=tol, set_tol=set_tol, components=comps)
+    k = len(reps)
+    reps = np.asarray(reps, int)
+    if k:
+        rp, _ = flat(params.broadcast((k,)), dtype)
+        ana = analyse_points(rp, samples[reps], final[reps], status[reps], settings=settings)
+        mesh = MeshMeasures.of_run(acc[reps], status[reps], n_record, np.full(k, float(params.omega)),
+                                   np.full(k, float(params.F_M)), settings)  # fmt: skip
+        motion, period = np.asarray(ana["motion"]), np.asarray(ana["motion_period"])
+        lyap, mult = np.asarray(ana["lyapunov"]), np.asarray(ana["max_multiplier"])
+        regime, kv = np.asarray(mesh.regime), np.asarray(mesh.dynamic_factor)
+    else:
+        motion = period = regime = np.zeros(0, int)
+        lyap = mult = kv = np.zeros(0)
+    # the canonical order: periodic by period and largest X, then the others by their mean X
+    per_key = [(0 if motion[j] == PERIODIC else 1, int(period[j]) if motion[j] == PERIODIC else 0,
+                -float(np.max(samples[r, :, 0]))) for j, r in enumerate(reps)]  # fmt: skip
+    order = sorted(range(k), key=lambda j: per_key[j])
+    new = np.empty(k, int)
+    new[order] = np.arange(k)
+    labels = np.where(labels >= 0, new[np.maximum(labels, 0)], FAILED_LABEL)
+    reps = reps[order] if k else reps
+    counts = np.array([np.sum(labels == j) for j in range(k)], float)
+    frac = counts / n
+    return Attractors(
+        motion=motion[order], period=period[order], regime=regime[order].astype(np.int8), dynamic_factor=kv[order],
+        lyapunov=lyap[order], max_multiplier=mult[order], states=final[reps] if k else np.zeros((0, N_STATE)),
+        poincare=samples[reps] if k else np.zeros((0, n_record, len(comps))), labels=labels, fractions=frac,
+        errors=np.sqrt(frac * (1 - frac) / n), failed_fraction=float(np.mean(labels == FAILED_LABEL)), ics=ics,
+        params=params, n_transient=n_transient, n_record=n_record, components=comps, tol=float(tol),
+        set_tol=float(set_tol),
+    )  # fmt: skip
+
+
+class Basins(eqx.Module):
+    """The basins of attraction on a 2-D slice of the state space ([`basins`][]).
+
+    - `image`: `(ny, nx)`, the attractor label of each initial condition (rows: the
+      second axis); -1 where it diverged or failed.
+    - `axes`: the two state labels; `x`, `y`: the grid's values along them;
+      `state`: the other coordinates.
+    - `attractors`: the [`Attractors`][] of all the grid's initial conditions.
+    """
+
+    image: np.ndarray
+    axes: tuple[str, str] = eqx.field(static=True)
+    x: np.ndarray
+    y: np.ndarray
+    state: np.ndarray
+    attractors: Attractors
+
+    def save(self, path, *, overwrite: bool = False, command_line: str | None = None, settings=None) -> None:
+        """Write to the HDF5 file `path` (kind `"basins"`, with its attractors)."""
+        from .. import _results
+
+        _results.save(self, path, overwrite=overwrite, command_line=command_line, settings=settings)
+
+    @classmethod
+    def load(cls, path) -> Basins:
+        from .. import _results
+
+        return _results.load("basins", path)
+
+
+def basins(
+    params: GearParams,
+    *,
+    axes: tuple[str, str] = ("X", "dX"),
+    bounds: tuple[tuple[float, float], tuple[float, float]],
+    resolution: tuple[int, int] = (200, 200),
+    state=None,
+    n_transient: int = 300,
+    n_record: int = 64,
+    settings: SolverSettings | None = None,
+    tol: float = 1e-3,
+    set_tol: float = 0.05,
+    chunk_size: int = 8192,
+) -> Basins:
+    """The basin of attraction of each attractor on the slice of the state space spanned
+    by `axes` (two state labels), over `bounds` at `resolution` `(nx, ny)` initial
+    conditions, the other coordinates from `state` (default the default state). The
+    grid's initial conditions run as one batch ([`attractors`][]).
+
+    **Returns:** [`Basins`][].
+    """
+    if len(axes) != 2 or axes[0] == axes[1] or any(a not in STATE_LABELS for a in axes):
+        raise ValueError(f"axes must be two different state labels ({', '.join(STATE_LABELS[:3])}, ...), got {axes!r}")
+    try:
+        (x0, x1), (y0, y1) = ((float(a), float(b)) for a, b in bounds)
+    except (TypeError, ValueError):
+        raise ValueError(f"bounds must be ((x_lo, x_hi), (y_lo, y_hi)), got {bounds!r}") from None
+    if not (x0 < x1 and y0 < y1 and np.all(np.isfinite([x0, x1, y0, y1]))):
+        raise ValueError(f"bounds must be finite with low < high on both axes, got {bounds!r}")
+    try:
+        nx, ny = (int(r) for r in resolution)
+    except (TypeError, ValueError):
+        raise ValueError(f"resolution must be two integers (nx, ny), got {resolution!r}") from None
+    if nx < 2 or ny < 2:
+        raise ValueError(f"resolution must be at least (2, 2), got {resolution!r}")
+    check_params(params)
+    base = np.asarray(default_state(params), float) if state is None else np.asarray(state, float)
+    if base.shape != (N_STATE,) or not np.all(np.isfinite(base)):
+        raise ValueError(f"state must be a finite state of shape ({N_STATE},), got shape {base.shape}")
+    xs, ys = np.linspace(x0, x1, nx), np.linspace(y0, y1, ny)
+    X, Y = np.meshgrid(xs, ys)
+    ics = np.tile(base, (nx * ny, 1))
+    ics[:, STATE_LABELS.index(axes[0])] = X.ravel()
+    ics[:, STATE_LABELS.index(axes[1])] = Y.ravel()
+    att = attractors(params, ics=ics, n_transient=n_transient, n_record=n_record, settings=settings, tol=tol,
+                     set_tol=set_tol, chunk_size=chunk_size)  # fmt: skip
+    return Basins(image=att.labels.reshape(ny, nx), axes=tuple(axes), x=xs, y=ys, state=base, attractors=att)
+
+
+__all__ = ["Attractors", "Basins", "attractors", "basins", "label_trajectories", "sample_ics", "MOTION_NAMES"]

@@ -1,0 +1,112 @@
+"""Figures of coexisting attractors: a basin image ([`gearjax.Basins`][]), the fractions
+of one point's attractors, and fractions along a sweep."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ._labels import param_label
+from ._mpl import plt
+
+_COLOURS = ("tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple", "tab:brown", "tab:pink", "tab:olive",
+            "tab:cyan", "0.6")  # fmt: skip
+
+
+def _legend_names(att) -> list[str]:
+    from .._integrate import CONTACT_REGIMES
+
+    out = []
+    for i, name in enumerate(att.names()):
+        reg = CONTACT_REGIMES[int(att.regime[i])] if att.regime[i] >= 0 else "?"
+        out.append(f"{i}: {name}, {reg} ({100 * att.fractions[i]:.1f} %)")
+    return out
+
+
+def basin_figure(b, *, title: str = ""):
+    """The basin image of a [`gearjax.Basins`][]: one colour per attractor (grey where the
+    integration diverged or failed), each attractor's Poincare points on top (where both
+    axes are recorded), and a legend naming each attractor's class, contact regime and
+    fraction."""
+    from matplotlib.colors import ListedColormap
+
+    from .._model import STATE_LABELS
+
+    att = b.attractors
+    k = len(att)
+    colours = ["0.85"] + [_COLOURS[i % len(_COLOURS)] for i in range(k)]
+    fig, ax = plt.subplots(figsize=(9, 7.5), constrained_layout=True)
+    ax.imshow(np.asarray(b.image) + 1, origin="lower", aspect="auto", cmap=ListedColormap(colours),
+              vmin=-0.5, vmax=k + 0.5, interpolation="nearest",
+              extent=(b.x[0], b.x[-1], b.y[0], b.y[-1]))  # fmt: skip
+    comps = list(att.components)
+    ia, ib = (STATE_LABELS.index(a) for a in b.axes)
+    names = _legend_names(att)
+    for i in range(k):
+        ax.plot([], [], "s", ms=10, color=colours[i + 1], label=names[i])
+        if ia in comps and ib in comps:
+            pts = att.poincare[i]
+            ax.plot(pts[:, comps.index(ia)], pts[:, comps.index(ib)], "o", ms=5, mfc=colours[i + 1], mec="k",
+                    mew=0.8)  # fmt: skip
+    if att.failed_fraction:
+        ax.plot([], [], "s", ms=10, color=colours[0], label=f"diverged or failed ({100 * att.failed_fraction:.1f} %)")
+    ax.set(xlabel=b.axes[0], ylabel=b.axes[1], xlim=(b.x[0], b.x[-1]), ylim=(b.y[0], b.y[-1]))
+    p = att.params
+    ax.set_title(title or f"Basins of attraction at omega = {float(p.omega):.4g} ({len(b.x)} x {len(b.y)} initial "
+                          f"conditions, {att.n_transient} + {att.n_record} periods)\nmarkers: each attractor's "
+                          "Poincaré points")  # fmt: skip
+    ax.legend(loc="upper right", fontsize=8, framealpha=0.9)
+    return fig
+
+
+def fractions_figure(values, fractions, names, *, name: str, title: str = "", impact=None):
+    """Stacked attractor fractions along a 1-D sweep: `fractions` `(points, k)` (NaN for
+    attractors a point does not have), `names` `(points, k)` their class labels; with
+    `impact` `(points,)`, the fraction of initial conditions in impacting motion as a
+    line on top."""
+    values = np.asarray(values, float)
+    f = np.nan_to_num(np.asarray(fractions, float))
+    fig, ax = plt.subplots(figsize=(11, 5), constrained_layout=True)
+    labels = sorted({n for row in names for n in row if n}, key=lambda s: (not s.startswith("period-"), s))
+    colours = {lab: _COLOURS[i % len(_COLOURS)] for i, lab in enumerate(labels)}
+    bottom = np.zeros(len(values))
+    width = np.gradient(values) if len(values) > 1 else np.ones(1)
+    shown = set()
+    for j in range(f.shape[1]):
+        col = [colours.get(names[i][j], "0.8") for i in range(len(values))]
+        ax.bar(values, f[:, j], width=width, bottom=bottom, color=col, linewidth=0, align="center")
+        bottom += f[:, j]
+        for i in range(len(values)):
+            lab = names[i][j]
+            if lab and lab not in shown and f[i, j] > 0:
+                ax.bar([], [], color=colours[lab], label=lab)
+                shown.add(lab)
+    if impact is not None:
+        ax.plot(values, impact, "k-", lw=1.5, label="fraction in impacting motion")
+    ax.set(xlabel=param_label(name), ylabel="fraction of initial conditions", ylim=(0, 1.02),
+           title=title or "Attractor fractions along the sweep (each bar: one point's attractors, stacked)")
+    ax.legend(loc="best", fontsize=8)
+    return fig
+
+
+def attractors_figure(att, *, title: str = ""):
+    """The attractors of one point ([`gearjax.Attractors`][]): each one's Poincare set in
+    the (X, X') plane, and the fraction of initial conditions on each with its standard
+    error."""
+    comps = list(att.components)
+    fig, (ax, bx) = plt.subplots(1, 2, figsize=(13, 5.5), constrained_layout=True,
+                                 gridspec_kw={"width_ratios": (3, 2)})  # fmt: skip
+    names = _legend_names(att)
+    ix, iv = comps.index(0), comps.index(17)
+    for i in range(len(att)):
+        pts = att.poincare[i]
+        ax.plot(pts[:, ix], pts[:, iv], "o", ms=4, color=_COLOURS[i % len(_COLOURS)], label=names[i])
+    ax.set(xlabel="X", ylabel="dX/dτ", title="Poincaré sets")
+    ax.legend(loc="best", fontsize=8)
+    ax.grid(alpha=0.3)
+    k = np.arange(len(att))
+    bx.bar(k, att.fractions, yerr=att.errors, color=[_COLOURS[i % len(_COLOURS)] for i in k], capsize=4)
+    bx.set_xticks(k, [n.split(":")[0] + ": " + att.names()[i] for i, n in enumerate(names)], rotation=20, fontsize=8)
+    bx.set(ylabel="fraction of initial conditions", ylim=(0, 1), title=f"{len(att.labels)} initial conditions")
+    p = att.params
+    fig.suptitle(title or f"Attractors at omega = {float(p.omega):.4g} ({att.n_transient} + {att.n_record} periods)")
+    return fig

@@ -1,0 +1,130 @@
+"""Coexisting attractors (`gearjax.attractors`, `gearjax.basins`): the torsional pair's
+no-impact and impacting orbits where both exist (against the closed form and the
+response curve's folds), one attractor where only one exists, each periodic attractor
+confirmed by Newton, and labels that do not depend on the order or the batching of the
+initial conditions."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from helpers import run_cli as run
+
+import gearjax
+
+XI, F_M, F_E, B = 0.12, 0.1, 0.02, 1.0
+TORSIONAL = gearjax.SolverSettings(model="torsional")
+BOUNDS = {"X": (B + F_M - 0.4, B + F_M + 0.4), "dX": (-0.4, 0.4)}
+
+
+def _torsional(omega):
+    return gearjax.GearParams(omega=omega, K1=0.0, eps=0.0, xi=XI, F_M=F_M, F_e=F_E, B=B)
+
+
+def _closed_form(omega):
+    return F_E * omega**2 / np.sqrt((1 - omega**2) ** 2 + (XI * omega) ** 2)
+
+
+def _amplitude(state, omega):
+    return float(np.hypot(state[0] - (B + F_M), state[17] / omega))
+
+
+@pytest.fixture(scope="module")
+def coexisting():
+    """A speed inside the hysteresis of the torsional pair with exact backlash (folds at
+    about 0.920 and 0.934; tests/test_continuation.py finds them with eps > 0)."""
+    omega = 0.927
+    br = gearjax.continuation(_torsional(0.9), "omega", bounds=(0.9, 0.95), settings=TORSIONAL, switch=False)
+    folds = sorted(f.value for f in br.special_points("fold"))
+    assert len(folds) == 2 and folds[0] < omega < folds[1], folds
+    return omega, gearjax.attractors(_torsional(omega), n_ics=256, bounds=BOUNDS, settings=TORSIONAL)
+
+
+def test_both_coexisting_orbits_are_found(coexisting):
+    omega, att = coexisting
+    assert len(att) == 2, att.describe()
+    assert list(att.motion) == [gearjax.MOTION_NAMES.index("periodic")] * 2 and list(att.period) == [1, 1]
+    assert att.failed_fraction == 0 and np.isclose(att.fractions.sum(), 1.0)
+    assert np.all(att.fractions > 0.02)
+    regimes = sorted(int(r) for r in att.regime)
+    assert regimes == [0, 1]  # one without impacts, one with single-sided impacts
+    calm = int(np.argmin(att.regime))
+    np.testing.assert_allclose(_amplitude(att.states[calm], omega), _closed_form(omega), rtol=1e-6)
+    assert _amplitude(att.states[1 - calm], omega) > 1.2 * _closed_form(omega)
+    np.testing.assert_allclose(att.errors, np.sqrt(att.fractions * (1 - att.fractions) / 256))
+    for i in range(2):
+        o = gearjax.periodic_orbit(_torsional(omega), y0=att.states[i], settings=TORSIONAL)
+        assert bool(o.converged) and bool(o.stable)
+        np.testing.assert_allclose(np.asarray(o.y0), att.states[i], atol=1e-6)
+
+
+def test_labels_do_not_depend_on_order_or_batching(coexisting):
+    omega, att = coexisting
+    perm = np.random.default_rng(3).permutation(len(att.ics))
+    shuffled = gearjax.attractors(_torsional(omega), ics=att.ics[perm], settings=TORSIONAL, chunk_size=48)
+    np.testing.assert_array_equal(shuffled.labels, att.labels[perm])
+    np.testing.assert_array_equal(shuffled.fractions, att.fractions)
+    np.testing.assert_allclose(shuffled.states, att.states, atol=1e-9)
+
+
+def test_one_attractor_takes_every_initial_condition():
+    att = gearjax.attractors(_torsional(0.5), n_ics=64, bounds=BOUNDS, settings=TORSIONAL)
+    assert len(att) == 1 and np.all(att.labels == 0) and att.fractions[0] == 1.0 and att.errors[0] == 0.0
+    np.testing.assert_allclose(_amplitude(att.states[0], 0.5), _closed_form(0.5), rtol=1e-6)
+
+
+def test_basins_image_and_file(tmp_path, coexisting):
+    omega, _ = coexisting
+    b = gearjax.basins(_torsional(omega), axes=("X", "dX"), bounds=(BOUNDS["X"], BOUNDS["dX"]), resolution=(24, 16),
+                       settings=TORSIONAL)  # fmt: skip
+    assert b.image.shape == (16, 24) and set(np.unique(b.image)) == {0, 1}
+    # the basin of the calm orbit holds its own state on the orbit (near the static deflection)
+    calm = int(np.argmin(b.attractors.regime))
+    i = int(np.argmin(np.abs(b.y - 0.0)))
+    j = int(np.argmin(np.abs(b.x - (B + F_M))))
+    assert b.image[i, j] == calm
+    path = tmp_path / "b.h5"
+    b.save(path)
+    back = gearjax.Basins.load(path)
+    np.testing.assert_array_equal(back.image, b.image)
+    np.testing.assert_array_equal(back.attractors.labels, b.attractors.labels)
+    assert back.axes == ("X", "dX")
+    r = run("plot", str(path), "-o", str(tmp_path / "b.png"))
+    assert r.returncode == 0, r.stderr
+    assert (tmp_path / "b.png").stat().st_size > 10_000
+
+
+def test_the_commands_write_files_and_figures(tmp_path):
+    sets = ["--model", "torsional", "--set", "K1=0", "--set", "eps=0", "--set", f"xi={XI}", "--set", f"F_M={F_M}",
+            "--set", f"F_e={F_E}", "--set", f"B={B}", "--set", "omega=0.927", "--transient", "200", "--periods", "16"]
+    r = run("attractors", *sets, "--ics", "64", "--bound", "X=0.7:1.5", "--bound", "dX=-0.4:0.4", "-o",
+            tmp_path / "a.h5")  # fmt: skip
+    assert r.returncode == 0, r.stderr
+    assert "2 attractor(s)" in r.stdout and (tmp_path / "a.png").exists()
+    a = gearjax.Attractors.load(tmp_path / "a.h5")
+    assert len(a) == 2 and len(a.labels) == 64
+    r = run("basins", *sets, "--axis", "X=0.7:1.5", "--axis", "dX=-0.4:0.4", "--resolution", "8,6", "-o",
+            tmp_path / "b.h5")  # fmt: skip
+    assert r.returncode == 0, r.stderr
+    assert (tmp_path / "b.png").exists()
+    r = run("info", tmp_path / "b.h5")
+    assert r.returncode == 0 and "attractor(s) from 48 initial conditions" in r.stdout, r.stdout
+    r = run("attractors", *sets, "--bound", "Q=0:1", "-o", tmp_path / "c.h5")
+    assert r.returncode != 0 and "unknown state entry" in r.stderr
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        (dict(n_ics=0), "n_ics"),
+        (dict(bounds={"nope": (0, 1)}), "unknown state label"),
+        (dict(bounds={"X": (1, 0)}), "low < high"),
+        (dict(ics=np.zeros((3, 5))), "ics"),
+        (dict(ics=np.full((2, 34), np.nan)), "finite"),
+        (dict(n_record=1), "n_record"),
+        (dict(tol=-1.0), "tol"),
+    ],
+)
+def test_bad_input_is_refused(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        gearjax.attractors(_torsional(0.5), **kwargs)
