@@ -128,3 +128,23 @@ def test_the_commands_write_files_and_figures(tmp_path):
 def test_bad_input_is_refused(kwargs, match):
     with pytest.raises(ValueError, match=match):
         gearjax.attractors(_torsional(0.5), **kwargs)
+
+
+def test_the_reference_model_shows_the_attractor_the_default_start_misses():
+    """Fig. 9's operating point at omega = 1.86: `gearjax ranges` reports an attractor
+    change there (the sweep from the default start leaves the period-1 orbit, which stays
+    stable). Both attractors are found, the default start on the other one."""
+    p = gearjax.preset("fig9").params.replace(omega=1.86)
+    from gearjax._analysis import sample_ics
+
+    ics = np.vstack([np.asarray(gearjax.default_state(p))[None], sample_ics(p, 127, {"X": (0.5, 1.7), "dX": (-1, 1)})])
+    att = gearjax.attractors(p, ics=ics)
+    names = att.names()
+    assert "period-1" in names and len(att) >= 2, att.describe()
+    one = names.index("period-1")
+    assert att.labels[0] != one  # the default start settles elsewhere
+    o = gearjax.periodic_orbit(p, y0=att.states[one])
+    assert bool(o.converged) and bool(o.stable)
+    np.testing.assert_allclose(np.asarray(o.y0), att.states[one], atol=1e-6)
+    assert int(att.regime[one]) == 1 and int(att.regime[att.labels[0]]) == 2  # the other impacts both flanks
+    assert np.isclose(att.fractions.sum() + att.failed_fraction, 1.0)

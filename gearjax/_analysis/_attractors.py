@@ -46,9 +46,11 @@ class Attractors(eqx.Module):
     trajectories (at least $10^{-3}(1 + |x|)$) (a trajectory still settling onto a period-`n` orbit within `10 tol`);
     for the others the *median Hausdorff distance* of their sets in the normalised
     `(X, dX)` plane, $\\max(\\mathrm{med}_a \\min_b |a-b|, \\mathrm{med}_b \\min_a |a-b|)$, is
-    below `set_tol`. Trajectories are compared in a canonical order (not the order
-    given), so the labels do not depend on the order of the initial conditions or on how
-    they are batched.
+    below `set_tol` times the larger of the sets' own spacings (the median distance from
+    a point of a set to its nearest neighbour in it): samples of one attractor are as
+    far from another trajectory's samples of it as from each other. Trajectories are
+    compared in a canonical order (not the order given), so the labels do not depend on
+    the order of the initial conditions or on how they are batched.
     """
 
     motion: np.ndarray
@@ -69,7 +71,7 @@ class Attractors(eqx.Module):
     n_record: int = eqx.field(static=True)
     components: tuple[int, ...] = eqx.field(static=True)
     tol: float = eqx.field(static=True, default=1e-3)
-    set_tol: float = eqx.field(static=True, default=0.05)
+    set_tol: float = eqx.field(static=True, default=3.0)
 
     def __len__(self) -> int:
         return len(self.motion)
@@ -136,12 +138,19 @@ def _canonical(orbit: np.ndarray) -> np.ndarray:
     return np.roll(orbit, -k, axis=0).ravel()
 
 
+def _spacing(a: np.ndarray) -> float:
+    """The median distance from each point of the set `a` to its nearest other point."""
+    d = np.linalg.norm(a[:, None, :] - a[None, :, :], axis=-1)
+    np.fill_diagonal(d, np.inf)
+    return float(np.median(d.min(axis=1)))
+
+
 def _set_distance(a: np.ndarray, b: np.ndarray) -> float:
     d = np.linalg.norm(a[:, None, :] - b[None, :, :], axis=-1)
     return float(max(np.median(d.min(axis=1)), np.median(d.min(axis=0))))
 
 
-def label_trajectories(samples, status, *, tol: float = 1e-3, set_tol: float = 0.05, components=None):
+def label_trajectories(samples, status, *, tol: float = 1e-3, set_tol: float = 3.0, components=None):
     """The attractor of every trajectory from its Poincare samples `(n, n_record, n_comp)`
     (see [`Attractors`][] for the rule): `(labels, representatives, motion, period)`,
     labels `-1` for trajectories that failed, representatives one index per attractor."""
@@ -169,21 +178,28 @@ def label_trajectories(samples, status, *, tol: float = 1e-3, set_tol: float = 0
     def canon_order(idx):
         return sorted(idx, key=lambda i: (int(period[i]), tuple(np.round(keys[i], 6))))
 
-    for group, t in ((periodic, tol), (settling, 10 * tol)):
-        for i in canon_order(group):
-            for c, (kind, per, rep, key) in enumerate(clusters):
-                if kind == "periodic" and per == period[i] and np.max(np.abs(key - keys[i])) < t:
-                    labels[i] = c
-                    break
-            else:
-                if group is settling and motion[i] == NOT_SETTLED:
-                    pass  # a settling trajectory of an orbit no trajectory reached: its own attractor
-                clusters.append(("periodic", int(period[i]), i, keys[i]))
-                labels[i] = len(clusters) - 1
+    for i in canon_order(periodic):
+        for c, (kind, per, rep, key) in enumerate(clusters):
+            if per == period[i] and np.max(np.abs(key - keys[i])) < tol:
+                labels[i] = c
+                break
+        else:
+            clusters.append(("periodic", int(period[i]), i, keys[i]))
+            labels[i] = len(clusters) - 1
+    # A trajectory still settling onto a period-n orbit that others reached is on it;
+    # the others are compared as sets.
+    for i in canon_order(settling):
+        for c, (kind, per, rep, key) in enumerate(clusters):
+            if per == period[i] and np.max(np.abs(key - keys[i])) < 10 * tol:
+                labels[i] = c
+                break
+        else:
+            rest.append(i)
     sets = {i: z[i][:, planar] for i in rest}
+    spacing = {i: _spacing(sets[i]) for i in rest}
     for i in sorted(rest, key=lambda i: (float(np.mean(sets[i][:, 0])), float(np.mean(sets[i][:, -1])))):
         for c, (kind, per, rep, key) in enumerate(clusters):
-            if kind == "set" and _set_distance(sets[i], key) < set_tol:
+            if kind == "set" and _set_distance(sets[i], key) < set_tol * max(spacing[i], spacing[rep]):
                 labels[i] = c
                 break
         else:
@@ -204,7 +220,7 @@ def attractors(
     settings: SolverSettings | None = None,
     seed: int = 0,
     tol: float = 1e-3,
-    set_tol: float = 0.05,
+    set_tol: float = 3.0,
     chunk_size: int = 8192,
 ) -> Attractors:
     """The distinct attractors that initial conditions of one parameter point reach, and
@@ -344,7 +360,7 @@ def basins(
     n_record: int = 64,
     settings: SolverSettings | None = None,
     tol: float = 1e-3,
-    set_tol: float = 0.05,
+    set_tol: float = 3.0,
     chunk_size: int = 8192,
 ) -> Basins:
     """The basin of attraction of each attractor on the slice of the state space spanned
