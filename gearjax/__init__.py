@@ -154,6 +154,7 @@ _EXPORTS: dict[str, str] = {
     "SweepResult": "._sweep",
     "SweepSpec": "._sweep",
     "analyse": "._sweep",
+    "attractor_fractions": "._sweep",
     "load": "._sweep",
     "make_points": "._sweep",
     "merge": "._sweep",
@@ -284,6 +285,7 @@ if TYPE_CHECKING:  # what static tools (type checkers, IDEs) see
     from ._sweep import SweepResult as SweepResult
     from ._sweep import SweepSpec as SweepSpec
     from ._sweep import analyse as analyse
+    from ._sweep import attractor_fractions as attractor_fractions
     from ._sweep import load as load
     from ._sweep import make_points as make_points
     from ._sweep import merge as merge

@@ -148,3 +148,28 @@ def test_the_reference_model_shows_the_attractor_the_default_start_misses():
     np.testing.assert_allclose(np.asarray(o.y0), att.states[one], atol=1e-6)
     assert int(att.regime[one]) == 1 and int(att.regime[att.labels[0]]) == 2  # the other impacts both flanks
     assert np.isclose(att.fractions.sum() + att.failed_fraction, 1.0)
+
+
+def test_a_sweep_with_initial_conditions_gets_its_attractors_per_point(tmp_path):
+    """`sweep` with several initial conditions, then `analyse`: at Fig. 9's point the
+    period-1 orbit alone at omega = 1.7 and 2.0, and beside it the period-5 motion at
+    1.86; the fractions of each point sum to one."""
+    path = tmp_path / "ics.h5"
+    from gearjax._analysis import sample_ics
+
+    p = gearjax.preset("fig9").params
+    ics = sample_ics(p, 32, {"X": (0.5, 1.7), "dX": (-1, 1)})
+    omegas = np.array([1.7, 1.86, 2.0])
+    gearjax.sweep(p, {"omega": omegas}, y0=ics, n_transient=300, n_record=64, path=path, progress=False)
+    gearjax.analyse(path, progress=False)
+    fr = gearjax.attractor_fractions(path)
+    assert list(fr["count"]) == [1, 2, 1], fr["count"]
+    np.testing.assert_allclose(np.nansum(fr["fraction"], axis=1), 1.0)
+    assert list(fr["period"][1, :2]) == [1, 5] and list(fr["regime"][1, :2]) == [1, 2]
+    np.testing.assert_allclose(fr["back_impact_fraction"][1], fr["fraction"][1, 1])
+    assert fr["label"].shape == (3, 32) and np.all(fr["label"] >= 0)
+    r = run("plot", str(path), "--attractors", "-o", str(tmp_path / "f.png"))
+    assert r.returncode == 0, r.stderr
+    plain = tmp_path / "plain.h5"
+    gearjax.sweep(p, {"omega": omegas}, n_transient=10, n_record=4, path=plain, progress=False)
+    assert gearjax.attractor_fractions(plain) is None

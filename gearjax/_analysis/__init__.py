@@ -7,7 +7,9 @@ from ._attractors import Attractors as Attractors
 from ._attractors import Basins as Basins
 from ._attractors import attractors as attractors
 from ._attractors import basins as basins
+from ._attractors import canonical_order as canonical_order
 from ._attractors import label_trajectories as label_trajectories
+from ._attractors import point_attractors as point_attractors
 from ._attractors import sample_ics as sample_ics
 from ._classify import CHAOTIC as CHAOTIC
 from ._classify import DIVERGED as DIVERGED

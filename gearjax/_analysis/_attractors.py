@@ -123,7 +123,8 @@ def sample_ics(params: GearParams, n: int, bounds: Mapping[str, tuple[float, flo
         if not (np.isfinite(lo) and np.isfinite(hi) and lo < hi):
             raise ValueError(f"bounds[{k!r}] must be finite (low, high) with low < high, got {bounds[k]!r}")
         idx.append(STATE_LABELS.index(k))
-    u = qmc.Sobol(d=len(names), scramble=True, seed=seed).random(n)
+    m = max(0, (n - 1).bit_length())  # Sobol points come in powers of two: the first n of 2^m
+    u = qmc.Sobol(d=len(names), scramble=True, seed=seed).random_base2(m)[:n]
     ics = np.tile(base, (n, 1))
     for j, (k, i) in enumerate(zip(names, idx)):
         lo, hi = (float(v) for v in bounds[k])
@@ -148,6 +149,41 @@ def _spacing(a: np.ndarray) -> float:
 def _set_distance(a: np.ndarray, b: np.ndarray) -> float:
     d = np.linalg.norm(a[:, None, :] - b[None, :, :], axis=-1)
     return float(max(np.median(d.min(axis=1)), np.median(d.min(axis=0))))
+
+
+def canonical_order(motion, period, x_samples) -> list[int]:
+    """The canonical order of attractors from their classes, periods and samples of X:
+    periodic ones by period, then by their largest X; then the others by largest X."""
+    keys = [(0 if motion[j] == PERIODIC else 1, int(period[j]) if motion[j] == PERIODIC else 0,
+             -float(np.max(x_samples[j]))) for j in range(len(motion))]  # fmt: skip
+    return sorted(range(len(motion)), key=lambda j: keys[j])
+
+
+def point_attractors(samples, status, motion, period, regime, *, tol: float = 1e-3, set_tol: float = 3.0,
+                     components=None) -> dict[str, np.ndarray]:
+    """The attractors of one point of a sweep with several initial conditions, from its
+    samples `(n_ic, n_record, n_comp)`, statuses, and the analysis' `motion`, `period`
+    and the mesh measures' `regime` per initial condition `(n_ic,)`: `count`, and per
+    attractor (padded to `n_ic` with NaN / -1) `fraction`, `motion`, `period`, `regime`,
+    and per initial condition its `label` (as [`Attractors`][], canonical order)."""
+    n = len(samples)
+    labels, reps, _, _ = label_trajectories(samples, status, tol=tol, set_tol=set_tol, components=components)
+    k = len(reps)
+    reps = np.asarray(reps, int)
+    out = {"count": np.int64(k), "fraction": np.full(n, np.nan), "motion": np.full(n, -1, np.int64),
+           "period": np.full(n, -1, np.int64), "regime": np.full(n, -1, np.int64), "label": labels}  # fmt: skip
+    if not k:
+        return out
+    x0 = [np.asarray(samples)[r, :, 0] for r in reps]
+    order = canonical_order(np.asarray(motion)[reps], np.asarray(period)[reps], x0)
+    new = np.empty(k, int)
+    new[order] = np.arange(k)
+    out["label"] = np.where(labels >= 0, new[np.maximum(labels, 0)], FAILED_LABEL)
+    r = reps[order]
+    out["fraction"][:k] = [np.mean(out["label"] == j) for j in range(k)]
+    out["motion"][:k], out["period"][:k] = np.asarray(motion)[r], np.asarray(period)[r]
+    out["regime"][:k] = -1 if regime is None else np.asarray(regime)[r]
+    return out
 
 
 def label_trajectories(samples, status, *, tol: float = 1e-3, set_tol: float = 3.0, components=None):
@@ -299,10 +335,7 @@ def attractors(
     else:
         motion = period = regime = np.zeros(0, int)
         lyap = mult = kv = np.zeros(0)
-    # the canonical order: periodic by period and largest X, then the others by their mean X
-    per_key = [(0 if motion[j] == PERIODIC else 1, int(period[j]) if motion[j] == PERIODIC else 0,
-                -float(np.max(samples[r, :, 0]))) for j, r in enumerate(reps)]  # fmt: skip
-    order = sorted(range(k), key=lambda j: per_key[j])
+    order = canonical_order(motion, period, [samples[r, :, 0] for r in reps])
     new = np.empty(k, int)
     new[order] = np.arange(k)
     labels = np.where(labels >= 0, new[np.maximum(labels, 0)], FAILED_LABEL)
@@ -398,4 +431,5 @@ def basins(
     return Basins(image=att.labels.reshape(ny, nx), axes=tuple(axes), x=xs, y=ys, state=base, attractors=att)
 
 
-__all__ = ["Attractors", "Basins", "attractors", "basins", "label_trajectories", "sample_ics", "MOTION_NAMES"]
+__all__ = ["Attractors", "Basins", "attractors", "basins", "canonical_order", "label_trajectories", "point_attractors",
+           "sample_ics", "MOTION_NAMES"]

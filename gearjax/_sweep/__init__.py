@@ -2,6 +2,7 @@
 `sweep`/`resume`/`merge`/`load`/`analyse`/`ranges` and their results."""
 
 from ._analyse import analyse as analyse
+from ._analyse import attractor_fractions as attractor_fractions
 from ._analyse import ranges as ranges
 from ._analyse import read_analysis as read_analysis
 from ._chunks import make_points as make_points

@@ -141,12 +141,69 @@ def analyse(path, *, options: AnalysisOptions = AnalysisOptions(), chunk_size: i
         redo_rows = rows[np.isin(rows, rest)]
         lyap[redo_rows] = _analysis.run_task("lyapunov", redo_rows, host, rows_final, plan, **kw)["lyapunov"]
         _io.write_analysis(path, pts, {"lyapunov": to_points(lyap[rows], len(pts))})
+    several = n_second > 1 and not spec.continuation  # initial conditions: their attractors per point
+    if several:
+        _io.add_point_datasets(path, _attractor_specs(n_second))
+        regimes = None if result.mesh is None or "contact_regime" not in result.mesh else result.mesh["contact_regime"]
     for b0, b1 in blocks:
         rows, samples = block_rows(b0, b1)
         motion, period = _analysis.finish_classes(samples, rows_status[rows], plan[rows], lyap[rows], options)
         _io.write_analysis(path, np.arange(b0, b1), {"motion": to_points(motion, b1 - b0),
                                                      "motion_period": to_points(period, b1 - b0)})  # fmt: skip
+        if several:
+            _write_attractors(path, b0, b1, samples, rows_status[rows], motion, period, regimes, n_second,
+                              spec.recorded)  # fmt: skip
     return AnalysisResult.from_data(_io.read_analysis(path), status=result.status)
+
+
+#: The per-point attractor datasets of an analysed sweep with several initial conditions.
+ATTRACTOR_DATASETS = ("attractor_count", "attractor_fraction", "attractor_motion", "attractor_period",
+                      "attractor_regime", "attractor_label")  # fmt: skip
+
+
+def _attractor_specs(n_ic: int) -> dict:
+    per = {"shape": (n_ic,), "dims": ("attractor",)}
+    return {"attractor_count": {"dtype": "i8", "fill": -1},
+            "attractor_fraction": dict(per),
+            "attractor_motion": {**per, "dtype": "i8", "fill": -1},
+            "attractor_period": {**per, "dtype": "i8", "fill": -1},
+            "attractor_regime": {**per, "dtype": "i8", "fill": -1},
+            "attractor_label": {"shape": (n_ic,), "dims": ("initial_condition",), "dtype": "i8",
+                                "fill": -1}}  # fmt: skip
+
+
+def _write_attractors(path, b0, b1, samples, status, motion, period, regimes, n_ic, components):
+    """The attractors of points `b0:b1` ([`gearjax._analysis.point_attractors`][]) to their datasets."""
+    shape = (b1 - b0, n_ic)
+    s = samples.reshape(shape + samples.shape[1:])
+    st, mo, pe = (np.asarray(a).reshape(shape) for a in (status, motion, period))
+    out = {k: [] for k in ("count", "fraction", "motion", "period", "regime", "label")}
+    for i in range(b1 - b0):
+        reg = None if regimes is None else np.asarray(regimes)[b0 + i]
+        got = _analysis.point_attractors(s[i], st[i], mo[i], pe[i], reg, components=components)
+        for k in out:
+            out[k].append(got[k])
+    idx = np.arange(b0, b1)
+    for k, v in out.items():
+        _io.write_point_dataset(path, f"attractor_{k}", idx, np.asarray(v))
+
+
+def attractor_fractions(path) -> dict[str, np.ndarray] | None:
+    """The attractors of every point of an analysed sweep with several initial conditions
+    (`gearjax sweep --ics N`, then `analyse`): a dict of `count` `(points,)`, `fraction`,
+    `motion`, `period`, `regime` `(points, n_ic)` per attractor (NaN / -1 past `count`),
+    `label` `(points, n_ic)` per initial condition, `impact_fraction` `(points,)`, the
+    fraction of initial conditions on an impacting attractor (single- or double-sided
+    impacts), and `back_impact_fraction`, on one that strikes the back flank; None for a
+    sweep without."""
+    try:
+        out = {k[len("attractor_"):]: _io.read_point_dataset(path, k)[0] for k in ATTRACTOR_DATASETS}
+    except KeyError:
+        return None
+    frac = np.nan_to_num(out["fraction"])
+    out["impact_fraction"] = np.sum(np.where(out["regime"] >= 1, frac, 0.0), axis=1)
+    out["back_impact_fraction"] = np.sum(np.where(out["regime"] >= 2, frac, 0.0), axis=1)
+    return out
 
 
 def read_analysis(path) -> AnalysisResult | None:

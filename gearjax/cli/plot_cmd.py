@@ -39,6 +39,9 @@ def configure_parser(sub) -> None:
     p.add_argument("--orders", action="store_true",
                    help="the order map (waterfall) of a 1-D sweep: the mesh deflection's amplitude at the mesh "
                         "orders k/m against speed")
+    p.add_argument("--attractors", action="store_true",
+                   help="an analysed sweep with several initial conditions (sweep --ics N): the attractor fractions "
+                        "along a 1-D sweep, the map of the fraction in impacting motion over a 2-D grid")
     p.set_defaults(func=execute)
 
 
@@ -77,6 +80,16 @@ def _sweep(args, quantities):
     from .._sweep import read_analysis
 
     data = _read_sweep(args.file, args.label or Path(args.file).stem)
+    if args.attractors:
+        from .._sweep import attractor_fractions
+
+        fr = read_file(attractor_fractions, args.file)
+        if fr is None:
+            raise CLIError(f"{args.file} has no attractors: sweep with --ics N (N > 1), then gearjax analyse it")
+        try:
+            return plot.sweep_attractors_figure(data, fr)
+        except ValueError as e:
+            raise CLIError(str(e)) from None
     mesh_q = [q for q in quantities or () if q in MESH_QUANTITIES]
     if mesh_q and len(mesh_q) != len(quantities):
         raise CLIError("--quantity mixes mesh measures and state quantities: draw them in separate figures")
@@ -157,7 +170,8 @@ def execute(args) -> int:
                                                                                      BRANCH_QUANTITIES):
             raise CLIError(f"unknown quantity {q!r}; known: lam, {', '.join(STATE_LABELS)}, and the mesh measures "
                            f"{', '.join(MESH_QUANTITIES)}")  # fmt: skip
-    if (args.rpm and kind not in ("sweep", "branch")) or ((args.regimes or args.orders) and kind != "sweep"):
+    if (args.rpm and kind not in ("sweep", "branch")) or ((args.regimes or args.orders or args.attractors)
+                                                          and kind != "sweep"):
         raise CLIError("--rpm, --regimes and --orders draw a sweep's mesh measures; this is a " + kind + " file")
     fig = (_results.hook(kind, "plot") or _orbit)(args, quantities)
     plot.save(fig, out)

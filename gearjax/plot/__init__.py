@@ -9,6 +9,8 @@ figures of sweeps take a [`gearjax.SweepResult`][] (`gearjax.load(path)`) and an
 from ._attractors import attractors_figure as attractors_figure
 from ._attractors import basin_figure as basin_figure
 from ._attractors import fractions_figure as fractions_figure
+from ._attractors import impact_map_figure as impact_map_figure
+from ._attractors import sweep_attractors_figure as sweep_attractors_figure
 from ._bifurcation import bifurcation_figure as bifurcation_figure
 from ._bifurcation import classified_bifurcation_figure as classified_bifurcation_figure
 from ._boundary import boundary_figure as boundary_figure

@@ -110,3 +110,44 @@ def attractors_figure(att, *, title: str = ""):
     p = att.params
     fig.suptitle(title or f"Attractors at omega = {float(p.omega):.4g} ({att.n_transient} + {att.n_record} periods)")
     return fig
+
+
+def impact_map_figure(xv, yv, impact, back=None, *, xname: str, yname: str, title: str = ""):
+    """2-D maps of the fraction of initial conditions that end in impacting motion
+    (`impact` `(len(xv), len(yv))`, from [`gearjax.attractor_fractions`][]: the
+    probability of rattle over two parameters) and, with `back`, in motion that strikes
+    the back flank."""
+    panels = [("impacting motion (single- or double-sided)", impact)] + ([] if back is None else
+                                                                        [("back-flank impacts", back)])
+    fig, axs = plt.subplots(1, len(panels), figsize=(8 * len(panels), 6.5), constrained_layout=True, squeeze=False)
+    for ax, (what, v) in zip(axs[0], panels):
+        m = ax.pcolormesh(np.asarray(xv), np.asarray(yv), np.asarray(v, float).T, cmap="magma", vmin=0, vmax=1,
+                          shading="nearest", rasterized=True)  # fmt: skip
+        fig.colorbar(m, ax=ax, label=f"fraction of initial conditions: {what}")
+        ax.set(xlabel=param_label(xname), ylabel=param_label(yname))
+    fig.suptitle(title or "Probability of impacts from random starts (each point: its initial conditions' attractors)")
+    return fig
+
+
+def sweep_attractors_figure(result, fractions, *, title: str = ""):
+    """The attractors of an analysed sweep with several initial conditions: stacked
+    fractions along a 1-D sweep, the map of the impacting fraction over a 2-D grid."""
+    from .._analysis import motion_label
+    from ._sweep_figure import sweep_of
+
+    r, _ = sweep_of(result)
+    names = list(r.values)
+    if len(names) == 1:
+        k = fractions["motion"].shape[1]
+        labels = [[motion_label(int(fractions["motion"][i, j]), int(fractions["period"][i, j]))
+                   if fractions["motion"][i, j] >= 0 else "" for j in range(k)]
+                  for i in range(len(fractions["count"]))]  # fmt: skip
+        return fractions_figure(r.values[names[0]], fractions["fraction"], labels, name=names[0], title=title,
+                                impact=fractions["impact_fraction"])  # fmt: skip
+    if r.spec.mode == "grid" and len(names) == 2:
+        shape = r.spec.grid_shape
+        return impact_map_figure(np.asarray(r.spec.vary[names[0]]), np.asarray(r.spec.vary[names[1]]),
+                                 fractions["impact_fraction"].reshape(shape),
+                                 fractions["back_impact_fraction"].reshape(shape), xname=names[0], yname=names[1],
+                                 title=title)  # fmt: skip
+    raise ValueError("attractor figures are for 1-D sweeps and 2-D grids")
