@@ -61,7 +61,8 @@ def test_both_coexisting_orbits_are_found(coexisting):
 def test_labels_do_not_depend_on_order_or_batching(coexisting):
     omega, att = coexisting
     perm = np.random.default_rng(3).permutation(len(att.ics))
-    shuffled = gearjax.attractors(_torsional(omega), ics=att.ics[perm], settings=TORSIONAL, chunk_size=48)
+    shuffled = gearjax.attractors(_torsional(omega), ics=att.ics[perm], settings=TORSIONAL, chunk_size=48,
+                                  devices=1)  # fmt: skip
     np.testing.assert_array_equal(shuffled.labels, att.labels[perm])
     np.testing.assert_array_equal(shuffled.fractions, att.fractions)
     np.testing.assert_allclose(shuffled.states, att.states, atol=1e-9)

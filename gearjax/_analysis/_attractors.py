@@ -7,6 +7,8 @@ from __future__ import annotations
 from collections.abc import Mapping
 
 import equinox as eqx
+import jax
+import jax.numpy as jnp
 import numpy as np
 
 from .._integrate import MeshMeasures, SolverSettings, poincare_batch
@@ -258,6 +260,7 @@ def attractors(
     tol: float = 1e-3,
     set_tol: float = 3.0,
     chunk_size: int = 8192,
+    devices: int | None = None,
 ) -> Attractors:
     """The distinct attractors that initial conditions of one parameter point reach, and
     the fraction of them on each.
@@ -279,7 +282,8 @@ def attractors(
     - `n_transient`, `n_record`: mesh periods discarded, then recorded.
     - `settings`: a [`SolverSettings`][] (`method="rk4"`); `seed`: the Sobol scrambling.
     - `tol`, `set_tol`: the matching tolerances ([`Attractors`][]).
-    - `chunk_size`: initial conditions per batch (the result does not depend on it).
+    - `chunk_size`: initial conditions per batch, `devices`: how many devices (host
+      cores) the batches are dealt to (default all); the result depends on neither.
 
     **Returns:** [`Attractors`][].
     """
@@ -306,21 +310,28 @@ def attractors(
             raise ValueError("ics must be finite")
     chunk_size = check_count("chunk_size", chunk_size, 1)
     n = len(ics)
+    all_devices = jax.devices()
+    n_dev = len(all_devices) if devices is None else check_count("devices", devices, 1)
+    if n_dev > len(all_devices):
+        raise ValueError(f"devices must be at most {len(all_devices)}, got {devices!r}")
     comps = tuple(STATE_LABELS.index(c) for c in CHART_COMPONENTS)
     dtype = settings.jnp_dtype
-    samples, final, status, acc = [], [], [], []
-    for i in range(0, n, chunk_size):
-        y = ics[i : i + chunk_size]
+    # Chunks dealt round-robin to the devices (host cores): each call is dispatched
+    # asynchronously, so the devices work at once; every trajectory is independent of
+    # the chunk and device it runs in.
+    size = min(chunk_size, -(-n // n_dev))
+    pending = []
+    for c, i in enumerate(range(0, n, size)):
+        y = ics[i : i + size]
         m = len(y)
-        pad = max(16, 1 << (m - 1).bit_length()) - m if m < chunk_size else 0  # few shapes to compile
+        pad = max(16, 1 << (m - 1).bit_length()) - m if m < size else 0  # few shapes to compile
         yy = np.concatenate([y, np.repeat(y[-1:], pad, axis=0)]) if pad else y
         p, _ = flat(params.broadcast((len(yy),)), dtype)
-        s, f, st, a = poincare_batch(p, yy, n_transient, n_record, settings, comps, observe=True)
-        samples.append(np.asarray(s)[:m])
-        final.append(np.asarray(f)[:m])
-        status.append(np.asarray(st)[:m])
-        acc.append(np.asarray(a)[:m])
-    samples, final, status, acc = (np.concatenate(a) for a in (samples, final, status, acc))
+        dev = all_devices[c % n_dev]
+        p, yy = jax.device_put((p, jnp.asarray(yy, dtype)), dev)
+        pending.append((m, poincare_batch(p, yy, n_transient, n_record, settings, comps, observe=True)))
+    parts = [[np.asarray(a)[:m] for a in out] for m, out in pending]
+    samples, final, status, acc = (np.concatenate([q[j] for q in parts]) for j in range(4))
     labels, reps, _, _ = label_trajectories(samples, status, tol=tol, set_tol=set_tol, components=comps)
     k = len(reps)
     reps = np.asarray(reps, int)
@@ -395,6 +406,7 @@ def basins(
     tol: float = 1e-3,
     set_tol: float = 3.0,
     chunk_size: int = 8192,
+    devices: int | None = None,
 ) -> Basins:
     """The basin of attraction of each attractor on the slice of the state space spanned
     by `axes` (two state labels), over `bounds` at `resolution` `(nx, ny)` initial
@@ -427,7 +439,7 @@ def basins(
     ics[:, STATE_LABELS.index(axes[0])] = X.ravel()
     ics[:, STATE_LABELS.index(axes[1])] = Y.ravel()
     att = attractors(params, ics=ics, n_transient=n_transient, n_record=n_record, settings=settings, tol=tol,
-                     set_tol=set_tol, chunk_size=chunk_size)  # fmt: skip
+                     set_tol=set_tol, chunk_size=chunk_size, devices=devices)  # fmt: skip
     return Basins(image=att.labels.reshape(ny, nx), axes=tuple(axes), x=xs, y=ys, state=base, attractors=att)
 
 
