@@ -61,6 +61,7 @@ def main() -> None:
         t_analyse = time.perf_counter() - t
         print(f"fraction sweep: {t_sweep:.0f} s, analysis {t_analyse:.0f} s", flush=True)
         fr = gj.attractor_fractions(path)
+        np.savez_compressed(ROOT / "benchmarks" / "results" / "attractor_fractions.npz", omega=omegas, **fr)
         r = gj.load(path)
         title = "Reference parameters: attractor fractions of 256 random starts per speed"
         gj.plot.save(gj.plot.sweep_attractors_figure(r, fr, title=title), img / "fractions_reference.png")

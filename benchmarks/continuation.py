@@ -3,7 +3,7 @@
     python -m benchmarks.continuation          # a few minutes on 2 cores
 
 - the reference model (`GearParams(eps=0.05)`): its period-1 branch continued from
-  omega = 3.0 down to 0.5 with branch switching at period doublings (up to period 8):
+  omega = 3.0 down to 0.5 with branch switching at period doublings (up to period 4):
   corrector solves, mesh periods integrated, wall time, and every special point found;
   against an analysed brute-force sweep of the same interval that shows the same
   picture (500 points, 300 + 64 periods, then `analyse`: classes, exponents,
@@ -67,7 +67,7 @@ def reference(img: Path) -> dict:
 
     p = gj.GearParams(omega=3.0, eps=0.05)
     t = time.perf_counter()
-    br = gj.continuation(p, "omega", bounds=(0.5, 3.0), direction="down", max_period=8)
+    br = gj.continuation(p, "omega", bounds=(0.5, 3.0), direction="down", max_period=4)
     t_branch = time.perf_counter() - t
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / "ref.h5"
@@ -105,7 +105,7 @@ def main() -> None:
     rows = [
         "| | wall time | work |",
         "|---|---|---|",
-        f"| reference branch, omega 3.0 -> 0.5, switching to period 8 ({n_br} branches) | "
+        f"| reference branch, omega 3.0 -> 0.5, switching to period 4 ({n_br} branches) | "
         f"{r['branch_seconds']:.0f} s | {r['evaluations']} corrector solves, {r['integrations']} mesh periods "
         "(each with 35 tangents) |",
         f"| brute-force sweep, 500 points, 300 + 64 periods | {r['sweep_seconds']:.0f} s | "

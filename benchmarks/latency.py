@@ -83,6 +83,9 @@ ENTRIES = {
     "continuation": ("`continuation(..., \"omega\", bounds=(2.3, 2.5), switch=False)`",
                      "gj.continuation(P, 'omega', bounds=(2.3, 2.5), switch=False).values",
                      "gj.continuation(P.replace(omega=2.45), 'omega', bounds=(2.35, 2.55), switch=False).values"),
+    "attractors": ("`attractors(params, n_ics=64)`",
+                   "gj.attractors(P, n_ics=64).fractions",
+                   "gj.attractors(P.replace(omega=2.45), n_ics=64).fractions"),
     "optimize": ("`optimize` of 2 starts, 3 steps, over `xi`",
                  "gj.optimize(P, ('xi',), bounds=((0.05, 0.3),), starts=2, steps=3, verify=0, compare=False).x",
                  "gj.optimize(P.replace(omega=2.45), ('xi',), bounds=((0.05, 0.3),), starts=2, steps=3, verify=0,"

@@ -319,7 +319,8 @@ def attractors(
     # Chunks dealt round-robin to the devices (host cores): each call is dispatched
     # asynchronously, so the devices work at once; every trajectory is independent of
     # the chunk and device it runs in.
-    size = min(chunk_size, -(-n // n_dev))
+    n_chunks = n_dev * -(-n // (n_dev * chunk_size))  # a multiple of the devices: each gets as many
+    size = -(-n // n_chunks)
     pending = []
     for c, i in enumerate(range(0, n, size)):
         y = ics[i : i + size]

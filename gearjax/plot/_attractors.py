@@ -49,7 +49,19 @@ def basin_figure(b, *, title: str = ""):
                     mew=0.8)  # fmt: skip
     if att.failed_fraction:
         ax.plot([], [], "s", ms=10, color=colours[0], label=f"diverged or failed ({100 * att.failed_fraction:.1f} %)")
-    ax.set(xlabel=b.axes[0], ylabel=b.axes[1], xlim=(b.x[0], b.x[-1]), ylim=(b.y[0], b.y[-1]))
+    # the axes hold the slice and every attractor's Poincare points (which may lie outside it)
+    xs, ys = [b.x[0], b.x[-1]], [b.y[0], b.y[-1]]
+    if ia in comps and ib in comps and k:
+        pts = np.concatenate([att.poincare[i] for i in range(k)])
+        pts = pts[np.all(np.isfinite(pts), axis=1)]
+        xs += [float(pts[:, comps.index(ia)].min()), float(pts[:, comps.index(ia)].max())]
+        ys += [float(pts[:, comps.index(ib)].min()), float(pts[:, comps.index(ib)].max())]
+    pad_x, pad_y = 0.03 * (max(xs) - min(xs)), 0.03 * (max(ys) - min(ys))
+    ax.set(xlabel=b.axes[0], ylabel=b.axes[1], xlim=(min(xs) - pad_x, max(xs) + pad_x),
+           ylim=(min(ys) - pad_y, max(ys) + pad_y))
+    if xs[2:] and (min(xs) < b.x[0] or max(xs) > b.x[-1] or min(ys) < b.y[0] or max(ys) > b.y[-1]):
+        ax.add_patch(plt.Rectangle((b.x[0], b.y[0]), b.x[-1] - b.x[0], b.y[-1] - b.y[0], fill=False, ec="k",
+                                   lw=0.8))  # fmt: skip
     p = att.params
     ax.set_title(title or f"Basins of attraction at omega = {float(p.omega):.4g} ({len(b.x)} x {len(b.y)} initial "
                           f"conditions, {att.n_transient} + {att.n_record} periods)\nmarkers: each attractor's "
@@ -75,16 +87,15 @@ def fractions_figure(values, fractions, names, *, name: str, title: str = "", im
         col = [colours.get(names[i][j], "0.8") for i in range(len(values))]
         ax.bar(values, f[:, j], width=width, bottom=bottom, color=col, linewidth=0, align="center")
         bottom += f[:, j]
-        for i in range(len(values)):
-            lab = names[i][j]
-            if lab and lab not in shown and f[i, j] > 0:
-                ax.bar([], [], color=colours[lab], label=lab)
-                shown.add(lab)
+        shown |= {names[i][j] for i in range(len(values)) if names[i][j] and f[i, j] > 0}
+    from matplotlib.patches import Patch
+
+    handles = [Patch(color=colours[lab], label=lab) for lab in labels if lab in shown]
     if impact is not None:
-        ax.plot(values, impact, "k-", lw=1.5, label="fraction in impacting motion")
+        handles += ax.plot(values, impact, "k-", lw=1.5, label="fraction in impacting motion")
     ax.set(xlabel=param_label(name), ylabel="fraction of initial conditions", ylim=(0, 1.02),
            title=title or "Attractor fractions along the sweep (each bar: one point's attractors, stacked)")
-    ax.legend(loc="best", fontsize=8)
+    ax.legend(handles=handles, loc="center left", bbox_to_anchor=(1.01, 0.5), fontsize=8)
     return fig
 
 
