@@ -69,7 +69,9 @@ class Branch(eqx.Module):
       `special` where this branch was born (-1 for the first branch).
     - `stop`: why the branch ended at each end, `"first end / last end"` (`"bounds"`:
       the parameter's bounds; `"max_points"`; `"newton failed"`: the corrector failed at
-      the smallest step; `"closed"`: back at its start; `"start"`: the branch began there).
+      the smallest step; `"closed"`: back at its start; `"start"`: the branch began there;
+      `"parent"`: a child back on its parent, at the parent's other period doubling;
+      `"branch point"`: a child at a real multiplier through +1 without a fold).
     - `name`, `period`, `bounds`, `n_steps` (RK4 steps per mesh period), `params` (the
       starting point), `settings`; `evaluations` (corrector solves), `integrations`
       (mesh periods integrated, each with its 35 tangents), `seconds`: the whole tree's.

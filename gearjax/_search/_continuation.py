@@ -138,6 +138,10 @@ def _det_plus(pt) -> float:
     return float(np.linalg.det(pt.M + np.eye(N_STATE)))
 
 
+def _det_minus(pt) -> float:
+    return float(np.linalg.det(pt.M - np.eye(N_STATE)))
+
+
 def _complex_upper(mu):
     return mu[(np.abs(mu.imag) > 1e-7 * np.abs(mu)) & (mu.imag > 0)]
 
@@ -264,6 +268,17 @@ class _Tracer:
                 if h < self.h_min:
                     return pts, special, "newton failed"
                 continue
+            if self.ends and _det_minus(a) * _det_minus(b) < 0 and a.t[-1] * b.t[-1] >= 0:
+                # A child through a branch point (a real multiplier through +1, no fold): it
+                # meets its parent there (a period-doubling bubble's other end), where the
+                # corrector may step onto the parent's orbit counted twice. It ends there.
+                q = self.zero(a, b, _det_minus) or b
+                near = min(self.ends, key=lambda e: abs(e.value - q.value))
+                at_parent = abs(near.value - q.value) < 1e-4 * (1 + abs(near.value))
+                self.merged = near if at_parent else None
+                special += [(x, r) for x, r in self.locate(a, q, len(pts) - 1) if self.merges(x) is None]
+                pts.append(q)
+                return pts, special, "parent" if at_parent else "branch point"
             found = self.locate(a, b, len(pts) - 1)
             merged = [x for x, _ in found if self.merges(x) is not None]
             if merged:  # a child back on its parent: it ends there, at that period doubling
@@ -279,33 +294,41 @@ class _Tracer:
                 return pts, special, "closed"
         return pts, special, "max_points"
 
+    def zero(self, a: _Point, b: _Point, phi) -> _Point | None:
+        """The point between `a` and `b` where `phi` (of opposite signs at them) is zero, by
+        Brent's method in the arclength along `a`'s tangent (each evaluation a corrector
+        solve on the hyperplane at that arclength); None where the corrector is lost or
+        Brent does not converge."""
+        h = float(a.t @ (b.u - a.u))
+        found = {}
+
+        def f(s):
+            if s <= 0.0:
+                return phi(a)
+            if s >= h:
+                return phi(b)
+            pt = self.correct(a.u + s * a.t, a.t)
+            if pt is None:
+                raise _Lost
+            found[s] = pt.finish(a.t)
+            return phi(pt)
+
+        try:
+            s = brentq(f, 0.0, h, xtol=1e-11, rtol=4 * np.finfo(float).eps, maxiter=40)
+        except (_Lost, ValueError, RuntimeError):  # lost, or not converged: not located
+            return None
+        return found.get(s) or (a if s <= 0 else b)
+
     def locate(self, a: _Point, b: _Point, index: int) -> list[tuple[SpecialPoint, _Point]]:
         """The special points between the consecutive points `a` and `b`: each test
-        function's zero, by Brent's method in the arclength along `a`'s tangent (each
-        evaluation a corrector solve on the hyperplane at that arclength)."""
+        function's zero ([`zero`][])."""
         out = []
-        h = float(a.t @ (b.u - a.u))
         for kind, (phi, changes) in _tests().items():
             if not changes(a, b):
                 continue
-            found = {}
-
-            def f(s):
-                if s <= 0.0:
-                    return phi(a)
-                if s >= h:
-                    return phi(b)
-                pt = self.correct(a.u + s * a.t, a.t)
-                if pt is None:
-                    raise _Lost
-                found[s] = pt.finish(a.t)
-                return phi(pt)
-
-            try:
-                s = brentq(f, 0.0, h, xtol=1e-11, rtol=4 * np.finfo(float).eps, maxiter=40)
-            except (_Lost, ValueError, RuntimeError):  # lost, or not converged: not located
+            pt = self.zero(a, b, phi)
+            if pt is None:
                 continue
-            pt = found.get(s) or (a if s <= 0 else b)
             res = abs(phi(pt))
             if kind == "Neimark-Sacker" and res > 1e-6:  # a jump of the test function, not a zero
                 continue
