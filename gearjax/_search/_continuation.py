@@ -206,14 +206,28 @@ class _Tracer:
         self.ext = _Extended(name, period, n, model)
         self.box, self.h0, self.h_max, self.counts, self.dtype = box, h0, h_max, counts, dtype
         self.h_min = 1e-7 * (box[1] - box[0])
-        self.ends: list[SpecialPoint] = []  # a child: its parent's period doublings, where it merges back
+        self.ends: list = []  # a child: its parent's period doublings (SpecialPoint, _Point), where it merges back
         self.merged: SpecialPoint | None = None  # the one it merged back at
+
+    def passes_end(self, a: _Point, b: _Point):
+        """The parent's period doubling `(SpecialPoint, _Point)` that the step from `a` to
+        `b` of a child passes through (within a quarter of the step), or None: there the
+        child meets its parent (the two halves of the child and the parent's orbit counted
+        twice cross), and the corrector may go on along either."""
+        d = b.u - a.u
+        L2 = float(d @ d)
+        for e, q in self.ends:
+            x = q.u - a.u
+            t = min(max(float(x @ d) / L2, 0.0), 1.0) if L2 > 0 else 0.0
+            if np.linalg.norm(x - t * d) < 0.25 * np.sqrt(L2) and 0.0 < t <= 1.0:
+                return e, q
+        return None
 
     def merges(self, s: SpecialPoint) -> SpecialPoint | None:
         """The parent's period doubling that the special point `s` of a child is (the
         child's orbit collapsing back onto the parent's there, which the child's test
         functions see as a fold), or None."""
-        for e in self.ends:
+        for e, _ in self.ends:
             scale = 1.0 + np.max(np.abs(e.state))
             if abs(s.value - e.value) < 1e-6 * (1 + abs(e.value)) and np.max(np.abs(s.state - e.state)) < 1e-4 * scale:
                 return e
@@ -268,12 +282,22 @@ class _Tracer:
                 if h < self.h_min:
                     return pts, special, "newton failed"
                 continue
+            end = self.passes_end(a, b)
+            if end is not None:  # a child through its parent's other period doubling: it ends there
+                e, q = end
+                self.merged = e
+                special += [(x, r) for x, r in self.locate(a, b, len(pts) - 1) if self.merges(x) is None
+                            and (x.value - e.value) * (a.value - e.value) > 0]  # fmt: skip
+                m = _Point(q.u.copy(), _doubled_jacobian(q.J), 0)
+                m.t, m.mu = b.t, _sorted(np.linalg.eigvals(m.M))
+                pts.append(m)
+                return pts, special, "parent"
             if self.ends and _det_minus(a) * _det_minus(b) < 0 and a.t[-1] * b.t[-1] >= 0:
                 # A child through a branch point (a real multiplier through +1, no fold): it
                 # meets its parent there (a period-doubling bubble's other end), where the
                 # corrector may step onto the parent's orbit counted twice. It ends there.
                 q = self.zero(a, b, _det_minus) or b
-                near = min(self.ends, key=lambda e: abs(e.value - q.value))
+                near = min((e for e, _ in self.ends), key=lambda e: abs(e.value - q.value))
                 at_parent = abs(near.value - q.value) < 1e-4 * (1 + abs(near.value))
                 self.merged = near if at_parent else None
                 special += [(x, r) for x, r in self.locate(a, q, len(pts) - 1) if self.merges(x) is None]
@@ -472,7 +496,7 @@ def continuation(
             if i in done:  # a child born elsewhere merged back here: the same branch
                 continue
             child = tracer(2 * tr.period)
-            child.ends = [e for j, e, _ in pds if j != i]
+            child.ends = [(e, q2) for j, e, q2 in pds if j != i]
             c = _switch(child, q, i, grow)
             if c is not None:
                 children.append(c)
