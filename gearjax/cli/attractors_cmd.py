@@ -46,20 +46,13 @@ def configure_parser(sub) -> None:
 
 
 def _interval(text: str, flag: str) -> tuple[str, float, float]:
-    name, sep, rng = text.partition("=")
-    try:
-        if not sep:
-            raise ValueError
-        lo, hi = (float(v) for v in rng.split(":"))
-    except ValueError:
-        raise CLIError(f"{flag} expects NAME=LOW:HIGH, got {text!r}") from None
-    if not lo < hi:
-        raise CLIError(f"{flag} {text}: LOW must be below HIGH")
     from .._model import STATE_LABELS
+    from .boundary import named_interval
 
-    if name.strip() not in STATE_LABELS:
-        raise CLIError(f"{flag} {text}: unknown state entry {name.strip()!r} (X, X1, ..., dX, ...)")
-    return name.strip(), lo, hi
+    name, lo, hi = named_interval(text, flag)
+    if name not in STATE_LABELS:
+        raise CLIError(f"{flag} {text}: unknown state entry {name!r} (X, X1, ..., dX, ...)")
+    return name, lo, hi
 
 
 def _point(args):

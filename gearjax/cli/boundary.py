@@ -35,16 +35,17 @@ def configure_parser(sub) -> None:
     p.set_defaults(func=execute)
 
 
-def _bounds_arg(text: str) -> tuple[str, float, float]:
+def named_interval(text: str, flag: str = "--bounds") -> tuple[str, float, float]:
+    """`NAME=LOW:HIGH` of the option `flag` as `(name, low, high)`, or a one-line error."""
     name, sep, rng = text.partition("=")
     try:
         if not sep:
             raise ValueError
         lo, hi = (float(v) for v in rng.split(":"))
     except ValueError:
-        raise CLIError(f"--bounds expects NAME=LOW:HIGH, got {text!r}") from None
+        raise CLIError(f"{flag} expects NAME=LOW:HIGH, got {text!r}") from None
     if not (lo < hi):
-        raise CLIError(f"--bounds {text}: LOW must be below HIGH")
+        raise CLIError(f"{flag} {text}: LOW must be below HIGH")
     return name.strip(), lo, hi
 
 
@@ -73,7 +74,7 @@ def execute(args) -> int:
     from .. import plot
     from .._search import boundary
 
-    box = [_bounds_arg(t) for t in args.bounds or []]
+    box = [named_interval(t) for t in args.bounds or []]
     if len(box) != 2 or box[0][0] == box[1][0]:
         raise CLIError("give --bounds twice, for two different parameters (e.g. --bounds omega=1.5:1.7 "
                        "--bounds F_e=0.5:0.7)")  # fmt: skip
