@@ -24,9 +24,9 @@ def _legend_names(att) -> list[str]:
 
 def basin_figure(b, *, title: str = ""):
     """The basin image of a [`gearjax.Basins`][]: one colour per attractor (grey where the
-    integration diverged or failed), each attractor's Poincare points on top (where both
-    axes are recorded), and a legend naming each attractor's class, contact regime and
-    fraction."""
+    integration diverged or failed), the Poincare points on top of each attractor that
+    holds 1 % of the starts or more (where both axes are recorded; the axes widen to show
+    them), and a legend naming each attractor's class, contact regime and fraction."""
     from matplotlib.colors import ListedColormap
 
     from .._model import STATE_LABELS
@@ -43,16 +43,17 @@ def basin_figure(b, *, title: str = ""):
     names = _legend_names(att)
     for i in range(k):
         ax.plot([], [], "s", ms=10, color=colours[i + 1], label=names[i])
-        if ia in comps and ib in comps:
+        if ia in comps and ib in comps and att.fractions[i] >= 0.01:
             pts = att.poincare[i]
-            ax.plot(pts[:, comps.index(ia)], pts[:, comps.index(ib)], "o", ms=5, mfc=colours[i + 1], mec="k",
-                    mew=0.8)  # fmt: skip
+            ax.plot(pts[:, comps.index(ia)], pts[:, comps.index(ib)], "o", ms=7, mfc=colours[i + 1], mec="k",
+                    mew=1.0, zorder=3)  # fmt: skip
     if att.failed_fraction:
         ax.plot([], [], "s", ms=10, color=colours[0], label=f"diverged or failed ({100 * att.failed_fraction:.1f} %)")
     # the axes hold the slice and every attractor's Poincare points (which may lie outside it)
     xs, ys = [b.x[0], b.x[-1]], [b.y[0], b.y[-1]]
-    if ia in comps and ib in comps and k:
-        pts = np.concatenate([att.poincare[i] for i in range(k)])
+    major = [i for i in range(k) if att.fractions[i] >= 0.01]  # the attractors of 1 % of the starts or more
+    if ia in comps and ib in comps and major:
+        pts = np.concatenate([att.poincare[i] for i in major])
         pts = pts[np.all(np.isfinite(pts), axis=1)]
         xs += [float(pts[:, comps.index(ia)].min()), float(pts[:, comps.index(ia)].max())]
         ys += [float(pts[:, comps.index(ib)].min()), float(pts[:, comps.index(ib)].max())]
@@ -64,8 +65,8 @@ def basin_figure(b, *, title: str = ""):
                                    lw=0.8))  # fmt: skip
     p = att.params
     ax.set_title(title or f"Basins of attraction at omega = {float(p.omega):.4g} ({len(b.x)} x {len(b.y)} initial "
-                          f"conditions, {att.n_transient} + {att.n_record} periods)\nmarkers: each attractor's "
-                          "Poincaré points")  # fmt: skip
+                          f"conditions, {att.n_transient} + {att.n_record} periods)\nmarkers: the Poincaré points "
+                          "of each attractor of 1 % or more")  # fmt: skip
     ax.legend(loc="upper right", fontsize=8, framealpha=0.9)
     return fig
 
