@@ -26,9 +26,9 @@ from .._model import (
     hold_state,
     waveform_coefficients,
 )
-from .._orbits import Shooting, cacheable, check_params, check_period, check_settings, settle
+from .._orbits import Shooting, cacheable, check_count, check_params, check_period, check_settings, settle
 from ._branch import Branch, SpecialPoint
-from ._static import one_point, step_size, steps_per_period
+from ._static import line_of, one_point, step_size
 
 _N = N_STATE + 1  # unknowns of the continuation: the state and the parameter
 _SHOOTING = Shooting()
@@ -422,30 +422,18 @@ def continuation(
     check_params(params)
     one_point(params, "continuation")
     check_continuous(name)
-    try:
-        lo, hi = (float(b) for b in bounds)
-    except (TypeError, ValueError):
-        raise ValueError(f"bounds must be two numbers (low, high), got {bounds!r}") from None
-    value = float(getattr(params, name))
-    if not (math.isfinite(lo) and math.isfinite(hi) and lo < hi and lo <= value <= hi):
-        raise ValueError(f"bounds must be finite with low < high and contain {name} = {value:g}, got {bounds!r}")
-    for v in (lo, hi):  # the bounds must be valid parameter values
-        params.replace(**{name: v})
+    settings = check_settings(settings)
+    lo, hi, value, n = line_of(params, name, bounds, settings, n_steps)
     period = check_period(period)
     if isinstance(max_period, bool) or not isinstance(max_period, int | np.integer) or max_period < period:
         raise ValueError(f"max_period must be an integer >= period ({period}), got {max_period!r}")
-    if isinstance(max_points, bool) or not isinstance(max_points, int | np.integer) or max_points < 2:
-        raise ValueError(f"max_points must be an integer >= 2, got {max_points!r}")
+    check_count("max_points", max_points, 2)
     if direction not in ("both", "down", "up"):
         raise ValueError(f"direction must be 'both', 'down' or 'up', got {direction!r}")
     width = hi - lo
     if step is not None and not (isinstance(step, int | float) and math.isfinite(step) and step > 0):
         raise ValueError(f"step must be a positive number, got {step!r}")
     h0 = width / 100 if step is None else min(float(step), width / 20)
-    settings = check_settings(settings)
-    if n_steps is None and name == "omega":
-        n_steps = int(settings.steps(lo))
-    n = steps_per_period(params, settings, n_steps)
     dtype = settings.jnp_dtype
     p = _cast(params, dtype)
     if y0 is None:

@@ -25,7 +25,7 @@ from .._orbits import (
     settle,
 )
 from ._margin import DEFAULT_SHOOTING, settled
-from ._static import StaticMap, one_point, steps_per_period
+from ._static import StaticMap, line_of, one_point
 
 _END_KINDS = BIFURCATION_NAMES + ("bound", "orbit lost")
 
@@ -157,22 +157,11 @@ def stable_range(
     check_params(params)
     one_point(params, "stable_range")
     check_continuous(name)
-    try:
-        lo_b, hi_b = (float(b) for b in bounds)
-    except (TypeError, ValueError):
-        raise ValueError(f"bounds must be two numbers (low, high), got {bounds!r}") from None
-    value = float(getattr(params, name))
-    if not (math.isfinite(lo_b) and math.isfinite(hi_b) and lo_b <= value <= hi_b and lo_b < hi_b):
-        raise ValueError(f"bounds must be finite with low < high and contain {name} = {value:g}, got {bounds!r}")
     if not (isinstance(tol, int | float) and tol > 0):
         raise ValueError(f"tol must be a positive number, got {tol!r}")
     period = check_period(period)
     settings = check_settings(settings)
-    for b in (lo_b, hi_b):  # the bounds themselves must be valid parameter values
-        params.replace(**{name: b})
-    if n_steps is None and name == "omega":
-        n_steps = int(settings.steps(lo_b))
-    n = steps_per_period(params, settings, n_steps)
+    lo_b, hi_b, value, n = line_of(params, name, bounds, settings, n_steps)
     dtype = settings.jnp_dtype
     p = _cast(params, dtype)
     fn, shooting = StaticMap(period, n), DEFAULT_SHOOTING

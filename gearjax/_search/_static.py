@@ -13,6 +13,7 @@ and recomputes one period at a time. With the step count of the sweep's rule
 from __future__ import annotations
 
 import functools
+import math
 
 import equinox as eqx
 import jax
@@ -106,6 +107,25 @@ def prepare(params, settings, n_steps):
     settings = check_settings(settings)
     n = steps_per_period(params, settings, n_steps)
     return settings, n
+
+
+def line_of(params: GearParams, name: str, bounds, settings: SolverSettings, n_steps: int | None):
+    """The checked interval of a search along one parameter: `(low, high, value, n)`, the
+    bounds (finite, low < high, valid parameter values, containing the point's `value`)
+    and the static step count (by default the sweep's rule at the lower bound when `name`
+    is `omega`: the largest count over the interval)."""
+    try:
+        lo, hi = (float(b) for b in bounds)
+    except (TypeError, ValueError):
+        raise ValueError(f"bounds must be two numbers (low, high), got {bounds!r}") from None
+    value = float(getattr(params, name))
+    if not (math.isfinite(lo) and math.isfinite(hi) and lo <= value <= hi and lo < hi):
+        raise ValueError(f"bounds must be finite with low < high and contain {name} = {value:g}, got {bounds!r}")
+    for b in (lo, hi):  # the bounds themselves must be valid parameter values
+        params.replace(**{name: b})
+    if n_steps is None and name == "omega":
+        n_steps = int(settings.steps(lo))
+    return lo, hi, value, steps_per_period(params, settings, n_steps)
 
 
 def one_point(params: GearParams, what: str):
