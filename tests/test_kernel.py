@@ -420,3 +420,67 @@ def test_a_passed_check_is_remembered_per_source_and_machine(monkeypatch):
     marker.write_text("another machine")  # other versions or CPU: compared again
     _check.check(spec)
     assert len(calls) == 2 and marker.read_text() == _check._machine()
+
+
+def test_lane_statements_are_written_as_llvm_ir():
+    """The kernels' lane bodies go through `_lanecode` (not numba's front end), and the
+    translator keeps numba's semantics: IEEE arithmetic, NaN-propagating max/min,
+    ordered comparisons (`!=` unordered), selects, sqrt/abs, conversions, loads/stores."""
+    from numba import njit
+
+    from gearjax._kernel import _lanecode, _source
+
+    lay = kernel_layout(GearParams(), "float64")
+    for spec in (_kernel.Spec(lay), _kernel.Spec(lay, observe=True), _kernel.Spec(lay, 1)):
+        src = _source._outside_traces(_source.module_source, spec)
+        assert "_lane(C, " in src and "lane_intrinsic(_LANE" in src, spec.tag
+    lines = [
+        "a = X[l]",
+        "b = X[l + 4]",
+        "m = _fmax(a, b)",
+        "n = _fmin(a, b)",
+        "c = a != b",
+        "g = a > b",
+        "s = _sel(g, np.sqrt(abs(a)), -b)",
+        "d = (a * b + K0) / b - a",
+        "Y[l] = m",
+        "Y[l + 4] = n",
+        "Y[l + 8] = _sel(c & g, K1, s)",
+        "Y[l + 12] = d",
+    ]
+    consts = {"K0": np.float64(0.5), "K1": np.float64(7.0)}
+    assert _lanecode.translatable(lines, ("X", "Y"), ("l",), consts, "float64")
+    assert not _lanecode.translatable(["a = np.exp(X[l])"], ("X",), ("l",), consts, "float64")
+    assert not _lanecode.translatable(["a = b"], ("X",), ("l",), consts, "float64")
+    lane = _lanecode.lane_intrinsic(tuple(lines), ("X", "Y"), ("l",), consts, "float64")
+
+    @njit
+    def run(X, Y):
+        for l in range(4):
+            lane(X, Y, l)
+
+    X = np.array([1.0, np.nan, -4.0, 2.0, 3.0, 1.0, np.nan, -1.0])
+    Y = np.full(16, -99.0)
+    run(X, Y)
+    a, b = X[:4], X[4:]
+    with np.errstate(invalid="ignore"):
+        g = a > b
+        s = np.where(g, np.sqrt(np.abs(a)), -b)
+        expect = np.concatenate([np.maximum(a, b), np.minimum(a, b), np.where((a != b) & g, 7.0, s),
+                                 (a * b + 0.5) / b - a])  # fmt: skip
+    assert_array_equal(Y, expect)
+
+
+def test_a_lane_statement_without_translation_keeps_numba_statements(monkeypatch):
+    """A model whose step holds an operation the translator does not write (here `exp`)
+    gets its lane body as numba source, as before."""
+    from gearjax._kernel import _source
+
+    original = _model.phase_vector_field
+
+    def patched(y, p, sin_t, cos_t, wave=None, model="full"):
+        return original(y, p, sin_t, cos_t, wave, model).at[17].add(1e-3 * jnp.exp(y[0]))
+
+    monkeypatch.setattr(_model, "phase_vector_field", patched)
+    src = _source.step_source(_kernel.Spec(kernel_layout(GearParams(), "float64")))
+    assert "_lane(" not in src and "np.exp(" in src

@@ -87,10 +87,14 @@ def _self_check(spec: Spec, source_key: str) -> None:
     del source_key  # part of the cache key only: a changed model is checked again
     buffers, reference = _check_batch(spec)
     tol = 1e-12 if spec.layout.dtype == "float64" else 2e-5
+    # One program of the kernel's call and one of the reference for each count (the step
+    # index is an argument, not a constant: each program costs a compilation).
+    call = jax.jit(lambda it, count, *b: _call(spec, *b, it=it, count=count))
+    repeat = jax.jit(functools.partial(_repeat, reference), static_argnums=1)
     # one step at 0 and at 1, then three steps from 3 (the lanes' counts are 0, 1 and 5)
     for it, count in ((0, 1), (1, 1), (3, 3)):
-        out = jax.jit(lambda *b, it=it, count=count: _call(spec, *b, it=it, count=count))(*buffers)
-        ref = jax.jit(functools.partial(_repeat, reference, count=count), static_argnums=0)(it)
+        out = call(jnp.int32(it), jnp.int32(count), *buffers)
+        ref = repeat(jnp.int32(it), count)
         out, ref = np.asarray(out), np.asarray(ref)
         scale = np.max(np.abs(ref), axis=(0, 2), keepdims=True) + 1e-300
         err = float(np.max(np.abs(out - ref) / scale))
@@ -111,9 +115,17 @@ def _machine() -> str:
     import llvmlite.binding as llvm
     import numba
 
-    return json.dumps({"jax": jax.__version__, "jaxlib": jaxlib.__version__, "numba": numba.__version__,
-                       "llvmlite": llvmlite.__version__, "machine": platform.machine(),
-                       "cpu": llvm.get_host_cpu_name(), "features": llvm.get_host_cpu_features().flatten()})
+    return json.dumps(
+        {
+            "jax": jax.__version__,
+            "jaxlib": jaxlib.__version__,
+            "numba": numba.__version__,
+            "llvmlite": llvmlite.__version__,
+            "machine": platform.machine(),
+            "cpu": llvm.get_host_cpu_name(),
+            "features": llvm.get_host_cpu_features().flatten(),
+        }
+    )
 
 
 def _checked_marker(module) -> Path:

@@ -305,12 +305,12 @@ class Emitter:
         pred = self._names(ins[0], pdt)
         cases = [self._names(x, v.aval.dtype) for x, v in zip(ins[1:], eqn.invars[1:])]
         if len(cases) == 2 and pdt == np.bool_:
-            return self._map_expr(lambda p, a, b: f"{b} if {p} else {a}", [pred, *cases])
+            return self._map_expr(lambda p, a, b: f"_sel({p}, {b}, {a})", [pred, *cases])
 
         def nested(p, *cs):
             expr = cs[-1]
             for k in range(len(cs) - 2, -1, -1):
-                expr = f"{cs[k]} if {p} == {k} else ({expr})"
+                expr = f"_sel({p} == {k}, {cs[k]}, {expr})"
             return expr
 
         return self._map_expr(nested, [pred, *cases])

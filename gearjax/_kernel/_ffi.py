@@ -283,24 +283,27 @@ def _call_ptr(typingctx, fn, arg):
     return types.int64(types.int64, types.int64), codegen
 
 
-@njit(inline="always")
-def _i64(a):
-    return carray(_ptr(a), (1,), np.int64)[0]
+# Loads and stores at an address, as intrinsics (inlined njit functions cost numba a
+# pipeline of passes at every call site: seconds for the handler's 60 of them).
+def _load(width):
+    def impl(typingctx, addr):
+        def codegen(context, builder, signature, args):
+            return builder.load(builder.inttoptr(args[0], ir.IntType(width).as_pointer()))
+        return getattr(types, f"int{width}")(types.int64), codegen
+    return intrinsic(impl)
 
 
-@njit(inline="always")
-def _i32(a):
-    return carray(_ptr(a), (1,), np.int32)[0]
+def _store(width):
+    def impl(typingctx, addr, v):
+        def codegen(context, builder, signature, args):
+            value = context.cast(builder, args[1], signature.args[1], getattr(types, f"int{width}"))
+            builder.store(value, builder.inttoptr(args[0], ir.IntType(width).as_pointer()))
+            return context.get_dummy_value()
+        return types.none(types.int64, v), codegen
+    return intrinsic(impl)
 
 
-@njit(inline="always")
-def _set64(a, v):
-    carray(_ptr(a), (1,), np.int64)[0] = v
-
-
-@njit(inline="always")
-def _set32(a, v):
-    carray(_ptr(a), (1,), np.int32)[0] = v
+_i64, _i32, _set64, _set32 = _load(64), _load(32), _store(64), _store(32)
 
 
 @njit

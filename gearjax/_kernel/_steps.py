@@ -30,6 +30,7 @@ def _fused_steps_jvp(layout, primals, tangents):
     from ._check import usable
 
     if not usable(spec):
+
         def f(y, consts):
             return jax.lax.fori_loop(it, it + count, lambda i, z: _reference.reference_step(z, consts, i, layout), y)
 
