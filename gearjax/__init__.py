@@ -106,6 +106,10 @@ _EXPORTS: dict[str, str] = {
     "tangent_period": "._integrate",
     "DESCRIPTIONS": "._model",
     "MODELS": "._model",
+    "PAPER_VARIANTS": "._model",
+    "PAPER_CONTACT_RATIO": "._model",
+    "PaperVariant": "._model",
+    "backlash_slope": "._model",
     "PARAM_NAMES": "._model",
     "REFERENCE": "._model",
     "STATE_LABELS": "._model",
@@ -238,13 +242,17 @@ if TYPE_CHECKING:  # what static tools (type checkers, IDEs) see
     from ._model import CHART_COMPONENTS as CHART_COMPONENTS
     from ._model import DESCRIPTIONS as DESCRIPTIONS
     from ._model import MODELS as MODELS
+    from ._model import PAPER_CONTACT_RATIO as PAPER_CONTACT_RATIO
+    from ._model import PAPER_VARIANTS as PAPER_VARIANTS
     from ._model import PARAM_NAMES as PARAM_NAMES
     from ._model import REFERENCE as REFERENCE
     from ._model import STATE_LABELS as STATE_LABELS
     from ._model import STATE_NAMES as STATE_NAMES
     from ._model import GearParams as GearParams
+    from ._model import PaperVariant as PaperVariant
     from ._model import backlash as backlash
     from ._model import backlash_potential as backlash_potential
+    from ._model import backlash_slope as backlash_slope
     from ._model import default_state as default_state
     from ._model import energy as energy
     from ._model import mesh_deflection as mesh_deflection

@@ -7,6 +7,7 @@ contract with ``MODEL.md``, which re-derives the equations of Jin, Bian, Liu & G
 
 from __future__ import annotations
 
+import functools
 import math
 from types import MappingProxyType
 from typing import Any
@@ -58,16 +59,108 @@ positions that move. The others are held at zero, in the same 34-entry state.
 """
 
 
-def check_model(model: str) -> str:
-    """`model` if it names one of [`MODELS`][]; a one-line `ValueError` otherwise."""
-    if model not in MODELS:
-        raise ValueError(f"model must be one of {', '.join(map(repr, MODELS))}, got {model!r}")
-    return model
+PAPER_VARIANTS: tuple[str, ...] = ("paper-sign", "paper-damping", "paper-harmonics")
+"""The paper's equations as printed where ``MODEL.md`` corrects them, each a switch on
+the model, named after the correction it undoes (``docs/reproduction.md``):
+
+- `"paper-sign"`: the mesh deflection of the paper's Eqs. (12)/(29),
+  $\\lambda = (X_1 - X_2)s - (Y_1 - Y_2)c + X$, with the forces of its Eq. (26)
+  unchanged (``MODEL.md`` deviation 1: this pair injects or removes energy).
+- `"paper-damping"`: the mesh damping of the paper's Eqs. (14) and (16),
+  $P = K(\\tau)\\,[f(\\lambda) + \\xi f'(\\lambda)\\dot\\lambda]$: a damping proportional to the
+  time-varying stiffness (Eq. 14's $c(t) \\propto k(t)$, scaled so that its mean is the
+  constant `xi` of Eq. 36), acting on $\\dot f(\\lambda) = f'(\\lambda)\\dot\\lambda$ (Eq. 16), so
+  that it vanishes while the teeth are apart (``MODEL.md`` deviation 2).
+- `"paper-harmonics"`: the stiffness of the paper's Eq. (23), 8 harmonics of the
+  parabolic mesh stiffness (Eqs. 17-22) at the paper's contact ratio
+  ([`PAPER_CONTACT_RATIO`][]): $K = 1 + K_1 \\sum_{i=1}^{8} a_i \\cos(i\\omega\\tau + \\phi_i)$
+  with $a_1 = 1$, $\\phi_1 = 0$, that is $k_i / k_0 = K_1 a_i$ (`K1` keeps its meaning, the
+  first harmonic's amplitude over the mean; the others keep the parabolic stiffness's
+  ratios to it). The parameters' own `harmonics` and `harmonic_phases` are not used.
+
+A model is a reduction ([`MODELS`][]) with any of these: `"full+paper-sign"`,
+`"torsional+paper-damping"`, or `"paper"` for the full model with all three (see
+[`PaperVariant`][] for the typed form)."""
+
+PAPER_CONTACT_RATIO = 1.672
+"""The contact ratio of the paper's gear pair (its Table 1 data, the parabolic model):
+the 8 harmonics of `"paper-harmonics"` are this ratio's."""
+
+
+class PaperVariant(eqx.Module):
+    """The paper's equations as printed, each switch undoing one of ``MODEL.md``'s
+    corrections (see [`PAPER_VARIANTS`][]): the typed form of a `model` string.
+
+    `PaperVariant()` is all three (`model="paper"`); `PaperVariant(sign=True, damping=False,
+    harmonics=False)` the sign alone (`"full+paper-sign"`). Pass it (or its `model`) as
+    the `model` of any entry point: `gearjax.sweep(..., model=PaperVariant(damping=False))`.
+
+    **Fields:** `sign`, `damping`, `harmonics` (bools, default all True); `reduction`,
+    the model they apply to (default `"full"`).
+    """
+
+    sign: bool = eqx.field(static=True, default=True)
+    damping: bool = eqx.field(static=True, default=True)
+    harmonics: bool = eqx.field(static=True, default=True)
+    reduction: str = eqx.field(static=True, default="full")
+
+    @property
+    def model(self) -> str:
+        """The canonical model string."""
+        on = [v for v, flag in zip(PAPER_VARIANTS, (self.sign, self.damping, self.harmonics)) if flag]
+        return _canonical(self.reduction, on)
+
+    @classmethod
+    def of(cls, model) -> PaperVariant:
+        """The switches of a model string."""
+        base, on = parse_model(model)
+        return cls(*(v in on for v in PAPER_VARIANTS), reduction=base)
+
+
+def _canonical(base: str, on) -> str:
+    on = [v for v in PAPER_VARIANTS if v in set(on)]
+    if base == "full" and len(on) == len(PAPER_VARIANTS):
+        return "paper"
+    return "+".join([base, *on])
+
+
+def parse_model(model) -> tuple[str, frozenset[str]]:
+    """`(reduction, variants)` of a model: a string (`"full"`, `"torsional+paper-sign"`,
+    `"paper"`, `"paper-damping"` for `"full+paper-damping"`) or a [`PaperVariant`][].
+    Raises a one-line `ValueError` naming what it does not know."""
+    if isinstance(model, PaperVariant):
+        model = model.model
+    if not isinstance(model, str) or not model:
+        raise ValueError(f"model must be a string such as 'full' or 'paper', or a PaperVariant, got {model!r}")
+    base, on = "full", set()
+    for k, part in enumerate(model.split("+")):
+        if part == "paper":
+            on.update(PAPER_VARIANTS)
+        elif part in PAPER_VARIANTS:
+            on.add(part)
+        elif part in MODELS and k == 0:
+            base = part
+        else:
+            known = ", ".join(map(repr, (*MODELS, "paper", *PAPER_VARIANTS)))
+            raise ValueError(f"unknown model {model!r}: {part!r} is not one of {known} "
+                             "(a reduction first, then variants joined by '+')")  # fmt: skip
+    return base, frozenset(on)
+
+
+def check_model(model) -> str:
+    """The canonical string of `model` (a reduction of [`MODELS`][], optionally with
+    [`PAPER_VARIANTS`][], or a [`PaperVariant`][]); a one-line `ValueError` otherwise."""
+    return _canonical(*parse_model(model))
+
+
+def model_reduction(model) -> str:
+    """The reduction of `model` (its [`MODELS`][] entry), variants aside."""
+    return parse_model(model)[0]
 
 
 def held_dofs(model: str) -> tuple[int, ...]:
     """The positions that `model` holds at zero (their velocities are held too)."""
-    moving = MODELS[check_model(model)]
+    moving = MODELS[model_reduction(model)]
     return tuple(i for i in range(N_DOF) if i not in moving)
 
 
@@ -472,13 +565,14 @@ def _waveform(sin_t, cos_t, params: GearParams, wave=None):
     return w
 
 
-def mesh_force(tau, y, params: GearParams):
-    """Mesh deflection $\\lambda$, its rate and the mesh force $P$ (``MODEL.md``).
+def mesh_force(tau, y, params: GearParams, model: str = "full"):
+    """Mesh deflection $\\lambda$, its rate and the mesh force $P$ (``MODEL.md``; a
+    `model` with [`PAPER_VARIANTS`][] gives the paper's printed forms).
 
     **Returns:** `(lam, dlam, P, s, c)`, with `s, c` the sine and cosine of the LOA angle.
     """
     theta = params.omega * tau
-    return _mesh_force(y, params, jnp.sin(theta), jnp.cos(theta))
+    return _mesh_force(y, params, jnp.sin(theta), jnp.cos(theta), model=model)
 
 
 def mesh_deflection(y: Float[ArrayLike, "*batch 34"], params: GearParams) -> Float[Array, "*batch"]:
@@ -492,13 +586,43 @@ def mesh_deflection(y: Float[ArrayLike, "*batch 34"], params: GearParams) -> Flo
     return (q[1] - q[9]) * s + (q[2] - q[10]) * c + q[0]
 
 
-def _mesh_force(y, params: GearParams, sin_t, cos_t, wave=None):
+def backlash_slope(lam, B, eps):
+    """$f'(\\lambda)$, the slope of the (smoothed) backlash function: 1 in contact, 0
+    with the teeth apart (the `"paper-damping"` variant's $\\dot f = f'\\dot\\lambda$)."""
+
+    def step(u):  # d/du max0_e(u) = (1 + u / abs_e(u)) / 2, with 0 / 0 read as 1/2
+        r = _abs_e(u, eps)
+        return 0.5 * (1.0 + jnp.where(r > 0, u / jnp.where(r > 0, r, 1.0), 0.0))
+
+    return step(lam - B) + 1.0 - step(lam + B)
+
+
+@functools.cache
+def _paper_wave(dtype):
+    from ._design import mesh_stiffness_harmonics
+
+    _, a, ph = mesh_stiffness_harmonics(PAPER_CONTACT_RATIO, 8)
+    return np.asarray(a * np.cos(ph), dtype), np.asarray(a * np.sin(ph), dtype)
+
+
+def _mesh_force(y, params: GearParams, sin_t, cos_t, wave=None, model: str = "full"):
+    base, on = parse_model(model)
     q, v = y[:N_DOF], y[N_DOF:]
     s, c = loa_angle(q, params)
-    lam = (q[1] - q[9]) * s + (q[2] - q[10]) * c + q[0]
-    dlam = (v[1] - v[9]) * s + (v[2] - v[10]) * c + v[0]
-    K = 1.0 + params.K1 * _waveform(sin_t, cos_t, params, wave)
-    P = K * backlash(lam, params.B, params.eps) + params.xi * dlam
+    # MODEL.md deviation 1: + (Y1 - Y2) c; the paper's Eq. (12) has - (Y1 - Y2) c
+    cy = -c if "paper-sign" in on else c
+    lam = (q[1] - q[9]) * s + (q[2] - q[10]) * cy + q[0]
+    dlam = (v[1] - v[9]) * s + (v[2] - v[10]) * cy + v[0]
+    if "paper-harmonics" in on:
+        wc, ws = _paper_wave(jnp.result_type(sin_t).name)
+        w = _waveform(sin_t, cos_t, None, (jnp.asarray(wc), jnp.asarray(ws)))
+    else:
+        w = _waveform(sin_t, cos_t, params, wave)
+    K = 1.0 + params.K1 * w
+    if "paper-damping" in on:  # Eqs. (14) and (16): c(t) = xi K(tau) on d f(lam) / dt
+        P = K * (backlash(lam, params.B, params.eps) + params.xi * backlash_slope(lam, params.B, params.eps) * dlam)
+    else:
+        P = K * backlash(lam, params.B, params.eps) + params.xi * dlam
     return lam, dlam, P, s, c
 
 
@@ -524,7 +648,9 @@ def vector_field(
     - `params`: one parameter point (scalar leaves).
     - `model`: `"full"` (default), `"bending-torsion"` or `"torsional"` (see
       `gearjax.MODELS`): a reduction holds DOFs at zero. Their entries of `y` are read
-      as zero and their derivatives are zero, so the state keeps its 34 entries.
+      as zero and their derivatives are zero, so the state keeps its 34 entries. A
+      model may add the paper's printed equations where ``MODEL.md`` corrects them
+      ([`PAPER_VARIANTS`][]: `"paper"`, `"full+paper-sign"`, ..., or a [`PaperVariant`][]).
 
     **Returns:** the 34 derivatives: velocities, then accelerations.
     """
@@ -542,7 +668,7 @@ def phase_vector_field(y, p: GearParams, sin_t, cos_t, wave=None, model: str = "
     held = held_dofs(model)
     y = hold_state(y, model)
     q, v = y[:N_DOF], y[N_DOF:]
-    _, _, P, s, c = _mesh_force(y, p, sin_t, cos_t, wave)
+    _, _, P, s, c = _mesh_force(y, p, sin_t, cos_t, wave, model)
     xi = p.xi
 
     # Torsion, paper Eq. (36).

@@ -77,10 +77,10 @@ def _powers(c, s):
     return out
 
 
-def observe(y, sin_t, cos_t, acc, p, wave=None):
+def observe(y, sin_t, cos_t, acc, p, wave=None, model: str = "full"):
     """The accumulators `acc` (rows first, `(N_ROWS, ...)`) after a step that ended in
-    the state `y` (`(34, ...)`) at mesh phase `(sin_t, cos_t)`."""
-    lam, _, P, _, _ = _model._mesh_force(y, p, sin_t, cos_t, wave)
+    the state `y` (`(34, ...)`) at mesh phase `(sin_t, cos_t)`, of `model`'s mesh force."""
+    lam, _, P, _, _ = _model._mesh_force(y, p, sin_t, cos_t, wave, model)
     a = [acc[i] for i in range(N_ROWS)]
     seen = a[COUNT] >= 2.0
     l2, l1, p2, p1 = a[LAM_2], a[LAM_1], a[P_2], a[P_1]
@@ -117,10 +117,10 @@ def observe(y, sin_t, cos_t, acc, p, wave=None):
     return jnp.stack(rows)
 
 
-def observe_start(y, sin_t, cos_t, p, h, wave=None):
+def observe_start(y, sin_t, cos_t, p, h, wave=None, model: str = "full"):
     """The accumulators at the start of the recording, from the state `y` (`(34, ...)`)
     there at phase `(sin_t, cos_t)`; `h` the lanes' steps."""
-    lam, _, P, _, _ = _model._mesh_force(y, p, sin_t, cos_t, wave)
+    lam, _, P, _, _ = _model._mesh_force(y, p, sin_t, cos_t, wave, model)
     zero = jnp.zeros_like(lam)
     one = jnp.ones_like(lam)
     angle = p.omega * h / 12.0

@@ -55,7 +55,7 @@ def fused_batch(p: GearParams, lanes: int, settings, tau0) -> FusedBatch:
     n, nmax, h, t0 = step_plan(p, settings, tau0)
     c0, s0, ch, sh = phase_state(p, t0, h)
     args = (p, waveform_coefficients(p), ch, sh, h)
-    layout = _kernel.Layout.of(args)
+    layout = _kernel.Layout.of(args, settings.model)
     consts = layout.constants(args, n)
     phase = _kernel.pack(jnp.stack([c0, s0]))
     return FusedBatch(lanes, padded, p, n, nmax, h, consts, layout, c0, s0, phase)

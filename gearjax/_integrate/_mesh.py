@@ -139,7 +139,8 @@ SWEEP_DATASETS = ("contact_regime", "dynamic_factor", "separated_fraction", "bac
                   "mesh_force_max", "mesh_force_rms", "dte_rms", "dte_pp", "orders")  # fmt: skip
 
 
-def orbit_measures_of_samples(ys, ts, params: GearParams, samples_per_period: int, n_periods: int):
+def orbit_measures_of_samples(ys, ts, params: GearParams, samples_per_period: int, n_periods: int,
+                              model: str = "full"):
     """[`MeshMeasures`][] of a dense trajectory (`ys` `(samples, 34)` at times `ts`, the
     last `n_periods` whole periods of `samples_per_period` samples): the same
     accumulators as a run's, updated at every sample instead of every step."""
@@ -151,14 +152,14 @@ def orbit_measures_of_samples(ys, ts, params: GearParams, samples_per_period: in
     theta = p.omega * ts
     sin, cos = jnp.sin(theta), jnp.cos(theta)
     dt = (ts[-1] - ts[0]) / k
-    acc = _observe.observe_start(ys[0], sin[0], cos[0], p, dt)
+    acc = _observe.observe_start(ys[0], sin[0], cos[0], p, dt, model=model)
 
     def period(acc, j):
         acc = _observe.set_period(acc, j, n_periods)
         idx = j * samples_per_period + 1 + jnp.arange(samples_per_period)
 
         def sample(acc, i):
-            return _observe.observe(ys[i], sin[i], cos[i], acc, p), None
+            return _observe.observe(ys[i], sin[i], cos[i], acc, p, model=model), None
 
         return jax.lax.scan(sample, acc, idx)[0], None
 

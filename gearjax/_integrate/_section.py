@@ -104,7 +104,7 @@ def _record_observed(p, carry, n, nmax, h, t0, n_record, settings, comps):
         def body(i, c):
             y, cc, ss, acc = c
             y1, c1, s1 = gear_rk4_step(p, wave, y, h, cc, ss, ch, sh, settings.model, False)
-            acc1 = _observe.observe(y1, s1, c1, acc, p, wave)
+            acc1 = _observe.observe(y1, s1, c1, acc, p, wave, settings.model)
             active = i < n
             return (jnp.where(active, y1, y), jnp.where(active, c1, cc), jnp.where(active, s1, ss),
                     jnp.where(active, acc1, acc))  # fmt: skip
@@ -116,7 +116,7 @@ def _record_observed(p, carry, n, nmax, h, t0, n_record, settings, comps):
         return (y, status, acc), (y if comps is None else y[comps])
 
     y, status = carry
-    acc = _observe.observe_start(y, s0, c0, p, h, wave)
+    acc = _observe.observe_start(y, s0, c0, p, h, wave, settings.model)
     (y_end, status, acc), samples = jax.lax.scan(record, (y, status, acc), jnp.arange(n_record))
     return jnp.moveaxis(samples, -1, 0), y_end.T, status, acc.T
 
@@ -146,7 +146,7 @@ def _poincare_batch_fused(params, y0, n_transient, n_record, settings, component
     acc = None
     if observe:
         y, status = carry
-        start = _observe.observe_start(_kernel.unpack(y)[:N_STATE], b.s0, b.c0, b.p, b.h)
+        start = _observe.observe_start(_kernel.unpack(y)[:N_STATE], b.s0, b.c0, b.p, b.h, model=settings.model)
         base = _kernel.N_ROWS_STATE
         ow = _observe.WEIGHT
 

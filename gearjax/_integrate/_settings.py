@@ -15,7 +15,7 @@ import numpy as np
 from jaxtyping import Array, ArrayLike, Int
 
 from .. import _kernel
-from .._model import N_STATE, GearParams, check_model, waveform_coefficients
+from .._model import N_STATE, GearParams, check_model, model_reduction, waveform_coefficients
 
 
 class SolverSettings(eqx.Module):
@@ -92,15 +92,14 @@ class SolverSettings(eqx.Module):
         self.divergence = divergence
         self.dtype = dtype
         self.kernel = kernel
-        self.model = model
+        self.model = check_model(model)  # canonical: "full", "torsional+paper-sign", "paper", ...
 
     def __check_init__(self):
         check_model(self.model)
-        # The fused kernel is written by hand from the full model; the kernel generated
-        # from phase_vector_field's jaxpr will carry the reductions' mask. Until then a
-        # reduction steps batches with the JAX step (GearRK4).
-        if self.kernel == "fused" and self.model != "full":
-            raise ValueError(f"kernel='fused' implements model='full' only, got model={self.model!r}; "
+        # The kernel is generated from the full model's step (with the paper's variants,
+        # which it follows); a reduction steps batches with the JAX step (GearRK4).
+        if self.kernel == "fused" and model_reduction(self.model) != "full":
+            raise ValueError(f"kernel='fused' implements the full model only, got model={self.model!r}; "
                              "use kernel='auto' or 'jax'")
         if self.kernel not in ("auto", "fused", "jax"):
             raise ValueError(f"kernel must be 'auto', 'fused' or 'jax', got {self.kernel!r}")
@@ -165,21 +164,22 @@ def _with_waveform(p):
     return p, waveform_coefficients(p)
 
 
-def kernel_layout(params: GearParams, dtype) -> _kernel.Layout:
+def kernel_layout(params: GearParams, dtype, model: str = "full") -> _kernel.Layout:
     """The packed constants' layout for a batch of `params` (it depends on the shapes of
-    the leaves beyond the batch axes only, and is worked out once per shape)."""
+    the leaves beyond the batch axes only, and is worked out once per shape) and the
+    model the kernel steps."""
     p = params.broadcast(params.batch_shape)
     nb = len(p.batch_shape)
     leaves, tree = jax.tree.flatten(p)
-    return _layout_of(tree, tuple(np.shape(a)[nb:] for a in leaves), jnp.dtype(dtype))
+    return _layout_of(tree, tuple(np.shape(a)[nb:] for a in leaves), jnp.dtype(dtype), check_model(model))
 
 
 @functools.lru_cache(maxsize=64)
-def _layout_of(tree, shapes, dtype) -> _kernel.Layout:
+def _layout_of(tree, shapes, dtype, model) -> _kernel.Layout:
     one = jax.tree.unflatten(tree, [np.zeros((1,) + s, dtype) for s in shapes])
     out = jax.eval_shape(_with_waveform, one)
     leaves = jax.tree.map(lambda a: np.zeros(a.shape, dtype), out)
-    return _kernel.layout_for(*leaves, dtype)
+    return _kernel.layout_for(*leaves, dtype, model)
 
 
 def resolve_kernel(settings: SolverSettings, params: GearParams | None = None, dtype=None, *, m: int = 0,
@@ -199,7 +199,7 @@ def resolve_kernel(settings: SolverSettings, params: GearParams | None = None, d
     (once per process and model). When that check fails, a `RuntimeWarning` says why
     and the answer is `"jax"`. `kernel="fused"` on another backend raises `ValueError`.
     """
-    if settings.kernel == "jax" or settings.model != "full":
+    if settings.kernel == "jax" or model_reduction(settings.model) != "full":
         # The generated kernel is the full model's step; reductions take the JAX step.
         return "jax"
     backend = jax.default_backend()
@@ -215,7 +215,7 @@ def resolve_kernel(settings: SolverSettings, params: GearParams | None = None, d
         # lanes idle, and its first compilation (numba, once per machine) takes a minute.
         return "jax"
     dtype = jnp.dtype(settings.dtype if dtype is None else dtype)
-    layout = kernel_layout(GearParams() if params is None else params, dtype)
+    layout = kernel_layout(GearParams() if params is None else params, dtype, settings.model)
     spec = _kernel.Spec(layout, TANGENT_GROUP if m else 0, observe=observe)
     return "fused" if _kernel.usable(spec) else "jax"
 

@@ -72,7 +72,8 @@ class Orbit(eqx.Module):
         if not 1 <= n <= total:
             raise ValueError(f"n_periods must be between 1 and the orbit's {total} periods, got {n_periods!r}")
         if self.settings.method != "rk4":
-            return orbit_measures_of_samples(self.ys, self.ts, self.params, self.samples_per_period, n)
+            return orbit_measures_of_samples(self.ys, self.ts, self.params, self.samples_per_period, n,
+                                             self.settings.model)
         from ._section import poincare_batch
 
         start = len(self.ts) - 1 - n * self.samples_per_period

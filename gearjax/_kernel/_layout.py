@@ -20,7 +20,7 @@ W = int(os.environ.get("GEARJAX_KERNEL_WIDTH", "16"))
 N_ROWS_STATE = N_STATE + 2
 
 
-def model_step(y, args):
+def model_step(y, args, model: str = "full"):
     """One RK4 step of the gear model, phase included: `y` is `(36, ...)` (the state,
     then $\\cos\\theta$, $\\sin\\theta$), `args = (params, wave, ch, sh, h)` with leaves of
     the trailing shape. The one-lane case (`y` of shape `(36,)`) is what the kernel is
@@ -28,18 +28,18 @@ def model_step(y, args):
     p, wave, ch, sh, h = args
 
     def f(y, s, c):
-        return _model.phase_vector_field(y, p, s, c, wave)
+        return _model.phase_vector_field(y, p, s, c, wave, model)
 
     y1, c1, s1 = _rk4.phase_step(f, y[:N_STATE], h, y[N_STATE], y[N_STATE + 1], ch, sh)
     return jnp.concatenate([y1, jnp.stack([c1, s1])])
 
 
-def observed_model_step(y, args):
+def observed_model_step(y, args, model: str = "full"):
     """[`model_step`][], then `gearjax._observe.observe` of the new state on the rows
     after the 36 (the accumulators): `y` is `(36 + _observe.N_ROWS, ...)`."""
     p, wave, _, _, _ = args
-    y1 = model_step(y[:N_ROWS_STATE], args)
-    acc = _observe.observe(y1[:N_STATE], y1[N_STATE + 1], y1[N_STATE], y[N_ROWS_STATE:], p, wave)
+    y1 = model_step(y[:N_ROWS_STATE], args, model)
+    acc = _observe.observe(y1[:N_STATE], y1[N_STATE + 1], y1[N_STATE], y[N_ROWS_STATE:], p, wave, model)
     return jnp.concatenate([y1, acc])
 
 
@@ -52,20 +52,23 @@ class Layout:
     - `treedef`: the pytree structure of `(params, wave, ch, sh, h)`.
     - `shapes`: each leaf's per-lane shape, in `jax.tree.flatten` order.
     - `dtype`: the dtype of the state and of every leaf.
+    - `model`: the model the kernel steps (`"full"`, or the full model with the
+      paper's printed equations, `gearjax.PAPER_VARIANTS`).
     """
 
     treedef: Any
     shapes: tuple[tuple[int, ...], ...]
     dtype: str
+    model: str = "full"
 
     @staticmethod
-    def of(args) -> Layout:
+    def of(args, model: str = "full") -> Layout:
         """The layout of a batch of step arguments (leaves with a leading lane axis)."""
         leaves, treedef = jax.tree.flatten(args)
         dtypes = {jnp.dtype(leaf.dtype).name for leaf in leaves}
         if len(dtypes) != 1:
             raise ValueError(f"the step's arguments must share one dtype, got {sorted(dtypes)}")
-        return Layout(treedef, tuple(tuple(leaf.shape[1:]) for leaf in leaves), dtypes.pop())
+        return Layout(treedef, tuple(tuple(leaf.shape[1:]) for leaf in leaves), dtypes.pop(), model)
 
     @property
     def offsets(self) -> tuple[int, ...]:
@@ -98,12 +101,12 @@ class Layout:
         return jax.tree.unflatten(self.treedef, leaves), C[-1]
 
 
-def layout_for(params, wave, dtype) -> Layout:
+def layout_for(params, wave, dtype, model: str = "full") -> Layout:
     """The layout of the fused step for a batch of `params` (`(lanes,)` leaves)."""
     dt = jnp.dtype(dtype)
     z = np.zeros((1,), dt)
     one = jax.tree.map(lambda a: np.zeros((1,) + np.shape(a)[1:], dt), (params, wave))
-    return Layout.of((*one, z, z, z))
+    return Layout.of((*one, z, z, z), model)
 
 
 def pack(rows):

@@ -14,7 +14,7 @@ def reference_step(y, consts, it, layout: Layout):
     """[`fused_step`][] in JAX (the batched [`model_step`][]): the first-use check."""
     Y, C = unpack(y), unpack(consts)
     args, n = layout.arguments(C)
-    new = model_step(Y, args)
+    new = model_step(Y, args, layout.model)
     return pack(jnp.where(jnp.asarray(it, n.dtype) < n, new, Y))
 
 
@@ -33,5 +33,5 @@ def reference_observed_step(y, consts, it, layout: Layout):
     """[`observed_steps`][]'s step in JAX (the batched [`observed_model_step`][])."""
     Y, C = unpack(y), unpack(consts)
     args, n = layout.arguments(C)
-    new = observed_model_step(Y, args)
+    new = observed_model_step(Y, args, layout.model)
     return pack(jnp.where(jnp.asarray(it, n.dtype) < n, new, Y))

@@ -84,12 +84,13 @@ def traced(spec: Spec):
     if spec.observe:
         if spec.m or spec.const_tangents:
             raise ValueError("the observing kernel has no tangents")
-        return jax.make_jaxpr(lambda y, leaves: observed_model_step(y, jax.tree.unflatten(lay.treedef, leaves)))(
-            y, leaves
-        )
+        def observed(y, leaves):
+            return observed_model_step(y, jax.tree.unflatten(lay.treedef, leaves), lay.model)
+
+        return jax.make_jaxpr(observed)(y, leaves)
 
     def primal(y, leaves):
-        return model_step(y, jax.tree.unflatten(lay.treedef, leaves))
+        return model_step(y, jax.tree.unflatten(lay.treedef, leaves), lay.model)
 
     if spec.m == 0:
         return jax.make_jaxpr(primal)(y, leaves)

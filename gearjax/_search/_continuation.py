@@ -87,7 +87,7 @@ def _measures(p, name, values, states, period, n, model):
         q = _unchecked({**p.to_dict(), name: value})
         wave = waveform_coefficients(q)
         _, (ys, sin_t, cos_t) = period_steps(q, y, 0.0, step_size(q, n), period * n, period * n, model, dense=True)
-        lam, _, force, _, _ = jax.vmap(lambda y, s, c: _mesh_force(y, q, s, c, wave))(ys, sin_t, cos_t)
+        lam, _, force, _, _ = jax.vmap(lambda y, s, c: _mesh_force(y, q, s, c, wave, model))(ys, sin_t, cos_t)
         sep = jnp.any(jnp.abs(lam) < q.B)
         back = jnp.any(lam <= -q.B)
         regime = jnp.where(back, 2, jnp.where(sep, 1, 0))
