@@ -9,6 +9,7 @@ samples of (X, X'), and compares with the preset's `stated` regimes. Writes
 
     python -m benchmarks.reproduction              # about 14 minutes on 2 cores
     python -m benchmarks.reproduction --points 100 --quick
+    python -m benchmarks.reproduction --model paper-sign   # under the paper's printed sign (PAPER_VARIANTS)
 
 The classes are the analysis's (`gearjax.analyse_points`: Poincare samples, Floquet
 multipliers and the largest Lyapunov exponent, ``docs/analysis.md``): `period-k`
@@ -65,7 +66,7 @@ def classify_grid(pr, res, shape):
     flat = s.reshape(-1, n_record, 2)
     ok = np.all(np.isfinite(flat.reshape(len(flat), -1)), axis=1)
     scale = np.maximum(np.ptp(flat[ok].reshape(-1, 2), axis=0), 1e-12) if ok.any() else np.ones(2)
-    labels, _ = classify(gearjax._sweep._chunks.batch_params(pr.params, res.values), res, scale, pr.model)
+    labels, _ = classify(gearjax._sweep._chunks.batch_params(pr.params, res.values), res, scale, model_of(pr))
     return s, np.array(labels, dtype=object).reshape(shape)
 
 
@@ -107,6 +108,13 @@ def diagram_statement(r, values, s, classes, bearings, other):
 
 
 CALIBRATION = None  # set by --calibration
+VARIANT = None  # set by --model: the paper's printed equations (gearjax.PAPER_VARIANTS)
+
+
+def model_of(pr) -> str:
+    """The preset's model, with `--model`'s variants added."""
+    base = pr.model or "full"
+    return base if VARIANT is None else gearjax._model.check_model(f"{base}+{VARIANT}")
 
 
 def run_bifurcation(name, n_points, quick, done=None):
@@ -115,7 +123,7 @@ def run_bifurcation(name, n_points, quick, done=None):
     t = time.perf_counter()
     comps = ["X", "dX"] + [q for q in pr.quantities if q not in ("X", "lam")]
     res = gearjax.sweep(pr.params, pr.vary, n_transient=nt, n_record=nr, components=comps, progress=False,
-                        model=pr.model)
+                        model=model_of(pr))
     elapsed = time.perf_counter() - t
     (vname, values), = pr.vary.items()
     bearings = [np.asarray(res.poincare)[..., k] for k in range(2, len(comps))]
@@ -123,9 +131,9 @@ def run_bifurcation(name, n_points, quick, done=None):
     ok = np.all(np.isfinite(s.reshape(len(s), -1)), axis=1)
     scale = np.maximum(np.ptp(s[ok].reshape(-1, 2), axis=0), 1e-12) if ok.any() else np.ones(2)
     batch = gearjax._sweep._chunks.batch_params(pr.params, pr.vary)
-    classes, an = classify(batch, res, scale, pr.model)
+    classes, an = classify(batch, res, scale, model_of(pr))
     t_an = time.perf_counter() - t - elapsed
-    settings = gearjax.SolverSettings(model=pr.model or "full")
+    settings = gearjax.SolverSettings(model=model_of(pr))
     ranges = gearjax.stable_ranges(pr.params, vname, values, an["motion"], an["motion_period"], an["max_multiplier"],
                                    np.asarray(res.final_state), settings=settings,
                                    n_devices=len(jax.devices()))  # fmt: skip
@@ -170,14 +178,19 @@ def run_orbits(n_transient, quick):
         varied = presets[0].varied
         values = np.array([pr.value for pr in presets])
         res = gearjax.sweep(base, {varied: values}, mode="paired", n_transient=n_transient, n_record=nr,
-                            components=["X", "dX"], progress=False, model=presets[0].model)
+                            components=["X", "dX"], progress=False, model=model_of(presets[0]))
         batch = gearjax._sweep._chunks.batch_params(base, {varied: values})
-        scales = []
+        scales, x_ranges = [], []
         for k, pr in enumerate(presets):
-            orbit = gearjax.simulate(pr.params, n_periods=4, y0=np.asarray(res.final_state[k]),
-                                     samples_per_period=64, model=pr.model)
+            y_end = np.asarray(res.final_state[k])
+            if not np.all(np.isfinite(y_end)):  # a diverged point: no orbit to draw
+                scales.append(np.ones(2))
+                x_ranges.append([float("nan"), float("nan")])
+                continue
+            orbit = gearjax.simulate(pr.params, n_periods=4, y0=y_end, samples_per_period=64, model=model_of(pr))
             scales.append(np.maximum(np.ptp(np.asarray(orbit.ys)[:, [0, 17]], axis=0), 1e-12))
-        labels, _ = classify(batch, res, np.max(scales, axis=0), presets[0].model)
+            x_ranges.append([float(np.min(orbit.ys[:, 0])), float(np.max(orbit.ys[:, 0]))])
+        labels, _ = classify(batch, res, np.max(scales, axis=0), model_of(presets[0]))
         for k, pr in enumerate(presets):
             s = np.asarray(res.poincare[k : k + 1])
             scale = scales[k]
@@ -186,7 +199,7 @@ def run_orbits(n_transient, quick):
             out[pr.name] = dict(figure=pr.figure, varied=pr.varied, value=pr.value, stated=stated, found=found,
                                 agree=agrees(stated, found) if stated else None,
                                 distinct=int(gearjax.distinct_points(s, scale=scale)[0]),
-                                x_range=[float(np.min(orbit.ys[:, 0])), float(np.max(orbit.ys[:, 0]))])
+                                x_range=x_ranges[k])
     return out, time.perf_counter() - t
 
 
@@ -247,16 +260,22 @@ def main(argv=None):
     ap.add_argument("--quick", action="store_true", help="short transients (a smoke run, not for the doc)")
     ap.add_argument("--calibration", metavar="F,W,R",
                     help="run the presets under gearjax.Calibration(speed_factor=F, omega=W, te_ratio=R)")
+    ap.add_argument("--model", help="add the paper's printed equations to every preset's model: 'paper' (all), "
+                    "or one of gearjax.PAPER_VARIANTS ('paper-sign', 'paper-damping', 'paper-harmonics'), or several "
+                    "joined by '+'")
     ap.add_argument("-o", "--output", help="JSON output (default results/reproduction_literal.json, or "
                     "reproduction_calibrated.json with --calibration)")
     args = ap.parse_args(argv)
-    global CALIBRATION
+    global CALIBRATION, VARIANT
+    if args.model:
+        VARIANT = args.model
+        gearjax._model.check_model(f"full+{VARIANT}")
     if args.calibration:
         f, w, r = (float(v) for v in args.calibration.split(","))
         CALIBRATION = gearjax.Calibration(speed_factor=f, omega=w, te_ratio=r)
     if args.output is None:
-        args.output = str(RESULTS / ("reproduction_calibrated.json" if args.calibration else
-                                     "reproduction_literal.json"))
+        stem = "reproduction_calibrated" if args.calibration else "reproduction_literal"
+        args.output = str(RESULTS / (stem + (f"_{VARIANT}" if VARIANT else "") + ".json"))
     report = {"bifurcation": {}, "orbit": {}}
     for name in BIFURCATION_PRESETS:
         r = run_bifurcation(name, args.points, args.quick, report["bifurcation"])

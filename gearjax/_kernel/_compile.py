@@ -123,6 +123,37 @@ def _compile(src: str, tag: str):
 _SOURCES: dict[tuple[Spec, str], str] = {}
 
 
+@functools.cache
+def _generator_version() -> str:
+    """What a kernel's source depends on besides its jaxpr: the generator's own code."""
+    from . import _emit, _ffi, _lanecode, _layout, _source
+
+    h = hashlib.sha1()
+    for m in (_emit, _ffi, _lanecode, _layout, _source):
+        h.update(Path(m.__file__).read_bytes())
+    h.update(os.environ.get("GEARJAX_KERNEL_LANECODE", "1").encode())
+    return h.hexdigest()
+
+
+def _stored_source(spec: Spec, text: str) -> str:
+    """The generated source of `spec`, whose traced step prints as `text`: read from the
+    kernel folder where an earlier process wrote it (generating it takes about a second:
+    the emitter's walk of the jaxpr and the lane code's check), else generated and kept."""
+    digest = hashlib.sha1(f"{_generator_version()}\n{spec!r}\n{text}".encode()).hexdigest()[:24]
+    path = _kernel_dir() / "sources" / f"{digest}.py.txt"
+    try:
+        return path.read_text()
+    except OSError:
+        pass
+    src = _outside_traces(module_source, spec)
+    with contextlib.suppress(OSError):  # a folder we cannot write: generate it again next time
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_suffix(f".{os.getpid()}.tmp")
+        tmp.write_text(src)
+        os.replace(tmp, path)
+    return src
+
+
 def load(spec: Spec):
     """The registered kernel of `spec`: `(target name, module)`. Raises
     [`KernelUnavailable`][] when the header does not match the FFI mirrors or the
@@ -136,7 +167,7 @@ def load(spec: Spec):
     key = (spec, traced_text(spec))
     if key not in _SOURCES:
         try:
-            _SOURCES[key] = _outside_traces(module_source, spec)
+            _SOURCES[key] = _stored_source(spec, key[1])
         except Unsupported as e:
             raise KernelUnavailable(f"the model step cannot be generated as a kernel: {e}") from e
     return _outside_traces(_compile, _SOURCES[key], f"{spec.tag}_{spec.layout.dtype}")

@@ -26,6 +26,16 @@ def _int_at_least(lo: int):
 
 positive_int = _int_at_least(1)
 positive_int.__name__ = "positive_int"
+
+
+def model_name(text: str) -> str:
+    """`--model`: a model string, made canonical (`gearjax._model.check_model`)."""
+    from .._model import check_model
+
+    try:
+        return check_model(text)
+    except ValueError as e:
+        raise argparse.ArgumentTypeError(str(e)) from None
 nonnegative_int = _int_at_least(0)
 nonnegative_int.__name__ = "nonnegative_int"
 
@@ -122,8 +132,11 @@ def add_physics_args(p: argparse.ArgumentParser) -> None:
     g.add_argument("--harmonics", type=positive_int, metavar="N",
                    help="mesh stiffness waveform: the first N harmonics of the parabolic stiffness (paper Eq. 23; "
                         "8 is the paper's series; default: the single cosine of MODEL.md)")
-    g.add_argument("--model", choices=("full", "bending-torsion", "torsional"),
-                   help="the 18-DOF model (full, default) or a reduction the paper compares with")
+    g.add_argument("--model", type=model_name, metavar="MODEL",
+                   help="the 18-DOF model (full, default) or a reduction the paper compares with (bending-torsion, "
+                        "torsional), optionally with the paper's printed equations where MODEL.md corrects them: "
+                        "'paper' (all), or paper-sign, paper-damping, paper-harmonics joined by '+' (e.g. "
+                        "full+paper-damping)")
     g.add_argument("--mm", action="store_true", help="plot displacements in mm")
 
 
