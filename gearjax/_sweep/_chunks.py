@@ -16,6 +16,7 @@ from jax.sharding import Mesh, PartitionSpec
 
 from .._integrate import SolverSettings, check_state, poincare_batch, poincare_point
 from .._model import N_STATE, PARAM_NAMES, SCALAR_NAMES, GearParams, default_state
+from .._orbits._cacheable import exported
 
 MODES = ("grid", "paired", "sobol", "lhs")
 
@@ -123,7 +124,11 @@ def _chunk_function(n_transient, n_record, components, settings, n_devices, obse
     if n_devices > 1:
         mesh = Mesh(np.array(jax.devices()[:n_devices]), ("d",))
         f = jax.shard_map(f, mesh=mesh, in_specs=PartitionSpec("d"), out_specs=PartitionSpec("d"), check_vma=False)
-    return jax.jit(f)
+        return jax.jit(f)
+    # One device (a notebook, a worker): the program is exported, so that a new process
+    # calls it without tracing the chunk's integration again (gearjax._orbits._cacheable).
+    name = f"{__name__}.chunk:{n_transient}:{n_record}:{components}:{settings!r}:{observe}"
+    return exported(jax.jit(f), name)
 
 
 def chunk_indices(omega, settings: SolverSettings, chunk_size: int) -> list[np.ndarray]:
