@@ -484,3 +484,31 @@ def test_a_lane_statement_without_translation_keeps_numba_statements(monkeypatch
     monkeypatch.setattr(_model, "phase_vector_field", patched)
     src = _source.step_source(_kernel.Spec(kernel_layout(GearParams(), "float64")))
     assert "_lane(" not in src and "np.exp(" in src
+
+
+def test_prefetch_skips_compiled_kernels_and_can_be_switched_off(monkeypatch):
+    from gearjax._kernel import _compile
+
+    spec = _kernel.Spec(kernel_layout(GearParams(), "float64"))
+    _kernel.load(spec)  # compiled (or loaded) here: nothing to prefetch
+    before = dict(_compile._PREFETCHED)
+    _kernel.prefetch(spec)
+    assert _compile._PREFETCHED == before
+    monkeypatch.setenv("GEARJAX_KERNEL_PREFETCH", "0")
+    _kernel.prefetch(_kernel.Spec(kernel_layout(GearParams(), "float32")))
+    assert _compile._PREFETCHED == before
+
+
+@pytest.mark.slow
+def test_prefetch_compiles_in_another_process(monkeypatch, tmp_path):
+    """A kernel prefetched in a fresh kernel folder is compiled by a build process into
+    numba's cache, and the load that follows uses it (and waits for it)."""
+    from gearjax._kernel import _compile
+
+    monkeypatch.setenv("GEARJAX_KERNEL_DIR", str(tmp_path))
+    spec = _kernel.Spec(kernel_layout(GearParams(), "float32"))
+    _kernel.prefetch(spec)
+    (path, proc), = [(p, q) for p, q in _compile._PREFETCHED.items() if p.parent == tmp_path]
+    assert proc.wait(timeout=600) == 0 and _compile._in_numba_cache(path)
+    name, module = _kernel.load(spec)
+    assert path not in _compile._PREFETCHED and module.__file__ == str(path)

@@ -217,6 +217,10 @@ def resolve_kernel(settings: SolverSettings, params: GearParams | None = None, d
     dtype = jnp.dtype(settings.dtype if dtype is None else dtype)
     layout = kernel_layout(GearParams() if params is None else params, dtype, settings.model)
     spec = _kernel.Spec(layout, TANGENT_GROUP if m else 0, observe=observe)
+    if observe or m:
+        # The same run steps its transient with the plain step: compiled meanwhile
+        # in another process, where it is not in numba's cache yet.
+        _kernel.prefetch(_kernel.Spec(layout))
     return "fused" if _kernel.usable(spec) else "jax"
 
 

@@ -39,6 +39,7 @@ from ._check import usable as usable
 from ._compile import KernelUnavailable as KernelUnavailable
 from ._compile import available as available
 from ._compile import load as load
+from ._compile import prefetch as prefetch
 from ._layout import N_ROWS_STATE as N_ROWS_STATE
 from ._layout import Layout as Layout
 from ._layout import W as W

@@ -7,6 +7,7 @@ import functools
 import hashlib
 import importlib.util
 import os
+import subprocess
 import sys
 import tempfile
 from pathlib import Path
@@ -95,21 +96,101 @@ def _llvm_options() -> None:
             pass
 
 
+def _write_source(path: Path, src: str) -> None:
+    if not path.exists() or path.read_text() != src:
+        tmp = path.with_suffix(f".{os.getpid()}.tmp")
+        tmp.write_text(src)
+        os.replace(tmp, path)
+
+
+def _module_path(src: str, tag: str) -> Path:
+    return _kernel_dir() / f"gearjax_{tag}_{hashlib.sha1(src.encode()).hexdigest()[:16]}.py"
+
+
+def _in_numba_cache(path: Path) -> bool:
+    """Whether numba's cache holds machine code of the module at `path` (an index file
+    of its functions; numba checks it when it loads)."""
+    return any((path.parent / "__pycache__").glob(f"{path.stem}.*.nbi"))
+
+
+#: Kernels being compiled in other processes, by module path (see `prefetch`).
+_PREFETCHED: dict[Path, subprocess.Popen] = {}
+
+_BUILD = """
+import fcntl, importlib.util, sys
+import llvmlite.binding as llvm
+path, name, options = sys.argv[1], sys.argv[2], sys.argv[3:]
+for option in options:
+    try:
+        llvm.set_option("gearjax", option)
+    except Exception:
+        pass
+with open(path[:-3] + ".lock", "a") as f:
+    fcntl.flock(f, fcntl.LOCK_EX)
+    spec = importlib.util.spec_from_file_location(name, path)
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[name] = module
+    spec.loader.exec_module(module)
+"""
+
+
+def _build_env() -> dict:
+    """The environment of a build process: this one's, with this gearjax first on the
+    path (the generated module imports `gearjax._kernel._lanecode`)."""
+    env = dict(os.environ)
+    root = str(Path(__file__).resolve().parents[2])
+    env["PYTHONPATH"] = os.pathsep.join([root, *filter(None, [env.get("PYTHONPATH")])])
+    return env
+
+
+def prefetch(spec: Spec) -> None:
+    """Start compiling the kernel of `spec` in another process, where numba's cache does
+    not hold it yet, so that it compiles while this process compiles another (a sweep
+    needs the plain step and the observing step; the analysis the step and the tangent
+    step): on two cores the first run waits for the longer compilation, not their sum.
+    [`load`][] waits for that process and loads the machine code it left in numba's
+    cache. Does nothing where the kernel is compiled already, without `fcntl` (not
+    POSIX), or with `GEARJAX_KERNEL_PREFETCH=0`; a failed build only means that `load`
+    compiles the kernel itself."""
+    if os.environ.get("GEARJAX_KERNEL_PREFETCH", "1") == "0" or not available():
+        return
+    try:
+        import fcntl  # noqa: F401 - the build script locks with it
+    except ImportError:
+        return
+    try:
+        src = _stored_source(spec, traced_text(spec))
+    except Exception:  # noqa: BLE001 - not generated here: load() reports why
+        return
+    path = _module_path(src, f"{spec.tag}_{spec.layout.dtype}")
+    name = path.stem
+    if path in _PREFETCHED or name in sys.modules or _in_numba_cache(path):
+        return
+    try:
+        _write_source(path, src)
+        _PREFETCHED[path] = subprocess.Popen(
+            [sys.executable, "-c", _BUILD, str(path), name, *_LLVM_OPTIONS],
+            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, stdin=subprocess.DEVNULL, env=_build_env(),
+        )  # fmt: skip
+    except OSError:
+        return
+
+
 @functools.cache
 def _compile(src: str, tag: str):
     """Write, import (numba compiles or loads from its cache) and register one module."""
     _llvm_options()
-    digest = hashlib.sha1(src.encode()).hexdigest()[:16]
-    name = f"gearjax_{tag}_{digest}"
-    path = _kernel_dir() / f"{name}.py"
+    path = _module_path(src, tag)
+    name = path.stem
+    proc = _PREFETCHED.pop(path, None)
+    if proc is not None:  # compiled by another process (prefetch): wait, then load its cache
+        with contextlib.suppress(Exception):
+            proc.wait()
     # One process compiles a kernel at a time: the others wait for it and load numba's
     # cache of its machine code (several workers of a test run or a Dask cluster that
     # start together would otherwise each compile it, for tens of seconds each).
     with _locked(path.with_suffix(".lock")):
-        if not path.exists() or path.read_text() != src:
-            tmp = path.with_suffix(f".{os.getpid()}.tmp")
-            tmp.write_text(src)
-            os.replace(tmp, path)
+        _write_source(path, src)
         spec = importlib.util.spec_from_file_location(name, path)
         module = importlib.util.module_from_spec(spec)
         sys.modules[name] = module
