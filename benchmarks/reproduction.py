@@ -117,6 +117,9 @@ def model_of(pr) -> str:
     return base if VARIANT is None else gearjax._model.check_model(f"{base}+{VARIANT}")
 
 
+NO_RANGES = False  # set by --no-ranges
+
+
 def run_bifurcation(name, n_points, quick, done=None):
     pr = gearjax.preset(name, n_points=n_points, calibration=CALIBRATION)
     nt, nr = (60, 40) if quick else (pr.n_transient, pr.n_record)
@@ -134,9 +137,10 @@ def run_bifurcation(name, n_points, quick, done=None):
     classes, an = classify(batch, res, scale, model_of(pr))
     t_an = time.perf_counter() - t - elapsed
     settings = gearjax.SolverSettings(model=model_of(pr))
-    ranges = gearjax.stable_ranges(pr.params, vname, values, an["motion"], an["motion_period"], an["max_multiplier"],
-                                   np.asarray(res.final_state), settings=settings,
-                                   n_devices=len(jax.devices()))  # fmt: skip
+    ranges = [] if NO_RANGES else gearjax.stable_ranges(
+        pr.params, vname, values, an["motion"], an["motion_period"], an["max_multiplier"],
+        np.asarray(res.final_state), settings=settings, n_devices=len(jax.devices()),
+    )  # fmt: skip
     found_ranges = [dict(lo=r.lo, hi=r.hi, n_points=r.n_points,
                          lo_end=None if r.lo_end is None else r.lo_end.kind,
                          hi_end=None if r.hi_end is None else r.hi_end.kind) for r in ranges]  # fmt: skip
@@ -263,10 +267,13 @@ def main(argv=None):
     ap.add_argument("--model", help="add the paper's printed equations to every preset's model: 'paper' (all), "
                     "or one of gearjax.PAPER_VARIANTS ('paper-sign', 'paper-damping', 'paper-harmonics'), or several "
                     "joined by '+'")
+    ap.add_argument("--no-ranges", action="store_true",
+                    help="skip the located stable ranges (the scores do not use them; they take most of the time)")
     ap.add_argument("-o", "--output", help="JSON output (default results/reproduction_literal.json, or "
                     "reproduction_calibrated.json with --calibration)")
     args = ap.parse_args(argv)
-    global CALIBRATION, VARIANT
+    global CALIBRATION, VARIANT, NO_RANGES
+    NO_RANGES = args.no_ranges
     if args.model:
         VARIANT = args.model
         gearjax._model.check_model(f"full+{VARIANT}")

@@ -37,7 +37,7 @@ def path(points: int, presets: str, model: str) -> Path:
 
 
 def run(points: int, presets: str, model: str) -> None:
-    cmd = [sys.executable, "-m", "benchmarks.reproduction", "--points", str(points), "-o",
+    cmd = [sys.executable, "-m", "benchmarks.reproduction", "--points", str(points), "--no-ranges", "-o",
            str(path(points, presets, model))]  # fmt: skip
     if model != "full":
         cmd += ["--model", model]

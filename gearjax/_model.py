@@ -597,11 +597,20 @@ def backlash_slope(lam, B, eps):
     return step(lam - B) + 1.0 - step(lam + B)
 
 
+#: $a_i$, $\\phi_i$ of the parabolic stiffness's first 8 harmonics at [`PAPER_CONTACT_RATIO`][]:
+#: `gearjax.mesh_stiffness_harmonics(1.672, 8)` (the model sits below the design module,
+#: so the numbers are written out here; `tests/test_paper_variants.py` compares them).
+PAPER_HARMONICS = (
+    (1.0, 0.4285061531974588, 0.004369499103351106, 0.21767447485731414, 0.18041314091579747,
+     0.011638868001642879, 0.11851202062319485, 0.11613316872814858),
+    (0.0, 3.1415926535897913, 3.141592653589718, -2.9094646189298464e-15, 3.1415926535897873,
+     2.970820755014532e-14, 4.83921179854181e-15, -3.141592653589785),
+)  # fmt: skip
+
+
 @functools.cache
 def _paper_wave(dtype):
-    from ._design import mesh_stiffness_harmonics
-
-    _, a, ph = mesh_stiffness_harmonics(PAPER_CONTACT_RATIO, 8)
+    a, ph = (np.asarray(x) for x in PAPER_HARMONICS)
     return np.asarray(a * np.cos(ph), dtype), np.asarray(a * np.sin(ph), dtype)
 
 

@@ -71,6 +71,12 @@ def test_each_switch_is_its_formula():
     assert_allclose(P_h, K8 * gearjax.backlash(lam, p.B, p.eps) + p.xi * dlam, rtol=1e-13)
 
 
+def test_the_written_out_harmonics_are_the_parabolic_stiffness():
+    _, a, ph = mesh_stiffness_harmonics(gearjax.PAPER_CONTACT_RATIO, 8)
+    assert_allclose(gearjax._model.PAPER_HARMONICS[0], a, rtol=0, atol=1e-15)
+    assert_allclose(np.cos(gearjax._model.PAPER_HARMONICS[1]), np.cos(ph), rtol=0, atol=1e-14)
+
+
 def test_harmonics_switch_equals_the_parameters_waveform():
     """Two paths to the same stiffness: the switch's constants against `GearParams`
     carrying the same 8 harmonics."""
