@@ -118,7 +118,7 @@ def test_the_printed_sign_breaks_the_energy_balance():
     the lateral motion), whichever lam the potential takes."""
     p = GearParams(eps=0.05, **CONSERVATIVE)
     y0 = energetic_state()
-    fine = SolverSettings(steps_per_period=1024)
+    fine = SolverSettings(min_steps_per_period=1024)
     ours = simulate(p, n_periods=4, y0=y0, samples_per_period=16, settings=fine)
     E = np.asarray(gearjax.energy(ours.ys, p))
     assert np.max(np.abs(E - E[0])) / E[0] < 1e-7
