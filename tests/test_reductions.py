@@ -87,9 +87,9 @@ def test_reductions_reach_the_sweep_and_its_file(tmp_path):
 
 
 def test_model_option_is_checked():
-    with pytest.raises(ValueError, match="model must be one of"):
+    with pytest.raises(ValueError, match="unknown model '6dof'.*'full', 'bending-torsion', 'torsional'"):
         SolverSettings(model="6dof")
-    with pytest.raises(ValueError, match="kernel='fused' implements model='full' only"):
+    with pytest.raises(ValueError, match="kernel='fused' implements the full model only"):
         SolverSettings(kernel="fused", model="torsional")
     assert not SolverSettings(model="bending-torsion").fused
 
