@@ -27,9 +27,10 @@ ROOT = Path(__file__).resolve().parent.parent
 RESULTS = ROOT / "benchmarks" / "results"
 DOC = ROOT / "docs" / "reproduction.md"
 CALIBRATION = "9.549296585513721,1.0,0.25"  # gearjax._presets.CALIBRATED, as benchmarks.reproduction takes it
-MODELS = ("full", "paper-sign", "paper-damping", "paper-harmonics", "paper")
+MODELS = ("full", "paper-sign", "paper-damping", "paper-harmonics", "paper-damping+paper-harmonics", "paper")
 LABELS = {"full": "MODEL.md", "paper-sign": "paper's sign", "paper-damping": "paper's damping",
-          "paper-harmonics": "8 harmonics", "paper": "all three"}  # fmt: skip
+          "paper-harmonics": "8 harmonics", "paper-damping+paper-harmonics": "damping and harmonics",
+          "paper": "all three"}  # fmt: skip
 
 
 def path(points: int, presets: str, model: str) -> Path:
