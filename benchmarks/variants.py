@@ -81,8 +81,8 @@ def tables(points: int) -> str:
         for presets in ("literal", "calibrated"):
             r = reports.get((presets, model))
             cells.append("" if r is None else f"{100 * diverged_share(r):.0f} %")
-        name = f"`{model}`" if model != "full" else "MODEL.md (`full`)"
-        lines.append(f"| {name} ({LABELS[model]}) | " + " | ".join(cells) + " |")
+        name = f"`{model}` ({LABELS[model]})" if model != "full" else "MODEL.md (`full`)"
+        lines.append(f"| {name} | " + " | ".join(cells) + " |")
     lines += ["", "Statement by statement: ✓ reproduced under MODEL.md's model; under each switch, "
               "**+** gained, **−** lost, blank the same.", "",
               "| figure | statement | MODEL.md, literal | " + " | ".join(LABELS[m] for m in MODELS[1:])

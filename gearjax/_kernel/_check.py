@@ -74,33 +74,34 @@ def _check_batch(spec: Spec, seed: int = 0):
     return (y, consts), lambda it, z=y: _reference.reference_step(z, consts, it, layout)
 
 
-def _repeat(reference, it, count):
-    """`count` steps of a first-use reference from step `it` (the state moves on)."""
-    out = reference(it)
-    for k in range(1, count):
-        out = reference(it + k, out)
-    return out
-
-
 @functools.cache
 def _self_check(spec: Spec, source_key: str) -> None:
     del source_key  # part of the cache key only: a changed model is checked again
     buffers, reference = _check_batch(spec)
     tol = 1e-12 if spec.layout.dtype == "float64" else 2e-5
-    # One program of the kernel's call and one of the reference for each count (the step
-    # index is an argument, not a constant: each program costs a compilation).
-    call = jax.jit(lambda it, count, *b: _call(spec, *b, it=it, count=count))
-    repeat = jax.jit(functools.partial(_repeat, reference), static_argnums=1)
-    # one step at 0 and at 1, then three steps from 3 (the lanes' counts are 0, 1 and 5)
-    for it, count in ((0, 1), (1, 1), (3, 3)):
-        out = call(jnp.int32(it), jnp.int32(count), *buffers)
-        ref = repeat(jnp.int32(it), count)
+
+    def compare(out, ref, what):
         out, ref = np.asarray(out), np.asarray(ref)
         scale = np.max(np.abs(ref), axis=(0, 2), keepdims=True) + 1e-300
         err = float(np.max(np.abs(out - ref) / scale))
         if not (np.isfinite(out).all() and err <= tol):
             raise KernelUnavailable(f"the fused {spec.tag} kernel differs from the JAX step by {err:.3g} "
-                                    f"(relative; the check allows {tol:g})")  # fmt: skip
+                                    f"(relative, {what}; the check allows {tol:g})")  # fmt: skip
+
+    # One program of the kernel's call (the step index and the count are arguments) and
+    # one of the reference's step from the batch's state, which is a constant of that
+    # program: XLA folds much of it (0.5 s to compile the observing step, against 4.7 s
+    # with the state an argument and 7.5 s for three steps written out).
+    call = jax.jit(lambda it, count, *b: _call(spec, *b, it=it, count=count))
+    step = jax.jit(reference)
+    # one step at 0, 1 and 3 (the lanes' counts are 0, 1 and 5): kernel against reference
+    for it in (0, 1, 3):
+        compare(call(jnp.int32(it), jnp.int32(1), *buffers), step(jnp.int32(it)), f"one step at {it}")
+    # three steps in one call against three calls of one step (the kernel's loop)
+    z = buffers[0]
+    for k in range(3):
+        z = call(jnp.int32(3 + k), jnp.int32(1), z, *buffers[1:])
+    compare(call(jnp.int32(3), jnp.int32(3), *buffers), z, "three steps in one call")
 
 
 @functools.cache
