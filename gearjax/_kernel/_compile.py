@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import atexit
 import contextlib
 import functools
 import hashlib
@@ -115,6 +116,16 @@ def _in_numba_cache(path: Path) -> bool:
 
 #: Kernels being compiled in other processes, by module path (see `prefetch`).
 _PREFETCHED: dict[Path, subprocess.Popen] = {}
+
+
+@atexit.register
+def _finish_prefetched() -> None:
+    """At exit, wait for the builds still running (up to two minutes each): their machine
+    code is what the next process loads, and a build left behind would be reported as a
+    process still running."""
+    for proc in _PREFETCHED.values():
+        with contextlib.suppress(Exception):
+            proc.wait(timeout=120)
 
 _BUILD = """
 import fcntl, importlib.util, sys
