@@ -1,6 +1,6 @@
 """The reproduction scored under the paper's printed equations (`gearjax.PAPER_VARIANTS`).
 
-    python -m benchmarks.variants            # runs what is missing (about 30 minutes), then the tables
+    python -m benchmarks.variants            # runs what is missing (about 40 minutes), then the tables
     python -m benchmarks.variants --tables   # the tables from the results already there
 
 Runs `benchmarks.reproduction` at `--points` values per diagram (default 100; the same
