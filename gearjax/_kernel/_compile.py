@@ -240,9 +240,7 @@ def _stored_source(spec: Spec, text: str) -> str:
     src = _outside_traces(module_source, spec)
     with contextlib.suppress(OSError):  # a folder we cannot write: generate it again next time
         path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_suffix(f".{os.getpid()}.tmp")
-        tmp.write_text(src)
-        os.replace(tmp, path)
+        _write_source(path, src)
     return src
 
 
