@@ -26,8 +26,8 @@ CLI_MARKER = "<!-- cli -->"
 
 
 def api_names(module: str) -> list[str]:
-    """The public names of `gearjax` defined in `module` (``_orbits``, ``errors``, ...), or
-    of `gearjax.plot` for ``plot``."""
+    """The public names of `gearjax` defined in `module` (``_orbits``, ``errors``, ...) or a
+    module inside it, or of `gearjax.plot` for ``plot``."""
     import gearjax
 
     if module == "plot":
@@ -35,7 +35,7 @@ def api_names(module: str) -> list[str]:
 
         return [n for n in vars(gplot) if not n.startswith("_") and not _is_module(getattr(gplot, n))]
     key = "." + module.lstrip(".")
-    names = [n for n, m in gearjax._EXPORTS.items() if m == key]
+    names = [n for n, m in gearjax._EXPORTS.items() if m == key or m.startswith(key + ".")]
     if not names:
         raise ValueError(f"no public name of gearjax comes from {module!r}")
     return names

@@ -85,13 +85,13 @@ _EXPORTS: dict[str, str] = {
     "involute_contact_ratio": "._design",
     "mesh_stiffness_harmonics": "._design",
     "parabolic_mesh_stiffness": "._design",
-    "RESULTS": "._integrate",
-    "RK4": "._integrate",
-    "STATUS_CODES": "._integrate",
+    "RESULTS": "._integrate._outcomes",
+    "RK4": "._integrate._solvers",
+    "STATUS_CODES": "._integrate._outcomes",
     "STATUS_NAMES": "._integrate",
     "STATUS_NOT_RUN": "._integrate",
-    "FusedGearRK4": "._integrate",
-    "GearRK4": "._integrate",
+    "FusedGearRK4": "._integrate._solvers",
+    "GearRK4": "._integrate._solvers",
     "Orbit": "._integrate",
     "CONTACT_REGIMES": "._integrate",
     "MESH_ORDERS": "._integrate",
@@ -101,8 +101,8 @@ _EXPORTS: dict[str, str] = {
     "poincare_point": "._integrate",
     "resolve_kernel": "._integrate",
     "simulate": "._integrate",
-    "status_code": "._integrate",
-    "status_result": "._integrate",
+    "status_code": "._integrate._outcomes",
+    "status_result": "._integrate._outcomes",
     "tangent_period": "._integrate",
     "DESCRIPTIONS": "._model",
     "MODELS": "._model",
@@ -222,13 +222,8 @@ if TYPE_CHECKING:  # what static tools (type checkers, IDEs) see
     from ._design import parabolic_mesh_stiffness as parabolic_mesh_stiffness
     from ._integrate import CONTACT_REGIMES as CONTACT_REGIMES
     from ._integrate import MESH_ORDERS as MESH_ORDERS
-    from ._integrate import RESULTS as RESULTS
-    from ._integrate import RK4 as RK4
-    from ._integrate import STATUS_CODES as STATUS_CODES
     from ._integrate import STATUS_NAMES as STATUS_NAMES
     from ._integrate import STATUS_NOT_RUN as STATUS_NOT_RUN
-    from ._integrate import FusedGearRK4 as FusedGearRK4
-    from ._integrate import GearRK4 as GearRK4
     from ._integrate import MeshMeasures as MeshMeasures
     from ._integrate import Orbit as Orbit
     from ._integrate import SolverSettings as SolverSettings
@@ -236,9 +231,14 @@ if TYPE_CHECKING:  # what static tools (type checkers, IDEs) see
     from ._integrate import poincare_point as poincare_point
     from ._integrate import resolve_kernel as resolve_kernel
     from ._integrate import simulate as simulate
-    from ._integrate import status_code as status_code
-    from ._integrate import status_result as status_result
     from ._integrate import tangent_period as tangent_period
+    from ._integrate._outcomes import RESULTS as RESULTS
+    from ._integrate._outcomes import STATUS_CODES as STATUS_CODES
+    from ._integrate._outcomes import status_code as status_code
+    from ._integrate._outcomes import status_result as status_result
+    from ._integrate._solvers import RK4 as RK4
+    from ._integrate._solvers import FusedGearRK4 as FusedGearRK4
+    from ._integrate._solvers import GearRK4 as GearRK4
     from ._model import CHART_COMPONENTS as CHART_COMPONENTS
     from ._model import DESCRIPTIONS as DESCRIPTIONS
     from ._model import MODELS as MODELS

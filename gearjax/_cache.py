@@ -56,6 +56,6 @@ def enable_compilation_cache() -> str | None:
     jax.config.update("jax_compilation_cache_dir", str(path))
     # An entry point's first call compiles dozens of small programs (the eager
     # operations around its main program, 10-50 ms each), which the cache serves
-    # faster than XLA compiles them; only the tiniest are left out.
-    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.05)
+    # faster than XLA compiles them (2 ms against 10-50 ms): all of them are kept.
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
     return str(path)

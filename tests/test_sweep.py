@@ -338,7 +338,8 @@ def test_old_file_loads_resumes_analyses_and_plots(tmp_path):
 
 
 def test_one_status_table():
-    from gearjax._integrate import STATUS_CODES, STATUS_SHORT_NAMES
+    from gearjax._integrate import STATUS_SHORT_NAMES
+    from gearjax._integrate._outcomes import STATUS_CODES
     from gearjax.cli._text import SHORT_STATUS
 
     assert SHORT_STATUS is STATUS_SHORT_NAMES and gearjax._io.STATUS_NOT_RUN == gearjax.STATUS_NOT_RUN == -1

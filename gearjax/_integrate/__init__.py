@@ -22,6 +22,11 @@ dense output) always uses `GearRK4`. Both take their RK4 step from `gearjax._rk4
 
 Per-point outcomes are [`RESULTS`][] (diffrax's, extended); batched results and files
 hold them as small integer codes ([`STATUS_CODES`][]).
+
+diffrax (half a second to import) is loaded only with what is written to its
+interfaces: the solver classes (`_solvers`) and the enumeration of outcomes
+(`_outcomes`), which gearjax loads on first use; the integrations call the step
+(`_step`) directly.
 """
 
 from ._lanes import FusedBatch as FusedBatch
@@ -50,13 +55,6 @@ from ._settings import step_plan as step_plan
 from ._settings import with_model as with_model
 from ._simulate import Orbit as Orbit
 from ._simulate import simulate as simulate
-from ._solvers import RK4 as RK4
-from ._solvers import FusedGearRK4 as FusedGearRK4
-from ._solvers import GearRK4 as GearRK4
-from ._solvers import gear_rk4_step as gear_rk4_step
-from ._solvers import phase_state as phase_state
-from ._status import RESULTS as RESULTS
-from ._status import STATUS_CODES as STATUS_CODES
 from ._status import STATUS_DIVERGED as STATUS_DIVERGED
 from ._status import STATUS_MAX_STEPS as STATUS_MAX_STEPS
 from ._status import STATUS_NAMES as STATUS_NAMES
@@ -65,6 +63,7 @@ from ._status import STATUS_NOT_RUN as STATUS_NOT_RUN
 from ._status import STATUS_OK as STATUS_OK
 from ._status import STATUS_SHORT_NAMES as STATUS_SHORT_NAMES
 from ._status import STATUS_SOLVER_FAILED as STATUS_SOLVER_FAILED
-from ._status import status_code as status_code
-from ._status import status_result as status_result
 from ._status import update_status as update_status
+from ._step import gear_rk4_step as gear_rk4_step
+from ._step import phase_state as phase_state
+

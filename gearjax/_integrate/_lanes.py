@@ -12,7 +12,7 @@ import jax.numpy as jnp
 from .. import _kernel
 from .._model import GearParams, waveform_coefficients
 from ._settings import step_plan
-from ._solvers import phase_state
+from ._step import phase_state
 
 
 def pad_lanes(tree, padded: int):

@@ -5,18 +5,15 @@ or without tangents, in the fused kernels where [`resolve_kernel`][] says so),
 
 from __future__ import annotations
 
-import diffrax
 import jax
 import jax.numpy as jnp
 from jaxtyping import Array, Float, Int
 
 from .. import _kernel
-from .._model import N_STATE, GearParams, _cast, hold_state, vector_field, waveform_coefficients
+from .._model import N_STATE, GearParams, _cast, hold_state, waveform_coefficients
 from ._lanes import fused_batch
 from ._settings import TANGENT_GROUP, SolverSettings, resolve_kernel, step_plan
-from ._solvers import GearRK4, phase_state
-
-_TERM = diffrax.ODETerm(vector_field)
+from ._step import gear_rk4_step, phase_state
 
 
 def period_steps(p: GearParams, y, t0, h, n, nmax, model="full", *, dense: bool = False, rolled: bool = True):
@@ -35,12 +32,14 @@ def period_steps(p: GearParams, y, t0, h, n, nmax, model="full", *, dense: bool 
     long forward-only integrations of a batch (see `gear_rk4_step`).
     """
     state = phase_state(p, t0, h)
-    args = (p, waveform_coefficients(p))
-    solver = GearRK4(model=model, rolled=rolled)
+    wave = waveform_coefficients(p)
     masked = not (isinstance(n, int) and isinstance(nmax, int) and n == nmax)
 
     def step(i, y, state):
-        y1, _, _, state1, _ = solver.step(_TERM, t0, t0 + h, y, args, state, False)
+        # GearRK4's step (its solver state: the phase and the half-step rotation).
+        c, s, ch, sh = state
+        y1, c1, s1 = gear_rk4_step(p, wave, y, h, c, s, ch, sh, model, rolled)
+        state1 = (c1, s1, ch, sh)
         if masked:
             active = i < n
             y1 = jnp.where(active, y1, y)

@@ -15,8 +15,8 @@ from .._model import N_STATE, GearParams, _cast, hold_state, waveform_coefficien
 from ._lanes import fused_batch
 from ._period_map import period_steps
 from ._settings import SolverSettings, resolve_kernel, step_plan
-from ._solvers import gear_rk4_step, phase_state
 from ._status import STATUS_OK, update_status
+from ._step import gear_rk4_step, phase_state
 
 
 def poincare_batch(

@@ -4,8 +4,8 @@ output ([`Orbit`][])."""
 from __future__ import annotations
 
 import warnings
+from typing import TYPE_CHECKING
 
-import diffrax
 import equinox as eqx
 import jax
 import jax.numpy as jnp
@@ -16,7 +16,10 @@ from .._model import N_STATE, GearParams, _cast, default_state, hold_state, vect
 from ._mesh import MeshMeasures, orbit_measures_of_samples
 from ._period_map import period_steps
 from ._settings import SolverSettings, check_count, check_state, with_model
-from ._status import RESULTS, status_code, status_result, update_status
+from ._status import update_status
+
+if TYPE_CHECKING:
+    from ._outcomes import RESULTS
 
 
 class Orbit(eqx.Module):
@@ -56,6 +59,8 @@ class Orbit(eqx.Module):
     @property
     def result(self) -> RESULTS:
         """The outcome as a [`RESULTS`][] item."""
+        from ._outcomes import status_result
+
         return status_result(self.status)
 
     def mesh_measures(self, n_periods: int | None = None) -> MeshMeasures:
@@ -72,8 +77,9 @@ class Orbit(eqx.Module):
         if not 1 <= n <= total:
             raise ValueError(f"n_periods must be between 1 and the orbit's {total} periods, got {n_periods!r}")
         if self.settings.method != "rk4":
-            return orbit_measures_of_samples(self.ys, self.ts, self.params, self.samples_per_period, n,
-                                             self.settings.model)
+            return orbit_measures_of_samples(
+                self.ys, self.ts, self.params, self.samples_per_period, n, self.settings.model
+            )
         from ._section import poincare_batch
 
         start = len(self.ts) - 1 - n * self.samples_per_period
@@ -174,6 +180,10 @@ def _simulate_rk4(params, y0, n_periods, spp, settings, tau0):
 
 @eqx.filter_jit
 def _simulate_adaptive(params, y0, n_periods, spp, settings, tau0):
+    import diffrax  # loaded only for the adaptive method (the rk4 path does not need it)
+
+    from ._outcomes import status_code
+
     dtype = y0.dtype
     p = _cast(params, dtype)
     T = 2 * jnp.pi / p.omega

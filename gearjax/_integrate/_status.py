@@ -1,33 +1,13 @@
-"""Per-point outcomes of a solve: [`RESULTS`][] and the integer status codes that arrays
-and files hold (one table: [`STATUS_CODES`][], [`STATUS_NAMES`][])."""
+"""The integer status codes of a solve's per-point outcome, as arrays and files hold them
+([`STATUS_NAMES`][]); the [`RESULTS`][] enumeration they stand for is in `_outcomes`
+(diffrax's, loaded with diffrax when first asked for)."""
 
 from __future__ import annotations
 
-import diffrax
 import jax.numpy as jnp
-from jaxtyping import Array, Int
 
-
-class RESULTS(diffrax.RESULTS):
-    """The outcome of integrating one parameter point: diffrax's `RESULTS`
-    (`successful`, `max_steps_reached`, `nonfinite`, ...) and gearjax's own.
-
-    - `diverged`: some state entry grew past `SolverSettings.divergence`.
-    - `solver_failed`: the adaptive solver stopped for another of diffrax's reasons.
-
-    Batched results (sweeps, files) store these as the int8 codes of
-    [`STATUS_CODES`][]; [`status_result`][] turns codes back into items.
-    """
-
-    diverged = "A state entry grew past the divergence bound (SolverSettings.divergence)."
-    solver_failed = "The adaptive solver failed (a diffrax result other than success or the step limit)."
-
-
-STATUS_CODES: tuple = (RESULTS.successful, RESULTS.nonfinite, RESULTS.diverged, RESULTS.max_steps_reached,
-                       RESULTS.solver_failed)  # fmt: skip
-"""The [`RESULTS`][] item of each status code stored in arrays and files (code = index)."""
-
-STATUS_OK, STATUS_NONFINITE, STATUS_DIVERGED, STATUS_MAX_STEPS, STATUS_SOLVER_FAILED = range(len(STATUS_CODES))
+STATUS_OK, STATUS_NONFINITE, STATUS_DIVERGED, STATUS_MAX_STEPS, STATUS_SOLVER_FAILED = range(5)
+"""The codes, in the order of [`STATUS_CODES`][]."""
 
 STATUS_NAMES = {
     STATUS_OK: "ok",
@@ -50,23 +30,6 @@ STATUS_SHORT_NAMES = {
     STATUS_SOLVER_FAILED: "solver failed",
 }
 """A one- or two-word name of each status code, `STATUS_NOT_RUN` included (reports, file descriptions)."""
-
-
-def status_result(code) -> RESULTS:
-    """The [`RESULTS`][] item of status code(s) `code` (an int or an integer array)."""
-    index = jnp.asarray([int(item._value) for item in STATUS_CODES], jnp.int32)[jnp.asarray(code)]
-    return type(RESULTS.successful)(index, RESULTS)
-
-
-def status_code(result) -> Int[Array, "..."]:
-    """The status code of a [`RESULTS`][] (or `diffrax.RESULTS`) item; diffrax failures
-    other than the step limit are `solver_failed`."""
-    if result._enumeration is not RESULTS:
-        result = RESULTS.promote(result)
-    code = jnp.asarray(STATUS_SOLVER_FAILED, jnp.int32)
-    for k, item in enumerate(STATUS_CODES):
-        code = jnp.where(result == item, k, code)
-    return code
 
 
 def update_status(status, y, divergence):

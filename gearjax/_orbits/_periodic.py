@@ -6,7 +6,7 @@ import equinox as eqx
 import jax.numpy as jnp
 from jaxtyping import Array, Bool, Complex, Float, Int
 
-from .._integrate import RESULTS, SolverSettings, period_map
+from .._integrate import SolverSettings, period_map
 from .._model import N_STATE, GearParams, default_state
 from ._cacheable import cacheable
 from ._inputs import check_params, check_period, check_settings, check_y0, flat, map_points
@@ -66,6 +66,8 @@ class PeriodicOrbit(eqx.Module):
         """The outcome as the one enumeration of results, [`gearjax.RESULTS`][] (as
         `Orbit.result`): `successful` where the orbit was found, `solver_failed` where
         Newton did not converge (`converged` is the same as a bool)."""
+        from .._integrate._outcomes import RESULTS
+
         return RESULTS.where(self.converged, RESULTS.successful, RESULTS.solver_failed)
 
     @property

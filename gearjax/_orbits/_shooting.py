@@ -3,15 +3,16 @@
 from __future__ import annotations
 
 from collections.abc import Callable
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import equinox as eqx
 import jax
 import jax.numpy as jnp
-import lineax as lx
 import numpy as np
-import optimistix as optx
 from jaxtyping import Array, Bool, Float, Int
+
+if TYPE_CHECKING:
+    import optimistix as optx
 
 
 class ShootingSolution(eqx.Module):
@@ -33,7 +34,6 @@ class ShootingSolution(eqx.Module):
     num_steps: Int[Array, ""]
 
 
-
 def _as_float(v):
     """NumPy scalars as Python floats (static fields must not hold arrays); others as given,
     for `__check_init__` to judge."""
@@ -42,6 +42,7 @@ def _as_float(v):
 
 def _as_int(v):
     return int(v) if isinstance(v, np.integer) else v
+
 
 class Shooting(eqx.Module):
     """Shooting for a periodic orbit: the root of $P^n(y) - y$ by `optimistix`.
@@ -77,6 +78,9 @@ class Shooting(eqx.Module):
     @property
     def root_finder(self) -> optx.AbstractRootFinder:
         """The `optimistix` root finder: `Newton` or `Chord`, with `lineax.LU`."""
+        import lineax as lx
+        import optimistix as optx
+
         return (optx.Chord if self.chord else optx.Newton)(rtol=self.rtol, atol=self.atol, linear_solver=lx.LU())
 
     def solve(self, fn: Callable[[Array, Any], Array], y0: Float[Array, " n"], args: Any = None, *,
@@ -93,6 +97,11 @@ class Shooting(eqx.Module):
 
         **Returns:** a [`ShootingSolution`][].
         """
+
+        # optimistix and lineax are imported when a solve is traced: a process that
+        # runs only exported programs (`cacheable`) does not load them.
+        import lineax as lx
+        import optimistix as optx
 
         def residual(y, args):
             return fn(y, args) - y

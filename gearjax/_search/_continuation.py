@@ -12,7 +12,6 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 from jaxtyping import ArrayLike, Float
-from scipy.optimize import brentq
 
 from .. import _observe
 from .._integrate import SolverSettings, period_steps
@@ -338,6 +337,8 @@ class _Tracer:
             return phi(pt)
 
         try:
+            from scipy.optimize import brentq  # half a second to import: when first needed
+
             s = brentq(f, 0.0, h, xtol=1e-11, rtol=4 * np.finfo(float).eps, maxiter=40)
         except (_Lost, ValueError, RuntimeError):  # lost, or not converged: not located
             return None
