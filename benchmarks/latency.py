@@ -133,7 +133,10 @@ def run_one(name: str, cache: Path, timeout: float) -> dict:
     helpers = HELPERS if name == "analyse_points" else ""
     src = DRIVER.format(setup=SETUP, helpers=helpers, first=first, again=again)
     env = {**os.environ, "GEARJAX_CACHE_DIR": str(cache), "XDG_CACHE_HOME": str(cache / "xdg")}
-    for k in ("GEARJAX_KERNEL_DIR", "JAX_COMPILATION_CACHE_DIR", "GEARJAX_NO_CACHE"):
+    # As a user's Python does, bytecode is written (the cold process compiles gearjax's
+    # modules to it, the warm one reads it): a sandbox's PYTHONDONTWRITEBYTECODE would
+    # make every process compile them again (0.2 s).
+    for k in ("GEARJAX_KERNEL_DIR", "JAX_COMPILATION_CACHE_DIR", "GEARJAX_NO_CACHE", "PYTHONDONTWRITEBYTECODE"):
         env.pop(k, None)
     out = subprocess.run([sys.executable, "-c", textwrap.dedent(src)], capture_output=True, text=True, env=env,
                          cwd=ROOT, timeout=timeout)  # fmt: skip
@@ -145,6 +148,7 @@ def run_one(name: str, cache: Path, timeout: float) -> dict:
 
 def import_time(cache: Path) -> float:
     env = {**os.environ, "GEARJAX_CACHE_DIR": str(cache)}
+    env.pop("PYTHONDONTWRITEBYTECODE", None)
     src = "import time; t = time.perf_counter(); import gearjax; print(time.perf_counter() - t)"
     return float(subprocess.run([sys.executable, "-c", src], capture_output=True, text=True, env=env,
                                 check=True).stdout.split()[-1])  # fmt: skip

@@ -1,6 +1,6 @@
 """Where gearjax keeps what it compiles, between processes.
 
-Three caches live under one folder, `$GEARJAX_CACHE_DIR` (default
+Four caches live under one folder, `$GEARJAX_CACHE_DIR` (default
 `$XDG_CACHE_HOME/gearjax`, i.e. `~/.cache/gearjax`):
 
 - `jax/`: JAX's persistent compilation cache, switched on when gearjax is imported
@@ -11,9 +11,11 @@ Three caches live under one folder, `$GEARJAX_CACHE_DIR` (default
   (`gearjax/_orbits/_cacheable.py`), so that a second process does not trace them
   again (used while JAX's cache is on);
 - `kernels/`: the generated fused CPU kernels and numba's cache of their machine code
-  (`$GEARJAX_KERNEL_DIR` moves this one alone).
+  (`$GEARJAX_KERNEL_DIR` moves this one alone);
+- `sobol/`: the scrambled Sobol points of `attractors`' initial conditions (a new
+  process reads them instead of importing `scipy.stats`, a second).
 
-`GEARJAX_NO_CACHE=1` switches JAX's cache and the exported programs off (numba's is kept: it is keyed by the
+`GEARJAX_NO_CACHE=1` switches JAX's cache, the exported programs and the Sobol points off (numba's is kept: it is keyed by the
 kernel's source). A folder that cannot be written is skipped (a temporary folder is used
 for the kernels).
 """

@@ -174,3 +174,21 @@ def test_a_sweep_with_initial_conditions_gets_its_attractors_per_point(tmp_path)
     plain = tmp_path / "plain.h5"
     gearjax.sweep(p, {"omega": omegas}, n_transient=10, n_record=4, path=plain, progress=False)
     assert gearjax.attractor_fractions(plain) is None
+
+
+def test_the_initial_conditions_are_scipys_sobol_points_and_kept(tmp_path, monkeypatch):
+    from scipy.stats import qmc
+
+    from gearjax._analysis import _attractors
+
+    monkeypatch.setenv("GEARJAX_CACHE_DIR", str(tmp_path))
+    monkeypatch.delenv("GEARJAX_NO_CACHE", raising=False)
+    want = qmc.Sobol(d=2, scramble=True, seed=3).random_base2(5)
+    first = _attractors._sobol(2, 5, 3)
+    (kept,) = (tmp_path / "sobol").glob("d2_m5_seed3_scipy*.npy")
+    np.testing.assert_array_equal(first, want)
+    np.testing.assert_array_equal(np.load(kept), want)
+    np.save(kept, want[::-1])  # the file is what a later call returns (not computed again)
+    np.testing.assert_array_equal(_attractors._sobol(2, 5, 3), want[::-1])
+    monkeypatch.setenv("GEARJAX_NO_CACHE", "1")  # off: computed, not read
+    np.testing.assert_array_equal(_attractors._sobol(2, 5, 3), want)

@@ -4,6 +4,8 @@ reach each, and basins of attraction on a slice of the state space
 
 from __future__ import annotations
 
+import contextlib
+import os
 from collections.abc import Mapping
 
 import equinox as eqx
@@ -11,6 +13,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from .._cache import cache_root, caches_off
 from .._integrate import MeshMeasures, SolverSettings, poincare_batch
 from .._model import CHART_COMPONENTS, N_STATE, STATE_LABELS, GearParams, default_state
 from .._orbits import check_count, check_params, check_settings, flat
@@ -113,8 +116,6 @@ class Attractors(eqx.Module):
 def sample_ics(params: GearParams, n: int, bounds: Mapping[str, tuple[float, float]] | None, seed: int = 0):
     """`n` initial conditions (Sobol, scrambled with `seed`) within `bounds`, a mapping of
     state labels to intervals; the other entries at the default state."""
-    from scipy.stats import qmc
-
     base = np.asarray(default_state(params), float)
     if not bounds:
         bounds = {"X": (float(base[0]) - 2.0, float(base[0]) + 2.0), "dX": (-2.0, 2.0)}
@@ -128,12 +129,42 @@ def sample_ics(params: GearParams, n: int, bounds: Mapping[str, tuple[float, flo
             raise ValueError(f"bounds[{k!r}] must be finite (low, high) with low < high, got {bounds[k]!r}")
         idx.append(STATE_LABELS.index(k))
     m = max(0, (n - 1).bit_length())  # Sobol points come in powers of two: the first n of 2^m
-    u = qmc.Sobol(d=len(names), scramble=True, seed=seed).random_base2(m)[:n]
+    u = _sobol(len(names), m, seed)[:n]
     ics = np.tile(base, (n, 1))
     for j, (k, i) in enumerate(zip(names, idx)):
         lo, hi = (float(v) for v in bounds[k])
         ics[:, i] = lo + (hi - lo) * u[:, j]
     return ics
+
+
+def _sobol(d: int, m: int, seed: int) -> np.ndarray:
+    """The first $2^m$ points of scipy's scrambled Sobol sequence in $[0, 1)^d$
+    (`scipy.stats.qmc.Sobol(d, scramble=True, seed=seed).random_base2(m)`), kept in
+    `$GEARJAX_CACHE_DIR/sobol` (small files): importing `scipy.stats` takes a second,
+    more than the first call of `attractors` on a warm cache does otherwise. Keyed by
+    scipy's version; off with the other caches (`GEARJAX_NO_CACHE=1`)."""
+    path = None
+    if not caches_off() and isinstance(seed, int | np.integer):
+        from importlib.metadata import version
+
+        path = cache_root() / "sobol" / f"d{d}_m{m}_seed{int(seed)}_scipy{version('scipy')}.npy"
+    if path is not None:
+        try:
+            u = np.load(path)
+            if u.shape == (2**m, d):
+                return u
+        except (OSError, ValueError):
+            pass
+    from scipy.stats import qmc
+
+    u = qmc.Sobol(d=d, scramble=True, seed=seed).random_base2(m)
+    if path is not None:
+        with contextlib.suppress(OSError):  # a folder we cannot write: computed again next time
+            path.parent.mkdir(parents=True, exist_ok=True)
+            tmp = path.with_suffix(f".{os.getpid()}.tmp.npy")
+            np.save(tmp, u)
+            os.replace(tmp, path)
+    return u
 
 
 def _canonical(orbit: np.ndarray) -> np.ndarray:

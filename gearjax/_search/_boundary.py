@@ -87,10 +87,12 @@ def _margin_plane(p, names, x, y0, fn, shooting):
         q = _unchecked({**p.to_dict(), **{k: x[i] for i, k in enumerate(names)}})
         s = settled(q, y0, fn, shooting)
         mod, re, im = critical_multiplier(fn, s.y, q)
-        return (1.0 - mod, s.y), (re, im, s.converged, s.newton_steps)
+        out = (1.0 - mod, s.y)
+        return out, (out, (re, im, s.converged, s.newton_steps))
 
-    jac, aux = jax.jacfwd(f, has_aux=True)(x)
-    (m, y), _ = f(x)  # XLA shares this with the Jacobian's primal computation
+    # The value comes out of the Jacobian's own primal pass (as aux): the solve is
+    # traced and compiled once, not again for the value.
+    jac, ((m, y), aux) = jax.jacfwd(f, has_aux=True)(x)
     return m, jac[0], y, jac[1], aux
 
 
