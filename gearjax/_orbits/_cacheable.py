@@ -270,7 +270,17 @@ def _find(key, path, fn, treedef, leaves, mask, arrays):
     exp, tree, _ = prog
     # Called eagerly, `Exported.call` lowers the program again (and reads it from the
     # persistent cache) on every call: jitted once, it is looked up in memory.
-    return jax.jit(exp.call), tree
+    return jax.jit(exp.call, compiler_options=_compiler_options()), tree
+
+
+def _compiler_options() -> dict | None:
+    """XLA's options for the exported programs: on the CPU, the classic loop emitters
+    instead of the MLIR fusion emitters, which compile these programs (a Newton solve
+    and its derivatives around the step's loops) about 1.7 times slower for code that
+    runs no faster (measured on `boundary`'s program: 12.6 s against 7.4 s)."""
+    import jax
+
+    return {"xla_cpu_use_fusion_emitters": False} if jax.default_backend() == "cpu" else None
 
 
 def exported(fn, name: str):
