@@ -181,15 +181,13 @@ def __getattr__(name: str):
         import importlib
 
         value = getattr(importlib.import_module(_EXPORTS[name], __name__), name)
-        # The file layer registers the result kinds (`save`/`load`, `gearjax info`) when
-        # it is imported; every public name comes with it, as when gearjax loaded eagerly.
-        importlib.import_module("._io", __name__)
+        # The file layer (h5py, the result kinds) loads when a result is first saved or
+        # loaded (`gearjax._results`), not with every name.
         globals()[name] = value  # later lookups skip this function
         return value
     if name in _SUBMODULES:
         import importlib
 
-        importlib.import_module("._io", __name__)
         return importlib.import_module(f".{name}", __name__)
     raise AttributeError(f"module 'gearjax' has no attribute {name!r}")
 

@@ -3,12 +3,15 @@
 The numerical core (integration, orbits, analysis, search) never imports the file
 layer. A result class that can be saved names its file kind here; the file layer
 (`gearjax._io`) registers how each kind is written and read when it is imported, which
-the first use of any name of `gearjax` does. `Result.save(path)` and `Result.load(path)` go through
+the functions below do on first use (so that a process that never touches a file
+loads neither the file layer nor h5py). `Result.save(path)` and `Result.load(path)` go through
 [`save`][] and [`load`][], and `gearjax info` / `gearjax plot` dispatch on the same table.
 """
 
 from __future__ import annotations
 
+import importlib
+import sys
 from collections.abc import Callable
 from typing import Any
 
@@ -16,6 +19,12 @@ _WRITERS: dict[str, Callable[..., None]] = {}
 _READERS: dict[str, Callable[[Any], Any]] = {}
 _KINDS: dict[type, str] = {}
 _HOOKS: dict[str, dict[str, Callable[..., Any]]] = {}
+
+
+def _file_layer() -> None:
+    """Import the file layer, which registers the kinds (once; a dictionary lookup after)."""
+    if "gearjax._io" not in sys.modules:
+        importlib.import_module("gearjax._io")
 
 
 def register(kind: str, cls: type | None, write: Callable[..., None] | None, read: Callable[[Any], Any],
@@ -42,11 +51,13 @@ def add_hook(kind: str, name: str, fn: Callable[..., Any]) -> None:
 def hook(kind: str, name: str) -> Callable[..., Any] | None:
     """The per-kind function `name` of file kind `kind` (`"describe"`, `"plot"`), or
     `None` when that kind has none."""
+    _file_layer()
     return _HOOKS.get(kind, {}).get(name)
 
 
 def kind_of(result) -> str:
     """The file kind of a result object."""
+    _file_layer()
     try:
         return _KINDS[type(result)]
     except KeyError:
@@ -55,6 +66,7 @@ def kind_of(result) -> str:
 
 def save(result, path, **options) -> None:
     """Write `result` to the HDF5 file `path`, as its registered kind."""
+    _file_layer()
     kind = kind_of(result)
     try:
         writer = _WRITERS[kind]
@@ -65,6 +77,7 @@ def save(result, path, **options) -> None:
 
 def load(kind: str, path):
     """Read the result of file kind `kind` from `path`."""
+    _file_layer()
     try:
         reader = _READERS[kind]
     except KeyError:
@@ -74,4 +87,5 @@ def load(kind: str, path):
 
 def kinds() -> tuple[str, ...]:
     """The registered file kinds."""
+    _file_layer()
     return tuple(sorted(_READERS))

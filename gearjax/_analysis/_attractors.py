@@ -280,6 +280,20 @@ def label_trajectories(samples, status, *, tol: float = 1e-3, set_tol: float = 3
     return labels, reps, motion, period
 
 
+def _few_points(settings: SolverSettings, k: int) -> dict:
+    """`analyse_points`'s settings and batch size for the `k` representatives: padded to
+    a power of two only, and, with `kernel="auto"`, fewer than one block of the fused
+    kernel's lanes on the JAX step (the rule of `resolve_kernel` for tangents of a few
+    points: the sweep's analysis pads its batches to 32 lanes, which for a few
+    attractors would run 32 orbits and compile the fused tangent kernel)."""
+    from .. import _kernel
+
+    lanes = 1 << max(k - 1, 0).bit_length()
+    if settings.kernel == "auto" and lanes < _kernel.W:
+        settings = settings.replace(kernel="jax")
+    return dict(settings=settings, batch_size=lanes)
+
+
 def attractors(
     params: GearParams,
     *,
@@ -371,7 +385,7 @@ def attractors(
     reps = np.asarray(reps, int)
     if k:
         rp, _ = flat(params.broadcast((k,)), dtype)
-        ana = analyse_points(rp, samples[reps], final[reps], status[reps], settings=settings)
+        ana = analyse_points(rp, samples[reps], final[reps], status[reps], **_few_points(settings, k))
         mesh = MeshMeasures.of_run(acc[reps], status[reps], n_record, np.full(k, float(params.omega)),
                                    np.full(k, float(params.F_M)), settings)  # fmt: skip
         motion, period = np.asarray(ana["motion"]), np.asarray(ana["motion_period"])

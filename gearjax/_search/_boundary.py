@@ -166,13 +166,14 @@ def boundary(
         valid = bool(ok) and np.isfinite(m) and np.all(np.isfinite(dm)) and np.all(np.isfinite(dy))
         return m, dm, np.asarray(yy), dy, complex(float(re), float(im)), valid
 
-    a_start, y_start = _start(params, names, x0, box, y0, period, settings, ev, counts)
+    a_start, at_start = _start(params, names, x0, box, y0, period, settings, ev, counts)
 
-    def correct(xp, t, y, dy_at, x_at):
-        """Newton on (m(x), t.(x - xp)) = 0 from xp; **returns** the converged state or None."""
+    def correct(xp, t, y, dy_at, x_at, first=None):
+        """Newton on (m(x), t.(x - xp)) = 0 from xp (`first`: the evaluation at xp,
+        when made already); **returns** the converged state or None."""
         x = xp.copy()
-        for _ in range(8):
-            m, dm, yy, dyy, mu, ok = ev(x, y + dy_at @ (x - x_at))
+        for i in range(8):
+            m, dm, yy, dyy, mu, ok = first if i == 0 and first is not None else ev(x, y + dy_at @ (x - x_at))
             if not ok:
                 return None
             if abs(m) < tol:
@@ -188,9 +189,9 @@ def boundary(
         return None
 
     # The start: the end of the stable range, corrected onto m = 0 along names[1] = const.
+    # (The search's own evaluation there is the corrector's first.)
     x = np.array([a_start, x0[1]])
-    m, dm, y, dy, mu, ok = ev(x, y_start)
-    got = correct(x, np.array([0.0, 1.0]), y, dy, x) if ok else None
+    got = correct(x, np.array([0.0, 1.0]), at_start[2], at_start[3], x, first=at_start)
     if got is None:
         raise ValueError(f"could not put the start ({names[0]} = {a_start:.7g}) onto the boundary")
     h0 = (np.sqrt(2.0) / 40) if step is None else float(step)
@@ -279,9 +280,10 @@ def boundary(
 def _start(params, names, x0, box, y0, period, settings, ev, counts):
     """The nearer end of the stable range of `names[0]` from `x0` (the search of
     [`stable_range`][], on the plane's own evaluations `ev`, so that one compiled
-    program serves the whole trace): `(value, state there)`. The corrector then puts
+    program serves the whole trace). The corrector then puts
     it onto the boundary, so it is located to 1e-4 of the box's side only; the second
-    direction is searched only as far as the first direction's end."""
+    direction is searched only as far as the first direction's end. **Returns**
+    `(value, the evaluation there)` (as `ev`'s)."""
     name = names[0]
     if y0 is None:
         y0 = settle(params, settings=settings)
@@ -290,8 +292,11 @@ def _start(params, names, x0, box, y0, period, settings, ev, counts):
     if y0.shape != (N_STATE,):
         raise ValueError(f"y0 must have shape ({N_STATE},), got {y0.shape}")
 
+    made = {}  # s -> the plane's evaluation there, the last made
+
     def ev_line(s, y):
-        m, dm, yy, dy, mu, ok = ev(np.array([s, x0[1]]), y)
+        made[float(s)] = got = ev(np.array([s, x0[1]]), y)
+        m, dm, yy, dy, mu, ok = got
         return _Eval(float(s), yy, dy[:, 0], m, float(dm[0]), mu, bool(ok))
 
     start = ev_line(x0[0], y0)
@@ -310,7 +315,7 @@ def _start(params, names, x0, box, y0, period, settings, ev, counts):
                 continue
         a, kind = _search(ev_line, start, direction, bound, tol, width / 20, width / 4)
         if kind != "bound" and (best is None or abs(a.s - x0[0]) < best[0]):
-            best = (abs(a.s - x0[0]), a.s, a.y)
+            best = (abs(a.s - x0[0]), a.s, made[a.s])
     if best is None:
         raise ValueError(f"the orbit is stable on the whole of {name} in {tuple(box[0])}: no boundary to trace")
     return best[1], best[2]
