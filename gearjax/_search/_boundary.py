@@ -117,7 +117,9 @@ def boundary(
     tangent $t \\perp \\nabla m$ (the gradient by forward-mode autodiff through the
     implicit orbit and the critical multiplier), $x_p = x + h t$; the corrector is
     Newton's method on $m(x) = 0$, $t \\cdot (x - x_p) = 0$, with the orbit continued
-    along. The step $h$ grows after quick corrections and halves after failed ones.
+    along. After the first step the predictor is of second order, bent by the
+    curvature $(t_k - t_{k-1}) / |x_k - x_{k-1}|$ the last two points show, so that the
+    corrector starts within $O(h^3)$ of the curve. The step $h$ grows after quick corrections and halves after failed ones.
     Where two multipliers' curves cross (a corner of the stable region) the trace
     follows the margin, i.e. turns onto the other curve.
 
@@ -229,6 +231,7 @@ def boundary(
         x, m, dm, y, dy, mu = start
         t, h = sign * tangent(dm), h0
         pts, mus, margins = [], [], []
+        bend = np.zeros(2)  # the curve's curvature vector (scaled units), from the last two points
 
         def add(got):
             pts.append(got[0].copy())
@@ -236,7 +239,12 @@ def boundary(
             margins.append(got[1])
 
         while len(pts) < limit:
-            xp = x + h * t * scale
+            # A second-order predictor: along the tangent, bent by the curvature the
+            # last two points' tangents show (the corrector then starts within O(h^3)),
+            # unless the tangent turned by a radian or more over the step (a corner of
+            # the region, where the curvature says nothing of the curve ahead).
+            curve = 0.5 * h * h * bend if h * np.linalg.norm(bend) < 1.0 else 0.0
+            xp = x + (h * t + curve) * scale
             got = None if outside(xp) else correct(xp, t, y, dy, x)
             if outside(xp) or (got is not None and outside(got[0])):
                 edge = to_edge(x, y, dy, xp if got is None else got[0])
@@ -254,9 +262,12 @@ def boundary(
                 if h < 1e-6:
                     return pts, mus, margins, "lost"
                 continue
+            ds = np.linalg.norm((got[0] - x) / scale)
             x, m, dm, y, dy, mu = got
             t_new = tangent(dm)
-            t = t_new if t_new @ t >= 0 else -t_new
+            t_new = t_new if t_new @ t >= 0 else -t_new
+            bend = (t_new - t) / ds if ds > 0 else np.zeros(2)
+            t = t_new
             add(got)
             h = min(1.5 * h, 0.2)
             if len(pts) > 3 and np.linalg.norm((x - start[0]) / scale) < 0.5 * h:
