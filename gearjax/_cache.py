@@ -15,9 +15,10 @@ Four caches live under one folder, `$GEARJAX_CACHE_DIR` (default
 - `sobol/`: the scrambled Sobol points of `attractors`' initial conditions (a new
   process reads them instead of importing `scipy.stats`, a second).
 
-`GEARJAX_NO_CACHE=1` switches JAX's cache, the exported programs and the Sobol points off (numba's is kept: it is keyed by the
-kernel's source). A folder that cannot be written is skipped (a temporary folder is used
-for the kernels).
+`GEARJAX_NO_CACHE=1` switches JAX's cache, the exported programs and the Sobol points off
+(numba's is kept: it is keyed by the kernel's source). A folder that cannot be written
+is skipped (a temporary folder is used for the kernels). `GEARJAX_PREFETCH=0` stops the
+searches from loading their programs on a second thread while they settle their start.
 """
 
 from __future__ import annotations

@@ -280,10 +280,17 @@ def test_boundary_agrees_with_an_analysed_sweep_and_is_drawn_over_it(traced, tmp
 
 
 @pytest.mark.slow
-def test_boundary_follows_a_bend_to_the_edge_of_the_box():
+def test_boundary_follows_a_bend_to_the_edge_of_the_box(monkeypatch):
     """In the wide box the edge bends near F_e = 0.15: a step that leaves the box there
     finds no zero on its edge, and a shorter step follows the bend down to F_e = 0.1
-    (the trace once stopped at F_e = 0.23, reporting "bounds")."""
+    (the trace once stopped at F_e = 0.23, reporting "bounds").
+
+    `boundary` traces its two directions (and searches its start's two sides), and
+    `stable_range` its two ends, on two threads at once: the same curve and ends as
+    made one after the other (the start to the corrector's tolerance: a side searched
+    alone stops at the other's end)."""
+    from gearjax._search import _boundary, _stable_range
+
     p = gearjax.GearParams(eps=0.05, omega=1.6, F_e=0.6)
     b = gearjax.boundary(p, ("omega", "F_e"), bounds=((1.2, 2.6), (0.1, 0.9)))
     assert b.stop == "bounds / bounds"
@@ -293,6 +300,50 @@ def test_boundary_follows_a_bend_to_the_edge_of_the_box():
     order = np.argsort(b.points[:, 1])
     on_curve = np.interp(0.15, b.points[order, 1], b.points[order, 0])
     assert iv.lo_kind == "period-doubling" and abs(on_curve - iv.lo) < 2e-3
+
+    monkeypatch.setattr(_boundary, "two_ways", _one_after_the_other)
+    monkeypatch.setattr(_stable_range, "two_ways", _one_after_the_other)
+    alone = gearjax.boundary(p, ("omega", "F_e"), bounds=((1.2, 2.6), (0.1, 0.9)))
+    assert alone.stop == b.stop and alone.points.shape == b.points.shape and alone.kinds == b.kinds
+    assert_allclose(b.points, alone.points, rtol=0, atol=1e-8)
+    assert_allclose(np.abs(b.multipliers), np.abs(alone.multipliers), rtol=0, atol=1e-7)
+    iv_alone = gearjax.stable_range(p.replace(F_e=0.15, omega=1.9), "omega", bounds=(1.2, 2.6))
+    assert (iv.lo, iv.hi, iv.lo_kind, iv.hi_kind, iv.evaluations) == (
+        iv_alone.lo, iv_alone.hi, iv_alone.lo_kind, iv_alone.hi_kind, iv_alone.evaluations)
+
+
+def _one_after_the_other(here, there, cancel=None):
+    return here(), there()
+
+
+
+def test_two_ways_runs_the_second_on_another_thread_and_raises_either_error():
+    import threading
+
+    from gearjax._search._twoway import two_ways
+
+    main = threading.current_thread()
+    a, b = two_ways(lambda: threading.current_thread(), lambda: threading.current_thread())
+    assert a is main and b is not main
+    cancel = threading.Event()
+
+    def there():  # stops once told to
+        while not cancel.wait(0.01):
+            pass
+        return "stopped"
+
+    def here():
+        raise KeyError("here")
+
+    with pytest.raises(KeyError, match="here"):
+        two_ways(here, there, cancel)  # returns only once `there` has stopped
+    assert cancel.is_set()
+
+    def fails():
+        raise ZeroDivisionError("there")
+
+    with pytest.raises(ZeroDivisionError, match="there"):
+        two_ways(lambda: 1, fails)
 
 
 def test_boundary_command_line_errors(capsys):

@@ -9,6 +9,7 @@ import sys
 import textwrap
 
 import jax
+import jax.numpy as jnp
 import numpy as np
 import pytest
 
@@ -160,3 +161,42 @@ def test_no_cache_values(monkeypatch, value, off):
 
     monkeypatch.setenv("GEARJAX_NO_CACHE", value)
     assert caches_off() is off
+
+
+def test_a_prefetched_program_is_ready_for_its_call(tmp_path, monkeypatch):
+    """`prefetch` gets a call's program ready on another thread (here: traced, exported
+    and compiled); the call then neither traces nor compiles, and gives what the call
+    alone gives. `GEARJAX_PREFETCH=0` starts nothing."""
+    from test_latency import COMPILE, TRACE, Events
+
+    import gearjax._cache as cache
+
+    monkeypatch.setattr(cache, "cache_root", lambda: tmp_path)
+
+    @jax.jit
+    def f(x, y):
+        return jnp.sin(x) @ y + 1.0
+
+    name = f"tests.test_programs.prefetched_{tmp_path.name}"  # a program no other test has
+    g = _cacheable.exported(f, name)
+    x, y = np.linspace(0.0, 1.0, 7), np.linspace(1.0, 2.0, 7)
+    monkeypatch.setenv("GEARJAX_PREFETCH", "0")
+    g.prefetch(np.zeros(7), np.zeros(7))
+    assert name not in _cacheable._INFLIGHT
+    monkeypatch.delenv("GEARJAX_PREFETCH")
+    g.prefetch(np.zeros(7), np.zeros(7))  # values do not matter: structure and shapes do
+    thread = _cacheable._INFLIGHT[name]
+    thread.join()
+    assert len(list(tmp_path.glob("programs/*.jaxexport"))) == 1
+    events = Events()
+    events.on = True
+    try:
+        out = jax.block_until_ready(g(x, y))
+    finally:
+        events.on = False
+    seen = {k: v for k, v in events.count.items() if k in (TRACE, COMPILE)}
+    assert seen == {}, seen
+    assert name not in _cacheable._INFLIGHT  # the call took the finished thread off
+    np.testing.assert_allclose(out, np.sin(x) @ y + 1.0, rtol=1e-14)
+    g.prefetch(np.zeros(7), np.zeros(7))  # ready: nothing to start
+    assert name not in _cacheable._INFLIGHT

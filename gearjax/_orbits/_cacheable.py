@@ -217,29 +217,29 @@ def _ready(targets) -> bool:
 
 
 def _program(name, fn, args):
-    """The exported program of `fn(*args)` as `(jitted call, output treedef)` and the
-    array arguments, or `(None, None)` to call `fn` as it is (under a transformation, a
-    structure without a stable name, the caches off, or a program that cannot be
-    exported or whose kernels are not at hand)."""
+    """The exported program of `fn(*args)` as `(jitted call, output treedef)`, the
+    array arguments and the program's key, or Nones to call `fn` as it is (under a
+    transformation, a structure without a stable name, the caches off, or a program
+    that cannot be exported or whose kernels are not at hand)."""
     import jax
 
     folder = program_dir()
     if folder is None:
-        return None, None
+        return None, None, None
     leaves, treedef = jax.tree.flatten(args)
     if any(isinstance(x, jax.core.Tracer) for x in leaves):
-        return None, None
+        return None, None, None
     mask = [_is_array(x) for x in leaves]
     arrays = [x for x, m in zip(leaves, mask) if m]
     statics = [x for x, m in zip(leaves, mask) if not m]
     key = _key(name, treedef, statics, arrays)
     if key is None:
-        return None, None
+        return None, None, None
     with _LOCK:
         if key not in _PROGRAMS:
             _PROGRAMS[key] = _find(key, folder / f"{key}.jaxexport", fn, treedef, leaves, mask, arrays)
         prog = _PROGRAMS[key]
-    return (prog, arrays) if prog is not None else (None, None)
+    return (prog, arrays, key) if prog is not None else (None, None, None)
 
 
 def _find(key, path, fn, treedef, leaves, mask, arrays):
@@ -289,21 +289,96 @@ def exported(fn, name: str):
     shapes of its arguments: a process that finds it calls the exported program
     without tracing `fn` (and its compiled form comes from JAX's persistent cache).
     Programs are keyed by gearjax's source and the versions of the libraries they
-    trace too, so an edit or an upgrade makes new ones."""
+    trace too, so an edit or an upgrade makes new ones.
+
+    `wrapper.prefetch(*args)` starts getting the program of a call with arguments of
+    this structure and these shapes ready (loaded or traced, then compiled) in a
+    background thread, so that it loads while the caller does other work; the call
+    itself then waits for it."""
 
     @functools.wraps(fn)
     def wrapper(*args):
         import jax
 
-        with nan_on_error():
-            prog, arrays = _program(name, fn, args)
+        _await(name)
+        with nan_on_error():  # only while gearjax's code may trace
+            prog, arrays, key = _program(name, fn, args)
             if prog is None:
                 return fn(*args)
-            call, tree = prog
-            return jax.tree.unflatten(tree, call(*arrays))
+        call, tree = prog
+        out = jax.tree.unflatten(tree, call(*arrays))
+        _WARM.add(key)
+        return out
+
+    def prefetch(*args) -> None:
+        _prefetch(name, fn, args)
 
     wrapper.jitted = fn  # the jitted function itself (`.lower(...)`, to time its compile)
+    wrapper.prefetch = prefetch
     return wrapper
+
+
+# --- prefetching -------------------------------------------------------------------
+#
+# A search settles its start (a loaded program, then 300 periods of integration) before
+# its first evaluation, whose program (Newton's solve and its derivatives, megabytes of
+# machine code) then takes about a second to load from the persistent cache. Loading
+# releases the GIL, so on a second core the two overlap.
+
+_WARM: set = set()  # keys of the programs called or compiled in this process
+_INFLIGHT: dict = {}  # name -> the thread getting one of its programs ready
+
+
+def _prefetch_on() -> bool:
+    return os.environ.get("GEARJAX_PREFETCH", "1").strip().lower() not in ("0", "false", "no", "off")
+
+
+def _prefetch(name, fn, args) -> None:
+    """Get the program of `fn(*args)` ready in a thread (see [`exported`][]): nothing
+    where it is ready already, prefetching is off (`GEARJAX_PREFETCH=0`), the caches
+    are off, or one thread for `name` is at work already."""
+    if not _prefetch_on() or program_dir() is None:
+        return
+    import jax
+
+    leaves, treedef = jax.tree.flatten(args)
+    if any(isinstance(x, jax.core.Tracer) for x in leaves):
+        return
+    mask = [_is_array(x) for x in leaves]
+    key = _key(name, treedef, [x for x, m in zip(leaves, mask) if not m], [x for x, m in zip(leaves, mask) if m])
+    if key is None or key in _WARM:
+        return
+
+    def work():
+        try:
+            with nan_on_error():
+                prog, arrays, _ = _program(name, fn, args)
+            if prog is not None:
+                prog[0].lower(*arrays).compile()  # kept by JAX: the call finds it compiled
+                _WARM.add(key)
+        except Exception as e:  # noqa: BLE001 - the call itself does the work then, and reports
+            _log.debug("prefetch of %s failed: %r", name, e)
+
+    with _LOCK:
+        if name in _INFLIGHT:
+            return
+        # Not a daemon: a process that ends meanwhile waits for the compile rather than
+        # stopping XLA in the middle of it.
+        thread = threading.Thread(target=work, name=f"gearjax-prefetch:{name}")
+        _INFLIGHT[name] = thread
+    thread.start()
+
+
+def _await(name) -> None:
+    """Wait for the prefetch of `name`'s program, if one is at work (outside every lock:
+    it takes them itself)."""
+    thread = _INFLIGHT.get(name)
+    if thread is None or thread is threading.current_thread():
+        return
+    thread.join()
+    with _LOCK:
+        if _INFLIGHT.get(name) is thread:
+            del _INFLIGHT[name]
 
 
 def cacheable(fn):

@@ -3,11 +3,11 @@ pseudo-arclength continuation of the stability margin's zero."""
 
 from __future__ import annotations
 
+import threading
 import time
 
 import equinox as eqx
 import jax
-import jax.numpy as jnp
 import numpy as np
 from jaxtyping import ArrayLike, Float
 
@@ -15,8 +15,7 @@ from .. import _results
 from .._integrate import SolverSettings
 from .._model import N_STATE, GearParams, _cast, _unchecked, check_continuous
 from .._orbits import (
-    BIFURCATION_NAMES,
-    bifurcation_type,
+    bifurcation_name,
     cacheable,
     check_period,
     check_settings,
@@ -26,6 +25,7 @@ from .._orbits import (
 from ._margin import DEFAULT_SHOOTING, settled
 from ._stable_range import _Eval, _search
 from ._static import StaticMap, steps_per_period
+from ._twoway import Counts, two_ways
 
 
 class Boundary(eqx.Module):
@@ -119,7 +119,9 @@ def boundary(
     Newton's method on $m(x) = 0$, $t \\cdot (x - x_p) = 0$, with the orbit continued
     along. After the first step the predictor is of second order, bent by the
     curvature $(t_k - t_{k-1}) / |x_k - x_{k-1}|$ the last two points show, so that the
-    corrector starts within $O(h^3)$ of the curve. The step $h$ grows after quick corrections and halves after failed ones.
+    corrector starts within $O(h^3)$ of the curve. The step $h$ grows after quick
+    corrections and halves after failed ones. The two directions from the start are
+    traced at once, one on each core.
     Where two multipliers' curves cross (a corner of the stable region) the trace
     follows the margin, i.e. turns onto the other curve.
 
@@ -156,18 +158,19 @@ def boundary(
     p = _cast(params, dtype)
     fn, shooting = StaticMap(period, n), DEFAULT_SHOOTING
     scale = box[:, 1] - box[:, 0]
-    counts = {"evaluations": 0, "integrations": 0}
+    counts = Counts()
     keys = tuple(names)
 
     def ev(x, y):
         m, dm, yy, dy, (re, im, ok, k) = _margin_plane(p, keys, np.asarray(x, dtype), np.asarray(y, dtype),
                                                       fn, shooting)  # fmt: skip
-        counts["evaluations"] += 1
-        counts["integrations"] += period * (int(k) + 5)
+        counts.add(1, period * (int(k) + 5))
         m, dm, dy = float(m), np.asarray(dm), np.asarray(dy)
         valid = bool(ok) and np.isfinite(m) and np.all(np.isfinite(dm)) and np.all(np.isfinite(dy))
         return m, dm, np.asarray(yy), dy, complex(float(re), float(im)), valid
 
+    # The plane's program loads on the other core while the start settles.
+    _margin_plane.prefetch(p, keys, np.zeros(2, dtype), np.zeros(N_STATE, dtype), fn, shooting)
     a_start, at_start = _start(params, names, x0, box, y0, period, settings, ev, counts)
 
     def correct(xp, t, y, dy_at, x_at, first=None):
@@ -227,7 +230,7 @@ def boundary(
         hi = (np.abs(x - box[:, 1]) <= 1e-9 * scale) & (t > 0)
         return bool(np.any(lo | hi))
 
-    def trace(start, sign, limit):
+    def trace(start, sign, limit, cancel=None):
         x, m, dm, y, dy, mu = start
         t, h = sign * tangent(dm), h0
         pts, mus, margins = [], [], []
@@ -239,6 +242,8 @@ def boundary(
             margins.append(got[1])
 
         while len(pts) < limit:
+            if cancel is not None and cancel.is_set():
+                return pts, mus, margins, "cancelled"
             # A second-order predictor: along the tangent, bent by the curvature the
             # last two points' tangents show (the corrector then starts within O(h^3)),
             # unless the tangent turned by a radian or more over the step (a corner of
@@ -274,15 +279,28 @@ def boundary(
                 return pts, mus, margins, "closed"
         return pts, mus, margins, "max_points"
 
-    fwd = trace(got, 1.0, max_points - 1)
+    # The two directions at once, one on each core. The trace backwards is the one made
+    # after the forward one's: cut to the points left of `max_points` (a trace's first
+    # points do not depend on its limit), and not wanted once the curve closed.
+    cancel = threading.Event()
+
+    def forward():
+        out = trace(got, 1.0, max_points - 1)
+        if out[3] == "closed" or len(out[0]) + 1 >= max_points:
+            cancel.set()
+        return out
+
+    fwd, back = two_ways(forward, lambda: trace(got, -1.0, max_points - 1, cancel), cancel)
     pts, mus, margins = [got[0]] + fwd[0], [got[5]] + fwd[1], [got[1]] + fwd[2]
     stop = fwd[3]
     if stop != "closed" and len(pts) < max_points:
-        back = trace(got, -1.0, max_points - len(pts))
+        left = max_points - len(pts)
+        if len(back[0]) > left:
+            back = (back[0][:left], back[1][:left], back[2][:left], "max_points")
         pts, mus, margins = back[0][::-1] + pts, back[1][::-1] + mus, back[2][::-1] + margins
         stop = f"{back[3]} / {stop}"
     mus = np.array(mus)
-    kinds = tuple(BIFURCATION_NAMES[int(k)] for k in np.asarray(bifurcation_type(jnp.asarray(mus))))
+    kinds = tuple(bifurcation_name(mu) for mu in mus)  # in Python: no program for a few numbers
     return Boundary(names=keys, points=np.array(pts), multipliers=mus, kinds=kinds, margins=np.array(margins),
                     stop=stop, bounds=box, period=period, params=params, settings=settings,
                     seconds=time.perf_counter() - t_start, **counts)  # fmt: skip
@@ -292,13 +310,14 @@ def _start(params, names, x0, box, y0, period, settings, ev, counts):
     """The nearer end of the stable range of `names[0]` from `x0` (the search of
     [`stable_range`][], on the plane's own evaluations `ev`, so that one compiled
     program serves the whole trace). The corrector then puts
-    it onto the boundary, so it is located to 1e-4 of the box's side only; the second
-    direction is searched only as far as the first direction's end. **Returns**
-    `(value, the evaluation there)` (as `ev`'s)."""
+    it onto the boundary, so it is located to 1e-4 of the box's side only. The two
+    directions are searched at once, one on each core, each only until it is stable
+    beyond an end the other found. **Returns** `(value, the evaluation there)` (as
+    `ev`'s)."""
     name = names[0]
     if y0 is None:
         y0 = settle(params, settings=settings)
-        counts["integrations"] += 300
+        counts.add(0, 300)
     y0 = np.asarray(y0)
     if y0.shape != (N_STATE,):
         raise ValueError(f"y0 must have shape ({N_STATE},), got {y0.shape}")
@@ -318,15 +337,36 @@ def _start(params, names, x0, box, y0, period, settings, ev, counts):
                          f"critical multiplier {start.mu:.4f}): no stable range contains it")  # fmt: skip
     width = box[0, 1] - box[0, 0]
     tol = 1e-4 * width
-    best = None
-    for direction, bound in ((-1.0, box[0, 0]), (1.0, box[0, 1])):
-        if best is not None:  # no farther than the end found already
-            bound = max(bound, x0[0] - best[0]) if direction < 0 else min(bound, x0[0] + best[0])
-            if bound == x0[0]:
-                continue
-        a, kind = _search(ev_line, start, direction, bound, tol, width / 20, width / 4)
-        if kind != "bound" and (best is None or abs(a.s - x0[0]) < best[0]):
-            best = (abs(a.s - x0[0]), a.s, made[a.s])
+    nearest = [np.inf]  # the distance of the nearest end found so far, by either side
+    lock = threading.Lock()
+
+    def side(direction, bound):
+        """This direction's end `(distance, value, evaluation)`, or None where the
+        search met the box's edge or went stable beyond the other side's end."""
+
+        def ev_side(s, y):
+            e = ev_line(s, y)
+            if e.good and abs(s - x0[0]) > nearest[0]:
+                raise _Farther  # its end lies beyond this point: not the nearer one
+            return e
+
+        try:
+            a, kind = _search(ev_side, start, direction, bound, tol, width / 20, width / 4)
+        except _Farther:
+            return None
+        if kind == "bound":
+            return None
+        d = abs(a.s - x0[0])
+        with lock:
+            nearest[0] = min(nearest[0], d)
+        return d, a.s, made[a.s]
+
+    ends = [e for e in two_ways(lambda: side(-1.0, box[0, 0]), lambda: side(1.0, box[0, 1])) if e is not None]
+    best = min(ends, key=lambda e: e[0]) if ends else None  # the lower side's on a tie
     if best is None:
         raise ValueError(f"the orbit is stable on the whole of {name} in {tuple(box[0])}: no boundary to trace")
     return best[1], best[2]
+
+
+class _Farther(Exception):
+    """A side of the start's search gone stable beyond the other side's end."""

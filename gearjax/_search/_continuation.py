@@ -437,6 +437,9 @@ def continuation(
     h0 = width / 100 if step is None else min(float(step), width / 20)
     dtype = settings.jnp_dtype
     p = _cast(params, dtype)
+    # The corrector's program loads on the other core while the start settles.
+    u0 = jnp.zeros(_N, dtype)
+    _correct.prefetch(p, u0, u0, _Extended(name, period, n, settings.model), _SHOOTING)
     if y0 is None:
         y0 = settle(params, settings=settings)
     y0 = np.asarray(y0, float)

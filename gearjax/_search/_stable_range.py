@@ -13,7 +13,7 @@ import numpy as np
 from jaxtyping import ArrayLike, Float
 
 from .._integrate import SolverSettings
-from .._model import GearParams, _cast, _unchecked, check_continuous
+from .._model import N_STATE, GearParams, _cast, _unchecked, check_continuous
 from .._orbits import (
     BIFURCATION_NAMES,
     bifurcation_name,
@@ -26,6 +26,7 @@ from .._orbits import (
 )
 from ._margin import DEFAULT_SHOOTING, settled
 from ._static import StaticMap, line_of, one_point
+from ._twoway import Counts, two_ways
 
 _END_KINDS = BIFURCATION_NAMES + ("bound", "orbit lost")
 
@@ -138,7 +139,8 @@ def stable_range(
     lost), the end is located by safeguarded Newton iteration on the margin inside the
     bracket (halved Newton steps where the critical multiplier is real and positive,
     since at a fold $m \\propto \\sqrt{s_f - s}$; bisection where Newton leaves the
-    bracket), until the bracket is narrower than `tol`.
+    bracket), until the bracket is narrower than `tol`. The two directions are searched
+    at once, one on each core.
 
     **Arguments:**
 
@@ -167,20 +169,21 @@ def stable_range(
     fn, shooting = StaticMap(period, n), DEFAULT_SHOOTING
     width = hi_b - lo_b
     step0 = width / 20 if step is None else float(step)
-    counts = {"evaluations": 0, "integrations": 0}
+    counts = Counts()
 
     def ev(s, y):
         out, dout, (ok, k) = _margin_along(p, name, jnp.asarray(s, dtype), jnp.asarray(y, dtype), fn, shooting)
-        counts["evaluations"] += 1
-        counts["integrations"] += period * (int(k) + 5)
+        counts.add(1, period * (int(k) + 5))
         m, yy, re, im = (np.asarray(a) for a in out)
         dm, dy = float(dout[0]), np.asarray(dout[1])
         valid = bool(ok) and np.isfinite(float(m)) and np.isfinite(dm) and bool(np.all(np.isfinite(dy)))
         return _Eval(float(s), yy, dy, float(m), dm, complex(float(re), float(im)), valid)
 
+    # The search's program loads on the other core while the start settles.
+    _margin_along.prefetch(p, name, jnp.asarray(value, dtype), jnp.zeros(N_STATE, dtype), fn, shooting)
     if y0 is None:
         y0 = settle(params, settings=settings)
-        counts["integrations"] += 300
+        counts.add(0, 300)
     start = ev(value, np.asarray(y0))
     if not start.valid:
         raise ValueError(f"no period-{period} orbit found at {name} = {value:g} (Newton did not converge)")
@@ -188,11 +191,11 @@ def stable_range(
         raise ValueError(f"the period-{period} orbit at {name} = {value:g} is unstable (margin {start.m:.3g}, "
                          f"critical multiplier {start.mu:.4f}): no stable range contains it")  # fmt: skip
 
-    ends = []
-    for direction, bound in ((-1.0, lo_b), (1.0, hi_b)):
-        a, kind = _search(ev, start, direction, bound, tol, step0, width / 4)
-        ends.append((a, kind))
-    (lo, lo_kind), (hi, hi_kind) = ends
+    # The two directions at once, one on each core (each search is the one made alone).
+    (lo, lo_kind), (hi, hi_kind) = two_ways(
+        lambda: _search(ev, start, -1.0, lo_b, tol, step0, width / 4),
+        lambda: _search(ev, start, 1.0, hi_b, tol, step0, width / 4),
+    )
     return StableInterval(
         name=name, value=value, period=period, lo=lo.s, hi=hi.s, lo_kind=lo_kind, hi_kind=hi_kind,
         lo_multiplier=lo.mu, hi_multiplier=hi.mu, tol=float(tol), lo_state=lo.y, hi_state=hi.y, **counts,
