@@ -320,7 +320,7 @@ def _one_after_the_other(here, there, cancel=None):
 def test_two_ways_runs_the_second_on_another_thread_and_raises_either_error():
     import threading
 
-    from gearjax._search._twoway import two_ways
+    from gearjax._orbits._twoway import two_ways
 
     main = threading.current_thread()
     a, b = two_ways(lambda: threading.current_thread(), lambda: threading.current_thread())

@@ -14,9 +14,10 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._cache import cache_root, caches_off
-from .._integrate import MeshMeasures, SolverSettings, poincare_batch
+from .._integrate import MeshMeasures, SolverSettings, poincare_batch, resolve_kernel
 from .._model import CHART_COMPONENTS, N_STATE, STATE_LABELS, GearParams, default_state
 from .._orbits import check_count, check_params, check_settings, flat
+from .._orbits._twoway import two_ways
 from ._classify import MOTION_NAMES, NOT_SETTLED, PERIODIC, classify, motion_label
 from ._points import analyse_points
 
@@ -116,18 +117,9 @@ class Attractors(eqx.Module):
 def sample_ics(params: GearParams, n: int, bounds: Mapping[str, tuple[float, float]] | None, seed: int = 0):
     """`n` initial conditions (Sobol, scrambled with `seed`) within `bounds`, a mapping of
     state labels to intervals; the other entries at the default state."""
-    base = np.asarray(default_state(params), float)
-    if not bounds:
-        bounds = {"X": (float(base[0]) - 2.0, float(base[0]) + 2.0), "dX": (-2.0, 2.0)}
+    base, bounds = _ics_bounds(params, bounds)
     names = list(bounds)
-    idx = []
-    for k in names:
-        if k not in STATE_LABELS:
-            raise ValueError(f"unknown state label {k!r} in bounds; known: {', '.join(STATE_LABELS)}")
-        lo, hi = (float(v) for v in bounds[k])
-        if not (np.isfinite(lo) and np.isfinite(hi) and lo < hi):
-            raise ValueError(f"bounds[{k!r}] must be finite (low, high) with low < high, got {bounds[k]!r}")
-        idx.append(STATE_LABELS.index(k))
+    idx = [STATE_LABELS.index(k) for k in names]
     m = max(0, (n - 1).bit_length())  # Sobol points come in powers of two: the first n of 2^m
     u = _sobol(len(names), m, seed)[:n]
     ics = np.tile(base, (n, 1))
@@ -135,6 +127,21 @@ def sample_ics(params: GearParams, n: int, bounds: Mapping[str, tuple[float, flo
         lo, hi = (float(v) for v in bounds[k])
         ics[:, i] = lo + (hi - lo) * u[:, j]
     return ics
+
+
+def _ics_bounds(params: GearParams, bounds):
+    """The default state and the checked `bounds` of [`sample_ics`][] (by default X
+    within 2 of its default and dX within 2 of 0)."""
+    base = np.asarray(default_state(params), float)
+    if not bounds:
+        bounds = {"X": (float(base[0]) - 2.0, float(base[0]) + 2.0), "dX": (-2.0, 2.0)}
+    for k in bounds:
+        if k not in STATE_LABELS:
+            raise ValueError(f"unknown state label {k!r} in bounds; known: {', '.join(STATE_LABELS)}")
+        lo, hi = (float(v) for v in bounds[k])
+        if not (np.isfinite(lo) and np.isfinite(hi) and lo < hi):
+            raise ValueError(f"bounds[{k!r}] must be finite (low, high) with low < high, got {bounds[k]!r}")
+    return base, bounds
 
 
 def _sobol(d: int, m: int, seed: int) -> np.ndarray:
@@ -344,9 +351,15 @@ def attractors(
     for name, v in (("tol", tol), ("set_tol", set_tol)):
         if not (isinstance(v, int | float) and np.isfinite(v) and v > 0):
             raise ValueError(f"{name} must be a positive number, got {v!r}")
+    dtype = settings.jnp_dtype
     if ics is None:
         n_ics = check_count("n_ics", n_ics, 1)
-        ics = sample_ics(params, n_ics, bounds, seed)
+        _ics_bounds(params, bounds)  # bad bounds raise here, before any work
+        # The points are drawn (a first run imports scipy's Sobol sequence) while the
+        # observing kernel is made ready (a first run compiles it), on two threads.
+        one, _ = flat(params.broadcast((1,)), dtype)
+        _, ics = two_ways(lambda: resolve_kernel(settings, one, dtype, observe=True),
+                          lambda: sample_ics(params, n_ics, bounds, seed))  # fmt: skip
     else:
         if bounds is not None:
             raise ValueError("give ics or bounds, not both")
@@ -362,7 +375,6 @@ def attractors(
     if n_dev > len(all_devices):
         raise ValueError(f"devices must be at most {len(all_devices)}, got {devices!r}")
     comps = tuple(STATE_LABELS.index(c) for c in CHART_COMPONENTS)
-    dtype = settings.jnp_dtype
     # Chunks dealt round-robin to the devices (host cores): each call is dispatched
     # asynchronously, so the devices work at once; every trajectory is independent of
     # the chunk and device it runs in.

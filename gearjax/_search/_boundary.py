@@ -22,10 +22,10 @@ from .._orbits import (
     critical_multiplier,
     settle,
 )
+from .._orbits._twoway import Counts, two_ways
 from ._margin import DEFAULT_SHOOTING, settled
 from ._stable_range import _Eval, _search
 from ._static import StaticMap, steps_per_period
-from ._twoway import Counts, two_ways
 
 
 class Boundary(eqx.Module):

@@ -24,9 +24,9 @@ from .._orbits import (
     critical_multiplier,
     settle,
 )
+from .._orbits._twoway import Counts, two_ways
 from ._margin import DEFAULT_SHOOTING, settled
 from ._static import StaticMap, line_of, one_point
-from ._twoway import Counts, two_ways
 
 _END_KINDS = BIFURCATION_NAMES + ("bound", "orbit lost")
 

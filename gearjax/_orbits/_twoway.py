@@ -1,4 +1,5 @@
-"""Two independent searches at once, one on each core."""
+"""Two independent pieces of work at once, one on each core: the two directions of a
+search, or a kernel's first compile and the drawing of initial conditions."""
 
 from __future__ import annotations
 
