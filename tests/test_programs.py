@@ -200,3 +200,8 @@ def test_a_prefetched_program_is_ready_for_its_call(tmp_path, monkeypatch):
     np.testing.assert_allclose(out, np.sin(x) @ y + 1.0, rtol=1e-14)
     g.prefetch(np.zeros(7), np.zeros(7))  # ready: nothing to start
     assert name not in _cacheable._INFLIGHT
+    if len(jax.devices()) > 1:  # arguments on another device than the prefetch's: JAX's own dispatch
+        x1, y1 = jax.device_put((x, y), jax.devices()[1])
+        out1 = g(x1, y1)
+        np.testing.assert_allclose(out1, out, rtol=1e-14)
+        assert out1.devices() == {jax.devices()[1]}

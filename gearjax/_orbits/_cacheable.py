@@ -306,6 +306,12 @@ def exported(fn, name: str):
             if prog is None:
                 return fn(*args)
         call, tree = prog
+        compiled = _COMPILED.get(key)
+        if compiled is not None:
+            try:  # the prefetch's compiled program (for arguments on the default device)
+                return jax.tree.unflatten(tree, compiled(*arrays))
+            except ValueError:  # arguments placed on another device: JAX's own dispatch
+                _COMPILED.pop(key, None)
         out = jax.tree.unflatten(tree, call(*arrays))
         _WARM.add(key)
         return out
@@ -326,6 +332,7 @@ def exported(fn, name: str):
 # releases the GIL, so on a second core the two overlap.
 
 _WARM: set = set()  # keys of the programs called or compiled in this process
+_COMPILED: dict = {}  # key -> the program compiled by a prefetch
 _INFLIGHT: dict = {}  # name -> the thread getting one of its programs ready
 
 
@@ -354,7 +361,9 @@ def _prefetch(name, fn, args) -> None:
             with nan_on_error():
                 prog, arrays, _ = _program(name, fn, args)
             if prog is not None:
-                prog[0].lower(*arrays).compile()  # kept by JAX: the call finds it compiled
+                # Kept here, not in the jitted call's own cache: that is keyed by whether
+                # each argument is committed to a device too, which stand-ins cannot say.
+                _COMPILED[key] = prog[0].lower(*arrays).compile()
                 _WARM.add(key)
         except Exception as e:  # noqa: BLE001 - the call itself does the work then, and reports
             _log.debug("prefetch of %s failed: %r", name, e)

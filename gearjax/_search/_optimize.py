@@ -15,7 +15,7 @@ from jaxtyping import ArrayLike
 
 from .. import _results
 from .._integrate import SolverSettings
-from .._model import GearParams, _cast, _unchecked
+from .._model import N_STATE, GearParams, _cast, _unchecked
 from .._orbits import Shooting, cacheable, check_count, check_period, check_settings, settle
 from ._design_space import _Space
 from ._forward import jacobian_jvp
@@ -275,8 +275,10 @@ def optimize(
     width = box[:, 1] - box[:, 0]
     u = jnp.asarray((x0 - box[:, 0]) / width, dtype)
     batch = params.replace(**{f: np.array([space.values(x)[j] for x in x0]) for j, f in enumerate(space.fields)})
-    y = jnp.asarray(settle(batch, settings=settings), dtype)
     loss = _Loss(space.fields, objective, float(min_margin), float(penalty), StaticMap(period, n))
+    # The loss's program loads on the other core while the starts settle.
+    _loss_grad.prefetch(loss, jnp.zeros((len(x0), len(space.fields)), dtype), p, jnp.zeros((len(x0), N_STATE), dtype))
+    y = jnp.asarray(settle(batch, settings=settings), dtype)
     opt = _adam()
     state = opt.init(u)
     state.hyperparams["learning_rate"] = jnp.asarray(learning_rate, dtype)
