@@ -10,7 +10,8 @@ Four caches live under one folder, `$GEARJAX_CACHE_DIR` (default
 - `programs/`: gearjax's large programs exported with `jax.export` on their first call
   (`gearjax/_orbits/_cacheable.py`), so that a second process does not trace them
   again (used while JAX's cache is on);
-- `kernels/`: the generated fused CPU kernels and numba's cache of their machine code
+- `kernels/`: the generated fused CPU kernels, their traced steps (the key of their
+  source, kept while the model's modules are unpatched) and numba's cache of their machine code
   (`$GEARJAX_KERNEL_DIR` moves this one alone);
 - `sobol/`: the scrambled Sobol points of `attractors`' initial conditions (a new
   process reads them instead of importing `scipy.stats`, a second).
@@ -23,7 +24,11 @@ searches from loading their programs on a second thread while they settle their 
 
 from __future__ import annotations
 
+import functools
+import hashlib
 import os
+import sys
+import tempfile
 from pathlib import Path
 
 
@@ -62,3 +67,40 @@ def enable_compilation_cache() -> str | None:
     # faster than XLA compiles them (2 ms against 10-50 ms): all of them are kept.
     jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
     return str(path)
+
+
+@functools.cache
+def source_fingerprint() -> str:
+    """gearjax's source and the versions of the libraries whose code its programs trace:
+    part of the key of everything kept from a trace (exported programs, kernels' traced
+    steps)."""
+    import importlib.metadata as md
+
+    h = hashlib.sha256()
+    root = Path(__file__).resolve().parent
+    for path in sorted(root.rglob("*.py")):
+        h.update(str(path.relative_to(root)).encode())
+        h.update(path.read_bytes())
+    for dist in ("jax", "jaxlib", "equinox", "lineax", "optimistix", "diffrax", "numpy", "numba"):
+        try:
+            h.update(f"{dist}={md.version(dist)};".encode())
+        except md.PackageNotFoundError:
+            h.update(f"{dist};".encode())
+    h.update(sys.version.encode())
+    return h.hexdigest()
+
+
+def kernel_dir() -> Path:
+    """The kernel folder: `$GEARJAX_KERNEL_DIR`, else `kernels/` under the cache folder (a
+    temporary folder where neither can be written)."""
+    root = os.environ.get("GEARJAX_KERNEL_DIR")
+    path = Path(root) if root else cache_root() / "kernels"
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+        probe = path / f".write-test-{os.getpid()}"
+        probe.write_text("")
+        probe.unlink()
+    except OSError:
+        path = Path(tempfile.gettempdir()) / f"gearjax-kernels-{os.getuid()}"
+        path.mkdir(parents=True, exist_ok=True)
+    return path

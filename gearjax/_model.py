@@ -762,3 +762,8 @@ def energy(y: Float[Array, "*batch 34"], params: GearParams) -> Float[Array, "*b
     bear = sum(q[..., i] ** 2 for i in (3, 4, 5, 6, 11, 12, 13, 14))
     pot += 0.5 * p.Kbxy * bear
     return kin + pot
+
+
+# What this module defined, as it ends its import: the fused kernels keep their traced step
+# on disk only while every name here is what it defined (`gearjax._kernel._source`).
+_AS_DEFINED = dict(globals())

@@ -182,3 +182,8 @@ def finish(acc, n_record: int, n_steps, F_M):
     out["orders"] = xp.moveaxis(xp.hypot(F[:, 0], F[:, 1]) * scale, 0, -1)
     out["force_orders"] = xp.moveaxis(xp.hypot(F[:, 2], F[:, 3]) * scale, 0, -1)
     return out
+
+
+# What this module defined, as it ends its import: the fused kernels keep their traced step
+# on disk only while every name here is what it defined (`gearjax._kernel._source`).
+_AS_DEFINED = dict(globals())

@@ -92,3 +92,8 @@ def rolled_phase_step(f: Callable, y, h, c, s, ch, sh):
     zeros = jax.numpy.zeros_like(y)
     (_, acc), _ = jax.lax.scan(stage, (zeros, zeros), (nodes, weights, sins, coss))
     return y + acc, ce, se
+
+
+# What this module defined, as it ends its import: the fused kernels keep their traced step
+# on disk only while every name here is what it defined (`gearjax._kernel._source`).
+_AS_DEFINED = dict(globals())

@@ -532,3 +532,29 @@ def test_prefetch_compiles_in_another_process(monkeypatch, tmp_path):
     assert proc.wait(timeout=600) == 0 and _compile._in_numba_cache(path)
     name, module = _kernel.load(spec)
     assert path not in _compile._PREFETCHED and module.__file__ == str(path)
+
+
+def test_the_traced_step_is_kept_on_disk_while_the_model_is_as_defined(tmp_path, monkeypatch):
+    """A new process reads the kernel's traced step (its source's key) from the kernel
+    folder instead of tracing it again, unless a name of the model's modules was
+    patched: then it traces the patched model."""
+    from gearjax._kernel import _source
+
+    monkeypatch.setenv("GEARJAX_KERNEL_DIR", str(tmp_path))
+    spec = _kernel.Spec(kernel_layout(GearParams(), jnp.float64), 0)
+    text = _source._stored_text(spec)  # traced, and written
+    (kept,) = (tmp_path / "traced").glob("*.txt")
+    assert kept.read_text() == text == str(_source.traced(spec))
+
+    def no_trace(spec):
+        raise AssertionError("traced again")
+
+    monkeypatch.setattr(_source, "traced", no_trace)
+    assert _source._stored_text(spec) == text  # read, not traced
+    f = _model.phase_vector_field
+    monkeypatch.setattr(_model, "phase_vector_field", lambda *args: f(*args))
+    assert _source._text_path(spec) is None
+    with pytest.raises(AssertionError, match="traced again"):
+        _source._stored_text(spec)  # a patched model is traced
+    monkeypatch.undo()
+    assert _source._text_path(spec) is not None  # put back: as defined again

@@ -10,13 +10,12 @@ import importlib.util
 import os
 import subprocess
 import sys
-import tempfile
 from pathlib import Path
 
 import jax
 import jax.numpy as jnp
 
-from .._cache import cache_root
+from .._cache import kernel_dir as _kernel_dir
 from . import _ffi
 from ._emit import Unsupported
 from ._source import Spec, _outside_traces, module_source, traced_text
@@ -34,20 +33,6 @@ def available() -> bool:
     except ImportError:
         return False
     return True
-
-
-def _kernel_dir() -> Path:
-    root = os.environ.get("GEARJAX_KERNEL_DIR")
-    path = Path(root) if root else cache_root() / "kernels"
-    try:
-        path.mkdir(parents=True, exist_ok=True)
-        probe = path / f".write-test-{os.getpid()}"
-        probe.write_text("")
-        probe.unlink()
-    except OSError:
-        path = Path(tempfile.gettempdir()) / f"gearjax-kernels-{os.getuid()}"
-        path.mkdir(parents=True, exist_ok=True)
-    return path
 
 
 @functools.cache

@@ -14,6 +14,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .. import _model, _observe, _rk4
+from .._cache import kernel_dir, source_fingerprint
 from . import _ffi, _lanecode
 from ._emit import Emitter
 from ._layout import N_ROWS_STATE, Layout, W, model_step, observed_model_step
@@ -133,8 +134,55 @@ def traced_text(spec: Spec) -> str:
     objects = _model_objects()
     key = (spec, tuple((name, k, id(v)) for name, k, v in objects[:-1]) + (id(objects[-1]),))
     if key not in _TRACED:
-        _TRACED[key] = (_outside_traces(lambda: str(traced(spec))), objects)
+        _TRACED[key] = (_stored_text(spec), objects)
     return _TRACED[key][0]
+
+
+_MODEL_STEP = model_step  # as imported: a patch of this module's name is a changed model too
+
+
+def _as_defined() -> bool:
+    """Whether the model's modules hold just what they defined (`_AS_DEFINED`, taken as
+    each ends its import): nothing patched or added since."""
+    for m in (_model, _rk4, _observe):
+        defined = getattr(m, "_AS_DEFINED", None)
+        names = vars(m)
+        if defined is None or names.keys() - {"_AS_DEFINED"} != defined.keys():
+            return False
+        if any(names[k] is not v for k, v in defined.items()):
+            return False
+    return model_step is _MODEL_STEP
+
+
+def _text_path(spec: Spec) -> Path | None:
+    """Where the traced step of `spec` is kept (in the kernel folder, by gearjax's source,
+    the libraries' versions and the spec), or None while the model is patched."""
+    if not _as_defined():
+        return None
+    digest = hashlib.sha1(f"{source_fingerprint()}\n{spec!r}\n{jax.config.jax_enable_x64}".encode()).hexdigest()
+    return kernel_dir() / "traced" / f"{digest[:24]}.txt"
+
+
+def _stored_text(spec: Spec) -> str:
+    """`str(traced(spec))`, read from the kernel folder where an earlier process wrote it
+    (tracing the step and printing its jaxpr take 0.2-0.5 s a kernel, in every new
+    process), else traced and kept."""
+    path = _text_path(spec)
+    if path is not None:
+        try:
+            return path.read_text()
+        except OSError:
+            pass
+    text = _outside_traces(lambda: str(traced(spec)))
+    if path is not None:
+        tmp = path.with_suffix(f".{os.getpid()}.{threading.get_ident()}.tmp")
+        try:  # whole or absent, whoever writes at the same time; a folder we cannot write: trace next time
+            path.parent.mkdir(parents=True, exist_ok=True)
+            tmp.write_text(text)
+            os.replace(tmp, path)
+        except OSError:
+            tmp.unlink(missing_ok=True)
+    return text
 
 
 def _names(prefix, shape):

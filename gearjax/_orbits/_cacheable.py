@@ -11,11 +11,12 @@ import logging
 import os
 import pickle
 import re
-import sys
 import threading
 from pathlib import Path
 
 import numpy as np
+
+from .._cache import source_fingerprint
 
 _LOCK = threading.RLock()
 _log = logging.getLogger(__name__)
@@ -67,25 +68,6 @@ _CONFIG = ("jax_enable_x64", "jax_numpy_dtype_promotion", "jax_default_matmul_pr
 _UNSTABLE = ("<locals>", "<lambda>", " object>")
 
 
-@functools.cache
-def _fingerprint() -> str:
-    """gearjax's source and the versions of the libraries whose code its programs trace."""
-    import importlib.metadata as md
-
-    h = hashlib.sha256()
-    root = Path(__file__).resolve().parent.parent
-    for path in sorted(root.rglob("*.py")):
-        h.update(str(path.relative_to(root)).encode())
-        h.update(path.read_bytes())
-    for dist in ("jax", "jaxlib", "equinox", "lineax", "optimistix", "diffrax", "numpy", "numba"):
-        try:
-            h.update(f"{dist}={md.version(dist)};".encode())
-        except md.PackageNotFoundError:
-            h.update(f"{dist};".encode())
-    h.update(sys.version.encode())
-    return h.hexdigest()
-
-
 def _model_functions() -> str:
     """The model's functions as they are now: a test or a user may replace one
     (`monkeypatch`), and a program traced from the replacement is another program."""
@@ -126,7 +108,7 @@ def _key(name, treedef, statics, arrays) -> str | None:
             ";".join(f"{k}={getattr(jax.config, k, None)}" for k in _CONFIG),
             jax.default_backend(),
             _model_functions(),
-            _fingerprint(),
+            source_fingerprint(),
         ]
     )
     if any(s in text for s in _UNSTABLE):
