@@ -3,8 +3,11 @@ JAX step; its tangent kernel; the FFI boundary's checks; the fallback."""
 
 import ctypes
 import math
+import os
 import re
 import subprocess
+import sys
+import textwrap
 import warnings
 from importlib import metadata
 from pathlib import Path
@@ -520,18 +523,30 @@ def test_prefetch_skips_compiled_kernels_and_can_be_switched_off(monkeypatch):
 
 
 @pytest.mark.slow
-def test_prefetch_compiles_in_another_process(monkeypatch, tmp_path):
+def test_prefetch_compiles_in_another_process(tmp_path):
     """A kernel prefetched in a fresh kernel folder is compiled by a build process into
-    numba's cache, and the load that follows uses it (and waits for it)."""
-    from gearjax._kernel import _compile
-
-    monkeypatch.setenv("GEARJAX_KERNEL_DIR", str(tmp_path))
-    spec = _kernel.Spec(kernel_layout(GearParams(), "float32"))
-    _kernel.prefetch(spec)
-    (path, proc), = [(p, q) for p, q in _compile._PREFETCHED.items() if p.parent == tmp_path]
-    assert proc.wait(timeout=600) == 0 and _compile._in_numba_cache(path)
-    name, module = _kernel.load(spec)
-    assert path not in _compile._PREFETCHED and module.__file__ == str(path)
+    numba's cache, and the load that follows uses it (and waits for it). In a new
+    process: in this one another test may have loaded the same kernel already (then
+    there is rightly nothing to prefetch)."""
+    code = textwrap.dedent("""
+        import os
+        from pathlib import Path
+        from gearjax import GearParams, _kernel
+        from gearjax._integrate import kernel_layout
+        from gearjax._kernel import _compile
+        spec = _kernel.Spec(kernel_layout(GearParams(), "float32"))
+        _kernel.prefetch(spec)
+        here = Path(os.environ["GEARJAX_KERNEL_DIR"])
+        (path, proc), = [(p, q) for p, q in _compile._PREFETCHED.items() if p.parent == here]
+        assert proc.wait(timeout=600) == 0 and _compile._in_numba_cache(path)
+        name, module = _kernel.load(spec)
+        assert path not in _compile._PREFETCHED and module.__file__ == str(path)
+        print("PREFETCHED")
+    """)
+    env = {**os.environ, "GEARJAX_KERNEL_DIR": str(tmp_path)}
+    env.pop("GEARJAX_KERNEL_PREFETCH", None)
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=900)
+    assert out.returncode == 0 and "PREFETCHED" in out.stdout, out.stderr[-3000:]
 
 
 def test_the_traced_step_is_kept_on_disk_while_the_model_is_as_defined(tmp_path, monkeypatch):
