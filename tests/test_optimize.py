@@ -130,6 +130,40 @@ def test_margin_gradient_matches_finite_differences(key):
     assert_allclose(float(jvp), float(g.omega) - 0.5 * float(g.xi), rtol=1e-8)
 
 
+def test_forward_jacobian_of_one_column_is_jacfwds():
+    """The searches' derivative rule (`jacobian_jvp`): with one scalar field moving it
+    takes one `jvp` (no `vmap` of one lane), with more it vectorises; both give what
+    JAX's own derivatives of the undecorated function give, through a loop and a
+    non-float output."""
+    from gearjax._search._forward import jacobian_jvp, value_and_jacobian
+
+    def f(p, y0):
+        def body(_, y):
+            return y + 0.1 * (p["a"] * jnp.sin(y) - p["b"] * y**2)
+
+        y = jax.lax.fori_loop(0, 5, body, y0)
+        return y, jnp.sum(y * p["b"]), jnp.argmax(y)
+
+    p = {"a": jnp.asarray(0.7), "b": jnp.array([0.2, 0.5, 0.9])}
+    y0 = jnp.array([0.3, -0.1, 1.2])
+    want_a = jax.jacfwd(lambda a: f({**p, "a": a}, y0)[:2])(p["a"])
+    want_b = jax.jacfwd(lambda b: f({**p, "b": b}, y0)[:2])(p["b"])
+    for active, wants in (((True, False), [want_a]), ((True, True), [want_a, want_b])):
+        out, jac = value_and_jacobian(f, active)(p, y0)  # jac: per output, one entry per field
+        assert len(jac[0]) == len(wants)
+        for k, want in enumerate(wants):
+            assert_allclose(jac[0][k], want[0], rtol=1e-13), assert_allclose(jac[1][k], want[1], rtol=1e-13)
+            assert np.all(np.asarray(jac[2][k]) == 0)  # the integer output: no derivative
+        assert_allclose(out[0], f(p, y0)[0], rtol=0)
+    # Under jax.grad, of one field (the one-column rule) and of all of them.
+    g = jacobian_jvp(f)
+    grad_a = jax.grad(lambda a: g({**p, "a": a}, y0)[1])(p["a"])
+    grad_p = jax.grad(lambda q: g(q, y0)[1])(p)
+    ref = jax.grad(lambda q: f(q, y0)[1])(p)
+    assert_allclose(grad_a, ref["a"], rtol=1e-13)
+    assert_allclose(grad_p["a"], ref["a"], rtol=1e-13), assert_allclose(grad_p["b"], ref["b"], rtol=1e-13)
+
+
 @pytest.mark.slow
 def test_margin_gradient_under_vmap_equals_a_loop():
     y0 = np.stack([start(k) for k in POINTS])

@@ -19,7 +19,8 @@ def active_fields(d_leaves) -> tuple[bool, ...]:
 
 def value_and_jacobian(f, active: tuple[bool, ...]):
     """`f(p, y0)` and its Jacobian in the leaves of `p` marked `active`, by forward mode
-    (one pass, vectorised over those leaves' elements): `g(p, y0) -> (out, jac)`, `jac`
+    (one pass, vectorised over those leaves' elements; one `jvp` where they are a single
+    number): `g(p, y0) -> (out, jac)`, `jac`
     with the outputs' structure, each leaf a list (one entry per active field, of
     shape `out_leaf.shape + field.shape`). Outputs that are not floating point get a
     zero Jacobian."""
@@ -35,7 +36,15 @@ def value_and_jacobian(f, active: tuple[bool, ...]):
             out = f(jax.tree.unflatten(tree, full), y0)
             return jax.tree.map(lambda a: a if _inexact(a) else jnp.zeros((), jnp.float32), out), out
 
-        jac, out = jax.jacfwd(of_active, has_aux=True)([leaves[i] for i in idx])
+        xs = [leaves[i] for i in idx]
+        if sum(np.size(x) for x in xs) == 1:
+            # One column: a plain `jvp`, without `jacfwd`'s `vmap` of one lane, whose
+            # batching of every loop inside doubles the trace (and the program).
+            x = xs[0]
+            _, col, out = jax.jvp(of_active, (xs,), ([jnp.ones_like(x)],), has_aux=True)
+            jac = jax.tree.map(lambda c: [jnp.reshape(c, jnp.shape(c) + jnp.shape(x))], col)
+            return out, jac
+        jac, out = jax.jacfwd(of_active, has_aux=True)(xs)
         return out, jac
 
     return g
