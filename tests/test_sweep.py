@@ -60,6 +60,20 @@ def test_chunk_size_and_devices_do_not_change_results(base_run, kernel):
     assert_allclose(two.poincare, result.poincare, rtol=1e-13, atol=1e-13)
 
 
+def test_a_sweep_smaller_than_a_chunk_runs_a_chunk_of_its_size(tmp_path, kernel):
+    """3 points of 5 initial conditions run as one chunk of 4 points (20 lanes), not of
+    `chunk_size` (1,280): the file says so, and the results are those of 1-point chunks."""
+    st = SolverSettings(kernel=kernel)
+    ics = np.asarray(gearjax.default_state(GearParams()))[None] + np.linspace(0.0, 0.4, 5)[:, None]
+    kw = dict(n_transient=N_TR, n_record=N_REC, settings=st, y0=ics, components="all")
+    small = sweep(GearParams(), {"omega": OMEGAS[:3]}, chunk_size=256, path=tmp_path / "s.h5", **kw)
+    with h5py.File(tmp_path / "s.h5", "r") as f:
+        assert int(f.attrs["chunk_size"]) == 4
+    ones = sweep(GearParams(), {"omega": OMEGAS[:3]}, chunk_size=1, **kw)
+    assert small.poincare.shape == (3, 5, N_REC, 34)
+    assert_allclose(small.poincare, ones.poincare, rtol=1e-13, atol=1e-13)
+
+
 def test_hdf5_round_trip_and_attributes(base_run, kernel):
     result, path = base_run
     loaded = gearjax.load(path)

@@ -76,7 +76,8 @@ def sweep(
     - `continuation`: sweep a 1-D grid upward and downward, each point starting from
       its neighbour's final state (hysteresis and jumps show).
     - `chunk_size`: points compiled and run together; memory does not grow with the
-      number of points.
+      number of points. A sweep of fewer points runs as one chunk of the next power of
+      two of points. The results do not depend on it.
     - `settings`: a [`SolverSettings`][]; must use `method="rk4"`.
     - `devices`: how many devices to split each chunk over (default all).
     - `path`: stream the results to this HDF5 file chunk by chunk (see ``docs/hdf5.md``);
@@ -157,6 +158,12 @@ def sweep(
     batch = _sweep.batch_params(params, values)
     n_points = shape[0] if len(shape) == 1 else int(np.prod(shape))
     y0s = _sweep.initial_states(batch, y0, n_points)
+    if not continuation:
+        # A sweep of fewer points than a chunk is one chunk of the next power of two of
+        # points, not of `chunk_size` (padding repeats a point, and each point is `n_ic`
+        # lanes: 3 points of 32 initial conditions ran 8,192 lanes for 96): a few sizes
+        # to compile, and a small sweep does not pay for a full chunk.
+        chunk_size = min(chunk_size, 1 << max(n_points - 1, 0).bit_length())
     if continuation and y0s.shape[1] != 1:
         raise ValueError("continuation takes one initial condition")
     if scheduler is not None:
