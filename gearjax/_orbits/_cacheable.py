@@ -198,25 +198,31 @@ def _ready(targets) -> bool:
     return all(_kernel.register_checked(name) for name in targets)
 
 
+def _signature(name, args):
+    """`(leaves, treedef, mask, arrays, key)` of a call of `name` with `args` (`mask`:
+    which leaves are arrays), or None under a transformation or for a structure without
+    a stable name."""
+    import jax
+
+    leaves, treedef = jax.tree.flatten(args)
+    if any(isinstance(x, jax.core.Tracer) for x in leaves):
+        return None
+    mask = [_is_array(x) for x in leaves]
+    arrays = [x for x, m in zip(leaves, mask) if m]
+    key = _key(name, treedef, [x for x, m in zip(leaves, mask) if not m], arrays)
+    return None if key is None else (leaves, treedef, mask, arrays, key)
+
+
 def _program(name, fn, args):
     """The exported program of `fn(*args)` as `(jitted call, output treedef)`, the
     array arguments and the program's key, or Nones to call `fn` as it is (under a
     transformation, a structure without a stable name, the caches off, or a program
     that cannot be exported or whose kernels are not at hand)."""
-    import jax
-
     folder = program_dir()
-    if folder is None:
+    sig = None if folder is None else _signature(name, args)
+    if sig is None:
         return None, None, None
-    leaves, treedef = jax.tree.flatten(args)
-    if any(isinstance(x, jax.core.Tracer) for x in leaves):
-        return None, None, None
-    mask = [_is_array(x) for x in leaves]
-    arrays = [x for x, m in zip(leaves, mask) if m]
-    statics = [x for x, m in zip(leaves, mask) if not m]
-    key = _key(name, treedef, statics, arrays)
-    if key is None:
-        return None, None, None
+    leaves, treedef, mask, arrays, key = sig
     with _LOCK:
         if key not in _PROGRAMS:
             _PROGRAMS[key] = _find(key, folder / f"{key}.jaxexport", fn, treedef, leaves, mask, arrays)
@@ -328,15 +334,10 @@ def _prefetch(name, fn, args) -> None:
     are off, or one thread for `name` is at work already."""
     if not _prefetch_on() or program_dir() is None:
         return
-    import jax
-
-    leaves, treedef = jax.tree.flatten(args)
-    if any(isinstance(x, jax.core.Tracer) for x in leaves):
+    sig = _signature(name, args)
+    if sig is None or sig[-1] in _WARM:
         return
-    mask = [_is_array(x) for x in leaves]
-    key = _key(name, treedef, [x for x, m in zip(leaves, mask) if not m], [x for x, m in zip(leaves, mask) if m])
-    if key is None or key in _WARM:
-        return
+    key = sig[-1]
 
     def work():
         try:
