@@ -246,3 +246,70 @@ def test_analyse_streams_the_samples_in_blocks(analysed, tmp_path, monkeypatch):
         f["poincare"][7, 3, 0] += 1.0  # point 7 is in chunk 1 (chunks of 4)
     with pytest.raises(gearjax.DamagedFile, match=r"chunk\(s\) 1 do not match"):
         gearjax.analyse(blocks, redo=True)
+
+
+
+TWO_DEVICES = """
+import json
+import numpy as np
+import gearjax as gj
+import jax
+assert len(jax.devices()) == 2
+S = gj.SolverSettings(min_steps_per_period=32, max_step=0.5)
+pts = gj.GearParams(eps=0.05).replace(omega=np.linspace(1.4, 2.6, 40), F_e=np.linspace(0.9, 0.2, 40))
+s, y, st = gj.poincare_batch(pts, np.zeros((40, 34)), 60, 16, S)
+opts = gj.AnalysisOptions(n_lyapunov=16, max_newton_period=4)
+out = {}
+for nd in (2, 1):
+    a = gj.analyse_points(pts, np.asarray(s), np.asarray(y), np.asarray(st), settings=S, options=opts, n_devices=nd)
+    out[nd] = {k: np.nan_to_num(np.asarray(v, float), nan=-9.0).tolist() for k, v in a.items()}
+print("RESULT " + json.dumps(out))
+"""
+
+
+def test_the_analysis_on_two_devices_at_once_is_the_analysis_on_one():
+    """Two CPU devices run the orbit and exponent batches at once (each device's half
+    of the lanes): to the bit the analysis on one device (in a separate process with two
+    devices and a time limit, since a hang is how this goes wrong: see below)."""
+    import subprocess
+    import sys
+
+    env = {**ENV, "XLA_FLAGS": "--xla_force_host_platform_device_count=2"}
+    out = subprocess.run([sys.executable, "-c", TWO_DEVICES], capture_output=True, text=True, env=env, timeout=600)
+    assert out.returncode == 0, out.stderr[-3000:]
+    res = json.loads([x for x in out.stdout.splitlines() if x.startswith("RESULT ")][-1][len("RESULT "):])
+    two, one = res["2"], res["1"]
+    assert two == one
+    # Both kinds of batch ran: orbits found (multipliers) and exponents by tangent integration.
+    assert sum(m >= 0 for m in one["max_multiplier"]) >= 5
+    assert sum(m == -9.0 for m in one["max_multiplier"]) >= 5
+
+
+def test_the_orbit_batch_program_has_no_batched_lapack_call():
+    """jaxlib's CPU LAPACK kernels spread a batch of matrices over the one intra-op
+    thread pool and wait for the parts; two devices' programs at once in such calls
+    wait for each other's threads and the process hangs (it did, on the 10^5-point
+    chart's analysis). So every LAPACK call of the orbit batch program (Newton's LU,
+    the multipliers' eigenvalues) takes one matrix: the batch loops over them."""
+    import re
+
+    import jax
+    import jax.numpy as jnp
+
+    from gearjax._orbits import Shooting
+    from gearjax._orbits._batch import orbit_batch_program
+
+    S = gearjax.SolverSettings(min_steps_per_period=32, max_step=0.5)
+    p = gearjax.GearParams(eps=0.05).broadcast((16,))
+    p = jax.tree.map(lambda a: jnp.asarray(a, float), p)
+    f = orbit_batch_program(S, Shooting(one_at_a_time=True))
+
+    def lapack_calls(f):  # (target, shape of the first operand) of each LAPACK call
+        hlo = jax.jit(f).lower(p, jnp.zeros((16, 34)), jnp.ones(16, jnp.int32)).as_text()
+        return re.findall(r"custom_call @(lapack_\w+)\(.*?\).*?: \(tensor<((?:\d+x)*\d+)xf64>", hlo)
+
+    calls = lapack_calls(f)
+    assert {name for name, _ in calls} >= {"lapack_dgetrf_ffi", "lapack_dgeev_ffi"}
+    assert all(shape == "34x34" for _, shape in calls), calls
+    # Without it (lineax's LU under vmap), the same program has a batched LU.
+    assert ("lapack_dgetrf_ffi", "16x34x34") in lapack_calls(orbit_batch_program(S, Shooting()))

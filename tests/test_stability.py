@@ -223,3 +223,49 @@ def test_shooting_options_are_checked_and_take_numpy_scalars():
                           (dict(max_steps=True), "max_steps must be an integer"), (dict(max_steps=0), ">= 1")]:
         with pytest.raises(ValueError, match=fragment):
             Shooting(**bad)
+
+
+def test_one_at_a_time_is_the_batched_call_run_matrix_by_matrix():
+    from gearjax._orbits import one_at_a_time
+
+    rng = np.random.default_rng(0)
+    A = rng.standard_normal((3, 5, 6, 6))
+    b = rng.standard_normal(6)
+    solve = one_at_a_time(jnp.linalg.solve)
+    # Nested vmaps; one argument unbatched (broadcast by the rule); eigenvalues (complex out).
+    got = jax.vmap(jax.vmap(solve, (0, None)), (0, None))(A, b)
+    assert_allclose(np.asarray(got), np.linalg.solve(A, b), rtol=1e-12, atol=1e-12)
+    ev = jax.jit(jax.vmap(one_at_a_time(jnp.linalg.eigvals)))(A[0])
+    assert_allclose(np.sort_complex(np.asarray(ev)), np.sort_complex(np.linalg.eigvals(A[0])), rtol=1e-10)
+    # The batch really runs as a loop of unbatched calls (no batched LAPACK call left).
+    hlo = jax.jit(jax.vmap(one_at_a_time(jnp.linalg.eigvals))).lower(A[0]).as_text()
+    assert "while" in hlo
+
+
+def test_shooting_with_lu_one_matrix_at_a_time_is_newtons_with_lineax_lu():
+    import lineax as lx
+
+    from gearjax._orbits import Shooting
+    from gearjax._orbits._shooting import _lu_one_at_a_time
+
+    rng = np.random.default_rng(1)
+    A = jnp.asarray(rng.standard_normal((4, 7, 7)) + 7 * np.eye(7))
+    c = jnp.asarray(rng.standard_normal((4, 7)))
+    solver = _lu_one_at_a_time()
+
+    def solve(a, v, transpose=False):
+        op = lx.MatrixLinearOperator(a)
+        return lx.linear_solve(op.T if transpose else op, v, solver).value
+
+    for t in (False, True):
+        got = jax.vmap(lambda a, v: solve(a, v, t))(A, c)
+        want = np.linalg.solve(np.swapaxes(A, 1, 2) if t else A, c[..., None])[..., 0]
+        assert_allclose(np.asarray(got), want, rtol=1e-12, atol=1e-12)
+    # A fixed point of a nonlinear map, batched: the same iterates as with lineax's LU.
+    fn = lambda y, a: 0.5 * jnp.tanh(a @ y) + 0.1  # noqa: E731
+    y0 = jnp.zeros((4, 7))
+    ours = jax.vmap(lambda y, a: Shooting(one_at_a_time=True).solve(fn, y, a / 7))(y0, A)
+    theirs = jax.vmap(lambda y, a: Shooting().solve(fn, y, a / 7))(y0, A)
+    assert bool(np.all(ours.ok)) and np.all(np.asarray(ours.num_steps) == np.asarray(theirs.num_steps))
+    assert_allclose(np.asarray(ours.value), np.asarray(theirs.value), rtol=1e-13, atol=1e-14)
+    assert_allclose(np.asarray(fn(ours.value[0], A[0] / 7)), np.asarray(ours.value[0]), atol=1e-10)

@@ -22,6 +22,7 @@ sweep iterates.
 from ._batch import lyapunov_of_batch as lyapunov_of_batch
 from ._batch import orbits_of_batch as orbits_of_batch
 from ._batched_map import batched_map as batched_map
+from ._batched_map import one_at_a_time as one_at_a_time
 from ._batched_map import sharded as sharded
 from ._cacheable import cacheable as cacheable
 from ._cacheable import nan_on_error as nan_on_error

@@ -4,6 +4,7 @@ integrations together in the fused kernels ([`batched_map`][])."""
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 
 import equinox as eqx
@@ -12,7 +13,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._model import GearParams, _cast
-from ._batched_map import batched_map, sharded
+from ._batched_map import batched_map, one_at_a_time, sharded
 from ._lyapunov import gear_exponents
 from ._multipliers import bifurcation_type, sorted_eigenvalues
 from ._shooting import Shooting
@@ -42,16 +43,24 @@ class _FusedMap(eqx.Module):
         return batched_map(self.settings)[0](p, y, n)
 
 
-@functools.lru_cache(maxsize=16)
-def _orbit_batch_function(settings, n_devices, shooting):
+def orbit_batch_program(settings, shooting):
+    """`f(p, y0, period)`: the orbits of a batch of points, before [`sharded`][] splits
+    it over devices."""
+
     def f(p, y0, period):
         def one(p, y, n):
             sol = shooting.solve(_FusedMap(settings), y, (p, n))
-            return sol.value, sol.ok, sorted_eigenvalues(sol.monodromy)[0]
+            return sol.value, sol.ok, one_at_a_time(sorted_eigenvalues)(sol.monodromy)[0]
 
         y, ok, mu = jax.vmap(one)(p, y0, period)
         return y, ok, mu, bifurcation_type(mu)
 
+    return f
+
+
+@functools.lru_cache(maxsize=16)
+def _orbit_batch_function(settings, n_devices, shooting):
+    f = orbit_batch_program(settings, shooting)
     return sharded(f, n_devices, f"{__name__}.orbits_of_batch({settings!r}, {shooting!r})")
 
 
@@ -63,6 +72,8 @@ def orbits_of_batch(params, y0, period, which, settings, n_devices=1, *, shootin
     `pad`: run `pad` lanes (one compilation per size)."""
     dtype = settings.jnp_dtype
     idx = _pad_to(np.asarray(which), n_devices, pad)
+    # LU one matrix at a time whatever n_devices, so that the results do not depend on it.
+    shooting = dataclasses.replace(shooting, one_at_a_time=True)
     f = _orbit_batch_function(settings, n_devices, shooting)
     out = f(_take(params, idx, dtype), jnp.asarray(np.asarray(y0)[idx], dtype),
             jnp.asarray(np.asarray(period)[idx], jnp.int32))  # fmt: skip

@@ -84,14 +84,40 @@ def batched_map(settings: SolverSettings):
     return P, tangent
 
 
+def one_at_a_time(f: Callable) -> Callable:
+    """`f` (positional arrays in, arrays out), whose `jax.vmap` runs the batch's
+    elements one after another (`jax.lax.map`) instead of as one batched call.
+
+    For the LAPACK calls (LU, eigenvalues) of programs that [`sharded`][] runs on
+    several CPU devices at once. jaxlib's CPU LAPACK kernels split a large batch of
+    matrices over the process's one intra-op thread pool (a thread per core) and wait
+    for the parts; when each core's thread is running a device's program and both
+    reach such a call, each waits for work that no free thread is left to do, and the
+    process hangs. One matrix at a time, a kernel runs on the calling thread. The cost
+    is nil here: a 34 x 34 factorisation takes microseconds beside the integration
+    that made the matrix."""
+    g = jax.custom_batching.custom_vmap(f)
+
+    @g.def_vmap
+    def _rule(size, batched, *args):
+        args = _broadcast_batched(args, batched, size)
+        out = jax.lax.map(lambda a: g(*a), tuple(args))
+        return out, jax.tree.map(lambda _: True, out)
+
+    return g
+
+
 def sharded(f: Callable, n_devices: int, name: str | None = None) -> Callable:
     """`f(*batched)`, jit-compiled, with its arguments split into `n_devices` equal
-    parts along their leading axis, each run on its own device: the calls are
-    dispatched asynchronously, so the devices (host cores) work at once, with no
-    collective between them (`shard_map` would do, but lineax's solves do not trace
-    inside it, and a partitioned while loop can stall the CPU client). **Returns** the
-    outputs concatenated back, as NumPy arrays. With `name` (naming all that `f` closes
-    over), its program is [`exported`][] so that a new process does not trace it again."""
+    parts along their leading axis, each run on its own device at once (host cores),
+    with no collective between them (`shard_map` would do, but lineax's solves do not
+    trace inside it). The parts are cut on the host and put on their devices before
+    any is dispatched: a part cut from a device array would wait behind the program
+    already running on that device. `f`'s batched LAPACK calls must go through
+    [`one_at_a_time`][] (two programs at once in batched LAPACK kernels hang the CPU
+    client). **Returns** the outputs concatenated back, as NumPy arrays. With `name`
+    (naming all that `f` closes over), its program is [`exported`][] so that a new
+    process does not trace it again."""
     g = jax.jit(f)
     if name is not None:
         g = exported(g, name)
@@ -102,8 +128,10 @@ def sharded(f: Callable, n_devices: int, name: str | None = None) -> Callable:
         if len(devices) <= 1:
             return jax.tree.map(np.asarray, g(*args))
         k = n // len(devices)
-        outs = [g(*jax.device_put(jax.tree.map(lambda a: a[i * k : (i + 1) * k], args), d))
-                for i, d in enumerate(devices)]  # fmt: skip
+        host = jax.tree.map(np.asarray, args)
+        parts = [jax.device_put(jax.tree.map(lambda a: a[i * k : (i + 1) * k], host), d)
+                 for i, d in enumerate(devices)]  # fmt: skip
+        outs = [g(*part) for part in parts]
         return jax.tree.map(lambda *parts: np.concatenate([np.asarray(x) for x in parts]), *outs)
 
     return run

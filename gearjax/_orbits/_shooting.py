@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Callable
 from typing import TYPE_CHECKING, Any
 
@@ -44,6 +45,46 @@ def _as_int(v):
     return int(v) if isinstance(v, np.integer) else v
 
 
+@functools.cache
+def _lu_one_at_a_time():
+    """A `lineax` LU solver whose factorisations and solves, under `jax.vmap`, run one
+    matrix at a time ([`one_at_a_time`][]). Made when first asked for: lineax is
+    imported only where a solve is traced."""
+    import jax.scipy.linalg as jsl
+    import lineax as lx
+    from jax.flatten_util import ravel_pytree
+
+    from ._batched_map import one_at_a_time
+
+    factor = one_at_a_time(lambda m: (m, *jsl.lu_factor(m)))
+    solve = one_at_a_time(lambda lu, piv, b: jsl.lu_solve((lu, piv), b))
+
+    class LUOneAtATime(lx.AbstractLinearSolver):
+        """LU (`jax.scipy.linalg.lu_factor`) for square nonsingular matrices; the state
+        keeps the matrix, for the transpose."""
+
+        def init(self, operator, options):
+            if operator.in_size() != operator.out_size():
+                raise ValueError("LUOneAtATime may only be used for linear solves with square matrices")
+            return factor(operator.as_matrix())
+
+        def compute(self, state, vector, options):
+            _, lu, piv = state
+            b, unravel = ravel_pytree(vector)
+            return unravel(solve(lu, piv, b)), lx.RESULTS.successful, {}
+
+        def transpose(self, state, options):
+            return factor(state[0].T), {}
+
+        def conj(self, state, options):
+            return factor(state[0].conj()), {}
+
+        def assume_full_rank(self):
+            return True
+
+    return LUOneAtATime()
+
+
 class Shooting(eqx.Module):
     """Shooting for a periodic orbit: the root of $P^n(y) - y$ by `optimistix`.
 
@@ -59,12 +100,16 @@ class Shooting(eqx.Module):
     - `rtol`, `atol`: the root finder's termination, on the step and the residual.
     - `max_steps`: the most iterations.
     - `chord`: the chord method instead of Newton's.
+    - `one_at_a_time`: under `jax.vmap`, factor each lane's Jacobian on its own
+      (`gearjax._orbits.one_at_a_time`) rather than the batch in one LAPACK call:
+      for programs that run on several CPU devices at once (the analysis of sweeps).
     """
 
     rtol: float = eqx.field(static=True, default=1e-10, converter=_as_float)
     atol: float = eqx.field(static=True, default=1e-11, converter=_as_float)
     max_steps: int = eqx.field(static=True, default=40, converter=_as_int)
     chord: bool = eqx.field(static=True, default=False)
+    one_at_a_time: bool = eqx.field(static=True, default=False)
 
     def __check_init__(self):
         for name in ("rtol", "atol"):
@@ -81,7 +126,8 @@ class Shooting(eqx.Module):
         import lineax as lx
         import optimistix as optx
 
-        return (optx.Chord if self.chord else optx.Newton)(rtol=self.rtol, atol=self.atol, linear_solver=lx.LU())
+        solver = _lu_one_at_a_time() if self.one_at_a_time else lx.LU()
+        return (optx.Chord if self.chord else optx.Newton)(rtol=self.rtol, atol=self.atol, linear_solver=solver)
 
     def solve(self, fn: Callable[[Array, Any], Array], y0: Float[Array, " n"], args: Any = None, *,
               monodromy: bool = True) -> ShootingSolution:  # fmt: skip
