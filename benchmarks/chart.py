@@ -1,7 +1,7 @@
 """A 10^5-point stability chart on 2 cores: a 316 x 316 sweep of (omega, F_e), 300 + 100
 mesh periods, analysed, with the period-doubling boundary traced by `boundary` over it.
 
-    python -m benchmarks.chart                    # the full chart (about 20 minutes on 2 cores)
+    python -m benchmarks.chart                    # the full chart (about 17 minutes on 2 cores)
     python -m benchmarks.chart --n 40 --no-docs   # a small one, to try it
 
 Measures, in one process and beside the 2,000-point reference diagram run first (so
