@@ -9,7 +9,8 @@ that both see the same machine): the sweep's and the analysis's wall time, the
 process's peak memory (`ru_maxrss`), the file's size, and the cost per point-period
 and per point-step of each. Writes ``docs/img/chart.png`` (the class map at full
 resolution with the traced boundary), ``benchmarks/results/chart.json``, and the table
-between the ``<!-- chart -->`` markers of ``docs/performance.md``.
+between the ``<!-- chart -->`` markers of ``docs/performance.md``; with ``--no-docs``
+none of them (the numbers are printed).
 """
 
 from __future__ import annotations
@@ -114,10 +115,10 @@ def main(argv=None):
         )  # fmt: skip
     c = out["chart"]
     print(json.dumps(out, indent=1))
+    if a.no_docs:  # a trial run: the record of the full chart is left as it is
+        return
     (ROOT / "benchmarks" / "results").mkdir(exist_ok=True)
     (ROOT / "benchmarks" / "results" / "chart.json").write_text(json.dumps(out, indent=1))
-    if a.no_docs:
-        return
     r = out.get("reference")
     lines = ["| | points | mesh periods | time | peak memory | file | per point-period | per point-step |",
              "|---|---|---|---|---|---|---|---|"]
