@@ -102,7 +102,7 @@ def main(argv=None):
 
         def jax_body(i, carry):
             yy, cc, ss = carry
-            return gear_rk4_step(p, wave, yy, h, cc, ss, ch, sh)
+            return gear_rk4_step(p, wave, yy, h, cc, ss, ch, sh, "full")
 
         plain = jax.jit(lambda y: jax.lax.fori_loop(0, n, jax_body, (y, c, s))[0])
         jax_primal = add(f"JAX step (GearRK4) in a compiled loop, {dtype}",

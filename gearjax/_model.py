@@ -574,7 +574,7 @@ def mesh_force(tau, y, params: GearParams, model: str = "full"):
     **Returns:** `(lam, dlam, P, s, c)`, with `s, c` the sine and cosine of the LOA angle.
     """
     theta = params.omega * tau
-    return _mesh_force(y, params, jnp.sin(theta), jnp.cos(theta), model=model)
+    return _mesh_force(y, params, jnp.sin(theta), jnp.cos(theta), None, model)
 
 
 def mesh_deflection(y: Float[ArrayLike, "*batch 34"], params: GearParams) -> Float[Array, "*batch"]:
@@ -616,7 +616,7 @@ def _paper_wave(dtype):
     return np.asarray(a * np.cos(ph), dtype), np.asarray(a * np.sin(ph), dtype)
 
 
-def _mesh_force(y, params: GearParams, sin_t, cos_t, wave=None, model: str = "full"):
+def _mesh_force(y, params: GearParams, sin_t, cos_t, wave, model: str):
     base, on = parse_model(model)
     q, v = y[:N_DOF], y[N_DOF:]
     s, c = loa_angle(q, params)
@@ -667,10 +667,10 @@ def vector_field(
     """
     p = _cast(params, y.dtype)
     theta = p.omega * jnp.asarray(tau, dtype=y.dtype)
-    return phase_vector_field(y, p, jnp.sin(theta), jnp.cos(theta), model=model)
+    return phase_vector_field(y, p, jnp.sin(theta), jnp.cos(theta), None, model)
 
 
-def phase_vector_field(y, p: GearParams, sin_t, cos_t, wave=None, model: str = "full"):
+def phase_vector_field(y, p: GearParams, sin_t, cos_t, wave, model: str):
     """[`vector_field`][] with the forcing phase given as $\\sin(\\omega\\tau)$ and
     $\\cos(\\omega\\tau)$ (the integrators advance it by rotation). `p` must already
     have the dtype of `y`; `wave` is `waveform_coefficients(p)`, computed once; `model`

@@ -77,7 +77,7 @@ def _powers(c, s):
     return out
 
 
-def observe(y, sin_t, cos_t, acc, p, wave=None, model: str = "full"):
+def observe(y, sin_t, cos_t, acc, p, wave, model: str):
     """The accumulators `acc` (rows first, `(N_ROWS, ...)`) after a step that ended in
     the state `y` (`(34, ...)`) at mesh phase `(sin_t, cos_t)`, of `model`'s mesh force."""
     lam, _, P, _, _ = _model._mesh_force(y, p, sin_t, cos_t, wave, model)
@@ -117,7 +117,7 @@ def observe(y, sin_t, cos_t, acc, p, wave=None, model: str = "full"):
     return jnp.stack(rows)
 
 
-def observe_start(y, sin_t, cos_t, p, h, wave=None, model: str = "full"):
+def observe_start(y, sin_t, cos_t, p, h, wave, model: str):
     """The accumulators at the start of the recording, from the state `y` (`(34, ...)`)
     there at phase `(sin_t, cos_t)`; `h` the lanes' steps."""
     lam, _, P, _, _ = _model._mesh_force(y, p, sin_t, cos_t, wave, model)

@@ -78,6 +78,12 @@ class Attractors(eqx.Module):
     components: tuple[int, ...] = eqx.field(static=True)
     tol: float = eqx.field(static=True, default=1e-3)
     set_tol: float = eqx.field(static=True, default=3.0)
+    settings: SolverSettings | None = eqx.field(static=True, default=None)
+
+    @property
+    def model(self) -> str:
+        """The model that made it (`settings.model`)."""
+        return "full" if self.settings is None else self.settings.model
 
     def __len__(self) -> int:
         return len(self.motion)
@@ -419,7 +425,7 @@ def attractors(
         poincare=samples[reps] if k else np.zeros((0, n_record, len(comps))), labels=labels, fractions=frac,
         errors=np.sqrt(frac * (1 - frac) / n), failed_fraction=float(np.mean(labels == FAILED_LABEL)), ics=ics,
         params=params, n_transient=n_transient, n_record=n_record, components=comps, tol=float(tol),
-        set_tol=float(set_tol),
+        set_tol=float(set_tol), settings=settings,
     )  # fmt: skip
 
 

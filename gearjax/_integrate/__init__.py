@@ -39,9 +39,12 @@ from ._mesh import SWEEP_FIELDS as SWEEP_FIELDS
 from ._mesh import MeshMeasures as MeshMeasures
 from ._mesh import empty_columns as empty_columns
 from ._mesh import sweep_columns as sweep_columns
+from ._period_map import PeriodMap as PeriodMap
+from ._period_map import StaticMap as StaticMap
 from ._period_map import map_periods as map_periods
 from ._period_map import period_map as period_map
 from ._period_map import period_steps as period_steps
+from ._period_map import step_size as step_size
 from ._period_map import tangent_period as tangent_period
 from ._section import poincare_batch as poincare_batch
 from ._section import poincare_point as poincare_point

@@ -62,9 +62,15 @@ class MeshMeasures(eqx.Module):
     orders: Float[Array, "*batch orders"]
     force_orders: Float[Array, "*batch orders"]
     n_periods: int = eqx.field(static=True)
+    settings: object = eqx.field(static=True, default=None)
+
+    @property
+    def model(self) -> str:
+        """The model that made it (`settings.model`)."""
+        return "full" if self.settings is None else self.settings.model
 
     @classmethod
-    def from_accumulators(cls, acc, n_periods: int, n_steps, F_M) -> MeshMeasures:
+    def from_accumulators(cls, acc, n_periods: int, n_steps, F_M, settings=None) -> MeshMeasures:
         """The measures of `gearjax._observe` accumulators `acc` (`(*batch, N_ROWS)`)
         after `n_periods` periods of `n_steps` steps each (`(*batch,)`)."""
         acc = np.asarray(acc, dtype=float)
@@ -72,7 +78,7 @@ class MeshMeasures(eqx.Module):
         out = _observe.finish(rows, n_periods, np.asarray(n_steps, float), np.asarray(F_M, float))
         failed = ~np.all(np.isfinite(acc[..., : _observe.FOURIER]), axis=-1)
         out["regime"] = np.where(failed, -1, out["regime"]).astype(np.int8)
-        return cls(**{k: out[k] for k in _FIELDS}, n_periods=int(n_periods))
+        return cls(**{k: out[k] for k in _FIELDS}, n_periods=int(n_periods), settings=settings)
 
     @classmethod
     def of_run(cls, acc, status, n_periods: int, omega, F_M, settings) -> MeshMeasures:
@@ -82,7 +88,7 @@ class MeshMeasures(eqx.Module):
         measures and regime -1."""
         acc = np.where((np.asarray(status) == 0)[..., None], np.asarray(acc, float), np.nan)
         n_steps = np.asarray(settings.steps(np.asarray(omega, float)))
-        return cls.from_accumulators(acc, n_periods, n_steps, F_M)
+        return cls.from_accumulators(acc, n_periods, n_steps, F_M, settings)
 
     @property
     def regime_names(self):
@@ -139,8 +145,7 @@ SWEEP_DATASETS = ("contact_regime", "dynamic_factor", "separated_fraction", "bac
                   "mesh_force_max", "mesh_force_rms", "dte_rms", "dte_pp", "orders")  # fmt: skip
 
 
-def orbit_measures_of_samples(ys, ts, params: GearParams, samples_per_period: int, n_periods: int,
-                              model: str = "full"):
+def orbit_measures_of_samples(ys, ts, params: GearParams, samples_per_period: int, n_periods: int, settings):
     """[`MeshMeasures`][] of a dense trajectory (`ys` `(samples, 34)` at times `ts`, the
     last `n_periods` whole periods of `samples_per_period` samples): the same
     accumulators as a run's, updated at every sample instead of every step."""
@@ -152,19 +157,21 @@ def orbit_measures_of_samples(ys, ts, params: GearParams, samples_per_period: in
     theta = p.omega * ts
     sin, cos = jnp.sin(theta), jnp.cos(theta)
     dt = (ts[-1] - ts[0]) / k
-    acc = _observe.observe_start(ys[0], sin[0], cos[0], p, dt, model=model)
+    model = settings.model
+    acc = _observe.observe_start(ys[0], sin[0], cos[0], p, dt, None, model)
 
     def period(acc, j):
         acc = _observe.set_period(acc, j, n_periods)
         idx = j * samples_per_period + 1 + jnp.arange(samples_per_period)
 
         def sample(acc, i):
-            return _observe.observe(ys[i], sin[i], cos[i], acc, p, model=model), None
+            return _observe.observe(ys[i], sin[i], cos[i], acc, p, None, model), None
 
         return jax.lax.scan(sample, acc, idx)[0], None
 
     acc = jax.lax.scan(period, acc, jnp.arange(n_periods))[0]
-    return MeshMeasures.from_accumulators(np.asarray(acc), n_periods, samples_per_period, np.asarray(p.F_M))
+    return MeshMeasures.from_accumulators(np.asarray(acc), n_periods, samples_per_period, np.asarray(p.F_M),
+                                         settings)
 
 
 #: What each sweep dataset holds: its `MeshMeasures` field and description.

@@ -1,22 +1,38 @@
-"""The stroboscopic (period) map, written once: `period_steps` (the steps of one mesh
-period of a batch, as JAX operations), [`map_periods`][] (whole periods of a batch with
-or without tangents, in the fused kernels where [`resolve_kernel`][] says so),
-[`tangent_period`][] and `period_map` (one point)."""
+"""The stroboscopic (period) map, written once.
+
+The steps: `period_steps` (the steps of one mesh period of a batch, as JAX operations).
+The map $P^{period}$ in its forms, each carrying its model (`settings.model`), so that
+no caller can integrate another model than the one it was given:
+
+- [`PeriodMap`][]: one point with the sweep's step rule (`settings.steps(omega)` steps
+  per period, a traced count: forward mode only), the map of [`periodic_orbit`][];
+  `period_map` is its function;
+- [`StaticMap`][]: one point with a static number of steps per period (one `lax.scan`,
+  so reverse mode differentiates it), the map of the searches and of continuation, with
+  its samples at every step ([`StaticMap.samples`][]);
+- [`map_periods`][]: a batch, each lane its own number of periods, in the fused kernels
+  where [`resolve_kernel`][] says so (the form of the analysis, `gearjax._orbits`'
+  `batched_map`), and [`tangent_period`][].
+
+Each holds the DOFs its model removes at zero before it steps, so that their
+multipliers are 0, not a spurious 1.
+"""
 
 from __future__ import annotations
 
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 from jaxtyping import Array, Float, Int
 
 from .. import _kernel
-from .._model import N_STATE, GearParams, _cast, hold_state, waveform_coefficients
+from .._model import N_STATE, GearParams, _cast, _mesh_force, hold_state, waveform_coefficients
 from ._lanes import fused_batch
 from ._settings import TANGENT_GROUP, SolverSettings, resolve_kernel, step_plan
 from ._step import gear_rk4_step, phase_state
 
 
-def period_steps(p: GearParams, y, t0, h, n, nmax, model="full", *, dense: bool = False, rolled: bool = True):
+def period_steps(p: GearParams, y, t0, h, n, nmax, model, *, dense: bool = False, rolled: bool = True):
     """`n` GearRK4 steps of size `h` from local time `t0`, for every lane of a batch: one
     mesh period when `h = T / n`. The one step loop of every JAX-step integration.
 
@@ -201,3 +217,63 @@ def period_map(p: GearParams, y: Float[Array, "34"], n_periods: int | Array, set
     # the map whatever the input, so their multipliers are 0, not a spurious 1.
     y = hold_state(y, settings.model, axis=-1)
     return jax.lax.fori_loop(0, n_periods, lambda _, y: period_steps(p, y, t0, h, n, nmax, settings.model), y)
+
+
+class PeriodMap(eqx.Module):
+    """$P^{period}$ of one point with the sweep's step rule, as `fn(y, p)` (the form
+    of [`Shooting.solve`][]): [`period_map`][] of `settings` (and so of
+    `settings.model`)."""
+
+    period: int = eqx.field(static=True)
+    settings: SolverSettings = eqx.field(static=True)
+
+    @property
+    def model(self) -> str:
+        return self.settings.model
+
+    def __call__(self, y, p):
+        return period_map(p, y, self.period, self.settings)
+
+
+def step_size(p: GearParams, n: int):
+    """The step of `n` steps per mesh period, $T / n$."""
+    return (2 * jnp.pi / p.omega) / n
+
+
+class StaticMap(eqx.Module):
+    """$P^{period}$ of one point of `model` with `n` static RK4 steps per mesh period,
+    as `fn(y, p)` (the form of [`Shooting.solve`][] and [`critical_multiplier`][]).
+
+    The steps are one `lax.scan` of `period * n` steps, so that reverse-mode autodiff
+    differentiates the map; with the count of the sweep's rule (`settings.steps`) the
+    arithmetic is the sweep's own. Build it with [`StaticMap.of`][] from the settings
+    of the call it serves: `model` has no default, so a search cannot drop it.
+    """
+
+    period: int = eqx.field(static=True)
+    n: int = eqx.field(static=True)
+    model: str = eqx.field(static=True)
+
+    @classmethod
+    def of(cls, settings: SolverSettings, period: int, n: int) -> StaticMap:
+        """The map of `settings.model`, `period` mesh periods of `n` steps each."""
+        return cls(int(period), int(n), settings.model)
+
+    def __call__(self, y, p):
+        k = self.period * self.n
+        return period_steps(p, hold_state(y, self.model), 0.0, step_size(p, self.n), k, k, self.model)
+
+    def samples(self, p: GearParams, y):
+        """The state and the `(sin, cos)` of the forcing phase at every RK4 step of the
+        map's `period` mesh periods from `y` (each period from the exact phase), and the
+        model's mesh force there: `(ys, sin, cos, lam, P)`, each with `period * n` rows."""
+        h = step_size(p, self.n)
+        y = hold_state(y, self.model)
+        outs = []
+        for _ in range(self.period):
+            y, out = period_steps(p, y, 0.0, h, self.n, self.n, self.model, dense=True)
+            outs.append(out)
+        ys, sin_t, cos_t = jax.tree.map(lambda *a: jnp.concatenate(a), *outs)
+        wave = waveform_coefficients(p)
+        lam, _, force, _, _ = jax.vmap(lambda y, s, c: _mesh_force(y, p, s, c, wave, self.model))(ys, sin_t, cos_t)
+        return ys, sin_t, cos_t, lam, force

@@ -146,7 +146,7 @@ def _poincare_batch_fused(params, y0, n_transient, n_record, settings, component
     acc = None
     if observe:
         y, status = carry
-        start = _observe.observe_start(_kernel.unpack(y)[:N_STATE], b.s0, b.c0, b.p, b.h, model=settings.model)
+        start = _observe.observe_start(_kernel.unpack(y)[:N_STATE], b.s0, b.c0, b.p, b.h, None, settings.model)
         base = _kernel.N_ROWS_STATE
         ow = _observe.WEIGHT
 

@@ -78,7 +78,7 @@ class Orbit(eqx.Module):
             raise ValueError(f"n_periods must be between 1 and the orbit's {total} periods, got {n_periods!r}")
         if self.settings.method != "rk4":
             return orbit_measures_of_samples(
-                self.ys, self.ts, self.params, self.samples_per_period, n, self.settings.model
+                self.ys, self.ts, self.params, self.samples_per_period, n, self.settings
             )
         from ._section import poincare_batch
 

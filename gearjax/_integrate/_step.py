@@ -20,7 +20,7 @@ def phase_state(p: GearParams, t0, h):
     return jnp.cos(th), jnp.sin(th), jnp.cos(half), jnp.sin(half)
 
 
-def gear_rk4_step(p, wave, y, h, c, s, ch, sh, model="full", rolled=True):
+def gear_rk4_step(p, wave, y, h, c, s, ch, sh, model, rolled=True):
     """One RK4 step of the model's `phase_vector_field` (looked up at call time, so a
     changed model is the model stepped): `gearjax._rk4.rolled_phase_step` (the stages
     as a loop over one evaluation), or with `rolled=False` `gearjax._rk4.phase_step`

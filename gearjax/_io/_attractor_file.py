@@ -23,13 +23,14 @@ def _attractor_parts(a, prefix=""):
     return arrays, attrs
 
 
-def _attractors_from(arrays, attrs, params, prefix=""):
+def _attractors_from(arrays, attrs, params, settings, prefix=""):
     from .._analysis import Attractors
 
     return Attractors(
         **{k: arrays[f"{prefix}{k}"] for k in ATTRACTOR_ARRAYS}, failed_fraction=float(attrs["failed_fraction"]),
         params=params, n_transient=int(attrs["n_transient"]), n_record=int(attrs["n_record"]),
         components=tuple(json.loads(attrs["components"])), tol=float(attrs["tol"]), set_tol=float(attrs["set_tol"]),
+        settings=settings,
     )  # fmt: skip
 
 
@@ -38,7 +39,7 @@ def write_attractors(result, path, *, overwrite: bool = False, command_line: str
     from .._integrate import SolverSettings
 
     arrays, attrs = _attractor_parts(result)
-    write_result(path, "attractors", result.params, settings or SolverSettings(), arrays, attrs,
+    write_result(path, "attractors", result.params, settings or result.settings or SolverSettings(), arrays, attrs,
                  overwrite=overwrite, command_line=command_line)  # fmt: skip
 
 
@@ -46,7 +47,7 @@ def read_attractors(path):
     """Read an attractors file written by [`write_attractors`][]."""
     r = read_result(path, "attractors")
     try:
-        return _attractors_from(r["arrays"], r["attrs"], r["params"])
+        return _attractors_from(r["arrays"], r["attrs"], r["params"], r["settings"])
     except KeyError as e:
         raise _missing(path, e) from None
 
@@ -60,7 +61,8 @@ def write_basins(result, path, *, overwrite: bool = False, command_line: str | N
     arrays.pop("attractors/ics")  # the grid gives them
     arrays.update({"image": result.image, "x": result.x, "y": result.y, "state": result.state})
     attrs["axes"] = list(result.axes)
-    write_result(path, "basins", result.attractors.params, settings or SolverSettings(), arrays, attrs,
+    settings = settings or result.attractors.settings or SolverSettings()
+    write_result(path, "basins", result.attractors.params, settings, arrays, attrs,
                  overwrite=overwrite, command_line=command_line)  # fmt: skip
 
 
@@ -78,7 +80,7 @@ def read_basins(path):
         ics[:, STATE_LABELS.index(axes[0])] = X.ravel()
         ics[:, STATE_LABELS.index(axes[1])] = Y.ravel()
         a = {**a, "attractors/ics": ics}
-        att = _attractors_from(a, at, r["params"], "attractors/")
+        att = _attractors_from(a, at, r["params"], r["settings"], "attractors/")
         return Basins(image=a["image"], axes=axes, x=a["x"], y=a["y"], state=a["state"], attractors=att)
     except KeyError as e:
         raise _missing(path, e) from None

@@ -51,7 +51,7 @@ def _check_batch(spec: Spec, seed: int = 0):
     if spec.observe:
         # Accumulators as a recording that has run a few steps: history, rotators, weights.
         acc = np.array(_observe.observe_start(jnp.asarray(y[:N_STATE], dt), jnp.asarray(y[N_STATE + 1], dt),
-                                              jnp.asarray(y[N_STATE], dt), p, h, model=layout.model))  # fmt: skip
+                                              jnp.asarray(y[N_STATE], dt), p, h, None, layout.model))  # fmt: skip
         acc[_observe.COUNT] = 3.0
         acc[_observe.LAM_1] += rng.normal(0, 0.01, lanes)
         acc[_observe.P_1] += rng.normal(0, 0.01, lanes)

@@ -40,10 +40,14 @@ from ._lyapunov import lyapunov_exponents as lyapunov_exponents
 from ._mesh import mesh_measures as mesh_measures
 from ._multipliers import BIFURCATION_MEANING as BIFURCATION_MEANING
 from ._multipliers import BIFURCATION_NAMES as BIFURCATION_NAMES
+from ._multipliers import REAL_RTOL as REAL_RTOL
 from ._multipliers import bifurcation_name as bifurcation_name
 from ._multipliers import bifurcation_type as bifurcation_type
 from ._multipliers import critical_eig as critical_eig
 from ._multipliers import critical_multiplier as critical_multiplier
+from ._multipliers import is_real as is_real
+from ._multipliers import order as order
+from ._multipliers import sort_multipliers as sort_multipliers
 from ._multipliers import sorted_eigenvalues as sorted_eigenvalues
 from ._periodic import PeriodicOrbit as PeriodicOrbit
 from ._periodic import periodic_orbit as periodic_orbit

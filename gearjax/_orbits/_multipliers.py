@@ -8,6 +8,7 @@ from collections.abc import Callable
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 from jaxtyping import Array, Complex, Float, Int
 
 BIFURCATION_NAMES: tuple[str, ...] = ("fold", "period-doubling", "Neimark-Sacker")
@@ -24,37 +25,62 @@ BIFURCATION_MEANING: tuple[str, ...] = (
 """A sentence on each of [`BIFURCATION_NAMES`][], for descriptions."""
 
 
-def bifurcation_type(mu: Complex[Array, "*batch"], rtol: float = 1e-7) -> Int[Array, "*batch"]:
+REAL_RTOL = 1e-7
+"""The one real/complex threshold of multipliers: `mu` is real where
+$|\\operatorname{Im}\\mu| \\le$ `REAL_RTOL` $|\\mu|$ (eigenvalues of a real matrix come
+out of LAPACK with imaginary parts of rounding size where they are real)."""
+
+
+def _xp(a):
+    """NumPy for concrete NumPy/Python values (the host-side code of continuation and
+    the searches), `jax.numpy` otherwise (traced or JAX arrays): one rule, two hosts."""
+    return np if isinstance(a, np.ndarray | np.generic | complex | float | int) else jnp
+
+
+def is_real(mu):
+    """Where the multiplier(s) `mu` are real ([`REAL_RTOL`][])."""
+    xp = _xp(mu)
+    return xp.abs(xp.imag(mu)) <= REAL_RTOL * xp.abs(mu)
+
+
+def bifurcation_type(mu: Complex[Array, "*batch"]) -> Int[Array, "*batch"]:
     """0 (fold) for a real positive multiplier, 1 (period doubling) for a real negative
-    one, 2 (Neimark-Sacker) for a complex one (`|Im mu| > rtol |mu|`)."""
-    real = jnp.abs(mu.imag) <= rtol * jnp.abs(mu)
-    return jnp.where(real, jnp.where(mu.real >= 0, 0, 1), 2).astype(jnp.int32)
+    one, 2 (Neimark-Sacker) for a complex one ([`is_real`][])."""
+    xp = _xp(mu)
+    return xp.where(is_real(mu), xp.where(xp.real(mu) >= 0, 0, 1), 2).astype(xp.int32)
 
 
 def bifurcation_name(mu: complex) -> str:
     """The entry of [`BIFURCATION_NAMES`][] for the multiplier `mu` (one, concrete)."""
-    mu = complex(mu)  # as bifurcation_type, in Python: no program compiled for one number
-    real = abs(mu.imag) <= 1e-7 * abs(mu)
-    return BIFURCATION_NAMES[(0 if mu.real >= 0 else 1) if real else 2]
+    return BIFURCATION_NAMES[int(bifurcation_type(np.asarray(complex(mu))))]
 
 
-def _order(ev):
-    """The one ordering of multipliers: largest modulus first; of a complex pair,
-    positive imaginary part first."""
-    return jnp.lexsort((-ev.imag, -jnp.abs(ev)))
+def order(ev):
+    """The one ordering of multipliers, in JAX or NumPy alike: largest modulus first
+    (moduli equal to 12 significant digits, 5 in single precision, count as equal); of
+    a complex pair, positive imaginary part first. **Returns** the indices."""
+    xp = _xp(ev)
+    mod = xp.abs(ev)
+    digits = 12 if mod.dtype.itemsize >= 8 else 5
+    scale = xp.maximum(xp.max(mod), xp.finfo(mod.dtype).tiny) if mod.size else 1.0
+    return xp.lexsort((-xp.imag(ev), -xp.round(mod / scale, digits)))
+
+
+def sort_multipliers(ev):
+    """`ev` in the order of [`order`][] (JAX or NumPy arrays alike)."""
+    return ev[order(ev)]
 
 
 def sorted_eigenvalues(m: Float[Array, "n n"]) -> Complex[Array, " n"]:
-    """Eigenvalues of a real square matrix, in the order of `_order`."""
-    ev = jnp.linalg.eigvals(m)
-    return ev[_order(ev)]
+    """Eigenvalues of a real square matrix, in the order of [`order`][]."""
+    return sort_multipliers(jnp.linalg.eigvals(m))
 
 
 def critical_eig(m: Float[Array, "n n"]):
     """The critical (first in order) eigenvalue `mu` of `m`, its right eigenvector `v`
     and the left one `z` ($m^T z = \\mu z$)."""
     ev, vr = jnp.linalg.eig(m)
-    i = _order(ev)[0]
+    i = order(ev)[0]
     mu = ev[i]
     evl, vl = jnp.linalg.eig(m.T)
     j = jnp.argmin(jnp.abs(evl - mu))

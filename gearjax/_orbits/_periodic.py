@@ -6,7 +6,7 @@ import equinox as eqx
 import jax.numpy as jnp
 from jaxtyping import Array, Bool, Complex, Float, Int
 
-from .._integrate import SolverSettings, period_map
+from .._integrate import PeriodMap, SolverSettings, period_map
 from .._model import N_STATE, GearParams, default_state
 from ._cacheable import cacheable
 from ._inputs import check_params, check_period, check_settings, check_y0, flat, map_points
@@ -45,7 +45,8 @@ class PeriodicOrbit(eqx.Module):
     - `converged`: whether Newton's method converged.
     - `residual`: $\\max|P^n(y_0) - y_0|$.
     - `period`: the period in mesh periods (static).
-    - `params`: the parameters.
+    - `params`: the parameters; `settings`: the [`SolverSettings`][] (and so the
+      model, `model`) of the integration.
 
     The motion is stable when every multiplier lies inside the unit circle
     (`stable`). The *critical* multiplier is the largest-modulus one,
@@ -60,6 +61,12 @@ class PeriodicOrbit(eqx.Module):
     residual: Float[Array, "*batch"]
     params: GearParams
     period: int = eqx.field(static=True, default=1)
+    settings: SolverSettings | None = eqx.field(static=True, default=None)
+
+    @property
+    def model(self) -> str:
+        """The model that made it (`settings.model`)."""
+        return "full" if self.settings is None else self.settings.model
 
     @property
     def result(self):
@@ -105,21 +112,11 @@ class PeriodicOrbit(eqx.Module):
                 f"|mu| = {abs(mu):.6f}; at |mu| = 1 this would be {BIFURCATION_MEANING[kind]}")  # fmt: skip
 
 
-class _PeriodMap(eqx.Module):
-    """$P^n$ of [`period_map`][] as `fn(y, p)` for [`Shooting.solve`][]."""
-
-    period: int = eqx.field(static=True)
-    settings: SolverSettings = eqx.field(static=True)
-
-    def __call__(self, y, p):
-        return period_map(p, y, self.period, self.settings)
-
-
 @cacheable
 @eqx.filter_jit
 def _orbits(flat, y0, period, settings, shooting):
     def one(p, y):
-        sol = shooting.solve(_PeriodMap(period, settings), y, p)
+        sol = shooting.solve(PeriodMap(period, settings), y, p)
         return sol.value, sorted_eigenvalues(sol.monodromy), sol.monodromy, sol.ok, sol.residual
 
     return map_points(one, flat, y0)
@@ -175,5 +172,5 @@ def periodic_orbit(
 
     return PeriodicOrbit(
         y0=unflat(y), multipliers=unflat(mu), monodromy=unflat(m), converged=unflat(ok), residual=unflat(r),
-        params=params, period=period,
+        params=params, period=period, settings=settings,
     )  # fmt: skip

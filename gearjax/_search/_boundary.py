@@ -12,7 +12,7 @@ import numpy as np
 from jaxtyping import ArrayLike, Float
 
 from .. import _results
-from .._integrate import SolverSettings
+from .._integrate import SolverSettings, StaticMap
 from .._model import N_STATE, GearParams, _cast, _unchecked, check_continuous
 from .._orbits import (
     bifurcation_name,
@@ -25,7 +25,7 @@ from .._orbits import (
 from .._orbits._twoway import Counts, two_ways
 from ._margin import DEFAULT_SHOOTING, settled
 from ._stable_range import _Eval, _search
-from ._static import StaticMap, steps_per_period
+from ._static import steps_per_period
 
 
 class Boundary(eqx.Module):
@@ -156,7 +156,7 @@ def boundary(
     n = steps_per_period(params, settings, n_steps)
     dtype = settings.jnp_dtype
     p = _cast(params, dtype)
-    fn, shooting = StaticMap(period, n), DEFAULT_SHOOTING
+    fn, shooting = StaticMap.of(settings, period, n), DEFAULT_SHOOTING
     scale = box[:, 1] - box[:, 0]
     counts = Counts()
     keys = tuple(names)

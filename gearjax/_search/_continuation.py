@@ -14,30 +14,30 @@ import numpy as np
 from jaxtyping import ArrayLike, Float
 
 from .. import _observe
-from .._integrate import SolverSettings, period_steps
+from .._integrate import SolverSettings, StaticMap
 from .._model import (
     N_STATE,
     GearParams,
     _cast,
-    _mesh_force,
     _unchecked,
     check_continuous,
-    hold_state,
-    waveform_coefficients,
 )
-from .._orbits import Shooting, cacheable, check_count, check_params, check_period, check_settings, settle
+from .._orbits import (
+    Shooting,
+    cacheable,
+    check_count,
+    check_params,
+    check_period,
+    check_settings,
+    is_real,
+    settle,
+    sort_multipliers,
+)
 from ._branch import Branch, SpecialPoint
-from ._static import line_of, one_point, step_size
+from ._static import line_of, one_point
 
 _N = N_STATE + 1  # unknowns of the continuation: the state and the parameter
 _SHOOTING = Shooting()
-
-
-def _period_map(p, y, period: int, n: int, model: str):
-    """$P^{period}(y)$: `period * n` static RK4 steps of the model `model` (the DOFs it
-    removes held at zero, so that their multipliers are 0)."""
-    k = period * n
-    return period_steps(p, hold_state(y, model), 0.0, step_size(p, n), k, k, model)
 
 
 class _Extended(eqx.Module):
@@ -46,14 +46,12 @@ class _Extended(eqx.Module):
     on the hyperplane through the predictor $u_p$ normal to the tangent $t$."""
 
     name: str = eqx.field(static=True)
-    period: int = eqx.field(static=True)
-    n: int = eqx.field(static=True)
-    model: str = eqx.field(static=True)
+    fn: StaticMap  # the period map (of the settings' model)
 
     def __call__(self, u, args):
         p, t, u_pred = args
         q = _unchecked({**p.to_dict(), self.name: u[-1]})
-        y = _period_map(q, u[:-1], self.period, self.n, self.model)
+        y = self.fn(u[:-1], q)
         return jnp.concatenate([y, (u[-1] + t @ (u - u_pred))[None]])
 
 
@@ -77,16 +75,15 @@ def _extreme(x):
 
 @cacheable
 @eqx.filter_jit
-def _measures(p, name, values, states, period, n, model):
+def _measures(p, name, values, states, fn: StaticMap):
     """Per point: the Poincare states `(period, 34)`, the range of X, the RMS of lam (and
     about its mean), the largest mesh force over F_M, and the contact regime, from every
     RK4 step of the orbit's `period` mesh periods (the extremes refined by parabolas)."""
+    n = fn.n
 
     def one(value, y):
         q = _unchecked({**p.to_dict(), name: value})
-        wave = waveform_coefficients(q)
-        _, (ys, sin_t, cos_t) = period_steps(q, y, 0.0, step_size(q, n), period * n, period * n, model, dense=True)
-        lam, _, force, _, _ = jax.vmap(lambda y, s, c: _mesh_force(y, q, s, c, wave, model))(ys, sin_t, cos_t)
+        ys, _, _, lam, force = fn.samples(q, y)
         sep = jnp.any(jnp.abs(lam) < q.B)
         back = jnp.any(lam <= -q.B)
         regime = jnp.where(back, 2, jnp.where(sep, 1, 0))
@@ -96,11 +93,6 @@ def _measures(p, name, values, states, period, n, model):
                 _extreme(force) / q.F_M, regime)  # fmt: skip
 
     return jax.vmap(one)(values, states)
-
-
-def _sorted(ev: np.ndarray) -> np.ndarray:
-    """Eigenvalues largest modulus first (of a complex pair, positive imaginary part first)."""
-    return ev[np.lexsort((-ev.imag, -np.round(np.abs(ev), 12)))]
 
 
 class _Point:
@@ -129,7 +121,7 @@ class _Point:
         b[-1] = 1.0
         t = np.linalg.solve(A, b)
         self.t = t / np.linalg.norm(t)
-        self.mu = _sorted(np.linalg.eigvals(self.M))
+        self.mu = sort_multipliers(np.linalg.eigvals(self.M))
         return self
 
 
@@ -142,7 +134,7 @@ def _det_minus(pt) -> float:
 
 
 def _complex_upper(mu):
-    return mu[(np.abs(mu.imag) > 1e-7 * np.abs(mu)) & (mu.imag > 0)]
+    return mu[~is_real(mu) & (mu.imag > 0)]
 
 
 class _NeimarkSacker:
@@ -186,7 +178,7 @@ def _tests():
 def _critical(kind: str, mu: np.ndarray) -> complex:
     """The multiplier of `kind` on the unit circle: the real one nearest +1 or -1, or
     the complex one (positive imaginary part) nearest the circle."""
-    real = np.abs(mu.imag) <= 1e-7 * np.abs(mu)
+    real = is_real(mu)
     if kind == "fold" and real.any():
         return complex(mu[real][np.argmin(np.abs(mu[real] - 1.0))])
     if kind == "period-doubling" and real.any():
@@ -202,7 +194,7 @@ class _Tracer:
 
     def __init__(self, p, name, period, n, model, box, h0, h_max, counts, dtype):
         self.p, self.name, self.period, self.n = p, name, period, n
-        self.ext = _Extended(name, period, n, model)
+        self.ext = _Extended(name, StaticMap(period, n, model))
         self.box, self.h0, self.h_max, self.counts, self.dtype = box, h0, h_max, counts, dtype
         self.h_min = 1e-7 * (box[1] - box[0])
         self.ends: list = []  # a child: its parent's period doublings (SpecialPoint, _Point), where it merges back
@@ -288,7 +280,7 @@ class _Tracer:
                 special += [(x, r) for x, r in self.locate(a, b, len(pts) - 1) if self.merges(x) is None
                             and (x.value - e.value) * (a.value - e.value) > 0]  # fmt: skip
                 m = _Point(q.u.copy(), _doubled_jacobian(q.J), 0)
-                m.t, m.mu = b.t, _sorted(np.linalg.eigvals(m.M))
+                m.t, m.mu = b.t, sort_multipliers(np.linalg.eigvals(m.M))
                 pts.append(m)
                 return pts, special, "parent"
             if self.ends and _det_minus(a) * _det_minus(b) < 0 and a.t[-1] * b.t[-1] >= 0:
@@ -439,7 +431,7 @@ def continuation(
     p = _cast(params, dtype)
     # The corrector's program loads on the other core while the start settles.
     u0 = jnp.zeros(_N, dtype)
-    _correct.prefetch(p, u0, u0, _Extended(name, period, n, settings.model), _SHOOTING)
+    _correct.prefetch(p, u0, u0, _Extended(name, StaticMap.of(settings, period, n)), _SHOOTING)
     if y0 is None:
         y0 = settle(params, settings=settings)
     y0 = np.asarray(y0, float)
@@ -524,7 +516,7 @@ def _switch(child: _Tracer, q: _Point, birth: int, grow) -> Branch | None:
             b.finish(tv)
             born = _Point(q.u.copy(), _doubled_jacobian(q.J), 0)
             born.t = tv
-            born.mu = _sorted(np.linalg.eigvals(born.M))
+            born.mu = sort_multipliers(np.linalg.eigvals(born.M))
             return grow(child, [(b, 1.0)], birth, born)
     return None
 
@@ -544,7 +536,7 @@ def _branch(tr: _Tracer, pts, special, children, stop, birth, name, n, p) -> Bra
     pad = m - k
     vv = np.concatenate([values, np.repeat(values[-1:], pad)])
     ss = np.concatenate([states, np.repeat(states[-1:], pad, axis=0)])
-    out = _measures(p, name, jnp.asarray(vv, tr.dtype), jnp.asarray(ss, tr.dtype), tr.period, n, tr.ext.model)
+    out = _measures(p, name, jnp.asarray(vv, tr.dtype), jnp.asarray(ss, tr.dtype), tr.ext.fn)
     poincare, x_min, x_max, lam_rms, dte_rms, kv, regime = (np.asarray(a)[:k] for a in out)
     tr.counts["integrations"] += k * tr.period
     mu = np.array([q.mu for q in pts])

@@ -12,11 +12,11 @@ import jax.numpy as jnp
 from jax.custom_derivatives import SymbolicZero
 from jaxtyping import Array, ArrayLike, Float
 
-from .._integrate import SolverSettings
+from .._integrate import SolverSettings, StaticMap
 from .._model import N_STATE, GearParams, _cast
 from .._orbits import Shooting, cacheable, check_params, check_period, critical_multiplier, map_points, settle
 from ._forward import active_fields, apply_jacobian, value_and_jacobian, zero_tangent
-from ._static import StaticMap, prepare
+from ._static import prepare
 
 DEFAULT_SHOOTING = Shooting()
 """The shooting solver of the searches (its defaults)."""
@@ -67,7 +67,7 @@ def orbit_function(fn, params, period, y0, settings, n_steps, shooting: Shooting
     settings, n = prepare(params, settings, n_steps)
     start = _default_start(params, y0, settings)
     p = _cast(params, settings.jnp_dtype)
-    return _orbit_value(fn, StaticMap(period, n), shooting, p, start)
+    return _orbit_value(fn, StaticMap.of(settings, period, n), shooting, p, start)
 
 
 @functools.partial(jax.custom_jvp, nondiff_argnums=(0, 1, 2))

@@ -4,27 +4,24 @@ at every RK4 step, from one orbit solve."""
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import equinox as eqx
-import jax
 import jax.numpy as jnp
 from jaxtyping import Array, ArrayLike, Float
 
-from .._integrate import SolverSettings
-from .._model import GearParams, _abs_e, _mesh_force, waveform_coefficients
-from .._orbits import Shooting
+from .._integrate import SolverSettings, StaticMap
+from .._model import GearParams, _abs_e
+from .._orbits import Shooting, check_settings
 from ._margin import margin, orbit_function
-from ._static import orbit_samples
 
 OBJECTIVES: tuple[str, ...] = ("mesh_force_rms", "transmission_error_rms", "separation_fraction")
 """What [`optimize`][] can minimise: fields of [`OrbitMeasures`][]."""
 
 
-def _mesh_quantities(p, s, fn):
-    ys, sin_t, cos_t = orbit_samples(p, s.y, fn.period, fn.n)
-    wave = waveform_coefficients(p)
-    lam, _, force, _, _ = jax.vmap(lambda y, s_, c_: _mesh_force(y, p, s_, c_, wave))(ys, sin_t, cos_t)
+def _mesh_quantities(p, s, fn: StaticMap):
+    _, _, _, lam, force = fn.samples(p, s.y)
     return lam, force
 
 
@@ -56,6 +53,12 @@ class OrbitMeasures(eqx.Module):
     mesh_force_rms: Array
     transmission_error_rms: Array
     separation_fraction: Array
+    settings: SolverSettings | None = eqx.field(static=True, default=None)
+
+    @property
+    def model(self) -> str:
+        """The model that made it (`settings.model`)."""
+        return "full" if self.settings is None else self.settings.model
 
 
 class _Measures(eqx.Module):
@@ -95,7 +98,9 @@ def orbit_measures(
     if isinstance(width, bool) or not (isinstance(width, int | float) and math.isfinite(width) and width > 0):
         raise ValueError(f"width must be a positive number, got {width!r}")
     shooting = Shooting(rtol=rtol, atol=atol, max_steps=max_steps)
-    return orbit_function(_Measures(float(width)), params, period, y0, settings, n_steps, shooting)
+    settings = check_settings(settings)
+    out = orbit_function(_Measures(float(width)), params, period, y0, settings, n_steps, shooting)
+    return dataclasses.replace(out, settings=settings)
 
 
 def mesh_force_rms(params: GearParams, **kwargs) -> Float[Array, "*batch"]:

@@ -14,14 +14,14 @@ import numpy as np
 from jaxtyping import ArrayLike
 
 from .. import _results
-from .._integrate import SolverSettings
+from .._integrate import SolverSettings, StaticMap
 from .._model import N_STATE, GearParams, _cast, _unchecked
 from .._orbits import Shooting, cacheable, check_count, check_period, check_settings, settle
 from ._design_space import _Space
 from ._forward import jacobian_jvp
 from ._margin import DEFAULT_SHOOTING, settled
 from ._measures import OBJECTIVES, _Measures
-from ._static import StaticMap, one_point, steps_per_period
+from ._static import one_point, steps_per_period
 
 
 def _record(q, y0, settings, *, n_transient=300, n_record=100, shown=12, samples=64) -> dict:
@@ -275,7 +275,7 @@ def optimize(
     width = box[:, 1] - box[:, 0]
     u = jnp.asarray((x0 - box[:, 0]) / width, dtype)
     batch = params.replace(**{f: np.array([space.values(x)[j] for x in x0]) for j, f in enumerate(space.fields)})
-    loss = _Loss(space.fields, objective, float(min_margin), float(penalty), StaticMap(period, n))
+    loss = _Loss(space.fields, objective, float(min_margin), float(penalty), StaticMap.of(settings, period, n))
     # The loss's program loads on the other core while the starts settle.
     _loss_grad.prefetch(loss, jnp.zeros((len(x0), len(space.fields)), dtype), p, jnp.zeros((len(x0), N_STATE), dtype))
     y = jnp.asarray(settle(batch, settings=settings), dtype)

@@ -12,7 +12,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import ArrayLike, Float
 
-from .._integrate import SolverSettings
+from .._integrate import SolverSettings, StaticMap
 from .._model import N_STATE, GearParams, _cast, _unchecked, check_continuous
 from .._orbits import (
     BIFURCATION_NAMES,
@@ -22,11 +22,12 @@ from .._orbits import (
     check_period,
     check_settings,
     critical_multiplier,
+    is_real,
     settle,
 )
 from .._orbits._twoway import Counts, two_ways
 from ._margin import DEFAULT_SHOOTING, settled
-from ._static import StaticMap, line_of, one_point
+from ._static import line_of, one_point
 
 _END_KINDS = BIFURCATION_NAMES + ("bound", "orbit lost")
 
@@ -66,6 +67,12 @@ class StableInterval(eqx.Module):
     integrations: int
     lo_state: np.ndarray | None = eqx.field(repr=False, default=None)
     hi_state: np.ndarray | None = eqx.field(repr=False, default=None)
+    settings: SolverSettings | None = eqx.field(static=True, default=None)
+
+    @property
+    def model(self) -> str:
+        """The model that made it (`settings.model`)."""
+        return "full" if self.settings is None else self.settings.model
 
     def grid_integrations(self, n_transient: int = 300, n_record: int = 100) -> int:
         """Mesh periods a grid sweep at spacing `tol` over `(lo, hi)` would integrate
@@ -166,7 +173,7 @@ def stable_range(
     lo_b, hi_b, value, n = line_of(params, name, bounds, settings, n_steps)
     dtype = settings.jnp_dtype
     p = _cast(params, dtype)
-    fn, shooting = StaticMap(period, n), DEFAULT_SHOOTING
+    fn, shooting = StaticMap.of(settings, period, n), DEFAULT_SHOOTING
     width = hi_b - lo_b
     step0 = width / 20 if step is None else float(step)
     counts = Counts()
@@ -199,11 +206,12 @@ def stable_range(
     return StableInterval(
         name=name, value=value, period=period, lo=lo.s, hi=hi.s, lo_kind=lo_kind, hi_kind=hi_kind,
         lo_multiplier=lo.mu, hi_multiplier=hi.mu, tol=float(tol), lo_state=lo.y, hi_state=hi.y, **counts,
+        settings=settings,
     )  # fmt: skip
 
 
 def _fold_like(e: _Eval) -> bool:
-    return abs(e.mu.imag) <= 1e-7 * abs(e.mu) and e.mu.real > 0
+    return bool(is_real(e.mu)) and e.mu.real > 0
 
 
 def _newton_target(e: _Eval) -> float | None:

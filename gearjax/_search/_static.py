@@ -3,11 +3,10 @@ differentiates it.
 
 The sweep's integrator takes each point's own number of RK4 steps per mesh period
 (a traced trip count), which forward-mode autodiff passes but reverse mode cannot.
-Here the step count is a Python integer, so the loop of
-[`gearjax._integrate.period_steps`][] is one `lax.scan`; each mesh period of a long
-trajectory is a `jax.checkpoint`, so a reverse pass over $N$ periods stores $N$ states
-and recomputes one period at a time. With the step count of the sweep's rule
-(`SolverSettings.steps`) the arithmetic is the sweep's own.
+The searches use the map's static form, `gearjax._integrate.StaticMap` (of the
+settings' model); here: its step count, the checks of a search, and the Poincare
+samples of a trajectory with each mesh period a `jax.checkpoint`, so that a reverse
+pass over $N$ periods stores $N$ states and recomputes one period at a time.
 """
 
 from __future__ import annotations
@@ -21,7 +20,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, ArrayLike, Float
 
-from .._integrate import SolverSettings, period_steps
+from .._integrate import SolverSettings, StaticMap
 from .._model import N_STATE, GearParams, _cast, default_state
 from .._orbits import check_count, check_params, check_settings
 
@@ -53,49 +52,16 @@ def steps_per_period(params: GearParams, settings: SolverSettings | None = None,
     return int(settings.min_steps_per_period)
 
 
-def step_size(p: GearParams, n: int):
-    """The step of `n` steps per mesh period, $T / n$."""
-    return (2 * jnp.pi / p.omega) / n
-
-
-def static_map(p: GearParams, y, period: int, n: int):
-    """$P^{period}(y)$ with `n` static steps per mesh period (one scan of all the steps)."""
-    k = period * n
-    return period_steps(p, y, 0.0, step_size(p, n), k, k)
-
-
-def orbit_samples(p: GearParams, y, period: int, n: int):
-    """The state and the `(sin, cos)` of the forcing phase at every RK4 step of
-    `period` mesh periods from `y` (each period from the exact phase)."""
-    h = step_size(p, n)
-    outs = []
-    for _ in range(period):
-        y, out = period_steps(p, y, 0.0, h, n, n, dense=True)
-        outs.append(out)
-    return jax.tree.map(lambda *a: jnp.concatenate(a), *outs)
-
-
-class StaticMap(eqx.Module):
-    """$P^{period}$ with `n` static steps per mesh period, as `fn(y, p)`: the form of
-    [`Shooting.solve`][] and [`critical_multiplier`][]."""
-
-    period: int = eqx.field(static=True)
-    n: int = eqx.field(static=True)
-
-    def __call__(self, y, p):
-        return static_map(p, y, self.period, self.n)
-
-
 @functools.partial(jax.checkpoint, static_argnums=(2,))
-def _one_period(p, y, n):
-    return static_map(p, y, 1, n)
+def _one_period(p, y, fn: StaticMap):
+    return fn(y, p)
 
 
-def _trajectory(p: GearParams, y0, n_transient: int, n_record: int, n: int):
-    y = jax.lax.fori_loop(0, n_transient, lambda _, y: _one_period(p, y, n), y0) if n_transient else y0
+def _trajectory(p: GearParams, y0, n_transient: int, n_record: int, fn: StaticMap):
+    y = jax.lax.fori_loop(0, n_transient, lambda _, y: _one_period(p, y, fn), y0) if n_transient else y0
 
     def record(y, _):
-        y = _one_period(p, y, n)
+        y = _one_period(p, y, fn)
         return y, y
 
     return jax.lax.scan(record, y, None, length=n_record)[1]
@@ -175,9 +141,9 @@ def poincare_samples(
     y0 = default_state(p, dtype) if y0 is None else jnp.asarray(y0, dtype)
     if y0.shape != (N_STATE,):
         raise ValueError(f"y0 must have shape ({N_STATE},), got {y0.shape}")
-    return _trajectory_jit(p, y0, int(n_transient), int(n_periods), n)
+    return _trajectory_jit(p, y0, int(n_transient), int(n_periods), StaticMap.of(settings, 1, n))
 
 
 @eqx.filter_jit
-def _trajectory_jit(p, y0, n_transient, n_record, n):
-    return _trajectory(p, y0, n_transient, n_record, n)
+def _trajectory_jit(p, y0, n_transient, n_record, fn):
+    return _trajectory(p, y0, n_transient, n_record, fn)

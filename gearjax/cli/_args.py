@@ -127,6 +127,16 @@ def settings(args, model=None):
         raise CLIError(one_line(e)) from None
 
 
+def add_model_arg(g) -> None:
+    """`--model`, which every command that integrates takes (the model of every
+    integration it makes)."""
+    g.add_argument("--model", type=model_name, metavar="MODEL",
+                   help="the 18-DOF model (full, default) or a reduction the paper compares with (bending-torsion, "
+                        "torsional), optionally with the paper's printed equations where docs/model.md corrects them: "
+                        "'paper' (all), or paper-sign, paper-damping, paper-harmonics joined by '+' (e.g. "
+                        "full+paper-damping)")
+
+
 def add_physics_args(p: argparse.ArgumentParser) -> None:
     g = p.add_argument_group("the gear pair and its operating point")
     g.add_argument("--design", action="append", metavar="FIELD=VALUE",
@@ -138,11 +148,7 @@ def add_physics_args(p: argparse.ArgumentParser) -> None:
     g.add_argument("--harmonics", type=positive_int, metavar="N",
                    help="mesh stiffness waveform: the first N harmonics of the parabolic stiffness (paper Eq. 23; "
                         "8 is the paper's series; default: the single cosine of docs/model.md)")
-    g.add_argument("--model", type=model_name, metavar="MODEL",
-                   help="the 18-DOF model (full, default) or a reduction the paper compares with (bending-torsion, "
-                        "torsional), optionally with the paper's printed equations where docs/model.md corrects them: "
-                        "'paper' (all), or paper-sign, paper-damping, paper-harmonics joined by '+' (e.g. "
-                        "full+paper-damping)")
+    add_model_arg(g)
     g.add_argument("--mm", action="store_true", help="plot displacements in mm")
 
 

@@ -15,7 +15,7 @@ SWEEP_KEYS = frozenset({"vary", "set", "design", "transient", "record", "mode", 
 OPTIMIZE_KEYS = {
     "preset": str, "design": dict, "set": dict, "harmonics": int, "vary": dict, "objective": str,
     "min_margin": float, "starts": int, "steps": int, "learning_rate": float, "penalty": float, "period": int,
-    "seed": int, "verify": int, "output": str, "png": str, "steps_per_period": int, "max_step": float,
+    "seed": int, "verify": int, "output": str, "png": str, "steps_per_period": int, "max_step": float, "model": str,
 }  # fmt: skip
 
 

@@ -32,6 +32,7 @@ def configure_parser(sub) -> None:
     _args.add_result_outputs(p, "HDF5 output (default boundary.h5)")
     p.set_defaults(output="boundary.h5")
     _args.add_solver_args(p, kernel=False)
+    _args.add_model_arg(p)
     p.set_defaults(func=execute)
 
 

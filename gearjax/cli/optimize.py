@@ -13,6 +13,7 @@ from __future__ import annotations
 
 from ._args import (
     add_command,
+    add_model_arg,
     add_result_outputs,
     add_solver_args,
     base_params,
@@ -38,6 +39,7 @@ def configure_parser(sub) -> None:
     p.add_argument("--steps", type=nonnegative_int, help="iterations (overrides the config)")
     add_result_outputs(p, "HDF5 output (default the config's output, else optimize.h5)")
     add_solver_args(p, kernel=False)
+    add_model_arg(p)
     p.set_defaults(func=execute)
 
 
@@ -93,7 +95,8 @@ def execute(args) -> int:
         kw["steps"] = args.steps
     try:
         r = optimize(params, names, bounds=tuple(tuple(cfg["vary"][k]) for k in names), design=design,
-                     objective=objective, settings=settings(args), **kw)  # fmt: skip
+                     objective=objective,
+                     settings=settings(args, cfg.get("model") or (pr.model if pr else None)), **kw)  # fmt: skip
     except (TypeError, ValueError) as e:
         raise CLIError(one_line(e)) from None
     r.save(out, overwrite=args.overwrite, command_line=args.command_line)

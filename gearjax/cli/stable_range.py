@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import time
 
-from ._args import add_solver_args, params_from_sets, positive_int, settings
+from ._args import add_model_arg, add_solver_args, params_from_sets, positive_int, settings
 from ._errors import CLIError
 
 
@@ -21,6 +21,7 @@ def configure_parser(sub) -> None:
     p.add_argument("--period", type=positive_int, default=1, help="the orbit's period in mesh periods (default 1)")
     p.add_argument("--tol", type=float, default=1e-6, help="resolution of each end (default 1e-6)")
     add_solver_args(p, kernel=False)
+    add_model_arg(p)
     p.set_defaults(func=execute)
 
 
