@@ -39,7 +39,7 @@ def main() -> None:
     out = {}
     p9 = gj.preset("fig9").params.replace(omega=1.86)
     # warm the kernels and programs, so that what is timed is the work
-    gj.attractors(p9, n_ics=64, bounds={"X": (0.5, 1.7), "dX": (-1, 1)})
+    gj.attractors(p9, n_starts=64, bounds={"X": (0.5, 1.7), "dX": (-1, 1)})
     t = time.perf_counter()
     b = gj.basins(p9, axes=("X", "dX"), bounds=((0.5, 1.7), (-1.0, 1.0)), resolution=(200, 200))
     out["basins"] = {"seconds": time.perf_counter() - t, "trajectories": 40000, "attractors": b.attractors.names(),

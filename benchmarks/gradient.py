@@ -54,7 +54,7 @@ def main(argv=None):
     w = jnp.linspace(-1.0, 1.0, 34)
 
     def scalar(p, n_transient=300, n_periods=100):
-        s = gearjax.poincare_samples(p, n_periods=n_periods, n_transient=n_transient, n_steps=n)
+        s = gearjax.poincare_samples(p, n_record=n_periods, n_transient=n_transient, n_steps=n)
         return jnp.sum(w * s**2)
 
     fwd = jax.jit(scalar)

@@ -47,7 +47,7 @@ def classify(params, res, scale, model):
     settings = gearjax.SolverSettings(model=model or "full")
     an = gearjax.analyse_points(params, flat, np.asarray(res.final_state).reshape(-1, 34),
                                 np.asarray(res.status).reshape(-1), settings=settings,
-                                n_devices=len(jax.devices()))  # fmt: skip
+                                devices=len(jax.devices()))  # fmt: skip
     labels = point_labels(an["motion"], an["motion_period"], an["max_multiplier"])
     coarse = gearjax.period(flat[..., :2], rtol=3e-2, scale=scale, max_period=8)
     out = []
@@ -139,7 +139,7 @@ def run_bifurcation(name, n_points, quick, done=None):
     settings = gearjax.SolverSettings(model=model_of(pr))
     ranges = [] if NO_RANGES else gearjax.stable_ranges(
         pr.params, vname, values, an["motion"], an["motion_period"], an["max_multiplier"],
-        np.asarray(res.final_state), settings=settings, n_devices=len(jax.devices()),
+        np.asarray(res.final_state), settings=settings, devices=len(jax.devices()),
     )  # fmt: skip
     found_ranges = [dict(lo=r.lo, hi=r.hi, n_points=r.n_points,
                          lo_end=None if r.lo_end is None else r.lo_end.kind,

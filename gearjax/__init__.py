@@ -125,6 +125,7 @@ _EXPORTS: dict[str, str] = {
     "vector_field": "._model",
     "BIFURCATION_NAMES": "._orbits",
     "PeriodicOrbit": "._orbits",
+    "Shooting": "._orbits",
     "lyapunov": "._orbits",
     "lyapunov_exponents": "._orbits",
     "periodic_orbit": "._orbits",
@@ -258,6 +259,7 @@ if TYPE_CHECKING:  # what static tools (type checkers, IDEs) see
     from ._model import vector_field as vector_field
     from ._orbits import BIFURCATION_NAMES as BIFURCATION_NAMES
     from ._orbits import PeriodicOrbit as PeriodicOrbit
+    from ._orbits import Shooting as Shooting
     from ._orbits import lyapunov as lyapunov
     from ._orbits import lyapunov_exponents as lyapunov_exponents
     from ._orbits import mesh_measures as mesh_measures

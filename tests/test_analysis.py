@@ -261,7 +261,7 @@ s, y, st = gj.poincare_batch(pts, np.zeros((40, 34)), 60, 16, S)
 opts = gj.AnalysisOptions(n_lyapunov=16, max_newton_period=4)
 out = {}
 for nd in (2, 1):
-    a = gj.analyse_points(pts, np.asarray(s), np.asarray(y), np.asarray(st), settings=S, options=opts, n_devices=nd)
+    a = gj.analyse_points(pts, np.asarray(s), np.asarray(y), np.asarray(st), settings=S, options=opts, devices=nd)
     out[nd] = {k: np.nan_to_num(np.asarray(v, float), nan=-9.0).tolist() for k, v in a.items()}
 print("RESULT " + json.dumps(out))
 """

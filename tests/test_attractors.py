@@ -37,7 +37,7 @@ def coexisting():
     br = gearjax.continuation(_torsional(0.9), "omega", bounds=(0.9, 0.95), settings=TORSIONAL, switch=False)
     folds = sorted(f.value for f in br.special_points("fold"))
     assert len(folds) == 2 and folds[0] < omega < folds[1], folds
-    return omega, gearjax.attractors(_torsional(omega), n_ics=256, bounds=BOUNDS, settings=TORSIONAL)
+    return omega, gearjax.attractors(_torsional(omega), n_starts=256, bounds=BOUNDS, settings=TORSIONAL)
 
 
 def test_both_coexisting_orbits_are_found(coexisting):
@@ -61,7 +61,7 @@ def test_both_coexisting_orbits_are_found(coexisting):
 def test_labels_do_not_depend_on_order_or_batching(coexisting):
     omega, att = coexisting
     perm = np.random.default_rng(3).permutation(len(att.ics))
-    shuffled = gearjax.attractors(_torsional(omega), ics=att.ics[perm], settings=TORSIONAL, chunk_size=48,
+    shuffled = gearjax.attractors(_torsional(omega), y0=att.ics[perm], settings=TORSIONAL, chunk_size=48,
                                   devices=1)  # fmt: skip
     np.testing.assert_array_equal(shuffled.labels, att.labels[perm])
     np.testing.assert_array_equal(shuffled.fractions, att.fractions)
@@ -69,7 +69,7 @@ def test_labels_do_not_depend_on_order_or_batching(coexisting):
 
 
 def test_one_attractor_takes_every_initial_condition():
-    att = gearjax.attractors(_torsional(0.5), n_ics=64, bounds=BOUNDS, settings=TORSIONAL)
+    att = gearjax.attractors(_torsional(0.5), n_starts=64, bounds=BOUNDS, settings=TORSIONAL)
     assert len(att) == 1 and np.all(att.labels == 0) and att.fractions[0] == 1.0 and att.errors[0] == 0.0
     np.testing.assert_allclose(_amplitude(att.states[0], 0.5), _closed_form(0.5), rtol=1e-6)
 
@@ -139,7 +139,7 @@ def test_the_reference_model_shows_the_attractor_the_default_start_misses():
     from gearjax._analysis import sample_ics
 
     ics = np.vstack([np.asarray(gearjax.default_state(p))[None], sample_ics(p, 127, {"X": (0.5, 1.7), "dX": (-1, 1)})])
-    att = gearjax.attractors(p, ics=ics)
+    att = gearjax.attractors(p, y0=ics)
     names = att.names()
     assert "period-1" in names and len(att) >= 2, att.describe()
     one = names.index("period-1")

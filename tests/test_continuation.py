@@ -130,7 +130,7 @@ def test_the_period_two_child_is_a_fixed_point_of_the_two_period_map(reference):
     assert np.min(np.abs(child.multipliers[1] - 1.0)) < 0.1
     p0 = gearjax.GearParams(eps=0.05)
     for k in range(1, len(child), max(1, len(child) // 5)):
-        ys = gearjax.poincare_samples(p0.replace(omega=child.values[k]), n_periods=2, y0=child.states[k],
+        ys = gearjax.poincare_samples(p0.replace(omega=child.values[k]), n_record=2, y0=child.states[k],
                                       n_steps=reference.n_steps)  # fmt: skip
         y = child.states[k]
         assert np.max(np.abs(np.asarray(ys[1]) - y)) < 1e-9 * (1 + np.max(np.abs(y)))

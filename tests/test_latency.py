@@ -62,12 +62,12 @@ CALLS = {
     "sweep": lambda p: gearjax.sweep(p, {"omega": [2.0, float(p.omega)]}, n_transient=2, n_record=2, settings=S,
                                      progress=False).poincare,  # fmt: skip
     "periodic_orbit": lambda p: gearjax.periodic_orbit(p, settings=S).multipliers,
-    "lyapunov": lambda p: gearjax.lyapunov(p, n_transient=2, n_periods=2, settings=S),
+    "lyapunov": lambda p: gearjax.lyapunov(p, n_transient=2, n_record=2, settings=S),
     "analyse_points": _analyse,
     "stability_margin": lambda p: gearjax.stability_margin(p, settings=S),
     "grad stability_margin": lambda p: jax.grad(gearjax.stability_margin)(p, settings=S).omega,
     "orbit_measures": lambda p: gearjax.orbit_measures(p, settings=S).mesh_force_rms,
-    "mesh_measures": lambda p: gearjax.mesh_measures(p, n_transient=2, n_periods=2, settings=S).dynamic_factor,
+    "mesh_measures": lambda p: gearjax.mesh_measures(p, n_transient=2, n_record=2, settings=S).dynamic_factor,
     "stable_range": lambda p: gearjax.stable_range(p, "omega", bounds=(2.3, 2.6), settings=S, tol=1e-3).lo,
     "optimize": lambda p: gearjax.optimize(p, ("xi",), bounds=((0.05, 0.1),), starts=2, steps=1, verify=0,
                                            compare=False, settings=S).x,  # fmt: skip

@@ -37,7 +37,7 @@ def test_the_linear_torsional_pair_has_its_closed_form_measures():
     lo, hi = _band()
     omegas = np.array([0.3, 0.5, 0.7, 1.6, 2.2, 3.0])
     assert np.all((omegas < lo) | (omegas > hi))
-    m = gearjax.mesh_measures(_torsional(omegas), n_transient=400, n_periods=8, settings=TORSIONAL)
+    m = gearjax.mesh_measures(_torsional(omegas), n_transient=400, n_record=8, settings=TORSIONAL)
     A = np.array([_linear(w) for w in omegas])
     assert np.all(A < F_M)
     np.testing.assert_array_equal(m.regime, 0)  # no impact
@@ -58,7 +58,7 @@ def test_inside_the_band_the_teeth_separate():
     lo, hi = _band()
     assert lo < 1.0 < hi
     omegas = np.linspace(lo, hi, 7)[1:-1]
-    m = gearjax.mesh_measures(_torsional(omegas), n_transient=400, n_periods=8, settings=TORSIONAL)
+    m = gearjax.mesh_measures(_torsional(omegas), n_transient=400, n_record=8, settings=TORSIONAL)
     assert np.all(np.asarray(m.regime) >= 1), (omegas, m.regime)
     assert np.all(np.asarray(m.separated_fraction) > 0)
     assert list(m.regime_names) == [gearjax.CONTACT_REGIMES[r] for r in m.regime]
@@ -71,7 +71,7 @@ def test_a_period_one_orbit_has_no_subharmonics_and_a_period_two_orbit_has_order
     p1 = gearjax.GearParams(omega=2.4, eps=0.05)
     orb = gearjax.periodic_orbit(p1)
     assert bool(orb.converged)
-    m = gearjax.mesh_measures(p1, n_transient=0, n_periods=12, y0=orb.y0)
+    m = gearjax.mesh_measures(p1, n_transient=0, n_record=12, y0=orb.y0)
     top = float(np.max(np.asarray(m.orders)[integer]))
     assert top > 0.01
     assert float(np.max(np.asarray(m.orders)[fractional])) < 1e-8 * top
@@ -79,7 +79,7 @@ def test_a_period_one_orbit_has_no_subharmonics_and_a_period_two_orbit_has_order
     p2 = gearjax.GearParams(omega=1.5, eps=0.05)
     orb2 = gearjax.periodic_orbit(p2, period=2, y0=gearjax.settle(p2, n_periods=400))
     assert bool(orb2.converged)
-    m2 = gearjax.mesh_measures(p2, n_transient=0, n_periods=12, y0=orb2.y0)
+    m2 = gearjax.mesh_measures(p2, n_transient=0, n_record=12, y0=orb2.y0)
     assert float(m2.orders[half]) > 1e-3 * float(np.max(np.asarray(m2.orders)[integer]))
 
 
@@ -87,7 +87,7 @@ def test_the_separated_fraction_agrees_with_a_dense_trajectory():
     p = gearjax.GearParams(omega=1.5, eps=0.05)  # impacting: the teeth separate
     n_tr, n_rec = 100, 10
     s = gearjax.SolverSettings()
-    m = gearjax.mesh_measures(p, n_transient=n_tr, n_periods=n_rec, settings=s)
+    m = gearjax.mesh_measures(p, n_transient=n_tr, n_record=n_rec, settings=s)
     n = int(s.steps(1.5))
     orbit = gearjax.simulate(p, n_periods=n_tr + n_rec, samples_per_period=n, settings=s)
     lam = np.asarray(gearjax.mesh_deflection(orbit.ys[-n * n_rec :], p))
@@ -105,8 +105,8 @@ def test_fused_and_jax_paths_agree_to_rounding():
     p = gearjax.GearParams(omega=np.linspace(0.5, 2.6, 16), eps=0.05)
     if gearjax.resolve_kernel(gearjax.SolverSettings(), p) != "fused":
         pytest.skip("no fused kernel here")
-    a = gearjax.mesh_measures(p, n_transient=0, n_periods=5)
-    b = gearjax.mesh_measures(p, n_transient=0, n_periods=5, settings=gearjax.SolverSettings(kernel="jax"))
+    a = gearjax.mesh_measures(p, n_transient=0, n_record=5)
+    b = gearjax.mesh_measures(p, n_transient=0, n_record=5, settings=gearjax.SolverSettings(kernel="jax"))
     for f in ("regime", "dynamic_factor", "dte_rms", "dte_pp", "separated_fraction", "back_contact_fraction",
               "mesh_force_max", "mesh_force_rms", "orders", "force_orders"):  # fmt: skip
         np.testing.assert_allclose(getattr(a, f), getattr(b, f), rtol=1e-11, atol=1e-14, err_msg=f)
@@ -115,7 +115,7 @@ def test_fused_and_jax_paths_agree_to_rounding():
 def test_si_units_through_a_design():
     design = gearjax.GearDesign()
     p = design.params()
-    m = gearjax.mesh_measures(p, n_transient=20, n_periods=4)
+    m = gearjax.mesh_measures(p, n_transient=20, n_record=4)
     si = m.to_si(design)
     np.testing.assert_allclose(si["dte_rms_um"], float(m.dte_rms) * design.length_scale * 1e6, rtol=1e-12)
     np.testing.assert_allclose(si["mesh_force_max_N"], float(design.to_newton(float(m.mesh_force_max))))
@@ -125,19 +125,19 @@ def test_si_units_through_a_design():
 def test_bad_input_is_refused_before_any_work():
     p = gearjax.GearParams()
     with pytest.raises(ValueError, match="n_periods"):
-        gearjax.mesh_measures(p, n_transient=10, n_periods=0)
+        gearjax.mesh_measures(p, n_transient=10, n_record=0)
     with pytest.raises(ValueError, match="n_transient"):
-        gearjax.mesh_measures(p, n_transient=-1, n_periods=3)
+        gearjax.mesh_measures(p, n_transient=-1, n_record=3)
     with pytest.raises(ValueError, match="rk4"):
-        gearjax.mesh_measures(p, n_transient=1, n_periods=3, settings=gearjax.SolverSettings(method="adaptive"))
+        gearjax.mesh_measures(p, n_transient=1, n_record=3, settings=gearjax.SolverSettings(method="adaptive"))
     with pytest.raises(TypeError, match="GearParams"):
-        gearjax.mesh_measures({"omega": 1.0}, n_transient=1, n_periods=3)
+        gearjax.mesh_measures({"omega": 1.0}, n_transient=1, n_record=3)
 
 
 def test_the_orders_and_their_windows():
     assert len(_observe.ORDERS) == 22 and gearjax.MESH_ORDERS[0] == 0.25 and gearjax.MESH_ORDERS[-1] == 8.0
     # One period recorded: only the harmonics have a window; the sub-harmonics are NaN.
-    m = gearjax.mesh_measures(gearjax.GearParams(omega=2.4), n_transient=10, n_periods=1)
+    m = gearjax.mesh_measures(gearjax.GearParams(omega=2.4), n_transient=10, n_record=1)
     q = np.array(gearjax.MESH_ORDERS)
     assert np.all(np.isnan(np.asarray(m.orders)[q != np.round(q)]))
     assert np.all(np.isfinite(np.asarray(m.orders)[q == np.round(q)]))

@@ -19,7 +19,7 @@ def test_a_sweep_records_the_measures_of_mesh_measures(tmp_path):
     r = gearjax.sweep(P, {"omega": OMEGA}, path=path, **KW)
     assert set(r.mesh) == set(SWEEP_DATASETS) and r.spec.measures
     assert r.mesh["orders"].shape == (len(OMEGA), len(gearjax.MESH_ORDERS))
-    m = gearjax.mesh_measures(P.replace(omega=OMEGA), n_transient=20, n_periods=6)
+    m = gearjax.mesh_measures(P.replace(omega=OMEGA), n_transient=20, n_record=6)
     np.testing.assert_allclose(r.mesh["dynamic_factor"], m.dynamic_factor, rtol=1e-12)
     np.testing.assert_allclose(r.mesh["orders"], m.orders, rtol=1e-12, atol=1e-15)
     np.testing.assert_array_equal(r.mesh["contact_regime"], m.regime)

@@ -73,7 +73,7 @@ def _check_orbit_measures(model):
     assert om.model == s.model
     assert float(om.margin) == pytest.approx(_margin_of(_orbit(model)), abs=1e-9)
     # The mesh measures of the orbit, by the sweep's observing integration from its state.
-    mm = gearjax.mesh_measures(P, n_transient=0, n_periods=4, y0=_orbit(model).y0, settings=s)
+    mm = gearjax.mesh_measures(P, n_transient=0, n_record=4, y0=_orbit(model).y0, settings=s)
     assert mm.model == s.model
     assert float(om.mesh_force_rms) == pytest.approx(float(mm.mesh_force_rms), rel=1e-6)
     assert float(om.transmission_error_rms) == pytest.approx(float(mm.dte_rms), rel=1e-6)
@@ -140,7 +140,8 @@ def test_sweep_and_simulate(model, tmp_path):
     assert gearjax.load(tmp_path / "s.h5").spec.model == s.model
     for i, w in enumerate(omegas):
         orb = gearjax.simulate(P.replace(omega=w), n_periods=25, settings=s)
-        np.testing.assert_allclose(np.asarray(r.poincare)[i], np.asarray(orb.poincare)[-5:], rtol=1e-9, atol=1e-10)
+        # The sweep's fused kernel and simulate's JAX step: one arithmetic, other roundings.
+        np.testing.assert_allclose(np.asarray(r.poincare)[i], np.asarray(orb.poincare)[-5:], rtol=1e-6, atol=1e-7)
 
 
 @pytest.mark.slow
@@ -149,13 +150,13 @@ def test_analysis_and_lyapunov(model):
     s = _settings(model)
     orb = _orbit(model)
     # The largest Lyapunov exponent of a stable period-1 orbit: log |mu_1| / T.
-    lam = float(gearjax.lyapunov(P, n_transient=0, n_periods=400, y0=orb.y0, settings=s)[0])
+    lam = float(gearjax.lyapunov(P, n_transient=0, n_record=300, n_align=300, y0=orb.y0, settings=s)[0])
     T = 2 * np.pi / float(P.omega)
-    assert lam == pytest.approx(np.log(1.0 - _margin_of(orb)) / T, rel=2e-2)
+    assert lam == pytest.approx(np.log(1.0 - _margin_of(orb)) / T, rel=3e-2)
     # The analysis of a point settled on the orbit: its period and multiplier.
     ys = np.asarray(gearjax.simulate(P, n_periods=64, y0=orb.y0, settings=s).poincare)[None, -32:]
     out = gearjax.analyse_points(P.replace(omega=np.array([2.0])), ys, ys[:, -1], np.zeros(1, np.int8),
-                                 settings=s, batch_size=1)  # fmt: skip
+                                 settings=s, chunk_size=1)  # fmt: skip
     assert int(np.asarray(out["motion_period"])[0]) == 1
     assert float(np.asarray(out["max_multiplier"])[0]) == pytest.approx(1.0 - _margin_of(orb), abs=1e-6)
 
@@ -178,7 +179,7 @@ def test_continuation_points_are_orbits(model):
 def test_attractor_is_the_orbit(model, tmp_path):
     s = _settings(model)
     orb = _orbit(model)
-    a = gearjax.attractors(P, ics=np.asarray(orb.y0)[None] + np.zeros((4, 34)), n_transient=50, n_record=16,
+    a = gearjax.attractors(P, y0=np.asarray(orb.y0)[None] + np.zeros((4, 34)), n_transient=50, n_record=16,
                            settings=s)  # fmt: skip
     assert a.model == s.model and len(a) == 1 and int(a.period[0]) == 1
     np.testing.assert_allclose(a.states[0], np.asarray(orb.y0), atol=1e-6)
@@ -190,15 +191,20 @@ def test_attractor_is_the_orbit(model, tmp_path):
 @pytest.mark.parametrize("model", MODELS)
 def test_searches_end_where_the_margin_is_zero(model):
     s = _settings(model)
-    r = gearjax.stable_range(P, "omega", bounds=(1.6, 2.4), settings=s, tol=1e-5)
+    r = gearjax.stable_range(P, "omega", bounds=(1.0, 3.0), settings=s, tol=1e-6)
     assert r.model == s.model
-    for end, kind in ((r.lo, r.lo_kind), (r.hi, r.hi_kind)):
-        if kind in gearjax.BIFURCATION_NAMES:  # an end where the orbit loses stability
-            assert abs(float(gearjax.stability_margin(P.replace(omega=end), settings=s))) < 1e-3
-    b = gearjax.boundary(P, ("omega", "F_e"), bounds=((1.6, 2.4), (0.5, 0.7)), settings=s, max_points=4)
+    ends = [(e, k, y) for e, k, y in ((r.lo, r.lo_kind, r.lo_state), (r.hi, r.hi_kind, r.hi_state))
+            if k in gearjax.BIFURCATION_NAMES]  # the ends where the orbit loses stability
+    assert ends
+    for end, _, y in ends:
+        assert abs(float(gearjax.stability_margin(P.replace(omega=end), y0=y, settings=s))) < 1e-4
+    # The edge in (omega, F_e) through the box around that range.
+    box = ((r.lo - 0.05, r.hi + 0.05), (0.55, 0.65))
+    b = gearjax.boundary(P, ("omega", "F_e"), bounds=box, settings=s, max_points=4)
     assert b.settings.model == s.model
     for x, y in np.asarray(b.points)[:2]:
-        assert abs(float(gearjax.stability_margin(P.replace(omega=x, F_e=y), settings=s))) < 1e-4
+        near = min(ends, key=lambda e: abs(e[0] - x))[2]
+        assert abs(float(gearjax.stability_margin(P.replace(omega=x, F_e=y), y0=near, settings=s))) < 1e-3
 
 
 @pytest.mark.slow

@@ -42,7 +42,7 @@ def start(key):
 
 def test_poincare_samples_are_the_sweep_map():
     p = BASE
-    got = gearjax.poincare_samples(p, n_periods=3, n_transient=2)
+    got = gearjax.poincare_samples(p, n_record=3, n_transient=2)
     y = gearjax.default_state(p)
     pc = jax.tree.map(jnp.asarray, p)
     want = []
@@ -59,7 +59,7 @@ def test_poincare_samples_gradient_matches_finite_differences():
     w = np.random.default_rng(0).standard_normal((3, 34))
 
     def f(p, y0=None):
-        return jnp.sum(w * gearjax.poincare_samples(p, n_periods=3, n_transient=2, y0=y0, settings=S, n_steps=N))
+        return jnp.sum(w * gearjax.poincare_samples(p, n_record=3, n_transient=2, y0=y0, settings=S, n_steps=N))
 
     g = jax.grad(f)(BASE)
     names = FIELDS + ("Kt1", "S1")
@@ -76,13 +76,13 @@ def test_poincare_samples_gradient_matches_finite_differences():
 
 def test_poincare_samples_input_errors():
     with pytest.raises(ValueError, match="n_periods"):
-        gearjax.poincare_samples(BASE, n_periods=0)
+        gearjax.poincare_samples(BASE, n_record=0)
     with pytest.raises(ValueError, match="n_steps"):
-        gearjax.poincare_samples(BASE, n_periods=1, n_steps=0)
+        gearjax.poincare_samples(BASE, n_record=1, n_steps=0)
     with pytest.raises(ValueError, match="one parameter point"):
-        gearjax.poincare_samples(BASE.replace(omega=np.array([1.0, 2.0])), n_periods=1)
+        gearjax.poincare_samples(BASE.replace(omega=np.array([1.0, 2.0])), n_record=1)
     with pytest.raises(ValueError, match="method"):
-        gearjax.poincare_samples(BASE, n_periods=1, settings=gearjax.SolverSettings(method="adaptive"))
+        gearjax.poincare_samples(BASE, n_record=1, settings=gearjax.SolverSettings(method="adaptive"))
 
 
 def test_steps_per_period_follows_the_sweep_rule():

@@ -53,7 +53,7 @@ def test_linear_engaged_lyapunov_is_largest_real_eigenvalue():
     A = np.asarray(jax.jacfwd(lambda y: gearjax.vector_field(0.0, y, p))(y0))
     re = np.sort(np.linalg.eigvals(A).real)[::-1]
     assert re[0] == pytest.approx(re[1])  # a complex pair: the first two exponents are equal
-    lam = np.asarray(gearjax.lyapunov(p, n_transient=0, n_periods=200, n_align=100, k=2, y0=y0,
+    lam = np.asarray(gearjax.lyapunov(p, n_transient=0, n_record=200, n_align=100, k=2, y0=y0,
                                       settings=gearjax.SolverSettings(kernel="jax")))
     # A complex pair's finite-time exponents share its growth unevenly; their mean
     # converges fast, each one slowly.
@@ -77,7 +77,7 @@ def _lorenz_step(y, h=0.01, n=100):
 
 
 def test_lorenz_largest_exponent():
-    le = jax.jit(lambda y: gearjax.lyapunov_exponents(_lorenz_step, y, n_transient=20, n_iter=2000, k=3, dt=1.0))(
+    le = jax.jit(lambda y: gearjax.lyapunov_exponents(_lorenz_step, y, n_transient=20, n_record=2000, k=3, dt=1.0))(
         jnp.array([1.0, 1.0, 1.0]))
     assert_allclose(float(le[0]), 0.9056, rtol=0.02)
     assert abs(float(le[1])) < 0.02  # the flow direction
@@ -146,7 +146,7 @@ def test_period_one_lyapunov_equals_log_multiplier_over_period(period_one):
     p, orb = period_one
     T = 2 * np.pi / 2.4
     expected = np.log(float(orb.max_multiplier)) / T
-    lam = np.asarray(gearjax.lyapunov(p, n_transient=0, n_periods=300, n_align=300, k=2, y0=orb.y0))
+    lam = np.asarray(gearjax.lyapunov(p, n_transient=0, n_record=300, n_align=300, k=2, y0=orb.y0))
     # The leading multipliers are a complex pair: both exponents equal log|mu_1| / T.
     assert_allclose(lam, [expected, expected], rtol=2e-2)
 
@@ -179,9 +179,9 @@ def test_bifurcation_types_and_description(period_one):
         (lambda: gearjax.periodic_orbit(gearjax.GearParams(), period=0), "period must be an integer >= 1"),
         (lambda: gearjax.periodic_orbit(gearjax.GearParams(), period=1.5), "period must be an integer >= 1"),
         (lambda: gearjax.periodic_orbit(gearjax.GearParams(), y0=np.zeros(5)), "last axis of length 34"),
-        (lambda: gearjax.lyapunov(gearjax.GearParams(), n_transient=0, n_periods=1, k=0), "k (the number"),
-        (lambda: gearjax.lyapunov(gearjax.GearParams(), n_transient=0, n_periods=1, k=35), "in 1..34"),
-        (lambda: gearjax.lyapunov(gearjax.GearParams(), n_transient=-1, n_periods=1), "n_transient must be"),
+        (lambda: gearjax.lyapunov(gearjax.GearParams(), n_transient=0, n_record=1, k=0), "k (the number"),
+        (lambda: gearjax.lyapunov(gearjax.GearParams(), n_transient=0, n_record=1, k=35), "in 1..34"),
+        (lambda: gearjax.lyapunov(gearjax.GearParams(), n_transient=-1, n_record=1), "n_transient must be"),
         (lambda: gearjax.periodic_orbit(gearjax.GearParams(), settings=gearjax.SolverSettings(method="adaptive")),
          "method must be 'rk4'"),
     ],
@@ -196,7 +196,7 @@ def test_chaotic_point_exponent_agrees_with_separation_of_two_trajectories():
     # omega = 0.956 is in the broad chaotic band of the reference diagram (Fig. 9).
     p = gearjax.GearParams(omega=0.956)
     y = gearjax.settle(p, n_periods=300)
-    lam = float(np.asarray(gearjax.lyapunov(p, n_transient=0, n_periods=300, n_align=20, y0=y))[0])
+    lam = float(np.asarray(gearjax.lyapunov(p, n_transient=0, n_record=300, n_align=20, y0=y))[0])
     assert lam > 0.02
     # Independently: two trajectories 1e-10 apart, each integrated on its own by
     # `simulate` (not through the tangent dynamics); the log of their distance at the

@@ -14,6 +14,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._cache import cache_root, caches_off
+from .._compat import renamed
 from .._integrate import MeshMeasures, SolverSettings, poincare_batch, resolve_kernel
 from .._model import CHART_COMPONENTS, N_STATE, STATE_LABELS, GearParams, default_state
 from .._orbits import check_count, check_params, check_settings, flat
@@ -304,14 +305,15 @@ def _few_points(settings: SolverSettings, k: int) -> dict:
     lanes = 1 << max(k - 1, 0).bit_length()
     if settings.kernel == "auto" and lanes < _kernel.W:
         settings = settings.replace(kernel="jax")
-    return dict(settings=settings, batch_size=lanes)
+    return dict(settings=settings, chunk_size=lanes)
 
 
+@renamed("attractors", n_ics="n_starts", ics="y0")
 def attractors(
     params: GearParams,
     *,
-    n_ics: int = 1000,
-    ics=None,
+    n_starts: int = 1000,
+    y0=None,
     bounds: Mapping[str, tuple[float, float]] | None = None,
     n_transient: int = 300,
     n_record: int = 64,
@@ -325,7 +327,7 @@ def attractors(
     """The distinct attractors that initial conditions of one parameter point reach, and
     the fraction of them on each.
 
-    The initial conditions (given as `ics`, or `n_ics` Sobol points in `bounds`) run as
+    The initial conditions (given as `y0`, or `n_starts` Sobol points in `bounds`) run as
     one batch per `chunk_size` in the fused kernel ([`poincare_batch`][], `n_transient`
     periods, then `n_record` recorded with the mesh measures); each trajectory is
     labelled by matching Poincare sets ([`Attractors`][]), and one representative per
@@ -334,7 +336,7 @@ def attractors(
     **Arguments:**
 
     - `params`: one parameter point (scalar leaves).
-    - `n_ics`, `ics`: how many initial conditions to sample, or the states themselves
+    - `n_starts`, `y0`: how many initial conditions to sample, or the states themselves
       `(n, 34)`.
     - `bounds`: where to sample: a mapping of state labels (`gearjax.STATE_LABELS`) to
       intervals, e.g. `{"X": (-2, 3), "dX": (-2, 2)}`; the other entries at the default
@@ -358,8 +360,9 @@ def attractors(
         if not (isinstance(v, int | float) and np.isfinite(v) and v > 0):
             raise ValueError(f"{name} must be a positive number, got {v!r}")
     dtype = settings.jnp_dtype
+    ics = y0
     if ics is None:
-        n_ics = check_count("n_ics", n_ics, 1)
+        n_ics = check_count("n_starts", n_starts, 1)
         _ics_bounds(params, bounds)  # bad bounds raise here, before any work
         # The points are drawn (a first run imports scipy's Sobol sequence) while the
         # observing kernel is made ready (a first run compiles it), on two threads.
@@ -368,7 +371,7 @@ def attractors(
                           lambda: sample_ics(params, n_ics, bounds, seed))  # fmt: skip
     else:
         if bounds is not None:
-            raise ValueError("give ics or bounds, not both")
+            raise ValueError("give y0 or bounds, not both")
         ics = np.asarray(ics, float)
         if ics.ndim != 2 or ics.shape[1] != N_STATE or len(ics) == 0:
             raise ValueError(f"ics must be an array of states (n, {N_STATE}), got shape {ics.shape}")
@@ -459,13 +462,14 @@ class Basins(eqx.Module):
         return _results.load("basins", path)
 
 
+@renamed("basins", state="y0")
 def basins(
     params: GearParams,
     *,
     axes: tuple[str, str] = ("X", "dX"),
     bounds: tuple[tuple[float, float], tuple[float, float]],
     resolution: tuple[int, int] = (200, 200),
-    state=None,
+    y0=None,
     n_transient: int = 300,
     n_record: int = 64,
     settings: SolverSettings | None = None,
@@ -476,7 +480,7 @@ def basins(
 ) -> Basins:
     """The basin of attraction of each attractor on the slice of the state space spanned
     by `axes` (two state labels), over `bounds` at `resolution` `(nx, ny)` initial
-    conditions, the other coordinates from `state` (default the default state). The
+    conditions, the other coordinates from `y0` (default the default state). The
     grid's initial conditions run as one batch ([`attractors`][]).
 
     **Returns:** [`Basins`][].
@@ -484,10 +488,10 @@ def basins(
     if len(axes) != 2 or axes[0] == axes[1] or any(a not in STATE_LABELS for a in axes):
         raise ValueError(f"axes must be two different state labels ({', '.join(STATE_LABELS[:3])}, ...), got {axes!r}")
     try:
-        (x0, x1), (y0, y1) = ((float(a), float(b)) for a, b in bounds)
+        (x0, x1), (ya, yb) = ((float(a), float(b)) for a, b in bounds)
     except (TypeError, ValueError):
         raise ValueError(f"bounds must be ((x_lo, x_hi), (y_lo, y_hi)), got {bounds!r}") from None
-    if not (x0 < x1 and y0 < y1 and np.all(np.isfinite([x0, x1, y0, y1]))):
+    if not (x0 < x1 and ya < yb and np.all(np.isfinite([x0, x1, ya, yb]))):
         raise ValueError(f"bounds must be finite with low < high on both axes, got {bounds!r}")
     try:
         nx, ny = (int(r) for r in resolution)
@@ -496,15 +500,15 @@ def basins(
     if nx < 2 or ny < 2:
         raise ValueError(f"resolution must be at least (2, 2), got {resolution!r}")
     check_params(params)
-    base = np.asarray(default_state(params), float) if state is None else np.asarray(state, float)
+    base = np.asarray(default_state(params), float) if y0 is None else np.asarray(y0, float)
     if base.shape != (N_STATE,) or not np.all(np.isfinite(base)):
-        raise ValueError(f"state must be a finite state of shape ({N_STATE},), got shape {base.shape}")
-    xs, ys = np.linspace(x0, x1, nx), np.linspace(y0, y1, ny)
+        raise ValueError(f"y0 must be a finite state of shape ({N_STATE},), got shape {base.shape}")
+    xs, ys = np.linspace(x0, x1, nx), np.linspace(ya, yb, ny)
     X, Y = np.meshgrid(xs, ys)
     ics = np.tile(base, (nx * ny, 1))
     ics[:, STATE_LABELS.index(axes[0])] = X.ravel()
     ics[:, STATE_LABELS.index(axes[1])] = Y.ravel()
-    att = attractors(params, ics=ics, n_transient=n_transient, n_record=n_record, settings=settings, tol=tol,
+    att = attractors(params, y0=ics, n_transient=n_transient, n_record=n_record, settings=settings, tol=tol,
                      set_tol=set_tol, chunk_size=chunk_size, devices=devices)  # fmt: skip
     return Basins(image=att.labels.reshape(ny, nx), axes=tuple(axes), x=xs, y=ys, state=base, attractors=att)
 

@@ -8,6 +8,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from .._compat import renamed
 from .._orbits import Shooting
 from ._classify import NOT_SETTLED, ClassifyOptions, classify, sample_period
 
@@ -129,8 +130,9 @@ def finish_classes(samples, status, plan, lyapunov, options: AnalysisOptions):
     return motion, np.where(approach, plan, period).astype(np.int16)
 
 
+@renamed("analyse_points", batch_size="chunk_size", n_devices="devices")
 def analyse_points(params, samples, final_state, status, *, settings, options: AnalysisOptions = AnalysisOptions(),
-                   batch_size: int = 256, n_devices: int = 1) -> dict[str, np.ndarray]:
+                   chunk_size: int = 256, devices: int = 1) -> dict[str, np.ndarray]:
     """Motion class, period, largest Lyapunov exponent and largest Floquet multiplier of
     a batch of sweep points.
 
@@ -143,8 +145,8 @@ def analyse_points(params, samples, final_state, status, *, settings, options: A
 
     **Arguments:** `params` a batch `(B,)` of [`GearParams`][]; `samples` `(B, n_record,
     n_comp)`; `final_state` `(B, 34)`; `status` `(B,)`; `settings` the sweep's
-    [`SolverSettings`][]; `batch_size` lanes per compiled batch; `n_devices` to split
-    each batch over.
+    [`SolverSettings`][]; `chunk_size` lanes per compiled batch; `devices` the CPU
+    devices to split each batch over.
 
     **Returns:** a dict of `(B,)` arrays: `motion`, `motion_period`, `lyapunov`,
     `max_multiplier` (NaN where no orbit was found) and `bifurcation` (the critical
@@ -156,7 +158,8 @@ def analyse_points(params, samples, final_state, status, *, settings, options: A
     plan = analysis_plan(samples, status, options)
     B = len(samples)
     out = dict(lyapunov=np.full(B, np.nan), max_multiplier=np.full(B, np.nan), bifurcation=np.full(B, -1, np.int8))
-    kw = dict(settings=settings, options=options, batch_size=batch_size, n_devices=n_devices)
+    batch_size = chunk_size
+    kw = dict(settings=settings, options=options, batch_size=batch_size, n_devices=devices)
     tasks = analysis_tasks(plan, params.omega, settings, batch_size)
     for kind, pts in tasks:
         for k, v in run_task(kind, pts, params, final_state, plan, **kw).items():

@@ -7,6 +7,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from .._compat import renamed
 from ._classify import MOTION_NAMES, NOT_SETTLED, PERIODIC, motion_label
 
 
@@ -60,9 +61,10 @@ def point_labels(motion, period, max_multiplier=None) -> list[str]:
     return out
 
 
+@renamed("locate_transitions", batch_size="chunk_size", n_devices="devices")
 def locate_transitions(params, name: str, values, motion, period, max_multiplier, final_state, *, settings,
-                       tol: float = 1e-6, refine: bool = True, batch_size: int = 256,
-                       n_devices: int = 1) -> list[Transition]:
+                       tol: float = 1e-6, refine: bool = True, chunk_size: int = 256,
+                       devices: int = 1) -> list[Transition]:
     """Every change of motion along a 1-D sweep, located.
 
     Where one side of a grid cell is a stable periodic orbit (both sides: the one of lower
@@ -74,8 +76,8 @@ def locate_transitions(params, name: str, values, motion, period, max_multiplier
     **Arguments:** `params` the sweep's base [`GearParams`][]; `name` the varied
     parameter; `values` its sorted grid; `motion`, `period`, `max_multiplier`,
     `final_state` per point (as [`analyse_points`][] and the sweep give them);
-    `settings` the sweep's [`SolverSettings`][]; `batch_size`, `n_devices` for the
-    Newton batches.
+    `settings` the sweep's [`SolverSettings`][]; `chunk_size` (lanes per compiled
+    batch) and `devices` (CPU devices each batch is split over) for the Newton batches.
     """
     from .._orbits import locate_crossings
 
@@ -106,17 +108,18 @@ def locate_transitions(params, name: str, values, motion, period, max_multiplier
         brackets.append((values[side], far, np.asarray(final_state[side], float), int(period[side])))
         where.append((len(out), labels[i], labels[i + 1]))
         out.append(None)
-    found = locate_crossings(params, name, brackets, settings=settings, tol=tol, batch_size=batch_size,
-                                        n_devices=n_devices)  # fmt: skip
+    found = locate_crossings(params, name, brackets, settings=settings, tol=tol, batch_size=chunk_size,
+                             n_devices=devices)
     for (k, left, right), (value, res, kind, mu) in zip(where, found):
         out[k] = Transition(float(value), float(res), left, right, kind, mu)
     return out
 
 
+@renamed("stable_ranges", batch_size="chunk_size", n_devices="devices")
 def stable_ranges(params, name: str, values, motion, period, max_multiplier, final_state, *, settings,
                   motion_class: str = "period-1", tol: float = 1e-6, refine: bool = True,
-                  transitions: list[Transition] | None = None, batch_size: int = 256,
-                  n_devices: int = 1) -> list[StableRange]:
+                  transitions: list[Transition] | None = None, chunk_size: int = 256,
+                  devices: int = 1) -> list[StableRange]:
     """The intervals of a 1-D sweep where the motion is `motion_class` (for a periodic
     class, with its orbit stable), each end located by [`locate_transitions`][].
 
@@ -132,8 +135,8 @@ def stable_ranges(params, name: str, values, motion, period, max_multiplier, fin
         inside &= np.isfinite(max_multiplier) & (np.asarray(max_multiplier) < 1)
     if transitions is None:
         transitions = locate_transitions(params, name, values, motion, period, max_multiplier, final_state,
-                                         settings=settings, tol=tol, refine=refine, batch_size=batch_size,
-                                         n_devices=n_devices)  # fmt: skip
+                                         settings=settings, tol=tol, refine=refine, chunk_size=chunk_size,
+                                         devices=devices)  # fmt: skip
     ts = list(transitions)
     ranges = []
     i = 0

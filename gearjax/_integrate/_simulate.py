@@ -12,6 +12,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, ArrayLike, Float, Int
 
+from .._compat import renamed
 from .._model import N_STATE, GearParams, _cast, default_state, hold_state, vector_field
 from ._mesh import MeshMeasures, orbit_measures_of_samples
 from ._period_map import period_steps
@@ -63,8 +64,9 @@ class Orbit(eqx.Module):
 
         return status_result(self.status)
 
-    def mesh_measures(self, n_periods: int | None = None) -> MeshMeasures:
-        """The [`MeshMeasures`][] of the last `n_periods` periods (default: all).
+    @renamed("Orbit.mesh_measures", n_periods="n_record")
+    def mesh_measures(self, n_record: int | None = None) -> MeshMeasures:
+        """The [`MeshMeasures`][] of the last `n_record` periods (default: all).
 
         With fixed RK4 steps (the default), those periods are integrated again from the
         orbit's state at their start with the observations after every step, as
@@ -73,9 +75,9 @@ class Orbit(eqx.Module):
         are taken from the orbit's samples (the same accumulators, updated at every
         sample)."""
         total = (len(self.ts) - 1) // self.samples_per_period
-        n = total if n_periods is None else int(n_periods)
+        n = total if n_record is None else int(n_record)
         if not 1 <= n <= total:
-            raise ValueError(f"n_periods must be between 1 and the orbit's {total} periods, got {n_periods!r}")
+            raise ValueError(f"n_record must be between 1 and the orbit's {total} periods, got {n_record!r}")
         if self.settings.method != "rk4":
             return orbit_measures_of_samples(
                 self.ys, self.ts, self.params, self.samples_per_period, n, self.settings

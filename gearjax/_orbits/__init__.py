@@ -54,3 +54,4 @@ from ._periodic import periodic_orbit as periodic_orbit
 from ._periodic import settle as settle
 from ._shooting import Shooting as Shooting
 from ._shooting import ShootingSolution as ShootingSolution
+from ._shooting import check_shooting as check_shooting

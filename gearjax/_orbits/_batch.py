@@ -83,7 +83,7 @@ def orbits_of_batch(params, y0, period, which, settings, n_devices=1, *, shootin
 @functools.lru_cache(maxsize=16)
 def _lyapunov_batch_function(n_periods, settings, n_devices):
     def f(p, y0):
-        return jax.vmap(lambda p, y: gear_exponents(settings, p, y, n_transient=0, n_iter=n_periods)[0])(p, y0)
+        return jax.vmap(lambda p, y: gear_exponents(settings, p, y, n_transient=0, n_record=n_periods)[0])(p, y0)
 
     return sharded(f, n_devices, f"{__name__}.lyapunov_of_batch({n_periods}, {settings!r})")
 

@@ -6,12 +6,13 @@ import equinox as eqx
 import jax.numpy as jnp
 from jaxtyping import Array, Bool, Complex, Float, Int
 
+from .._compat import Into, renamed
 from .._integrate import PeriodMap, SolverSettings, period_map
 from .._model import N_STATE, GearParams, default_state
 from ._cacheable import cacheable
 from ._inputs import check_params, check_period, check_settings, check_y0, flat, map_points
 from ._multipliers import BIFURCATION_MEANING, bifurcation_type, sorted_eigenvalues
-from ._shooting import Shooting
+from ._shooting import Shooting, check_shooting
 
 
 def settle(params: GearParams, *, n_periods: int = 300, y0=None, settings: SolverSettings | None = None):
@@ -122,15 +123,15 @@ def _orbits(flat, y0, period, settings, shooting):
     return map_points(one, flat, y0)
 
 
+@renamed("periodic_orbit", rtol=Into("shooting", "rtol", Shooting), atol=Into("shooting", "atol", Shooting),
+         max_steps=Into("shooting", "max_steps", Shooting))
 def periodic_orbit(
     params: GearParams,
     *,
     period: int = 1,
     y0: Float[Array, "*batch 34"] | None = None,
     settings: SolverSettings | None = None,
-    rtol: float = 1e-10,
-    atol: float = 1e-11,
-    max_steps: int = 40,
+    shooting: Shooting | None = None,
 ) -> PeriodicOrbit:
     """The period-`period` orbit of the stroboscopic map, and its Floquet multipliers.
 
@@ -150,8 +151,8 @@ def periodic_orbit(
     - `settings`: a [`SolverSettings`][] (`method="rk4"`); default `SolverSettings()`,
       the sweep's step rule. Its `kernel` is not used: derivatives are taken through
       the JAX step.
-    - `rtol`, `atol`, `max_steps`: Newton's termination (on the step and the residual),
-      the fields of [`Shooting`][] (default its defaults).
+    - `shooting`: Newton's options, a [`Shooting`][] (its termination `rtol`, `atol`,
+      `max_steps`, or the chord method); default `Shooting()`.
 
     **Returns:** a [`PeriodicOrbit`][]; `converged` is False where Newton did not
     converge (the other fields are then those of the last iterate).
@@ -159,7 +160,7 @@ def periodic_orbit(
     period = check_period(period)
     check_params(params)
     settings = check_settings(settings)
-    shooting = Shooting(rtol=rtol, atol=atol, max_steps=max_steps)
+    shooting = check_shooting(shooting)
     dtype = settings.jnp_dtype
     p, shape = flat(params, dtype)
     if y0 is None:

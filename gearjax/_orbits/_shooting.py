@@ -85,6 +85,15 @@ def _lu_one_at_a_time():
     return LUOneAtATime()
 
 
+def check_shooting(shooting) -> Shooting:
+    """`shooting`, or the default [`Shooting`][] for None; a `TypeError` for anything else."""
+    if shooting is None:
+        return Shooting()
+    if not isinstance(shooting, Shooting):
+        raise TypeError(f"shooting must be a gearjax.Shooting (Newton's options), got {type(shooting).__name__}")
+    return shooting
+
+
 class Shooting(eqx.Module):
     """Shooting for a periodic orbit: the root of $P^n(y) - y$ by `optimistix`.
 

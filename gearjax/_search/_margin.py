@@ -12,9 +12,19 @@ import jax.numpy as jnp
 from jax.custom_derivatives import SymbolicZero
 from jaxtyping import Array, ArrayLike, Float
 
+from .._compat import Into, renamed
 from .._integrate import SolverSettings, StaticMap
 from .._model import N_STATE, GearParams, _cast
-from .._orbits import Shooting, cacheable, check_params, check_period, critical_multiplier, map_points, settle
+from .._orbits import (
+    Shooting,
+    cacheable,
+    check_params,
+    check_period,
+    check_shooting,
+    critical_multiplier,
+    map_points,
+    settle,
+)
 from ._forward import active_fields, apply_jacobian, value_and_jacobian, zero_tangent
 from ._static import prepare
 
@@ -53,7 +63,7 @@ def _default_start(params, y0, settings, n_settle=300):
     return jnp.broadcast_to(y0, params.batch_shape + (N_STATE,))
 
 
-def orbit_function(fn, params, period, y0, settings, n_steps, shooting: Shooting):
+def orbit_function(fn, params, period, y0, settings, n_steps, shooting: Shooting | None):
     """`fn(p, settled, map)` of the orbit of every point of `params` (`vmap`ped over a
     batch); NaN where the orbit was not found.
 
@@ -65,6 +75,7 @@ def orbit_function(fn, params, period, y0, settings, n_steps, shooting: Shooting
     check_params(params)
     period = check_period(period)
     settings, n = prepare(params, settings, n_steps)
+    shooting = check_shooting(shooting)
     start = _default_start(params, y0, settings)
     p = _cast(params, settings.jnp_dtype)
     return _orbit_value(fn, StaticMap.of(settings, period, n), shooting, p, start)
@@ -110,6 +121,8 @@ def _orbit_function_jit(fn, p, start, pmap, shooting, active):
     return jax.tree.map(lambda a: a.reshape(batch + a.shape[1:]), out)
 
 
+@renamed("stability_margin", rtol=Into("shooting", "rtol", Shooting), atol=Into("shooting", "atol", Shooting),
+         max_steps=Into("shooting", "max_steps", Shooting))
 def stability_margin(
     params: GearParams,
     *,
@@ -117,9 +130,7 @@ def stability_margin(
     y0: Float[ArrayLike, "*batch 34"] | None = None,
     settings: SolverSettings | None = None,
     n_steps: int | None = None,
-    rtol: float = 1e-10,
-    atol: float = 1e-11,
-    max_steps: int = 40,
+    shooting: Shooting | None = None,
 ) -> Float[Array, "*batch"]:
     """$1 - \\max_i |\\mu_i|$ of the period-`period` orbit: positive where it is stable.
 
@@ -144,9 +155,8 @@ def stability_margin(
       ``docs/model.md``'s initial state (not differentiated).
     - `settings`: a [`SolverSettings`][] (`method="rk4"`); `n_steps`: RK4 steps per
       mesh period, see [`steps_per_period`][].
-    - `rtol`, `atol`, `max_steps`: Newton's termination (the fields of [`Shooting`][]).
+    - `shooting`: Newton's options, a [`Shooting`][] (default `Shooting()`).
 
     **Returns:** the margin (shape: the batch shape); NaN where Newton did not converge.
     """
-    shooting = Shooting(rtol=rtol, atol=atol, max_steps=max_steps)
     return orbit_function(margin, params, period, y0, settings, n_steps, shooting)

@@ -11,6 +11,7 @@ import equinox as eqx
 import jax.numpy as jnp
 from jaxtyping import Array, ArrayLike, Float
 
+from .._compat import Into, renamed
 from .._integrate import SolverSettings, StaticMap
 from .._model import GearParams, _abs_e
 from .._orbits import Shooting, check_settings
@@ -70,6 +71,8 @@ class _Measures(eqx.Module):
         return OrbitMeasures(margin(p, s, fn), _rms_dev(force), _rms_dev(lam), frac)
 
 
+@renamed("orbit_measures", rtol=Into("shooting", "rtol", Shooting), atol=Into("shooting", "atol", Shooting),
+         max_steps=Into("shooting", "max_steps", Shooting))
 def orbit_measures(
     params: GearParams,
     *,
@@ -78,9 +81,7 @@ def orbit_measures(
     settings: SolverSettings | None = None,
     width: float = 0.05,
     n_steps: int | None = None,
-    rtol: float = 1e-10,
-    atol: float = 1e-11,
-    max_steps: int = 40,
+    shooting: Shooting | None = None,
 ) -> OrbitMeasures:
     """The stability margin and the vibration measures of the period-`period` orbit,
     from one Newton solve: objective and constraints of a design search together.
@@ -97,7 +98,6 @@ def orbit_measures(
     """
     if isinstance(width, bool) or not (isinstance(width, int | float) and math.isfinite(width) and width > 0):
         raise ValueError(f"width must be a positive number, got {width!r}")
-    shooting = Shooting(rtol=rtol, atol=atol, max_steps=max_steps)
     settings = check_settings(settings)
     out = orbit_function(_Measures(float(width)), params, period, y0, settings, n_steps, shooting)
     return dataclasses.replace(out, settings=settings)

@@ -20,6 +20,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, ArrayLike, Float
 
+from .._compat import renamed
 from .._integrate import SolverSettings, StaticMap
 from .._model import N_STATE, GearParams, _cast, default_state
 from .._orbits import check_count, check_params, check_settings
@@ -101,10 +102,11 @@ def one_point(params: GearParams, what: str):
                          f"{params.batch_shape}: use jax.vmap for batches")  # fmt: skip
 
 
+@renamed("poincare_samples", n_periods="n_record")
 def poincare_samples(
     params: GearParams,
     *,
-    n_periods: int,
+    n_record: int,
     n_transient: int = 0,
     y0: Float[ArrayLike, "34"] | None = None,
     settings: SolverSettings | None = None,
@@ -112,7 +114,7 @@ def poincare_samples(
 ) -> Float[Array, "periods 34"]:
     """The Poincare samples of one trajectory, differentiable in reverse mode.
 
-    The state at the end of each of `n_periods` mesh periods after `n_transient`
+    The state at the end of each of `n_record` mesh periods after `n_transient`
     more, from `y0` at $\\tau = 0$: the same samples as `gearjax.simulate(...).poincare`
     and a sweep's (same RK4 steps), computed by `lax.scan` with a static step count and
     one `jax.checkpoint` per period, so that `jax.grad` of any scalar function of them
@@ -122,26 +124,26 @@ def poincare_samples(
     **Arguments:**
 
     - `params`: one parameter point (scalar leaves); `jax.vmap` for batches.
-    - `n_periods`: mesh periods recorded; `n_transient`: mesh periods before them.
+    - `n_record`: mesh periods recorded; `n_transient`: mesh periods before them.
     - `y0`: the initial state; default ``docs/model.md``'s.
     - `settings`: a [`SolverSettings`][] (`method="rk4"`).
     - `n_steps`: RK4 steps per mesh period (static); default the sweep's rule at the
       concrete `omega` (see [`steps_per_period`][]; needed where `omega` is traced
       below 0.49).
 
-    **Returns:** an array `(n_periods, 34)`.
+    **Returns:** an array `(n_record, 34)`.
     """
     check_params(params)
     one_point(params, "poincare_samples")
     settings, n = prepare(params, settings, n_steps)
-    check_count("n_periods", n_periods, 1)
+    check_count("n_record", n_record, 1)
     check_count("n_transient", n_transient, 0)
     dtype = settings.jnp_dtype
     p = _cast(params, dtype)
     y0 = default_state(p, dtype) if y0 is None else jnp.asarray(y0, dtype)
     if y0.shape != (N_STATE,):
         raise ValueError(f"y0 must have shape ({N_STATE},), got {y0.shape}")
-    return _trajectory_jit(p, y0, int(n_transient), int(n_periods), StaticMap.of(settings, 1, n))
+    return _trajectory_jit(p, y0, int(n_transient), int(n_record), StaticMap.of(settings, 1, n))
 
 
 @eqx.filter_jit

@@ -246,8 +246,8 @@ def ranges(path, *, motion_class: str = "period-1", tol: float = 1e-6, refine: b
     motion, period, mult = (analysis.first(k)[order] for k in ("motion", "motion_period", "max_multiplier"))
     fs = result.final_state[:, 0][order]
     # The analysis's batch size: its compiled Newton batch serves the refinement too.
-    kw = dict(settings=spec.settings, tol=tol, refine=refine, batch_size=int(analysis.options["batch_size"]),
-              n_devices=len(jax.devices()))
+    kw = dict(settings=spec.settings, tol=tol, refine=refine, chunk_size=int(analysis.options["batch_size"]),
+              devices=len(jax.devices()))
     trans = locate_transitions(spec.params, name, values[order], motion, period, mult, fs, **kw)
     rng = stable_ranges(spec.params, name, values[order], motion, period, mult, fs, motion_class=motion_class,
                         transitions=trans, **kw)

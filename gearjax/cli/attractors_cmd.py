@@ -72,7 +72,7 @@ def execute_attractors(args) -> int:
     params = _point(args)
     settings = solver_settings(args)
     try:
-        a = attractors(params, n_ics=args.ics, bounds=bounds, n_transient=args.transient, n_record=args.periods,
+        a = attractors(params, n_starts=args.ics, bounds=bounds, n_transient=args.transient, n_record=args.periods,
                        settings=settings, seed=args.seed, tol=args.tol)  # fmt: skip
     except ValueError as e:
         raise CLIError(str(e)) from None
