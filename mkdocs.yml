@@ -106,6 +106,7 @@ nav:
       - Gradients and optimisation: optimization.md
       - The file format: hdf5.md
   - Which function when: choosing.md
+  - Vocabulary: vocabulary.md
   - Notebooks:
       - Exploring: notebooks/explore.ipynb
       - The paper's figures: notebooks/paper_figures.ipynb

@@ -87,9 +87,10 @@ ENTRIES = {
                    "gj.attractors(P, n_starts=64).fractions",
                    "gj.attractors(P.replace(omega=2.45), n_starts=64).fractions"),
     "optimize": ("`optimize` of 2 starts, 3 steps, over `xi`",
-                 "gj.optimize(P, ('xi',), bounds=((0.05, 0.3),), starts=2, steps=3, verify=0, compare=False).x",
-                 "gj.optimize(P.replace(omega=2.45), ('xi',), bounds=((0.05, 0.3),), starts=2, steps=3, verify=0,"
-                 " compare=False).x"),
+                 "gj.optimize(P, ('xi',), bounds=((0.05, 0.3),), starts=2, "
+                 "options=gj.OptimizeOptions(n_iterations=3, verify=0, compare=False)).x",
+                 "gj.optimize(P.replace(omega=2.45), ('xi',), bounds=((0.05, 0.3),), starts=2, "
+                 "options=gj.OptimizeOptions(n_iterations=3, verify=0, compare=False)).x"),
 }
 
 # Run before the clock starts: the inputs of `analyse_points` (two sweeps of 8 points,

@@ -393,7 +393,7 @@ def optimize_fig10(runs: Runs, out: Path):
     import subprocess
 
     subprocess.run(["gearjax", "optimize", "--config", str(ROOT / "examples" / "optimize_fig10.toml"),
-                    "--starts", "2", "--steps", "2", "-o", str(runs.work / "opt.h5"),
+                    "--starts", "2", "--iterations", "2", "-o", str(runs.work / "opt.h5"),
                     "--png", str(out / "optimize_fig10.png")], check=True, capture_output=True)  # fmt: skip
 
 

@@ -141,6 +141,7 @@ _EXPORTS: dict[str, str] = {
     "Branch": "._search",
     "SpecialPoint": "._search",
     "continuation": "._search",
+    "OptimizeOptions": "._search",
     "OptimizeResult": "._search",
     "OrbitMeasures": "._search",
     "StableInterval": "._search",
@@ -273,6 +274,7 @@ if TYPE_CHECKING:  # what static tools (type checkers, IDEs) see
     from ._search import OBJECTIVES as OBJECTIVES
     from ._search import Boundary as Boundary
     from ._search import Branch as Branch
+    from ._search import OptimizeOptions as OptimizeOptions
     from ._search import OptimizeResult as OptimizeResult
     from ._search import OrbitMeasures as OrbitMeasures
     from ._search import SpecialPoint as SpecialPoint

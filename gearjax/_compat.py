@@ -63,7 +63,7 @@ def renamed(name: str | None = None, **renames: str | Into):
                     kwargs[new] = value
                 warnings.warn(f"{qualname}({old}=...) is now {qualname}({hint}); the old name will be removed "
                               "in the next release (docs/vocabulary.md)", DeprecationWarning, stacklevel=2)  # fmt: skip
-            return fn(*args, **kwargs)
+            return wrapper.__wrapped__(*args, **kwargs)  # (a test may stand in for it)
 
         wrapper.__renamed__ = dict(renames)
         return wrapper

@@ -175,14 +175,14 @@ def test_analyse_resumes_after_a_kill(tmp_path):
     ref = tmp_path / "ref.h5"
     ref.write_bytes(out.read_bytes())
     env = {**ENV, "GEARJAX_FAULT_KILL_AFTER_ANALYSIS_CHUNKS": "1"}
-    r = run("analyse", str(out), "--no-png", "-q", "--batch-size", "4", env=env)
+    r = run("analyse", str(out), "--no-png", "-q", "--chunk-size", "4", env=env)
     assert r.returncode == -signal.SIGKILL
     part = gearjax._io.read_analysis_arrays(out)
     assert gearjax.read_analysis(out)["done"].all() == False  # noqa: E712
     assert np.isfinite(part["lyapunov"]).sum() >= 1
-    r = run("analyse", str(out), "--no-png", "-q", "--batch-size", "4", subprocess=True)
+    r = run("analyse", str(out), "--no-png", "-q", "--chunk-size", "4", subprocess=True)
     assert r.returncode == 0, r.stderr
-    r = run("analyse", str(ref), "--no-png", "-q", "--batch-size", "4", subprocess=True)
+    r = run("analyse", str(ref), "--no-png", "-q", "--chunk-size", "4", subprocess=True)
     assert r.returncode == 0, r.stderr
     a, b = gearjax.read_analysis(out), gearjax.read_analysis(ref)
     for k in ("motion", "motion_period", "lyapunov", "max_multiplier", "bifurcation"):
@@ -195,7 +195,7 @@ def test_analyse_bad_input(tmp_path, analysed):
     r = run("analyse", str(txt))
     assert r.returncode != 0 and "not an HDF5 file" in r.stderr and len(r.stderr.strip().splitlines()) == 1
     orbit = tmp_path / "o.h5"
-    r = run("orbit", "--set", "omega=2", "--transient", "1", "--periods", "1", "-o", str(orbit), "-q")
+    r = run("orbit", "--set", "omega=2", "--transient", "1", "--record", "1", "-o", str(orbit), "-q")
     assert r.returncode == 0, r.stderr
     r = run("analyse", str(orbit))
     assert r.returncode != 0 and "not a 'sweep'" in r.stderr and len(r.stderr.strip().splitlines()) == 1
@@ -236,16 +236,16 @@ def test_analyse_streams_the_samples_in_blocks(analysed, tmp_path, monkeypatch):
     shutil.copy(out, whole)
     shutil.copy(out, blocks)
     opts = gearjax.AnalysisOptions(n_lyapunov=101)  # other options than the file's: analysed anew
-    one = gearjax.analyse(whole, redo=True, options=opts)
+    one = gearjax.analyse(whole, overwrite=True, options=opts)
     n_record, n_comp = 60, len(gearjax.load(out).components)
     monkeypatch.setattr(_analyse, "_BLOCK_BYTES", 5 * 8 * n_record * n_comp)
-    three = gearjax.analyse(blocks, redo=True, options=opts)
+    three = gearjax.analyse(blocks, overwrite=True, options=opts)
     for k in ("motion", "motion_period", "lyapunov", "max_multiplier", "bifurcation"):
         np.testing.assert_array_equal(three[k], one[k])
     with h5py.File(blocks, "r+") as f:
         f["poincare"][7, 3, 0] += 1.0  # point 7 is in chunk 1 (chunks of 4)
     with pytest.raises(gearjax.DamagedFile, match=r"chunk\(s\) 1 do not match"):
-        gearjax.analyse(blocks, redo=True)
+        gearjax.analyse(blocks, overwrite=True)
 
 
 

@@ -97,8 +97,8 @@ def test_basins_image_and_file(tmp_path, coexisting):
 
 def test_the_commands_write_files_and_figures(tmp_path):
     sets = ["--model", "torsional", "--set", "K1=0", "--set", "eps=0", "--set", f"xi={XI}", "--set", f"F_M={F_M}",
-            "--set", f"F_e={F_E}", "--set", f"B={B}", "--set", "omega=0.927", "--transient", "200", "--periods", "16"]
-    r = run("attractors", *sets, "--ics", "64", "--bound", "X=0.7:1.5", "--bound", "dX=-0.4:0.4", "-o",
+            "--set", f"F_e={F_E}", "--set", f"B={B}", "--set", "omega=0.927", "--transient", "200", "--record", "16"]
+    r = run("attractors", *sets, "--starts", "64", "--bounds", "X=0.7:1.5", "--bounds", "dX=-0.4:0.4", "-o",
             tmp_path / "a.h5")  # fmt: skip
     assert r.returncode == 0, r.stderr
     assert "2 attractor(s)" in r.stdout and (tmp_path / "a.png").exists()
@@ -110,7 +110,7 @@ def test_the_commands_write_files_and_figures(tmp_path):
     assert (tmp_path / "b.png").exists()
     r = run("info", tmp_path / "b.h5")
     assert r.returncode == 0 and "attractor(s) from 48 initial conditions" in r.stdout, r.stdout
-    r = run("attractors", *sets, "--bound", "Q=0:1", "-o", tmp_path / "c.h5")
+    r = run("attractors", *sets, "--bounds", "Q=0:1", "-o", tmp_path / "c.h5")
     assert r.returncode != 0 and "unknown state entry" in r.stderr
 
 

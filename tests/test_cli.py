@@ -45,7 +45,7 @@ def test_info_and_plot(sweep_file, tmp_path):
 
 def test_orbit_from_sweep_point(sweep_file, tmp_path):
     out = tmp_path / "o.h5"
-    r = run("orbit", "--from-sweep", str(sweep_file), "--point", "3", "--transient", "2", "--periods", "3",
+    r = run("orbit", "--from-sweep", str(sweep_file), "--point", "3", "--transient", "2", "--record", "3",
             "-o", str(out), "-q")
     assert r.returncode == 0, r.stderr
     orbit = gearjax._io.read_orbit(out)
@@ -58,7 +58,7 @@ def test_orbit_from_sweep_point(sweep_file, tmp_path):
     # Without --transient it continues from the point's final state: the orbit starts
     # where the sweep ended, on the attractor the sweep recorded.
     out2 = tmp_path / "o2.h5"
-    r = run("orbit", "--from-sweep", str(sweep_file), "--point", "3", "--periods", "2", "-o", str(out2), "-q")
+    r = run("orbit", "--from-sweep", str(sweep_file), "--point", "3", "--record", "2", "-o", str(out2), "-q")
     assert r.returncode == 0, r.stderr
     final = gearjax.load(sweep_file).final_state[3]
     assert_allclose(gearjax._io.read_orbit(out2)["ys"][0], final)
@@ -70,7 +70,7 @@ def test_orbit_refuses_to_replace_a_file_without_overwrite(sweep_file, tmp_path)
     target = tmp_path / "run.h5"
     shutil.copyfile(sweep_file, target)
     before = target.read_bytes()
-    orbit = ("orbit", "--transient", "0", "--periods", "1", "-q")
+    orbit = ("orbit", "--transient", "0", "--record", "1", "-q")
     r = run(*orbit, "-o", target)
     s = run("sweep", "--vary", "omega=1:2:2", "-o", target)
     assert r.returncode == s.returncode == 2
@@ -186,7 +186,7 @@ BAD_INPUTS = [
     (["sweep", *V, "--png", "run.h5"], "the figure must be a .png file"),
     (["sweep", *V, "--max-step", "0"], "max_step must be a positive finite number"),
     (["sweep", *V, "--max-step", "nan"], "max_step must be a positive finite number"),
-    (["sweep", *V, "--steps-per-period", "0"], "must be >= 1"),
+    (["sweep", *V, "--min-steps-per-period", "0"], "must be >= 1"),
     (["sweep", *V, "--chunk-size", "0"], "must be >= 1"),
     (["sweep", *V, "--ics", "0"], "must be >= 1"),
     (["sweep", *V, "--transient", "-1"], "must be >= 0"),
@@ -289,7 +289,7 @@ def bad_files(sweep_file, tmp_path_factory):
                               values={"omega": np.array([1.0])}, y0s=np.zeros((1, 1, 34)), n_record=1,
                               components=None, n_chunks=1, chunk_size=1, second_axis="", n_second=1,
                               base_params=gearjax.GearParams(), settings=gearjax.SolverSettings())
-    r = run("orbit", "--transient", "0", "--periods", "1", "-o", str(d / "orbit.h5"), "-q")
+    r = run("orbit", "--transient", "0", "--record", "1", "-o", str(d / "orbit.h5"), "-q")
     assert r.returncode == 0, r.stderr
     for name, text in CONFIGS.items():
         (d / f"{name}.toml").write_text(text)

@@ -69,8 +69,8 @@ CALLS = {
     "orbit_measures": lambda p: gearjax.orbit_measures(p, settings=S).mesh_force_rms,
     "mesh_measures": lambda p: gearjax.mesh_measures(p, n_transient=2, n_record=2, settings=S).dynamic_factor,
     "stable_range": lambda p: gearjax.stable_range(p, "omega", bounds=(2.3, 2.6), settings=S, tol=1e-3).lo,
-    "optimize": lambda p: gearjax.optimize(p, ("xi",), bounds=((0.05, 0.1),), starts=2, steps=1, verify=0,
-                                           compare=False, settings=S).x,  # fmt: skip
+    "optimize": lambda p: gearjax.optimize(p, ("xi",), bounds=((0.05, 0.1),), starts=2, settings=S,
+                                           options=gearjax.OptimizeOptions(n_iterations=1, verify=0, compare=False)).x,
 }
 
 

@@ -95,7 +95,7 @@ def test_plot_refuses_what_it_cannot_draw(preset_sweep, tmp_path):
 
 
 def test_the_orbit_command_names_the_regime_and_kv(tmp_path):
-    r = run_cli("orbit", "--set", "omega=1.5", "--set", "eps=0.05", "--transient", "20", "--periods", "6",
+    r = run_cli("orbit", "--set", "omega=1.5", "--set", "eps=0.05", "--transient", "20", "--record", "6",
                 "-o", tmp_path / "o.h5")  # fmt: skip
     assert r.returncode == 0, r.stderr
     assert "mesh: " in r.stdout and "K_v" in r.stdout

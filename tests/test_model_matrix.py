@@ -150,9 +150,13 @@ def test_analysis_and_lyapunov(model):
     s = _settings(model)
     orb = _orbit(model)
     # The largest Lyapunov exponent of a stable period-1 orbit: log |mu_1| / T.
-    lam = float(gearjax.lyapunov(P, n_transient=0, n_record=300, n_align=300, y0=orb.y0, settings=s)[0])
+    lam = np.asarray(gearjax.lyapunov(P, n_transient=0, n_record=300, n_align=300, k=2, y0=orb.y0, settings=s))
     T = 2 * np.pi / float(P.omega)
-    assert lam == pytest.approx(np.log(1.0 - _margin_of(orb)) / T, rel=3e-2)
+    # Of a complex pair the two exponents are both log|mu_1| / T (their mean converges
+    # fastest); of a real leading multiplier, the first.
+    mu = complex(np.asarray(orb.multipliers)[0])
+    est = float(np.mean(lam)) if abs(mu.imag) > 1e-7 * abs(mu) else float(lam[0])
+    assert est == pytest.approx(np.log(abs(mu)) / T, rel=2e-2)
     # The analysis of a point settled on the orbit: its period and multiplier.
     ys = np.asarray(gearjax.simulate(P, n_periods=64, y0=orb.y0, settings=s).poincare)[None, -32:]
     out = gearjax.analyse_points(P.replace(omega=np.array([2.0])), ys, ys[:, -1], np.zeros(1, np.int8),
@@ -211,8 +215,8 @@ def test_searches_end_where_the_margin_is_zero(model):
 @pytest.mark.parametrize("model", MODELS)
 def test_optimize_reports_the_models_margin(model):
     s = _settings(model)
-    r = gearjax.optimize(P, ("xi",), bounds=((0.08, 0.16),), starts=1, steps=2, verify=0, compare=False,
-                         settings=s)  # fmt: skip
+    r = gearjax.optimize(P, ("xi",), bounds=((0.08, 0.16),), starts=1, settings=s,
+                         options=gearjax.OptimizeOptions(n_iterations=2, verify=0, compare=False))
     assert r.settings.model == s.model
     q = r.params(i=0)
     assert float(r.margin[0]) == pytest.approx(float(gearjax.stability_margin(q, settings=s)), abs=1e-8)

@@ -402,7 +402,7 @@ def test_optimize_finds_a_stable_quieter_design():
     margin constraint; the best is quieter than the worst feasible start it had."""
     p = BASE.replace(omega=1.3)
     r = gearjax.optimize(p, ("xi", "Kbxy", "K1"), bounds=((0.05, 0.3), (8.0, 30.0), (0.1, 0.4)), starts=4,
-                         steps=30, learning_rate=0.05, settings=S, verify=1)  # fmt: skip
+                         settings=S, options=gearjax.OptimizeOptions(n_iterations=30, learning_rate=0.05, verify=1))
     assert r.feasible[0] and r.margin[0] >= 0.05 - 1e-3
     best = r.params(p)
     m = gearjax.orbit_measures(best, settings=S, n_steps=N)  # an independent solve from the settled state

@@ -140,7 +140,7 @@ def test_cli_presets_run(tmp_path):
     with h5py.File(out) as f:
         assert_allclose(f.attrs["param_F_M"], 0.0089053, rtol=2e-5)
         assert json.loads(f.attrs["labels"])["marks"]["Fig. 19"] == 0.33
-    r = run("orbit", "--preset", "fig16", "--transient", "3", "--periods", "4", "-o", str(tmp_path / "o.h5"))
+    r = run("orbit", "--preset", "fig16", "--transient", "3", "--record", "4", "-o", str(tmp_path / "o.h5"))
     assert r.returncode == 0, r.stderr
     assert "period-" in r.stdout or "not periodic" in r.stdout
     orbit = gearjax._io.read_orbit(tmp_path / "o.h5")

@@ -33,7 +33,7 @@ def prepare_analysis(path, *, options: dict, motion_names, n_second: int, second
     if old is not None and json.loads(old) != options:
         if not redo:
             raise ValueError(f"{path} already holds an analysis made with other options ({old}); "
-                             "use --redo to replace it")  # fmt: skip
+                             "use --overwrite to replace it")  # fmt: skip
     if old is not None and (redo or json.loads(old) != options):
         remove_point_datasets(path, list(ANALYSIS_DATASETS))
     shape = () if n_second == 1 else (n_second,)

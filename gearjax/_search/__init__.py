@@ -30,6 +30,7 @@ from ._measures import mesh_force_rms as mesh_force_rms
 from ._measures import orbit_measures as orbit_measures
 from ._measures import separation_fraction as separation_fraction
 from ._measures import transmission_error_rms as transmission_error_rms
+from ._optimize import OptimizeOptions as OptimizeOptions
 from ._optimize import OptimizeResult as OptimizeResult
 from ._optimize import optimize as optimize
 from ._stable_range import StableInterval as StableInterval

@@ -14,6 +14,7 @@ import numpy as np
 from jaxtyping import ArrayLike
 
 from .. import _results
+from .._compat import Into, renamed
 from .._integrate import SolverSettings, StaticMap
 from .._model import N_STATE, GearParams, _cast, _unchecked
 from .._orbits import Shooting, cacheable, check_count, check_period, check_settings, settle
@@ -175,6 +176,34 @@ def _adam_step(opt, g, state, u, ok):
     return jnp.where(ok[:, None], u_new, u), new_state
 
 
+class OptimizeOptions(eqx.Module):
+    """How [`optimize`][] searches: the constraint, projected Adam's iterations, and
+    what it checks at the end.
+
+    - `min_margin`: the least stability margin accepted (default 0.05).
+    - `n_iterations`: Adam's iterations (default 60); `learning_rate`: its step in
+      units of the box (default 0.02); `penalty`: the weight of the margin's
+      constraint (default 100).
+    - `seed`: the random starts' seed.
+    - `verify`: how many of the best designs to verify at `eps = 0` (default 3);
+      `compare`: also simulate the base point and the best design at `eps = 0` for
+      the before/after comparison (`OptimizeResult.before`, `.after`).
+    """
+
+    min_margin: float = 0.05
+    n_iterations: int = 60
+    learning_rate: float = 0.02
+    penalty: float = 100.0
+    seed: int = 0
+    verify: int = 3
+    compare: bool = True
+
+
+_OPTIONS = {k: Into("options", k, OptimizeOptions)
+            for k in ("min_margin", "learning_rate", "penalty", "seed", "verify", "compare")}
+
+
+@renamed("optimize", steps=Into("options", "n_iterations", OptimizeOptions), **_OPTIONS)
 def optimize(
     params: GearParams,
     names: tuple[str, ...],
@@ -182,17 +211,11 @@ def optimize(
     bounds: tuple[tuple[float, float], ...],
     design=None,
     objective: str = "mesh_force_rms",
-    min_margin: float = 0.05,
     starts: int | ArrayLike = 8,
-    steps: int = 60,
-    learning_rate: float = 0.02,
-    penalty: float = 100.0,
     period: int = 1,
-    seed: int = 0,
-    verify: int = 3,
-    compare: bool = True,
     settings: SolverSettings | None = None,
     n_steps: int | None = None,
+    options: OptimizeOptions | None = None,
 ) -> OptimizeResult:
     """Minimise a measure of the settled orbit over some parameters, keeping it stable.
 
@@ -214,15 +237,13 @@ def optimize(
       [`GearDesign.params`][]) are taken from the design; every other field is
       `params`'s, so a preset's dimensionless overrides (its `omega`) stay.
     - `objective`: one of `gearjax.OBJECTIVES` (default `"mesh_force_rms"`).
-    - `min_margin`: the least stability margin accepted (default 0.05).
     - `starts`: a number of starting points (the base point's values first, the rest
-      uniformly random in the box, by `seed`) or an array `(starts, len(names))`.
-    - `steps`, `learning_rate` (in units of the box), `penalty`.
-    - `period`: the orbit's period; `verify`: how many of the best designs to verify.
-    - `compare`: also simulate the base point and the best design at `eps = 0` for
-      the before/after comparison (`OptimizeResult.before`, `.after`).
+      uniformly random in the box, by `options.seed`) or an array `(starts, len(names))`.
+    - `period`: the orbit's period.
     - `settings`, `n_steps`: the integration (one static step count, by default the
       sweep's rule at the lowest `omega` reached).
+    - `options`: an [`OptimizeOptions`][]: the margin's constraint, Adam's iterations,
+      learning rate and penalty, the seed, what is verified.
 
     **Returns:** an [`OptimizeResult`][].
     """
@@ -230,6 +251,11 @@ def optimize(
     from .._design import DESIGN_UNITS
 
     t_start = time.perf_counter()
+    options = OptimizeOptions() if options is None else options
+    if not isinstance(options, OptimizeOptions):
+        raise TypeError(f"options must be an OptimizeOptions, got {type(options).__name__}")
+    min_margin, steps, learning_rate = options.min_margin, options.n_iterations, options.learning_rate
+    penalty, seed, verify, compare = options.penalty, options.seed, options.verify, options.compare
     one_point(params, "optimize")
     names = tuple(names)
     if not names or len(set(names)) != len(names):
@@ -246,7 +272,7 @@ def optimize(
     for i, (k, si) in enumerate(zip(names, space.si)):
         if not si:
             params.replace(**{k: box[i, 0]}), params.replace(**{k: box[i, 1]})
-    for label, v in (("steps", steps), ("verify", verify)):
+    for label, v in (("n_iterations", steps), ("verify", verify)):
         check_count(label, v, 0)
     if not (isinstance(min_margin, int | float) and math.isfinite(min_margin) and min_margin < 1):
         raise ValueError(f"min_margin must be a number below 1, got {min_margin!r}")

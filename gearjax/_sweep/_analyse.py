@@ -11,6 +11,7 @@ import numpy as np
 
 from .. import _analysis, _io
 from .._analysis import MOTION_NAMES, AnalysisOptions, locate_transitions, stable_ranges
+from .._compat import renamed
 from .._integrate import check_count
 from . import _chunks as _sweep
 from ._files import load, read_result
@@ -22,8 +23,9 @@ from ._result import AnalysisResult, RangesResult
 _BLOCK_BYTES = 64 * 2**20
 
 
+@renamed("analyse", redo="overwrite")
 def analyse(path, *, options: AnalysisOptions = AnalysisOptions(), chunk_size: int | None = None,
-            devices: int | None = None, redo: bool = False, progress: bool | None = None) -> AnalysisResult:
+            devices: int | None = None, overwrite: bool = False, progress: bool | None = None) -> AnalysisResult:
     """Add the analysis of every point to a finished sweep file, chunk by chunk.
 
     Each point's motion class, period, largest Lyapunov exponent and largest Floquet
@@ -38,7 +40,7 @@ def analyse(path, *, options: AnalysisOptions = AnalysisOptions(), chunk_size: i
     - `options`: an [`AnalysisOptions`][].
     - `chunk_size`: points analysed together in one compiled batch (default 256).
     - `devices`: how many devices to split each chunk over (default all).
-    - `redo`: replace an existing analysis made with other options.
+    - `overwrite`: replace an existing analysis made with other options.
     - `progress`: a progress bar (default: when stderr is a terminal).
 
     **Returns:** an [`AnalysisResult`][] (as [`read_analysis`][]), which indexes like
@@ -107,7 +109,7 @@ def analyse(path, *, options: AnalysisOptions = AnalysisOptions(), chunk_size: i
             "batch_size": size}  # fmt: skip
     second_axis = spec.second_axis or "initial_condition"
     _io.prepare_analysis(path, options=opts, motion_names=MOTION_NAMES, n_second=n_second,
-                         second_axis=second_axis, redo=redo)  # fmt: skip
+                         second_axis=second_axis, redo=overwrite)  # fmt: skip
     written = _io.read_analysis_arrays(path)["lyapunov_written"]
     kw = dict(settings=settings, options=options, batch_size=size, n_devices=n_dev)
     todo = [(k, pts) for k, pts in point_tasks if not written[pts].all()]

@@ -5,6 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from .. import _io
+from .._compat import renamed
 from ..errors import DamagedFile
 from ._result import SweepResult
 
@@ -38,15 +39,16 @@ def load(path, *, components=None, states: bool = True) -> SweepResult:
     return read_result(path, _io.read_sweep(path, components=components, states=states))
 
 
-def merge(paths, output, *, overwrite: bool = False, command_line: str | None = None) -> SweepResult:
+@renamed("merge", output="path")
+def merge(paths, path, *, overwrite: bool = False, command_line: str | None = None) -> SweepResult:
     """Join the shard files of one sweep (`sweep(..., shard=(i, n))`) into one file.
 
     The shards must describe the same sweep (parameters, grid, solver, chunks) and must
     not overlap; each point is taken from the shard that ran it, and per-point datasets
     added later are merged the same way. The result equals a single run's. An existing
-    `output` is refused unless `overwrite`.
+    `path` is refused unless `overwrite`.
 
     **Returns:** the merged file, [`load`][]ed.
     """
-    _io.merge_sweep_files([Path(p) for p in paths], Path(output), overwrite=overwrite, command_line=command_line)
-    return load(output)
+    _io.merge_sweep_files([Path(p) for p in paths], Path(path), overwrite=overwrite, command_line=command_line)
+    return load(path)

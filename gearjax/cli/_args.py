@@ -5,6 +5,7 @@ outputs (-o/--png/--no-png/--overwrite), and the one output check every command 
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
 
 from .._model import PARAM_NAMES
@@ -95,7 +96,8 @@ def add_solver_args(p: argparse.ArgumentParser, *, method: bool = False, kernel:
     if method:
         g.add_argument("--method", choices=("rk4", "adaptive"),
                        help="integrator (default rk4: fixed steps per period; adaptive: Dopri8)")  # fmt: skip
-    g.add_argument("--steps-per-period", type=positive_int, help="least RK4 steps per mesh period (default 256)")
+    add_renamed(g, "--min-steps-per-period", "--steps-per-period", type=positive_int, dest="steps_per_period",
+                metavar="N", help="least RK4 steps per mesh period (default 256)")
     g.add_argument("--max-step", type=float, help="largest RK4 step in dimensionless time (default 0.05)")
     g.add_argument("--float32", action="store_true", help="integrate in float32 (faster, less accurate)")
     if kernel:
@@ -125,6 +127,39 @@ def settings(args, model=None):
         return SolverSettings(**kw)
     except ValueError as e:
         raise CLIError(one_line(e)) from None
+
+
+class _Renamed(argparse.Action):
+    """The old spelling of a renamed option, kept for one release and hidden from
+    --help: it sets the new option's value and says, on stderr, what it is now."""
+
+    def __init__(self, option_strings, dest, *, new: str, inner: str = "store", **kw):
+        self.new, self.inner = new, inner
+        if inner == "store_true":
+            kw["nargs"] = 0
+        super().__init__(option_strings, dest, **kw)
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        print(f"gearjax {parser.prog.split()[-1]}: {option_string} is now {self.new}; the old spelling will be "
+              "removed in the next release", file=sys.stderr)  # fmt: skip
+        value = True if self.inner == "store_true" else values
+        if self.inner == "append":
+            value = [*(getattr(namespace, self.dest, None) or []), values]
+        setattr(namespace, self.dest, value)
+
+
+RENAMED_FLAGS: dict[str, str] = {}
+"""Every renamed flag, old -> new (docs/vocabulary.md)."""
+
+
+def add_renamed(p, new: str, old: str, *, action: str = "store", dest: str, **kw):
+    """The option `new`, and its former spelling `old`, which sets it too (hidden from
+    --help, with a note on stderr; docs/vocabulary.md)."""
+    RENAMED_FLAGS[old] = new
+    p.add_argument(new, action=action, dest=dest, **kw)
+    hidden = {k: v for k, v in kw.items() if k in ("type", "metavar", "choices")}
+    p.add_argument(old, action=_Renamed, new=new, inner=action, dest=dest, help=argparse.SUPPRESS,
+                   default=argparse.SUPPRESS, **hidden)
 
 
 def add_model_arg(g) -> None:

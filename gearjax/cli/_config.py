@@ -14,7 +14,8 @@ SWEEP_KEYS = frozenset({"vary", "set", "design", "transient", "record", "mode", 
                         "max_transient", "extend"})  # fmt: skip
 OPTIMIZE_KEYS = {
     "preset": str, "design": dict, "set": dict, "harmonics": int, "vary": dict, "objective": str,
-    "min_margin": float, "starts": int, "steps": int, "learning_rate": float, "penalty": float, "period": int,
+    "min_margin": float, "starts": int, "steps": int, "n_iterations": int, "learning_rate": float, "penalty": float,
+    "period": int,
     "seed": int, "verify": int, "output": str, "png": str, "steps_per_period": int, "max_step": float, "model": str,
 }  # fmt: skip
 

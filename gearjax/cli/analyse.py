@@ -12,6 +12,7 @@ from __future__ import annotations
 import time
 from pathlib import Path
 
+from . import _args
 from ._args import add_command, png_path, positive_float, positive_int
 from ._errors import CLIError
 
@@ -27,10 +28,11 @@ def configure_parser(sub) -> None:
                    help="samples repeat within RTOL of the attractor's size (default 1e-6)")
     p.add_argument("--lyapunov-tol", type=positive_float, default=2e-3,
                    help="|lambda_1| below this counts as zero: quasi-periodic (default 2e-3)")
-    p.add_argument("--batch-size", type=positive_int,
-                   help="points analysed together in one compiled batch (default 256)")
+    _args.add_renamed(p, "--chunk-size", "--batch-size", type=positive_int, dest="batch_size", metavar="N",
+                      help="points analysed together in one compiled batch (default 256)")
     p.add_argument("--devices", type=positive_int, help="devices to split each batch over (default all)")
-    p.add_argument("--redo", action="store_true", help="replace an analysis made with other options")
+    _args.add_renamed(p, "--overwrite", "--redo", action="store_true", dest="redo",
+                      help="replace an analysis made with other options")
     p.add_argument("--png", help="PNG output (default: the file name with .png)")
     p.add_argument("--no-png", action="store_true", help="do not plot")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bar, no summary")
@@ -55,7 +57,7 @@ def run_analysis(path, args, options, quiet) -> dict:
 
     t = time.perf_counter()
     try:
-        res = analyse(path, options=options, devices=args.devices, redo=getattr(args, "redo", False),
+        res = analyse(path, options=options, devices=args.devices, overwrite=getattr(args, "redo", False),
                       chunk_size=getattr(args, "batch_size", None), progress=None if not quiet else False)
     except (ValueError, TypeError) as e:
         raise CLIError(str(e)) from None

@@ -1,6 +1,6 @@
 """`gearjax attractors` and `gearjax basins`: coexisting attractors of one parameter point.
 
-`attractors`: integrate many initial conditions of one point (Sobol samples in --bound
+`attractors`: integrate many initial conditions of one point (Sobol samples in --bounds
 intervals of state entries), group the trajectories by their Poincare sets into distinct
 attractors, analyse one of each (class, period, contact regime) and give the fraction of
 initial conditions on each. `basins`: the same on a grid of a 2-D slice of the state space,
@@ -18,7 +18,8 @@ def _common(p) -> None:
     p.add_argument("--preset", help="start from a preset's operating point")
     _args.add_physics_args(p)
     p.add_argument("--transient", type=_args.nonnegative_int, default=300, help="mesh periods discarded (default 300)")
-    p.add_argument("--periods", type=_args.positive_int, default=64, help="mesh periods recorded (default 64)")
+    _args.add_renamed(p, "--record", "--periods", type=_args.positive_int, default=64, dest="periods", metavar="N",
+                      help="mesh periods recorded (default 64)")
     p.add_argument("--tol", type=_args.positive_float, default=1e-3,
                    help="periodic orbits match within this fraction of each entry's range (default 1e-3)")
     _args.add_solver_args(p)
@@ -28,8 +29,9 @@ def configure_parser(sub) -> None:
     p = _args.add_command(sub, "attractors", doc=__doc__,
                           help="the coexisting attractors of one point and the fraction of initial conditions on each")
     _common(p)
-    p.add_argument("--ics", type=_args.positive_int, default=1000, help="initial conditions (default 1000)")
-    p.add_argument("--bound", action="append", metavar="NAME=LOW:HIGH",
+    _args.add_renamed(p, "--starts", "--ics", type=_args.positive_int, default=1000, dest="ics", metavar="N",
+                      help="initial conditions (default 1000)")
+    _args.add_renamed(p, "--bounds", "--bound", action="append", metavar="NAME=LOW:HIGH", dest="bound",
                    help="a state entry's sampling interval (repeatable; default X within 2 of its default, dX in "
                         "-2:2); the other entries at the default state")  # fmt: skip
     p.add_argument("--seed", type=_args.nonnegative_int, default=0, help="Sobol scrambling seed (default 0)")
@@ -68,7 +70,7 @@ def execute_attractors(args) -> int:
     out, png = _args.result_paths(args, args.output, args.png)
     bounds = None
     if args.bound:
-        bounds = {n: (lo, hi) for n, lo, hi in (_interval(t, "--bound") for t in args.bound)}
+        bounds = {n: (lo, hi) for n, lo, hi in (_interval(t, "--bounds") for t in args.bound)}
     params = _point(args)
     settings = solver_settings(args)
     try:

@@ -11,9 +11,12 @@ docs/optimization.md has an example config.
 
 from __future__ import annotations
 
+import sys
+
 from ._args import (
     add_command,
     add_model_arg,
+    add_renamed,
     add_result_outputs,
     add_solver_args,
     base_params,
@@ -36,7 +39,8 @@ def configure_parser(sub) -> None:
     p.add_argument("--design", action="append", metavar="FIELD=VALUE", help="an SI design input (repeatable)")
     p.add_argument("--set", action="append", metavar="NAME=VALUE", help="a dimensionless parameter (repeatable)")
     p.add_argument("--starts", type=positive_int, help="starting points (overrides the config)")
-    p.add_argument("--steps", type=nonnegative_int, help="iterations (overrides the config)")
+    add_renamed(p, "--iterations", "--steps", type=nonnegative_int, dest="iterations", metavar="N",
+                help="Adam's iterations (overrides the config's n_iterations)")
     add_result_outputs(p, "HDF5 output (default the config's output, else optimize.h5)")
     add_solver_args(p, kernel=False)
     add_model_arg(p)
@@ -60,7 +64,7 @@ def execute(args) -> int:
     from .. import plot
     from .._design import DESIGN_UNITS, GearDesign
     from .._model import SCALAR_NAMES
-    from .._search import OBJECTIVES, optimize
+    from .._search import OBJECTIVES, OptimizeOptions, optimize
 
     cfg = optimize_config(args.config)
     pr = None
@@ -87,15 +91,19 @@ def execute(args) -> int:
         args.steps_per_period = cfg["steps_per_period"]
     if args.max_step is None and "max_step" in cfg:
         args.max_step = float(cfg["max_step"])
-    kw = {k: cfg[k] for k in ("min_margin", "starts", "steps", "learning_rate", "penalty", "period", "seed", "verify")
-          if k in cfg}  # fmt: skip
+    kw = {k: cfg[k] for k in ("starts", "period") if k in cfg}
+    opts = {k: cfg[k] for k in ("min_margin", "n_iterations", "learning_rate", "penalty", "seed", "verify") if k in cfg}
+    if "steps" in cfg:  # the config's old name of n_iterations
+        print("gearjax optimize: the config key 'steps' is now 'n_iterations'; the old name will be removed in the "
+              "next release", file=sys.stderr)  # fmt: skip
+        opts.setdefault("n_iterations", cfg["steps"])
     if args.starts is not None:
         kw["starts"] = args.starts
-    if args.steps is not None:
-        kw["steps"] = args.steps
+    if args.iterations is not None:
+        opts["n_iterations"] = args.iterations
     try:
         r = optimize(params, names, bounds=tuple(tuple(cfg["vary"][k]) for k in names), design=design,
-                     objective=objective,
+                     objective=objective, options=OptimizeOptions(**opts),
                      settings=settings(args, cfg.get("model") or (pr.model if pr else None)), **kw)  # fmt: skip
     except (TypeError, ValueError) as e:
         raise CLIError(one_line(e)) from None

@@ -25,7 +25,8 @@ def configure_parser(sub) -> None:
     p.add_argument("--transient", type=_args.nonnegative_int,
                    help="mesh periods discarded (default 300; 0 with --from-sweep, which continues from the "
                    "point's final state)")
-    p.add_argument("--periods", type=_args.positive_int, help="mesh periods recorded (default 100)")
+    _args.add_renamed(p, "--record", "--periods", type=_args.positive_int, dest="periods", metavar="N",
+                      help="mesh periods recorded (default 100)")
     p.add_argument("--shown-periods", type=_args.positive_int,
                    help="mesh periods drawn in the time history (default 6, as the paper's figures)")
     p.add_argument("--floquet", action="store_true",

@@ -36,7 +36,7 @@ _RUN_FLAGS = (("vary", "--vary"), ("set", "--set"), ("mode", "--mode"), ("sample
               ("seed", "--seed"), ("transient", "--transient"), ("record", "--record"),
               ("components", "--components"), ("ics", "--ics"), ("continuation", "--continuation"),
               ("chunk_size", "--chunk-size"), ("config", "--config"), ("preset", "--preset"), ("shard", "--shard"),
-              ("steps_per_period", "--steps-per-period"), ("max_step", "--max-step"),
+              ("steps_per_period", "--min-steps-per-period"), ("max_step", "--max-step"),
               ("float32", "--float32"), ("kernel", "--kernel"), ("overwrite", "--overwrite"),
               ("design", "--design"), ("harmonics", "--harmonics"), ("model", "--model"),
               ("max_transient", "--max-transient"), ("extend", "--extend"), ("no_measures", "--no-measures"))
