@@ -164,6 +164,7 @@ _EXPORTS: dict[str, str] = {
     "load": "._sweep",
     "make_points": "._sweep",
     "merge": "._sweep",
+    "save": "._sweep",
     "ranges": "._sweep",
     "read_analysis": "._sweep",
     "resume": "._sweep",
@@ -302,6 +303,7 @@ if TYPE_CHECKING:  # what static tools (type checkers, IDEs) see
     from ._sweep import ranges as ranges
     from ._sweep import read_analysis as read_analysis
     from ._sweep import resume as resume
+    from ._sweep import save as save
     from ._sweep import sweep as sweep
     from .errors import DamagedFile as DamagedFile
     from .errors import NotAGearjaxFile as NotAGearjaxFile

@@ -1,91 +1,78 @@
-"""File kinds of the result objects, as a registry.
+"""The one family of results: [`Result`][], the base class of everything a public
+function returns.
 
-The numerical core (integration, orbits, analysis, search) never imports the file
-layer. A result class that can be saved names its file kind here; the file layer
-(`gearjax._io`) registers how each kind is written and read when it is imported, which
-the functions below do on first use (so that a process that never touches a file
-loads neither the file layer nor h5py). `Result.save(path)` and `Result.load(path)` go through
-[`save`][] and [`load`][], and `gearjax info` / `gearjax plot` dispatch on the same table.
+Every result is an `eqx.Module` that says which model made it ([`Result.model`][]),
+describes itself in words (`describe()`), and is written and read by
+[`gearjax.save`][] and [`gearjax.load`][], which dispatch on the file layer's registry
+(`gearjax._io._registry`). The result classes know nothing of files: the numerical
+core never imports the file layer.
+
+Five classes had `save`/`load` methods of their own; those keep working for one
+release ([`SavedByMethods`][]) and warn.
 """
 
 from __future__ import annotations
 
 import importlib
-import sys
-from collections.abc import Callable
-from typing import Any
+import warnings
 
-_WRITERS: dict[str, Callable[..., None]] = {}
-_READERS: dict[str, Callable[[Any], Any]] = {}
-_KINDS: dict[type, str] = {}
-_HOOKS: dict[str, dict[str, Callable[..., Any]]] = {}
+import equinox as eqx
 
 
-def _file_layer() -> None:
-    """Import the file layer, which registers the kinds (once; a dictionary lookup after)."""
-    if "gearjax._io" not in sys.modules:
-        importlib.import_module("gearjax._io")
+class Result(eqx.Module):
+    """The base of gearjax's results.
+
+    - `model`: the model that made the result: the `model` of its `settings` (a
+      result made before results carried their settings reads as `"full"`).
+    - `describe()`: a few sentences on it.
+    """
+
+    @property
+    def model(self) -> str:
+        """The model that made it (`settings.model`)."""
+        settings = getattr(self, "settings", None)
+        if settings is None and getattr(self, "spec", None) is not None:
+            settings = self.spec.settings
+        return "full" if settings is None else settings.model
+
+    def describe(self) -> str:
+        """Its class, its model and the shapes of its arrays."""
+        import dataclasses
+
+        import numpy as np
+
+        parts = []
+        for f in dataclasses.fields(self):
+            v = getattr(self, f.name)
+            if hasattr(v, "shape") and hasattr(v, "dtype"):
+                parts.append(f"{f.name} {tuple(np.shape(v))}")
+        return f"{type(self).__name__} (model {self.model}): " + (", ".join(parts) or "no arrays")
 
 
-def register(kind: str, cls: type | None, write: Callable[..., None] | None, read: Callable[[Any], Any],
-             **hooks: Callable[..., Any]) -> None:
-    """Register file kind `kind`: the class of its results (`None` for kinds with no result
-    class), the function that writes one (`write(result, path, **options)`, `None` for
-    kinds written otherwise), the one that reads one back (`read(path)`), and further
-    per-kind functions by name (`describe=...` for `gearjax info`, `plot=...` for
-    `gearjax plot`; see [`hook`][])."""
-    if cls is not None:
-        _KINDS[cls] = kind
-    if write is not None:
-        _WRITERS[kind] = write
-    _READERS[kind] = read
-    _HOOKS.setdefault(kind, {}).update(hooks)
+def _package():
+    """The `gearjax` package, whose `save` and `load` the old methods call (at call time:
+    this module imports nothing of gearjax)."""
+    return importlib.import_module(__package__)
 
 
-def add_hook(kind: str, name: str, fn: Callable[..., Any]) -> None:
-    """Add the per-kind function `name` (e.g. `"plot"`) to the kind `kind` (registered
-    now or later: the command line adds its hooks before the file layer is loaded)."""
-    _HOOKS.setdefault(kind, {})[name] = fn
+class SavedByMethods:
+    """`result.save(path)` and `Class.load(path)`, the old spellings of
+    `gearjax.save(result, path)` and `gearjax.load(path)`: they still work, with a
+    `DeprecationWarning`, for one release."""
 
+    def save(self, path, **options) -> None:
+        """Deprecated: `gearjax.save(result, path)`."""
+        name = type(self).__name__
+        warnings.warn(f"{name}.save(path) is now gearjax.save(result, path); the old name will be removed in the next "
+                      "release (docs/vocabulary.md)", DeprecationWarning, stacklevel=2)  # fmt: skip
+        _package().save(self, path, **options)
 
-def hook(kind: str, name: str) -> Callable[..., Any] | None:
-    """The per-kind function `name` of file kind `kind` (`"describe"`, `"plot"`), or
-    `None` when that kind has none."""
-    _file_layer()
-    return _HOOKS.get(kind, {}).get(name)
-
-
-def kind_of(result) -> str:
-    """The file kind of a result object."""
-    _file_layer()
-    try:
-        return _KINDS[type(result)]
-    except KeyError:
-        raise TypeError(f"{type(result).__name__} has no file kind") from None
-
-
-def save(result, path, **options) -> None:
-    """Write `result` to the HDF5 file `path`, as its registered kind."""
-    _file_layer()
-    kind = kind_of(result)
-    try:
-        writer = _WRITERS[kind]
-    except KeyError:
-        raise TypeError(f"results of file kind {kind!r} are not written with save()") from None
-    writer(result, path, **options)
-
-
-def load(kind: str, path):
-    """Read the result of file kind `kind` from `path`."""
-    _file_layer()
-    try:
-        reader = _READERS[kind]
-    except KeyError:
-        raise ValueError(f"unknown file kind {kind!r}; known: {', '.join(sorted(_READERS))}") from None
-    return reader(path)
-
-
-def kinds() -> tuple[str, ...]:
-    """The registered file kinds."""
-    _file_layer()
-    return tuple(sorted(_READERS))
+    @classmethod
+    def load(cls, path):
+        """Deprecated: `gearjax.load(path)`."""
+        warnings.warn(f"{cls.__name__}.load(path) is now gearjax.load(path); the old name will be removed in the next "
+                      "release (docs/vocabulary.md)", DeprecationWarning, stacklevel=2)  # fmt: skip
+        out = _package().load(path)
+        if not isinstance(out, cls):
+            raise TypeError(f"{path} holds a {type(out).__name__}, not a {cls.__name__}")
+        return out

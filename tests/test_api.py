@@ -120,5 +120,6 @@ def test_every_public_name_resolves_and_is_listed():
 def test_periodic_orbit_reports_its_outcome_in_the_one_enumeration():
     found = gearjax.periodic_orbit(GearParams(omega=2.4, eps=0.05))
     assert found.result == RESULTS.successful and int(gearjax.status_code(found.result)) == 0
-    lost = gearjax.periodic_orbit(GearParams(omega=2.4, eps=0.05), max_steps=1, y0=np.full(34, 5.0))
+    lost = gearjax.periodic_orbit(GearParams(omega=2.4, eps=0.05), shooting=gearjax.Shooting(max_steps=1),
+                                  y0=np.full(34, 5.0))
     assert not bool(lost.converged) and lost.result == RESULTS.solver_failed

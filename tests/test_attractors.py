@@ -85,8 +85,8 @@ def test_basins_image_and_file(tmp_path, coexisting):
     j = int(np.argmin(np.abs(b.x - (B + F_M))))
     assert b.image[i, j] == calm
     path = tmp_path / "b.h5"
-    b.save(path)
-    back = gearjax.Basins.load(path)
+    gearjax.save(b, path)
+    back = gearjax.load(path)
     np.testing.assert_array_equal(back.image, b.image)
     np.testing.assert_array_equal(back.attractors.labels, b.attractors.labels)
     assert back.axes == ("X", "dX")
@@ -102,7 +102,7 @@ def test_the_commands_write_files_and_figures(tmp_path):
             tmp_path / "a.h5")  # fmt: skip
     assert r.returncode == 0, r.stderr
     assert "2 attractor(s)" in r.stdout and (tmp_path / "a.png").exists()
-    a = gearjax.Attractors.load(tmp_path / "a.h5")
+    a = gearjax.load(tmp_path / "a.h5")
     assert len(a) == 2 and len(a.labels) == 64
     r = run("basins", *sets, "--axis", "X=0.7:1.5", "--axis", "dX=-0.4:0.4", "--resolution", "8,6", "-o",
             tmp_path / "b.h5")  # fmt: skip
@@ -117,11 +117,11 @@ def test_the_commands_write_files_and_figures(tmp_path):
 @pytest.mark.parametrize(
     ("kwargs", "match"),
     [
-        (dict(n_ics=0), "n_ics"),
+        (dict(n_starts=0), "n_starts"),
         (dict(bounds={"nope": (0, 1)}), "unknown state label"),
         (dict(bounds={"X": (1, 0)}), "low < high"),
-        (dict(ics=np.zeros((3, 5))), "ics"),
-        (dict(ics=np.full((2, 34), np.nan)), "finite"),
+        (dict(y0=np.zeros((3, 5))), "y0"),
+        (dict(y0=np.full((2, 34), np.nan)), "finite"),
         (dict(n_record=1), "n_record"),
         (dict(tol=-1.0), "tol"),
     ],

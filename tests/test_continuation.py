@@ -142,8 +142,8 @@ def test_the_period_two_child_is_a_fixed_point_of_the_two_period_map(reference):
 
 def test_branch_files_round_trip_with_children(reference, tmp_path):
     path = tmp_path / "branch.h5"
-    reference.save(path)
-    back = gearjax.Branch.load(path)
+    gearjax.save(reference, path)
+    back = gearjax.load(path)
     assert [b.period for b in back.walk()] == [b.period for b in reference.walk()]
     for a, b in zip(reference.walk(), back.walk()):
         np.testing.assert_array_equal(a.states, b.states)
@@ -153,7 +153,7 @@ def test_branch_files_round_trip_with_children(reference, tmp_path):
             assert s.kind == t.kind and s.value == t.value and s.multiplier == t.multiplier
     assert back.params == reference.params or back.params.omega == reference.params.omega
     with pytest.raises(FileExistsError, match="overwrite"):
-        reference.save(path)
+        gearjax.save(reference, path)
 
 
 @pytest.mark.slow
@@ -163,8 +163,8 @@ def test_a_branch_without_special_points_round_trips(tmp_path):
     br = gearjax.continuation(gearjax.GearParams(eps=0.05, omega=2.4), "omega", bounds=(2.35, 2.45), switch=False)
     assert br.special == () or len(br.special) == 0
     path = tmp_path / "plain.h5"
-    br.save(path)
-    back = gearjax.Branch.load(path)
+    gearjax.save(br, path)
+    back = gearjax.load(path)
     assert len(back.special) == 0 and back.stable.all()
     np.testing.assert_array_equal(back.values, br.values)
 
@@ -200,7 +200,7 @@ def test_the_command_line_writes_the_branch_and_its_figure(tmp_path):
     r = run(*cmd)
     assert r.returncode == 0, r.stderr
     assert "fold at" in r.stdout and out.exists() and out.with_suffix(".png").stat().st_size > 10_000
-    b = gearjax.Branch.load(out)
+    b = gearjax.load(out)
     assert len(b.special_points("fold")) == 2
     r = run("plot", str(out), "--quantity", "x_range", "-o", str(tmp_path / "q.png"))
     assert r.returncode == 0, r.stderr

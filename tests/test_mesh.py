@@ -124,7 +124,7 @@ def test_si_units_through_a_design():
 
 def test_bad_input_is_refused_before_any_work():
     p = gearjax.GearParams()
-    with pytest.raises(ValueError, match="n_periods"):
+    with pytest.raises(ValueError, match="n_record"):
         gearjax.mesh_measures(p, n_transient=10, n_record=0)
     with pytest.raises(ValueError, match="n_transient"):
         gearjax.mesh_measures(p, n_transient=-1, n_record=3)
@@ -158,5 +158,5 @@ def test_an_adaptive_orbit_measures_its_samples():
     assert int(m.regime) == 0
     np.testing.assert_allclose(float(m.dte_rms), A / math.sqrt(2), rtol=1e-6)
     np.testing.assert_allclose(float(m.dte_pp), 2 * A, rtol=1e-6)
-    with pytest.raises(ValueError, match="n_periods"):
+    with pytest.raises(ValueError, match="n_record"):
         orbit.mesh_measures(5)

@@ -187,8 +187,8 @@ def test_attractor_is_the_orbit(model, tmp_path):
                            settings=s)  # fmt: skip
     assert a.model == s.model and len(a) == 1 and int(a.period[0]) == 1
     np.testing.assert_allclose(a.states[0], np.asarray(orb.y0), atol=1e-6)
-    a.save(tmp_path / "a.h5")
-    assert gearjax.Attractors.load(tmp_path / "a.h5").model == s.model
+    gearjax.save(a, tmp_path / "a.h5")
+    assert gearjax.load(tmp_path / "a.h5").model == s.model
 
 
 @pytest.mark.slow

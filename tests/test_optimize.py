@@ -75,7 +75,7 @@ def test_poincare_samples_gradient_matches_finite_differences():
 
 
 def test_poincare_samples_input_errors():
-    with pytest.raises(ValueError, match="n_periods"):
+    with pytest.raises(ValueError, match="n_record"):
         gearjax.poincare_samples(BASE, n_record=0)
     with pytest.raises(ValueError, match="n_steps"):
         gearjax.poincare_samples(BASE, n_record=1, n_steps=0)
@@ -293,14 +293,14 @@ def test_boundary_agrees_with_an_analysed_sweep_and_is_drawn_over_it(traced, tmp
         edge = _edge_at(b, f)
         assert lo - cell <= edge <= hi + cell, (f, edge, lo, hi)
     path = tmp_path / "edge.h5"
-    b.save(path)
-    back = gearjax.Boundary.load(path)
+    gearjax.save(b, path)
+    back = gearjax.load(path)
     assert back.names == b.names and back.kinds == b.kinds and back.stop == b.stop and back.period == 1
     assert_allclose(back.points, b.points, rtol=0, atol=0)
     assert_allclose(back.multipliers, b.multipliers, rtol=0, atol=0)
     assert float(back.params.omega) == 1.6 and back.settings == S
     with pytest.raises(FileExistsError):
-        b.save(path)
+        gearjax.save(b, path)
     png = tmp_path / "edge.png"
     assert main(["plot", str(path), "--over", str(sweep_file), "-o", str(png)]) == 0
     assert png.stat().st_size > 20_000
@@ -473,8 +473,8 @@ def test_optimize_result_file_and_figure(tmp_path):
         design=gearjax.GearDesign(), settings=S, seconds=1.5,
     )  # fmt: skip
     path = tmp_path / "r.h5"
-    r.save(path)
-    back = gearjax.OptimizeResult.load(path)
+    gearjax.save(r, path)
+    back = gearjax.load(path)
     for f in ("x", "x0", "objective", "margin", "history", "values", "bounds"):
         assert_allclose(getattr(back, f), getattr(r, f), rtol=0, atol=0, equal_nan=True)
     assert back.names == r.names and back.units == r.units and back.fields == r.fields
@@ -483,7 +483,7 @@ def test_optimize_result_file_and_figure(tmp_path):
     assert_allclose(back.after["ys"], rec["ys"], rtol=0, atol=0)
     assert float(back.params().Kbxy) == r.values[0, 1]
     with pytest.raises(FileExistsError):
-        r.save(path)
+        gearjax.save(r, path)
     png = tmp_path / "r.png"
     plot.save(plot.optimize_figure(back), png)
     assert png.stat().st_size > 20_000
@@ -508,7 +508,7 @@ def test_optimize_command_over_si_fields(tmp_path, capsys):
     text = capsys.readouterr().out
     assert "bearing_stiffness = " in text and "N/m" in text and "before:" in text
     assert (tmp_path / "opt.png").stat().st_size > 20_000
-    r = gearjax.OptimizeResult.load(out)
+    r = gearjax.load(out)
     assert r.names == ("xi", "bearing_stiffness") and r.units == ("", "N/m")
     assert r.history.shape == (3, 2, 2) and r.x.shape == (2, 2)
     assert np.all((r.x >= r.bounds[:, 0]) & (r.x <= r.bounds[:, 1]))

@@ -61,7 +61,8 @@ RESTRICTED = {"n_periods": {"simulate", "settle"}}
 # (the registry's and matplotlib's words).
 SKIP_METHODS = ("save", "load", "to_si", "from_accumulators", "of_run", "from_data", "with_second_axis", "to_json",
                 "replace", "broadcast", "params", "describe", "first", "quantity", "walk", "of", "steps",
-                "to_dict", "special_points", "grid_integrations", "solve", "pad", "merge", "names", "from_attrs")  # fmt: skip
+                "to_dict", "special_points", "grid_integrations", "solve", "pad", "merge", "names",
+                "from_attrs")  # fmt: skip
 
 
 def test_every_public_parameter_is_a_word_of_the_vocabulary():

@@ -19,6 +19,7 @@ from .._integrate import MeshMeasures, SolverSettings, poincare_batch, resolve_k
 from .._model import CHART_COMPONENTS, N_STATE, STATE_LABELS, GearParams, default_state
 from .._orbits import check_count, check_params, check_settings, flat
 from .._orbits._twoway import two_ways
+from .._results import Result, SavedByMethods
 from ._classify import MOTION_NAMES, NOT_SETTLED, PERIODIC, classify, motion_label
 from ._points import analyse_points
 
@@ -26,7 +27,7 @@ from ._points import analyse_points
 FAILED_LABEL = -1
 
 
-class Attractors(eqx.Module):
+class Attractors(SavedByMethods, Result):
     """The attractors that a set of initial conditions of one parameter point reaches.
 
     **Fields** (`k` attractors, in a canonical order: periodic ones by period, then by
@@ -81,29 +82,12 @@ class Attractors(eqx.Module):
     set_tol: float = eqx.field(static=True, default=3.0)
     settings: SolverSettings | None = eqx.field(static=True, default=None)
 
-    @property
-    def model(self) -> str:
-        """The model that made it (`settings.model`)."""
-        return "full" if self.settings is None else self.settings.model
-
     def __len__(self) -> int:
         return len(self.motion)
 
     def names(self) -> list[str]:
         """Each attractor's class as a label: `"period-2"`, `"chaotic"`, ..."""
         return [motion_label(int(m), int(n)) for m, n in zip(self.motion, self.period)]
-
-    def save(self, path, *, overwrite: bool = False, command_line: str | None = None, settings=None) -> None:
-        """Write to the HDF5 file `path` (kind `"attractors"`)."""
-        from .. import _results
-
-        _results.save(self, path, overwrite=overwrite, command_line=command_line, settings=settings)
-
-    @classmethod
-    def load(cls, path) -> Attractors:
-        from .. import _results
-
-        return _results.load("attractors", path)
 
     def describe(self) -> str:
         """A summary: each attractor's motion, contact regime and K_v, and the fraction
@@ -374,9 +358,9 @@ def attractors(
             raise ValueError("give y0 or bounds, not both")
         ics = np.asarray(ics, float)
         if ics.ndim != 2 or ics.shape[1] != N_STATE or len(ics) == 0:
-            raise ValueError(f"ics must be an array of states (n, {N_STATE}), got shape {ics.shape}")
+            raise ValueError(f"y0 must be an array of states (n, {N_STATE}), got shape {ics.shape}")
         if not np.all(np.isfinite(ics)):
-            raise ValueError("ics must be finite")
+            raise ValueError("y0 must be finite")
     chunk_size = check_count("chunk_size", chunk_size, 1)
     n = len(ics)
     all_devices = jax.devices()
@@ -432,7 +416,7 @@ def attractors(
     )  # fmt: skip
 
 
-class Basins(eqx.Module):
+class Basins(SavedByMethods, Result):
     """The basins of attraction on a 2-D slice of the state space ([`basins`][]).
 
     - `image`: `(ny, nx)`, the attractor label of each initial condition (rows: the
@@ -449,17 +433,6 @@ class Basins(eqx.Module):
     state: np.ndarray
     attractors: Attractors
 
-    def save(self, path, *, overwrite: bool = False, command_line: str | None = None, settings=None) -> None:
-        """Write to the HDF5 file `path` (kind `"basins"`, with its attractors)."""
-        from .. import _results
-
-        _results.save(self, path, overwrite=overwrite, command_line=command_line, settings=settings)
-
-    @classmethod
-    def load(cls, path) -> Basins:
-        from .. import _results
-
-        return _results.load("basins", path)
 
 
 @renamed("basins", state="y0")

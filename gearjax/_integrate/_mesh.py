@@ -12,6 +12,7 @@ from jaxtyping import Array, Float, Int
 
 from .. import _observe
 from .._model import GearParams
+from .._results import Result
 
 CONTACT_REGIMES = ("no impact", "single-sided impact", "double-sided impact")
 """The contact regimes of Kahraman and Singh (J. Sound Vib. 142, 1990), by index:
@@ -24,7 +25,7 @@ the sub-harmonics of period-$m$ motion) at which [`MeshMeasures`][]`.orders` is 
 increasing: 1/4, 1/3, 1/2, 2/3, 3/4, 1, 5/4, ..., 8."""
 
 
-class MeshMeasures(eqx.Module):
+class MeshMeasures(Result):
     """Measures of the mesh over the recorded periods of a run, batched like its
     parameters (dimensionless, as the model page (``docs/model.md``): lengths in $b_c$, forces in $k_0 b_c$;
     [`MeshMeasures.to_si`][] converts them through a [`GearDesign`][]).
@@ -63,11 +64,6 @@ class MeshMeasures(eqx.Module):
     force_orders: Float[Array, "*batch orders"]
     n_periods: int = eqx.field(static=True)
     settings: object = eqx.field(static=True, default=None)
-
-    @property
-    def model(self) -> str:
-        """The model that made it (`settings.model`)."""
-        return "full" if self.settings is None else self.settings.model
 
     @classmethod
     def from_accumulators(cls, acc, n_periods: int, n_steps, F_M, settings=None) -> MeshMeasures:

@@ -14,6 +14,7 @@ from jaxtyping import Array, ArrayLike, Float, Int
 
 from .._compat import renamed
 from .._model import N_STATE, GearParams, _cast, default_state, hold_state, vector_field
+from .._results import Result
 from ._mesh import MeshMeasures, orbit_measures_of_samples
 from ._period_map import period_steps
 from ._settings import SolverSettings, check_count, check_state, with_model
@@ -23,7 +24,7 @@ if TYPE_CHECKING:
     from ._outcomes import RESULTS
 
 
-class Orbit(eqx.Module):
+class Orbit(Result):
     """The time history of one parameter point, from [`simulate`][].
 
     **Fields:**

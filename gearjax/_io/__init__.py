@@ -37,6 +37,9 @@ from ._kinds import summary as summary
 from ._lock import WriterLock as WriterLock
 from ._lock import writer_of as writer_of
 from ._merge import merge_sweep_files as merge_sweep_files
+from ._module_file import module_kind as module_kind
+from ._module_file import read_module as read_module
+from ._module_file import write_module as write_module
 from ._orbit_file import read_orbit as read_orbit
 from ._orbit_file import write_orbit as write_orbit
 from ._paths import check_new_output as check_new_output

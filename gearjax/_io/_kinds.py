@@ -1,5 +1,5 @@
-"""The file kinds, registered in `gearjax._results` with their writer, reader and
-description: what `Result.save`/`load`, `gearjax info` and `gearjax plot` dispatch on.
+"""The file kinds, registered in `gearjax._registry` with their writer, reader and
+description: what `gearjax.save`/`gearjax.load`, `gearjax info` and `gearjax plot` dispatch on.
 
 | kind       | result class              | written by                          | read by            |
 |------------|---------------------------|-------------------------------------|--------------------|
@@ -10,9 +10,15 @@ description: what `Result.save`/`load`, `gearjax info` and `gearjax plot` dispat
 | `branch`   | [`gearjax.Branch`][]      | [`write_branch`][]                  | [`read_branch`][]  |
 | `attractors` | [`gearjax.Attractors`][] | [`write_attractors`][]            | [`read_attractors`][] |
 | `basins`   | [`gearjax.Basins`][]      | [`write_basins`][]                  | [`read_basins`][]  |
+| `periodic_orbit` | [`gearjax.PeriodicOrbit`][] | [`write_module`][]          | [`read_module`][]  |
+| `mesh_measures` | [`gearjax.MeshMeasures`][] | [`write_module`][]           | [`read_module`][]  |
+| `orbit_measures` | [`gearjax.OrbitMeasures`][] | [`write_module`][]         | [`read_module`][]  |
+| `stable_interval` | [`gearjax.StableInterval`][] | [`write_module`][]       | [`read_module`][]  |
+| `analysis` | [`gearjax.AnalysisResult`][] | [`write_module`][]             | [`read_module`][]  |
 
-The analysis of a sweep (`gearjax analyse`) is not a kind of its own: it is stored in
-the sweep file ([`read_analysis`][]).
+The analysis of a sweep (`gearjax analyse`) is stored in the sweep file
+([`read_analysis`][]); `gearjax.save(analysis, path)` writes one on its own (kind
+`analysis`). `gearjax.save`/`gearjax.load` dispatch on this table.
 """
 
 from __future__ import annotations
@@ -23,14 +29,16 @@ from pathlib import Path
 import h5py
 import numpy as np
 
-from .. import _results
+from .. import _registry
 from .._analysis import Attractors, Basins
-from .._integrate import Orbit
-from .._search import Boundary, Branch, OptimizeResult
+from .._integrate import MeshMeasures, Orbit
+from .._orbits import PeriodicOrbit
+from .._search import Boundary, Branch, OptimizeResult, OrbitMeasures, StableInterval
 from ._attractor_file import read_attractors, read_basins, write_attractors, write_basins
 from ._branch_file import read_branch, write_branch
-from ._header import damaged_error, open_gearjax
+from ._header import damaged_error, open_gearjax, settings_from_attrs
 from ._lock import writer_of
+from ._module_file import module_kind
 from ._orbit_file import read_orbit, write_orbit
 from ._result_file import read_boundary, read_optimize, write_boundary, write_optimize
 from ._sweep_read import read_status, read_sweep
@@ -81,13 +89,29 @@ def _save_orbit(orbit, path, **options) -> None:
     write_orbit(path, orbit, **options)
 
 
-_results.register("sweep", None, None, read_sweep, describe=_describe_sweep)
-_results.register("orbit", Orbit, _save_orbit, read_orbit, describe=_describe_orbit)
-_results.register("boundary", Boundary, write_boundary, read_boundary, describe=_describe_datasets)
-_results.register("optimize", OptimizeResult, write_optimize, read_optimize, describe=_describe_datasets)
-_results.register("branch", Branch, write_branch, read_branch, describe=_describe_datasets)
-_results.register("attractors", Attractors, write_attractors, read_attractors, describe=_describe_datasets)
-_results.register("basins", Basins, write_basins, read_basins, describe=_describe_datasets)
+def _load_orbit(path) -> Orbit:
+    """An orbit file as the [`gearjax.Orbit`][] it was written from."""
+    data = read_orbit(path)
+    at = data["attrs"]
+    try:
+        settings = settings_from_attrs(at)
+        return Orbit(ts=data["ts"], ys=data["ys"], poincare=data["poincare"], status=np.asarray(int(at["status"])),
+                     params=data["params"], settings=settings, samples_per_period=int(at["samples_per_period"]),
+                     tau0=float(data["ts"][0]))  # fmt: skip
+    except (KeyError, ValueError, TypeError) as e:
+        raise damaged_error(path, e) from None
+
+
+_registry.register("sweep", None, None, read_sweep, describe=_describe_sweep)
+_registry.register("orbit", Orbit, _save_orbit, _load_orbit, describe=_describe_orbit)
+_registry.register("boundary", Boundary, write_boundary, read_boundary, describe=_describe_datasets)
+_registry.register("optimize", OptimizeResult, write_optimize, read_optimize, describe=_describe_datasets)
+_registry.register("branch", Branch, write_branch, read_branch, describe=_describe_datasets)
+_registry.register("attractors", Attractors, write_attractors, read_attractors, describe=_describe_datasets)
+_registry.register("basins", Basins, write_basins, read_basins, describe=_describe_datasets)
+for _kind, _cls in (("periodic_orbit", PeriodicOrbit), ("mesh_measures", MeshMeasures),
+                    ("orbit_measures", OrbitMeasures), ("stable_interval", StableInterval)):
+    _registry.register(_kind, _cls, *module_kind(_kind, _cls), describe=_describe_datasets)
 
 
 def describe(path) -> dict:
@@ -102,7 +126,7 @@ def describe(path) -> dict:
         except (KeyError, OSError, ValueError) as e:
             raise damaged_error(path, e) from None
     out = {"kind": kind, "attrs": attrs}
-    more = _results.hook(kind, "describe") or _describe_datasets
+    more = _registry.hook(kind, "describe") or _describe_datasets
     out.update(more(path))
     return out
 

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-from pathlib import Path
 
 import h5py
 import numpy as np
@@ -11,11 +10,15 @@ import numpy as np
 from .._model import STATE_LABELS, GearParams
 from ._atomic import part_path, publish
 from ._header import damaged_error, open_gearjax, params_from_attrs, write_header
+from ._paths import check_new_output, check_output_path
 
 
-def write_orbit(path, orbit, *, n_transient: int = 0, command_line: str | None = None) -> None:
-    """Write an [`Orbit`][] (one parameter point's time history) to HDF5, atomically."""
-    path = Path(path)
+def write_orbit(path, orbit, *, n_transient: int = 0, command_line: str | None = None,
+                overwrite: bool = False) -> None:
+    """Write an [`Orbit`][] (one parameter point's time history) to HDF5, atomically
+    (`.h5`/`.hdf5`; an existing file only with `overwrite`)."""
+    path = check_output_path(path)
+    check_new_output(path, overwrite=overwrite)
     tmp = part_path(path)
     try:
         with h5py.File(tmp, "w") as f:

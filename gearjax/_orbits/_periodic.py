@@ -9,6 +9,7 @@ from jaxtyping import Array, Bool, Complex, Float, Int
 from .._compat import Into, renamed
 from .._integrate import PeriodMap, SolverSettings, period_map
 from .._model import N_STATE, GearParams, default_state
+from .._results import Result
 from ._cacheable import cacheable
 from ._inputs import check_params, check_period, check_settings, check_y0, flat, map_points
 from ._multipliers import BIFURCATION_MEANING, bifurcation_type, sorted_eigenvalues
@@ -33,7 +34,7 @@ def _settle_batch(flat, y, n_periods, settings):
     return map_points(lambda p, y: period_map(p, y, n_periods, settings), flat, y)
 
 
-class PeriodicOrbit(eqx.Module):
+class PeriodicOrbit(Result):
     """A periodic orbit of the stroboscopic map and its Floquet multipliers.
 
     **Fields** (leading axes: the batch shape of the parameters):
@@ -63,11 +64,6 @@ class PeriodicOrbit(eqx.Module):
     params: GearParams
     period: int = eqx.field(static=True, default=1)
     settings: SolverSettings | None = eqx.field(static=True, default=None)
-
-    @property
-    def model(self) -> str:
-        """The model that made it (`settings.model`)."""
-        return "full" if self.settings is None else self.settings.model
 
     @property
     def result(self):

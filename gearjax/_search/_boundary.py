@@ -11,7 +11,6 @@ import jax
 import numpy as np
 from jaxtyping import ArrayLike, Float
 
-from .. import _results
 from .._integrate import SolverSettings, StaticMap
 from .._model import N_STATE, GearParams, _cast, _unchecked, check_continuous
 from .._orbits import (
@@ -23,12 +22,13 @@ from .._orbits import (
     settle,
 )
 from .._orbits._twoway import Counts, two_ways
+from .._results import Result, SavedByMethods
 from ._margin import DEFAULT_SHOOTING, settled
 from ._stable_range import _Eval, _search
 from ._static import steps_per_period
 
 
-class Boundary(eqx.Module):
+class Boundary(SavedByMethods, Result):
     """A stretch of the edge of the stable region in a plane of two parameters.
 
     **Fields:**
@@ -47,8 +47,8 @@ class Boundary(eqx.Module):
       `params`, `settings`: the starting point and the integration; `seconds`: the
       wall time of the trace.
 
-    `save(path)` writes it to HDF5 (kind `"boundary"`, ``docs/hdf5.md``) and
-    `Boundary.load(path)` reads it back; `gearjax plot` draws it, over the class map of
+    `gearjax.save(boundary, path)` writes it to HDF5 (kind `"boundary"`, ``docs/hdf5.md``)
+    and `gearjax.load(path)` reads it back; `gearjax plot` draws it, over the class map of
     an analysed 2-D sweep with `--over`.
     """
 
@@ -66,15 +66,6 @@ class Boundary(eqx.Module):
     settings: SolverSettings | None = None
     seconds: float = float("nan")
 
-    def save(self, path, *, overwrite: bool = False, command_line: str | None = None) -> None:
-        """Write the boundary to the HDF5 file `path` (`.h5`/`.hdf5`; an existing file
-        only with `overwrite`), by the file layer's writer of kind `"boundary"`."""
-        _results.save(self, path, overwrite=overwrite, command_line=command_line)
-
-    @classmethod
-    def load(cls, path) -> Boundary:
-        """Read a boundary file written by `save`."""
-        return _results.load("boundary", path)
 
 
 @cacheable

@@ -8,9 +8,9 @@ from collections.abc import Iterator
 import equinox as eqx
 import numpy as np
 
-from .. import _results
 from .._integrate import CONTACT_REGIMES, SolverSettings
 from .._model import GearParams
+from .._results import Result, SavedByMethods
 
 
 class SpecialPoint(eqx.Module):
@@ -44,7 +44,7 @@ class SpecialPoint(eqx.Module):
         return f"{self.kind} at {self.value:.8f} (multiplier {mu.real:+.6f}{mu.imag:+.6f}j{extra})"
 
 
-class Branch(eqx.Module):
+class Branch(SavedByMethods, Result):
     """A branch of period-`period` orbits continued in the parameter `name`, with the
     branches born at its period doublings (`children`).
 
@@ -76,8 +76,8 @@ class Branch(eqx.Module):
       starting point), `settings`; `evaluations` (corrector solves), `integrations`
       (mesh periods integrated, each with its 35 tangents), `seconds`: the whole tree's.
 
-    `save(path)` writes the tree to HDF5 (kind `"branch"`, ``docs/hdf5.md``),
-    `Branch.load(path)` reads it back, and `gearjax plot` draws it (stable solid,
+    `gearjax.save(branch, path)` writes the tree to HDF5 (kind `"branch"`, ``docs/hdf5.md``),
+    `gearjax.load(path)` reads it back, and `gearjax plot` draws it (stable solid,
     unstable dashed, special points named), over a brute-force diagram with `--over`.
     """
 
@@ -155,14 +155,3 @@ class Branch(eqx.Module):
         cost = f"{self.evaluations} corrector solves, {self.integrations} period integrations"
         lines.append(f"{cost}, {self.seconds:.1f} s")
         return "\n".join(lines)
-
-    def save(self, path, *, overwrite: bool = False, command_line: str | None = None, design=None) -> None:
-        """Write the branch and its children to the HDF5 file `path` (kind `"branch"`;
-        an existing file only with `overwrite`); `design` (a [`GearDesign`][]) lets
-        `gearjax plot --rpm` draw it against speed."""
-        _results.save(self, path, overwrite=overwrite, command_line=command_line, design=design)
-
-    @classmethod
-    def load(cls, path) -> Branch:
-        """Read a branch file written by `save`."""
-        return _results.load("branch", path)

@@ -15,6 +15,7 @@ from .._compat import Into, renamed
 from .._integrate import SolverSettings, StaticMap
 from .._model import GearParams, _abs_e
 from .._orbits import Shooting, check_settings
+from .._results import Result
 from ._margin import margin, orbit_function
 
 OBJECTIVES: tuple[str, ...] = ("mesh_force_rms", "transmission_error_rms", "separation_fraction")
@@ -30,7 +31,7 @@ def _rms_dev(x):
     return jnp.sqrt(jnp.mean((x - jnp.mean(x)) ** 2))
 
 
-class OrbitMeasures(eqx.Module):
+class OrbitMeasures(Result):
     """Differentiable measures of a settled periodic orbit, from one Newton solve.
 
     **Fields** (shape: the batch shape; NaN where Newton did not converge):
@@ -55,11 +56,6 @@ class OrbitMeasures(eqx.Module):
     transmission_error_rms: Array
     separation_fraction: Array
     settings: SolverSettings | None = eqx.field(static=True, default=None)
-
-    @property
-    def model(self) -> str:
-        """The model that made it (`settings.model`)."""
-        return "full" if self.settings is None else self.settings.model
 
 
 class _Measures(eqx.Module):

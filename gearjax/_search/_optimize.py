@@ -13,11 +13,11 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import ArrayLike
 
-from .. import _results
 from .._compat import Into, renamed
 from .._integrate import SolverSettings, StaticMap
 from .._model import N_STATE, GearParams, _cast, _unchecked
 from .._orbits import Shooting, cacheable, check_count, check_period, check_settings, settle
+from .._results import Result, SavedByMethods
 from ._design_space import _Space
 from ._forward import jacobian_jvp
 from ._margin import DEFAULT_SHOOTING, settled
@@ -49,7 +49,7 @@ def _record(q, y0, settings, *, n_transient=300, n_record=100, shown=12, samples
             "X_range": float(np.ptp(ys[tail, 0]))}  # fmt: skip
 
 
-class OptimizeResult(eqx.Module):
+class OptimizeResult(SavedByMethods, Result):
     """Designs found by [`optimize`][], best first.
 
     **Fields** (one row per start, sorted: feasible designs by objective, then the
@@ -111,17 +111,6 @@ class OptimizeResult(eqx.Module):
         rows = [f"  {k} = {self.x[i, j]:.6g} {u}".rstrip() + f"  (start {self.x0[i, j]:.6g})"
                 for j, (k, u) in enumerate(zip(self.names, self.units or [""] * len(self.names)))]  # fmt: skip
         return "\n".join(rows)
-
-    def save(self, path, *, overwrite: bool = False, command_line: str | None = None) -> None:
-        """Write the result to the HDF5 file `path` (kind `"optimize"`, ``docs/hdf5.md``),
-        by the file layer's writer of that kind."""
-        _results.save(self, path, overwrite=overwrite, command_line=command_line)
-
-    @classmethod
-    def load(cls, path) -> OptimizeResult:
-        """Read a file written by `save`."""
-        return _results.load("optimize", path)
-
 
 class _Loss(eqx.Module):
     fields: tuple[str, ...] = eqx.field(static=True)

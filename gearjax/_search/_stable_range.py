@@ -26,13 +26,14 @@ from .._orbits import (
     settle,
 )
 from .._orbits._twoway import Counts, two_ways
+from .._results import Result
 from ._margin import DEFAULT_SHOOTING, settled
 from ._static import line_of, one_point
 
 _END_KINDS = BIFURCATION_NAMES + ("bound", "orbit lost")
 
 
-class StableInterval(eqx.Module):
+class StableInterval(Result):
     """The interval of one parameter on which a periodic orbit stays stable.
 
     **Fields:**
@@ -68,11 +69,6 @@ class StableInterval(eqx.Module):
     lo_state: np.ndarray | None = eqx.field(repr=False, default=None)
     hi_state: np.ndarray | None = eqx.field(repr=False, default=None)
     settings: SolverSettings | None = eqx.field(static=True, default=None)
-
-    @property
-    def model(self) -> str:
-        """The model that made it (`settings.model`)."""
-        return "full" if self.settings is None else self.settings.model
 
     def grid_integrations(self, n_transient: int = 300, n_record: int = 100) -> int:
         """Mesh periods a grid sweep at spacing `tol` over `(lo, hi)` would integrate

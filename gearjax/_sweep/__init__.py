@@ -9,6 +9,7 @@ from ._chunks import make_points as make_points
 from ._files import load as load
 from ._files import merge as merge
 from ._files import read_result as read_result
+from ._files import save as save
 from ._host import check_size as check_size
 from ._initial import initial_conditions as initial_conditions
 from ._result import AnalysisResult as AnalysisResult

@@ -1,13 +1,18 @@
-"""Sweep files back as results: [`load`][], and [`merge`][] of shard files."""
+"""Every result to a file and back: [`save`][] and [`load`][], which dispatch on the
+file layer's registry of kinds (`gearjax._registry`), and [`merge`][] of sweep shard
+files."""
 
 from __future__ import annotations
 
+import shutil
 from pathlib import Path
 
-from .. import _io
+from .. import _io, _registry
 from .._compat import renamed
 from ..errors import DamagedFile
-from ._result import SweepResult
+from ._result import AnalysisResult, SweepResult
+
+_registry.register("analysis", AnalysisResult, *_io.module_kind("analysis", AnalysisResult))
 
 
 def read_result(path, data=None) -> SweepResult:
@@ -22,21 +27,58 @@ def read_result(path, data=None) -> SweepResult:
         raise DamagedFile(f"{path} is damaged or incomplete: {text}") from None
 
 
-def load(path, *, components=None, states: bool = True) -> SweepResult:
-    """Read a sweep file back as a [`SweepResult`][] (its [`SweepSpec`][] as `.spec`):
-    its committed chunks (others read as not run), checked against their checksums
-    (a damaged file raises).
+def load(path, *, components=None, states: bool = True):
+    """Read any gearjax file back as the result it holds, by its kind (`gearjax info
+    FILE` says which): a sweep as a [`SweepResult`][] (its [`SweepSpec`][] as `.spec`),
+    an orbit as an [`Orbit`][], a periodic orbit as a [`PeriodicOrbit`][], and so on for
+    every kind [`save`][] writes.
+
+    A sweep file is read as far as its committed chunks (others read as not run),
+    checked against their checksums (a damaged file raises).
 
     **Arguments:**
 
-    - `path`: the sweep file.
-    - `components`: read only these recorded state indices of `poincare` (to keep
-      memory small; the checksums are then not checked).
-    - `states`: `False` skips `final_state` (None in the result).
+    - `path`: the file.
+    - `components` (sweeps): read only these recorded state indices of `poincare` (to
+      keep memory small; the checksums are then not checked).
+    - `states` (sweeps): `False` skips `final_state` (None in the result).
 
-    **Returns:** a [`SweepResult`][], which the figures of `gearjax.plot` take.
+    **Returns:** the result, equal to the one saved.
     """
-    return read_result(path, _io.read_sweep(path, components=components, states=states))
+    kind = _io.file_kind(path)
+    if kind == "sweep":
+        return read_result(path, _io.read_sweep(path, components=components, states=states))
+    if components is not None or not states:
+        raise ValueError(f"components and states are options of sweep files; {path} is a file of kind {kind!r}")
+    return _registry.load(kind, path)
+
+
+def save(result, path, *, overwrite: bool = False, command_line: str | None = None, **options) -> None:
+    """Write a result to the HDF5 file `path` (`.h5`/`.hdf5`), as its kind
+    (``docs/hdf5.md``); [`load`][] reads it back. Every result of gearjax can be saved:
+    an [`Orbit`][], a [`PeriodicOrbit`][], [`MeshMeasures`][], [`OrbitMeasures`][], a
+    [`StableInterval`][], a [`Boundary`][], a [`Branch`][], an [`OptimizeResult`][],
+    [`Attractors`][], [`Basins`][], an [`AnalysisResult`][] and a [`SweepResult`][]
+    (whose file is written as the sweep runs: saving copies it).
+
+    **Arguments:**
+
+    - `result`: the result.
+    - `path`: the file; an existing one is replaced only with `overwrite`.
+    - `command_line`: recorded in the header (default: this process's).
+    - `options`: of some kinds: `design` (a [`GearDesign`][]) for a [`Branch`][], so
+      that `gearjax plot --rpm` draws it against speed.
+    """
+    if isinstance(result, SweepResult):
+        if options:
+            raise TypeError(f"save() of a sweep takes no options, got {', '.join(options)}")
+        if result.path is None:
+            raise ValueError("this sweep ran in memory only: run it with path=... to have its file")
+        dest = _io.check_output_path(path)
+        _io.check_new_output(dest, overwrite=overwrite)
+        shutil.copyfile(result.path, dest)
+        return
+    _registry.save(result, path, overwrite=overwrite, command_line=command_line, **options)
 
 
 @renamed("merge", output="path")

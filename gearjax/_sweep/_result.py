@@ -13,10 +13,11 @@ import numpy as np
 from jaxtyping import Array, Float, Int
 
 from .._analysis import StableRange, Transition
+from .._results import Result
 from ._spec import SweepSpec
 
 
-class SweepResult(eqx.Module):
+class SweepResult(Result):
     """What a [`sweep`][] returns, and what [`load`][] reads back from a file.
 
     **Fields:**
@@ -89,7 +90,7 @@ class SweepResult(eqx.Module):
                                    mesh=mesh)  # fmt: skip
 
 
-class _Keyed(eqx.Module):
+class _Keyed(Result):
     """A read-only mapping with the keys of the dicts these results replaced
     (`result["motion"]`, `"motion" in result`, `result.get(...)`, `dict(result.items())`;
     not `.values()`, a field of [`RangesResult`][]); the fields are the typed way in."""

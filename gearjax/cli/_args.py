@@ -162,6 +162,13 @@ def add_renamed(p, new: str, old: str, *, action: str = "store", dest: str, **kw
                    default=argparse.SUPPRESS, **hidden)
 
 
+def save_result(result, path, **options) -> None:
+    """`gearjax.save` (the file layer loads here, not with the command line)."""
+    from .._sweep import save
+
+    save(result, path, **options)
+
+
 def add_model_arg(g) -> None:
     """`--model`, which every command that integrates takes (the model of every
     integration it makes)."""

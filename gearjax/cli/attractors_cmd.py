@@ -63,6 +63,7 @@ def _point(args):
     return params
 
 
+
 def execute_attractors(args) -> int:
     from .. import plot
     from .._analysis import attractors
@@ -78,7 +79,7 @@ def execute_attractors(args) -> int:
                        settings=settings, seed=args.seed, tol=args.tol)  # fmt: skip
     except ValueError as e:
         raise CLIError(str(e)) from None
-    a.save(out, overwrite=args.overwrite, command_line=args.command_line, settings=settings)
+    _args.save_result(a, out, overwrite=args.overwrite, command_line=args.command_line, settings=settings)
     print(a.describe())
     if png is not None:
         plot.save(plot.attractors_figure(a), png)
@@ -106,7 +107,7 @@ def execute_basins(args) -> int:
                    tol=args.tol)  # fmt: skip
     except ValueError as e:
         raise CLIError(str(e)) from None
-    b.save(out, overwrite=args.overwrite, command_line=args.command_line, settings=settings)
+    _args.save_result(b, out, overwrite=args.overwrite, command_line=args.command_line, settings=settings)
     print(b.attractors.describe())
     if png is not None:
         plot.save(plot.basin_figure(b), png)

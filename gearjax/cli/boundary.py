@@ -71,6 +71,7 @@ def wrote(out, png) -> str:
     return f"wrote {out} and {png}" if png is not None else f"wrote {out}"
 
 
+
 def execute(args) -> int:
     from .. import plot
     from .._search import boundary
@@ -91,7 +92,7 @@ def execute(args) -> int:
             raise CLIError(f"the start {name} = {v:g} is outside --bounds {name}={lo:g}:{hi:g} (set it with --set)")
     b = boundary(params, names, bounds=((box[0][1], box[0][2]), (box[1][1], box[1][2])), period=args.period,
                  max_points=args.max_points, step=args.step, settings=solver_settings(args))  # fmt: skip
-    b.save(out, overwrite=args.overwrite, command_line=args.command_line)
+    _args.save_result(b, out, overwrite=args.overwrite, command_line=args.command_line)
     kinds = ", ".join(f"{k} ({b.kinds.count(k)})" for k in dict.fromkeys(b.kinds))
     print(f"traced {len(b.points)} points of margin = 0 in ({names[0]}, {names[1]}): {kinds}; stopped: {b.stop}")
     print(f"  {b.evaluations} orbit solves, {b.integrations} period integrations, {b.seconds:.1f} s")

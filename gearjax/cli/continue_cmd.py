@@ -73,6 +73,7 @@ def branch_figure(branch, args, design=None):
         raise CLIError(str(e)) from None
 
 
+
 def execute(args) -> int:
     from .. import plot
     from .._search import continuation
@@ -106,7 +107,7 @@ def execute(args) -> int:
                          direction=args.direction, settings=solver_settings(args))  # fmt: skip
     except ValueError as e:
         raise CLIError(str(e)) from None
-    b.save(out, overwrite=args.overwrite, command_line=args.command_line, design=design)
+    _args.save_result(b, out, overwrite=args.overwrite, command_line=args.command_line, design=design)
     print(b.describe())
     if png is not None:
         plot.save(branch_figure(b, args, design), png)

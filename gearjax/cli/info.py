@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import json
 
-from .. import _results
+from .. import _registry
 from .._model import DESCRIPTIONS, REFERENCE
 from ._args import read_file
 from ._text import status_name
@@ -102,7 +102,7 @@ def _orbit(s: dict, attr) -> None:
 # `gearjax info` dispatches on the registry of file kinds: each kind's text is its "info" hook.
 for _kind, _text in {"sweep": _sweep, "boundary": _boundary, "optimize": _optimize, "orbit": _orbit,
                      "branch": _branch, "attractors": _attractors, "basins": _attractors}.items():
-    _results.add_hook(_kind, "info", _text)
+    _registry.add_hook(_kind, "info", _text)
 
 
 def execute(args) -> int:
@@ -114,5 +114,5 @@ def execute(args) -> int:
         return s["attrs"].get(key, default)
 
     _header(args.file, s, attr)
-    (_results.hook(s["kind"], "info") or _orbit)(s, attr)
+    (_registry.hook(s["kind"], "info") or _orbit)(s, attr)
     return 0

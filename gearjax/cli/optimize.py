@@ -23,6 +23,7 @@ from ._args import (
     nonnegative_int,
     positive_int,
     result_paths,
+    save_result,
     settings,
 )
 from ._config import optimize_config
@@ -58,6 +59,7 @@ def _report(r, objective: str, names) -> None:
         b, a = r.before, r.after
         print(f"before: {b['motion']} (lambda_1 {b['lyapunov']:.3g}), mesh-force RMS {b['mesh_force_rms']:.5g}; "
               f"after: {a['motion']} (lambda_1 {a['lyapunov']:.3g}), mesh-force RMS {a['mesh_force_rms']:.5g}")
+
 
 
 def execute(args) -> int:
@@ -107,7 +109,7 @@ def execute(args) -> int:
                      settings=settings(args, cfg.get("model") or (pr.model if pr else None)), **kw)  # fmt: skip
     except (TypeError, ValueError) as e:
         raise CLIError(one_line(e)) from None
-    r.save(out, overwrite=args.overwrite, command_line=args.command_line)
+    save_result(r, out, overwrite=args.overwrite, command_line=args.command_line)
     _report(r, objective, names)
     if png is not None:
         plot.save(plot.optimize_figure(r), png)

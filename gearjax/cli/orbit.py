@@ -116,7 +116,7 @@ def execute(args) -> int:
     orbit = simulate(params, n_periods=periods, y0=y0, samples_per_period=args.samples_per_period, settings=solver)
     orbit.ys.block_until_ready()
     elapsed = time.perf_counter() - t
-    _io.write_orbit(out, orbit, n_transient=transient, command_line=args.command_line)
+    _io.write_orbit(out, orbit, n_transient=transient, command_line=args.command_line, overwrite=True)  # checked above
     motion = motion_text(orbit.ys, orbit.poincare)
     if args.floquet and motion.startswith("period-"):
         motion += "; " + floquet_text(params, np.asarray(orbit.ys[-1]), int(motion.split("-")[1]), solver)

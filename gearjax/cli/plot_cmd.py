@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from .. import _results
+from .. import _registry
 from .._model import STATE_LABELS
 from ._args import png_path, positive_int, read_file
 from ._errors import CLIError
@@ -106,40 +106,40 @@ def _sweep(args, quantities):
 
 
 def _boundary(args, quantities):
-    from .._search import Boundary
+    from .._sweep import load
 
     over = read_analysed_map(args.over) if args.over else None
-    return boundary_figure(read_file(Boundary.load, args.file), over)
+    return boundary_figure(read_file(load, args.file), over)
 
 
 def _branch(args, quantities):
     from .. import _io
-    from .._search import Branch
+    from .._sweep import load
     from .continue_cmd import branch_figure
 
     args.quantity = quantities[0] if quantities else "X"
-    return branch_figure(read_file(Branch.load, args.file), args, read_file(_io.read_branch_design, args.file))
+    return branch_figure(read_file(load, args.file), args, read_file(_io.read_branch_design, args.file))
 
 
 def _attractors(args, quantities):
     from .. import plot
-    from .._analysis import Attractors
+    from .._sweep import load
 
-    return plot.attractors_figure(read_file(Attractors.load, args.file))
+    return plot.attractors_figure(read_file(load, args.file))
 
 
 def _basins(args, quantities):
     from .. import plot
-    from .._analysis import Basins
+    from .._sweep import load
 
-    return plot.basin_figure(read_file(Basins.load, args.file))
+    return plot.basin_figure(read_file(load, args.file))
 
 
 def _optimize(args, quantities):
     from .. import plot
-    from .._search import OptimizeResult
+    from .._sweep import load
 
-    return plot.optimize_figure(OptimizeResult.load(args.file))
+    return plot.optimize_figure(read_file(load, args.file))
 
 
 def _orbit(args, quantities):
@@ -156,7 +156,7 @@ def _orbit(args, quantities):
 # `gearjax plot` dispatches on the registry of file kinds: each kind's figure is its "plot" hook.
 for _kind, _figure in {"sweep": _sweep, "boundary": _boundary, "optimize": _optimize, "orbit": _orbit,
                        "branch": _branch, "attractors": _attractors, "basins": _basins}.items():
-    _results.add_hook(_kind, "plot", _figure)
+    _registry.add_hook(_kind, "plot", _figure)
 
 
 def execute(args) -> int:
@@ -173,7 +173,7 @@ def execute(args) -> int:
     if (args.rpm and kind not in ("sweep", "branch")) or ((args.regimes or args.orders or args.attractors)
                                                           and kind != "sweep"):
         raise CLIError("--rpm, --regimes and --orders draw a sweep's mesh measures; this is a " + kind + " file")
-    fig = (_results.hook(kind, "plot") or _orbit)(args, quantities)
+    fig = (_registry.hook(kind, "plot") or _orbit)(args, quantities)
     plot.save(fig, out)
     print(f"wrote {out}")
     return 0

@@ -1,0 +1,111 @@
+"""Result files written field by field: the kinds whose result class is a plain
+`eqx.Module` of arrays and scalars ([`gearjax.PeriodicOrbit`][],
+[`gearjax.MeshMeasures`][], [`gearjax.OrbitMeasures`][], [`gearjax.StableInterval`][],
+[`gearjax.AnalysisResult`][]), in the generic result layout ([`write_result`][]).
+
+Each field is stored by what it holds: `params` and `settings` in the header (as every
+gearjax file), arrays as datasets of their name, `None` in the list attribute
+`none_fields`, and everything else (numbers, strings, complex numbers, tuples, dicts)
+as a JSON attribute `field_<name>`, tagged where JSON would lose its type. Reading
+builds the class from the same fields, so a round trip returns an equal result.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+
+import numpy as np
+
+from .._model import GearParams
+from ._result_file import _missing, read_result, write_result
+
+
+def _encode(v):
+    if isinstance(v, complex | np.complexfloating):
+        return {"__complex__": [float(v.real), float(v.imag)]}
+    if isinstance(v, tuple):
+        return {"__tuple__": [_encode(x) for x in v]}
+    if isinstance(v, list):
+        return [_encode(x) for x in v]
+    if isinstance(v, dict):
+        return {str(k): _encode(x) for k, x in v.items()}
+    if isinstance(v, np.generic):
+        return v.item()
+    return v
+
+
+def _decode(v):
+    if isinstance(v, dict):
+        if set(v) == {"__complex__"}:
+            return complex(*v["__complex__"])
+        if set(v) == {"__tuple__"}:
+            return tuple(_decode(x) for x in v["__tuple__"])
+        return {k: _decode(x) for k, x in v.items()}
+    if isinstance(v, list):
+        return [_decode(x) for x in v]
+    return v
+
+
+def _is_array(v) -> bool:
+    return hasattr(v, "shape") and hasattr(v, "dtype") and not isinstance(v, np.generic)
+
+
+def write_module(result, path, kind: str, *, overwrite: bool = False, command_line: str | None = None) -> None:
+    """Write the `eqx.Module` `result` to `path` as file kind `kind`, field by field."""
+    from .._integrate import SolverSettings
+
+    arrays, attrs, none = {}, {}, []
+    params, settings = GearParams(), SolverSettings()
+    for f in dataclasses.fields(result):
+        v = getattr(result, f.name)
+        if f.name == "params" and isinstance(v, GearParams):
+            params = v
+        elif f.name == "settings" and isinstance(v, SolverSettings):
+            settings = v
+        elif v is None:
+            none.append(f.name)
+        elif _is_array(v):
+            arrays[f.name] = np.asarray(v)
+        else:
+            attrs[f"field_{f.name}"] = json.dumps(_encode(v))
+    attrs["none_fields"] = json.dumps(none)
+    attrs["result_class"] = type(result).__name__
+    write_result(path, kind, params, settings, arrays, attrs, overwrite=overwrite, command_line=command_line)
+
+
+def read_module(path, kind: str, cls):
+    """Read a file written by [`write_module`][] as an instance of `cls`."""
+    r = read_result(path, kind)
+    a, at = r["arrays"], r["attrs"]
+    try:
+        none = set(json.loads(at["none_fields"]))
+        kw = {}
+        for f in dataclasses.fields(cls):
+            if f.name in none:
+                kw[f.name] = None
+            elif f.name == "params":
+                kw[f.name] = r["params"]
+            elif f.name == "settings":
+                kw[f.name] = r["settings"]
+            elif f.name in a:
+                kw[f.name] = a[f.name]
+            elif f"field_{f.name}" in at:
+                kw[f.name] = _decode(json.loads(at[f"field_{f.name}"]))
+            elif f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING:
+                raise KeyError(f.name)
+        return cls(**kw)
+    except KeyError as e:
+        raise _missing(path, e) from None
+
+
+def module_kind(kind: str, cls):
+    """The writer and reader of a field-by-field kind, for [`register`][]."""
+
+    def write(result, path, *, overwrite: bool = False, command_line: str | None = None):
+        write_module(result, path, kind, overwrite=overwrite, command_line=command_line)
+
+    def read(path):
+        return read_module(path, kind, cls)
+
+    return write, read
