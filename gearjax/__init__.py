@@ -96,6 +96,7 @@ _EXPORTS: dict[str, str] = {
     "CONTACT_REGIMES": "._integrate",
     "MESH_ORDERS": "._integrate",
     "MeshMeasures": "._integrate",
+    "Section": "._integrate",
     "SolverSettings": "._integrate",
     "poincare_batch": "._integrate",
     "poincare_point": "._integrate",
@@ -144,7 +145,6 @@ _EXPORTS: dict[str, str] = {
     "OptimizeOptions": "._search",
     "OptimizeResult": "._search",
     "OrbitMeasures": "._search",
-    "StableInterval": "._search",
     "boundary": "._search",
     "mesh_force_rms": "._search",
     "optimize": "._search",
@@ -156,6 +156,7 @@ _EXPORTS: dict[str, str] = {
     "steps_per_period": "._search",
     "transmission_error_rms": "._search",
     "AnalysisResult": "._sweep",
+    "AttractorFractions": "._sweep",
     "RangesResult": "._sweep",
     "SweepResult": "._sweep",
     "SweepSpec": "._sweep",
@@ -170,11 +171,15 @@ _EXPORTS: dict[str, str] = {
     "resume": "._sweep",
     "sweep": "._sweep",
     "DamagedFile": ".errors",
+    "NotAnalysed": ".errors",
     "NotAGearjaxFile": ".errors",
     "WriteFailed": ".errors",
     "WriterRunning": ".errors",
 }
 _SUBMODULES = ("cli", "errors", "plot")
+
+# Old names of public classes, kept for one release (docs/vocabulary.md): old -> new.
+_RENAMED: dict[str, str] = {"StableInterval": "StableRange"}
 
 __all__ = sorted(_EXPORTS)
 
@@ -192,6 +197,13 @@ def __getattr__(name: str):
         import importlib
 
         return importlib.import_module(f".{name}", __name__)
+    if name in _RENAMED:
+        import warnings
+
+        new = _RENAMED[name]
+        warnings.warn(f"gearjax.{name} is now gearjax.{new}; the old name will be removed in the next release "
+                      "(docs/vocabulary.md)", DeprecationWarning, stacklevel=2)  # fmt: skip
+        return __getattr__(new)
     raise AttributeError(f"module 'gearjax' has no attribute {name!r}")
 
 
@@ -227,6 +239,7 @@ if TYPE_CHECKING:  # what static tools (type checkers, IDEs) see
     from ._integrate import STATUS_NOT_RUN as STATUS_NOT_RUN
     from ._integrate import MeshMeasures as MeshMeasures
     from ._integrate import Orbit as Orbit
+    from ._integrate import Section as Section
     from ._integrate import SolverSettings as SolverSettings
     from ._integrate import poincare_batch as poincare_batch
     from ._integrate import poincare_point as poincare_point
@@ -279,7 +292,6 @@ if TYPE_CHECKING:  # what static tools (type checkers, IDEs) see
     from ._search import OptimizeResult as OptimizeResult
     from ._search import OrbitMeasures as OrbitMeasures
     from ._search import SpecialPoint as SpecialPoint
-    from ._search import StableInterval as StableInterval
     from ._search import boundary as boundary
     from ._search import continuation as continuation
     from ._search import mesh_force_rms as mesh_force_rms
@@ -292,6 +304,7 @@ if TYPE_CHECKING:  # what static tools (type checkers, IDEs) see
     from ._search import steps_per_period as steps_per_period
     from ._search import transmission_error_rms as transmission_error_rms
     from ._sweep import AnalysisResult as AnalysisResult
+    from ._sweep import AttractorFractions as AttractorFractions
     from ._sweep import RangesResult as RangesResult
     from ._sweep import SweepResult as SweepResult
     from ._sweep import SweepSpec as SweepSpec
@@ -307,5 +320,6 @@ if TYPE_CHECKING:  # what static tools (type checkers, IDEs) see
     from ._sweep import sweep as sweep
     from .errors import DamagedFile as DamagedFile
     from .errors import NotAGearjaxFile as NotAGearjaxFile
+    from .errors import NotAnalysed as NotAnalysed
     from .errors import WriteFailed as WriteFailed
     from .errors import WriterRunning as WriterRunning

@@ -13,6 +13,7 @@ release ([`SavedByMethods`][]) and warn.
 
 from __future__ import annotations
 
+import collections.abc
 import importlib
 import warnings
 
@@ -47,6 +48,42 @@ class Result(eqx.Module):
             if hasattr(v, "shape") and hasattr(v, "dtype"):
                 parts.append(f"{f.name} {tuple(np.shape(v))}")
         return f"{type(self).__name__} (model {self.model}): " + (", ".join(parts) or "no arrays")
+
+
+class Keyed(Result):
+    """A read-only mapping with the keys of the dicts these results replaced
+    (`result["motion"]`, `"motion" in result`, `result.get(...)`, `dict(result.items())`;
+    not `.values()`, a field of [`RangesResult`][]); the fields are the typed way in."""
+
+    def __getitem__(self, key: str):
+        items = self._items()
+        if key not in items:
+            raise KeyError(key)
+        return items[key]
+
+    def __iter__(self):
+        return iter(self._items())
+
+    def __len__(self) -> int:
+        return len(self._items())
+
+    def __contains__(self, key) -> bool:
+        return key in self._items()
+
+    def get(self, key, default=None):
+        return self._items().get(key, default)
+
+    def keys(self):
+        return self._items().keys()
+
+    def items(self):
+        return self._items().items()
+
+    def _items(self) -> dict:
+        raise NotImplementedError
+
+
+collections.abc.Mapping.register(Keyed)  # read-only mappings, like the dicts they replaced
 
 
 def _package():

@@ -28,6 +28,12 @@ class DamagedFile(NotAGearjaxFile):
     """
 
 
+class NotAnalysed(LookupError):
+    """A sweep file holds no analysis (or no attractors) yet: `gearjax analyse FILE`
+    ([`gearjax.analyse`][]) adds it; the attractors need a sweep with several initial
+    conditions per point (`gearjax sweep --ics N`)."""
+
+
 class WriterRunning(RuntimeError):
     """Another live process holds the file's writer lock (`<path>.lock`): the message
     names its pid, host, start time and command. Raised before the file is touched;

@@ -173,7 +173,8 @@ def test_a_sweep_with_initial_conditions_gets_its_attractors_per_point(tmp_path)
     assert r.returncode == 0, r.stderr
     plain = tmp_path / "plain.h5"
     gearjax.sweep(p, {"omega": omegas}, n_transient=10, n_record=4, path=plain, progress=False)
-    assert gearjax.attractor_fractions(plain) is None
+    with pytest.raises(gearjax.NotAnalysed, match="no attractors"):
+        gearjax.attractor_fractions(plain)
 
 
 def test_the_initial_conditions_are_scipys_sobol_points_and_kept(tmp_path, monkeypatch):

@@ -45,7 +45,7 @@ def _made_by_hand(rng):
         gearjax.OrbitMeasures(margin=np.asarray(0.1), mesh_force_rms=np.asarray(0.2),
                               transmission_error_rms=np.asarray(0.3), separation_fraction=np.asarray(0.0),
                               settings=TORSIONAL),  # fmt: skip
-        gearjax.StableInterval(name="omega", value=2.0, period=1, lo=1.7, hi=2.3, lo_kind="period-doubling",
+        gearjax.StableRange(name="omega", value=2.0, period=1, lo=1.7, hi=2.3, lo_kind="period-doubling",
                                hi_kind="bound", lo_multiplier=complex(-1.0, 1e-9), hi_multiplier=complex(0.3, 0.9),
                                tol=1e-6, evaluations=12, integrations=80, lo_state=rng.normal(size=34),
                                hi_state=None, settings=TORSIONAL),  # fmt: skip
@@ -116,7 +116,7 @@ def test_the_old_methods_still_work_and_warn(tmp_path, rng):
 def test_every_result_class_is_in_the_one_family():
     from gearjax._results import Result
 
-    for name in ("PeriodicOrbit", "Orbit", "MeshMeasures", "OrbitMeasures", "StableInterval", "Boundary", "Branch",
+    for name in ("PeriodicOrbit", "Orbit", "MeshMeasures", "OrbitMeasures", "StableRange", "Boundary", "Branch",
                  "OptimizeResult", "Attractors", "Basins", "SweepResult", "AnalysisResult",
                  "RangesResult"):  # fmt: skip
         cls = getattr(gearjax, name)

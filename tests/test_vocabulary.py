@@ -62,7 +62,7 @@ RESTRICTED = {"n_periods": {"simulate", "settle"}}
 SKIP_METHODS = ("save", "load", "to_si", "from_accumulators", "of_run", "from_data", "with_second_axis", "to_json",
                 "replace", "broadcast", "params", "describe", "first", "quantity", "walk", "of", "steps",
                 "to_dict", "special_points", "grid_integrations", "solve", "pad", "merge", "names",
-                "from_attrs")  # fmt: skip
+                "from_attrs", "of_sweep")  # fmt: skip
 
 
 def test_every_public_parameter_is_a_word_of_the_vocabulary():
@@ -171,6 +171,14 @@ def test_renames_table_lists_every_rename():
             assert row is not None and f"`{old}`" in text, (function, old)
     for old, new in RENAMED_FLAGS.items():
         assert f"`{old}`" in text and f"`{new}`" in text, old
+    for old, new in gearjax._RENAMED.items():
+        assert f"`{old}`" in text and f"`{new}`" in text, old
+
+
+def test_old_class_names_still_work_and_warn():
+    for old, new in gearjax._RENAMED.items():
+        with pytest.warns(DeprecationWarning, match=f"gearjax.{old} is now gearjax.{new}"):
+            assert getattr(gearjax, old) is getattr(gearjax, new)
 
 
 @pytest.mark.parametrize("command,old,new,extra", [

@@ -27,11 +27,13 @@ from ._classify import motion_label as motion_label
 from ._classify import period as period
 from ._classify import sample_period as sample_period
 from ._points import AnalysisOptions as AnalysisOptions
+from ._points import AnalysisResult as AnalysisResult
 from ._points import analyse_points as analyse_points
 from ._points import analysis_plan as analysis_plan
 from ._points import analysis_tasks as analysis_tasks
 from ._points import fallback_points as fallback_points
 from ._points import finish_classes as finish_classes
+from ._points import options_dict as options_dict
 from ._points import run_task as run_task
 from ._ranges import StableRange as StableRange
 from ._ranges import Transition as Transition

@@ -4,13 +4,16 @@ integration, and the motion class from both ([`analyse_points`][])."""
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from typing import NamedTuple
 
+import equinox as eqx
 import numpy as np
 
 from .._compat import renamed
 from .._orbits import Shooting
-from ._classify import NOT_SETTLED, ClassifyOptions, classify, sample_period
+from .._results import Keyed
+from ._classify import MOTION_NAMES, NOT_SETTLED, ClassifyOptions, classify, sample_period
 
 
 class AnalysisOptions(NamedTuple):
@@ -34,6 +37,64 @@ class AnalysisOptions(NamedTuple):
     newton_steps: int = Shooting().max_steps
     max_newton_period: int = 8
     solver: str = "chord"
+
+
+class AnalysisResult(Keyed):
+    """The analysis of a sweep file's points ([`analyse`][], [`read_analysis`][]).
+
+    Per point (and initial condition or direction, as the sweep's `status`):
+
+    - `motion`: the motion class, an index into `names` (-1 not analysed);
+      `motion_period`: its period in mesh periods.
+    - `max_multiplier`: the largest Floquet multiplier modulus (NaN: no orbit);
+      `bifurcation`: the type of the critical multiplier (0 fold, 1 period-doubling,
+      2 Neimark-Sacker; -1 none); `lyapunov`: the largest Lyapunov exponent per unit
+      of $\\tau$.
+    - `done`: whether the point's class is written (the analysis's last step).
+    - `names`: the motion classes; `options`: the analysis options, as stored.
+    - `status`: the sweep's per-point status (`gearjax.STATUS_CODES`), or None when
+      not read; `settings`: the integration (and its model) of [`analyse_points`][]
+      (of a sweep file's analysis: its sweep's, `SweepResult.spec.settings`).
+
+    The result indexes like the dict it replaced: `result["motion"]`, `result["done"]`.
+    """
+
+    motion: np.ndarray
+    motion_period: np.ndarray
+    max_multiplier: np.ndarray
+    bifurcation: np.ndarray
+    lyapunov: np.ndarray
+    done: np.ndarray
+    names: tuple = eqx.field(static=True)
+    options: dict = eqx.field(static=True)
+    status: np.ndarray | None = None
+    settings: object = eqx.field(static=True, default=None)
+
+    @classmethod
+    def from_data(cls, data: Mapping | None, status=None) -> AnalysisResult | None:
+        """From [`gearjax._io.read_analysis`][]'s dict (None stays None)."""
+        if data is None:
+            return None
+        return cls(motion=data["motion"], motion_period=data["motion_period"], max_multiplier=data["max_multiplier"],
+                   bifurcation=data["bifurcation"], lyapunov=data["lyapunov"], done=data["done"],
+                   names=tuple(data["names"]), options=dict(data["options"]), status=status)  # fmt: skip
+
+    def _items(self) -> dict:
+        return {"motion": self.motion, "motion_period": self.motion_period, "max_multiplier": self.max_multiplier,
+                "bifurcation": self.bifurcation, "lyapunov": self.lyapunov, "names": list(self.names),
+                "options": self.options, "done": self.done}  # fmt: skip
+
+    def first(self, key: str) -> np.ndarray:
+        """Dataset `key` of the first initial condition (or the upward direction)."""
+        a = np.asarray(getattr(self, key))
+        return a[:, 0] if a.ndim == 2 else a
+
+
+def options_dict(options: AnalysisOptions, batch_size: int) -> dict:
+    """The analysis options as stored (in a sweep file and in an [`AnalysisResult`][])."""
+    return {"classify": options.classify._asdict(), "n_lyapunov": options.n_lyapunov,
+            "newton_steps": options.newton_steps, "max_newton_period": options.max_newton_period,
+            "solver": options.solver, "batch_size": int(batch_size)}  # fmt: skip
 
 
 def analysis_plan(samples, status, options: AnalysisOptions = AnalysisOptions()):
@@ -132,7 +193,7 @@ def finish_classes(samples, status, plan, lyapunov, options: AnalysisOptions):
 
 @renamed("analyse_points", batch_size="chunk_size", n_devices="devices")
 def analyse_points(params, samples, final_state, status, *, settings, options: AnalysisOptions = AnalysisOptions(),
-                   chunk_size: int = 256, devices: int = 1) -> dict[str, np.ndarray]:
+                   chunk_size: int = 256, devices: int = 1) -> AnalysisResult:
     """Motion class, period, largest Lyapunov exponent and largest Floquet multiplier of
     a batch of sweep points.
 
@@ -148,9 +209,10 @@ def analyse_points(params, samples, final_state, status, *, settings, options: A
     [`SolverSettings`][]; `chunk_size` lanes per compiled batch; `devices` the CPU
     devices to split each batch over.
 
-    **Returns:** a dict of `(B,)` arrays: `motion`, `motion_period`, `lyapunov`,
-    `max_multiplier` (NaN where no orbit was found) and `bifurcation` (the critical
-    multiplier's type, -1 where none).
+    **Returns:** an [`AnalysisResult`][] of `(B,)` arrays: `motion`, `motion_period`,
+    `lyapunov`, `max_multiplier` (NaN where no orbit was found) and `bifurcation` (the
+    critical multiplier's type, -1 where none); it indexes like the dict earlier
+    versions returned (`result["motion"]`).
     """
     samples = np.asarray(samples, dtype=float)
     final_state = np.asarray(final_state, dtype=float)
@@ -169,4 +231,5 @@ def analyse_points(params, samples, final_state, status, *, settings, options: A
         pts = rest[i : i + batch_size]
         out["lyapunov"][pts] = run_task("lyapunov", pts, params, final_state, plan, **kw)["lyapunov"]
     out["motion"], out["motion_period"] = finish_classes(samples, status, plan, out["lyapunov"], options)
-    return out
+    return AnalysisResult(**out, done=np.ones(B, bool), names=tuple(MOTION_NAMES),
+                          options=options_dict(options, batch_size), status=status, settings=settings)

@@ -3,15 +3,17 @@
 
 from __future__ import annotations
 
-from typing import NamedTuple
+import math
 
+import equinox as eqx
 import numpy as np
 
 from .._compat import renamed
+from .._results import Result
 from ._classify import MOTION_NAMES, NOT_SETTLED, PERIODIC, motion_label
 
 
-class Transition(NamedTuple):
+class Transition(eqx.Module):
     """A change of motion between two neighbouring points of a 1-D sweep.
 
     - `value`: where it happens, refined to `resolution` when a periodic orbit loses
@@ -35,17 +37,90 @@ class Transition(NamedTuple):
     multiplier: complex
 
 
-class StableRange(NamedTuple):
-    """An interval `(lo, hi)` of a 1-D sweep where the motion is of the chosen class
-    (and, for periodic classes, its orbit stable); each end is a [`Transition`][] or
-    `None` at the ends of the sweep."""
+_NAN = complex("nan")
+
+
+class StableRange(Result):
+    """An interval `(lo, hi)` of one parameter on which the motion is of one class (for
+    a periodic class, with its orbit stable), and what happens at each end.
+
+    Made two ways, one result: from an analysed 1-D sweep ([`stable_ranges`][],
+    [`gearjax.ranges`][]), each end located between two grid points; and by gradient from
+    one stable point ([`gearjax.stable_range`][]), each end to `tol`.
+
+    **Fields:**
+
+    - `lo`, `hi`: the ends (the last stable point found, within `tol` of the boundary,
+      or the bound / the sweep's end); `name`: the parameter.
+    - `label`: the motion class on the interval (`"period-1"`, ...); `period`: the
+      orbit's period (searches).
+    - `lo_kind`, `hi_kind`: what happens at each end: `"fold"`, `"period-doubling"`,
+      `"Neimark-Sacker"` (the critical multiplier's type, `gearjax.BIFURCATION_NAMES`),
+      `"bound"` (stable up to the bound, or the sweep's end), `"orbit lost"` (Newton
+      lost the orbit with no multiplier near the unit circle), or for sweeps the
+      [`Transition`][] kinds (`"attractor change"`, `"class change"`).
+    - `lo_multiplier`, `hi_multiplier`: the critical multiplier at each end (NaN where
+      none was located).
+    - Sweeps: `n_points`, the grid points inside; `lo_end`, `hi_end`, the located
+      [`Transition`][]s (None at the sweep's ends).
+    - Searches: `value`, the given point; `tol`, the resolution; `evaluations`, orbit
+      solves (each with the margin's derivative); `integrations`, mesh periods
+      integrated (one integration of the map with its tangents counting one, the
+      starting transient included); `lo_state`, `hi_state`, the orbit's state at
+      $\\tau = 0$ at each end; `settings`, the integration (and its model).
+    """
 
     lo: float
     hi: float
-    label: str
-    n_points: int
-    lo_end: Transition | None
-    hi_end: Transition | None
+    label: str = "period-1"
+    n_points: int | None = None
+    lo_end: Transition | None = None
+    hi_end: Transition | None = None
+    name: str | None = None
+    lo_kind: str = "bound"
+    hi_kind: str = "bound"
+    lo_multiplier: complex = _NAN
+    hi_multiplier: complex = _NAN
+    value: float | None = None
+    period: int | None = None
+    tol: float | None = None
+    evaluations: int = 0
+    integrations: int = 0
+    lo_state: np.ndarray | None = eqx.field(repr=False, default=None)
+    hi_state: np.ndarray | None = eqx.field(repr=False, default=None)
+    settings: object = eqx.field(static=True, default=None)
+
+    @classmethod
+    def of_sweep(cls, lo: float, hi: float, label: str, n_points: int, lo_end, hi_end, name=None, settings=None):
+        """The range of a sweep between the located transitions `lo_end`, `hi_end`."""
+
+        def kind(t):
+            return ("bound", _NAN) if t is None else (t.kind, t.multiplier)
+
+        (lk, lm), (hk, hm) = kind(lo_end), kind(hi_end)
+        return cls(lo=float(lo), hi=float(hi), label=label, n_points=int(n_points), lo_end=lo_end, hi_end=hi_end,
+                   name=name, lo_kind=lk, hi_kind=hk, lo_multiplier=lm, hi_multiplier=hm,
+                   settings=settings)  # fmt: skip
+
+    def grid_integrations(self, n_transient: int = 300, n_record: int = 100) -> int:
+        """Mesh periods a grid sweep at spacing `tol` over `(lo, hi)` would integrate
+        (`n_transient + n_record` per point), for comparison with a search's."""
+        return int(math.ceil((self.hi - self.lo) / self.tol) + 1) * (n_transient + n_record)
+
+    def describe(self) -> str:
+        def end(x, kind, mu):
+            if kind in ("bound", "orbit lost") or mu != mu:
+                return f"{x:.7f} ({kind})"
+            return f"{x:.7f} ({kind}, critical multiplier {mu:.4f}, |mu| {abs(mu):.6f})"
+
+        lo = end(self.lo, self.lo_kind, self.lo_multiplier)
+        hi = end(self.hi, self.hi_kind, self.hi_multiplier)
+        name = self.name or "the parameter"
+        if self.value is None:  # a sweep's range
+            return f"{self.label} for {name} in [{lo}, {hi}] ({self.n_points} points of the sweep)"
+        return (f"period-{self.period} orbit stable for {name} in [{lo}, {hi}] around {name} = "
+                f"{self.value:g}, to {self.tol:g}; {self.evaluations} orbit solves, {self.integrations} period "
+                f"integrations (a grid at that spacing: {self.grid_integrations():.2e})")  # fmt: skip
 
 
 def point_labels(motion, period, max_multiplier=None) -> list[str]:
@@ -152,6 +227,6 @@ def stable_ranges(params, name: str, values, motion, period, max_multiplier, fin
             if j + 1 < len(values) else None  # fmt: skip
         lo = values[i] if lo_end is None else lo_end.value
         hi = values[j] if hi_end is None else hi_end.value
-        ranges.append(StableRange(float(lo), float(hi), motion_class, j - i + 1, lo_end, hi_end))
+        ranges.append(StableRange.of_sweep(lo, hi, motion_class, j - i + 1, lo_end, hi_end, name, settings))
         i = j + 1
     return ranges

@@ -46,6 +46,7 @@ from ._period_map import period_map as period_map
 from ._period_map import period_steps as period_steps
 from ._period_map import step_size as step_size
 from ._period_map import tangent_period as tangent_period
+from ._section import Section as Section
 from ._section import poincare_batch as poincare_batch
 from ._section import poincare_point as poincare_point
 from ._settings import TANGENT_GROUP as TANGENT_GROUP

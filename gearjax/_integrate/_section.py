@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import functools
 
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -12,11 +13,64 @@ from jaxtyping import Array, Float
 
 from .. import _kernel, _model, _observe
 from .._model import N_STATE, GearParams, _cast, hold_state, waveform_coefficients
+from .._results import Result
 from ._lanes import fused_batch
 from ._period_map import period_steps
 from ._settings import SolverSettings, resolve_kernel, step_plan
 from ._status import STATUS_OK, update_status
 from ._step import gear_rk4_step, phase_state
+
+
+class Section(Result):
+    """The stroboscopic section of a batch of points ([`poincare_batch`][],
+    [`poincare_point`][]).
+
+    - `samples`: `(batch, n_record, n_comp)`, the recorded components at the end of
+      each recorded mesh period (NaN from where a point failed).
+    - `final_state`: `(batch, 34)`, the state at the end.
+    - `status`: `(batch,)`, the status codes (`gearjax.STATUS_CODES`; `result` gives
+      them as a [`RESULTS`][] item).
+    - `accumulators`: `(batch, gearjax._observe.N_ROWS)`, the mesh measures'
+      accumulators of the recorded periods (with `observe`; else None).
+    - `settings`: the integration (and its model).
+
+    It unpacks like the tuple earlier versions returned:
+    `samples, final_state, status = poincare_batch(...)` (and `accumulators` fourth
+    with `observe`).
+    """
+
+    samples: Array
+    final_state: Array
+    status: Array
+    accumulators: Array | None = None
+    settings: SolverSettings | None = eqx.field(static=True, default=None)
+
+    def _parts(self) -> tuple:
+        return (self.samples, self.final_state, self.status) + (() if self.accumulators is None else
+                                                                (self.accumulators,))  # fmt: skip
+
+    def __iter__(self):
+        return iter(self._parts())
+
+    def __len__(self) -> int:
+        return len(self._parts())
+
+    def __getitem__(self, i):
+        return self._parts()[i]
+
+    @property
+    def result(self):
+        """The outcome of each point as a [`RESULTS`][] item."""
+        from ._outcomes import status_result
+
+        return status_result(self.status)
+
+    def describe(self) -> str:
+        import numpy as np
+
+        st = np.asarray(self.status)
+        return (f"section of {st.size} point(s), {np.shape(self.samples)[-2]} recorded periods (model {self.model}): "
+                f"{int(np.sum(st == 0))} ok")  # fmt: skip
 
 
 def poincare_batch(
@@ -33,7 +87,7 @@ def poincare_batch(
 
     Integrates `n_transient + n_record` periods from `y0` (at time `tau0`) and returns
     `(samples, final_state, status)`: shapes `(batch, n_record, n_comp)`, `(batch, 34)`
-    and `(batch,)`. Each point takes its own steps (`settings.steps(omega)`); the batch is
+    and `(batch,)`, as a [`Section`][]. Each point takes its own steps (`settings.steps(omega)`); the batch is
     laid out as `(34, batch)` inside, so that every state entry is a contiguous vector.
     A point that goes non-finite or diverges gets NaN samples from then on. With
     the fused kernel (see [`resolve_kernel`][]; the default on a CPU) the steps run in
@@ -49,9 +103,10 @@ def poincare_batch(
     # A Python count is a static argument (one program per count); a traced one (under a
     # caller's jit) stays traced.
     static = isinstance(n_transient, int | np.integer)
-    return _poincare_batch(fused, _model.phase_vector_field, int(n_transient) if static else None, params, y0,
-                           None if static else n_transient, n_record, settings, components, tau0,
-                           bool(observe))  # fmt: skip
+    out = _poincare_batch(fused, _model.phase_vector_field, int(n_transient) if static else None, params, y0,
+                          None if static else n_transient, n_record, settings, components, tau0,
+                          bool(observe))  # fmt: skip
+    return Section(*out, settings=settings)
 
 
 @functools.partial(jax.jit, static_argnums=(0, 1, 2, 6, 7, 8, 10))
@@ -183,8 +238,8 @@ def _poincare_batch_fused(params, y0, n_transient, n_record, settings, component
 
 
 def poincare_point(params, y0, n_transient, n_record, settings, components=None, tau0=0.0, observe=False):
-    """[`poincare_batch`][] for one point: `(samples, final_state, status)` (and the
-    accumulators of the mesh measures, with `observe`)."""
+    """[`poincare_batch`][] for one point: a [`Section`][] of one point's `samples`,
+    `final_state`, `status` (and the accumulators of the mesh measures, with `observe`)."""
     p = jax.tree.map(lambda a: jnp.asarray(a)[None], params)
     out = poincare_batch(p, y0[None], n_transient, n_record, settings, components, tau0, observe=observe)
-    return tuple(a[0] for a in out)
+    return Section(*(a[0] for a in out), settings=settings)

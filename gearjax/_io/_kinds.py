@@ -13,7 +13,7 @@ description: what `gearjax.save`/`gearjax.load`, `gearjax info` and `gearjax plo
 | `periodic_orbit` | [`gearjax.PeriodicOrbit`][] | [`write_module`][]          | [`read_module`][]  |
 | `mesh_measures` | [`gearjax.MeshMeasures`][] | [`write_module`][]           | [`read_module`][]  |
 | `orbit_measures` | [`gearjax.OrbitMeasures`][] | [`write_module`][]         | [`read_module`][]  |
-| `stable_interval` | [`gearjax.StableInterval`][] | [`write_module`][]       | [`read_module`][]  |
+| `stable_range` | [`gearjax.StableRange`][]  | [`write_module`][]           | [`read_module`][]  |
 | `analysis` | [`gearjax.AnalysisResult`][] | [`write_module`][]             | [`read_module`][]  |
 
 The analysis of a sweep (`gearjax analyse`) is stored in the sweep file
@@ -30,10 +30,10 @@ import h5py
 import numpy as np
 
 from .. import _registry
-from .._analysis import Attractors, Basins
+from .._analysis import AnalysisResult, Attractors, Basins, StableRange
 from .._integrate import MeshMeasures, Orbit
 from .._orbits import PeriodicOrbit
-from .._search import Boundary, Branch, OptimizeResult, OrbitMeasures, StableInterval
+from .._search import Boundary, Branch, OptimizeResult, OrbitMeasures
 from ._attractor_file import read_attractors, read_basins, write_attractors, write_basins
 from ._branch_file import read_branch, write_branch
 from ._header import damaged_error, open_gearjax, settings_from_attrs
@@ -110,7 +110,8 @@ _registry.register("branch", Branch, write_branch, read_branch, describe=_descri
 _registry.register("attractors", Attractors, write_attractors, read_attractors, describe=_describe_datasets)
 _registry.register("basins", Basins, write_basins, read_basins, describe=_describe_datasets)
 for _kind, _cls in (("periodic_orbit", PeriodicOrbit), ("mesh_measures", MeshMeasures),
-                    ("orbit_measures", OrbitMeasures), ("stable_interval", StableInterval)):
+                    ("orbit_measures", OrbitMeasures), ("stable_range", StableRange),
+                    ("analysis", AnalysisResult)):
     _registry.register(_kind, _cls, *module_kind(_kind, _cls), describe=_describe_datasets)
 
 

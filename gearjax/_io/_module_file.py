@@ -1,6 +1,6 @@
 """Result files written field by field: the kinds whose result class is a plain
 `eqx.Module` of arrays and scalars ([`gearjax.PeriodicOrbit`][],
-[`gearjax.MeshMeasures`][], [`gearjax.OrbitMeasures`][], [`gearjax.StableInterval`][],
+[`gearjax.MeshMeasures`][], [`gearjax.OrbitMeasures`][], [`gearjax.StableRange`][],
 [`gearjax.AnalysisResult`][]), in the generic result layout ([`write_result`][]).
 
 Each field is stored by what it holds: `params` and `settings` in the header (as every
@@ -21,7 +21,18 @@ from .._model import GearParams
 from ._result_file import _missing, read_result, write_result
 
 
+def _nested():
+    """The classes a result may hold inside it (stored as JSON by name)."""
+    from .._analysis import Transition
+
+    return {"Transition": Transition}
+
+
 def _encode(v):
+    if dataclasses.is_dataclass(v) and type(v).__name__ in _nested():
+        return {"__result__": type(v).__name__, **{f.name: _encode(getattr(v, f.name)) for f in dataclasses.fields(v)}}
+    if isinstance(v, float) and v != v:
+        return {"__float__": "nan"}
     if isinstance(v, complex | np.complexfloating):
         return {"__complex__": [float(v.real), float(v.imag)]}
     if isinstance(v, tuple):
@@ -37,6 +48,11 @@ def _encode(v):
 
 def _decode(v):
     if isinstance(v, dict):
+        if "__result__" in v:
+            cls = _nested()[v["__result__"]]
+            return cls(**{k: _decode(x) for k, x in v.items() if k != "__result__"})
+        if set(v) == {"__float__"}:
+            return float(v["__float__"])
         if set(v) == {"__complex__"}:
             return complex(*v["__complex__"])
         if set(v) == {"__tuple__"}:

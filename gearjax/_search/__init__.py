@@ -33,7 +33,6 @@ from ._measures import transmission_error_rms as transmission_error_rms
 from ._optimize import OptimizeOptions as OptimizeOptions
 from ._optimize import OptimizeResult as OptimizeResult
 from ._optimize import optimize as optimize
-from ._stable_range import StableInterval as StableInterval
 from ._stable_range import stable_range as stable_range
 from ._static import poincare_samples as poincare_samples
 from ._static import steps_per_period as steps_per_period

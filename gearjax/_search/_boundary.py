@@ -39,7 +39,7 @@ class Boundary(SavedByMethods, Result):
       `kinds`: its type there (`gearjax.BIFURCATION_NAMES`).
     - `margins`: `(k,)`, the margin at each point (zero to the tolerance).
     - `evaluations`, `integrations`: orbit solves and mesh periods integrated (as
-      [`StableInterval`][]), the start's search included.
+      [`StableRange`][]), the start's search included.
     - `stop`: why the trace ended, in each direction from the start (`"bounds"`: the
       box's edge; `"closed"`: back at the start; `"max_points"`; `"lost"`: the
       corrector failed at the smallest step), as `"backward / forward"`.

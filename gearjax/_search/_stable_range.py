@@ -4,7 +4,6 @@ located by safeguarded Newton iteration on the differentiable stability margin."
 from __future__ import annotations
 
 import dataclasses
-import math
 
 import equinox as eqx
 import jax
@@ -12,6 +11,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import ArrayLike, Float
 
+from .._analysis import StableRange
 from .._integrate import SolverSettings, StaticMap
 from .._model import N_STATE, GearParams, _cast, _unchecked, check_continuous
 from .._orbits import (
@@ -26,66 +26,10 @@ from .._orbits import (
     settle,
 )
 from .._orbits._twoway import Counts, two_ways
-from .._results import Result
 from ._margin import DEFAULT_SHOOTING, settled
 from ._static import line_of, one_point
 
 _END_KINDS = BIFURCATION_NAMES + ("bound", "orbit lost")
-
-
-class StableInterval(Result):
-    """The interval of one parameter on which a periodic orbit stays stable.
-
-    **Fields:**
-
-    - `name`, `value`: the parameter and the given point; `period`: the orbit's period.
-    - `lo`, `hi`: the ends, each the last stable point found, within `tol` of the
-      boundary (the next point across it was evaluated and is unstable), or the bound.
-    - `lo_kind`, `hi_kind`: what happens there: `"fold"`, `"period-doubling"`,
-      `"Neimark-Sacker"` (the critical multiplier's type, `gearjax.BIFURCATION_NAMES`),
-      `"bound"` (stable up to the bound) or `"orbit lost"` (Newton lost the orbit with
-      no multiplier near the unit circle).
-    - `lo_multiplier`, `hi_multiplier`: the critical multiplier at each end.
-    - `tol`: the resolution in the parameter.
-    - `evaluations`: orbit solves (each with the margin's derivative).
-    - `integrations`: mesh periods integrated, counting one integration of the map with
-      its tangent vectors (up to 34, by forward mode) as one; the starting transient
-      included.
-    - `lo_state`, `hi_state`: the orbit's state at $\\tau = 0$ at each end.
-    """
-
-    name: str
-    value: float
-    period: int
-    lo: float
-    hi: float
-    lo_kind: str
-    hi_kind: str
-    lo_multiplier: complex
-    hi_multiplier: complex
-    tol: float
-    evaluations: int
-    integrations: int
-    lo_state: np.ndarray | None = eqx.field(repr=False, default=None)
-    hi_state: np.ndarray | None = eqx.field(repr=False, default=None)
-    settings: SolverSettings | None = eqx.field(static=True, default=None)
-
-    def grid_integrations(self, n_transient: int = 300, n_record: int = 100) -> int:
-        """Mesh periods a grid sweep at spacing `tol` over `(lo, hi)` would integrate
-        (`n_transient + n_record` per point), for comparison."""
-        return int(math.ceil((self.hi - self.lo) / self.tol) + 1) * (n_transient + n_record)
-
-    def describe(self) -> str:
-        def end(x, kind, mu):
-            if kind in ("bound", "orbit lost"):
-                return f"{x:.7f} ({kind})"
-            return f"{x:.7f} ({kind}, critical multiplier {mu:.4f}, |mu| {abs(mu):.6f})"
-
-        lo = end(self.lo, self.lo_kind, self.lo_multiplier)
-        hi = end(self.hi, self.hi_kind, self.hi_multiplier)
-        return (f"period-{self.period} orbit stable for {self.name} in [{lo}, {hi}] around {self.name} = "
-                f"{self.value:g}, to {self.tol:g}; {self.evaluations} orbit solves, {self.integrations} period "
-                f"integrations (a grid at that spacing: {self.grid_integrations():.2e})")  # fmt: skip
 
 
 @dataclasses.dataclass
@@ -130,7 +74,7 @@ def stable_range(
     n_steps: int | None = None,
     tol: float = 1e-6,
     step: float | None = None,
-) -> StableInterval:
+) -> StableRange:
     """The largest interval of parameter `name` around the given point on which its
     period-`period` orbit stays stable.
 
@@ -157,7 +101,8 @@ def stable_range(
     - `tol`: the resolution of each end in the parameter.
     - `step`: the first continuation step (default 1/20 of the bounds' width).
 
-    **Returns:** a [`StableInterval`][].
+    **Returns:** a [`StableRange`][] (the one result of stable ranges, by search or from a
+    sweep).
     """
     check_params(params)
     one_point(params, "stable_range")
@@ -199,8 +144,9 @@ def stable_range(
         lambda: _search(ev, start, -1.0, lo_b, tol, step0, width / 4),
         lambda: _search(ev, start, 1.0, hi_b, tol, step0, width / 4),
     )
-    return StableInterval(
-        name=name, value=value, period=period, lo=lo.s, hi=hi.s, lo_kind=lo_kind, hi_kind=hi_kind,
+    return StableRange(
+        label=f"period-{period}", name=name, value=value, period=period, lo=lo.s, hi=hi.s, lo_kind=lo_kind,
+        hi_kind=hi_kind,
         lo_multiplier=lo.mu, hi_multiplier=hi.mu, tol=float(tol), lo_state=lo.y, hi_state=hi.y, **counts,
         settings=settings,
     )  # fmt: skip

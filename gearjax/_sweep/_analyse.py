@@ -4,8 +4,10 @@ and the stable [`ranges`][] of a 1-D sweep."""
 
 from __future__ import annotations
 
+import dataclasses
 import json
 
+import equinox as eqx
 import jax
 import numpy as np
 
@@ -13,8 +15,10 @@ from .. import _analysis, _io
 from .._analysis import MOTION_NAMES, AnalysisOptions, locate_transitions, stable_ranges
 from .._compat import renamed
 from .._integrate import check_count
+from .._results import Keyed
+from ..errors import NotAnalysed
 from . import _chunks as _sweep
-from ._files import load, read_result
+from ._files import load_sweep, read_result
 from ._host import progress_bar
 from ._result import AnalysisResult, RangesResult
 
@@ -103,10 +107,7 @@ def analyse(path, *, options: AnalysisOptions = AnalysisOptions(), chunk_size: i
         plan[rows] = _analysis.analysis_plan(samples, rows_status[rows], options)
     point_plan = plan.reshape(n_points, n_second)[:, 0]
     point_tasks = _analysis.analysis_tasks(point_plan, np.asarray(batch.omega), settings, max(size // n_second, 1))
-    opts = {"classify": options.classify._asdict(), "n_lyapunov": options.n_lyapunov,
-            "newton_steps": options.newton_steps, "max_newton_period": options.max_newton_period,
-            "solver": options.solver,
-            "batch_size": size}  # fmt: skip
+    opts = _analysis.options_dict(options, size)
     second_axis = spec.second_axis or "initial_condition"
     _io.prepare_analysis(path, options=opts, motion_names=MOTION_NAMES, n_second=n_second,
                          second_axis=second_axis, redo=overwrite)  # fmt: skip
@@ -197,28 +198,66 @@ def _write_attractors(path, b0, b1, samples, status, motion, period, regimes, n_
         _io.write_point_dataset(path, f"attractor_{k}", idx, np.asarray(v))
 
 
-def attractor_fractions(path) -> dict[str, np.ndarray] | None:
+class AttractorFractions(Keyed):
+    """The attractors of every point of an analysed sweep with several initial
+    conditions ([`attractor_fractions`][]); it indexes like the dict earlier versions
+    returned (`result["count"]`).
+
+    - `count` `(points,)`: the attractors found at each point;
+    - `fraction`, `motion`, `period`, `regime` `(points, n_ic)`: per attractor (NaN /
+      -1 past `count`);
+    - `label` `(points, n_ic)`: the attractor of each initial condition;
+    - `impact_fraction` `(points,)`: the fraction of initial conditions on an
+      impacting attractor (single- or double-sided impacts); `back_impact_fraction`:
+      on one that strikes the back flank.
+    """
+
+    count: np.ndarray
+    fraction: np.ndarray
+    motion: np.ndarray
+    period: np.ndarray
+    regime: np.ndarray
+    label: np.ndarray
+    impact_fraction: np.ndarray
+    back_impact_fraction: np.ndarray
+    settings: object = eqx.field(static=True, default=None)
+
+    def _items(self) -> dict:
+        return {f.name: getattr(self, f.name) for f in dataclasses.fields(self) if f.name != "settings"}
+
+
+def attractor_fractions(path) -> AttractorFractions:
     """The attractors of every point of an analysed sweep with several initial conditions
-    (`gearjax sweep --ics N`, then `analyse`): a dict of `count` `(points,)`, `fraction`,
-    `motion`, `period`, `regime` `(points, n_ic)` per attractor (NaN / -1 past `count`),
-    `label` `(points, n_ic)` per initial condition, `impact_fraction` `(points,)`, the
-    fraction of initial conditions on an impacting attractor (single- or double-sided
-    impacts), and `back_impact_fraction`, on one that strikes the back flank; None for a
-    sweep without."""
+    (`gearjax sweep --ics N`, then `analyse`), as [`AttractorFractions`][]; a sweep
+    without raises [`gearjax.errors.NotAnalysed`][]."""
     try:
         out = {k[len("attractor_"):]: _io.read_point_dataset(path, k)[0] for k in ATTRACTOR_DATASETS}
     except KeyError:
-        return None
+        raise NotAnalysed(f"{path} holds no attractors: sweep with several initial conditions per point "
+                          f"(gearjax sweep --ics N), then `gearjax analyse {path}`") from None  # fmt: skip
     frac = np.nan_to_num(out["fraction"])
     out["impact_fraction"] = np.sum(np.where(out["regime"] >= 1, frac, 0.0), axis=1)
     out["back_impact_fraction"] = np.sum(np.where(out["regime"] >= 2, frac, 0.0), axis=1)
+    return AttractorFractions(**out, settings=load_sweep(path, components=[0], states=False).spec.settings)
+
+
+def read_analysis(path) -> AnalysisResult:
+    """The analysis of a sweep file (see [`analyse`][]) as an [`AnalysisResult`][]
+    (which indexes like the dict earlier versions returned); a file without one raises
+    [`gearjax.errors.NotAnalysed`][]."""
+    out = AnalysisResult.from_data(_io.read_analysis(path), status=_io.read_status(path))
+    if out is None:
+        raise NotAnalysed(f"{path} is not analysed: run `gearjax analyse {path}` first")
     return out
 
 
-def read_analysis(path) -> AnalysisResult | None:
-    """The analysis of a sweep file (see [`analyse`][]) as an [`AnalysisResult`][]
-    (which indexes like the dict earlier versions returned), or None if it has none."""
-    return AnalysisResult.from_data(_io.read_analysis(path), status=_io.read_status(path))
+def read_analysis_or_none(path) -> AnalysisResult | None:
+    """[`read_analysis`][], or None for a file without an analysis (the command line's
+    figures, which draw the samples alone then)."""
+    try:
+        return read_analysis(path)
+    except NotAnalysed:
+        return None
 
 
 def ranges(path, *, motion_class: str = "period-1", tol: float = 1e-6, refine: bool = True) -> RangesResult:
@@ -234,9 +273,9 @@ def ranges(path, *, motion_class: str = "period-1", tol: float = 1e-6, refine: b
     """
     if not (np.isfinite(tol) and tol > 0):
         raise ValueError(f"tol must be a positive number, got {tol!r}")
-    result = load(path).with_second_axis()
+    result = load_sweep(path).with_second_axis()
     spec = result.spec
-    analysis = read_analysis(path)
+    analysis = read_analysis_or_none(path)
     if analysis is None or not analysis.done.all():
         raise ValueError(f"{path} is not analysed (or only partly): run `gearjax analyse {path}` first")
     names = list(spec.names)

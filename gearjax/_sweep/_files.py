@@ -10,9 +10,7 @@ from pathlib import Path
 from .. import _io, _registry
 from .._compat import renamed
 from ..errors import DamagedFile
-from ._result import AnalysisResult, SweepResult
-
-_registry.register("analysis", AnalysisResult, *_io.module_kind("analysis", AnalysisResult))
+from ._result import SweepResult
 
 
 def read_result(path, data=None) -> SweepResult:
@@ -47,17 +45,23 @@ def load(path, *, components=None, states: bool = True):
     """
     kind = _io.file_kind(path)
     if kind == "sweep":
-        return read_result(path, _io.read_sweep(path, components=components, states=states))
+        return load_sweep(path, components=components, states=states)
     if components is not None or not states:
         raise ValueError(f"components and states are options of sweep files; {path} is a file of kind {kind!r}")
     return _registry.load(kind, path)
+
+
+def load_sweep(path, *, components=None, states: bool = True) -> SweepResult:
+    """[`load`][] of a sweep file, refusing a file of another kind by name
+    ([`gearjax.errors.NotAGearjaxFile`][]): for what takes sweeps only."""
+    return read_result(path, _io.read_sweep(path, components=components, states=states))
 
 
 def save(result, path, *, overwrite: bool = False, command_line: str | None = None, **options) -> None:
     """Write a result to the HDF5 file `path` (`.h5`/`.hdf5`), as its kind
     (``docs/hdf5.md``); [`load`][] reads it back. Every result of gearjax can be saved:
     an [`Orbit`][], a [`PeriodicOrbit`][], [`MeshMeasures`][], [`OrbitMeasures`][], a
-    [`StableInterval`][], a [`Boundary`][], a [`Branch`][], an [`OptimizeResult`][],
+    [`StableRange`][], a [`Boundary`][], a [`Branch`][], an [`OptimizeResult`][],
     [`Attractors`][], [`Basins`][], an [`AnalysisResult`][] and a [`SweepResult`][]
     (whose file is written as the sweep runs: saving copies it).
 

@@ -4,7 +4,6 @@
 
 from __future__ import annotations
 
-import collections.abc
 import dataclasses
 from collections.abc import Mapping
 
@@ -12,8 +11,9 @@ import equinox as eqx
 import numpy as np
 from jaxtyping import Array, Float, Int
 
+from .._analysis import AnalysisResult as AnalysisResult
 from .._analysis import StableRange, Transition
-from .._results import Result
+from .._results import Keyed, Result
 from ._spec import SweepSpec
 
 
@@ -90,88 +90,6 @@ class SweepResult(Result):
                                    mesh=mesh)  # fmt: skip
 
 
-class _Keyed(Result):
-    """A read-only mapping with the keys of the dicts these results replaced
-    (`result["motion"]`, `"motion" in result`, `result.get(...)`, `dict(result.items())`;
-    not `.values()`, a field of [`RangesResult`][]); the fields are the typed way in."""
-
-    def __getitem__(self, key: str):
-        items = self._items()
-        if key not in items:
-            raise KeyError(key)
-        return items[key]
-
-    def __iter__(self):
-        return iter(self._items())
-
-    def __len__(self) -> int:
-        return len(self._items())
-
-    def __contains__(self, key) -> bool:
-        return key in self._items()
-
-    def get(self, key, default=None):
-        return self._items().get(key, default)
-
-    def keys(self):
-        return self._items().keys()
-
-    def items(self):
-        return self._items().items()
-
-    def _items(self) -> dict:
-        raise NotImplementedError
-
-
-class AnalysisResult(_Keyed):
-    """The analysis of a sweep file's points ([`analyse`][], [`read_analysis`][]).
-
-    Per point (and initial condition or direction, as the sweep's `status`):
-
-    - `motion`: the motion class, an index into `names` (-1 not analysed);
-      `motion_period`: its period in mesh periods.
-    - `max_multiplier`: the largest Floquet multiplier modulus (NaN: no orbit);
-      `bifurcation`: the type of the critical multiplier (0 fold, 1 period-doubling,
-      2 Neimark-Sacker; -1 none); `lyapunov`: the largest Lyapunov exponent per unit
-      of $\\tau$.
-    - `done`: whether the point's class is written (the analysis's last step).
-    - `names`: the motion classes; `options`: the analysis options, as stored.
-    - `status`: the sweep's per-point status (`gearjax.STATUS_CODES`), or None when
-      not read.
-
-    The result indexes like the dict it replaced: `result["motion"]`, `result["done"]`.
-    """
-
-    motion: np.ndarray
-    motion_period: np.ndarray
-    max_multiplier: np.ndarray
-    bifurcation: np.ndarray
-    lyapunov: np.ndarray
-    done: np.ndarray
-    names: tuple = eqx.field(static=True)
-    options: dict = eqx.field(static=True)
-    status: np.ndarray | None = None
-
-    @classmethod
-    def from_data(cls, data: Mapping | None, status=None) -> AnalysisResult | None:
-        """From [`gearjax._io.read_analysis`][]'s dict (None stays None)."""
-        if data is None:
-            return None
-        return cls(motion=data["motion"], motion_period=data["motion_period"], max_multiplier=data["max_multiplier"],
-                   bifurcation=data["bifurcation"], lyapunov=data["lyapunov"], done=data["done"],
-                   names=tuple(data["names"]), options=dict(data["options"]), status=status)  # fmt: skip
-
-    def _items(self) -> dict:
-        return {"motion": self.motion, "motion_period": self.motion_period, "max_multiplier": self.max_multiplier,
-                "bifurcation": self.bifurcation, "lyapunov": self.lyapunov, "names": list(self.names),
-                "options": self.options, "done": self.done}  # fmt: skip
-
-    def first(self, key: str) -> np.ndarray:
-        """Dataset `key` of the first initial condition (or the upward direction)."""
-        a = np.asarray(getattr(self, key))
-        return a[:, 0] if a.ndim == 2 else a
-
-
 def _transition_json(t: Transition | None) -> dict | None:
     if t is None:
         return None
@@ -180,7 +98,7 @@ def _transition_json(t: Transition | None) -> dict | None:
             "kind": t.kind, "multiplier": None if np.isnan(mu.real) else f"{mu.real:+.6f}{mu.imag:+.6f}j"}  # fmt: skip
 
 
-class RangesResult(_Keyed):
+class RangesResult(Keyed):
     """The stable ranges and located transitions of an analysed 1-D sweep ([`ranges`][]).
 
     **Fields:**
@@ -220,4 +138,3 @@ class RangesResult(_Keyed):
         return self.to_json()
 
 
-collections.abc.Mapping.register(_Keyed)  # read-only mappings, like the dicts they replaced

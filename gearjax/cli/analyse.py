@@ -75,7 +75,8 @@ def run_analysis(path, args, options, quiet) -> dict:
 
 def execute(args) -> int:
     from .. import _io, plot
-    from .._sweep import load, read_analysis
+    from .._sweep import load_sweep as load
+    from .._sweep import read_analysis_or_none
 
     path = Path(args.file)
     try:
@@ -87,7 +88,7 @@ def execute(args) -> int:
     run_analysis(path, args, _options(args), args.quiet)
     if png:
         plot.save(plot.sweep_figure(load(path, components=[0, 17], states=False),
-                                    analysis=read_analysis(path)), png)  # fmt: skip
+                                    analysis=read_analysis_or_none(path)), png)  # fmt: skip
         if not args.quiet:
             print(f"wrote {path} and {png}")
     return 0

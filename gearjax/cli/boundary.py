@@ -52,9 +52,10 @@ def named_interval(text: str, flag: str = "--bounds") -> tuple[str, float, float
 
 def read_analysed_map(path):
     """A sweep file's samples and analysis, to draw a boundary over."""
-    from .._sweep import load, read_analysis
+    from .._sweep import load_sweep as load
+    from .._sweep import read_analysis_or_none
 
-    return _args.read_file(load, path, states=False), _args.read_file(read_analysis, path)
+    return _args.read_file(load, path, states=False), _args.read_file(read_analysis_or_none, path)
 
 
 def boundary_figure(b, over):

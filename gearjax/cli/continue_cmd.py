@@ -64,7 +64,7 @@ def branch_figure(branch, args, design=None):
 
     over = None
     if getattr(args, "over", None):
-        from .._sweep import load
+        from .._sweep import load_sweep as load
 
         over = _args.read_file(load, args.over, states=True)
     try:

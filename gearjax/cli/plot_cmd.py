@@ -47,7 +47,7 @@ def configure_parser(sub) -> None:
 
 def _read_sweep(path, label):
     """`(label, SweepResult)` of a sweep file, as the sweep figure takes it."""
-    from .._sweep import load
+    from .._sweep import load_sweep as load
 
     return label, read_file(load, path, states=False)
 
@@ -77,15 +77,18 @@ def _mesh(args, quantities, data):
 
 def _sweep(args, quantities):
     from .. import plot
-    from .._sweep import read_analysis
+    from .._sweep import read_analysis_or_none
 
     data = _read_sweep(args.file, args.label or Path(args.file).stem)
     if args.attractors:
         from .._sweep import attractor_fractions
+        from ..errors import NotAnalysed
 
-        fr = read_file(attractor_fractions, args.file)
-        if fr is None:
-            raise CLIError(f"{args.file} has no attractors: sweep with --ics N (N > 1), then gearjax analyse it")
+        try:
+            fr = read_file(attractor_fractions, args.file)
+        except NotAnalysed:
+            raise CLIError(f"{args.file} has no attractors: sweep with --ics N (N > 1), "
+                           "then gearjax analyse it") from None
         try:
             return plot.sweep_attractors_figure(data, fr)
         except ValueError as e:
@@ -96,7 +99,7 @@ def _sweep(args, quantities):
     if mesh_q or args.regimes or args.orders or args.rpm:
         return _mesh(args, mesh_q or None, data)
     overlay = [_read_sweep(other, Path(other).stem) for other in args.overlay or []]
-    analysis = read_analysis(args.file)
+    analysis = read_analysis_or_none(args.file)
     if analysis is not None and not analysis.done.all():
         analysis = None  # a partial analysis: plot the samples alone
     try:

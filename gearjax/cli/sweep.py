@@ -165,7 +165,7 @@ def _run(args):
 
 def _figure(out, png, args, analysis) -> int:
     from .. import plot
-    from .._sweep import load
+    from .._sweep import load_sweep as load
 
     try:
         data = load(out, states=False)
