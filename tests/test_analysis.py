@@ -262,7 +262,8 @@ opts = gj.AnalysisOptions(n_lyapunov=16, max_newton_period=4)
 out = {}
 for nd in (2, 1):
     a = gj.analyse_points(pts, np.asarray(s), np.asarray(y), np.asarray(st), settings=S, options=opts, devices=nd)
-    out[nd] = {k: np.nan_to_num(np.asarray(v, float), nan=-9.0).tolist() for k, v in a.items()}
+    out[nd] = {k: np.nan_to_num(np.asarray(a[k], float), nan=-9.0).tolist()
+               for k in ("motion", "motion_period", "lyapunov", "max_multiplier", "bifurcation")}
 print("RESULT " + json.dumps(out))
 """
 

@@ -344,7 +344,9 @@ def test_old_file_loads_resumes_analyses_and_plots(tmp_path):
     assert "ranges" in table and "nope" not in table and table.get("nope", 1) == 1
     assert dict(table.items()) == table.to_json() and sorted(table) == sorted(table.keys())
     assert "motion" in analysis and len(analysis) == len(list(analysis.keys()))
-    assert all(isinstance(t, tuple) for t in (*table.ranges, *table.transitions))  # NamedTuples, as before
+    # One family of results (issue 33): the ranges are StableRange results, no NamedTuples.
+    assert all(isinstance(r, gearjax.StableRange) and r.name == "omega" for r in table.ranges)
+    assert all(isinstance(t, gearjax.Transition) and not isinstance(t, tuple) for t in table.transitions)
     for data in (gearjax.load(part), gearjax._io.read_sweep(part)):
         gplot.save(gplot.sweep_figure(data, analysis=analysis), tmp_path / "a.png")
         gplot.save(gplot.sweep_figure(data, overlay=[old]), tmp_path / "b.png")
