@@ -268,6 +268,7 @@ print("RESULT " + json.dumps(out))
 """
 
 
+@pytest.mark.slow  # compile-heavy: out of the default run, which stays within 5 min with empty caches
 def test_the_analysis_on_two_devices_at_once_is_the_analysis_on_one():
     """Two CPU devices run the orbit and exponent batches at once (each device's half
     of the lanes): to the bit the analysis on one device (in a separate process with two

@@ -40,6 +40,7 @@ def coexisting():
     return omega, gearjax.attractors(_torsional(omega), n_starts=256, bounds=BOUNDS, settings=TORSIONAL)
 
 
+@pytest.mark.slow  # compile-heavy: out of the default run, which stays within 5 min with empty caches
 def test_both_coexisting_orbits_are_found(coexisting):
     omega, att = coexisting
     assert len(att) == 2, att.describe()
@@ -58,6 +59,7 @@ def test_both_coexisting_orbits_are_found(coexisting):
         np.testing.assert_allclose(np.asarray(o.y0), att.states[i], atol=1e-6)
 
 
+@pytest.mark.slow  # compile-heavy: out of the default run, which stays within 5 min with empty caches
 def test_labels_do_not_depend_on_order_or_batching(coexisting):
     omega, att = coexisting
     perm = np.random.default_rng(3).permutation(len(att.ics))
@@ -68,12 +70,14 @@ def test_labels_do_not_depend_on_order_or_batching(coexisting):
     np.testing.assert_allclose(shuffled.states, att.states, atol=1e-9)
 
 
+@pytest.mark.slow  # compile-heavy: out of the default run, which stays within 5 min with empty caches
 def test_one_attractor_takes_every_initial_condition():
     att = gearjax.attractors(_torsional(0.5), n_starts=64, bounds=BOUNDS, settings=TORSIONAL)
     assert len(att) == 1 and np.all(att.labels == 0) and att.fractions[0] == 1.0 and att.errors[0] == 0.0
     np.testing.assert_allclose(_amplitude(att.states[0], 0.5), _closed_form(0.5), rtol=1e-6)
 
 
+@pytest.mark.slow  # compile-heavy: out of the default run, which stays within 5 min with empty caches
 def test_basins_image_and_file(tmp_path, coexisting):
     omega, _ = coexisting
     b = gearjax.basins(_torsional(omega), axes=("X", "dX"), bounds=(BOUNDS["X"], BOUNDS["dX"]), resolution=(24, 16),
@@ -95,6 +99,7 @@ def test_basins_image_and_file(tmp_path, coexisting):
     assert (tmp_path / "b.png").stat().st_size > 10_000
 
 
+@pytest.mark.slow  # compile-heavy: out of the default run, which stays within 5 min with empty caches
 def test_the_commands_write_files_and_figures(tmp_path):
     sets = ["--model", "torsional", "--set", "K1=0", "--set", "eps=0", "--set", f"xi={XI}", "--set", f"F_M={F_M}",
             "--set", f"F_e={F_E}", "--set", f"B={B}", "--set", "omega=0.927", "--transient", "200", "--record", "16"]
@@ -151,6 +156,7 @@ def test_the_reference_model_shows_the_attractor_the_default_start_misses():
     assert np.isclose(att.fractions.sum() + att.failed_fraction, 1.0)
 
 
+@pytest.mark.slow  # compile-heavy: out of the default run, which stays within 5 min with empty caches
 def test_a_sweep_with_initial_conditions_gets_its_attractors_per_point(tmp_path):
     """`sweep` with several initial conditions, then `analyse`: at Fig. 9's point the
     period-1 orbit alone at omega = 1.7 and 2.0, and beside it the period-5 motion at

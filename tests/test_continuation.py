@@ -107,6 +107,7 @@ def reference():
     return gearjax.continuation(p, "omega", bounds=(1.4, 3.0), direction="down", max_period=2)
 
 
+@pytest.mark.slow  # compile-heavy: out of the default run, which stays within 5 min with empty caches
 def test_the_reference_period_doubling_agrees_with_stable_range(reference):
     pd = reference.special_points("period-doubling")
     assert len(pd) == 1, reference.describe()
@@ -119,6 +120,7 @@ def test_the_reference_period_doubling_agrees_with_stable_range(reference):
     assert not np.any(reference.stable[reference.values < pd[0].value - 1e-6])
 
 
+@pytest.mark.slow  # compile-heavy: out of the default run, which stays within 5 min with empty caches
 def test_the_period_two_child_is_a_fixed_point_of_the_two_period_map(reference):
     (child,) = reference.children
     assert child.period == 2 and child.birth == 0

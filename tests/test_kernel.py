@@ -106,6 +106,7 @@ def test_no_physics_is_written_in_the_kernel_package():
         assert name not in text, name
 
 
+@pytest.mark.slow  # compile-heavy: out of the default run, which stays within 5 min with empty caches
 def test_fused_step_float32_stays_float32():
     y, consts, _, layout = _batch(32, dtype="float32")
     out = _kernel.fused_step(y, consts, 0, layout)
@@ -198,6 +199,7 @@ def test_poincare_batch_fused_equals_jax():
     assert_allclose(np.asarray(yf)[ok], np.asarray(yj)[ok], rtol=0, atol=1e-11)
 
 
+@pytest.mark.slow  # compile-heavy: out of the default run, which stays within 5 min with empty caches
 def test_a_change_to_the_model_reaches_both_steps(monkeypatch):
     """Patch `_model` (an extra restoring force on X): the JAX step and the generated
     kernel both follow it, and both differ from the unpatched model."""

@@ -75,7 +75,7 @@ CALLS = {
 
 
 # The searches compile the largest programs (tens of seconds each): behind `slow`.
-SLOW = {"stable_range", "optimize"}
+SLOW = {"stable_range", "optimize", "grad stability_margin"}
 
 
 @pytest.mark.parametrize("name", [pytest.param(n, marks=pytest.mark.slow) if n in SLOW else n for n in CALLS])

@@ -101,6 +101,7 @@ def test_the_separated_fraction_agrees_with_a_dense_trajectory():
         np.testing.assert_allclose(getattr(mo, f), getattr(m, f), rtol=1e-7, err_msg=f)
 
 
+@pytest.mark.slow  # compile-heavy: out of the default run, which stays within 5 min with empty caches
 def test_fused_and_jax_paths_agree_to_rounding():
     p = gearjax.GearParams(omega=np.linspace(0.5, 2.6, 16), eps=0.05)
     if gearjax.resolve_kernel(gearjax.SolverSettings(), p) != "fused":

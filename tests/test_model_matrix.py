@@ -93,6 +93,7 @@ def test_torsional_margin_gradient_is_the_torsional_one():
     assert g == pytest.approx(1.30, abs=0.01)  # the torsional d margin / d xi (full: 0.327)
 
 
+@pytest.mark.slow  # compile-heavy (15 s cold); the margin and its gradient stay in the default run
 def test_torsional_orbit_measures_are_the_torsional_orbit():
     om = _check_orbit_measures("torsional")
     full = gearjax.orbit_measures(P)

@@ -132,6 +132,7 @@ def test_the_printed_sign_breaks_the_energy_balance():
         assert np.max(np.abs(E - E[0])) / E[0] < 1e-7
 
 
+@pytest.mark.slow  # compile-heavy: out of the default run, which stays within 5 min with empty caches
 def test_the_fused_kernel_and_derivatives_follow_the_switches():
     p = GearParams(omega=np.linspace(1.2, 2.8, 16), eps=0.05).broadcast((16,))
     y0 = gearjax.default_state(p)

@@ -19,6 +19,7 @@ def energetic_state():
     return y0
 
 
+@pytest.mark.slow  # compile-heavy: out of the default run, which stays within 5 min with empty caches
 @pytest.mark.parametrize("eps", [0.05, 0.01])
 def test_energy_conserved_smooth_backlash(eps):
     params = GearParams(eps=eps, **CONSERVATIVE)
@@ -103,6 +104,7 @@ def test_linear_engaged_regime_matches_frequency_response():
     assert_allclose(orbit.poincare[-1, np.asarray(idx)], expected, atol=1e-8)
 
 
+@pytest.mark.slow  # compile-heavy: out of the default run, which stays within 5 min with empty caches
 def test_eps_to_zero_converges_to_exact_backlash():
     """One mesh period from the default state, through contact loss and impacts.
 
@@ -135,6 +137,7 @@ def test_default_settings_accuracy_at_period_one_points(omega):
     assert np.max(np.abs(np.asarray(fast.poincare[-50:]) - np.asarray(ref.poincare[-50:]))) < 1e-6
 
 
+@pytest.mark.slow  # compile-heavy: out of the default run, which stays within 5 min with empty caches
 def test_rk4_converges_at_fourth_order():
     params = GearParams(omega=1.0, eps=0.3)  # smooth on the step scale: the asymptotic regime
     ref = simulate(params, n_periods=2, samples_per_period=1, settings=ADAPTIVE).ys[-1]

@@ -142,6 +142,7 @@ def test_period_one_orbit_is_a_fixed_point_of_the_sweep_map(period_one):
     assert_allclose(samples[0], np.asarray(orb.y0), atol=1e-6)
 
 
+@pytest.mark.slow  # compile-heavy: out of the default run, which stays within 5 min with empty caches
 def test_period_one_lyapunov_equals_log_multiplier_over_period(period_one):
     p, orb = period_one
     T = 2 * np.pi / 2.4

@@ -48,6 +48,7 @@ def test_sweep_matches_simulate_at_period_one_points_with_defaults(kernel):
         assert_allclose(result.poincare[i], np.asarray(orbit.poincare[250:])[:, [0, 17]], atol=1e-6)
 
 
+@pytest.mark.slow  # compile-heavy: out of the default run, which stays within 5 min with empty caches
 def test_chunk_size_and_devices_do_not_change_results(base_run, kernel):
     result, _ = base_run
     assert len(jax.devices()) >= 2, "gearjax should expose both CPU cores as devices"
@@ -138,6 +139,7 @@ def test_several_initial_conditions_and_components(kernel):
     assert_allclose(result.poincare[1, 1], np.asarray(orbit.poincare[N_TR:])[:, [0, 17]], atol=1e-12)
 
 
+@pytest.mark.slow  # compile-heavy: out of the default run, which stays within 5 min with empty caches
 def test_continuation_runs_both_ways(kernel):
     om = np.linspace(1.8, 2.6, 5)
     result = sweep(GearParams(), {"omega": om}, n_transient=N_TR, n_record=N_REC, continuation=True,
