@@ -131,6 +131,7 @@ def test_analysis_reads_with_xarray(analysed):
     assert ds["motion"].dims == ("point",) and ds["lyapunov"].sizes["point"] == 12
 
 
+@pytest.mark.slow  # compile-heavy: out of the default run, which stays within 5 min with empty caches
 def test_ranges_locates_the_stability_loss(analysed, tmp_path):
     out, _ = analysed
     js = tmp_path / "r.json"

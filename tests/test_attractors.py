@@ -136,6 +136,7 @@ def test_bad_input_is_refused(kwargs, match):
         gearjax.attractors(_torsional(0.5), **kwargs)
 
 
+@pytest.mark.slow  # compile-heavy: out of the default run, which stays within 5 min with empty caches
 def test_the_reference_model_shows_the_attractor_the_default_start_misses():
     """Fig. 9's operating point at omega = 1.86: `gearjax ranges` reports an attractor
     change there (the sweep from the default start leaves the period-1 orbit, which stays

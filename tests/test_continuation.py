@@ -142,6 +142,7 @@ def test_the_period_two_child_is_a_fixed_point_of_the_two_period_map(reference):
     assert child.stable[1:4].all()
 
 
+@pytest.mark.slow  # compile-heavy: out of the default run, which stays within 5 min with empty caches
 def test_branch_files_round_trip_with_children(reference, tmp_path):
     path = tmp_path / "branch.h5"
     gearjax.save(reference, path)
@@ -212,6 +213,7 @@ def test_the_command_line_writes_the_branch_and_its_figure(tmp_path):
     assert r.returncode != 0 and "LOW must be below HIGH" in r.stderr
 
 
+@pytest.mark.slow  # compile-heavy: out of the default run, which stays within 5 min with empty caches
 def test_ranges_names_the_period_doubling_on_a_coarse_grid(reference, tmp_path):
     """16 points over [1.5, 3.0]: period-2 at 1.5, period-1 at 1.6. Both sides are stable
     periodic orbits; the period-1 orbit is continued into the cell, so the period

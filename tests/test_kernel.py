@@ -117,6 +117,7 @@ def test_fused_step_float32_stays_float32():
     assert "float64" not in body and not re.search(r"(?<![\w.])\d+\.\d+", body)
 
 
+@pytest.mark.slow  # compile-heavy: out of the default run, which stays within 5 min with empty caches
 def test_fused_step_jvp_runs_the_tangent_kernel_and_matches_jax():
     y, consts, _, layout = _batch(16)
     dy = jnp.ones_like(y) * 1e-3

@@ -127,6 +127,7 @@ def test_eps_to_zero_converges_to_exact_backlash():
     assert errs[-1] < 1e-4
 
 
+@pytest.mark.slow  # compile-heavy: out of the default run, which stays within 5 min with empty caches
 @pytest.mark.parametrize("omega", [0.1, 2.0, 2.4])
 def test_default_settings_accuracy_at_period_one_points(omega):
     params = GearParams(omega=omega)

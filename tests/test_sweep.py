@@ -12,7 +12,9 @@ N_TR, N_REC = 6, 4
 
 
 # Every sweep test runs with both steps of a batch: the fused CPU kernel and the JAX step.
-KERNELS = ["fused", "jax"] if jax.default_backend() == "cpu" else ["jax"]
+# On a CPU the JAX step's sweeps are compile-heavy: they run with the slow checks (the fused
+# kernel's, the default on a CPU, in the default run; the JAX step's own tests stay there too).
+KERNELS = ["fused", pytest.param("jax", marks=pytest.mark.slow)] if jax.default_backend() == "cpu" else ["jax"]
 
 
 @pytest.fixture(scope="module", params=KERNELS)
