@@ -459,7 +459,7 @@ def test_documented_datasets_are_in_the_files(tmp_path):
     subprocess.run(["gearjax", "orbit", "--set", "omega=2", "--transient", "10", "--record", "4", "-o",
                     str(orbit_file), "--png", str(tmp_path / "o.png")], check=True, capture_output=True)  # fmt: skip
     att_file = tmp_path / "a.h5"
-    gearjax.attractors(p.replace(omega=2.0), n_starts=8, n_transient=20, n_record=8).save(att_file)
+    gearjax.save(gearjax.attractors(p.replace(omega=2.0), n_starts=8, n_transient=20, n_record=8), att_file)
     for kind, path in (("sweep", sweep_file), ("orbit", orbit_file), ("attractors", att_file)):
         with h5py.File(path, "r") as f:
             assert f.attrs["kind"] == kind

@@ -52,6 +52,7 @@ from ._multipliers import sorted_eigenvalues as sorted_eigenvalues
 from ._periodic import PeriodicOrbit as PeriodicOrbit
 from ._periodic import periodic_orbit as periodic_orbit
 from ._periodic import settle as settle
+from ._shooting import MOVED_INTO_SHOOTING as MOVED_INTO_SHOOTING
 from ._shooting import Shooting as Shooting
 from ._shooting import ShootingSolution as ShootingSolution
 from ._shooting import check_shooting as check_shooting

@@ -6,14 +6,14 @@ import equinox as eqx
 import jax.numpy as jnp
 from jaxtyping import Array, Bool, Complex, Float, Int
 
-from .._compat import Into, renamed
+from .._compat import renamed
 from .._integrate import PeriodMap, SolverSettings, period_map
 from .._model import N_STATE, GearParams, default_state
 from .._results import Result
 from ._cacheable import cacheable
 from ._inputs import check_params, check_period, check_settings, check_y0, flat, map_points
 from ._multipliers import BIFURCATION_MEANING, bifurcation_type, sorted_eigenvalues
-from ._shooting import Shooting, check_shooting
+from ._shooting import MOVED_INTO_SHOOTING, Shooting, check_shooting
 
 
 def settle(params: GearParams, *, n_periods: int = 300, y0=None, settings: SolverSettings | None = None):
@@ -119,8 +119,7 @@ def _orbits(flat, y0, period, settings, shooting):
     return map_points(one, flat, y0)
 
 
-@renamed("periodic_orbit", rtol=Into("shooting", "rtol", Shooting), atol=Into("shooting", "atol", Shooting),
-         max_steps=Into("shooting", "max_steps", Shooting))
+@renamed("periodic_orbit", **MOVED_INTO_SHOOTING)
 def periodic_orbit(
     params: GearParams,
     *,

@@ -85,6 +85,14 @@ def _lu_one_at_a_time():
     return LUOneAtATime()
 
 
+def _moved_into_shooting() -> dict:
+    """The loose Newton keywords of 0.1 (`rtol`, `atol`, `max_steps`), now fields of
+    `shooting=Shooting(...)`: for `gearjax._compat.renamed`."""
+    from .._compat import Into
+
+    return {k: Into("shooting", k, Shooting) for k in ("rtol", "atol", "max_steps")}
+
+
 def check_shooting(shooting) -> Shooting:
     """`shooting`, or the default [`Shooting`][] for None; a `TypeError` for anything else."""
     if shooting is None:
@@ -181,3 +189,7 @@ class Shooting(eqx.Module):
         if monodromy:
             ok = ok & jnp.all(jnp.isfinite(m))
         return ShootingSolution(value=y, monodromy=m, ok=ok, residual=r, num_steps=sol.stats["num_steps"])
+
+
+MOVED_INTO_SHOOTING = _moved_into_shooting()
+"""`rtol`, `atol`, `max_steps` -> `shooting`'s fields (the shims of the entry points that shoot)."""

@@ -12,10 +12,11 @@ import jax.numpy as jnp
 from jax.custom_derivatives import SymbolicZero
 from jaxtyping import Array, ArrayLike, Float
 
-from .._compat import Into, renamed
+from .._compat import renamed
 from .._integrate import SolverSettings, StaticMap
 from .._model import N_STATE, GearParams, _cast
 from .._orbits import (
+    MOVED_INTO_SHOOTING,
     Shooting,
     cacheable,
     check_params,
@@ -121,8 +122,7 @@ def _orbit_function_jit(fn, p, start, pmap, shooting, active):
     return jax.tree.map(lambda a: a.reshape(batch + a.shape[1:]), out)
 
 
-@renamed("stability_margin", rtol=Into("shooting", "rtol", Shooting), atol=Into("shooting", "atol", Shooting),
-         max_steps=Into("shooting", "max_steps", Shooting))
+@renamed("stability_margin", **MOVED_INTO_SHOOTING)
 def stability_margin(
     params: GearParams,
     *,

@@ -11,10 +11,10 @@ import equinox as eqx
 import jax.numpy as jnp
 from jaxtyping import Array, ArrayLike, Float
 
-from .._compat import Into, renamed
+from .._compat import renamed
 from .._integrate import SolverSettings, StaticMap
 from .._model import GearParams, _abs_e
-from .._orbits import Shooting, check_settings
+from .._orbits import MOVED_INTO_SHOOTING, Shooting, check_settings
 from .._results import Result
 from ._margin import margin, orbit_function
 
@@ -67,8 +67,7 @@ class _Measures(eqx.Module):
         return OrbitMeasures(margin(p, s, fn), _rms_dev(force), _rms_dev(lam), frac)
 
 
-@renamed("orbit_measures", rtol=Into("shooting", "rtol", Shooting), atol=Into("shooting", "atol", Shooting),
-         max_steps=Into("shooting", "max_steps", Shooting))
+@renamed("orbit_measures", **MOVED_INTO_SHOOTING)
 def orbit_measures(
     params: GearParams,
     *,
