@@ -577,15 +577,21 @@ def mesh_force(tau, y, params: GearParams, model: str = "full"):
     return _mesh_force(y, params, jnp.sin(theta), jnp.cos(theta), None, model)
 
 
-def mesh_deflection(y: Float[ArrayLike, "*batch 34"], params: GearParams) -> Float[Array, "*batch"]:
+def mesh_deflection(
+    y: Float[ArrayLike, "*batch 34"], params: GearParams, model: str = "full"
+) -> Float[Array, "*batch"]:
     """The mesh deflection $\\lambda$ along the line of action, of states laid out as
     `(*batch, 34)` (results, such as Poincare samples): Eq. (12) of Jin et al. 2022 with
-    the sign of the model page (``docs/model.md``) deviation 1, at the dynamic LOA angle. Only the geometry
-    of `params` enters (`l0`, `rho`, `dynamic_phi`); it broadcasts against the batch."""
+    the sign of the model page (``docs/model.md``) deviation 1, at the dynamic LOA angle,
+    or, with a `model` of the `"paper-sign"` variant, the paper's printed sign (the
+    $\\lambda$ that model integrates). Only the geometry of `params` enters (`l0`, `rho`,
+    `dynamic_phi`); it broadcasts against the batch."""
+    _, on = parse_model(model)
     y = jnp.moveaxis(jnp.asarray(y), -1, 0)
     q = y[:N_DOF]
     s, c = loa_angle(q, params)
-    return (q[1] - q[9]) * s + (q[2] - q[10]) * c + q[0]
+    cy = -c if "paper-sign" in on else c
+    return (q[1] - q[9]) * s + (q[2] - q[10]) * cy + q[0]
 
 
 def backlash_slope(lam, B, eps):

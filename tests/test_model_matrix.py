@@ -100,6 +100,20 @@ def test_torsional_orbit_measures_are_the_torsional_orbit():
     assert abs(float(om.mesh_force_rms) - float(full.mesh_force_rms)) > 1e-4
 
 
+def test_the_mesh_deflection_is_the_models():
+    """`mesh_deflection` (what the figures draw) is the lambda the model integrates: the
+    paper's printed sign under `"paper-sign"`, the model page's otherwise."""
+    from gearjax._model import _mesh_force
+
+    y = np.random.default_rng(3).normal(size=(5, 34))
+    for model in ("full", "paper-sign", "torsional+paper-sign"):
+        lam = np.asarray(gearjax.mesh_deflection(y, P, model))
+        ref = np.asarray(_mesh_force(y.T, P, 0.0, 1.0, None, model)[0])
+        np.testing.assert_allclose(lam, ref, rtol=1e-14, atol=1e-14)
+    assert np.max(np.abs(np.asarray(gearjax.mesh_deflection(y, P, "paper-sign"))
+                         - np.asarray(gearjax.mesh_deflection(y, P)))) > 1e-3  # fmt: skip
+
+
 def test_static_map_has_no_default_model():
     from gearjax._integrate import StaticMap
 

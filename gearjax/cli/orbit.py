@@ -128,7 +128,7 @@ def execute(args) -> int:
     mesh = orbit.mesh_measures()
     fig = plot.orbit_figure(orbit.ts, orbit.ys, orbit.poincare, omega=float(params.omega),
                             title=_title(pr, params, motion, transient, periods), shown_periods=shown, scale=scale,
-                            unit=unit, params=params, mesh=mesh)  # fmt: skip
+                            unit=unit, params=params, mesh=mesh, model=orbit.model)  # fmt: skip
     plot.save(fig, png)
     status = int(orbit.status)
     if not args.quiet:

@@ -45,7 +45,7 @@ def poincare_clusters(points, tol: float):
 
 def orbit_figure(ts, ys, poincare, *, omega: float, title: str = "", component: int = 0,
                  shown_periods: int | None = None, accuracy: float = 1e-6, resolution: float = 1e-3,
-                 scale: float = 1.0, unit: str = "", params=None, mesh=None):
+                 scale: float = 1.0, unit: str = "", params=None, mesh=None, model: str = "full"):
     """Phase portrait, Poincare map, time history and spectrum of one orbit.
 
     The layout of the paper's Figs. 10-13, with the spectrum added. `component` picks
@@ -65,6 +65,8 @@ def orbit_figure(ts, ys, poincare, *, omega: float, title: str = "", component: 
       contact below $-B$).
     - `mesh`: its [`gearjax.MeshMeasures`][] (`Orbit.mesh_measures()`): the contact regime
       and the dynamic factor go into the title.
+    - `model`: the model that made the orbit (`orbit.model`), whose $\\lambda$ is drawn
+      (the paper's sign with `"paper-sign"`; [`gearjax.mesh_deflection`][]).
     """
     ts, ys, poincare = map(np.asarray, (ts, ys, poincare))
     i, j = component, component + 17
@@ -100,7 +102,7 @@ def orbit_figure(ts, ys, poincare, *, omega: float, title: str = "", component: 
     if params is not None and i == 0:
         from .._model import mesh_deflection
 
-        lam = np.asarray(mesh_deflection(ys[keep], params))
+        lam = np.asarray(mesh_deflection(ys[keep], params, model))
         b = float(params.B)
         ax.plot(ts[keep], scale * lam, lw=0.8, color="C0")
         for v, text in ((b, "+B"), (-b, "−B")):

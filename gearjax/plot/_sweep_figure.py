@@ -54,7 +54,8 @@ def sweep_quantity(data, name: str) -> np.ndarray:
         for k, c in enumerate(comps):
             y[..., c] = r.poincare[..., k]
         base = {k: getattr(r.spec.params, k) for k in ("l0", "rho", "dynamic_phi")}
-        return np.asarray(mesh_deflection(y, GearParams(**base)))
+        model = r.spec.model if r.spec is not None else "full"
+        return np.asarray(mesh_deflection(y, GearParams(**base), model))
     if name not in STATE_LABELS:
         raise ValueError(f"unknown quantity {name!r}; use a state name ({', '.join(STATE_LABELS[:17])}, ...) or lam")
     c = STATE_LABELS.index(name)
