@@ -227,6 +227,18 @@ def test_searches_end_where_the_margin_is_zero(model):
 
 
 @pytest.mark.slow
+def test_the_searches_take_newtons_options():
+    """`shooting` reaches the searches' Newton solves: one iteration cannot find the
+    orbit from a start far from it."""
+    far = np.full(34, 3.0)
+    for search in (lambda **kw: gearjax.stable_range(P, "omega", bounds=(1.6, 2.4), y0=far, **kw),
+                   lambda **kw: gearjax.boundary(P, ("omega", "F_e"), bounds=((1.6, 2.4), (0.5, 0.7)), y0=far,
+                                                 max_points=2, **kw)):  # fmt: skip
+        with pytest.raises(ValueError, match="Newton did not converge|no period-1 orbit"):
+            search(shooting=gearjax.Shooting(max_steps=1))
+
+
+@pytest.mark.slow
 @pytest.mark.parametrize("model", MODELS)
 def test_optimize_reports_the_models_margin(model):
     s = _settings(model)

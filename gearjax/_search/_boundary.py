@@ -14,16 +14,18 @@ from jaxtyping import ArrayLike, Float
 from .._integrate import SolverSettings, StaticMap
 from .._model import N_STATE, GearParams, _cast, _unchecked, check_continuous
 from .._orbits import (
+    Shooting,
     bifurcation_name,
     cacheable,
     check_period,
     check_settings,
+    check_shooting,
     critical_multiplier,
     settle,
 )
 from .._orbits._twoway import Counts, two_ways
 from .._results import Result, SavedByMethods
-from ._margin import DEFAULT_SHOOTING, settled
+from ._margin import settled
 from ._stable_range import _Eval, _search
 from ._static import steps_per_period
 
@@ -99,6 +101,7 @@ def boundary(
     settings: SolverSettings | None = None,
     n_steps: int | None = None,
     tol: float = 1e-8,
+    shooting: Shooting | None = None,
 ) -> Boundary:
     """The curve margin = 0 through the plane of parameters `names`, by pseudo-arclength
     continuation.
@@ -125,6 +128,7 @@ def boundary(
       the box's diagonal, in units scaled by the box's sides); `max_points`.
     - `y0`, `settings`, `n_steps`: as [`stable_range`][].
     - `tol`: the corrector's tolerance on $|m|$.
+    - `shooting`: Newton's options for the orbits, a [`Shooting`][] (default `Shooting()`).
 
     **Returns:** a [`Boundary`][].
     """
@@ -147,7 +151,7 @@ def boundary(
     n = steps_per_period(params, settings, n_steps)
     dtype = settings.jnp_dtype
     p = _cast(params, dtype)
-    fn, shooting = StaticMap.of(settings, period, n), DEFAULT_SHOOTING
+    fn, shooting = StaticMap.of(settings, period, n), check_shooting(shooting)
     scale = box[:, 1] - box[:, 0]
     counts = Counts()
     keys = tuple(names)

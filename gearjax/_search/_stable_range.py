@@ -16,17 +16,19 @@ from .._integrate import SolverSettings, StaticMap
 from .._model import N_STATE, GearParams, _cast, _unchecked, check_continuous
 from .._orbits import (
     BIFURCATION_NAMES,
+    Shooting,
     bifurcation_name,
     cacheable,
     check_params,
     check_period,
     check_settings,
+    check_shooting,
     critical_multiplier,
     is_real,
     settle,
 )
 from .._orbits._twoway import Counts, two_ways
-from ._margin import DEFAULT_SHOOTING, settled
+from ._margin import settled
 from ._static import line_of, one_point
 
 _END_KINDS = BIFURCATION_NAMES + ("bound", "orbit lost")
@@ -74,6 +76,7 @@ def stable_range(
     n_steps: int | None = None,
     tol: float = 1e-6,
     step: float | None = None,
+    shooting: Shooting | None = None,
 ) -> StableRange:
     """The largest interval of parameter `name` around the given point on which its
     period-`period` orbit stays stable.
@@ -100,6 +103,7 @@ def stable_range(
       search; by default the sweep's rule at the largest count over the bounds).
     - `tol`: the resolution of each end in the parameter.
     - `step`: the first continuation step (default 1/20 of the bounds' width).
+    - `shooting`: Newton's options for the orbits, a [`Shooting`][] (default `Shooting()`).
 
     **Returns:** a [`StableRange`][] (the one result of stable ranges, by search or from a
     sweep).
@@ -114,7 +118,7 @@ def stable_range(
     lo_b, hi_b, value, n = line_of(params, name, bounds, settings, n_steps)
     dtype = settings.jnp_dtype
     p = _cast(params, dtype)
-    fn, shooting = StaticMap.of(settings, period, n), DEFAULT_SHOOTING
+    fn, shooting = StaticMap.of(settings, period, n), check_shooting(shooting)
     width = hi_b - lo_b
     step0 = width / 20 if step is None else float(step)
     counts = Counts()
