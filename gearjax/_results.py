@@ -14,10 +14,12 @@ release ([`SavedByMethods`][]) and warn.
 from __future__ import annotations
 
 import collections.abc
+import dataclasses
 import importlib
 import warnings
 
 import equinox as eqx
+import numpy as np
 
 
 class Result(eqx.Module):
@@ -38,10 +40,6 @@ class Result(eqx.Module):
 
     def describe(self) -> str:
         """Its class, its model and the shapes of its arrays."""
-        import dataclasses
-
-        import numpy as np
-
         parts = []
         for f in dataclasses.fields(self):
             v = getattr(self, f.name)

@@ -118,8 +118,9 @@ def test_every_flag_is_in_the_vocabulary():
 def test_old_flags_are_hidden_from_help():
     from gearjax.cli._args import RENAMED_FLAGS
 
+    commands = _subcommands()  # builds the parser, which registers the renamed flags
     assert RENAMED_FLAGS
-    for command, p in _subcommands().items():
+    for command, p in commands.items():
         text = p.format_help()
         for old in RENAMED_FLAGS:
             if old in p._option_string_actions and p._option_string_actions[old].help == argparse.SUPPRESS:
@@ -163,6 +164,7 @@ def test_old_and_new_keyword_together_is_refused():
 def test_renames_table_lists_every_rename():
     from gearjax.cli._args import RENAMED_FLAGS
 
+    _subcommands()  # builds the parser, which registers the renamed flags
     text = _section("Renamed in 0.2")
     for function, table in RENAMES.items():
         for old in table:
@@ -196,10 +198,10 @@ def test_old_flag_still_works_and_says_so(command, old, new, extra, capsys):
     from gearjax.cli._args import RENAMED_FLAGS
     from gearjax.cli._main import build_parser
 
+    parser = build_parser()  # registers the renamed flags
     assert RENAMED_FLAGS[old] == new
     head = {"analyse": ["x.h5"], "optimize": ["--config", "c.toml"], "basins": ["--axis", "X=0:1", "--axis", "dX=0:1"]}
     base = ["--output", "o.h5"] if command not in ("analyse",) else []
-    parser = build_parser()
     new_ns = parser.parse_args([command, *head.get(command, []), *base, new, *extra])
     assert capsys.readouterr().err == ""
     old_ns = parser.parse_args([command, *head.get(command, []), *base, old, *extra])

@@ -66,8 +66,6 @@ class Section(Result):
         return status_result(self.status)
 
     def describe(self) -> str:
-        import numpy as np
-
         st = np.asarray(self.status)
         return (f"section of {st.size} point(s), {np.shape(self.samples)[-2]} recorded periods (model {self.model}): "
                 f"{int(np.sum(st == 0))} ok")  # fmt: skip

@@ -17,19 +17,16 @@ import json
 
 import numpy as np
 
+from .._analysis import Transition
 from .._model import GearParams
 from ._result_file import _missing, read_result, write_result
 
-
-def _nested():
-    """The classes a result may hold inside it (stored as JSON by name)."""
-    from .._analysis import Transition
-
-    return {"Transition": Transition}
+#: The classes a result may hold inside it (stored as JSON by name).
+_NESTED = {"Transition": Transition}
 
 
 def _encode(v):
-    if dataclasses.is_dataclass(v) and type(v).__name__ in _nested():
+    if dataclasses.is_dataclass(v) and type(v).__name__ in _NESTED:
         return {"__result__": type(v).__name__, **{f.name: _encode(getattr(v, f.name)) for f in dataclasses.fields(v)}}
     if isinstance(v, float) and v != v:
         return {"__float__": "nan"}
@@ -49,7 +46,7 @@ def _encode(v):
 def _decode(v):
     if isinstance(v, dict):
         if "__result__" in v:
-            cls = _nested()[v["__result__"]]
+            cls = _NESTED[v["__result__"]]
             return cls(**{k: _decode(x) for k, x in v.items() if k != "__result__"})
         if set(v) == {"__float__"}:
             return float(v["__float__"])

@@ -238,7 +238,9 @@ def attractor_fractions(path) -> AttractorFractions:
     frac = np.nan_to_num(out["fraction"])
     out["impact_fraction"] = np.sum(np.where(out["regime"] >= 1, frac, 0.0), axis=1)
     out["back_impact_fraction"] = np.sum(np.where(out["regime"] >= 2, frac, 0.0), axis=1)
-    return AttractorFractions(**out, settings=load_sweep(path, components=[0], states=False).spec.settings)
+    with _io.open_gearjax(path, kind="sweep") as f:  # the header alone: no samples read
+        settings = _io.settings_from_attrs(dict(f.attrs))
+    return AttractorFractions(**out, settings=settings)
 
 
 def read_analysis(path) -> AnalysisResult:
