@@ -45,8 +45,8 @@ def run_gearjax(a):
     compile_s = time.perf_counter() - t
     t = time.perf_counter()
     r = gearjax.sweep(GearParams(), {"omega": omegas}, n_transient=a["transient"], n_record=a["record"],
-                      components=[0, 17], settings=settings, devices=a.get("devices"), progress=False,
-                      chunk_size=chunk)
+                      settings=settings, output=gearjax.Output(components=[0, 17]),
+                      execution=gearjax.Execution(devices=a.get("devices"), progress=False, chunk_size=chunk))
     wall = time.perf_counter() - t
     steps = np.asarray(settings.steps(omegas))
     np.save(a["out"], r.poincare)
@@ -121,7 +121,8 @@ def run_memory(a):
     omegas = np.linspace(0.1, 3.0, a["points"])
     t = time.perf_counter()
     gearjax.sweep(GearParams(), {"omega": omegas}, n_transient=a["transient"], n_record=a["record"],
-                  path=a["out"], keep_in_memory=False, progress=False)
+                  path=a["out"], output=gearjax.Output(keep_in_memory=False),
+                  execution=gearjax.Execution(progress=False))
     return {"wall": time.perf_counter() - t, "peak_mb": peak_mb(), "points": a["points"]}
 
 

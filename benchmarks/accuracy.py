@@ -32,7 +32,8 @@ def main(argv=None):
     args = ap.parse_args(argv)
     omegas = np.linspace(0.1, 3.0, args.points)
     t = time.perf_counter()
-    fast = gearjax.sweep(GearParams(), {"omega": omegas}, n_transient=args.periods - 20, n_record=20, components="all")
+    fast = gearjax.sweep(GearParams(), {"omega": omegas}, n_transient=args.periods - 20, n_record=20,
+                         output=gearjax.Output(components="all"))
     t_fast = time.perf_counter() - t
     ref_settings = SolverSettings(method="adaptive", rtol=1e-12, atol=1e-12)
     rows = []

@@ -54,10 +54,11 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / "fractions.h5"
         t = time.perf_counter()
-        gj.sweep(base, {"omega": omegas}, y0=ics, n_transient=300, n_record=64, path=path, progress=False)
+        gj.sweep(base, {"omega": omegas}, y0=ics, n_transient=300, n_record=64, path=path,
+                 execution=gj.Execution(progress=False))
         t_sweep = time.perf_counter() - t
         t = time.perf_counter()
-        gj.analyse(path, progress=False)
+        gj.analyse(path, execution=gj.Execution(progress=False))
         t_analyse = time.perf_counter() - t
         print(f"fraction sweep: {t_sweep:.0f} s, analysis {t_analyse:.0f} s", flush=True)
         fr = gj.attractor_fractions(path)
@@ -73,7 +74,7 @@ def main() -> None:
         plain = Path(tmp) / "plain.h5"
         t = time.perf_counter()
         gj.sweep(base, {"omega": np.linspace(0.5, 3.0, 5120)}, n_transient=300, n_record=64, path=plain,
-                 progress=False)  # fmt: skip
+                 execution=gj.Execution(progress=False))  # fmt: skip
         out["plain_sweep"] = {"seconds": time.perf_counter() - t, "trajectories": 5120}
 
         design = gj.GearDesign()
@@ -84,8 +85,8 @@ def main() -> None:
         ics2 = sample_ics(dp, 16, {"X": (dp.B + dp.F_M - 1.0, dp.B + dp.F_M + 1.0), "dX": (-1.0, 1.0)})
         t = time.perf_counter()
         gj.sweep(dp, {"omega": np.asarray(design.rpm_to_omega(rpm)), "F_e": amps}, y0=ics2, n_transient=300,
-                 n_record=64, path=grid, progress=False)  # fmt: skip
-        gj.analyse(grid, progress=False)
+                 n_record=64, path=grid, execution=gj.Execution(progress=False))  # fmt: skip
+        gj.analyse(grid, execution=gj.Execution(progress=False))
         t_map = time.perf_counter() - t
         fm = gj.attractor_fractions(grid)
         rm = gj.load(grid)

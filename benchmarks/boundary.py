@@ -69,10 +69,10 @@ def main(argv=None):
             path = Path(tmp) / "map.h5"
             t = time.perf_counter()
             gearjax.sweep(base, {"omega": om, "F_e": fe}, n_transient=300, n_record=100, settings=settings, path=path,
-                          progress=False)  # fmt: skip
+                          execution=gearjax.Execution(progress=False))  # fmt: skip
             t_sweep = time.perf_counter() - t
             t = time.perf_counter()
-            a = gearjax.analyse(path, progress=False)
+            a = gearjax.analyse(path, execution=gearjax.Execution(progress=False))
             t_analyse = time.perf_counter() - t
         labels = np.array(point_labels(a["motion"], a["motion_period"], a["max_multiplier"])).reshape(n_om, n_fe)
         cell = om[1] - om[0]

@@ -64,7 +64,8 @@ def study_scores(name, speeds, ratios, n_varied, n_transient, n_record):
     if vname != "F_e":
         axes["F_e"] = fe0 * np.asarray(ratios, float)
     axes[vname] = values
-    res = gearjax.sweep(pr.params, axes, n_transient=n_transient, n_record=n_record, progress=False)
+    res = gearjax.sweep(pr.params, axes, n_transient=n_transient, n_record=n_record,
+                        execution=gearjax.Execution(progress=False))
     shape = tuple(len(v) for v in axes.values())
     s, labels = classify_grid(pr, res, shape)  # the analysis's classes, as benchmarks/reproduction.py
     out = {}

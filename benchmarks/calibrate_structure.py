@@ -49,7 +49,8 @@ def study_scores(name, n_varied, n_transient, n_record):
         pr = gearjax.preset(name, n_points=n_varied, calibration=cal)
         ((vname, values),) = pr.vary.items()
         axes = {"Kb": np.asarray(STIFFNESS, float), vname: values}  # Kb = k_b / k0
-        res = gearjax.sweep(pr.params, axes, n_transient=n_transient, n_record=n_record, progress=False)
+        res = gearjax.sweep(pr.params, axes, n_transient=n_transient, n_record=n_record,
+                            execution=gearjax.Execution(progress=False))
         s, labels = classify_grid(pr, res, (len(STIFFNESS), n_varied))  # as benchmarks/reproduction.py
         for i, kb in enumerate(STIFFNESS):
             out[(mb, kb)] = line_score(values, s[i], list(labels[i]), pr.stated)

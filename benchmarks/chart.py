@@ -63,7 +63,8 @@ def main(argv=None):
             omegas_ref = np.asarray(ref.vary["omega"], float)
             t = time.perf_counter()
             gj.sweep(ref.params, dict(ref.vary), n_transient=ref.n_transient, n_record=ref.n_record,
-                     path=Path(tmp) / "reference.h5", keep_in_memory=False, progress=False)
+                     path=Path(tmp) / "reference.h5", output=gj.Output(keep_in_memory=False),
+                     execution=gj.Execution(progress=False))
             t_ref = time.perf_counter() - t
             n_ref = len(omegas_ref)
             out["reference"] = dict(points=n_ref, periods=ref.n_transient + ref.n_record, seconds=t_ref,
@@ -77,12 +78,13 @@ def main(argv=None):
         fes = np.linspace(*a.F_e, a.n)
         base = gj.GearParams(eps=a.eps)
         t = time.perf_counter()
-        gj.sweep(base, {"omega": omegas, "F_e": fes}, n_transient=300, n_record=100, path=path, overwrite=True,
-                 keep_in_memory=False, progress=True)
+        gj.sweep(base, {"omega": omegas, "F_e": fes}, n_transient=300, n_record=100, path=path,
+                 output=gj.Output(overwrite=True, keep_in_memory=False),
+                 execution=gj.Execution(progress=True))
         t_sweep = time.perf_counter() - t
         rss_sweep = peak_rss_gb()
         t = time.perf_counter()
-        analysis = gj.analyse(path, progress=True)
+        analysis = gj.analyse(path, execution=gj.Execution(progress=True))
         t_analyse = time.perf_counter() - t
         rss = peak_rss_gb()
         n = a.n * a.n

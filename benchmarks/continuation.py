@@ -42,7 +42,8 @@ def hysteresis(img: Path) -> dict:
     step = 0.002
     grid = np.arange(0.86, 0.96 + step / 2, step)
     t = time.perf_counter()
-    sw = gj.sweep(p, {"omega": grid}, n_transient=150, n_record=4, continuation=True, settings=s, progress=False)
+    sw = gj.sweep(p, {"omega": grid}, n_transient=150, n_record=4, settings=s, points=gj.Points(continuation=True),
+                  execution=gj.Execution(progress=False))
     t_sweep = time.perf_counter() - t
     folds = sorted(f.value for f in br.special_points("fold"))
     fig = gj.plot.branch_figure(br, over=("up and down", sw), quantity="X",
@@ -73,10 +74,10 @@ def reference(img: Path) -> dict:
         path = Path(tmp) / "ref.h5"
         t = time.perf_counter()
         gj.sweep(gj.GearParams(eps=0.05), {"omega": np.linspace(0.5, 3.0, 500)}, n_transient=300, n_record=64,
-                 path=path, progress=False)  # fmt: skip
+                 path=path, execution=gj.Execution(progress=False))  # fmt: skip
         t_sweep = time.perf_counter() - t
         t = time.perf_counter()
-        gj.analyse(path, progress=False)
+        gj.analyse(path, execution=gj.Execution(progress=False))
         t_analyse = time.perf_counter() - t
         sweep = gj.load(path)
         fig = gj.plot.branch_figure(br, over=("brute-force sweep (500 points)", sweep), quantity="X")

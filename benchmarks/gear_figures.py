@@ -32,13 +32,14 @@ def main() -> None:
     per = float(design.omega_to_rpm(1.0))
     rpm = np.linspace(1000, 30000, 300)
     run = gj.sweep(params, {"omega": np.asarray(design.rpm_to_omega(rpm))}, n_transient=300, n_record=100,
-                   labels={"rpm_per_omega": per, "title": "Reference design (GearDesign())"}, progress=False)
+                   output=gj.Output(labels={"rpm_per_omega": per, "title": "Reference design (GearDesign())"}),
+                   execution=gj.Execution(progress=False))
     gj.plot.save(gj.plot.dynamic_factor_figure(run, rpm=True, design=design), img / "kv_rpm.png")
     gj.plot.save(gj.plot.order_map_figure(run, rpm=True), img / "orders.png")
     torques = np.linspace(2.0, 40.0, 40)
     f_m = np.array([gj.GearDesign(torque=float(t)).params().F_M for t in torques])
     grid = gj.sweep(params, {"omega": np.asarray(design.rpm_to_omega(np.linspace(1000, 30000, 60))), "F_M": f_m},
-                    n_transient=300, n_record=100, progress=False)
+                    n_transient=300, n_record=100, execution=gj.Execution(progress=False))
     fig = gj.plot.regime_map_figure(grid)
     ax = fig.axes[0]
     ax.set_xlabel(f"omega (x {per:.0f} rpm)")

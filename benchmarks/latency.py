@@ -51,9 +51,9 @@ ENTRIES = {
                  "gj.simulate(gj.GearParams(omega=2.1), n_periods=50).poincare"),
     "sweep": ("`sweep` of 200 points, 40 + 10 periods",
               "gj.sweep(gj.GearParams(), {'omega': np.linspace(1.0, 3.0, 200)}, n_transient=40, n_record=10,"
-              " progress=False).poincare",
+              " execution=gj.Execution(progress=False)).poincare",
               "gj.sweep(gj.GearParams(), {'omega': np.linspace(1.1, 3.1, 200)}, n_transient=40, n_record=10,"
-              " progress=False).poincare"),
+              " execution=gj.Execution(progress=False)).poincare"),
     "periodic_orbit": ("`periodic_orbit(GearParams(omega=2.4, eps=0.05))`",
                        "gj.periodic_orbit(P).multipliers",
                        "gj.periodic_orbit(P.replace(omega=2.45)).multipliers"),

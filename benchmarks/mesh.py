@@ -1,5 +1,5 @@
 """What the mesh measures cost: the reference diagram (2,000 points, 300 + 100 periods)
-swept with and without them (`sweep(..., measures=True/False)`), alternating in one
+swept with and without them (`sweep(..., output=Output(measures=True/False))`), alternating in one
 process with warm caches, and the first compile of the `observe` kernel.
 
     python -m benchmarks.mesh [--repeats 3] [--no-docs]
@@ -52,7 +52,8 @@ def main(argv=None) -> None:
 
     def run(measures):
         t = time.perf_counter()
-        r = gearjax.sweep(params, vary, n_transient=n_tr, n_record=n_rec, progress=False, measures=measures)
+        r = gearjax.sweep(params, vary, n_transient=n_tr, n_record=n_rec, output=gearjax.Output(measures=measures),
+                          execution=gearjax.Execution(progress=False))
         return time.perf_counter() - t, r
 
     run(True)
@@ -78,7 +79,7 @@ def main(argv=None) -> None:
         table = "\n".join([
             "| reference diagram, 2,000 points, 300 + 100 periods | best of runs | |",
             "|---|---|---|",
-            f"| samples only (`measures=False`) | {min(plain):.1f} s | |",
+            f"| samples only (`Output(measures=False)`) | {min(plain):.1f} s | |",
             f"| with the mesh measures (default) | {min(observed):.1f} s | **{res['ratio']:.2f}x** |",
             f"| first compile of the `observe` kernel (once per machine) | {compile_s:.0f} s | |",
         ])

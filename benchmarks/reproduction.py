@@ -47,7 +47,7 @@ def classify(params, res, scale, model):
     settings = gearjax.SolverSettings(model=model or "full")
     an = gearjax.analyse_points(params, flat, np.asarray(res.final_state).reshape(-1, 34),
                                 np.asarray(res.status).reshape(-1), settings=settings,
-                                devices=len(jax.devices()))  # fmt: skip
+                                execution=gearjax.Execution(devices=len(jax.devices())))  # fmt: skip
     labels = point_labels(an["motion"], an["motion_period"], an["max_multiplier"])
     coarse = gearjax.period(flat[..., :2], rtol=3e-2, scale=scale, max_period=8)
     out = []
@@ -125,8 +125,9 @@ def run_bifurcation(name, n_points, quick, done=None):
     nt, nr = (60, 40) if quick else (pr.n_transient, pr.n_record)
     t = time.perf_counter()
     comps = ["X", "dX"] + [q for q in pr.quantities if q not in ("X", "lam")]
-    res = gearjax.sweep(pr.params, pr.vary, n_transient=nt, n_record=nr, components=comps, progress=False,
-                        model=model_of(pr))
+    res = gearjax.sweep(pr.params, pr.vary, n_transient=nt, n_record=nr,
+                        settings=gearjax.SolverSettings(model=model_of(pr)), output=gearjax.Output(components=comps),
+                        execution=gearjax.Execution(progress=False))
     elapsed = time.perf_counter() - t
     (vname, values), = pr.vary.items()
     bearings = [np.asarray(res.poincare)[..., k] for k in range(2, len(comps))]
@@ -138,9 +139,8 @@ def run_bifurcation(name, n_points, quick, done=None):
     t_an = time.perf_counter() - t - elapsed
     settings = gearjax.SolverSettings(model=model_of(pr))
     ranges = [] if NO_RANGES else gearjax.stable_ranges(
-        pr.params, vname, values, an["motion"], an["motion_period"], an["max_multiplier"],
-        np.asarray(res.final_state), settings=settings, devices=len(jax.devices()),
-    )  # fmt: skip
+        pr.params, vname, values, an, np.asarray(res.final_state), settings=settings,
+        execution=gearjax.Execution(devices=len(jax.devices())))  # fmt: skip
     found_ranges = [dict(lo=r.lo, hi=r.hi, n_points=r.n_points,
                          lo_end=None if r.lo_end is None else r.lo_end.kind,
                          hi_end=None if r.hi_end is None else r.hi_end.kind) for r in ranges]  # fmt: skip
@@ -181,8 +181,10 @@ def run_orbits(n_transient, quick):
         base = presets[0].params
         varied = presets[0].varied
         values = np.array([pr.value for pr in presets])
-        res = gearjax.sweep(base, {varied: values}, mode="paired", n_transient=n_transient, n_record=nr,
-                            components=["X", "dX"], progress=False, model=model_of(presets[0]))
+        res = gearjax.sweep(base, {varied: values}, n_transient=n_transient, n_record=nr,
+                            settings=gearjax.SolverSettings(model=model_of(presets[0])),
+                            points=gearjax.Points(mode="paired"), output=gearjax.Output(components=["X", "dX"]),
+                            execution=gearjax.Execution(progress=False))
         batch = gearjax._sweep._chunks.batch_params(base, {varied: values})
         scales, x_ranges = [], []
         for k, pr in enumerate(presets):

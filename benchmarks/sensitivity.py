@@ -56,7 +56,7 @@ def study(name, n_assumed, n_varied, n_transient, n_record):
         aname, assumed = "omega", np.linspace(0.3, 3.0, n_assumed)
     t = time.perf_counter()
     res = gearjax.sweep(pr.params, {aname: assumed, vname: values}, n_transient=n_transient, n_record=n_record,
-                        progress=False)  # fmt: skip
+                        execution=gearjax.Execution(progress=False))  # fmt: skip
     _, labels = classify_grid(pr, res, (n_assumed, n_varied))  # the analysis's classes
     rows = []
     for k, a in enumerate(assumed):

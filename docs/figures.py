@@ -116,7 +116,8 @@ class Runs:
         labels = {"marks": dict(pr.marks), "title": f"{pr.figure}, the reference diagram ({n} points)",
                   "rpm_per_omega": float(pr.design.omega_to_rpm(1.0))}  # fmt: skip
         return gearjax.sweep(pr.params, {"omega": np.linspace(0.1, 3.0, n)}, n_transient=n_tr, n_record=n_rec,
-                             labels=labels, path=self.work / "first.h5", progress=False)  # fmt: skip
+                             path=self.work / "first.h5", output=gearjax.Output(labels=labels),
+                             execution=gearjax.Execution(progress=False))  # fmt: skip
 
     def _diagram(self):
         """tutorials/bifurcation.md: omega in [1.2, 3.0], the transient of settling points
@@ -127,8 +128,8 @@ class Runs:
         params = gearjax.GearParams()
         path = self.work / "diagram_long.h5"
         run = gearjax.sweep(params, {"omega": np.linspace(1.2, 3.0, n)}, n_transient=n_tr, n_record=n_rec,
-                            max_transient=longest, path=path, progress=False)  # fmt: skip
-        analysis = gearjax.analyse(path, progress=False)
+                            max_transient=longest, path=path, execution=gearjax.Execution(progress=False))  # fmt: skip
+        analysis = gearjax.analyse(path, execution=gearjax.Execution(progress=False))
         table = gearjax.ranges(path)
         print(f"    classes: {class_counts(analysis)}")
         print("    " + ranges_text(table).replace("\n", "\n    "))
@@ -151,9 +152,9 @@ class Runs:
         omegas, amps = np.linspace(1.2, 2.6, nx), np.linspace(0.1, 0.9, ny)
         path = self.work / "map.h5"
         grid = gearjax.sweep(params, {"omega": omegas, "F_e": amps}, n_transient=n_tr, n_record=n_rec, path=path,
-                             progress=False)  # fmt: skip
+                             execution=gearjax.Execution(progress=False))  # fmt: skip
         coarse = gearjax.AnalysisOptions(classify=gearjax.ClassifyOptions(rtol=1e-4))
-        analysis = gearjax.analyse(path, options=coarse, progress=False)
+        analysis = gearjax.analyse(path, options=coarse, execution=gearjax.Execution(progress=False))
         print(f"    classes at rtol 1e-4: {class_counts(analysis)}")
         return params, omegas, amps, grid, analysis
 
@@ -181,9 +182,10 @@ class Runs:
             labels = {"axis": {"name": axis, "unit": unit, "values": (scale * values).tolist()},
                       "marks": dict(pr.marks), "title": pr.figure}  # fmt: skip
             path = self.work / f"{name}.h5"
-            run = gearjax.sweep(pr.params, pr.vary, n_transient=n_tr, n_record=n_rec, labels=labels, path=path,
-                                progress=False)  # fmt: skip
-            analysis = gearjax.analyse(path, progress=False)
+            run = gearjax.sweep(pr.params, pr.vary, n_transient=n_tr, n_record=n_rec, path=path,
+                                output=gearjax.Output(labels=labels),
+                                execution=gearjax.Execution(progress=False))  # fmt: skip
+            analysis = gearjax.analyse(path, execution=gearjax.Execution(progress=False))
             names = np.array([gearjax.motion_label(m, k) for m, k in zip(analysis.first("motion"),
                                                                          analysis.first("motion_period"))])  # fmt: skip
             print(f"    {pr.figure}: period-1 at {np.mean(names == 'period-1'):.0%} of the points")
@@ -326,8 +328,9 @@ def chart(runs: Runs, out: Path):
     p = gearjax.GearParams(eps=0.05)
     omegas, amps = np.linspace(1.2, 2.6, 8), np.linspace(0.1, 0.9, 6)
     path = runs.work / "chart.h5"
-    grid = gearjax.sweep(p, {"omega": omegas, "F_e": amps}, n_transient=40, n_record=16, path=path, progress=False)
-    analysis = gearjax.analyse(path, progress=False)
+    grid = gearjax.sweep(p, {"omega": omegas, "F_e": amps}, n_transient=40, n_record=16, path=path,
+                         execution=gearjax.Execution(progress=False))
+    analysis = gearjax.analyse(path, execution=gearjax.Execution(progress=False))
     b = gearjax.boundary(p.replace(omega=1.6, F_e=0.6), ("omega", "F_e"), bounds=((1.2, 2.6), (0.1, 0.9)),
                          max_points=6)  # fmt: skip
     motion = analysis.first("motion").reshape(grid.grid_shape)
@@ -363,8 +366,8 @@ def impact_map(runs: Runs, out: Path):
     ics[:, 17] = rng.uniform(-1.0, 1.0, 4)
     path = runs.work / "impact.h5"
     gearjax.sweep(dp, {"omega": np.asarray(design.rpm_to_omega(rpm)), "F_e": amps}, y0=ics, n_transient=40,
-                  n_record=16, path=path, progress=False)  # fmt: skip
-    gearjax.analyse(path, progress=False)
+                  n_record=16, path=path, execution=gearjax.Execution(progress=False))  # fmt: skip
+    gearjax.analyse(path, execution=gearjax.Execution(progress=False))
     fig = gplot.sweep_attractors_figure(gearjax.load(path), gearjax.attractor_fractions(path),
                                         title="Reference design: probability of impacts")  # fmt: skip
     gplot.save(fig, out / "impact_map.png")
@@ -379,12 +382,13 @@ def gear_measures(runs: Runs, out: Path):
     params = design.params()
     rpm = np.linspace(1000, 30000, 24)
     run = gearjax.sweep(params, {"omega": np.asarray(design.rpm_to_omega(rpm))}, n_transient=40, n_record=16,
-                        labels={"rpm_per_omega": float(design.omega_to_rpm(1.0))}, progress=False)  # fmt: skip
+                        output=gearjax.Output(labels={"rpm_per_omega": float(design.omega_to_rpm(1.0))}),
+                        execution=gearjax.Execution(progress=False))  # fmt: skip
     gplot.save(gplot.dynamic_factor_figure(run, rpm=True, design=design), out / "kv_rpm.png")
     gplot.save(gplot.order_map_figure(run, rpm=True), out / "orders.png")
     f_m = [float(gearjax.GearDesign(torque=t).params().F_M) for t in np.linspace(2.0, 40.0, 4)]
     grid = gearjax.sweep(params, {"omega": np.asarray(design.rpm_to_omega(np.linspace(1000, 30000, 6))), "F_M": f_m},
-                         n_transient=40, n_record=16, progress=False)  # fmt: skip
+                         n_transient=40, n_record=16, execution=gearjax.Execution(progress=False))  # fmt: skip
     gplot.save(gplot.regime_map_figure(grid), out / "regimes.png")
 
 
@@ -406,14 +410,15 @@ def branches(runs: Runs, out: Path):
     s = gearjax.SolverSettings(model="torsional")
     p = gearjax.GearParams(omega=0.8, K1=0.0, eps=0.02, xi=0.12, F_M=0.1, F_e=0.02, B=1.0)
     br = gearjax.continuation(p, "omega", bounds=(0.8, 1.0), settings=s)
-    sw = gearjax.sweep(p, {"omega": np.linspace(0.86, 0.96, 12)}, n_transient=40, n_record=4, continuation=True,
-                       settings=s, progress=False)  # fmt: skip
+    sw = gearjax.sweep(p, {"omega": np.linspace(0.86, 0.96, 12)}, n_transient=40, n_record=4, settings=s,
+                       points=gearjax.Points(continuation=True),
+                       execution=gearjax.Execution(progress=False))  # fmt: skip
     gplot.save(gplot.branch_figure(br, over=("up and down", sw), quantity="X"), out / "branch_hysteresis.png")
     ref = gearjax.continuation(gearjax.GearParams(omega=2.4, eps=0.05), "omega", bounds=(1.4, 3.0), max_period=2)
     path = runs.work / "ref.h5"
     gearjax.sweep(gearjax.GearParams(eps=0.05), {"omega": np.linspace(1.4, 3.0, 24)}, n_transient=40, n_record=16,
-                  path=path, progress=False)  # fmt: skip
-    gearjax.analyse(path, progress=False)
+                  path=path, execution=gearjax.Execution(progress=False))  # fmt: skip
+    gearjax.analyse(path, execution=gearjax.Execution(progress=False))
     fig = gplot.branch_figure(ref, over=("brute-force sweep", gearjax.load(path)), quantity="X")
     gplot.save(fig, out / "branch_reference.png")
 

@@ -80,6 +80,8 @@ _EXPORTS: dict[str, str] = {
     "motion_label": "._analysis",
     "period": "._analysis",
     "sample_period": "._analysis",
+    "SamplePeriod": "._analysis",
+    "Classes": "._analysis",
     "stable_ranges": "._analysis",
     "GearDesign": "._design",
     "involute_contact_ratio": "._design",
@@ -164,12 +166,16 @@ _EXPORTS: dict[str, str] = {
     "attractor_fractions": "._sweep",
     "load": "._sweep",
     "make_points": "._sweep",
+    "SweepPoints": "._sweep",
     "merge": "._sweep",
     "save": "._sweep",
     "ranges": "._sweep",
     "read_analysis": "._sweep",
     "resume": "._sweep",
     "sweep": "._sweep",
+    "Execution": "._options",
+    "Output": "._options",
+    "Points": "._options",
     "DamagedFile": ".errors",
     "NotAnalysed": ".errors",
     "NotAGearjaxFile": ".errors",
@@ -216,7 +222,9 @@ if TYPE_CHECKING:  # what static tools (type checkers, IDEs) see
     from ._analysis import AnalysisOptions as AnalysisOptions
     from ._analysis import Attractors as Attractors
     from ._analysis import Basins as Basins
+    from ._analysis import Classes as Classes
     from ._analysis import ClassifyOptions as ClassifyOptions
+    from ._analysis import SamplePeriod as SamplePeriod
     from ._analysis import StableRange as StableRange
     from ._analysis import Transition as Transition
     from ._analysis import analyse_points as analyse_points
@@ -272,6 +280,9 @@ if TYPE_CHECKING:  # what static tools (type checkers, IDEs) see
     from ._model import mesh_deflection as mesh_deflection
     from ._model import mesh_force as mesh_force
     from ._model import vector_field as vector_field
+    from ._options import Execution as Execution
+    from ._options import Output as Output
+    from ._options import Points as Points
     from ._orbits import BIFURCATION_NAMES as BIFURCATION_NAMES
     from ._orbits import PeriodicOrbit as PeriodicOrbit
     from ._orbits import Shooting as Shooting
@@ -306,6 +317,7 @@ if TYPE_CHECKING:  # what static tools (type checkers, IDEs) see
     from ._sweep import AnalysisResult as AnalysisResult
     from ._sweep import AttractorFractions as AttractorFractions
     from ._sweep import RangesResult as RangesResult
+    from ._sweep import SweepPoints as SweepPoints
     from ._sweep import SweepResult as SweepResult
     from ._sweep import SweepSpec as SweepSpec
     from ._sweep import analyse as analyse

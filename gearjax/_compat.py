@@ -34,9 +34,15 @@ class Into:
         return f"{self.argument}.{self.field}"
 
     def apply(self, kwargs: dict, value) -> None:
-        obj = kwargs.get(self.argument)
-        obj = self.default() if obj is None else obj
-        kwargs[self.argument] = dataclasses.replace(obj, **{self.field: value})
+        _apply(kwargs, self.argument, self.default, {self.field: value})
+
+
+def _apply(kwargs: dict, argument: str, default: Callable[[], Any], fields: dict) -> None:
+    """Move `fields` onto the options object `kwargs[argument]` at once (an object
+    may check its fields together: a sampled `mode` needs its `n_samples`)."""
+    obj = kwargs.get(argument)
+    obj = default() if obj is None else obj
+    kwargs[argument] = dataclasses.replace(obj, **fields)
 
 
 def renamed(name: str | None = None, **renames: str | Into):
@@ -49,13 +55,14 @@ def renamed(name: str | None = None, **renames: str | Into):
 
         @functools.wraps(fn)
         def wrapper(*args, **kwargs):
+            moves: dict[str, tuple[Callable[[], Any], dict]] = {}
             for old, new in renames.items():
                 if old not in kwargs:
                     continue
                 value = kwargs.pop(old)
                 if isinstance(new, Into):
                     hint = f"{new.argument}=...({new.field}=...)"
-                    new.apply(kwargs, value)
+                    moves.setdefault(new.argument, (new.default, {}))[1][new.field] = value
                 else:
                     if new in kwargs:
                         raise TypeError(f"{qualname}() got both {old!r} (the old name) and {new!r}: give {new!r}")
@@ -63,6 +70,8 @@ def renamed(name: str | None = None, **renames: str | Into):
                     kwargs[new] = value
                 warnings.warn(f"{qualname}({old}=...) is now {qualname}({hint}); the old name will be removed "
                               "in the next release (docs/vocabulary.md)", DeprecationWarning, stacklevel=2)  # fmt: skip
+            for argument, (default, fields) in moves.items():
+                _apply(kwargs, argument, default, fields)
             return wrapper.__wrapped__(*args, **kwargs)  # (a test may stand in for it)
 
         wrapper.__renamed__ = dict(renames)

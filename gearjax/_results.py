@@ -48,6 +48,31 @@ class Result(eqx.Module):
         return f"{type(self).__name__} (model {self.model}): " + (", ".join(parts) or "no arrays")
 
 
+class Unpacks(Result):
+    """A result that unpacks, indexes and compares like the tuple earlier versions
+    returned (`motion, period = classify(...)`, `sample_period(x) == (2, 0)`); its
+    fields are the typed way in."""
+
+    def _parts(self) -> tuple:
+        return tuple(getattr(self, f.name) for f in dataclasses.fields(self) if not f.metadata.get("static"))
+
+    def __iter__(self):
+        return iter(self._parts())
+
+    def __len__(self) -> int:
+        return len(self._parts())
+
+    def __getitem__(self, i):
+        return self._parts()[i]
+
+    def __eq__(self, other):
+        if isinstance(other, tuple):
+            return self._parts() == other
+        return super().__eq__(other)
+
+    __hash__ = None
+
+
 class Keyed(Result):
     """A read-only mapping with the keys of the dicts these results replaced
     (`result["motion"]`, `"motion" in result`, `result.get(...)`, `dict(result.items())`;

@@ -218,9 +218,13 @@ def test_points_still_settling_onto_a_stable_orbit_join_its_range():
     period = np.array([1, 1, 1, 1, 1, 0, 1])
     mu = np.array([0.5, 0.6, 0.7, 0.8, 1.2, np.nan, 0.5])
     kw = dict(settings=gearjax.SolverSettings(), refine=False)
-    ranges = gearjax.stable_ranges(gearjax.GearParams(), "omega", values, motion, period, mu, np.zeros((7, 34)),
-                                   **kw)  # fmt: skip
+    analysis = dict(motion=motion, motion_period=period, max_multiplier=mu)
+    ranges = gearjax.stable_ranges(gearjax.GearParams(), "omega", values, analysis, np.zeros((7, 34)), **kw)
     assert [(r.lo, r.hi, r.n_points) for r in ranges] == [(0.0, 3.5, 4), (5.5, 6.0, 1)]
+    with pytest.warns(DeprecationWarning, match=r"stable_ranges\(params, name, values, motion, period"):
+        old = gearjax.stable_ranges(gearjax.GearParams(), "omega", values, motion, period, mu, np.zeros((7, 34)),
+                                    **kw)  # fmt: skip
+    assert [(r.lo, r.hi) for r in old] == [(r.lo, r.hi) for r in ranges]
     assert ranges[0].hi_end.left == "period-1" and ranges[0].hi_end.right == "not settled"
 
 
@@ -262,7 +266,8 @@ s, y, st = gj.poincare_batch(pts, np.zeros((40, 34)), 60, 16, S)
 opts = gj.AnalysisOptions(n_lyapunov=16, max_newton_period=4)
 out = {}
 for nd in (2, 1):
-    a = gj.analyse_points(pts, np.asarray(s), np.asarray(y), np.asarray(st), settings=S, options=opts, devices=nd)
+    a = gj.analyse_points(pts, np.asarray(s), np.asarray(y), np.asarray(st), settings=S, options=opts,
+                          execution=gj.Execution(devices=nd))
     out[nd] = {k: np.nan_to_num(np.asarray(a[k], float), nan=-9.0).tolist()
                for k in ("motion", "motion_period", "lyapunov", "max_multiplier", "bifurcation")}
 print("RESULT " + json.dumps(out))

@@ -63,8 +63,8 @@ def test_both_coexisting_orbits_are_found(coexisting):
 def test_labels_do_not_depend_on_order_or_batching(coexisting):
     omega, att = coexisting
     perm = np.random.default_rng(3).permutation(len(att.ics))
-    shuffled = gearjax.attractors(_torsional(omega), y0=att.ics[perm], settings=TORSIONAL, chunk_size=48,
-                                  devices=1)  # fmt: skip
+    shuffled = gearjax.attractors(_torsional(omega), y0=att.ics[perm], settings=TORSIONAL,
+                                  execution=gearjax.Execution(chunk_size=48, devices=1))  # fmt: skip
     np.testing.assert_array_equal(shuffled.labels, att.labels[perm])
     np.testing.assert_array_equal(shuffled.fractions, att.fractions)
     np.testing.assert_allclose(shuffled.states, att.states, atol=1e-9)
@@ -168,8 +168,9 @@ def test_a_sweep_with_initial_conditions_gets_its_attractors_per_point(tmp_path)
     p = gearjax.preset("fig9").params
     ics = sample_ics(p, 32, {"X": (0.5, 1.7), "dX": (-1, 1)})
     omegas = np.array([1.7, 1.86, 2.0])
-    gearjax.sweep(p, {"omega": omegas}, y0=ics, n_transient=300, n_record=64, path=path, progress=False)
-    gearjax.analyse(path, progress=False)
+    gearjax.sweep(p, {"omega": omegas}, y0=ics, n_transient=300, n_record=64, path=path,
+                  execution=gearjax.Execution(progress=False))
+    gearjax.analyse(path, execution=gearjax.Execution(progress=False))
     fr = gearjax.attractor_fractions(path)
     assert list(fr["count"]) == [1, 2, 1], fr["count"]
     np.testing.assert_allclose(np.nansum(fr["fraction"], axis=1), 1.0)
@@ -179,7 +180,8 @@ def test_a_sweep_with_initial_conditions_gets_its_attractors_per_point(tmp_path)
     r = run("plot", str(path), "--attractors", "-o", str(tmp_path / "f.png"))
     assert r.returncode == 0, r.stderr
     plain = tmp_path / "plain.h5"
-    gearjax.sweep(p, {"omega": omegas}, n_transient=10, n_record=4, path=plain, progress=False)
+    gearjax.sweep(p, {"omega": omegas}, n_transient=10, n_record=4, path=plain,
+                  execution=gearjax.Execution(progress=False))
     with pytest.raises(gearjax.NotAnalysed, match="no attractors"):
         gearjax.attractor_fractions(plain)
 

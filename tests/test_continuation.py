@@ -75,7 +75,8 @@ def test_up_and_down_sweeps_jump_at_the_folds(hysteresis):
     step = 0.002
     grid = np.arange(0.86, 0.96 + step / 2, step)
     r = gearjax.sweep(_torsional(0.9, HYST_F_E, HYST_EPS), {"omega": grid}, n_transient=150, n_record=2,
-                      continuation=True, settings=TORSIONAL, progress=False, measures=False)  # fmt: skip
+                      settings=TORSIONAL, points=gearjax.Points(continuation=True),
+                      output=gearjax.Output(measures=False), execution=gearjax.Execution(progress=False))  # fmt: skip
     X, dX = r.poincare[..., -1, 0], r.poincare[..., -1, list(r.components).index(17)]
     A = np.hypot(X - (B + F_M), dX / grid[:, None])  # (points, direction)
     up, down = A[:, 0], A[:, 1]
@@ -220,8 +221,8 @@ def test_ranges_names_the_period_doubling_on_a_coarse_grid(reference, tmp_path):
     doubling is located and named (not an "attractor change" at the cell's midpoint)."""
     path = tmp_path / "coarse.h5"
     gearjax.sweep(gearjax.GearParams(eps=0.05), {"omega": np.linspace(1.5, 3.0, 16)}, n_transient=300, n_record=64,
-                  path=path, progress=False)  # fmt: skip
-    gearjax.analyse(path, progress=False)
+                  path=path, execution=gearjax.Execution(progress=False))  # fmt: skip
+    gearjax.analyse(path, execution=gearjax.Execution(progress=False))
     table = gearjax.ranges(path)
     pd = reference.special_points("period-doubling")[0].value
     near = [t for t in table.transitions if 1.5 <= t.value <= 1.6]

@@ -7,12 +7,12 @@ import gearjax
 from gearjax import GearParams
 
 OMEGAS = np.linspace(0.4, 2.8, 10)
-KW = dict(n_transient=8, n_record=3, chunk_size=3, components=["X", "dX"])
+KW = dict(n_transient=8, n_record=3, output=gearjax.Output(components=["X", "dX"]))
 
 
 @pytest.fixture(scope="module")
 def single(tmp_path_factory):
-    return gearjax.sweep(GearParams(), {"omega": OMEGAS}, devices=1, **KW)
+    return gearjax.sweep(GearParams(), {"omega": OMEGAS}, **KW, execution=gearjax.Execution(chunk_size=3, devices=1))
 
 
 @pytest.mark.slow  # a Dask LocalCluster of two worker processes (30 s)
@@ -21,7 +21,8 @@ def test_dask_local_cluster_equals_single_process(single, tmp_path):
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as c:
         with distributed.Client(c) as client:
             out = tmp_path / "dask.h5"
-            res = gearjax.sweep(GearParams(), {"omega": OMEGAS}, scheduler=client, path=out, **KW)
+            res = gearjax.sweep(GearParams(), {"omega": OMEGAS}, path=out, **KW,
+                                execution=gearjax.Execution(chunk_size=3, scheduler=client))
             workers = client.run(lambda: __import__("os").getpid())
     assert len(workers) == 2
     assert_array_equal(res.poincare, single.poincare)
@@ -34,7 +35,8 @@ def test_shards_then_merge_equal_single_process(single, tmp_path):
     paths = []
     for i in range(3):
         p = tmp_path / f"part{i}.h5"
-        r = gearjax.sweep(GearParams(), {"omega": OMEGAS}, devices=1, shard=(i, 3), path=p, **KW)
+        r = gearjax.sweep(GearParams(), {"omega": OMEGAS}, path=p, **KW,
+                          execution=gearjax.Execution(chunk_size=3, devices=1, shard=(i, 3)))
         assert np.sum(r.status == 0) < len(OMEGAS)  # each shard runs part of the points
         paths.append(p)
     merged = gearjax.merge(paths, tmp_path / "all.h5")

@@ -454,7 +454,7 @@ def test_documented_datasets_are_in_the_files(tmp_path):
     p = gearjax.GearParams(eps=0.05)
     sweep_file = tmp_path / "s.h5"
     gearjax.sweep(p, {"omega": np.linspace(1.5, 2.5, 4)}, n_transient=20, n_record=4, max_transient=40,
-                  path=sweep_file, progress=False)  # fmt: skip
+                  path=sweep_file, execution=gearjax.Execution(progress=False))  # fmt: skip
     orbit_file = tmp_path / "o.h5"
     subprocess.run(["gearjax", "orbit", "--set", "omega=2", "--transient", "10", "--record", "4", "-o",
                     str(orbit_file), "--png", str(tmp_path / "o.png")], check=True, capture_output=True)  # fmt: skip

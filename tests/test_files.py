@@ -135,7 +135,7 @@ def test_kill_at_every_write_of_a_commit_then_resume_is_identical(ref, tmp_path)
         assert path.with_name(path.name + ".lock").exists()  # a stale lock, taken over below
         done = _io.read_sweep(path)["chunk_done"]
         assert done.tolist() == [True, False, False]
-        gearjax.resume(path, keep_in_memory=False, progress=False)
+        gearjax.resume(path, output=gearjax.Output(keep_in_memory=False), execution=gearjax.Execution(progress=False))
         assert not path.with_name(path.name + ".lock").exists()
         assert_identical(path, ref["path"])
         identical += 1
@@ -160,7 +160,8 @@ def test_cli_killed_at_every_write_of_a_run_then_resume_is_identical(ref, tmp_pa
             assert r.returncode == 0, r.stderr
             outcomes["restarted"] += 1
         else:
-            gearjax.resume(out, keep_in_memory=False, progress=False)
+            gearjax.resume(out, output=gearjax.Output(keep_in_memory=False),
+                           execution=gearjax.Execution(progress=False))
             outcomes["resumed"] += 1
         assert_identical(out, ref["path"])
     print(f"kill points: {len(ref['writes'])}, {outcomes}")
@@ -190,7 +191,8 @@ def test_strace_kill_at_every_pwrite_then_resume_is_identical(ref, tmp_path):
         r = subprocess.run(cmd, capture_output=True, text=True, env=ENV, timeout=600)
         assert r.returncode != 0, n
         if out.exists():
-            gearjax.resume(out, keep_in_memory=False, progress=False)
+            gearjax.resume(out, output=gearjax.Output(keep_in_memory=False),
+                           execution=gearjax.Execution(progress=False))
             outcomes["resumed"] += 1
         else:
             r = cli("sweep", *ARGS, "-o", out)
@@ -212,7 +214,7 @@ def test_damaged_chunk_is_reported_and_redone(ref, tmp_path):
         gearjax.load(path)
     assert _io.verify_chunks(path)[1] == [2]
     assert "damaged: chunk(s) 2" in cli("info", path).stdout
-    gearjax.resume(path, keep_in_memory=False, progress=False)
+    gearjax.resume(path, output=gearjax.Output(keep_in_memory=False), execution=gearjax.Execution(progress=False))
     assert_identical(path, ref["path"])
 
 
@@ -230,7 +232,7 @@ def test_write_failure_stops_with_one_line_and_resume_finishes(ref, tmp_path):
     data = _io.read_sweep(out)
     assert data["chunk_done"].tolist() == [True, False, False]
     assert np.all(data["status"][data["point_chunk"] != 0] == -1)
-    gearjax.resume(out, keep_in_memory=False, progress=False)
+    gearjax.resume(out, output=gearjax.Output(keep_in_memory=False), execution=gearjax.Execution(progress=False))
     assert_identical(out, ref["path"])
 
 
@@ -334,11 +336,12 @@ def test_shard_resume_runs_its_shard_only_and_merge(ref, tmp_path):
     s0, s1 = tmp_path / "s0.h5", tmp_path / "s1.h5"
     r = cli("sweep", *ARGS, "--shard", "0/2", "-o", s0, env={"GEARJAX_FAULT_KILL_AFTER_CHUNKS": "1"})
     assert r.returncode == -9
-    gearjax.resume(s0, keep_in_memory=False, progress=False)
+    gearjax.resume(s0, output=gearjax.Output(keep_in_memory=False), execution=gearjax.Execution(progress=False))
     assert _io.read_sweep(s0)["chunk_done"].tolist() == [True, False, True]
-    kw = dict(n_transient=4, n_record=3, chunk_size=2, devices=1, progress=False)
+    kw = dict(n_transient=4, n_record=3)
     omegas = [float(v) for v in OMEGAS.split(",")]
-    gearjax.sweep(GearParams(), {"omega": omegas}, shard=(1, 2), path=s1, **kw)
+    gearjax.sweep(GearParams(), {"omega": omegas}, path=s1, **kw,
+                  execution=gearjax.Execution(chunk_size=2, devices=1, progress=False, shard=(1, 2)))
     with pytest.raises(ValueError, match="given twice"):
         gearjax.merge([s0, s0], tmp_path / "m.h5")
     dup = copy_of(s0, tmp_path / "dup.h5")
@@ -355,14 +358,14 @@ def test_shard_resume_runs_its_shard_only_and_merge(ref, tmp_path):
 
 def test_existing_output_is_refused(ref, tmp_path):
     omegas = [float(v) for v in OMEGAS.split(",")]
-    kw = dict(n_transient=4, n_record=3, chunk_size=2, devices=1, progress=False)
+    kw = dict(n_transient=4, n_record=3, execution=gearjax.Execution(chunk_size=2, devices=1, progress=False))
     done = copy_of(ref["path"], tmp_path / "done.h5")
     with pytest.raises(FileExistsError, match="done.h5 exists: pass --overwrite"):
         gearjax.sweep(GearParams(), {"omega": omegas}, path=done, **kw)
     part = copy_of(ref["empty"], tmp_path / "part.h5")
     with pytest.raises(FileExistsError, match=r"interrupted run \(0 of 3 chunks done\): finish it with --resume"):
         gearjax.sweep(GearParams(), {"omega": omegas}, path=part, **kw)
-    gearjax.sweep(GearParams(), {"omega": omegas}, path=part, overwrite=True, **kw)
+    gearjax.sweep(GearParams(), {"omega": omegas}, path=part, **kw, output=gearjax.Output(overwrite=True))
     assert_identical(part, ref["path"])
 
 

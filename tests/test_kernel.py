@@ -278,7 +278,7 @@ def test_self_check_mismatch_falls_back(monkeypatch, tmp_path):
     try:
         with pytest.warns(RuntimeWarning, match="differs from the JAX step"):
             r = gearjax.sweep(GearParams(), {"omega": [1.0, 2.0]}, n_transient=1, n_record=1,
-                              path=tmp_path / "a.h5", progress=False)  # fmt: skip
+                              path=tmp_path / "a.h5", execution=gearjax.Execution(progress=False))  # fmt: skip
         assert _io.read_sweep(tmp_path / "a.h5")["settings"].kernel == "jax"
         assert np.all(r.status == 0)
     finally:
@@ -299,7 +299,7 @@ def test_float32_observing_kernel_passes_its_check(monkeypatch, tmp_path):
             settings = SolverSettings(dtype="float32")
             assert resolve_kernel(settings, GearParams(), jnp.float32, observe=True) == "fused"
             gearjax.sweep(GearParams(), {"omega": [1.0, 2.0]}, n_transient=2, n_record=2, settings=settings,
-                          path=tmp_path / "f32.h5", progress=False)  # fmt: skip
+                          path=tmp_path / "f32.h5", execution=gearjax.Execution(progress=False))  # fmt: skip
         assert _io.read_sweep(tmp_path / "f32.h5")["settings"].kernel == "fused"
     finally:
         monkeypatch.undo()

@@ -60,7 +60,7 @@ CALLS = {
     "poincare_batch": lambda p: gearjax.poincare_batch(p.replace(omega=np.array([2.0, p.omega])),
                                                        np.zeros((2, 34)), 2, 2, S)[0],  # fmt: skip
     "sweep": lambda p: gearjax.sweep(p, {"omega": [2.0, float(p.omega)]}, n_transient=2, n_record=2, settings=S,
-                                     progress=False).poincare,  # fmt: skip
+                                     execution=gearjax.Execution(progress=False)).poincare,  # fmt: skip
     "periodic_orbit": lambda p: gearjax.periodic_orbit(p, settings=S).multipliers,
     "lyapunov": lambda p: gearjax.lyapunov(p, n_transient=2, n_record=2, settings=S),
     "analyse_points": _analyse,

@@ -12,7 +12,7 @@ PACKAGE = Path(__file__).parent.parent / "gearjax"
 # The layers, lowest first: model -> integrate -> orbits -> analysis / search -> files ->
 # sweeps -> plots -> command line. A module may import from its own layer and below.
 LAYERS = [
-    {"_model", "_rk4", "_observe", "errors", "_results", "_registry", "_version", "_cache", "_compat"},
+    {"_model", "_rk4", "_observe", "errors", "_results", "_registry", "_version", "_cache", "_compat", "_options"},
     {"_design", "_kernel"},
     {"_integrate", "_presets", "_design_sweep"},
     {"_orbits"},

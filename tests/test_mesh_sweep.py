@@ -11,7 +11,8 @@ from gearjax._integrate import SWEEP_DATASETS
 
 P = gearjax.GearParams(eps=0.05)
 OMEGA = np.linspace(1.2, 2.6, 12)
-KW = dict(n_transient=20, n_record=6, chunk_size=4, devices=1, progress=False)
+EX = dict(chunk_size=4, devices=1, progress=False)
+KW = dict(n_transient=20, n_record=6, execution=gearjax.Execution(**EX))
 
 
 def test_a_sweep_records_the_measures_of_mesh_measures(tmp_path):
@@ -32,7 +33,7 @@ def test_a_sweep_records_the_measures_of_mesh_measures(tmp_path):
 
 
 def test_without_measures_the_file_is_as_before(tmp_path):
-    r = gearjax.sweep(P, {"omega": OMEGA[:4]}, path=tmp_path / "n.h5", measures=False, **KW)
+    r = gearjax.sweep(P, {"omega": OMEGA[:4]}, path=tmp_path / "n.h5", **KW, output=gearjax.Output(measures=False))
     assert r.mesh is None and not r.spec.measures
     with h5py.File(tmp_path / "n.h5", "r") as f:
         assert not any(n in f for n in SWEEP_DATASETS) and "measures" not in f.attrs
@@ -42,12 +43,14 @@ def test_without_measures_the_file_is_as_before(tmp_path):
 def test_shards_merge_to_the_whole_run_and_a_continuation_has_both_directions(tmp_path):
     whole = gearjax.sweep(P, {"omega": OMEGA}, path=tmp_path / "w.h5", **KW)
     for i in range(2):
-        gearjax.sweep(P, {"omega": OMEGA}, path=tmp_path / f"s{i}.h5", shard=(i, 2), **KW)
+        gearjax.sweep(P, {"omega": OMEGA}, path=tmp_path / f"s{i}.h5",
+                      **{**KW, "execution": gearjax.Execution(**EX, shard=(i, 2))})
     gearjax.merge([tmp_path / "s0.h5", tmp_path / "s1.h5"], tmp_path / "m.h5")
     merged = gearjax.load(tmp_path / "m.h5")
     for name in SWEEP_DATASETS:
         np.testing.assert_array_equal(merged.mesh[name], whole.mesh[name], err_msg=name)
-    c = gearjax.sweep(P, {"omega": OMEGA[:5]}, continuation=True, n_transient=20, n_record=6, progress=False)
+    c = gearjax.sweep(P, {"omega": OMEGA[:5]}, n_transient=20, n_record=6, points=gearjax.Points(continuation=True),
+                      execution=gearjax.Execution(progress=False))
     assert c.mesh["dynamic_factor"].shape == (5, 2) and np.all(np.isfinite(c.mesh["dynamic_factor"]))
 
 
@@ -87,7 +90,7 @@ def test_plot_refuses_what_it_cannot_draw(preset_sweep, tmp_path):
     assert r.spec.label("rpm_per_omega") is None
     out = run_cli("plot", tmp_path / "plain.h5", "--rpm", "-o", tmp_path / "x.png")
     assert out.returncode == 2 and "rpm needs" in out.stderr
-    gearjax.sweep(P, {"omega": OMEGA[:4]}, path=tmp_path / "none.h5", measures=False, **KW)
+    gearjax.sweep(P, {"omega": OMEGA[:4]}, path=tmp_path / "none.h5", **KW, output=gearjax.Output(measures=False))
     out = run_cli("plot", tmp_path / "none.h5", "--orders", "-o", tmp_path / "y.png")
     assert out.returncode == 2 and "no mesh measures" in out.stderr
     out = run_cli("plot", preset_sweep, "--quantity", "dynamic_factor,X", "-o", tmp_path / "z.png")

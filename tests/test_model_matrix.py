@@ -149,8 +149,8 @@ def test_margin_and_gradient(model):
 def test_sweep_and_simulate(model, tmp_path):
     s = _settings(model)
     omegas = np.array([1.2, 2.0])
-    r = gearjax.sweep(P, {"omega": omegas}, n_transient=20, n_record=5, settings=s, components="all",
-                      path=tmp_path / "s.h5", progress=False)  # fmt: skip
+    r = gearjax.sweep(P, {"omega": omegas}, n_transient=20, n_record=5, settings=s, path=tmp_path / "s.h5",
+                      output=gearjax.Output(components="all"), execution=gearjax.Execution(progress=False))  # fmt: skip
     assert r.spec.model == s.model
     assert gearjax.load(tmp_path / "s.h5").spec.model == s.model
     for i, w in enumerate(omegas):
@@ -175,7 +175,7 @@ def test_analysis_and_lyapunov(model):
     # The analysis of a point settled on the orbit: its period and multiplier.
     ys = np.asarray(gearjax.simulate(P, n_periods=64, y0=orb.y0, settings=s).poincare)[None, -32:]
     out = gearjax.analyse_points(P.replace(omega=np.array([2.0])), ys, ys[:, -1], np.zeros(1, np.int8),
-                                 settings=s, chunk_size=1)  # fmt: skip
+                                 settings=s, execution=gearjax.Execution(chunk_size=1))  # fmt: skip
     assert int(np.asarray(out["motion_period"])[0]) == 1
     assert float(np.asarray(out["max_multiplier"])[0]) == pytest.approx(1.0 - _margin_of(orb), abs=1e-6)
 

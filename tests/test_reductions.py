@@ -77,8 +77,9 @@ def test_reductions_reach_the_sweep_and_its_file(tmp_path):
     """A sweep with `model=` runs the reduction (JAX step) and records it; it equals
     `simulate`'s Poincare samples, and `resume` reads the model back from the file."""
     omegas = np.array([0.9, 1.6])
-    res = gearjax.sweep(GearParams(), {"omega": omegas}, n_transient=3, n_record=2, model="torsional",
-                        path=tmp_path / "t.h5", progress=False, components="all")
+    res = gearjax.sweep(GearParams(), {"omega": omegas}, n_transient=3, n_record=2, path=tmp_path / "t.h5",
+                        settings=gearjax.SolverSettings(model="torsional"), output=gearjax.Output(components="all"),
+                        execution=gearjax.Execution(progress=False))
     one = simulate(GearParams(omega=1.6), n_periods=5, samples_per_period=1, model="torsional")
     assert_allclose(res.poincare[1], np.asarray(one.poincare[3:]), rtol=1e-12, atol=1e-13)
     assert_array_equal(res.poincare[:, :, 1:17], 0.0)

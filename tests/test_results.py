@@ -79,7 +79,7 @@ def test_an_orbit_and_a_sweep_round_trip(tmp_path):
     np.testing.assert_array_equal(np.asarray(back.ys), np.asarray(orbit.ys))
 
     r = gearjax.sweep(p, {"omega": [1.5, 2.0]}, n_transient=1, n_record=2, settings=TORSIONAL,
-                      path=tmp_path / "s.h5", progress=False)  # fmt: skip
+                      path=tmp_path / "s.h5", execution=gearjax.Execution(progress=False))  # fmt: skip
     gearjax.save(r, tmp_path / "copy.h5")
     back = gearjax.load(tmp_path / "copy.h5")
     assert back.model == "torsional" and back.spec.model == "torsional"

@@ -25,8 +25,9 @@ def kernel(request):
 @pytest.fixture(scope="module")
 def base_run(tmp_path_factory, kernel):
     path = tmp_path_factory.mktemp("sweep") / "run.h5"
-    result = sweep(GearParams(), {"omega": OMEGAS}, n_transient=N_TR, n_record=N_REC, chunk_size=4, path=path,
-                   settings=SolverSettings(kernel=kernel), components="all")  # fmt: skip
+    result = sweep(GearParams(), {"omega": OMEGAS}, n_transient=N_TR, n_record=N_REC, path=path,
+                   settings=SolverSettings(kernel=kernel), output=gearjax.Output(components="all"),
+                   execution=gearjax.Execution(chunk_size=4))  # fmt: skip
     return result, path
 
 
@@ -43,8 +44,8 @@ def test_sweep_matches_simulate_at_period_one_points_with_defaults(kernel):
     # simulate rounds its steps up to a multiple of samples_per_period: a different
     # step count, so this compares two discretisations at the default accuracy.
     omegas = np.array([2.0, 2.4])
-    result = sweep(GearParams(), {"omega": omegas}, n_transient=250, n_record=3, components=["X", "dX"],
-                   settings=SolverSettings(kernel=kernel))
+    result = sweep(GearParams(), {"omega": omegas}, n_transient=250, n_record=3, settings=SolverSettings(kernel=kernel),
+                   output=gearjax.Output(components=["X", "dX"]))
     for i, om in enumerate(omegas):
         orbit = simulate(GearParams(omega=om), n_periods=253, samples_per_period=10)
         assert_allclose(result.poincare[i], np.asarray(orbit.poincare[250:])[:, [0, 17]], atol=1e-6)
@@ -55,11 +56,11 @@ def test_chunk_size_and_devices_do_not_change_results(base_run, kernel):
     result, _ = base_run
     assert len(jax.devices()) >= 2, "gearjax should expose both CPU cores as devices"
     st = SolverSettings(kernel=kernel)
-    one = sweep(GearParams(), {"omega": OMEGAS}, n_transient=N_TR, n_record=N_REC, chunk_size=12, devices=1,
-                settings=st, components="all")
+    one = sweep(GearParams(), {"omega": OMEGAS}, n_transient=N_TR, n_record=N_REC, settings=st,
+                output=gearjax.Output(components="all"), execution=gearjax.Execution(chunk_size=12, devices=1))
     assert_allclose(one.poincare, result.poincare, rtol=1e-13, atol=1e-13)
-    two = sweep(GearParams(), {"omega": OMEGAS}, n_transient=N_TR, n_record=N_REC, chunk_size=5, devices=2,
-                settings=st, components="all")
+    two = sweep(GearParams(), {"omega": OMEGAS}, n_transient=N_TR, n_record=N_REC, settings=st,
+                output=gearjax.Output(components="all"), execution=gearjax.Execution(chunk_size=5, devices=2))
     assert_allclose(two.poincare, result.poincare, rtol=1e-13, atol=1e-13)
 
 
@@ -68,11 +69,12 @@ def test_a_sweep_smaller_than_a_chunk_runs_a_chunk_of_its_size(tmp_path, kernel)
     `chunk_size` (1,280): the file says so, and the results are those of 1-point chunks."""
     st = SolverSettings(kernel=kernel)
     ics = np.asarray(gearjax.default_state(GearParams()))[None] + np.linspace(0.0, 0.4, 5)[:, None]
-    kw = dict(n_transient=N_TR, n_record=N_REC, settings=st, y0=ics, components="all")
-    small = sweep(GearParams(), {"omega": OMEGAS[:3]}, chunk_size=256, path=tmp_path / "s.h5", **kw)
+    kw = dict(n_transient=N_TR, n_record=N_REC, settings=st, y0=ics, output=gearjax.Output(components="all"))
+    small = sweep(GearParams(), {"omega": OMEGAS[:3]}, path=tmp_path / "s.h5", **kw,
+                  execution=gearjax.Execution(chunk_size=256))
     with h5py.File(tmp_path / "s.h5", "r") as f:
         assert int(f.attrs["chunk_size"]) == 4
-    ones = sweep(GearParams(), {"omega": OMEGAS[:3]}, chunk_size=1, **kw)
+    ones = sweep(GearParams(), {"omega": OMEGAS[:3]}, **kw, execution=gearjax.Execution(chunk_size=1))
     assert small.poincare.shape == (3, 5, N_REC, 34)
     assert_allclose(small.poincare, ones.poincare, rtol=1e-13, atol=1e-13)
 
@@ -120,13 +122,15 @@ def test_grid_2d_paired_and_samples():
     assert shape == (3, 2)
     assert_allclose(vals["omega"], [1, 1, 2, 2, 3, 3])
     assert_allclose(vals["F_e"], [0.1, 0.2] * 3)
-    vals, shape = gearjax.make_points({"omega": [1.0, 2.0], "xi": [0.1, 0.2]}, mode="paired")
+    vals, shape = gearjax.make_points({"omega": [1.0, 2.0], "xi": [0.1, 0.2]}, points=gearjax.Points(mode="paired"))
     assert shape == (2,) and list(vals["xi"]) == [0.1, 0.2]
-    a, _ = gearjax.make_points({"omega": (0.5, 2.0), "K1": (0.0, 0.4)}, mode="sobol", n_samples=16, seed=3)
-    b, _ = gearjax.make_points({"omega": (0.5, 2.0), "K1": (0.0, 0.4)}, mode="sobol", n_samples=16, seed=3)
+    a, _ = gearjax.make_points({"omega": (0.5, 2.0), "K1": (0.0, 0.4)},
+                               points=gearjax.Points(mode="sobol", n_samples=16, seed=3))
+    b, _ = gearjax.make_points({"omega": (0.5, 2.0), "K1": (0.0, 0.4)},
+                               points=gearjax.Points(mode="sobol", n_samples=16, seed=3))
     assert_allclose(a["omega"], b["omega"])
     assert a["omega"].min() >= 0.5 and a["omega"].max() <= 2.0
-    lhs, _ = gearjax.make_points({"omega": (0.5, 2.0)}, mode="lhs", n_samples=10, seed=1)
+    lhs, _ = gearjax.make_points({"omega": (0.5, 2.0)}, points=gearjax.Points(mode="lhs", n_samples=10, seed=1))
     # Latin hypercube: one sample in each of the 10 strata.
     assert sorted(np.floor((lhs["omega"] - 0.5) / 0.15).astype(int)) == list(range(10))
 
@@ -135,7 +139,7 @@ def test_several_initial_conditions_and_components(kernel):
     y0 = np.asarray(gearjax.default_state(GearParams()))
     ics = np.stack([y0, y0 + np.eye(34)[0] * 1.5])
     result = sweep(GearParams(), {"omega": [1.2, 2.5]}, n_transient=N_TR, n_record=N_REC, y0=ics,
-                   components=["X", "dX"], settings=SolverSettings(kernel=kernel))
+                   settings=SolverSettings(kernel=kernel), output=gearjax.Output(components=["X", "dX"]))
     assert result.poincare.shape == (2, 2, N_REC, 2)
     orbit = simulate(GearParams(omega=2.5), n_periods=N_TR + N_REC, y0=ics[1], samples_per_period=1)
     assert_allclose(result.poincare[1, 1], np.asarray(orbit.poincare[N_TR:])[:, [0, 17]], atol=1e-12)
@@ -144,8 +148,9 @@ def test_several_initial_conditions_and_components(kernel):
 @pytest.mark.slow  # compile-heavy: out of the default run, which stays within 5 min with empty caches
 def test_continuation_runs_both_ways(kernel):
     om = np.linspace(1.8, 2.6, 5)
-    result = sweep(GearParams(), {"omega": om}, n_transient=N_TR, n_record=N_REC, continuation=True,
-                   settings=SolverSettings(kernel=kernel), components="all")
+    result = sweep(GearParams(), {"omega": om}, n_transient=N_TR, n_record=N_REC,
+                   settings=SolverSettings(kernel=kernel), points=gearjax.Points(continuation=True),
+                   output=gearjax.Output(components="all"))
     assert result.poincare.shape == (5, 2, N_REC, 34)
     # Upward: point 0 starts from the default state, point 1 from point 0's final state.
     first = simulate(GearParams(omega=om[0]), n_periods=N_TR + N_REC, samples_per_period=1)
@@ -156,6 +161,16 @@ def test_continuation_runs_both_ways(kernel):
     # Downward: the last point starts from the default state.
     last = simulate(GearParams(omega=om[-1]), n_periods=N_TR + N_REC, samples_per_period=1)
     assert_allclose(result.poincare[-1, 1], last.poincare[N_TR:], atol=1e-12)
+
+
+def _grouped(kwargs: dict) -> dict:
+    """The keywords of a case with the points' and the output's fields on their objects
+    (made inside the test: an object checks its fields when it is made)."""
+    kwargs = dict(kwargs)
+    points = {k: kwargs.pop(k) for k in ("mode", "n_samples", "seed", "continuation") if k in kwargs}
+    output = {k: kwargs.pop(k) for k in ("components",) if k in kwargs}
+    return {**kwargs, **({"points": gearjax.Points(**points)} if points else {}),
+            **({"output": gearjax.Output(**output)} if output else {})}
 
 
 @pytest.mark.parametrize(
@@ -182,7 +197,7 @@ def test_sweep_bad_input(kwargs, fragment, tmp_path):
     vary = kwargs.pop("vary")
     out = tmp_path / "bad.h5"
     with pytest.raises(ValueError) as err:
-        sweep(GearParams(), vary, path=out, **kwargs)
+        sweep(GearParams(), vary, path=out, **_grouped(kwargs))
     assert fragment in str(err.value)
     assert not out.exists()
 
@@ -202,7 +217,7 @@ def test_period_classification():
 # Extending the transient of points still settling ---------------------------------
 
 SETTLE_OMEGAS = [1.2, 1.6, 2.0, 2.8]
-SETTLE = dict(n_transient=100, n_record=32, chunk_size=2, devices=1, progress=False)
+SETTLE = dict(n_transient=100, n_record=32, execution=gearjax.Execution(chunk_size=2, devices=1, progress=False))
 
 
 def test_max_transient_extends_the_points_still_settling(tmp_path):
@@ -249,7 +264,8 @@ def test_max_transient_stops_at_its_limit():
 @pytest.mark.parametrize(
     "kw, match",
     [(dict(max_transient=50), "at least n_transient"), (dict(extend=10), "give max_transient too"),
-     (dict(max_transient=500, extend=0), "extend"), (dict(max_transient=500, continuation=True), "continuation")],
+     (dict(max_transient=500, extend=0), "extend"),
+     (dict(max_transient=500, points=gearjax.Points(continuation=True)), "continuation")],
 )  # fmt: skip
 def test_max_transient_bad_input(kw, match):
     with pytest.raises(ValueError, match=match):
@@ -332,11 +348,11 @@ def test_old_file_loads_resumes_analyses_and_plots(tmp_path):
     part = tmp_path / "partial.h5"
     shutil.copy(OLD_FILES / "old_partial_444f39a.h5", part)
     assert gearjax.load(part).status.tolist() == [0, 0, -1, -1, -1, -1]
-    done = gearjax.resume(part, progress=False)
+    done = gearjax.resume(part, execution=gearjax.Execution(progress=False))
     # the same chunks through the same step: the resumed points equal the uninterrupted run's
     assert_allclose(done.poincare, old.poincare, rtol=1e-12, atol=1e-12)
     assert np.all(done.status == 0) and done.spec.to_attrs() == old.spec.to_attrs()
-    analysis = gearjax.analyse(part, progress=False)
+    analysis = gearjax.analyse(part, execution=gearjax.Execution(progress=False))
     assert isinstance(analysis, gearjax.AnalysisResult)
     np.testing.assert_array_equal(analysis["motion"], analysis.motion)
     assert analysis.done.all() and np.all(analysis.status == 0)
@@ -371,15 +387,17 @@ def test_default_records_the_chart_components(base_run, tmp_path):
     # (the samples of all 34 are the same numbers, column for column)
     full, _ = base_run
     chart = [gearjax.STATE_LABELS.index(c) for c in gearjax.CHART_COMPONENTS]
-    r = sweep(GearParams(), {"omega": OMEGAS[:4]}, n_transient=N_TR, n_record=N_REC, chunk_size=4,
-              path=tmp_path / "c.h5")
+    r = sweep(GearParams(), {"omega": OMEGAS[:4]}, n_transient=N_TR, n_record=N_REC, path=tmp_path / "c.h5",
+              execution=gearjax.Execution(chunk_size=4))
     assert r.components == tuple(chart) and r.poincare.shape == (4, N_REC, 10)
     assert_allclose(r.poincare, full.poincare[:4][..., chart], rtol=0, atol=1e-12)
     assert gearjax.load(tmp_path / "c.h5").components == tuple(chart)
     # a figure's quantities are kept too; "all" keeps all 34; a bad word is refused
-    r = sweep(GearParams(), {"omega": OMEGAS[:2]}, n_transient=2, n_record=2, labels={"quantities": ["Xb1", "lam"]})
+    r = sweep(GearParams(), {"omega": OMEGAS[:2]}, n_transient=2, n_record=2,
+              output=gearjax.Output(labels={"quantities": ["Xb1", "lam"]}))
     assert r.components == tuple(chart) + (gearjax.STATE_LABELS.index("Xb1"),)
-    assert sweep(GearParams(), {"omega": OMEGAS[:2]}, n_transient=2, n_record=2, components="all").components == \
+    assert sweep(GearParams(), {"omega": OMEGAS[:2]}, n_transient=2, n_record=2,
+                 output=gearjax.Output(components="all")).components == \
         tuple(range(34))
     with pytest.raises(ValueError, match="components must be 'chart', 'all'"):
-        sweep(GearParams(), {"omega": OMEGAS[:2]}, n_transient=2, n_record=2, components="some")
+        sweep(GearParams(), {"omega": OMEGAS[:2]}, n_transient=2, n_record=2, output=gearjax.Output(components="some"))

@@ -141,12 +141,18 @@ def _resolve(qualname: str):
     return obj
 
 
+# A value each options object accepts for the field (they check their fields).
+VALUES = {"compare": False, "labels": {"title": "t"}, "measures": False, "overwrite": True, "keep_in_memory": False,
+          "continuation": True, "progress": False, "command_line": "gearjax sweep", "mode": "paired",
+          "components": "all", "scheduler": "tcp://localhost:8786", "shard": (1, 2), "model": "torsional"}
+
+
 @pytest.mark.parametrize(("function", "old", "new"), RENAME_CASES, ids=[f"{f}-{o}" for f, o, _ in RENAME_CASES])
 def test_old_keyword_still_works_and_warns(function, old, new, monkeypatch):
     wrapper = _resolve(function)
     seen = {}
     monkeypatch.setattr(wrapper, "__wrapped__", lambda *a, **kw: seen.update(kw) or "called")
-    value = {"compare": False}.get(old.split(".")[-1], 7)
+    value = VALUES.get(new.split(".")[-1], 7)
     with pytest.warns(DeprecationWarning, match=rf"{re.escape(function)}\({old}=\.\.\.\) is now"):
         assert wrapper(object(), **{old: value}) == "called"
     if "." in new:  # moved onto an options object

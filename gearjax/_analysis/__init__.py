@@ -19,7 +19,9 @@ from ._classify import NOT_ANALYSED as NOT_ANALYSED
 from ._classify import NOT_SETTLED as NOT_SETTLED
 from ._classify import PERIODIC as PERIODIC
 from ._classify import QUASI_PERIODIC as QUASI_PERIODIC
+from ._classify import Classes as Classes
 from ._classify import ClassifyOptions as ClassifyOptions
+from ._classify import SamplePeriod as SamplePeriod
 from ._classify import attractor_size as attractor_size
 from ._classify import classify as classify
 from ._classify import distinct_points as distinct_points

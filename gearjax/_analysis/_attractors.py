@@ -17,11 +17,12 @@ from .._cache import cache_root, caches_off
 from .._compat import renamed
 from .._integrate import MeshMeasures, SolverSettings, poincare_batch, resolve_kernel
 from .._model import CHART_COMPONENTS, N_STATE, STATE_LABELS, GearParams, default_state
+from .._options import Execution
 from .._orbits import check_count, check_params, check_settings, flat
 from .._orbits._twoway import two_ways
 from .._results import Result, SavedByMethods
 from ._classify import MOTION_NAMES, NOT_SETTLED, PERIODIC, classify, motion_label
-from ._points import analyse_points
+from ._points import EXECUTION_MOVED, analyse_points
 
 #: The attractor label of initial conditions whose integration diverged or failed.
 FAILED_LABEL = -1
@@ -289,10 +290,10 @@ def _few_points(settings: SolverSettings, k: int) -> dict:
     lanes = 1 << max(k - 1, 0).bit_length()
     if settings.kernel == "auto" and lanes < _kernel.W:
         settings = settings.replace(kernel="jax")
-    return dict(settings=settings, chunk_size=lanes)
+    return dict(settings=settings, execution=Execution(chunk_size=lanes))
 
 
-@renamed("attractors", n_ics="n_starts", ics="y0")
+@renamed("attractors", n_ics="n_starts", ics="y0", **EXECUTION_MOVED)
 def attractors(
     params: GearParams,
     *,
@@ -305,8 +306,7 @@ def attractors(
     seed: int = 0,
     tol: float = 1e-3,
     set_tol: float = 3.0,
-    chunk_size: int = 8192,
-    devices: int | None = None,
+    execution: Execution = Execution(),
 ) -> Attractors:
     """The distinct attractors that initial conditions of one parameter point reach, and
     the fraction of them on each.
@@ -328,11 +328,15 @@ def attractors(
     - `n_transient`, `n_record`: mesh periods discarded, then recorded.
     - `settings`: a [`SolverSettings`][] (`method="rk4"`); `seed`: the Sobol scrambling.
     - `tol`, `set_tol`: the matching tolerances ([`Attractors`][]).
-    - `chunk_size`: initial conditions per batch, `devices`: how many devices (host
-      cores) the batches are dealt to (default all); the result depends on neither.
+    - `execution`: an [`Execution`][]: `chunk_size`, the initial conditions per batch
+      (default 8,192), and `devices`, how many devices (host cores) the batches are
+      dealt to (default all); the result depends on neither.
 
     **Returns:** [`Attractors`][].
     """
+    if not isinstance(execution, Execution):
+        raise TypeError(f"execution must be a gearjax.Execution, got {type(execution).__name__}")
+    chunk_size, devices = execution._here("attractors")._chunk(8192), execution.devices
     check_params(params)
     if params.batch_shape != ():
         raise ValueError(f"attractors takes one parameter point (scalar leaves); params has batch shape "
@@ -435,7 +439,7 @@ class Basins(SavedByMethods, Result):
 
 
 
-@renamed("basins", state="y0")
+@renamed("basins", state="y0", **EXECUTION_MOVED)
 def basins(
     params: GearParams,
     *,
@@ -448,13 +452,12 @@ def basins(
     settings: SolverSettings | None = None,
     tol: float = 1e-3,
     set_tol: float = 3.0,
-    chunk_size: int = 8192,
-    devices: int | None = None,
+    execution: Execution = Execution(),
 ) -> Basins:
     """The basin of attraction of each attractor on the slice of the state space spanned
     by `axes` (two state labels), over `bounds` at `resolution` `(nx, ny)` initial
     conditions, the other coordinates from `y0` (default the default state). The
-    grid's initial conditions run as one batch ([`attractors`][]).
+    grid's initial conditions run as one batch ([`attractors`][], with its `execution`).
 
     **Returns:** [`Basins`][].
     """
@@ -482,7 +485,7 @@ def basins(
     ics[:, STATE_LABELS.index(axes[0])] = X.ravel()
     ics[:, STATE_LABELS.index(axes[1])] = Y.ravel()
     att = attractors(params, y0=ics, n_transient=n_transient, n_record=n_record, settings=settings, tol=tol,
-                     set_tol=set_tol, chunk_size=chunk_size, devices=devices)  # fmt: skip
+                     set_tol=set_tol, execution=execution)  # fmt: skip
     return Basins(image=att.labels.reshape(ny, nx), axes=tuple(axes), x=xs, y=ys, state=base, attractors=att)
 
 

@@ -4,7 +4,10 @@ from __future__ import annotations
 
 from typing import NamedTuple
 
+import equinox as eqx
 import numpy as np
+
+from .._results import Unpacks
 
 
 def _scale(s: np.ndarray) -> np.ndarray:
@@ -102,8 +105,52 @@ def _lag_errors(x: np.ndarray, n: int, size: np.ndarray) -> np.ndarray:
     return np.max(np.abs(x[n:] - x[:-n]) / size, axis=1)
 
 
-def sample_period(samples: np.ndarray, options: ClassifyOptions = ClassifyOptions()) -> tuple[int, int]:
-    """From one point's Poincare samples `(n_record, n_comp)`: `(period, settling)`.
+class SamplePeriod(Unpacks):
+    """What [`sample_period`][] finds in one point's samples (unpacks as
+    `period, settling = sample_period(x)`).
+
+    - `period`: the least period of the samples, in mesh periods (0: none).
+    - `settling`: with no period, the period the samples are still settling onto
+      (their lag-`n` differences shrink steadily); else 0.
+    """
+
+    period: int
+    settling: int
+
+    def describe(self) -> str:
+        if self.period:
+            return f"period {self.period}"
+        return f"settling onto period {self.settling}" if self.settling else "no period"
+
+
+class Classes(Unpacks):
+    """The motion class of every point, as [`classify`][] gives it (unpacks as
+    `motion, period = classify(...)`).
+
+    - `motion`: codes into [`gearjax.MOTION_NAMES`][] (`names`).
+    - `period`: the period in mesh periods (periodic points; not-settled ones: the
+      period they approach, when seen; else 0).
+    """
+
+    motion: np.ndarray
+    period: np.ndarray
+    names: tuple = eqx.field(static=True, default=tuple(MOTION_NAMES))
+
+    @property
+    def labels(self) -> np.ndarray:
+        """Each point's label (`"period-2"`, `"chaotic"`, ...)."""
+        flat = [motion_label(m, n) for m, n in zip(np.ravel(self.motion), np.ravel(self.period))]
+        return np.array(flat, dtype=object).reshape(np.shape(self.motion))
+
+    def describe(self) -> str:
+        labels, counts = np.unique(self.labels.ravel().astype(str), return_counts=True)
+        return f"{np.size(self.motion)} point(s): " + ", ".join(f"{c} {lab}" for lab, c in zip(labels, counts))
+
+
+def sample_period(samples: np.ndarray, options: ClassifyOptions = ClassifyOptions()) -> SamplePeriod:
+    """From one point's Poincare samples `(n_record, n_comp)`: its period and, without
+    one, the period it is settling onto, a [`SamplePeriod`][] (unpacks as
+    `period, settling`).
 
     `period` is the least `n <= max_period` with every sample equal to the one `n`
     periods later *and* no drift over the whole record (the first and last samples of
@@ -111,6 +158,12 @@ def sample_period(samples: np.ndarray, options: ClassifyOptions = ClassifyOption
     `settling` is, when there is no period, the least `n` whose lag-`n` differences
     shrink steadily (a point still converging onto a period-`n` orbit); else 0.
     """
+    return SamplePeriod(*_sample_period(samples, options))
+
+
+def _sample_period(samples: np.ndarray, options: ClassifyOptions = ClassifyOptions()) -> tuple[int, int]:
+    """[`sample_period`][] as a plain `(period, settling)` pair (the analysis calls it
+    for every point)."""
     x = np.asarray(samples, dtype=float)
     if x.ndim != 2 or len(x) < 2 or not np.all(np.isfinite(x)):
         return 0, 0
@@ -150,7 +203,7 @@ def classify(
     status=None,
     *,
     options: ClassifyOptions = ClassifyOptions(),
-) -> tuple[np.ndarray, np.ndarray]:
+) -> Classes:
     """The motion class of every point, from its Poincare samples and its largest
     Lyapunov exponent together.
 
@@ -173,9 +226,10 @@ def classify(
     - `lyapunov`: `(...)`, the largest exponent per point, or None.
     - `status`: `(...)`, the integration status per point (0 ok), or None.
 
-    **Returns:** `(motion, period)`, integer arrays of shape `samples.shape[:-2]`:
-    codes into `gearjax.MOTION_NAMES`, and the period in mesh periods (for periodic
-    points; for not-settled ones the period they approach, when seen; else 0).
+    **Returns:** [`Classes`][] (unpacks as `motion, period`): integer arrays of shape
+    `samples.shape[:-2]`, codes into `gearjax.MOTION_NAMES` and the period in mesh
+    periods (for periodic points; for not-settled ones the period they approach, when
+    seen; else 0).
     """
     s = np.asarray(samples, dtype=float)
     lead = s.shape[:-2]
@@ -196,7 +250,7 @@ def classify(
         if not np.all(np.isfinite(x)):
             motion[i] = FAILED
             continue
-        n, settling = sample_period(x, options)
+        n, settling = _sample_period(x, options)
         if n:
             motion[i], period[i] = PERIODIC, n
             continue
@@ -212,7 +266,7 @@ def classify(
             motion[i], period[i] = NOT_SETTLED, settling
         else:
             motion[i] = NOT_ANALYSED
-    return motion.reshape(lead), period.reshape(lead)
+    return Classes(motion.reshape(lead), period.reshape(lead))
 
 
 def motion_label(code: int, period: int = 0) -> str:

@@ -10,10 +10,11 @@ from typing import NamedTuple
 import equinox as eqx
 import numpy as np
 
-from .._compat import renamed
+from .._compat import Into, renamed
+from .._options import Execution
 from .._orbits import Shooting
 from .._results import Keyed
-from ._classify import MOTION_NAMES, NOT_SETTLED, ClassifyOptions, classify, sample_period
+from ._classify import MOTION_NAMES, NOT_SETTLED, ClassifyOptions, _sample_period, classify
 
 
 class AnalysisOptions(NamedTuple):
@@ -109,7 +110,7 @@ def analysis_plan(samples, status, options: AnalysisOptions = AnalysisOptions())
     for i, x in enumerate(s):
         if st[i] != 0 or not np.all(np.isfinite(x)):
             continue
-        n, settling = sample_period(x, options.classify)
+        n, settling = _sample_period(x, options.classify)
         n = n or settling
         plan[i] = n if n <= options.max_newton_period else 0
     return plan
@@ -191,9 +192,14 @@ def finish_classes(samples, status, plan, lyapunov, options: AnalysisOptions):
     return motion, np.where(approach, plan, period).astype(np.int16)
 
 
-@renamed("analyse_points", batch_size="chunk_size", n_devices="devices")
+#: The batching keywords, now fields of `execution`.
+EXECUTION_MOVED = {k: Into("execution", k, Execution) for k in ("chunk_size", "devices")}
+
+
+@renamed("analyse_points", batch_size=Into("execution", "chunk_size", Execution),
+         n_devices=Into("execution", "devices", Execution), **EXECUTION_MOVED)
 def analyse_points(params, samples, final_state, status, *, settings, options: AnalysisOptions = AnalysisOptions(),
-                   chunk_size: int = 256, devices: int = 1) -> AnalysisResult:
+                   execution: Execution = Execution()) -> AnalysisResult:
     """Motion class, period, largest Lyapunov exponent and largest Floquet multiplier of
     a batch of sweep points.
 
@@ -206,21 +212,25 @@ def analyse_points(params, samples, final_state, status, *, settings, options: A
 
     **Arguments:** `params` a batch `(B,)` of [`GearParams`][]; `samples` `(B, n_record,
     n_comp)`; `final_state` `(B, 34)`; `status` `(B,)`; `settings` the sweep's
-    [`SolverSettings`][]; `chunk_size` lanes per compiled batch; `devices` the CPU
-    devices to split each batch over.
+    [`SolverSettings`][]; `execution` an [`Execution`][]: `chunk_size` lanes per
+    compiled batch (default 256), `devices` the CPU devices to split each batch over
+    (default 1).
 
     **Returns:** an [`AnalysisResult`][] of `(B,)` arrays: `motion`, `motion_period`,
     `lyapunov`, `max_multiplier` (NaN where no orbit was found) and `bifurcation` (the
     critical multiplier's type, -1 where none); it indexes like the dict earlier
     versions returned (`result["motion"]`).
     """
+    if not isinstance(execution, Execution):
+        raise TypeError(f"execution must be a gearjax.Execution, got {type(execution).__name__}")
+    execution._here("analyse_points")
+    batch_size, devices = execution._chunk(256), 1 if execution.devices is None else execution.devices
     samples = np.asarray(samples, dtype=float)
     final_state = np.asarray(final_state, dtype=float)
     status = np.asarray(status)
     plan = analysis_plan(samples, status, options)
     B = len(samples)
     out = dict(lyapunov=np.full(B, np.nan), max_multiplier=np.full(B, np.nan), bifurcation=np.full(B, -1, np.int8))
-    batch_size = chunk_size
     kw = dict(settings=settings, options=options, batch_size=batch_size, n_devices=devices)
     tasks = analysis_tasks(plan, params.omega, settings, batch_size)
     for kind, pts in tasks:

@@ -3,12 +3,15 @@
 
 from __future__ import annotations
 
+import functools
 import math
+import warnings
 
 import equinox as eqx
 import numpy as np
 
-from .._compat import renamed
+from .._compat import Into, renamed
+from .._options import Execution
 from .._results import Result
 from ._classify import MOTION_NAMES, NOT_SETTLED, PERIODIC, motion_label
 
@@ -136,10 +139,47 @@ def point_labels(motion, period, max_multiplier=None) -> list[str]:
     return out
 
 
-@renamed("locate_transitions", batch_size="chunk_size", n_devices="devices")
-def locate_transitions(params, name: str, values, motion, period, max_multiplier, final_state, *, settings,
-                       tol: float = 1e-6, refine: bool = True, chunk_size: int = 256,
-                       devices: int = 1) -> list[Transition]:
+def _point_analysis(analysis):
+    """`(motion, period, max_multiplier)` of an [`AnalysisResult`][] (or a mapping with
+    its keys `motion`, `motion_period`, `max_multiplier`), checked."""
+    try:
+        out = tuple(np.asarray(analysis[k]) for k in ("motion", "motion_period", "max_multiplier"))
+    except (KeyError, TypeError, IndexError):
+        raise TypeError("analysis must be an AnalysisResult (or a mapping with 'motion', 'motion_period' and "
+                        f"'max_multiplier'), got {type(analysis).__name__}") from None  # fmt: skip
+    if not out[0].shape == out[1].shape == out[2].shape or out[0].ndim != 1:
+        raise ValueError(f"the analysis must hold one value per point of a 1-D sweep, got shapes "
+                         f"{[a.shape for a in out]}")  # fmt: skip
+    return out
+
+
+def _old_arrays(fn):
+    """The form of 0.1, `f(params, name, values, motion, period, max_multiplier,
+    final_state, ...)`, kept for one release with a `DeprecationWarning`."""
+
+    @functools.wraps(fn)
+    def wrapper(*args, **kwargs):
+        if len(args) == 7:
+            params, name, values, motion, period, mu, final_state = args
+            warnings.warn(f"{fn.__name__}(params, name, values, motion, period, max_multiplier, final_state) is now "
+                          f"{fn.__name__}(params, name, values, analysis, final_state): pass the AnalysisResult; "
+                          "the old form will be removed in the next release (docs/vocabulary.md)",
+                          DeprecationWarning, stacklevel=2)  # fmt: skip
+            args = (params, name, values, dict(motion=motion, motion_period=period, max_multiplier=mu), final_state)
+        return fn(*args, **kwargs)
+
+    return wrapper
+
+
+_MOVED = {"batch_size": Into("execution", "chunk_size", Execution),
+          "n_devices": Into("execution", "devices", Execution),
+          **{k: Into("execution", k, Execution) for k in ("chunk_size", "devices")}}  # fmt: skip
+
+
+@renamed("locate_transitions", **_MOVED)
+@_old_arrays
+def locate_transitions(params, name: str, values, analysis, final_state, *, settings, tol: float = 1e-6,
+                       refine: bool = True, execution: Execution = Execution()) -> list[Transition]:
     """Every change of motion along a 1-D sweep, located.
 
     Where one side of a grid cell is a stable periodic orbit (both sides: the one of lower
@@ -149,13 +189,18 @@ def locate_transitions(params, name: str, values, motion, period, max_multiplier
     multiplier there names the bifurcation. See [`Transition`][].
 
     **Arguments:** `params` the sweep's base [`GearParams`][]; `name` the varied
-    parameter; `values` its sorted grid; `motion`, `period`, `max_multiplier`,
-    `final_state` per point (as [`analyse_points`][] and the sweep give them);
-    `settings` the sweep's [`SolverSettings`][]; `chunk_size` (lanes per compiled
-    batch) and `devices` (CPU devices each batch is split over) for the Newton batches.
+    parameter; `values` its sorted grid; `analysis` the points' [`AnalysisResult`][]
+    (of [`analyse_points`][]: `motion`, `motion_period`, `max_multiplier`) and
+    `final_state` their final states, as the sweep gives them; `settings` the sweep's
+    [`SolverSettings`][]; `execution` an [`Execution`][]: `chunk_size` (lanes per
+    compiled batch, default 256) and `devices` (CPU devices each batch is split over,
+    default 1) for the Newton batches.
     """
     from .._orbits import locate_crossings
 
+    motion, period, max_multiplier = _point_analysis(analysis)
+    chunk_size = execution._here("locate_transitions")._chunk(256)
+    devices = 1 if execution.devices is None else execution.devices
     values = np.asarray(values, float)
     labels = point_labels(motion, period, max_multiplier)
     settled = np.asarray(motion) == PERIODIC
@@ -190,16 +235,18 @@ def locate_transitions(params, name: str, values, motion, period, max_multiplier
     return out
 
 
-@renamed("stable_ranges", batch_size="chunk_size", n_devices="devices")
-def stable_ranges(params, name: str, values, motion, period, max_multiplier, final_state, *, settings,
-                  motion_class: str = "period-1", tol: float = 1e-6, refine: bool = True,
-                  transitions: list[Transition] | None = None, chunk_size: int = 256,
-                  devices: int = 1) -> list[StableRange]:
+@renamed("stable_ranges", **_MOVED)
+@_old_arrays
+def stable_ranges(params, name: str, values, analysis, final_state, *, settings, motion_class: str = "period-1",
+                  tol: float = 1e-6, refine: bool = True, transitions: list[Transition] | None = None,
+                  execution: Execution = Execution()) -> list[StableRange]:
     """The intervals of a 1-D sweep where the motion is `motion_class` (for a periodic
-    class, with its orbit stable), each end located by [`locate_transitions`][].
+    class, with its orbit stable), each end located by [`locate_transitions`][] (its
+    arguments; `transitions`, when given, are used instead of locating them).
 
     **Returns:** a list of [`StableRange`][], in increasing order.
     """
+    motion, period, max_multiplier = _point_analysis(analysis)
     values = np.asarray(values, float)
     labels = point_labels(motion, period, max_multiplier)
     if motion_class not in set(labels) | {"period-1"} and not motion_class.startswith("period-") \
@@ -209,9 +256,8 @@ def stable_ranges(params, name: str, values, motion, period, max_multiplier, fin
     if motion_class.startswith("period-"):
         inside &= np.isfinite(max_multiplier) & (np.asarray(max_multiplier) < 1)
     if transitions is None:
-        transitions = locate_transitions(params, name, values, motion, period, max_multiplier, final_state,
-                                         settings=settings, tol=tol, refine=refine, chunk_size=chunk_size,
-                                         devices=devices)  # fmt: skip
+        transitions = locate_transitions(params, name, values, analysis, final_state, settings=settings, tol=tol,
+                                         refine=refine, execution=execution)  # fmt: skip
     ts = list(transitions)
     ranges = []
     i = 0

@@ -185,7 +185,8 @@ def _layout_of(tree, shapes, dtype, model) -> _kernel.Layout:
 def resolve_kernel(settings: SolverSettings, params: GearParams | None = None, dtype=None, *, m: int = 0,
                    observe: bool = False) -> str:
     """Which step a batch with these settings runs: `"fused"` or `"jax"` (the one place
-    where `kernel="auto"` is decided).
+    where `kernel="auto"` is decided: a sweep records its answer in its file's settings,
+    and the section it runs, [`poincare_batch`][], asks the same question).
 
     `"jax"` gives `"jax"`. With `"auto"`, tangents (`m >= 1`) of a batch of fewer points
     than one block of lanes (`gearjax._kernel.W`, 16) take the JAX step: there the fused
@@ -219,8 +220,12 @@ def resolve_kernel(settings: SolverSettings, params: GearParams | None = None, d
     spec = _kernel.Spec(layout, TANGENT_GROUP if m else 0, observe=observe)
     if observe or m:
         # The same run steps its transient with the plain step: compiled meanwhile
-        # in another process, where it is not in numba's cache yet.
-        _kernel.prefetch(_kernel.Spec(layout))
+        # in another process, where it is not in numba's cache yet, and a run that
+        # observes must be able to take both (its transient, then its recorded periods).
+        plain = _kernel.Spec(layout)
+        _kernel.prefetch(plain)
+        if observe and not m and not _kernel.usable(plain):
+            return "jax"
     return "fused" if _kernel.usable(spec) else "jax"
 
 

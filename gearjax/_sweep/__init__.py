@@ -7,6 +7,7 @@ from ._analyse import attractor_fractions as attractor_fractions
 from ._analyse import ranges as ranges
 from ._analyse import read_analysis as read_analysis
 from ._analyse import read_analysis_or_none as read_analysis_or_none
+from ._chunks import SweepPoints as SweepPoints
 from ._chunks import make_points as make_points
 from ._files import load as load
 from ._files import load_sweep as load_sweep

@@ -13,8 +13,9 @@ import numpy as np
 
 from .. import _analysis, _io
 from .._analysis import MOTION_NAMES, AnalysisOptions, locate_transitions, stable_ranges
-from .._compat import renamed
+from .._compat import Into, renamed
 from .._integrate import check_count
+from .._options import Execution
 from .._results import Keyed
 from ..errors import NotAnalysed
 from . import _chunks as _sweep
@@ -27,9 +28,10 @@ from ._result import AnalysisResult, RangesResult
 _BLOCK_BYTES = 64 * 2**20
 
 
-@renamed("analyse", redo="overwrite")
-def analyse(path, *, options: AnalysisOptions = AnalysisOptions(), chunk_size: int | None = None,
-            devices: int | None = None, overwrite: bool = False, progress: bool | None = None) -> AnalysisResult:
+@renamed("analyse", redo="overwrite", **{k: Into("execution", k, Execution) for k in ("chunk_size", "devices",
+                                                                                      "progress")})
+def analyse(path, *, options: AnalysisOptions = AnalysisOptions(), execution: Execution = Execution(),
+            overwrite: bool = False) -> AnalysisResult:
     """Add the analysis of every point to a finished sweep file, chunk by chunk.
 
     Each point's motion class, period, largest Lyapunov exponent and largest Floquet
@@ -42,16 +44,20 @@ def analyse(path, *, options: AnalysisOptions = AnalysisOptions(), chunk_size: i
 
     - `path`: a sweep file whose every chunk is done.
     - `options`: an [`AnalysisOptions`][].
-    - `chunk_size`: points analysed together in one compiled batch (default 256).
-    - `devices`: how many devices to split each chunk over (default all).
+    - `execution`: an [`Execution`][]: `chunk_size`, the points analysed together in
+      one compiled batch (default 256); `devices`, how many devices to split each chunk
+      over (default all); `progress`, a progress bar (default: when stderr is a
+      terminal).
     - `overwrite`: replace an existing analysis made with other options.
-    - `progress`: a progress bar (default: when stderr is a terminal).
 
     **Returns:** an [`AnalysisResult`][] (as [`read_analysis`][]), which indexes like
     the dict earlier versions returned (`result["motion"]`).
     """
     if not isinstance(options, AnalysisOptions):
         raise TypeError(f"options must be an AnalysisOptions, got {type(options).__name__}")
+    if not isinstance(execution, Execution):
+        raise TypeError(f"execution must be a gearjax.Execution, got {type(execution).__name__}")
+    chunk_size, devices, progress = execution._here("analyse").chunk_size, execution.devices, execution.progress
     check_count("n_lyapunov", options.n_lyapunov, 1)
     check_count("max_period", options.classify.max_period, 1)
     check_count("newton_steps", options.newton_steps, 1)
@@ -286,13 +292,13 @@ def ranges(path, *, motion_class: str = "period-1", tol: float = 1e-6, refine: b
     name = names[0]
     values = result.values[name]
     order = np.argsort(values, kind="stable")
-    motion, period, mult = (analysis.first(k)[order] for k in ("motion", "motion_period", "max_multiplier"))
+    points = {k: analysis.first(k)[order] for k in ("motion", "motion_period", "max_multiplier")}
     fs = result.final_state[:, 0][order]
     # The analysis's batch size: its compiled Newton batch serves the refinement too.
-    kw = dict(settings=spec.settings, tol=tol, refine=refine, chunk_size=int(analysis.options["batch_size"]),
-              devices=len(jax.devices()))
-    trans = locate_transitions(spec.params, name, values[order], motion, period, mult, fs, **kw)
-    rng = stable_ranges(spec.params, name, values[order], motion, period, mult, fs, motion_class=motion_class,
-                        transitions=trans, **kw)
+    kw = dict(settings=spec.settings, tol=tol, refine=refine,
+              execution=Execution(chunk_size=int(analysis.options["batch_size"]), devices=len(jax.devices())))
+    trans = locate_transitions(spec.params, name, values[order], points, fs, **kw)
+    rng = stable_ranges(spec.params, name, values[order], points, fs, motion_class=motion_class, transitions=trans,
+                        **kw)
     return RangesResult(path=str(path), name=name, motion_class=motion_class, values=values[order],
                         status=result.status[:, 0][order], ranges=tuple(rng), transitions=tuple(trans))

@@ -14,30 +14,59 @@ import jax.numpy as jnp
 import numpy as np
 from jax.sharding import Mesh, PartitionSpec
 
+from .._compat import Into, renamed
 from .._integrate import SolverSettings, check_state, poincare_batch, poincare_point
 from .._model import N_STATE, PARAM_NAMES, SCALAR_NAMES, GearParams, default_state
+from .._options import Points
 from .._orbits._cacheable import exported
+from .._results import Unpacks
 
 MODES = ("grid", "paired", "sobol", "lhs")
 
 
-def make_points(
-    vary: Mapping[str, object], mode: str = "grid", n_samples: int | None = None, seed: int = 0
-) -> tuple[dict[str, np.ndarray], tuple[int, ...]]:
+class SweepPoints(Unpacks):
+    """The points of a sweep, as [`make_points`][] makes them (unpacks as
+    `values, shape = make_points(...)`).
+
+    - `values`: one 1-D array per varied name, one value per point.
+    - `shape`: the grid's shape (`(n_points,)` when not a grid).
+    """
+
+    values: dict
+    shape: tuple = eqx.field(static=True)
+
+    def _parts(self) -> tuple:
+        return self.values, self.shape
+
+    def describe(self) -> str:
+        n = int(np.prod(self.shape))
+        return f"{n} point(s) of {', '.join(self.values)}, shape {self.shape}"
+
+
+@renamed("make_points", **{k: Into("points", k, Points) for k in ("mode", "n_samples", "seed")})
+def make_points(vary: Mapping[str, object], points: Points = Points()) -> SweepPoints:
     """The parameter values of each point of a sweep.
 
     **Arguments:**
 
     - `vary`: parameter name to values. For `"grid"` and `"paired"`, a 1-D sequence of
       values; for `"sobol"` and `"lhs"`, a `(low, high)` pair.
-    - `mode`: `"grid"` (all combinations, in C order; one name gives a 1-D sweep, two a
-      2-D map), `"paired"` (points given explicitly, equal lengths), `"sobol"` or
-      `"lhs"` (space-filling samples from `scipy.stats.qmc`).
-    - `n_samples`, `seed`: for the sampled modes.
+    - `points`: a [`Points`][]: `mode` `"grid"` (all combinations, in C order; one name
+      gives a 1-D sweep, two a 2-D map), `"paired"` (points given explicitly, equal
+      lengths), `"sobol"` or `"lhs"` (space-filling samples from `scipy.stats.qmc`);
+      `n_samples` and `seed` for the sampled modes.
 
-    **Returns:** `(values, shape)`: one 1-D array per name, and the grid shape
-    (`(n_points,)` when not a grid).
+    **Returns:** a [`SweepPoints`][] (unpacks as `values, shape`): one 1-D array per
+    name, and the grid shape (`(n_points,)` when not a grid).
     """
+    if not isinstance(points, Points):
+        raise TypeError(f"points must be a gearjax.Points, got {type(points).__name__}")
+    return SweepPoints(*_make_points(vary, points.mode, points.n_samples, points.seed))
+
+
+def _make_points(vary: Mapping[str, object], mode: str = "grid", n_samples: int | None = None,
+                 seed: int = 0) -> tuple[dict[str, np.ndarray], tuple[int, ...]]:
+    """[`make_points`][] as a plain `(values, shape)` pair."""
     if mode not in MODES:
         raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
     if not isinstance(vary, Mapping) or not vary:
@@ -292,7 +321,7 @@ def check_components(components, extra=()) -> tuple[int, ...] | None:
     return tuple(out)
 
 
-__all__ = ["make_points", "batch_params", "run_chunks", "run_continuation", "PARAM_NAMES"]
+__all__ = ["make_points", "SweepPoints", "batch_params", "run_chunks", "run_continuation", "PARAM_NAMES"]
 
 
 def still_settling(samples: np.ndarray, status: np.ndarray, rtol: float) -> np.ndarray:

@@ -11,6 +11,7 @@ import jax
 import numpy as np
 
 from .. import _io
+from .._compat import Into, renamed
 from .._integrate import (
     STATUS_NOT_RUN,
     SolverSettings,
@@ -18,91 +19,56 @@ from .._integrate import (
     empty_columns,
     resolve_kernel,
     sweep_columns,
-    with_model,
 )
 from .._model import GearParams
+from .._options import Execution, Output, Points
 from . import _chunks as _sweep
 from ._files import read_result
 from ._host import check_size, connect, planned_points, progress_bar
 from ._result import SweepResult
 from ._spec import SweepSpec, check_labels
 
+_MOVED = {
+    **{k: Into("points", k, Points) for k in ("mode", "n_samples", "seed", "continuation")},
+    **{k: Into("output", k, Output) for k in ("components", "measures", "labels", "overwrite", "keep_in_memory",
+                                              "command_line")},
+    **{k: Into("execution", k, Execution) for k in ("chunk_size", "devices", "scheduler", "shard", "progress")},
+    "model": Into("settings", "model", SolverSettings),
+}  # fmt: skip
 
+
+@renamed("sweep", **_MOVED)
 def sweep(
     params: GearParams,
     vary: Mapping[str, object],
     *,
     n_transient: int,
     n_record: int,
-    mode: str = "grid",
-    n_samples: int | None = None,
-    seed: int = 0,
-    components="chart",
     y0=None,
-    continuation: bool = False,
-    chunk_size: int = 256,
     settings: SolverSettings = SolverSettings(),
-    devices: int | None = None,
     path=None,
-    overwrite: bool = False,
-    keep_in_memory: bool = True,
-    scheduler=None,
-    shard: tuple[int, int] | None = None,
-    progress: bool | None = None,
-    command_line: str | None = None,
-    model: str | None = None,
-    labels: Mapping[str, object] | None = None,
     max_transient: int | None = None,
     extend: int | None = None,
-    measures: bool = True,
+    points: Points = Points(),
+    output: Output = Output(),
+    execution: Execution = Execution(),
 ) -> SweepResult:
     """Integrate many parameter points at once and take their Poincare sections.
 
     **Arguments:**
 
     - `params`: the base point; every field not in `vary` is held at its value.
-    - `vary`: parameter name to values (see `mode`).
+    - `vary`: parameter name to values: for a grid (the default) or paired points, a
+      1-D sequence of values each; for space-filling samples, `(low, high)` bounds (see
+      `points`).
     - `n_transient`, `n_record`: mesh periods discarded, then recorded.
-    - `mode`: `"grid"` (all combinations of the listed values: one name is a 1-D
-      sweep, two a 2-D map), `"paired"` (points given explicitly), `"sobol"` or
-      `"lhs"` (`n_samples` space-filling samples over `(low, high)` bounds, `seed`).
-    - `components`: the state entries recorded: `"chart"` (default) the 10 of
-      [`gearjax.CHART_COMPONENTS`][] (what the figures and the analysis use: $\\lambda$,
-      the phase portraits, the classes), with any state entry named in
-      `labels["quantities"]`; `"all"` (or None) every one of the 34; or a list of names or
-      indices. The final state of every point is kept whole whatever this says.
     - `y0`: initial state(s): `(34,)`, `(n_ic, 34)` for several initial conditions per
       point (coexisting attractors), or `(points, n_ic, 34)`. Default ``docs/model.md``'s.
-    - `continuation`: sweep a 1-D grid upward and downward, each point starting from
-      its neighbour's final state (hysteresis and jumps show).
-    - `chunk_size`: points compiled and run together; memory does not grow with the
-      number of points. A sweep of fewer points runs as one chunk of the next power of
-      two of points. The results do not depend on it.
-    - `settings`: a [`SolverSettings`][]; must use `method="rk4"`.
-    - `devices`: how many devices to split each chunk over (default all).
+    - `settings`: a [`SolverSettings`][] (its model is the model of every point); must
+      use `method="rk4"`.
     - `path`: stream the results to this HDF5 file chunk by chunk (see ``docs/hdf5.md``);
       an interrupted run finishes with [`resume`][]. One run writes a file at a time
       (a second is refused while the first lives).
-    - `overwrite`: replace an existing `path` (default: refuse it).
-    - `keep_in_memory`: also return the samples (default). With `False` (needs `path`)
-      they only go to the file, so memory stays flat however many points there are.
-    - `scheduler`: run the chunks on Dask distributed workers: a `distributed.Client`
-      or a scheduler address (``tcp://host:8786``), connected to before any work. Each
-      worker compiles once; results stream back to `path`. `devices` is then the
-      number of JAX devices per worker (default 1).
-    - `shard`: `(i, n)` runs only the chunks `c` with `c % n == i` (Slurm array jobs and
-      the like); [`merge`][] joins the `n` files into one.
-    - `progress`: a progress bar per chunk (default: when stderr is a terminal).
-    - `command_line`: recorded in the file as its provenance (default `sys.argv`).
-    - `model`: `"full"`, `"bending-torsion"` or `"torsional"`; short for
-      `settings=SolverSettings(..., model=model)` (default: `settings.model`).
-    - `labels`: how plots label the result in physical units, stored in the file:
-      `"axis"`, `{"name": ..., "values": [...], "unit": ...}`, the quantity on the
-      horizontal axis when it is not a `GearParams` field (the load torque in N m of a
-      sweep over `F_M`; one value per point); `"length_mm"`, the length scale $b_c$ in
-      mm (displacements in mm); `"rpm_per_omega"`, input rpm per unit of `omega`;
-      `"marks"`, label to value of the varied parameter (orbit figures on the diagram);
-      `"quantities"`, the state entries (or `"lam"`) to draw; `"title"`.
     - `max_transient`: extend the transient of the points still settling (samples with
       no period yet, whose lag-n differences shrink steadily: the analysis's "not
       settled", [`gearjax.sample_period`][]). After each chunk, such points run on
@@ -110,12 +76,30 @@ def sweep(
       `n_record` recorded ones, until they settle or their transient would pass
       `max_transient` mesh periods; the samples kept are the last ones, and the
       periods each point ran go to `transient` (committed with the chunk). Default
-      None: every point runs `n_transient`. Not with `continuation`.
-    - `measures`: observe the mesh at every step of the recorded periods and keep, per
-      point, the measures of [`gearjax.mesh_measures`][] (default): `SweepResult.mesh`
-      and the datasets `contact_regime`, `dynamic_factor`, `separated_fraction`,
-      `back_contact_fraction`, `mesh_force_max`, `mesh_force_rms`, `dte_rms`, `dte_pp`
-      and `orders` (point x order). `False` records the samples alone (a little faster).
+      None: every point runs `n_transient`. Not with a continuation.
+    - `points`: how the points are made from `vary` and the order they run in, a
+      [`Points`][]: `mode` (`"grid"`, `"paired"`, `"sobol"`, `"lhs"`), `n_samples`,
+      `seed`, and `continuation` (a 1-D grid run upward and downward, each point from
+      its neighbour's final state).
+    - `output`: what is recorded and how the file is written, an [`Output`][]:
+      `components` (default `"chart"`, the 10 entries of
+      [`gearjax.CHART_COMPONENTS`][]; `"all"` every one), `measures` (the per-point
+      mesh measures: `SweepResult.mesh` and the datasets `contact_regime`,
+      `dynamic_factor`, `separated_fraction`, `back_contact_fraction`,
+      `mesh_force_max`, `mesh_force_rms`, `dte_rms`, `dte_pp` and `orders`; default
+      True), `labels`, `overwrite`, `keep_in_memory` and `command_line`. The `labels`,
+      how plots label the result in physical units, stored in the file: `"axis"`,
+      `{"name": ..., "values": [...], "unit": ...}`, the quantity on the horizontal
+      axis when it is not a `GearParams` field (the load torque in N m of a sweep over
+      `F_M`; one value per point); `"length_mm"`, the length scale $b_c$ in mm;
+      `"rpm_per_omega"`, input rpm per unit of `omega`; `"marks"`, label to value of the
+      varied parameter; `"quantities"`, the state entries (or `"lam"`) to draw;
+      `"title"`.
+    - `execution`: how the chunks run, an [`Execution`][]: `chunk_size` (points
+      compiled and run together, default 256; a sweep of fewer points runs as one
+      chunk of the next power of two; the results do not depend on it), `devices`
+      (default all), `scheduler` (Dask workers), `shard` (`(i, n)`, joined by
+      [`merge`][]) and `progress`.
 
     **Returns:** a [`SweepResult`][].
 
@@ -123,7 +107,17 @@ def sweep(
     unreachable scheduler raise before any work. A failed write raises
     [`gearjax.WriteFailed`][] (an `OSError`) saying how many chunks are safe.
     """
-    settings = with_model(settings, model)
+    for name, value, kind in (("points", points, Points), ("output", output, Output),
+                              ("execution", execution, Execution)):  # fmt: skip
+        if not isinstance(value, kind):
+            raise TypeError(f"{name} must be a gearjax.{kind.__name__}, got {type(value).__name__}")
+    mode, n_samples, seed, continuation = points.mode, points.n_samples, points.seed, points.continuation
+    components, measures, labels = output.components, output.measures, output.labels
+    overwrite, keep_in_memory, command_line = output.overwrite, output.keep_in_memory, output.command_line
+    chunk_size, devices, scheduler = execution._chunk(256), execution.devices, execution.scheduler
+    shard, progress = execution.shard, execution.progress
+    if not isinstance(settings, SolverSettings):
+        raise TypeError(f"settings must be a SolverSettings, got {type(settings).__name__}")
     if not isinstance(params, GearParams):
         raise TypeError(f"params must be a GearParams, got {type(params).__name__}")
     check_count("n_transient", n_transient, 0)
@@ -152,7 +146,7 @@ def sweep(
     check_size(planned_points(vary, mode, n_samples), n_ic=n_ic, n_second=2 if continuation else n_ic,
                n_record=n_record, n_comp=34 if comps is None else len(comps), n_varied=len(vary or ()),
                chunk_size=chunk_size, path=path, keep_in_memory=keep_in_memory)
-    values, shape = _sweep.make_points(vary, mode, n_samples, seed)
+    values, shape = _sweep._make_points(vary, mode, n_samples, seed)
     if continuation and (mode != "grid" or len(values) != 1):
         raise ValueError("continuation needs a 1-D grid: mode='grid' and one varied parameter")
     batch = _sweep.batch_params(params, values)
@@ -186,10 +180,7 @@ def sweep(
         skip = tuple(c for c in range(n_chunks) if c % n_shard != i_shard)
     # decided once, before any file is written, so that the file records the step that runs
     # (with the measures, the recorded periods run the observing kernel: both must pass)
-    kernel = resolve_kernel(settings, batch, settings.jnp_dtype)
-    if kernel == "fused" and measures:
-        kernel = resolve_kernel(settings, batch, settings.jnp_dtype, observe=True)
-    settings = settings.replace(kernel=kernel)
+    settings = settings.replace(kernel=resolve_kernel(settings, batch, settings.jnp_dtype, observe=bool(measures)))
     single = not continuation and (y0 is None or np.ndim(y0) == 1)
     spec = SweepSpec(
         params=params, vary=vary, n_transient=n_transient, n_record=n_record, grid_shape=shape, mode=mode, seed=seed,
@@ -327,19 +318,33 @@ def _execute(spec: SweepSpec, batch, y0s, values, chunk_size, n_dev, writer, pro
     )  # fmt: skip
 
 
-def resume(path, *, devices: int | None = None, keep_in_memory: bool = True, scheduler=None,
-           progress: bool | None = None, command_line: str | None = None) -> SweepResult:
+@renamed("resume", **{k: _MOVED[k] for k in ("keep_in_memory", "command_line", "devices", "scheduler", "progress")})
+def resume(path, *, output: Output = Output(), execution: Execution = Execution()) -> SweepResult:
     """Finish an interrupted sweep file: run the chunks not committed.
 
     Everything needed is read from the file (its [`SweepSpec`][] among it). Each
     chunk marked done is first checked against its checksum, and one that does not
     match is redone; a shard file (`sweep(..., shard=...)`) runs its own chunks only.
-    The chunks run on as many devices as the original run used (unless `devices` says
-    otherwise), so the result equals that of an uninterrupted run. Refused while
-    another run writes the file.
+    The chunks run on as many devices as the original run used (unless
+    `execution.devices` says otherwise), so the result equals that of an uninterrupted
+    run. Refused while another run writes the file.
+
+    `output` takes `keep_in_memory` and `command_line` (what was recorded is the
+    file's); `execution` takes `devices`, `scheduler` and `progress` (the chunks are
+    the file's).
 
     **Returns:** a [`SweepResult`][].
     """
+    if not isinstance(output, Output) or not isinstance(execution, Execution):
+        raise TypeError("output must be a gearjax.Output and execution a gearjax.Execution")
+    for name in ("components", "measures", "labels", "overwrite"):
+        if getattr(output, name) != getattr(Output(), name):
+            raise ValueError(f"resume records what the file's sweep recorded: output.{name} cannot be changed")
+    for name in ("chunk_size", "shard"):
+        if getattr(execution, name) is not None:
+            raise ValueError(f"resume runs the file's chunks: execution.{name} cannot be changed")
+    keep_in_memory, command_line = output.keep_in_memory, output.command_line
+    devices, scheduler, progress = execution.devices, execution.scheduler, execution.progress
     path = Path(path)
     client, own_client = connect(scheduler)
     try:

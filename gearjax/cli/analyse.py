@@ -53,12 +53,14 @@ def run_analysis(path, args, options, quiet) -> dict:
     import numpy as np
 
     from .._analysis import motion_label
+    from .._options import Execution
     from .._sweep import analyse
 
     t = time.perf_counter()
     try:
-        res = analyse(path, options=options, devices=args.devices, overwrite=getattr(args, "redo", False),
-                      chunk_size=getattr(args, "batch_size", None), progress=None if not quiet else False)
+        res = analyse(path, options=options, overwrite=bool(getattr(args, "redo", False)),
+                      execution=Execution(chunk_size=getattr(args, "batch_size", None), devices=args.devices,
+                                          progress=None if not quiet else False))  # fmt: skip
     except (ValueError, TypeError) as e:
         raise CLIError(str(e)) from None
     if not quiet:

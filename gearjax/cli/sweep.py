@@ -111,6 +111,7 @@ def _resume(args):
     import numpy as np
 
     from .. import _io
+    from .._options import Execution, Output
     from .._sweep import resume
 
     given = [flag for dest, flag in _RUN_FLAGS if getattr(args, dest, None) not in (None, False, [])]
@@ -128,8 +129,9 @@ def _resume(args):
               "checksums: they are redone", file=sys.stderr)
     t = time.perf_counter()
     try:
-        result = resume(out, progress=None if not args.quiet else False, devices=args.devices,
-                        keep_in_memory=False, scheduler=args.scheduler, command_line=args.command_line)
+        result = resume(out, output=Output(keep_in_memory=False, command_line=args.command_line),
+                        execution=Execution(devices=args.devices, scheduler=args.scheduler,
+                                            progress=None if not args.quiet else False))  # fmt: skip
     except (ValueError, TypeError) as e:
         raise CLIError(one_line(e)) from None
     partial = bool(np.any(np.asarray(result.status) == STATUS_NOT_RUN))
@@ -139,6 +141,7 @@ def _resume(args):
 def _run(args):
     """A new sweep from the request of the flags, config and preset: `(result, out, png, partial,
     seconds of the run)`."""
+    from .._options import Execution, Output, Points
     from .._sweep import initial_conditions, sweep
 
     req = sweep_request(args)
@@ -150,13 +153,15 @@ def _run(args):
     t = time.perf_counter()
     try:
         result = sweep(
-            req["params"], req["vary"], n_transient=int(req["transient"]), n_record=int(req["record"]),
-            mode=req["mode"], n_samples=req["samples"], seed=int(req["seed"]),
-            components=req["components"], y0=y0, continuation=bool(req["continuation"]),
-            chunk_size=int(req["chunk_size"]), settings=solver, devices=args.devices, path=out,
-            overwrite=args.overwrite, keep_in_memory=False, progress=None if not args.quiet else False,
-            scheduler=args.scheduler, shard=shard, command_line=args.command_line, labels=req["labels"] or None,
-            max_transient=req["max_transient"], extend=req["extend"], measures=not args.no_measures,
+            req["params"], req["vary"], n_transient=int(req["transient"]), n_record=int(req["record"]), y0=y0,
+            settings=solver, path=out, max_transient=req["max_transient"], extend=req["extend"],
+            points=Points(mode=req["mode"], n_samples=req["samples"], seed=int(req["seed"]),
+                          continuation=bool(req["continuation"])),
+            output=Output(components=req["components"], measures=not args.no_measures,
+                          labels=req["labels"] or None, overwrite=bool(args.overwrite), keep_in_memory=False,
+                          command_line=args.command_line),
+            execution=Execution(chunk_size=int(req["chunk_size"]), devices=args.devices, scheduler=args.scheduler,
+                                shard=shard, progress=None if not args.quiet else False),
         )  # fmt: skip
     except (ValueError, TypeError) as e:
         raise CLIError(one_line(e)) from None
