@@ -152,11 +152,11 @@ _EXPORTS: dict[str, str] = {
     "optimize": "._search",
     "orbit_measures": "._search",
     "poincare_samples": "._search",
-    "separation_fraction": "._search",
+    "separated_fraction": "._search",
     "stability_margin": "._search",
     "stable_range": "._search",
     "steps_per_period": "._search",
-    "transmission_error_rms": "._search",
+    "dte_rms": "._search",
     "AnalysisResult": "._sweep",
     "AttractorFractions": "._sweep",
     "RangesResult": "._sweep",
@@ -185,7 +185,8 @@ _EXPORTS: dict[str, str] = {
 _SUBMODULES = ("cli", "errors", "plot")
 
 # Old names of public classes, kept for one release (docs/vocabulary.md): old -> new.
-_RENAMED: dict[str, str] = {"StableInterval": "StableRange"}
+_RENAMED: dict[str, str] = {"StableInterval": "StableRange", "transmission_error_rms": "dte_rms",
+                             "separation_fraction": "separated_fraction"}
 
 __all__ = sorted(_EXPORTS)
 
@@ -305,15 +306,15 @@ if TYPE_CHECKING:  # what static tools (type checkers, IDEs) see
     from ._search import SpecialPoint as SpecialPoint
     from ._search import boundary as boundary
     from ._search import continuation as continuation
+    from ._search import dte_rms as dte_rms
     from ._search import mesh_force_rms as mesh_force_rms
     from ._search import optimize as optimize
     from ._search import orbit_measures as orbit_measures
     from ._search import poincare_samples as poincare_samples
-    from ._search import separation_fraction as separation_fraction
+    from ._search import separated_fraction as separated_fraction
     from ._search import stability_margin as stability_margin
     from ._search import stable_range as stable_range
     from ._search import steps_per_period as steps_per_period
-    from ._search import transmission_error_rms as transmission_error_rms
     from ._sweep import AnalysisResult as AnalysisResult
     from ._sweep import AttractorFractions as AttractorFractions
     from ._sweep import RangesResult as RangesResult

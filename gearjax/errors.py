@@ -31,7 +31,7 @@ class DamagedFile(NotAGearjaxFile):
 class NotAnalysed(LookupError):
     """A sweep file holds no analysis (or no attractors) yet: `gearjax analyse FILE`
     ([`gearjax.analyse`][]) adds it; the attractors need a sweep with several initial
-    conditions per point (`gearjax sweep --ics N`)."""
+    conditions per point (`gearjax sweep --starts N`)."""
 
 
 class WriterRunning(RuntimeError):

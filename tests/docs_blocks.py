@@ -122,7 +122,7 @@ SHRINK = [
     (re.compile(r"(--max-transient\s+)(\d+)"), _cap(80)),
     (re.compile(r"(--record\s+)(\d+)"), _cap(16)),
     (re.compile(r"(--samples\s+)(\d+)"), _cap(16)),
-    (re.compile(r"(--ics\s+)(\d+)"), _cap(8)),
+    (re.compile(r"(--starts\s+)(\d+)"), _cap(8)),
     (re.compile(r"(--starts\s+)(\d+)"), _cap(2)),
     (re.compile(r"(--steps\s+)(\d+)"), _cap(3)),
     (re.compile(r"(--iterations\s+)(\d+)"), _cap(3)),

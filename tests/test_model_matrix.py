@@ -76,7 +76,7 @@ def _check_orbit_measures(model):
     mm = gearjax.mesh_measures(P, n_transient=0, n_record=4, y0=_orbit(model).y0, settings=s)
     assert mm.model == s.model
     assert float(om.mesh_force_rms) == pytest.approx(float(mm.mesh_force_rms), rel=1e-6)
-    assert float(om.transmission_error_rms) == pytest.approx(float(mm.dte_rms), rel=1e-6)
+    assert float(om.dte_rms) == pytest.approx(float(mm.dte_rms), rel=1e-6)
     return om
 
 

@@ -186,7 +186,7 @@ def test_orbit_measures_gradients_match_finite_differences():
 
     def measures(p):
         m = gearjax.orbit_measures(p, settings=S, n_steps=N, y0=y0)
-        return jnp.stack([m.margin, m.mesh_force_rms, m.transmission_error_rms, m.separation_fraction])
+        return jnp.stack([m.margin, m.mesh_force_rms, m.dte_rms, m.separated_fraction])
 
     jac = jax.jit(jax.jacrev(measures))(p)
     value = measures(p)

@@ -43,7 +43,7 @@ def _made_by_hand(rng):
                              regime=np.array([0, 1, 2], np.int8), orders=rng.normal(size=(3, 5)),
                              force_orders=rng.normal(size=(3, 5)), n_periods=7, settings=TORSIONAL),  # fmt: skip
         gearjax.OrbitMeasures(margin=np.asarray(0.1), mesh_force_rms=np.asarray(0.2),
-                              transmission_error_rms=np.asarray(0.3), separation_fraction=np.asarray(0.0),
+                              dte_rms=np.asarray(0.3), separated_fraction=np.asarray(0.0),
                               settings=TORSIONAL),  # fmt: skip
         gearjax.StableRange(name="omega", value=2.0, period=1, lo=1.7, hi=2.3, lo_kind="period-doubling",
                                hi_kind="bound", lo_multiplier=complex(-1.0, 1e-9), hi_multiplier=complex(0.3, 0.9),

@@ -193,6 +193,7 @@ def test_old_class_names_still_work_and_warn():
     ("orbit", "--periods", "--record", ["3"]),
     ("attractors", "--periods", "--record", ["3"]),
     ("attractors", "--ics", "--starts", ["5"]),
+    ("sweep", "--ics", "--starts", ["2"]),
     ("attractors", "--bound", "--bounds", ["X=0:1"]),
     ("basins", "--periods", "--record", ["3"]),
     ("optimize", "--steps", "--iterations", ["4"]),
@@ -231,3 +232,24 @@ def test_no_old_spelling_left_in_the_project():
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         assert "n_record" in inspect.signature(gearjax.lyapunov).parameters
+
+
+def test_orbit_measures_use_the_mesh_measures_names():
+    """The same quantity has one name in MeshMeasures and OrbitMeasures; the old names of
+    the orbit's warn."""
+    shared = {"mesh_force_rms", "dte_rms", "separated_fraction"}
+    orbit = {f.name for f in __import__("dataclasses").fields(gearjax.OrbitMeasures)}
+    mesh = {f.name for f in __import__("dataclasses").fields(gearjax.MeshMeasures)}
+    assert shared <= orbit & mesh
+    assert set(gearjax.OBJECTIVES) == shared
+    m = gearjax.OrbitMeasures(margin=0.1, mesh_force_rms=0.2, dte_rms=0.3, separated_fraction=0.4)
+    with pytest.warns(DeprecationWarning, match="transmission_error_rms is now OrbitMeasures.dte_rms"):
+        assert m.transmission_error_rms == 0.3
+    with pytest.warns(DeprecationWarning, match="separation_fraction is now OrbitMeasures.separated_fraction"):
+        assert m.separation_fraction == 0.4
+    from gearjax._search._measures import check_objective
+
+    with pytest.warns(DeprecationWarning, match="'transmission_error_rms' is now 'dte_rms'"):
+        assert check_objective("transmission_error_rms") == "dte_rms"
+    with pytest.raises(ValueError, match="objective must be one of"):
+        check_objective("noise")

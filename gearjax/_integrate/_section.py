@@ -13,7 +13,7 @@ from jaxtyping import Array, Float
 
 from .. import _kernel, _model, _observe
 from .._model import N_STATE, GearParams, _cast, hold_state, waveform_coefficients
-from .._results import Result
+from .._results import Unpacks
 from ._lanes import fused_batch
 from ._period_map import period_steps
 from ._settings import SolverSettings, resolve_kernel, step_plan
@@ -21,7 +21,7 @@ from ._status import STATUS_OK, update_status
 from ._step import gear_rk4_step, phase_state
 
 
-class Section(Result):
+class Section(Unpacks):
     """The stroboscopic section of a batch of points ([`poincare_batch`][],
     [`poincare_point`][]).
 
@@ -48,15 +48,6 @@ class Section(Result):
     def _parts(self) -> tuple:
         return (self.samples, self.final_state, self.status) + (() if self.accumulators is None else
                                                                 (self.accumulators,))  # fmt: skip
-
-    def __iter__(self):
-        return iter(self._parts())
-
-    def __len__(self) -> int:
-        return len(self._parts())
-
-    def __getitem__(self, i):
-        return self._parts()[i]
 
     @property
     def result(self):

@@ -87,6 +87,11 @@ def write_module(result, path, kind: str, *, overwrite: bool = False, command_li
     write_result(path, kind, params, settings, arrays, attrs, overwrite=overwrite, command_line=command_line)
 
 
+#: Fields renamed before 0.2 was released (new -> old): `OrbitMeasures` took the names of
+#: `MeshMeasures` for the same quantities.
+_OLD_FIELDS = {"dte_rms": "transmission_error_rms", "separated_fraction": "separation_fraction"}
+
+
 def read_module(path, kind: str, cls):
     """Read a file written by [`write_module`][] as an instance of `cls`."""
     r = read_result(path, kind)
@@ -103,6 +108,8 @@ def read_module(path, kind: str, cls):
                 kw[f.name] = r["settings"]
             elif f.name in a:
                 kw[f.name] = a[f.name]
+            elif _OLD_FIELDS.get(f.name) in a:  # a file of an earlier 0.2 development version
+                kw[f.name] = a[_OLD_FIELDS[f.name]]
             elif f"field_{f.name}" in at:
                 kw[f.name] = _decode(json.loads(at[f"field_{f.name}"]))
             elif f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING:

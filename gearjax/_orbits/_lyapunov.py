@@ -27,9 +27,9 @@ def _initial_frame(n: int, k: int, dtype) -> Array:
     return jnp.asarray(q, dtype)
 
 
-@renamed("lyapunov_exponents", n_iter="n_record")
+@renamed("lyapunov_exponents", n_iter="n_record", step="fn")
 def lyapunov_exponents(
-    step: Callable[[Array], Array],
+    fn: Callable[[Array], Array],
     y0: Float[Array, " n"],
     *,
     n_transient: int,
@@ -39,10 +39,10 @@ def lyapunov_exponents(
     n_align: int = 0,
     tangent: Callable[[Array, Array], tuple[Array, Array]] | None = None,
 ) -> Float[Array, " k"]:
-    """The first `k` Lyapunov exponents of the map `step`, per unit of time.
+    """The first `k` Lyapunov exponents of the map `fn`, per unit of time.
 
-    The Benettin algorithm: `n_transient` iterations of `step` alone, `n_align`
-    iterations with `k` tangent vectors (`jax.jvp` of `step`) that only turn the frame
+    The Benettin algorithm: `n_transient` iterations of `fn` alone, `n_align`
+    iterations with `k` tangent vectors (`jax.jvp` of `fn`) that only turn the frame
     towards the leading directions, then `n_record` iterations over which the growth is
     averaged; the frame is re-orthonormalised by a QR decomposition after every
     iteration, and the exponents are the mean logarithms of the diagonal of $R$,
@@ -53,26 +53,26 @@ def lyapunov_exponents(
 
     **Arguments:**
 
-    - `step`: `y -> y` after one iteration (a pure JAX function of one state).
+    - `fn`: `y -> y` after one iteration (a pure JAX function of one state).
     - `y0`: the initial state, shape `(n,)`.
     - `n_transient`, `n_record`: iterations discarded, then averaged over.
     - `k`: how many exponents, 1 to `n`.
     - `dt`: the time one iteration spans.
     - `n_align`: tangent iterations before the averaging starts (default 0).
-    - `tangent`: optionally `(y, Q) -> (step(y), D step(y) Q)` for a frame `Q` `(n, k)`,
+    - `tangent`: optionally `(y, Q) -> (fn(y), D fn(y) Q)` for a frame `Q` `(n, k)`,
       when the map has a faster way to propagate tangents than `jax.jvp` (the fused
-      tangent kernel); it must agree with `step`.
+      tangent kernel); it must agree with `fn`.
 
     **Returns:** the `k` exponents, largest first.
     """
     n = y0.shape[-1]
-    y = jax.lax.fori_loop(0, n_transient, lambda _, y: step(y), y0)
+    y = jax.lax.fori_loop(0, n_transient, lambda _, y: fn(y), y0)
     q0 = _initial_frame(n, k, y0.dtype)
 
     def body(i, carry):
         y, q, acc = carry
         if tangent is None:
-            y1, v = jax.vmap(lambda t: jax.jvp(step, (y,), (t,)), in_axes=1, out_axes=(None, 1))(q)
+            y1, v = jax.vmap(lambda t: jax.jvp(fn, (y,), (t,)), in_axes=1, out_axes=(None, 1))(q)
         else:
             y1, v = tangent(y, q)
         q1, r = jnp.linalg.qr(v)

@@ -7,8 +7,8 @@
   orbit. The orbit is differentiated implicitly (optimistix's `ImplicitAdjoint`
   through the one [`Shooting`][] solver) and the critical multiplier by first-order
   eigenvalue perturbation ([`critical_multiplier`][]).
-- [`orbit_measures`][], [`mesh_force_rms`][], [`transmission_error_rms`][],
-  [`separation_fraction`][]: quantities of the settled orbit (one period sampled at
+- [`orbit_measures`][], [`mesh_force_rms`][], [`dte_rms`][],
+  [`separated_fraction`][]: quantities of the settled orbit (one period sampled at
   every RK4 step).
 - [`stable_range`][]: the interval of one parameter on which an orbit stays stable;
   [`boundary`][]: the edge of the stable region in a plane of two parameters;
@@ -26,10 +26,10 @@ from ._design_space import _Space as _Space
 from ._margin import stability_margin as stability_margin
 from ._measures import OBJECTIVES as OBJECTIVES
 from ._measures import OrbitMeasures as OrbitMeasures
+from ._measures import dte_rms as dte_rms
 from ._measures import mesh_force_rms as mesh_force_rms
 from ._measures import orbit_measures as orbit_measures
-from ._measures import separation_fraction as separation_fraction
-from ._measures import transmission_error_rms as transmission_error_rms
+from ._measures import separated_fraction as separated_fraction
 from ._optimize import OptimizeOptions as OptimizeOptions
 from ._optimize import OptimizeResult as OptimizeResult
 from ._optimize import optimize as optimize

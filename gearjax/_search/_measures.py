@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import warnings
 
 import equinox as eqx
 import jax.numpy as jnp
@@ -18,8 +19,25 @@ from .._orbits import MOVED_INTO_SHOOTING, Shooting, check_settings
 from .._results import Result
 from ._margin import margin, orbit_function
 
-OBJECTIVES: tuple[str, ...] = ("mesh_force_rms", "transmission_error_rms", "separation_fraction")
-"""What [`optimize`][] can minimise: fields of [`OrbitMeasures`][]."""
+OBJECTIVES: tuple[str, ...] = ("mesh_force_rms", "dte_rms", "separated_fraction")
+"""What [`optimize`][] can minimise: fields of [`OrbitMeasures`][] (the names of the
+same quantities of [`MeshMeasures`][])."""
+
+#: The objectives' names before 0.2 (old -> new), accepted with a warning.
+RENAMED_OBJECTIVES = {"transmission_error_rms": "dte_rms", "separation_fraction": "separated_fraction"}
+
+
+def check_objective(objective: str) -> str:
+    """`objective`, one of [`OBJECTIVES`][] (an old name warns and gives the new one)."""
+    if objective in RENAMED_OBJECTIVES:
+        new = RENAMED_OBJECTIVES[objective]
+        warnings.warn(f"objective {objective!r} is now {new!r} (the name of the same quantity of MeshMeasures); "
+                      "the old name will be removed in the next release (docs/vocabulary.md)", DeprecationWarning,
+                      stacklevel=3)  # fmt: skip
+        return new
+    if objective not in OBJECTIVES:
+        raise ValueError(f"objective must be one of {', '.join(OBJECTIVES)}, got {objective!r}")
+    return objective
 
 
 def _mesh_quantities(p, s, fn: StaticMap):
@@ -34,18 +52,27 @@ def _rms_dev(x):
 class OrbitMeasures(Result):
     """Differentiable measures of a settled periodic orbit, from one Newton solve.
 
+    The mesh measures here are those of [`MeshMeasures`][] (the same names, the same
+    definitions), taken over the orbit's period and differentiable; with the margin,
+    which only an orbit has. They are two classes because they are two things: a
+    trajectory's statistics (every mesh measure, by hard thresholds, of any motion)
+    and the smooth objectives and constraint of a design search (of a periodic orbit,
+    with gradients); `tests/test_model_matrix.py` holds the shared ones equal.
+
     **Fields** (shape: the batch shape; NaN where Newton did not converge):
 
     - `margin`: $1 - \\max_i|\\mu_i|$, as [`stability_margin`][].
     - `mesh_force_rms`: the RMS of the dynamic mesh force,
       $\\sqrt{\\langle (P - \\langle P\\rangle)^2\\rangle}$ ($\\langle P\\rangle = F_M$ on a
-      periodic orbit, so this is the RMS of $P - F_M$).
-    - `transmission_error_rms`: the RMS of the dynamic transmission error,
+      periodic orbit, so this is the RMS of $P - F_M$): `MeshMeasures.mesh_force_rms`.
+    - `dte_rms`: the RMS of the dynamic transmission error,
       $\\sqrt{\\langle (\\lambda - \\langle\\lambda\\rangle)^2\\rangle}$, $\\lambda$ the mesh
-      deflection along the line of action.
-    - `separation_fraction`: the fraction of the period with the teeth separated,
-      smoothed: the mean of $\\tfrac12(1 + \\tanh((B - |\\lambda|_\\epsilon)/w))$, 1 inside the
-      backlash ($|\\lambda| < B$) and 0 in drive- or back-side contact.
+      deflection along the line of action: `MeshMeasures.dte_rms`.
+    - `separated_fraction`: the fraction of the period with the teeth separated,
+      smoothed (so that it has a gradient): the mean of
+      $\\tfrac12(1 + \\tanh((B - |\\lambda|_\\epsilon)/w))$, 1 inside the backlash
+      ($|\\lambda| < B$) and 0 in drive- or back-side contact; `MeshMeasures.separated_fraction`
+      as the width `w` goes to 0.
 
     Averages are over every RK4 step of the orbit's `period` mesh periods (the
     trapezoidal rule of a periodic function).
@@ -53,9 +80,24 @@ class OrbitMeasures(Result):
 
     margin: Array
     mesh_force_rms: Array
-    transmission_error_rms: Array
-    separation_fraction: Array
+    dte_rms: Array
+    separated_fraction: Array
     settings: SolverSettings | None = eqx.field(static=True, default=None)
+
+    @property
+    def transmission_error_rms(self) -> Array:
+        """The old name of `dte_rms` (warns)."""
+        warnings.warn("OrbitMeasures.transmission_error_rms is now OrbitMeasures.dte_rms (MeshMeasures' name); the "
+                      "old name will be removed in the next release", DeprecationWarning, stacklevel=2)  # fmt: skip
+        return self.dte_rms
+
+    @property
+    def separation_fraction(self) -> Array:
+        """The old name of `separated_fraction` (warns)."""
+        warnings.warn("OrbitMeasures.separation_fraction is now OrbitMeasures.separated_fraction (MeshMeasures' "
+                      "name); the old name will be removed in the next release", DeprecationWarning,
+                      stacklevel=2)  # fmt: skip
+        return self.separated_fraction
 
 
 class _Measures(eqx.Module):
@@ -104,13 +146,13 @@ def mesh_force_rms(params: GearParams, **kwargs) -> Float[Array, "*batch"]:
     return orbit_measures(params, **kwargs).mesh_force_rms
 
 
-def transmission_error_rms(params: GearParams, **kwargs) -> Float[Array, "*batch"]:
-    """`orbit_measures(params, **kwargs).transmission_error_rms`: the RMS of the dynamic
+def dte_rms(params: GearParams, **kwargs) -> Float[Array, "*batch"]:
+    """`orbit_measures(params, **kwargs).dte_rms`: the RMS of the dynamic
     transmission error over the settled orbit (see [`OrbitMeasures`][])."""
-    return orbit_measures(params, **kwargs).transmission_error_rms
+    return orbit_measures(params, **kwargs).dte_rms
 
 
-def separation_fraction(params: GearParams, **kwargs) -> Float[Array, "*batch"]:
-    """`orbit_measures(params, **kwargs).separation_fraction`: the smoothed fraction of
+def separated_fraction(params: GearParams, **kwargs) -> Float[Array, "*batch"]:
+    """`orbit_measures(params, **kwargs).separated_fraction`: the smoothed fraction of
     the period with the teeth separated (see [`OrbitMeasures`][])."""
-    return orbit_measures(params, **kwargs).separation_fraction
+    return orbit_measures(params, **kwargs).separated_fraction

@@ -21,7 +21,7 @@ from .._results import Result, SavedByMethods
 from ._design_space import _Space
 from ._forward import jacobian_jvp
 from ._margin import DEFAULT_SHOOTING, settled
-from ._measures import OBJECTIVES, _Measures
+from ._measures import _Measures, check_objective
 from ._static import one_point, steps_per_period
 
 
@@ -249,8 +249,7 @@ def optimize(
     names = tuple(names)
     if not names or len(set(names)) != len(names):
         raise ValueError(f"names must be one or more different parameter names, got {names!r}")
-    if objective not in OBJECTIVES:
-        raise ValueError(f"objective must be one of {', '.join(OBJECTIVES)}, got {objective!r}")
+    objective = check_objective(objective)
     try:
         box = np.array([[float(v) for v in b] for b in bounds], dtype=float)
     except (TypeError, ValueError):

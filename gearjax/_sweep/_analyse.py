@@ -234,13 +234,13 @@ class AttractorFractions(Keyed):
 
 def attractor_fractions(path) -> AttractorFractions:
     """The attractors of every point of an analysed sweep with several initial conditions
-    (`gearjax sweep --ics N`, then `analyse`), as [`AttractorFractions`][]; a sweep
+    (`gearjax sweep --starts N`, then `analyse`), as [`AttractorFractions`][]; a sweep
     without raises [`gearjax.errors.NotAnalysed`][]."""
     try:
         out = {k[len("attractor_"):]: _io.read_point_dataset(path, k)[0] for k in ATTRACTOR_DATASETS}
     except KeyError:
         raise NotAnalysed(f"{path} holds no attractors: sweep with several initial conditions per point "
-                          f"(gearjax sweep --ics N), then `gearjax analyse {path}`") from None  # fmt: skip
+                          f"(gearjax sweep --starts N), then `gearjax analyse {path}`") from None  # fmt: skip
     frac = np.nan_to_num(out["fraction"])
     out["impact_fraction"] = np.sum(np.where(out["regime"] >= 1, frac, 0.0), axis=1)
     out["back_impact_fraction"] = np.sum(np.where(out["regime"] >= 2, frac, 0.0), axis=1)

@@ -168,15 +168,10 @@ def sweep(
             raise ValueError(f"devices must be in [1, {len(jax.devices())}], got {devices!r}")
     n_chunks = 1 if continuation else -(-n_points // chunk_size)
     skip = ()
-    if shard is not None:
+    if shard is not None:  # (checked by Execution)
         if continuation:
             raise ValueError("a continuation sweep is one chain: it cannot be sharded")
-        try:
-            i_shard, n_shard = (int(v) for v in shard)
-        except (TypeError, ValueError):
-            raise ValueError(f"shard must be (i, n), got {shard!r}") from None
-        if not (n_shard >= 1 and 0 <= i_shard < n_shard):
-            raise ValueError(f"shard must be (i, n) with 0 <= i < n, got {shard!r}")
+        i_shard, n_shard = shard
         skip = tuple(c for c in range(n_chunks) if c % n_shard != i_shard)
     # decided once, before any file is written, so that the file records the step that runs
     # (with the measures, the recorded periods run the observing kernel: both must pass)

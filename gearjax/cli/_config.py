@@ -7,10 +7,10 @@ from pathlib import Path
 
 from ._errors import CLIError
 
-_INTS = {"transient": 0, "record": 1, "samples": 1, "seed": 0, "chunk_size": 1, "ics": 1, "max_transient": 0,
-         "extend": 1}
+_INTS = {"transient": 0, "record": 1, "samples": 1, "seed": 0, "chunk_size": 1, "starts": 1, "ics": 1,
+         "max_transient": 0, "extend": 1}
 SWEEP_KEYS = frozenset({"vary", "set", "design", "transient", "record", "mode", "samples", "seed", "components",
-                        "chunk_size", "output", "continuation", "ics", "preset", "model", "harmonics",
+                        "chunk_size", "output", "continuation", "starts", "ics", "preset", "model", "harmonics",
                         "max_transient", "extend"})  # fmt: skip
 OPTIMIZE_KEYS = {
     "preset": str, "design": dict, "set": dict, "harmonics": int, "vary": dict, "objective": str,
@@ -83,6 +83,16 @@ def sweep_config(path) -> dict:
         if k in cfg and not isinstance(cfg[k], dict):
             raise CLIError(f"config key {k!r} must be a table")
     _check_sweep_keys(p, cfg)
+    if "ics" in cfg:  # the old name of `starts`
+        import sys
+
+        print("gearjax sweep: note: the config key 'ics' is now 'starts'; the old name will be removed in the next "
+              "release", file=sys.stderr)  # fmt: skip
+        if "starts" in cfg:
+            raise CLIError(f"config file {p}: give 'starts', not both 'starts' and its old name 'ics'")
+        cfg["starts"] = cfg.pop("ics")
+    if "starts" in cfg:
+        cfg["ics"] = cfg.pop("starts")  # the request's key (the flag's dest)
     return cfg
 
 

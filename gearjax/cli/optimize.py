@@ -67,6 +67,7 @@ def execute(args) -> int:
     from .._design import DESIGN_UNITS, GearDesign
     from .._model import SCALAR_NAMES
     from .._search import OBJECTIVES, OptimizeOptions, optimize
+    from .._search._measures import RENAMED_OBJECTIVES
 
     cfg = optimize_config(args.config)
     pr = None
@@ -87,6 +88,10 @@ def execute(args) -> int:
         if k not in SCALAR_NAMES and design is None:
             design = GearDesign()
     objective = cfg.get("objective", "mesh_force_rms")
+    if objective in RENAMED_OBJECTIVES:
+        print(f"gearjax optimize: note: objective {objective!r} is now {RENAMED_OBJECTIVES[objective]!r}",
+              file=sys.stderr)
+        objective = RENAMED_OBJECTIVES[objective]
     if objective not in OBJECTIVES:
         raise CLIError(f"objective must be one of {', '.join(OBJECTIVES)}, got {objective!r}")
     if args.steps_per_period is None and "steps_per_period" in cfg:

@@ -40,7 +40,7 @@ def configure_parser(sub) -> None:
                    help="the order map (waterfall) of a 1-D sweep: the mesh deflection's amplitude at the mesh "
                         "orders k/m against speed")
     p.add_argument("--attractors", action="store_true",
-                   help="an analysed sweep with several initial conditions (sweep --ics N): the attractor fractions "
+                   help="an analysed sweep with several initial conditions (sweep --starts N): the attractor fractions "
                         "along a 1-D sweep, the map of the fraction in impacting motion over a 2-D grid")
     p.set_defaults(func=execute)
 
@@ -87,7 +87,7 @@ def _sweep(args, quantities):
         try:
             fr = read_file(attractor_fractions, args.file)
         except NotAnalysed:
-            raise CLIError(f"{args.file} has no attractors: sweep with --ics N (N > 1), "
+            raise CLIError(f"{args.file} has no attractors: sweep with --starts N (N > 1), "
                            "then gearjax analyse it") from None
         try:
             return plot.sweep_attractors_figure(data, fr)

@@ -20,6 +20,7 @@ from .._model import STATE_LABELS
 from ._args import (
     add_command,
     add_physics_args,
+    add_renamed,
     add_solver_args,
     h5_path,
     nonnegative_int,
@@ -34,7 +35,7 @@ from ._text import status_counts
 # Flags that define a run: --resume takes them from the file instead.
 _RUN_FLAGS = (("vary", "--vary"), ("set", "--set"), ("mode", "--mode"), ("samples", "--samples"),
               ("seed", "--seed"), ("transient", "--transient"), ("record", "--record"),
-              ("components", "--components"), ("ics", "--ics"), ("continuation", "--continuation"),
+              ("components", "--components"), ("ics", "--starts"), ("continuation", "--continuation"),
               ("chunk_size", "--chunk-size"), ("config", "--config"), ("preset", "--preset"), ("shard", "--shard"),
               ("steps_per_period", "--min-steps-per-period"), ("max_step", "--max-step"),
               ("float32", "--float32"), ("kernel", "--kernel"), ("overwrite", "--overwrite"),
@@ -68,7 +69,8 @@ def configure_parser(sub) -> None:
     p.add_argument("--components", help=("the state entries recorded: chart (default: X, X1, Y1, X2, Y2 and their "
                                          "velocities, what the figures and the analysis use, with the preset's "
                                          "quantities), all (the 34), or a list, e.g. X,dX"))
-    p.add_argument("--ics", type=positive_int, help="initial conditions per point (default 1)")
+    add_renamed(p, "--starts", "--ics", type=positive_int, dest="ics", metavar="N",
+                help="initial conditions per point (default 1: the default state; more: random starts around it)")
     p.add_argument("--continuation", action="store_true",
                    help="sweep upward and downward, each point starting from its neighbour")
     p.add_argument("--chunk-size", type=positive_int, help="points per compiled chunk (default 256)")
