@@ -202,3 +202,38 @@ def test_the_initial_conditions_are_scipys_sobol_points_and_kept(tmp_path, monke
     np.testing.assert_array_equal(_attractors._sobol(2, 5, 3), want[::-1])
     monkeypatch.setenv("GEARJAX_NO_CACHE", "1")  # off: computed, not read
     np.testing.assert_array_equal(_attractors._sobol(2, 5, 3), want)
+
+
+@pytest.mark.slow  # compile-heavy (the analysis's Newton and tangent programs)
+def test_a_multi_start_analysis_analyses_one_start_per_attractor(tmp_path, monkeypatch):
+    """The analysis of a sweep with several starts per point analyses one representative
+    per attractor (issue 34, point 3) and writes what analysing every start writes: the
+    same per-start classes and periods, the same attractors, fractions and labels."""
+    import shutil
+
+    from gearjax._analysis import sample_ics
+    from gearjax._sweep import _analyse
+
+    p = gearjax.preset("fig9").params
+    ics = sample_ics(p, 16, {"X": (0.5, 1.7), "dX": (-1, 1)})
+    path = tmp_path / "grouped.h5"
+    gearjax.sweep(p, {"omega": np.array([1.7, 1.86, 2.0, 2.3])}, y0=ics, n_transient=300, n_record=64, path=path,
+                  execution=gearjax.Execution(progress=False))  # fmt: skip
+    every = tmp_path / "every.h5"
+    shutil.copy(path, every)
+    calls = []
+    real = gearjax._analysis.run_task
+    monkeypatch.setattr(gearjax._analysis, "run_task", lambda kind, rows, *a, **k: calls.append(len(rows)) or
+                        real(kind, rows, *a, **k))  # fmt: skip
+    grouped = gearjax.analyse(path, execution=gearjax.Execution(progress=False))
+    n_grouped, calls[:] = sum(calls), []
+    monkeypatch.setattr(_analyse, "GROUP_STARTS", False)
+    ungrouped = gearjax.analyse(every, execution=gearjax.Execution(progress=False))
+    n_every = sum(calls)
+    assert n_every == 4 * 16 and n_grouped <= 8, (n_grouped, n_every)
+    for k in ("motion", "motion_period"):
+        np.testing.assert_array_equal(grouped[k], ungrouped[k], err_msg=k)
+    np.testing.assert_allclose(grouped["max_multiplier"], ungrouped["max_multiplier"], rtol=1e-7)
+    a, b = gearjax.attractor_fractions(path), gearjax.attractor_fractions(every)
+    for k in ("count", "fraction", "motion", "period", "regime", "label"):
+        np.testing.assert_array_equal(np.asarray(a[k]), np.asarray(b[k]), err_msg=k)

@@ -194,14 +194,19 @@ def canonical_order(motion, period, x_samples) -> list[int]:
 
 
 def point_attractors(samples, status, motion, period, regime, *, tol: float = 1e-3, set_tol: float = 3.0,
-                     components=None) -> dict[str, np.ndarray]:
+                     components=None, grouping=None) -> dict[str, np.ndarray]:
     """The attractors of one point of a sweep with several initial conditions, from its
     samples `(n_ic, n_record, n_comp)`, statuses, and the analysis' `motion`, `period`
     and the mesh measures' `regime` per initial condition `(n_ic,)`: `count`, and per
     attractor (padded to `n_ic` with NaN / -1) `fraction`, `motion`, `period`, `regime`,
-    and per initial condition its `label` (as [`Attractors`][], canonical order)."""
+    and per initial condition its `label` (as [`Attractors`][], canonical order).
+    `grouping`: `(labels, representatives)` of [`label_trajectories`][], when already
+    made (the analysis groups the starts before it analyses them)."""
     n = len(samples)
-    labels, reps, _, _ = label_trajectories(samples, status, tol=tol, set_tol=set_tol, components=components)
+    if grouping is None:
+        labels, reps, _, _ = label_trajectories(samples, status, tol=tol, set_tol=set_tol, components=components)
+    else:
+        labels, reps = grouping
     k = len(reps)
     reps = np.asarray(reps, int)
     out = {"count": np.int64(k), "fraction": np.full(n, np.nan), "motion": np.full(n, -1, np.int64),

@@ -23,6 +23,10 @@ from ._files import load_sweep, read_result
 from ._host import progress_bar
 from ._result import AnalysisResult, RangesResult
 
+#: Whether [`analyse`][] analyses one start per attractor of a point with several starts
+#: (True), or every start (False: the tests compare the two).
+GROUP_STARTS = True
+
 #: Samples read at once by [`analyse`][] (a block of points): its memory does not grow
 #: with the number of points.
 _BLOCK_BYTES = 64 * 2**20
@@ -108,9 +112,24 @@ def analyse(path, *, options: AnalysisOptions = AnalysisOptions(), execution: Ex
         return slice(b0 * n_second, b1 * n_second), pc.reshape((-1,) + pc.shape[2:])
 
     plan = np.full(n_points * n_second, -1, np.int32)
+    several = n_second > 1 and not spec.continuation  # initial conditions: their attractors per point
+    # With several starts per point, the starts are grouped by attractor (their Poincare
+    # sets, as `attractors` groups them) and one representative per attractor is analysed:
+    # `rep[row]` is the row whose exponent and multiplier a row takes.
+    rep = np.arange(n_points * n_second)
+    groups = {}
     for b0, b1 in blocks:
         rows, samples = block_rows(b0, b1)
         plan[rows] = _analysis.analysis_plan(samples, rows_status[rows], options)
+        if several and GROUP_STARTS:
+            s = samples.reshape((b1 - b0, n_second) + samples.shape[1:])
+            st = rows_status[rows].reshape(b1 - b0, n_second)
+            for i in range(b1 - b0):
+                labels, reps, _, _ = _analysis.label_trajectories(s[i], st[i], components=spec.recorded)
+                groups[b0 + i] = (labels, reps)
+                base = (b0 + i) * n_second
+                ok = labels >= 0
+                rep[base + np.flatnonzero(ok)] = base + np.asarray(reps, int)[labels[ok]]
     point_plan = plan.reshape(n_points, n_second)[:, 0]
     point_tasks = _analysis.analysis_tasks(point_plan, np.asarray(batch.omega), settings, max(size // n_second, 1))
     opts = _analysis.options_dict(options, size)
@@ -133,7 +152,9 @@ def analyse(path, *, options: AnalysisOptions = AnalysisOptions(), execution: Ex
             rows = rows_of(pts)
             res = {k: np.empty(len(rows), v.dtype) for k, v in (("lyapunov", np.zeros(0)),
                    ("max_multiplier", np.zeros(0)), ("bifurcation", np.zeros(0, np.int8)))}  # fmt: skip
+            own = rep[rows] == rows  # the rows analysed; the others take their representative's
             for kind, sel in (("orbit", plan[rows] > 0), ("lyapunov", plan[rows] == 0), (None, plan[rows] < 0)):
+                sel = sel & own
                 if not sel.any():
                     continue
                 if kind is None:  # not finished: nothing to compute
@@ -142,6 +163,10 @@ def analyse(path, *, options: AnalysisOptions = AnalysisOptions(), execution: Ex
                 out = _analysis.run_task(kind, rows[sel], host, rows_final, plan, **kw)
                 for k in res:
                     res[k][sel] = out[k]
+            if not own.all():
+                where = np.searchsorted(rows, rep[rows[~own]])  # rows are sorted: a point's rows together
+                for k in res:
+                    res[k][~own] = res[k][where]
             _io.write_analysis(path, pts, {k: to_points(v, len(pts)) for k, v in res.items()}, commit=True)
             if bar is not None:
                 bar.update(len(pts))
@@ -150,14 +175,15 @@ def analyse(path, *, options: AnalysisOptions = AnalysisOptions(), execution: Ex
             bar.close()
     lyap = _io.read_analysis_arrays(path)["lyapunov"].reshape(-1).copy()
     rest = _analysis.fallback_points(plan, lyap)
+    rest = rest[rep[rest] == rest]
     rest_points = np.unique(rest // n_second)
     for i in range(0, len(rest_points), max(size // n_second, 1)):
         pts = rest_points[i : i + max(size // n_second, 1)]
         rows = rows_of(pts)
         redo_rows = rows[np.isin(rows, rest)]
         lyap[redo_rows] = _analysis.run_task("lyapunov", redo_rows, host, rows_final, plan, **kw)["lyapunov"]
+        lyap[rows] = lyap[rep[rows]]  # the starts of each representative share its exponent
         _io.write_analysis(path, pts, {"lyapunov": to_points(lyap[rows], len(pts))})
-    several = n_second > 1 and not spec.continuation  # initial conditions: their attractors per point
     if several:
         _io.add_point_datasets(path, _attractor_specs(n_second))
         regimes = None if result.mesh is None or "contact_regime" not in result.mesh else result.mesh["contact_regime"]
@@ -168,7 +194,7 @@ def analyse(path, *, options: AnalysisOptions = AnalysisOptions(), execution: Ex
                                                      "motion_period": to_points(period, b1 - b0)})  # fmt: skip
         if several:
             _write_attractors(path, b0, b1, samples, rows_status[rows], motion, period, regimes, n_second,
-                              spec.recorded)  # fmt: skip
+                              spec.recorded, groups)  # fmt: skip
     return AnalysisResult.from_data(_io.read_analysis(path), status=result.status)
 
 
@@ -188,7 +214,7 @@ def _attractor_specs(n_ic: int) -> dict:
                                 "fill": -1}}  # fmt: skip
 
 
-def _write_attractors(path, b0, b1, samples, status, motion, period, regimes, n_ic, components):
+def _write_attractors(path, b0, b1, samples, status, motion, period, regimes, n_ic, components, groups=None):
     """The attractors of points `b0:b1` ([`gearjax._analysis.point_attractors`][]) to their datasets."""
     shape = (b1 - b0, n_ic)
     s = samples.reshape(shape + samples.shape[1:])
@@ -196,7 +222,8 @@ def _write_attractors(path, b0, b1, samples, status, motion, period, regimes, n_
     out = {k: [] for k in ("count", "fraction", "motion", "period", "regime", "label")}
     for i in range(b1 - b0):
         reg = None if regimes is None else np.asarray(regimes)[b0 + i]
-        got = _analysis.point_attractors(s[i], st[i], mo[i], pe[i], reg, components=components)
+        got = _analysis.point_attractors(s[i], st[i], mo[i], pe[i], reg, components=components,
+                                         grouping=(groups or {}).get(b0 + i))  # fmt: skip
         for k in out:
             out[k].append(got[k])
     idx = np.arange(b0, b1)
