@@ -86,6 +86,7 @@ _EXPORTS: dict[str, str] = {
     "GearDesign": "._design",
     "involute_contact_ratio": "._design",
     "mesh_stiffness_harmonics": "._design",
+    "StiffnessHarmonics": "._design",
     "parabolic_mesh_stiffness": "._design",
     "RESULTS": "._integrate._outcomes",
     "RK4": "._integrate._solvers",
@@ -107,6 +108,7 @@ _EXPORTS: dict[str, str] = {
     "status_code": "._integrate._outcomes",
     "status_result": "._integrate._outcomes",
     "tangent_period": "._integrate",
+    "Tangents": "._integrate",
     "DESCRIPTIONS": "._model",
     "MODELS": "._model",
     "PAPER_VARIANTS": "._model",
@@ -239,6 +241,7 @@ if TYPE_CHECKING:  # what static tools (type checkers, IDEs) see
     from ._analysis import sample_period as sample_period
     from ._analysis import stable_ranges as stable_ranges
     from ._design import GearDesign as GearDesign
+    from ._design import StiffnessHarmonics as StiffnessHarmonics
     from ._design import involute_contact_ratio as involute_contact_ratio
     from ._design import mesh_stiffness_harmonics as mesh_stiffness_harmonics
     from ._design import parabolic_mesh_stiffness as parabolic_mesh_stiffness
@@ -250,6 +253,7 @@ if TYPE_CHECKING:  # what static tools (type checkers, IDEs) see
     from ._integrate import Orbit as Orbit
     from ._integrate import Section as Section
     from ._integrate import SolverSettings as SolverSettings
+    from ._integrate import Tangents as Tangents
     from ._integrate import poincare_batch as poincare_batch
     from ._integrate import poincare_point as poincare_point
     from ._integrate import resolve_kernel as resolve_kernel

@@ -13,6 +13,7 @@ import equinox as eqx
 import numpy as np
 
 from ._model import GearParams
+from ._results import Unpacks
 
 _GL_NODES, _GL_WEIGHTS = np.polynomial.legendre.leggauss(64)
 
@@ -59,15 +60,34 @@ def parabolic_mesh_stiffness(x, contact_ratio: float):
     return np.where(x < e - 1.0, k1(x) + k1(x + 1.0), k1(x))
 
 
-def mesh_stiffness_harmonics(contact_ratio: float, n_harmonics: int = 8):
+class StiffnessHarmonics(Unpacks):
+    """The Fourier series of the parabolic mesh stiffness, as
+    [`mesh_stiffness_harmonics`][] gives it (unpacks as `K1, amplitudes, phases`).
+
+    - `K1`: the first harmonic's amplitude relative to the mean (the model's `K1`).
+    - `amplitudes`, `phases`: $a_i$, $\\phi_i$ of
+      $w(\\theta) = \\sum_{i=1}^n a_i \\cos(i\\theta + \\phi_i)$, $a_1 = 1$, $\\phi_1 = 0$
+      (`amplitudes` is `GearParams.harmonics`).
+    """
+
+    K1: float
+    amplitudes: np.ndarray
+    phases: np.ndarray
+
+    def describe(self) -> str:
+        return f"{len(self.amplitudes)} harmonics of the parabolic mesh stiffness, K1 = {float(self.K1):.6g}"
+
+
+def mesh_stiffness_harmonics(contact_ratio: float, n_harmonics: int = 8) -> StiffnessHarmonics:
     """Fourier series of the parabolic mesh stiffness (paper Eq. 23).
 
     Computed exactly (Gauss-Legendre on each polynomial piece), with the time origin
     shifted so that the first harmonic is a pure cosine.
 
-    **Returns:** `(K1, amplitudes, phases)`: the first harmonic's amplitude relative to
-    the mean (the model's `K1`), and $a_i$, $\\phi_i$ of
-    $w(\\theta) = \\sum_{i=1}^n a_i \\cos(i\\theta + \\phi_i)$ with $a_1 = 1$, $\\phi_1 = 0$.
+    **Returns:** a [`StiffnessHarmonics`][] (unpacks as `K1, amplitudes, phases`): the
+    first harmonic's amplitude relative to the mean (the model's `K1`), and $a_i$,
+    $\\phi_i$ of $w(\\theta) = \\sum_{i=1}^n a_i \\cos(i\\theta + \\phi_i)$ with $a_1 = 1$,
+    $\\phi_1 = 0$.
     """
     _check_contact_ratio(contact_ratio)
     if n_harmonics < 1:
@@ -87,7 +107,7 @@ def mesh_stiffness_harmonics(contact_ratio: float, n_harmonics: int = 8):
     arg = np.angle(coef[1:])
     phases = arg - k[1:] * arg[0]
     phases = np.angle(np.exp(1j * phases))
-    return amp[0] / mean, amp / amp[0], phases
+    return StiffnessHarmonics(float(amp[0] / mean), amp / amp[0], phases)
 
 
 class GearDesign(eqx.Module):

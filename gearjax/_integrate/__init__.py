@@ -41,6 +41,7 @@ from ._mesh import empty_columns as empty_columns
 from ._mesh import sweep_columns as sweep_columns
 from ._period_map import PeriodMap as PeriodMap
 from ._period_map import StaticMap as StaticMap
+from ._period_map import Tangents as Tangents
 from ._period_map import map_periods as map_periods
 from ._period_map import period_map as period_map
 from ._period_map import period_steps as period_steps

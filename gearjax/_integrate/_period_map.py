@@ -27,6 +27,7 @@ from jaxtyping import Array, Float, Int
 
 from .. import _kernel
 from .._model import N_STATE, GearParams, _cast, _mesh_force, hold_state, waveform_coefficients
+from .._results import Unpacks
 from ._lanes import fused_batch
 from ._settings import TANGENT_GROUP, SolverSettings, resolve_kernel, step_plan
 from ._step import gear_rk4_step, phase_state
@@ -76,6 +77,19 @@ def period_steps(p: GearParams, y, t0, h, n, nmax, model, *, dense: bool = False
     return jax.lax.fori_loop(0, nmax, lambda i, c: step(i, *c), (y, state))[0]
 
 
+class Tangents(Unpacks):
+    """A batch of states and their tangent vectors one period later, as
+    [`tangent_period`][] gives them (unpacks as `y1, V1`).
+
+    - `y`: the states, `(batch, 34)`; `V`: the tangents, `(batch, 34, m)`.
+    - `settings`: the integration (and its model).
+    """
+
+    y: Array
+    V: Array
+    settings: SolverSettings | None = eqx.field(static=True, default=None)
+
+
 def tangent_period(
     params: GearParams,
     y: Float[Array, "batch 34"],
@@ -83,7 +97,7 @@ def tangent_period(
     settings: SolverSettings = SolverSettings(),
     *,
     tau0: float = 0.0,
-):
+) -> Tangents:
     """One mesh period of a batch of states and of `m` tangent vectors of each.
 
     Integrates $y' = F(\\tau, y)$ and its variational equation $V' = \\partial_y F\\, V$
@@ -104,11 +118,13 @@ def tangent_period(
     - `settings`: a [`SolverSettings`][] with `method="rk4"`.
     - `tau0`: the start time (the section's phase).
 
-    **Returns:** `(y1, V1)`, the state and the tangents one period later, shapes as given.
+    **Returns:** [`Tangents`][] (unpacks as `y1, V1`), the state and the tangents one
+    period later, shapes as given.
     """
     if V.ndim != 3 or V.shape[:2] != y.shape:
         raise ValueError(f"V must have shape (batch, {N_STATE}, m) with y's batch, got {V.shape} for y {y.shape}")
-    return map_periods(params, y, V, jnp.ones(y.shape[:1], jnp.int32), settings, tau0=tau0)
+    y1, V1 = map_periods(params, y, V, jnp.ones(y.shape[:1], jnp.int32), settings, tau0=tau0)
+    return Tangents(y1, V1, settings=settings)
 
 
 def map_periods(
