@@ -90,9 +90,31 @@ def test_reductions_reach_the_sweep_and_its_file(tmp_path):
 def test_model_option_is_checked():
     with pytest.raises(ValueError, match="unknown model '6dof'.*'full', 'bending-torsion', 'torsional'"):
         SolverSettings(model="6dof")
-    with pytest.raises(ValueError, match="kernel='fused' implements the full model only"):
-        SolverSettings(kernel="fused", model="torsional")
-    assert not SolverSettings(model="bending-torsion").fused
+    with pytest.raises(ValueError, match="kernel must be 'auto', 'fused' or 'jax'"):
+        SolverSettings(kernel="numba", model="torsional")
+    assert not SolverSettings(model="bending-torsion", kernel="jax").fused
+
+
+@pytest.mark.parametrize("model", [
+    "torsional",
+    pytest.param("bending-torsion", marks=pytest.mark.slow),  # each model's kernels compile (10-25 s)
+    pytest.param("torsional+paper-sign", marks=pytest.mark.slow),
+])  # fmt: skip
+def test_a_reduction_runs_its_own_fused_kernel_equal_to_the_jax_step(model):
+    """Every model has a fused kernel (issue 34, point 4: reductions at kernel speed),
+    generated from its own masked step: the same section as the JAX step to rounding,
+    with the held DOFs exactly zero, and with the mesh measures observed alike."""
+    pytest.importorskip("numba")
+    p = GearParams(eps=0.05).replace(omega=jnp.linspace(1.2, 2.6, 8))
+    y0 = jnp.tile(gearjax.default_state(GearParams()), (8, 1))
+    fused = SolverSettings(model=model, kernel="fused")
+    assert gearjax.resolve_kernel(fused, p, observe=True) == "fused" and fused.fused
+    a = gearjax.poincare_batch(p, y0, 20, 4, fused, observe=True)
+    b = gearjax.poincare_batch(p, y0, 20, 4, fused.replace(kernel="jax"), observe=True)
+    assert_allclose(np.asarray(a.samples), np.asarray(b.samples), rtol=1e-10, atol=1e-12)
+    assert_allclose(np.asarray(a.accumulators), np.asarray(b.accumulators), rtol=1e-9, atol=1e-12)
+    held = [i for i in range(17) if i not in gearjax.MODELS[model.split("+")[0]]]
+    assert_array_equal(np.asarray(a.samples)[..., held], 0.0)
 
 
 def test_swing_feeds_nothing_back(rng):

@@ -15,7 +15,7 @@ import numpy as np
 from jaxtyping import Array, ArrayLike, Int
 
 from .. import _kernel
-from .._model import N_STATE, GearParams, check_model, model_reduction, waveform_coefficients
+from .._model import N_STATE, GearParams, check_model, waveform_coefficients
 
 
 class SolverSettings(eqx.Module):
@@ -96,11 +96,6 @@ class SolverSettings(eqx.Module):
 
     def __check_init__(self):
         check_model(self.model)
-        # The kernel is generated from the full model's step (with the paper's variants,
-        # which it follows); a reduction steps batches with the JAX step (GearRK4).
-        if self.kernel == "fused" and model_reduction(self.model) != "full":
-            raise ValueError(f"kernel='fused' implements the full model only, got model={self.model!r}; "
-                             "use kernel='auto' or 'jax'")
         if self.kernel not in ("auto", "fused", "jax"):
             raise ValueError(f"kernel must be 'auto', 'fused' or 'jax', got {self.kernel!r}")
         if self.kernel == "fused" and not _kernel.available():
@@ -134,8 +129,6 @@ class SolverSettings(eqx.Module):
     @property
     def fused(self) -> bool:
         """Whether batches are stepped by the fused CPU kernel: [`resolve_kernel`][]."""
-        if self.model != "full":  # see __check_init__: reductions use the JAX step for now
-            return False
         return resolve_kernel(self) == "fused"
 
     @property
@@ -200,8 +193,7 @@ def resolve_kernel(settings: SolverSettings, params: GearParams | None = None, d
     (once per process and model). When that check fails, a `RuntimeWarning` says why
     and the answer is `"jax"`. `kernel="fused"` on another backend raises `ValueError`.
     """
-    if settings.kernel == "jax" or model_reduction(settings.model) != "full":
-        # The generated kernel is the full model's step; reductions take the JAX step.
+    if settings.kernel == "jax":
         return "jax"
     backend = jax.default_backend()
     if backend != "cpu":
