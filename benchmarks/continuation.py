@@ -63,6 +63,31 @@ def hysteresis(img: Path) -> dict:
             "branch_seconds": t_branch, "sweep_seconds": t_sweep, "evaluations": br.evaluations}  # fmt: skip
 
 
+def _tree(br) -> list[dict]:
+    return [{"period": b.period, "points": len(b), "range": [float(b.values.min()), float(b.values.max())],
+             "stable_points": int(b.stable.sum()), "stop": b.stop,
+             "special": [{"kind": s.kind, "value": s.value, "multiplier": [s.multiplier.real, s.multiplier.imag]}
+                         for s in b.special]} for b in br.walk()]  # fmt: skip
+
+
+def jax_step_tree() -> dict:
+    """The reference tree with the corrector on the JAX step (the code before issue 34's
+    point 5), in this process: its time and its tree, to compare."""
+    import gearjax as gj
+    from gearjax._integrate import StaticMap
+    from gearjax._search import _continuation
+
+    real = _continuation.corrector_map
+    _continuation.corrector_map = lambda settings, p, name, period, n: StaticMap.of(settings, period, n)
+    try:
+        t = time.perf_counter()
+        br = gj.continuation(gj.GearParams(omega=3.0, eps=0.05), "omega", bounds=(0.5, 3.0), direction="down",
+                             max_period=4)  # fmt: skip
+        return {"branch_seconds": time.perf_counter() - t, "evaluations": br.evaluations, "tree": _tree(br)}
+    finally:
+        _continuation.corrector_map = real
+
+
 def reference(img: Path) -> dict:
     import gearjax as gj
 
@@ -82,13 +107,7 @@ def reference(img: Path) -> dict:
         sweep = gj.load(path)
         fig = gj.plot.branch_figure(br, over=("brute-force sweep (500 points)", sweep), quantity="X")
         gj.plot.save(fig, img / "branch_reference.png")
-    tree = []
-    for b in br.walk():
-        tree.append({"period": b.period, "points": len(b), "range": [float(b.values.min()), float(b.values.max())],
-                     "stable_points": int(b.stable.sum()), "stop": b.stop,
-                     "special": [{"kind": s.kind, "value": s.value, "multiplier": [s.multiplier.real,
-                                                                                   s.multiplier.imag]}
-                                 for s in b.special]})  # fmt: skip
+    tree = _tree(br)
     return {"branch_seconds": t_branch, "evaluations": br.evaluations, "integrations": br.integrations,
             "sweep_seconds": t_sweep, "analyse_seconds": t_analyse, "sweep_periods": 500 * 364, "tree": tree}
 
@@ -98,7 +117,13 @@ def main() -> None:
     img.mkdir(parents=True, exist_ok=True)
     h = hysteresis(img)
     r = reference(img)
-    out = {"hysteresis": h, "reference": r}
+    old = jax_step_tree()
+    pairs = [(a, b) for x, y in zip(r["tree"], old["tree"]) for a, b in zip(x["special"], y["special"])]
+    same = (len(r["tree"]) == len(old["tree"]) and all(x["period"] == y["period"] and
+            len(x["special"]) == len(y["special"]) for x, y in zip(r["tree"], old["tree"])))  # fmt: skip
+    old["same_branches"] = bool(same and all(a["kind"] == b["kind"] for a, b in pairs))
+    old["max_special_difference"] = max((abs(a["value"] - b["value"]) for a, b in pairs), default=float("nan"))
+    out = {"hysteresis": h, "reference": r, "jax_step_corrector": old}
     res = ROOT / "benchmarks" / "results"
     res.mkdir(exist_ok=True)
     (res / "continuation.json").write_text(json.dumps(out, indent=2))
@@ -108,10 +133,15 @@ def main() -> None:
         "|---|---|---|",
         f"| reference branch, omega 3.0 -> 0.5, switching to period 4 ({n_br} branches) | "
         f"{r['branch_seconds']:.0f} s | {r['evaluations']} corrector solves, {r['integrations']} mesh periods "
-        "(each with 35 tangents) |",
+        "(each with 35 tangents, on the fused tangent kernel) |",
+        f"| the same tree with the corrector on the JAX step (before), same run | {old['branch_seconds']:.0f} s | "
+        f"{old['evaluations']} corrector solves; the same branches: {old['same_branches']}, special points within "
+        f"{old['max_special_difference']:.1e} |",
         f"| brute-force sweep, 500 points, 300 + 64 periods | {r['sweep_seconds']:.0f} s | "
         f"{r['sweep_periods']} mesh periods |",
         f"| its analysis (classes, exponents, multipliers) | {r['analyse_seconds']:.0f} s | |",
+        f"| the tree over the sweep and its analysis | "
+        f"**{r['branch_seconds'] / (r['sweep_seconds'] + r['analyse_seconds']):.2f}x** | |",
         f"| torsional response curve, omega 0.8 -> 1.0 | {h['branch_seconds']:.1f} s | {h['evaluations']} corrector "
         f"solves: folds at {h['folds'][0]:.5f} and {h['folds'][1]:.5f} |",
         f"| its up and down sweeps, step {h['sweep_step']} | {h['sweep_seconds']:.1f} s | jumps at "

@@ -39,6 +39,7 @@ from ._mesh import SWEEP_FIELDS as SWEEP_FIELDS
 from ._mesh import MeshMeasures as MeshMeasures
 from ._mesh import empty_columns as empty_columns
 from ._mesh import sweep_columns as sweep_columns
+from ._period_map import KernelMap as KernelMap
 from ._period_map import PeriodMap as PeriodMap
 from ._period_map import StaticMap as StaticMap
 from ._period_map import Tangents as Tangents

@@ -26,7 +26,7 @@ import jax.numpy as jnp
 from jaxtyping import Array, Float, Int
 
 from .. import _kernel
-from .._model import N_STATE, GearParams, _cast, _mesh_force, hold_state, waveform_coefficients
+from .._model import N_STATE, GearParams, _cast, _mesh_force, _unchecked, hold_state, waveform_coefficients
 from .._results import Unpacks
 from ._lanes import fused_batch
 from ._settings import TANGENT_GROUP, SolverSettings, resolve_kernel, step_plan
@@ -293,3 +293,86 @@ class StaticMap(eqx.Module):
         wave = waveform_coefficients(p)
         lam, _, force, _, _ = jax.vmap(lambda y, s, c: _mesh_force(y, p, s, c, wave, self.model))(ys, sin_t, cos_t)
         return ys, sin_t, cos_t, lam, force
+
+
+class KernelMap(eqx.Module):
+    """[`StaticMap`][]'s map (`period` mesh periods of `n` RK4 steps each, of the
+    settings' model) on the fused kernels, for Newton on one point with the parameter
+    `name` among its unknowns (continuation's corrector), as `fn(y, p)`.
+
+    Its forward-mode derivative is the fused kernels': in `y` by the tangent kernel, every
+    tangent direction one lane ([`map_periods`][]: `jax.jacfwd`'s 35 directions run as 35
+    lanes of one call, not 35 calls); in the parameter `name` by the five-point central
+    difference of the kernel's map (step $10^{-4}(1 + |p|)$, error about 1e-10 relative), which
+    Newton and the branch's tangent need only to that accuracy (the orbits themselves
+    are the roots, to Newton's tolerance). The other parameters' derivatives are not
+    taken: this map serves the continuation in `name`; [`StaticMap`][] differentiates in
+    every argument. Build it with [`KernelMap.of`][] where [`resolve_kernel`][] gives
+    the fused kernel.
+    """
+
+    name: str = eqx.field(static=True)
+    period: int = eqx.field(static=True)
+    settings: SolverSettings = eqx.field(static=True)
+
+    @classmethod
+    def of(cls, settings: SolverSettings, name: str, period: int, n: int) -> KernelMap:
+        """The map of `settings.model` with exactly `n` steps per mesh period."""
+        fixed = settings.replace(min_steps_per_period=int(n), max_step=1e300, kernel="fused")
+        return cls(name, int(period), fixed)
+
+    @property
+    def model(self) -> str:
+        return self.settings.model
+
+    def __call__(self, y, p):
+        # The held DOFs of a reduction are zero, as StaticMap holds them (and so are
+        # their tangents: `hold_state` is linear).
+        return _kernel_map(self, hold_state(y, self.model), p)
+
+
+def _lanes_of(p: GearParams, size: int) -> GearParams:
+    return p.broadcast((size,))
+
+
+@jax.custom_batching.custom_vmap
+def _kernel_tangent(fn: KernelMap, p, y, dy):
+    """$\\partial_y P\\, dy$ of one tangent (one lane)."""
+    _, V = map_periods(_lanes_of(p, 1), y[None], dy[None, :, None], jnp.full((1,), fn.period, jnp.int32), fn.settings)
+    return V[0, :, 0]
+
+
+@_kernel_tangent.def_vmap
+def _kernel_tangent_rule(size, batched, fn, p, y, dy):
+    if any(jax.tree.leaves(batched[:3])):
+        raise NotImplementedError("KernelMap's tangents batch over tangent directions only (one point)")
+    _, V = map_periods(_lanes_of(p, size), jnp.broadcast_to(y, (size,) + y.shape), dy[:, :, None],
+                       jnp.full((size,), fn.period, jnp.int32), fn.settings)  # fmt: skip
+    return V[:, :, 0], True
+
+
+def _kernel_primal(fn: KernelMap, p, ys, values):
+    """The map of the lanes `ys` `(k, 34)` at the values `(k,)` of `fn.name`."""
+    q = _unchecked({**_lanes_of(p, len(values)).to_dict(), fn.name: values})
+    return map_periods(q, ys, None, jnp.full((len(values),), fn.period, jnp.int32), fn.settings)
+
+
+@jax.custom_jvp
+def _kernel_map(fn: KernelMap, y, p):
+    v = getattr(p, fn.name)
+    return _kernel_primal(fn, p, y[None], jnp.reshape(v, (1,)))[0]
+
+
+@_kernel_map.defjvp
+def _kernel_map_jvp(primals, tangents):
+    fn, y, p = primals
+    _, dy, dp = tangents
+    v = jax.lax.stop_gradient(getattr(p, fn.name))
+    p, y = jax.lax.stop_gradient(p), jax.lax.stop_gradient(y)
+    h = 1e-4 * (1.0 + jnp.abs(v))
+    # The map at v, v -+ h and v -+ 2h in one call of five lanes: the five-point central
+    # difference, whose error (h^4 and rounding / h) is about 1e-10 relative (3e-11 measured
+    # against forward mode through the JAX step).
+    out = _kernel_primal(fn, p, jnp.broadcast_to(y, (5,) + y.shape), jnp.stack([v, v - h, v + h, v - 2 * h, v + 2 * h]))
+    dP_dv = (8 * (out[2] - out[1]) - (out[4] - out[3])) / (12 * h)
+    return out[0], _kernel_tangent(fn, p, y, hold_state(dy, fn.model)) + dP_dv * getattr(dp, fn.name)

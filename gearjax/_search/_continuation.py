@@ -14,7 +14,7 @@ import numpy as np
 from jaxtyping import ArrayLike, Float
 
 from .. import _observe
-from .._integrate import SolverSettings, StaticMap
+from .._integrate import KernelMap, SolverSettings, StaticMap, resolve_kernel
 from .._model import (
     N_STATE,
     GearParams,
@@ -46,13 +46,23 @@ class _Extended(eqx.Module):
     on the hyperplane through the predictor $u_p$ normal to the tangent $t$."""
 
     name: str = eqx.field(static=True)
-    fn: StaticMap  # the period map (of the settings' model)
+    fn: StaticMap | KernelMap  # the period map (of the settings' model)
 
     def __call__(self, u, args):
         p, t, u_pred = args
         q = _unchecked({**p.to_dict(), self.name: u[-1]})
         y = self.fn(u[:-1], q)
         return jnp.concatenate([y, (u[-1] + t @ (u - u_pred))[None]])
+
+
+def corrector_map(settings: SolverSettings, p, name: str, period: int, n: int) -> StaticMap | KernelMap:
+    """The corrector's period map: on the fused kernels where [`resolve_kernel`][] gives
+    them for the corrector's 35 tangent lanes ([`KernelMap`][]: the Jacobian of each
+    corrector step in one kernel call), else the JAX step ([`StaticMap`][])."""
+    lanes = p.broadcast((_N,))
+    if resolve_kernel(settings, lanes, settings.jnp_dtype, m=1) == "fused":
+        return KernelMap.of(settings, name, period, n)
+    return StaticMap.of(settings, period, n)
 
 
 @cacheable
@@ -192,9 +202,10 @@ class _Tracer:
     """The continuation of one branch (one period): the corrector, the predictor-corrector
     loop with its adaptive step, and the location of special points."""
 
-    def __init__(self, p, name, period, n, model, box, h0, h_max, counts, dtype):
+    def __init__(self, p, name, period, n, settings, box, h0, h_max, counts, dtype):
         self.p, self.name, self.period, self.n = p, name, period, n
-        self.ext = _Extended(name, StaticMap(period, n, model))
+        self.map = StaticMap.of(settings, period, n)  # the branch's measures are sampled on it
+        self.ext = _Extended(name, corrector_map(settings, p, name, period, n))
         self.box, self.h0, self.h_max, self.counts, self.dtype = box, h0, h_max, counts, dtype
         self.h_min = 1e-7 * (box[1] - box[0])
         self.ends: list = []  # a child: its parent's period doublings (SpecialPoint, _Point), where it merges back
@@ -431,7 +442,7 @@ def continuation(
     p = _cast(params, dtype)
     # The corrector's program loads on the other core while the start settles.
     u0 = jnp.zeros(_N, dtype)
-    _correct.prefetch(p, u0, u0, _Extended(name, StaticMap.of(settings, period, n)), _SHOOTING)
+    _correct.prefetch(p, u0, u0, _Extended(name, corrector_map(settings, p, name, period, n)), _SHOOTING)
     if y0 is None:
         y0 = settle(params, settings=settings)
     y0 = np.asarray(y0, float)
@@ -440,7 +451,7 @@ def continuation(
     counts = {"evaluations": 0, "integrations": 0}
 
     def tracer(per):
-        return _Tracer(p, name, per, n, settings.model, (lo, hi), h0, width / 20, counts, dtype)
+        return _Tracer(p, name, per, n, settings, (lo, hi), h0, width / 20, counts, dtype)
 
     root = tracer(period)
     start = root.at_value(np.append(y0, value), value)
@@ -536,7 +547,7 @@ def _branch(tr: _Tracer, pts, special, children, stop, birth, name, n, p) -> Bra
     pad = m - k
     vv = np.concatenate([values, np.repeat(values[-1:], pad)])
     ss = np.concatenate([states, np.repeat(states[-1:], pad, axis=0)])
-    out = _measures(p, name, jnp.asarray(vv, tr.dtype), jnp.asarray(ss, tr.dtype), tr.ext.fn)
+    out = _measures(p, name, jnp.asarray(vv, tr.dtype), jnp.asarray(ss, tr.dtype), tr.map)
     poincare, x_min, x_max, lam_rms, dte_rms, kv, regime = (np.asarray(a)[:k] for a in out)
     tr.counts["integrations"] += k * tr.period
     mu = np.array([q.mu for q in pts])
