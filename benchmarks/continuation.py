@@ -70,6 +70,27 @@ def _tree(br) -> list[dict]:
                          for s in b.special]} for b in br.walk()]  # fmt: skip
 
 
+def _specials(tree) -> set[tuple[int, str, float]]:
+    return {(b["period"], s["kind"], s["value"]) for b in tree for s in b["special"]}
+
+
+def compare_trees(new, old) -> dict:
+    """Each special point of one tree matched with the nearest of the same period and kind
+    in the other: the largest distance of those within 1e-6 (the same point), and the
+    points of each found in the other only (the branch-switching tree can differ where a
+    child's first steps go another way)."""
+    a, b = _specials(new), _specials(old)
+
+    def near(x, pool):
+        return min((abs(x[2] - y[2]) for y in pool if y[:2] == x[:2]), default=np.inf)
+
+    d = [near(x, b) for x in a]
+    return {"periods": [t["period"] for t in new], "periods_before": [t["period"] for t in old],
+            "max_special_difference": max((v for v in d if v < 1e-6), default=float("nan")),
+            "only_now": sorted(x for x, v in zip(a, d) if v >= 1e-6),
+            "only_before": sorted(y for y in b if near(y, a) >= 1e-6)}  # fmt: skip
+
+
 def jax_step_tree() -> dict:
     """The reference tree with the corrector on the JAX step (the code before issue 34's
     point 5), in this process: its time and its tree, to compare."""
@@ -118,11 +139,7 @@ def main() -> None:
     h = hysteresis(img)
     r = reference(img)
     old = jax_step_tree()
-    pairs = [(a, b) for x, y in zip(r["tree"], old["tree"]) for a, b in zip(x["special"], y["special"])]
-    same = (len(r["tree"]) == len(old["tree"]) and all(x["period"] == y["period"] and
-            len(x["special"]) == len(y["special"]) for x, y in zip(r["tree"], old["tree"])))  # fmt: skip
-    old["same_branches"] = bool(same and all(a["kind"] == b["kind"] for a, b in pairs))
-    old["max_special_difference"] = max((abs(a["value"] - b["value"]) for a, b in pairs), default=float("nan"))
+    old.update(compare_trees(r["tree"], old["tree"]))
     out = {"hysteresis": h, "reference": r, "jax_step_corrector": old}
     res = ROOT / "benchmarks" / "results"
     res.mkdir(exist_ok=True)
@@ -135,8 +152,9 @@ def main() -> None:
         f"{r['branch_seconds']:.0f} s | {r['evaluations']} corrector solves, {r['integrations']} mesh periods "
         "(each with 35 tangents, on the fused tangent kernel) |",
         f"| the same tree with the corrector on the JAX step (before), same run | {old['branch_seconds']:.0f} s | "
-        f"{old['evaluations']} corrector solves; the same branches: {old['same_branches']}, special points within "
-        f"{old['max_special_difference']:.1e} |",
+        f"{old['evaluations']} corrector solves; the same special points within "
+        f"{old['max_special_difference']:.0e}; found in one tree only: {len(old['only_now'])} now, "
+        f"{len(old['only_before'])} before |",
         f"| brute-force sweep, 500 points, 300 + 64 periods | {r['sweep_seconds']:.0f} s | "
         f"{r['sweep_periods']} mesh periods |",
         f"| its analysis (classes, exponents, multipliers) | {r['analyse_seconds']:.0f} s | |",
