@@ -37,6 +37,7 @@ from ._points import fallback_points as fallback_points
 from ._points import finish_classes as finish_classes
 from ._points import options_dict as options_dict
 from ._points import run_task as run_task
+from ._points import sample_periods as sample_periods
 from ._ranges import StableRange as StableRange
 from ._ranges import Transition as Transition
 from ._ranges import locate_transitions as locate_transitions

@@ -21,7 +21,7 @@ from .._options import Execution
 from .._orbits import check_count, check_params, check_settings, flat
 from .._orbits._twoway import two_ways
 from .._results import Result, SavedByMethods
-from ._classify import MOTION_NAMES, NOT_SETTLED, PERIODIC, classify, motion_label
+from ._classify import MOTION_NAMES, NOT_SETTLED, PERIODIC, ClassifyOptions, _classify, motion_label
 from ._points import EXECUTION_MOVED, analyse_points
 
 #: The attractor label of initial conditions whose integration diverged or failed.
@@ -225,15 +225,16 @@ def point_attractors(samples, status, motion, period, regime, *, tol: float = 1e
     return out
 
 
-def label_trajectories(samples, status, *, tol: float = 1e-3, set_tol: float = 3.0, components=None):
+def label_trajectories(samples, status, *, tol: float = 1e-3, set_tol: float = 3.0, components=None, periods=None):
     """The attractor of every trajectory from its Poincare samples `(n, n_record, n_comp)`
     (see [`Attractors`][] for the rule): `(labels, representatives, motion, period)`,
-    labels `-1` for trajectories that failed, representatives one index per attractor."""
+    labels `-1` for trajectories that failed, representatives one index per attractor.
+    `periods`: their [`sample_period`][]s `(n, 2)`, when known."""
     x = np.asarray(samples, float)
     st = np.asarray(status)
     n = len(x)
     ok = (st == 0) & np.all(np.isfinite(x), axis=(1, 2))
-    motion, period = classify(x, None, st)
+    motion, period = _classify(x, None, st, ClassifyOptions(), periods)
     labels = np.full(n, FAILED_LABEL, np.int64)
     if not ok.any():
         return labels, [], motion, period

@@ -231,6 +231,13 @@ def classify(
     periods (for periodic points; for not-settled ones the period they approach, when
     seen; else 0).
     """
+    return Classes(*_classify(samples, lyapunov, status, options))
+
+
+def _classify(samples, lyapunov, status, options: ClassifyOptions, periods=None) -> tuple[np.ndarray, np.ndarray]:
+    """[`classify`][] as a `(motion, period)` pair; `periods`, `(n_points, 2)`, the
+    [`sample_period`][] of each point when already known (the analysis finds them
+    once per point, and uses them three times)."""
     s = np.asarray(samples, dtype=float)
     lead = s.shape[:-2]
     flat = s.reshape((-1,) + s.shape[-2:])
@@ -250,7 +257,7 @@ def classify(
         if not np.all(np.isfinite(x)):
             motion[i] = FAILED
             continue
-        n, settling = _sample_period(x, options)
+        n, settling = _sample_period(x, options) if periods is None else periods[i]
         if n:
             motion[i], period[i] = PERIODIC, n
             continue
@@ -266,7 +273,7 @@ def classify(
             motion[i], period[i] = NOT_SETTLED, settling
         else:
             motion[i] = NOT_ANALYSED
-    return Classes(motion.reshape(lead), period.reshape(lead))
+    return motion.reshape(lead), period.reshape(lead)
 
 
 def motion_label(code: int, period: int = 0) -> str:

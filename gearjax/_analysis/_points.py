@@ -14,7 +14,7 @@ from .._compat import Into, renamed
 from .._options import Execution
 from .._orbits import Shooting
 from .._results import Keyed
-from ._classify import MOTION_NAMES, NOT_SETTLED, ClassifyOptions, _sample_period, classify
+from ._classify import MOTION_NAMES, NOT_SETTLED, ClassifyOptions, _classify, _sample_period
 
 
 class AnalysisOptions(NamedTuple):
@@ -98,7 +98,19 @@ def options_dict(options: AnalysisOptions, batch_size: int) -> dict:
             "solver": options.solver, "batch_size": int(batch_size)}  # fmt: skip
 
 
-def analysis_plan(samples, status, options: AnalysisOptions = AnalysisOptions()):
+def sample_periods(samples, status, options: AnalysisOptions = AnalysisOptions()) -> np.ndarray:
+    """[`sample_period`][] of each finished point, `(n_points, 2)` (0 for the others):
+    found once, used by the plan, the grouping of starts and the classes."""
+    s = np.asarray(samples, dtype=float)
+    st = np.asarray(status)
+    out = np.zeros((len(s), 2), np.int32)
+    for i, x in enumerate(s):
+        if st[i] == 0 and np.all(np.isfinite(x)):
+            out[i] = _sample_period(x, options.classify)
+    return out
+
+
+def analysis_plan(samples, status, options: AnalysisOptions = AnalysisOptions(), periods=None):
     """Per point, from the samples alone: the period to shoot for (`> 0`: Newton on a
     period-n orbit; `0`: no period seen, or one longer than `max_newton_period`, so
     tangent integration gives the exponent; `-1`: nothing to do, the point did not
@@ -110,7 +122,7 @@ def analysis_plan(samples, status, options: AnalysisOptions = AnalysisOptions())
     for i, x in enumerate(s):
         if st[i] != 0 or not np.all(np.isfinite(x)):
             continue
-        n, settling = _sample_period(x, options.classify)
+        n, settling = _sample_period(x, options.classify) if periods is None else periods[i]
         n = n or settling
         plan[i] = n if n <= options.max_newton_period else 0
     return plan
@@ -184,10 +196,11 @@ def fallback_points(plan, lyapunov) -> np.ndarray:
     return np.flatnonzero((np.asarray(plan) > 0) & ~np.isfinite(np.asarray(lyapunov)))
 
 
-def finish_classes(samples, status, plan, lyapunov, options: AnalysisOptions):
+def finish_classes(samples, status, plan, lyapunov, options: AnalysisOptions, periods=None):
     """`(motion, motion_period)` from the samples and the exponents ([`classify`][]);
-    points that approach a period-n orbit keep that period (shown as not settled)."""
-    motion, period = classify(samples, lyapunov, status, options=options.classify)
+    points that approach a period-n orbit keep that period (shown as not settled).
+    `periods`: the points' [`sample_periods`][], when known."""
+    motion, period = _classify(samples, lyapunov, status, options.classify, periods)
     approach = (motion == NOT_SETTLED) & (np.asarray(plan) > 0)
     return motion, np.where(approach, plan, period).astype(np.int16)
 
@@ -228,7 +241,8 @@ def analyse_points(params, samples, final_state, status, *, settings, options: A
     samples = np.asarray(samples, dtype=float)
     final_state = np.asarray(final_state, dtype=float)
     status = np.asarray(status)
-    plan = analysis_plan(samples, status, options)
+    periods = sample_periods(samples, status, options)
+    plan = analysis_plan(samples, status, options, periods)
     B = len(samples)
     out = dict(lyapunov=np.full(B, np.nan), max_multiplier=np.full(B, np.nan), bifurcation=np.full(B, -1, np.int8))
     kw = dict(settings=settings, options=options, batch_size=batch_size, n_devices=devices)
@@ -240,6 +254,6 @@ def analyse_points(params, samples, final_state, status, *, settings, options: A
     for i in range(0, len(rest), batch_size):
         pts = rest[i : i + batch_size]
         out["lyapunov"][pts] = run_task("lyapunov", pts, params, final_state, plan, **kw)["lyapunov"]
-    out["motion"], out["motion_period"] = finish_classes(samples, status, plan, out["lyapunov"], options)
+    out["motion"], out["motion_period"] = finish_classes(samples, status, plan, out["lyapunov"], options, periods)
     return AnalysisResult(**out, done=np.ones(B, bool), names=tuple(MOTION_NAMES),
                           options=options_dict(options, batch_size), status=status, settings=settings)

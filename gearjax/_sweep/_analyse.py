@@ -118,14 +118,21 @@ def analyse(path, *, options: AnalysisOptions = AnalysisOptions(), execution: Ex
     # `rep[row]` is the row whose exponent and multiplier a row takes.
     rep = np.arange(n_points * n_second)
     groups = {}
+    # Each row's sample period, found once: the plan, the grouping and the classes use it.
+    periods = np.zeros((n_points * n_second, 2), np.int32)
+    # (the grouping uses the default classification, as `attractors` does)
+    same_rule = options.classify == _analysis.ClassifyOptions()
     for b0, b1 in blocks:
         rows, samples = block_rows(b0, b1)
-        plan[rows] = _analysis.analysis_plan(samples, rows_status[rows], options)
+        periods[rows] = _analysis.sample_periods(samples, rows_status[rows], options)
+        plan[rows] = _analysis.analysis_plan(samples, rows_status[rows], options, periods[rows])
         if several and GROUP_STARTS:
             s = samples.reshape((b1 - b0, n_second) + samples.shape[1:])
             st = rows_status[rows].reshape(b1 - b0, n_second)
+            pp = periods[rows].reshape(b1 - b0, n_second, 2) if same_rule else [None] * (b1 - b0)
             for i in range(b1 - b0):
-                labels, reps, _, _ = _analysis.label_trajectories(s[i], st[i], components=spec.recorded)
+                labels, reps, _, _ = _analysis.label_trajectories(s[i], st[i], components=spec.recorded,
+                                                                  periods=pp[i])  # fmt: skip
                 groups[b0 + i] = (labels, reps)
                 base = (b0 + i) * n_second
                 ok = labels >= 0
@@ -189,7 +196,8 @@ def analyse(path, *, options: AnalysisOptions = AnalysisOptions(), execution: Ex
         regimes = None if result.mesh is None or "contact_regime" not in result.mesh else result.mesh["contact_regime"]
     for b0, b1 in blocks:
         rows, samples = block_rows(b0, b1)
-        motion, period = _analysis.finish_classes(samples, rows_status[rows], plan[rows], lyap[rows], options)
+        motion, period = _analysis.finish_classes(samples, rows_status[rows], plan[rows], lyap[rows], options,
+                                                  periods[rows])  # fmt: skip
         _io.write_analysis(path, np.arange(b0, b1), {"motion": to_points(motion, b1 - b0),
                                                      "motion_period": to_points(period, b1 - b0)})  # fmt: skip
         if several:
