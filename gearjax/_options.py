@@ -17,6 +17,15 @@ import numpy as np
 __all__ = ["Execution", "Output", "Points"]
 
 
+def check_option(value, kind: type, name: str, where: str | None = None):
+    """`value`, an instance of the options class `kind` (the argument `name`), refused by
+    name otherwise; an [`Execution`][] of an entry point `where` that runs in this process
+    also refuses its sweep-only fields."""
+    if not isinstance(value, kind):
+        raise TypeError(f"{name} must be a gearjax.{kind.__name__}, got {type(value).__name__}")
+    return value._here(where) if where is not None else value
+
+
 def _count(name, value, minimum):
     if value is None:
         return None

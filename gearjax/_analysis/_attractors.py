@@ -17,7 +17,7 @@ from .._cache import cache_root, caches_off
 from .._compat import renamed
 from .._integrate import MeshMeasures, SolverSettings, poincare_batch, resolve_kernel
 from .._model import CHART_COMPONENTS, N_STATE, STATE_LABELS, GearParams, default_state
-from .._options import Execution
+from .._options import Execution, check_option
 from .._orbits import check_count, check_params, check_settings, flat
 from .._orbits._twoway import two_ways
 from .._results import Result, SavedByMethods
@@ -340,9 +340,7 @@ def attractors(
 
     **Returns:** [`Attractors`][].
     """
-    if not isinstance(execution, Execution):
-        raise TypeError(f"execution must be a gearjax.Execution, got {type(execution).__name__}")
-    chunk_size, devices = execution._here("attractors")._chunk(8192), execution.devices
+    chunk_size, devices = check_option(execution, Execution, "execution", "attractors")._chunk(8192), execution.devices
     check_params(params)
     if params.batch_shape != ():
         raise ValueError(f"attractors takes one parameter point (scalar leaves); params has batch shape "

@@ -11,7 +11,7 @@ import equinox as eqx
 import numpy as np
 
 from .._compat import Into, renamed
-from .._options import Execution
+from .._options import Execution, check_option
 from .._orbits import Shooting
 from .._results import Keyed
 from ._classify import MOTION_NAMES, NOT_SETTLED, ClassifyOptions, _classify, _sample_period
@@ -234,9 +234,7 @@ def analyse_points(params, samples, final_state, status, *, settings, options: A
     critical multiplier's type, -1 where none); it indexes like the dict earlier
     versions returned (`result["motion"]`).
     """
-    if not isinstance(execution, Execution):
-        raise TypeError(f"execution must be a gearjax.Execution, got {type(execution).__name__}")
-    execution._here("analyse_points")
+    check_option(execution, Execution, "execution", "analyse_points")
     batch_size, devices = execution._chunk(256), 1 if execution.devices is None else execution.devices
     samples = np.asarray(samples, dtype=float)
     final_state = np.asarray(final_state, dtype=float)

@@ -11,7 +11,7 @@ import equinox as eqx
 import numpy as np
 
 from .._compat import Into, renamed
-from .._options import Execution
+from .._options import Execution, check_option
 from .._results import Result
 from ._classify import MOTION_NAMES, NOT_SETTLED, PERIODIC, motion_label
 
@@ -199,7 +199,7 @@ def locate_transitions(params, name: str, values, analysis, final_state, *, sett
     from .._orbits import locate_crossings
 
     motion, period, max_multiplier = _point_analysis(analysis)
-    chunk_size = execution._here("locate_transitions")._chunk(256)
+    chunk_size = check_option(execution, Execution, "execution", "locate_transitions")._chunk(256)
     devices = 1 if execution.devices is None else execution.devices
     values = np.asarray(values, float)
     labels = point_labels(motion, period, max_multiplier)

@@ -15,7 +15,7 @@ from .. import _analysis, _io
 from .._analysis import MOTION_NAMES, AnalysisOptions, locate_transitions, stable_ranges
 from .._compat import Into, renamed
 from .._integrate import check_count
-from .._options import Execution
+from .._options import Execution, check_option
 from .._results import Keyed
 from ..errors import NotAnalysed
 from . import _chunks as _sweep
@@ -59,9 +59,8 @@ def analyse(path, *, options: AnalysisOptions = AnalysisOptions(), execution: Ex
     """
     if not isinstance(options, AnalysisOptions):
         raise TypeError(f"options must be an AnalysisOptions, got {type(options).__name__}")
-    if not isinstance(execution, Execution):
-        raise TypeError(f"execution must be a gearjax.Execution, got {type(execution).__name__}")
-    chunk_size, devices, progress = execution._here("analyse").chunk_size, execution.devices, execution.progress
+    check_option(execution, Execution, "execution", "analyse")
+    chunk_size, devices, progress = execution.chunk_size, execution.devices, execution.progress
     check_count("n_lyapunov", options.n_lyapunov, 1)
     check_count("max_period", options.classify.max_period, 1)
     check_count("newton_steps", options.newton_steps, 1)

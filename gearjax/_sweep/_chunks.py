@@ -17,11 +17,9 @@ from jax.sharding import Mesh, PartitionSpec
 from .._compat import Into, renamed
 from .._integrate import SolverSettings, check_state, poincare_batch, poincare_point
 from .._model import N_STATE, PARAM_NAMES, SCALAR_NAMES, GearParams, default_state
-from .._options import Points
+from .._options import Points, check_option
 from .._orbits._cacheable import exported
 from .._results import Unpacks
-
-MODES = ("grid", "paired", "sobol", "lhs")
 
 
 class SweepPoints(Unpacks):
@@ -59,16 +57,14 @@ def make_points(vary: Mapping[str, object], points: Points = Points()) -> SweepP
     **Returns:** a [`SweepPoints`][] (unpacks as `values, shape`): one 1-D array per
     name, and the grid shape (`(n_points,)` when not a grid).
     """
-    if not isinstance(points, Points):
-        raise TypeError(f"points must be a gearjax.Points, got {type(points).__name__}")
+    check_option(points, Points, "points")
     return SweepPoints(*_make_points(vary, points.mode, points.n_samples, points.seed))
 
 
 def _make_points(vary: Mapping[str, object], mode: str = "grid", n_samples: int | None = None,
                  seed: int = 0) -> tuple[dict[str, np.ndarray], tuple[int, ...]]:
-    """[`make_points`][] as a plain `(values, shape)` pair."""
-    if mode not in MODES:
-        raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
+    """[`make_points`][] as a plain `(values, shape)` pair (`mode` and `n_samples` as a
+    [`Points`][] has checked them)."""
     if not isinstance(vary, Mapping) or not vary:
         raise ValueError("vary must map at least one parameter name to values")
     for name in vary:
@@ -77,8 +73,6 @@ def _make_points(vary: Mapping[str, object], mode: str = "grid", n_samples: int 
     if mode in ("sobol", "lhs"):
         from scipy.stats import qmc
 
-        if n_samples is None or int(n_samples) < 1:
-            raise ValueError(f"mode {mode!r} needs n_samples >= 1, got {n_samples!r}")
         bounds = {}
         for name, b in vary.items():
             b = np.asarray(b, dtype=float)

@@ -21,7 +21,7 @@ from .._integrate import (
     sweep_columns,
 )
 from .._model import GearParams
-from .._options import Execution, Output, Points
+from .._options import Execution, Output, Points, check_option
 from . import _chunks as _sweep
 from ._files import read_result
 from ._host import check_size, connect, planned_points, progress_bar
@@ -109,8 +109,7 @@ def sweep(
     """
     for name, value, kind in (("points", points, Points), ("output", output, Output),
                               ("execution", execution, Execution)):  # fmt: skip
-        if not isinstance(value, kind):
-            raise TypeError(f"{name} must be a gearjax.{kind.__name__}, got {type(value).__name__}")
+        check_option(value, kind, name)
     mode, n_samples, seed, continuation = points.mode, points.n_samples, points.seed, points.continuation
     components, measures, labels = output.components, output.measures, output.labels
     overwrite, keep_in_memory, command_line = output.overwrite, output.keep_in_memory, output.command_line
@@ -330,8 +329,8 @@ def resume(path, *, output: Output = Output(), execution: Execution = Execution(
 
     **Returns:** a [`SweepResult`][].
     """
-    if not isinstance(output, Output) or not isinstance(execution, Execution):
-        raise TypeError("output must be a gearjax.Output and execution a gearjax.Execution")
+    check_option(output, Output, "output")
+    check_option(execution, Execution, "execution")
     for name in ("components", "measures", "labels", "overwrite"):
         if getattr(output, name) != getattr(Output(), name):
             raise ValueError(f"resume records what the file's sweep recorded: output.{name} cannot be changed")

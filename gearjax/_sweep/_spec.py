@@ -12,7 +12,7 @@ import numpy as np
 from .. import _io
 from .._integrate import SolverSettings
 from .._model import N_STATE, SCALAR_NAMES, GearParams
-from ._chunks import MODES
+from .._options import MODES
 
 #: The keys of `labels` (see [`gearjax.sweep`][]).
 LABEL_KEYS = ("axis", "length_mm", "rpm_per_omega", "marks", "quantities", "title")
