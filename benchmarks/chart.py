@@ -89,7 +89,20 @@ def main(argv=None):
         rss = peak_rss_gb()
         n = a.n * a.n
         all_omegas = np.repeat(omegas, a.n)
-        counts = {name: int(np.sum(analysis.first("motion") == k)) for k, name in enumerate(gj.MOTION_NAMES)}
+        motion = np.asarray(analysis.first("motion"))
+        counts = {name: int(np.sum(motion == k)) for k, name in enumerate(gj.MOTION_NAMES)}
+        # The classes before the not-settled points were resolved: the resolved ones (those
+        # `approached` by shooting or a longer integration) were "not settled"; no other moved.
+        approached = np.asarray(analysis.first("approached"))
+        before = np.where(approached > 0, gj.MOTION_NAMES.index("not settled"), motion)
+        counts_before = {name: int(np.sum(before == k)) for k, name in enumerate(gj.MOTION_NAMES)}
+        moved = approached > 0
+        labels, n_moved = np.unique([gj.motion_label(m, p) for m, p in
+                                     zip(motion[moved], np.asarray(analysis.first("motion_period"))[moved])],
+                                    return_counts=True)  # fmt: skip
+        moved_to = {str(k): int(v) for k, v in zip(labels, n_moved)}
+        how = {name: int(np.sum(approached == k)) for k, name in enumerate(gj.APPROACH_NAMES)}
+        ext = np.asarray(analysis.first("extended_periods"))
         periods_seen = np.asarray(analysis.first("motion_period"))
         t = time.perf_counter()
         b = gj.boundary(base.replace(omega=a.start[0], F_e=a.start[1]), ("omega", "F_e"),
@@ -109,7 +122,9 @@ def main(argv=None):
             peak_rss_gb_sweep=rss_sweep, peak_rss_gb=rss, file_bytes=path.stat().st_size,
             us_per_point_period=1e6 * t_sweep / (n * periods),
             ns_per_point_step=1e9 * t_sweep / point_steps(all_omegas, periods, settings),
-            analyse_us_per_point=1e6 * t_analyse / n, classes=counts,
+            analyse_us_per_point=1e6 * t_analyse / n, classes=counts, classes_before_resolving=counts_before,
+            moved_to=moved_to, approached=how, extended_points=int(np.sum(ext > 0)),
+            extended_periods_max=int(ext.max()) if ext.size else 0,
             periods_seen={int(k): int(v) for k, v in zip(*np.unique(periods_seen[periods_seen > 0],
                                                                       return_counts=True))},
             boundary_points=len(b.points), boundary_seconds=t_boundary, boundary_status=b.stop,
@@ -135,6 +150,13 @@ def main(argv=None):
                  f"{c['peak_rss_gb']:.2f} GB | | | {c['analyse_us_per_point'] / 1e3:.1f} ms per point |")
     lines.append(f"| chart: sweep + analysis | | | **{c['total_seconds'] / 60:.1f} min** | | | | |")
     classes = ", ".join(f"{k} {v:,}" for k, v in c["classes"].items() if v)
+    before = ", ".join(f"{k} {v:,}" for k, v in c.get("classes_before_resolving", {}).items() if v)
+    moved = ", ".join(f"{k} {v:,}" for k, v in c.get("moved_to", {}).items())
+    how = c.get("approached", {})
+    lines += ["", f"Not settled: {c['classes']['not settled'] / c['points']:.1%} of the points. Before the "
+                  f"not-settled points were resolved: {before}; resolved ({how.get('shooting', 0):,} by shooting, "
+                  f"{how.get('integration', 0):,} by a longer integration, {c.get('extended_points', 0):,} points "
+                  f"integrated on, up to {c.get('extended_periods_max', 0):,} periods): {moved}."]  # fmt: skip
     lines += ["", f"Classes: {classes}. Boundary: {c['boundary_points']} points in {c['boundary_seconds']:.0f} s "
                   f"(stopped: {c['boundary_status']}; crossing: {', '.join(c['boundary_kinds'])})."]  # fmt: skip
     write_block("chart", "\n".join(lines), "A 10^5-point stability chart")

@@ -65,6 +65,7 @@ from ._version import __version__ as __version__  # noqa: E402
 #: Where each public name is defined (loaded on first use).
 _EXPORTS: dict[str, str] = {
     "MOTION_NAMES": "._analysis",
+    "APPROACH_NAMES": "._analysis",
     "Attractors": "._analysis",
     "Basins": "._analysis",
     "attractors": "._analysis",
@@ -221,6 +222,7 @@ def __dir__() -> list[str]:
 
 
 if TYPE_CHECKING:  # what static tools (type checkers, IDEs) see
+    from ._analysis import APPROACH_NAMES as APPROACH_NAMES
     from ._analysis import MOTION_NAMES as MOTION_NAMES
     from ._analysis import AnalysisOptions as AnalysisOptions
     from ._analysis import Attractors as Attractors

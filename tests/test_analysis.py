@@ -321,3 +321,106 @@ def test_the_orbit_batch_program_has_no_batched_lapack_call():
     assert all(shape == "34x34" for _, shape in calls), calls
     # Without it (lineax's LU under vmap), the same program has a batched LU.
     assert ("lapack_dgetrf_ffi", "16x34x34") in lapack_calls(orbit_batch_program(S, Shooting()))
+
+
+# Not-settled points resolved ---------------------------------------------------------
+
+
+def _orbit_and_approach(n=3, mu=0.9, scale=0.05, n_record=100, seed=0):
+    """A period-`n` orbit (its `(n, 34)` points P^1..P^n) and samples of its first ten
+    entries that approach it geometrically (the distance times `mu` each period)."""
+    rng = np.random.default_rng(seed)
+    orbit = rng.normal(size=(n, 34))
+    k = np.arange(n_record)
+    offset = rng.normal(size=10) * scale
+    samples = orbit[k % n][:, :10] + (mu ** k)[:, None] * offset
+    return orbit, samples
+
+
+def test_an_approach_is_checked_by_its_distance_order_and_least_period():
+    from gearjax._analysis import ClassifyOptions, approach_check
+    from gearjax._analysis._approach import least_period
+
+    opts = ClassifyOptions()
+    orbit, samples = _orbit_and_approach(3, 0.95)
+    ok, d, dist = approach_check(samples, orbit, 3, range(10), opts)
+    size = gearjax._analysis.attractor_size(samples)
+    assert ok and d == 3
+    assert dist == pytest.approx(np.max(np.abs(samples[-1] - orbit[99 % 3, :10])) / size)
+    # moving away from the orbit (though still close): refused
+    assert not approach_check(_orbit_and_approach(3, 1.02, 1e-5)[1], orbit, 3, range(10), opts)[0]
+    # visiting the orbit's points in another order: refused
+    assert not approach_check(samples, orbit[[1, 0, 2]], 3, range(10), opts)[0]
+    # approaching, but still far from it (a few % of the attractor's size): refused
+    far = _orbit_and_approach(3, 0.99, 1.0)[1]
+    assert not approach_check(far, orbit, 3, range(10), opts)[0]
+    assert approach_check(far, orbit, 3, range(10), opts._replace(settling=0.9))[2] > 1e-2
+    # a "period-6" orbit whose points repeat after 3 has least period 3
+    six = np.concatenate([orbit, orbit])
+    assert least_period(six, 6, 1e-9) == 3 and least_period(orbit, 3, 1e-9) == 3
+    assert approach_check(samples, six, 6, range(10), opts)[:2] == (True, 3)
+
+
+def test_the_periods_of_many_points_at_once_are_those_of_each():
+    from gearjax._analysis._classify import _sample_period, _sample_periods
+
+    rng = np.random.default_rng(1)
+    rows = []
+    for n in (1, 2, 3, 4, 5, 6, 8):
+        base = np.tile(rng.normal(size=(n, 10)), (100 // n + 1, 1))[:100]
+        rows += [base, base + (0.9 ** np.arange(100))[:, None] * rng.normal(size=10) * 1e-3,
+                 base + (0.999 ** np.arange(100))[:, None] * rng.normal(size=10) * 1e-2]  # fmt: skip
+    rows.append(rng.normal(size=(100, 10)))  # no period
+    turning = np.cos(2 * np.pi * np.arange(100) / 5)[:, None] * 1e-7 * 0.8 ** np.arange(100)[:, None] + 1.0
+    rows.append(np.repeat(turning, 10, axis=1))  # settling onto period 1 through a turning transient
+    x = np.array(rows)
+    x[3, 7, 2] = np.nan
+    for opts in (gearjax.ClassifyOptions(), gearjax.ClassifyOptions(rtol=1e-4, max_period=12)):
+        want = np.array([_sample_period(r, opts) for r in x])
+        np.testing.assert_array_equal(_sample_periods(x, opts, block=7), want)
+    assert {tuple(v) for v in want} >= {(1, 0), (0, 1), (0, 0)}
+
+
+@pytest.mark.slow  # compile-heavy: a sweep, its analysis, the shooting and the longer integrations
+def test_points_that_contract_are_labelled_with_the_orbit_they_approach(tmp_path):
+    """omega 2.3-2.6, F_e 0.6-0.9: a box of the chart where most points contract onto a
+    period-3 orbit without settling in 300 + 100 periods. Resolved, at most 2 % stay
+    not settled; each relabelled point's orbit is converged and stable; and 4,000
+    periods more from its final state, its samples repeat with the labelled period."""
+    import jax.numpy as jnp
+
+    out = tmp_path / "box.h5"
+    vary = {"omega": np.linspace(2.3, 2.6, 8), "F_e": np.linspace(0.6, 0.9, 8)}
+    base = gearjax.GearParams(eps=0.05)
+    gearjax.sweep(base, vary, n_transient=300, n_record=100, path=out, output=gearjax.Output(keep_in_memory=False))
+    before = gearjax.analyse(out, options=gearjax.AnalysisOptions(resolve=False))
+    after = gearjax.analyse(out, overwrite=True)
+    m0, m1 = before.first("motion"), after.first("motion")
+    assert np.mean(m0 == NOT_SETTLED) > 0.3
+    assert np.mean(m1 == NOT_SETTLED) <= 0.02
+    moved = m0 != m1
+    assert np.all(m0[moved] == NOT_SETTLED) and np.all(m1[moved] == PERIODIC)
+    ap = after.first("approached")
+    assert np.all(ap[moved] > 0) and np.all(ap[~moved] == 0)
+    np.testing.assert_array_equal(after.first("motion_period")[~moved], before.first("motion_period")[~moved])
+    by_shooting = ap == gearjax.APPROACH_NAMES.index("shooting")
+    assert by_shooting.sum() > 0.3 * len(ap)
+    mu = after.first("max_multiplier")[by_shooting]
+    dist = after.first("approach_distance")[by_shooting]
+    assert np.all(mu < 1) and np.all((dist > 0) & (dist <= 1e-2))
+    assert np.all(np.isnan(after.first("approach_distance")[~by_shooting]))
+    # An independent, much longer integration from the sweep's final state.
+    data = gearjax.load(out)
+    rows = np.flatnonzero(moved)
+    params = base.replace(**{k: jnp.asarray(v[rows]) for k, v in data.values.items()})
+    sec = gearjax.poincare_batch(params, jnp.asarray(data.final_state[rows]), 4000, 100, gearjax.SolverSettings(),
+                                 components=tuple(data.spec.recorded))  # fmt: skip
+    periods = [gearjax.sample_period(x).period for x in np.asarray(sec.samples)]
+    np.testing.assert_array_equal(periods, after.first("motion_period")[rows])
+    # The in-memory analysis labels the points alike.
+    from gearjax._sweep._chunks import batch_params
+
+    pts = gearjax.analyse_points(batch_params(base, data.values), data.poincare, data.final_state, data.status,
+                                 settings=data.spec.settings)  # fmt: skip
+    np.testing.assert_array_equal(pts.motion, m1)
+    np.testing.assert_array_equal(pts.approached, ap)

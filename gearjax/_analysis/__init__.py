@@ -2,6 +2,9 @@
 Lyapunov exponents per point, stable ranges and located transitions; coexisting
 attractors, their fractions and basins."""
 
+from ._approach import APPROACH_NAMES as APPROACH_NAMES
+from ._approach import approach_check as approach_check
+from ._approach import resolve_approach as resolve_approach
 from ._attractors import FAILED_LABEL as FAILED_LABEL
 from ._attractors import Attractors as Attractors
 from ._attractors import Basins as Basins
@@ -33,6 +36,7 @@ from ._points import AnalysisResult as AnalysisResult
 from ._points import analyse_points as analyse_points
 from ._points import analysis_plan as analysis_plan
 from ._points import analysis_tasks as analysis_tasks
+from ._points import check_analysis_options as check_analysis_options
 from ._points import fallback_points as fallback_points
 from ._points import finish_classes as finish_classes
 from ._points import options_dict as options_dict

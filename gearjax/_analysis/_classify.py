@@ -197,6 +197,72 @@ def _sample_period(samples: np.ndarray, options: ClassifyOptions = ClassifyOptio
     return 0, 0
 
 
+def _sample_periods(samples: np.ndarray, options: ClassifyOptions = ClassifyOptions(),
+                    block: int = 1024) -> np.ndarray:
+    """[`_sample_period`][] of many points at once, `(n_points, n_record, n_comp)` to
+    `(n_points, 2)`: the same operations on whole blocks of points (the analysis of a
+    10^5-point sweep calls it for every point). Points holding NaN give `(0, 0)`."""
+    x = np.asarray(samples, dtype=float)
+    out = np.zeros((len(x), 2), np.int32)
+    if x.ndim != 3 or x.shape[1] < 2:
+        return out
+    for b in range(0, len(x), block):
+        out[b : b + block] = _sample_periods_block(x[b : b + block], options)
+    return out
+
+
+def _sample_periods_block(x: np.ndarray, options: ClassifyOptions) -> np.ndarray:
+    n_pts, n_rec = x.shape[:2]
+    out = np.zeros((n_pts, 2), np.int32)
+    ok = np.all(np.isfinite(x), axis=(1, 2))
+    if not ok.any():
+        return out
+    x = np.where(ok[:, None, None], x, 0.0)
+    size = np.maximum(np.maximum(np.max(np.abs(x), axis=(1, 2)), np.max(np.ptp(x, axis=1), axis=1)), 1e-12)
+    size = np.where(ok, size, 1.0)[:, None]
+    xt = np.ascontiguousarray(x.transpose(2, 0, 1))  # (n_comp, n_pts, n_rec): the max over components is fast
+    top = min(options.max_period, n_rec - 1)
+    lag = {}  # n -> (n_pts, n_rec - n): the lag-n errors, as `_lag_errors`
+
+    def errors(n):
+        if n not in lag:
+            # max |d| / size is max(|d| / size): a division by a positive number keeps the order
+            lag[n] = np.max(np.abs(xt[:, :, n:] - xt[:, :, :-n]), axis=0) / size
+        return lag[n]
+
+    found = ~ok  # points decided (NaN points: (0, 0))
+    for n in range(1, top + 1):
+        e = errors(n)
+        k = (n_rec - 1) // n * n
+        drift = np.max(np.abs(xt[:, :, k:] - xt[:, :, : n_rec - k]), axis=0).max(axis=1) / size[:, 0] if k else 0.0
+        hit = ~found & (e.max(axis=1) <= options.rtol) & (drift <= options.rtol)
+        if not hit.any():
+            continue
+        res = np.full(n_pts, n, np.int32)
+        settle = np.zeros(n_pts, np.int32)
+        for d in (d for d in range(1, n) if n % d == 0):
+            onto = hit & (settle == 0) & (errors(d).max(axis=1) <= 10 * options.rtol)
+            settle[onto] = d
+        out[hit, 0] = np.where(settle[hit] > 0, 0, res[hit])
+        out[hit, 1] = settle[hit]
+        found |= hit
+    rest = np.flatnonzero(~found)
+    for n in range(1, min(options.max_period, n_rec // 4) + 1):
+        todo = ~found[rest]
+        if not todo.any():
+            break
+        e = errors(n)[rest[todo]]
+        q = max(e.shape[1] // 4, 1)
+        first, last = np.median(e[:, :q], axis=1), np.median(e[:, -q:], axis=1)
+        half = e.shape[1] // 2
+        hit = (last < options.settling * first) & (np.median(e[:, half:], axis=1) < np.median(e[:, :half], axis=1)) \
+            & (last < 1e-2)
+        rows = rest[np.flatnonzero(todo)[hit]]
+        out[rows, 1] = n
+        found[rows] = True
+    return out
+
+
 def classify(
     samples,
     lyapunov=None,

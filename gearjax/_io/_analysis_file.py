@@ -18,8 +18,19 @@ ANALYSIS_DATASETS = {
     "max_multiplier": ("f8", np.nan, "largest Floquet multiplier modulus of the point's periodic orbit (NaN: none)"),
     "bifurcation": ("i1", -1, "type of the critical multiplier: 0 fold, 1 period-doubling, 2 Neimark-Sacker"),
     "lyapunov": ("f8", np.nan, "largest Lyapunov exponent per unit of dimensionless time tau"),
+    "approached": ("i1", 0, "how the class was reached: 0 the samples alone, 1 the orbit approached found by "
+                            "shooting, 2 the samples repeating after a longer integration (attribute 'names')"),
+    "approach_distance": ("f8", np.nan, "approached by shooting: the last sample's distance to the orbit, relative "
+                                        "to the attractor's size (NaN otherwise)"),
+    "extended_periods": ("i4", 0, "mesh periods integrated beyond the sweep's to resolve the point"),
+    "orbit_state": ("f8", np.nan, "the state on the point's periodic orbit at the section, 34 entries (NaN: none)"),
 }
 """The analysis's per-point datasets: name to (dtype, fill value, description)."""
+
+#: Datasets of [`ANALYSIS_DATASETS`][] with axes after the point's (and its second axis's).
+_TRAILING = {"orbit_state": ((34,), ("full_state",))}
+#: Datasets added after the first release of the analysis: files analysed before lack them.
+_LATER = ("approached", "approach_distance", "extended_periods", "orbit_state")
 
 
 def prepare_analysis(path, *, options: dict, motion_names, n_second: int, second_axis: str,
@@ -45,7 +56,10 @@ def prepare_analysis(path, *, options: dict, motion_names, n_second: int, second
             attrs.update(names=json.dumps(list(motion_names)), analysis_options=json.dumps(options))
         if name == "bifurcation":
             attrs["names"] = json.dumps(["fold", "period-doubling", "Neimark-Sacker"])
-        specs[name] = dict(shape=shape, dtype=dtype, fill=fill, attrs=attrs, dims=dims)
+        if name == "approached":
+            attrs["names"] = json.dumps(["samples", "shooting", "integration"])
+        extra, extra_dims = _TRAILING.get(name, ((), ()))
+        specs[name] = dict(shape=shape + extra, dtype=dtype, fill=fill, attrs=attrs, dims=dims + extra_dims)
     add_point_datasets(path, specs)
 
 
@@ -85,6 +99,6 @@ def read_analysis(path) -> dict | None:
     with open_gearjax(path, kind="sweep") as f:
         names = json.loads(f["motion"].attrs["names"])
         options = json.loads(f["motion"].attrs["analysis_options"])
-    out = {n: arrays[n] for n in ANALYSIS_DATASETS}
+    out = {n: arrays.get(n) if n in _LATER else arrays[n] for n in ANALYSIS_DATASETS}
     out.update(names=names, options=options, done=arrays["motion_written"])
     return out

@@ -15,12 +15,13 @@ sweep iterates.
 - [`lyapunov_exponents`][]: the first `k` Lyapunov exponents of any map, by the
   tangent dynamics with QR re-orthonormalisation after every iteration (Benettin et
   al.); [`lyapunov`][] applies it to the gear model, one iteration per mesh period.
-- [`batched_map`][], [`orbits_of_batch`][], [`lyapunov_of_batch`][],
+- [`batched_map`][], [`orbits_of_batch`][], [`lyapunov_of_batch`][], [`sections_of_batch`][],
   [`locate_crossings`][]: the same for chosen points of a sweep, in the fused kernels.
 """
 
 from ._batch import lyapunov_of_batch as lyapunov_of_batch
 from ._batch import orbits_of_batch as orbits_of_batch
+from ._batch import sections_of_batch as sections_of_batch
 from ._batched_map import batched_map as batched_map
 from ._batched_map import one_at_a_time as one_at_a_time
 from ._batched_map import sharded as sharded

@@ -94,3 +94,26 @@ def lyapunov_of_batch(params, y0, which, n_periods, settings, n_devices=1, pad=N
     idx = _pad_to(np.asarray(which), n_devices, pad)
     f = _lyapunov_batch_function(int(n_periods), settings, n_devices)
     return np.asarray(f(_take(params, idx, dtype), jnp.asarray(np.asarray(y0)[idx], dtype)))[: len(which)]
+
+
+@functools.lru_cache(maxsize=16)
+def _sections_batch_function(n_transient, n_record, settings, n_devices):
+    from .._integrate import poincare_batch
+
+    def f(p, y0):
+        s = poincare_batch(p, y0, n_transient, n_record, settings)
+        return s.samples, s.final_state, s.status
+
+    return sharded(f, n_devices, f"{__name__}.sections_of_batch({n_transient}, {n_record}, {settings!r})")
+
+
+def sections_of_batch(params, y0, which, n_transient, n_record, settings, n_devices=1, pad=None):
+    """The stroboscopic sections ([`gearjax.poincare_batch`][], every state entry) of
+    the points `which` of a batch `(B,)`, from `y0[which]`: `n_transient` periods, then
+    `n_record` recorded. **Returns** `(samples, final_state, status)` for those points,
+    `(len(which), n_record, 34)`, `(len(which), 34)`, `(len(which),)`."""
+    dtype = settings.jnp_dtype
+    idx = _pad_to(np.asarray(which), n_devices, pad)
+    f = _sections_batch_function(int(n_transient), int(n_record), settings, n_devices)
+    out = f(_take(params, idx, dtype), jnp.asarray(np.asarray(y0)[idx], dtype))
+    return tuple(np.asarray(a)[: len(which)] for a in out)

@@ -57,15 +57,9 @@ def analyse(path, *, options: AnalysisOptions = AnalysisOptions(), execution: Ex
     **Returns:** an [`AnalysisResult`][] (as [`read_analysis`][]), which indexes like
     the dict earlier versions returned (`result["motion"]`).
     """
-    if not isinstance(options, AnalysisOptions):
-        raise TypeError(f"options must be an AnalysisOptions, got {type(options).__name__}")
+    _analysis.check_analysis_options(options)
     check_option(execution, Execution, "execution", "analyse")
     chunk_size, devices, progress = execution.chunk_size, execution.devices, execution.progress
-    check_count("n_lyapunov", options.n_lyapunov, 1)
-    check_count("max_period", options.classify.max_period, 1)
-    check_count("newton_steps", options.newton_steps, 1)
-    if options.solver not in ("chord", "newton"):
-        raise ValueError(f"options.solver must be 'chord' or 'newton', got {options.solver!r}")
     # Everything but the samples, which are streamed a block of points at a time, so
     # that memory does not grow with the sweep (10^5 points hold gigabytes of samples).
     data = _io.read_sweep(path, components=())
@@ -151,13 +145,14 @@ def analyse(path, *, options: AnalysisOptions = AnalysisOptions(), execution: Ex
         return (np.asarray(points)[:, None] * n_second + np.arange(n_second)).ravel()
 
     def to_points(values, n):
-        return np.asarray(values).reshape((n,) + ((n_second,) if n_second > 1 else ()))
+        v = np.asarray(values)
+        return v.reshape((n,) + ((n_second,) if n_second > 1 else ()) + v.shape[1:])
 
     try:
         for _, pts in todo:
             rows = rows_of(pts)
-            res = {k: np.empty(len(rows), v.dtype) for k, v in (("lyapunov", np.zeros(0)),
-                   ("max_multiplier", np.zeros(0)), ("bifurcation", np.zeros(0, np.int8)))}  # fmt: skip
+            res = {"lyapunov": np.empty(len(rows)), "max_multiplier": np.empty(len(rows)),
+                   "bifurcation": np.empty(len(rows), np.int8), "orbit_state": np.empty((len(rows), 34))}
             own = rep[rows] == rows  # the rows analysed; the others take their representative's
             for kind, sel in (("orbit", plan[rows] > 0), ("lyapunov", plan[rows] == 0), (None, plan[rows] < 0)):
                 sel = sel & own
@@ -165,6 +160,7 @@ def analyse(path, *, options: AnalysisOptions = AnalysisOptions(), execution: Ex
                     continue
                 if kind is None:  # not finished: nothing to compute
                     res["lyapunov"][sel], res["max_multiplier"][sel], res["bifurcation"][sel] = np.nan, np.nan, -1
+                    res["orbit_state"][sel] = np.nan
                     continue
                 out = _analysis.run_task(kind, rows[sel], host, rows_final, plan, **kw)
                 for k in res:
@@ -193,11 +189,24 @@ def analyse(path, *, options: AnalysisOptions = AnalysisOptions(), execution: Ex
     if several:
         _io.add_point_datasets(path, _attractor_specs(n_second))
         regimes = None if result.mesh is None or "contact_regime" not in result.mesh else result.mesh["contact_regime"]
+    arrays = _io.read_analysis_arrays(path)
+    found = {k: arrays[k].reshape((n_points * n_second,) + arrays[k].shape[1 + (n_second > 1) :])
+             for k in ("max_multiplier", "bifurcation", "orbit_state")}  # fmt: skip
+    found["lyapunov"] = lyap
     for b0, b1 in blocks:
         rows, samples = block_rows(b0, b1)
         motion, period = _analysis.finish_classes(samples, rows_status[rows], plan[rows], lyap[rows], options,
                                                   periods[rows])  # fmt: skip
-        _io.write_analysis(path, np.arange(b0, b1), {"motion": to_points(motion, b1 - b0),
+        # The points that contract but have not settled: the orbit each approaches, or a longer look.
+        got = _analysis.resolve_approach(jax.tree.map(lambda a: a[rows], host), samples, rows_final[rows],
+                                         rows_status[rows], motion, period, {k: v[rows] for k, v in found.items()},
+                                         plan[rows], components=spec.recorded, settings=settings, options=options,
+                                         batch_size=size, n_devices=n_dev)  # fmt: skip
+        motion, period = got["motion"], got["motion_period"]
+        changed = ("lyapunov", "max_multiplier", "bifurcation", "orbit_state", "approached", "approach_distance",
+                   "extended_periods")  # fmt: skip
+        _io.write_analysis(path, np.arange(b0, b1), {**{k: to_points(got[k], b1 - b0) for k in changed},
+                                                     "motion": to_points(motion, b1 - b0),
                                                      "motion_period": to_points(period, b1 - b0)})  # fmt: skip
         if several:
             _write_attractors(path, b0, b1, samples, rows_status[rows], motion, period, regimes, n_second,
