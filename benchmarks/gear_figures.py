@@ -34,7 +34,7 @@ def main() -> None:
     run = gj.sweep(params, {"omega": np.asarray(design.rpm_to_omega(rpm))}, n_transient=300, n_record=100,
                    output=gj.Output(labels={"rpm_per_omega": per, "title": "Reference design (GearDesign())"}),
                    execution=gj.Execution(progress=False))
-    gj.plot.save(gj.plot.dynamic_factor_figure(run, rpm=True, design=design), img / "kv_rpm.png")
+    gj.plot.save(gj.plot.dynamic_factor_figure(run, rpm=True, design=design, iso=True), img / "kv_rpm.png")
     gj.plot.save(gj.plot.order_map_figure(run, rpm=True), img / "orders.png")
     torques = np.linspace(2.0, 40.0, 40)
     f_m = np.array([gj.GearDesign(torque=float(t)).params().F_M for t in torques])

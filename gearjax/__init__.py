@@ -85,6 +85,9 @@ _EXPORTS: dict[str, str] = {
     "Classes": "._analysis",
     "stable_ranges": "._analysis",
     "GearDesign": "._design",
+    "iso_dynamic_factor": "._iso",
+    "IsoDynamicFactor": "._iso",
+    "ISO_REGIMES": "._iso",
     "involute_contact_ratio": "._design",
     "mesh_stiffness_harmonics": "._design",
     "StiffnessHarmonics": "._design",
@@ -268,6 +271,9 @@ if TYPE_CHECKING:  # what static tools (type checkers, IDEs) see
     from ._integrate._solvers import RK4 as RK4
     from ._integrate._solvers import FusedGearRK4 as FusedGearRK4
     from ._integrate._solvers import GearRK4 as GearRK4
+    from ._iso import ISO_REGIMES as ISO_REGIMES
+    from ._iso import IsoDynamicFactor as IsoDynamicFactor
+    from ._iso import iso_dynamic_factor as iso_dynamic_factor
     from ._model import CHART_COMPONENTS as CHART_COMPONENTS
     from ._model import DESCRIPTIONS as DESCRIPTIONS
     from ._model import MODELS as MODELS

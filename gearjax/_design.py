@@ -150,6 +150,23 @@ class GearDesign(eqx.Module):
       them all (`True`) or only the first, as the paper's sweeps do (`False`, default).
     - `eps`: backlash smoothing width (the `GearParams` default).
     - `dynamic_phi`: dynamic line-of-action angle (True).
+    - `youngs_modulus`, `poisson_ratio`: the gears' material, Pa and 1 (2.06e11 and
+      0.3, steel): the elasticity factor $Z_E$ of the contact stress.
+    - The accuracy inputs of ISO 6336-1's dynamic factor ([`gearjax.iso_dynamic_factor`][]):
+      `pitch_deviation` (the transverse base pitch deviation $f_{pb}$, m; default: from
+      `accuracy_grade` when given, else `te_amplitude`, the error the model is driven
+      by), `profile_deviation` (the profile form deviation $f_{f\alpha}$, m; default:
+      from `accuracy_grade`, else 0), `accuracy_grade` (an ISO 1328-1:2013 tolerance
+      class, 1-11, or None), `tip_relief` ($C_a$, m; 0) and `application_factor`
+      ($K_A$; 1).
+
+    **The load, said plainly** (properties; `describe()` prints them): `tangential_load`
+    $F_t = 2T/d_2$ (N), `line_load` $F_t/b$ (N/mm), `static_deflection` (m: the
+    line-of-action force $T/r_{b2}$ over $k_0$), `error_to_deflection` (the
+    transmission error over that deflection: above 1 the teeth separate under the error
+    alone), `contact_stress` ($\\sigma_{H0}$ of ISO 6336-2, MPa) and `lightly_loaded`.
+    The paper's point carries 12.5 N/mm with an error 45 times its 0.67 um deflection;
+    an industrial spur pair of this size carries 100-400 N/mm (the `rated` preset).
     """
 
     z1: int = 30
@@ -183,6 +200,13 @@ class GearDesign(eqx.Module):
     multi_harmonic: bool = False
     eps: float | None = None
     dynamic_phi: bool = True
+    youngs_modulus: float = 2.06e11
+    poisson_ratio: float = 0.3
+    pitch_deviation: float | None = None
+    profile_deviation: float | None = None
+    accuracy_grade: int | None = None
+    tip_relief: float = 0.0
+    application_factor: float = 1.0
 
     def __check_init__(self):
         def num(name, v):
@@ -197,8 +221,26 @@ class GearDesign(eqx.Module):
                 raise ValueError(f"GearDesign.{name} (number of teeth) must be a positive integer, got {v!r}")
         positive = (
             "module", "face_width", "m1", "m2", "I1", "I2", "mesh_stiffness", "backlash",
-            "shaft_stiffness", "bearing_stiffness", "C_gamma", "e_m",
+            "shaft_stiffness", "bearing_stiffness", "C_gamma", "e_m", "youngs_modulus",
         )  # fmt: skip
+        for name in ("pitch_deviation", "profile_deviation"):
+            v = getattr(self, name)
+            if v is not None:
+                num(name, v)
+                if v < 0:
+                    raise ValueError(f"GearDesign.{name} must be >= 0 (m), got {v!r}")
+        num("tip_relief", self.tip_relief)
+        if self.tip_relief < 0:
+            raise ValueError(f"GearDesign.tip_relief must be >= 0 (m), got {self.tip_relief!r}")
+        num("application_factor", self.application_factor)
+        if self.application_factor < 1:
+            raise ValueError(f"GearDesign.application_factor (K_A) must be >= 1, got {self.application_factor!r}")
+        g = self.accuracy_grade
+        if g is not None and (isinstance(g, bool) or not isinstance(g, int | np.integer) or not 1 <= g <= 11):
+            raise ValueError(f"GearDesign.accuracy_grade must be an ISO 1328-1 tolerance class in 1..11, got {g!r}")
+        num("poisson_ratio", self.poisson_ratio)
+        if not 0 <= self.poisson_ratio < 0.5:
+            raise ValueError(f"GearDesign.poisson_ratio must be in [0, 0.5), got {self.poisson_ratio!r}")
         for name in positive:
             v = getattr(self, name)
             num(name, v)
@@ -293,6 +335,106 @@ class GearDesign(eqx.Module):
         q = 0.04732 + 0.15551 / self.z1 + 0.25791 / self.z2
         kc = 0.8e3 * (self.face_width * 1e3) / q * 1e3
         return 8 * self.effective_contact_ratio * kc / 9
+
+    def to_dict(self) -> dict:
+        """Every field, JSON-ready (tuples as lists), in SI units."""
+        import dataclasses
+
+        return {f.name: list(v) if isinstance(v := getattr(self, f.name), tuple) else v
+                for f in dataclasses.fields(self)}  # fmt: skip
+
+    @classmethod
+    def from_dict(cls, fields: dict) -> GearDesign:
+        """The design of `to_dict()`'s fields (lists as tuples; fields it lacks take
+        their defaults)."""
+        return cls(**{k: tuple(v) if isinstance(v, list) else v for k, v in fields.items()})
+
+    # The load ---------------------------------------------------------------------
+    @property
+    def reference_diameters(self) -> tuple[float, float]:
+        """$d_1 = z_1 m$, $d_2 = z_2 m$, m."""
+        return self.z1 * self.module, self.z2 * self.module
+
+    @property
+    def tangential_load(self) -> float:
+        """$F_t = 2 T / d_2$, N: the nominal tangential load at the reference circle
+        (`torque` is on the driven gear)."""
+        return 2 * self.torque / self.reference_diameters[1]
+
+    @property
+    def line_load(self) -> float:
+        """$F_t / b$, N/mm: the load per millimetre of face width."""
+        return self.tangential_load / (self.face_width * 1e3)
+
+    @property
+    def static_deflection(self) -> float:
+        """The static mesh deflection, m: the force on the line of action $T / r_{b2}$
+        over the mean mesh stiffness $k_0$."""
+        return self.torque / self.base_radii[1] / self.mesh_stiffness
+
+    @property
+    def error_to_deflection(self) -> float:
+        """The transmission-error amplitude over the static deflection: above 1, the
+        error alone opens the mesh once a period (the teeth separate and strike)."""
+        return self.te_amplitude / self.static_deflection
+
+    @property
+    def gear_ratio(self) -> float:
+        """$u = z_2 / z_1$."""
+        return self.z2 / self.z1
+
+    @property
+    def contact_stress(self) -> float:
+        """The nominal contact stress $\\sigma_{H0}$ of ISO 6336-2, MPa (N/mm^2):
+        $Z_H Z_E Z_\\varepsilon Z_\\beta \\sqrt{F_t (u + 1) / (d_1 b u)}$ with $F_t$ in
+        N, $d_1$ and $b$ in mm; for a spur pair without profile shift $Z_H =
+        \\sqrt{2 / (\\cos\\alpha \\sin\\alpha)}$, $Z_E = \\sqrt{E / (2 \\pi (1 - \\nu^2))}$
+        (both gears of one material, $E$ in N/mm^2), $Z_\\varepsilon =
+        \\sqrt{(4 - \\varepsilon_\\alpha)/3}$ (the involute contact ratio) and $Z_\\beta = 1$.
+        No load factors ($K_A K_v K_{H\\beta} K_{H\\alpha}$): $\\sigma_H = \\sigma_{H0}
+        \\sqrt{K_A K_v K_{H\\beta} K_{H\\alpha}}$."""
+        a = math.radians(self.pressure_angle)
+        z_h = math.sqrt(2 / (math.cos(a) * math.sin(a)))
+        e_mpa = self.youngs_modulus * 1e-6
+        z_e = math.sqrt(e_mpa / (2 * math.pi * (1 - self.poisson_ratio**2)))
+        z_eps = math.sqrt((4 - self.involute_contact_ratio) / 3)
+        u = self.gear_ratio
+        d1, b = self.reference_diameters[0] * 1e3, self.face_width * 1e3
+        return z_h * z_e * z_eps * math.sqrt(self.tangential_load / (d1 * b) * (u + 1) / u)
+
+    @property
+    def lightly_loaded(self) -> bool:
+        """Whether the point is lightly loaded: a line load below 100 N/mm (the least
+        that ISO 6336-1's dynamic factor formulas take, $F_t K_A / b \\ge 100$ N/mm), or
+        a transmission error larger than the static deflection."""
+        return self.line_load < 100 or self.error_to_deflection > 1
+
+    def describe(self) -> str:
+        """The pair, its load and its speed in an engineer's words and units."""
+        d1, d2 = (d * 1e3 for d in self.reference_diameters)
+        lines = [
+            f"spur pair {self.z1}/{self.z2} teeth, module {self.module * 1e3:g} mm, face {self.face_width * 1e3:g} mm, "
+            f"reference diameters {d1:g}/{d2:g} mm",
+            f"load: {self.torque:g} N m on the driven gear, F_t = {self.tangential_load:.4g} N, line load "
+            f"{self.line_load:.3g} N/mm, contact stress sigma_H0 = {self.contact_stress:.0f} MPa (ISO 6336-2)",
+            f"static deflection {self.static_deflection * 1e6:.3g} um; transmission error "
+            f"{self.te_amplitude * 1e6:.3g} um = {self.error_to_deflection:.3g} x the deflection",
+        ]
+        if self.lightly_loaded:
+            why = []
+            if self.line_load < 100:
+                why.append(f"{self.line_load:.3g} N/mm is below the 100-400 N/mm of an industrial spur pair "
+                           "and ISO 6336-1's 100 N/mm")  # fmt: skip
+            if self.error_to_deflection > 1:
+                why.append("the error alone opens the mesh once a period: expect tooth separation and impacts, "
+                           "and a dynamic factor far above an ISO value")  # fmt: skip
+            lines.append("lightly loaded: " + "; ".join(why))
+        else:
+            lines.append("loaded like an industrial pair (line load >= 100 N/mm, error below the static deflection)")
+        om = self.mesh_omega
+        lines.append(f"speed: omega = {om:.4g} ({self.omega_to_rpm(om):.0f} rpm input, mesh frequency "
+                     f"{self.omega_to_hz(om):.0f} Hz); mesh resonance at {self.omega_to_rpm(1.0):.0f} rpm")  # fmt: skip
+        return "\n".join(lines)
 
     # Scales ---------------------------------------------------------------------
     @property

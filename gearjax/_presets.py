@@ -368,7 +368,9 @@ def preset(name: str, *, n_points: int | None = None, calibration: Calibration |
 
     - `name`: a bifurcation preset (`"fig9"`, `"fig14"`, `"fig15"`, `"fig21"`, `"fig26"`,
       `"fig27"`, `"fig31"`, `"fig35"`, `"fig40"`), an orbit preset (`"fig10"` ... `"fig39"`,
-      the figures with phase diagrams), or an alias (`"reference"` is `"fig9"`).
+      the figures with phase diagrams), an alias (`"reference"` is `"fig9"`), `"map"`
+      (a 2-D stability map) or `"rated"` (the paper's pair at a rated load with
+      ground-gear errors, over speed: 150 N m, 5 um).
     - `n_points`: for a bifurcation preset, the number of values of the varied
       parameter (default: the preset's, 2000 for Figs. 9/14 and 1000 otherwise).
     - `calibration`: a [`Calibration`][] of what the paper leaves out, applied to the
@@ -393,8 +395,12 @@ def preset(name: str, *, n_points: int | None = None, calibration: Calibration |
         return _orbit(key, calibration)
     if key == MAP:
         return _map()
+    if key == RATED:
+        if n_points is not None and (isinstance(n_points, bool) or int(n_points) < 1):
+            raise ValueError(f"n_points must be a positive integer, got {n_points!r}")
+        return _rated(n_points)
     raise ValueError(f"unknown preset {name!r}; presets: {', '.join(PRESETS)} (aliases: {', '.join(ALIASES)}), "
-                     f"{MAP}")
+                     f"{MAP}, {RATED}")
 
 
 MAP = "map"
@@ -407,4 +413,35 @@ def _map() -> Preset:
         name=MAP, figure="Stability map", design=GearDesign(), params=GearParams(),
         doc="2-D stability map: omega in [0.1, 3.0] by F_e in [0, 2] (not a figure of the paper)",
         vary={"omega": np.linspace(0.1, 3.0, 120), "F_e": np.linspace(0.0, 2.0, 60)}, n_transient=200, n_record=64,
+    )  # fmt: skip
+
+
+RATED = "rated"
+"""The name of the rated-load preset (`gearjax sweep --preset rated`): the paper's pair
+at an industrial load with ground-gear errors, not a figure of the paper."""
+
+#: The rated point: the `GearDesign` fields that differ from the paper's (Section 3.1).
+RATED_DESIGN = dict(torque=150.0, te_amplitude=5e-6, e_m=5e-6, accuracy_grade=5)
+
+
+def _rated(n_points: int | None = None) -> Preset:
+    """The paper's geometry at a rated load, over speed."""
+    design = GearDesign(**RATED_DESIGN)
+    doc = (
+        "The paper's pair (Table 1: 30/36 teeth, module 3 mm, face 12 mm) at a rated load with ground-gear "
+        "errors, over omega in [0.1, 3.0] (not a figure of the paper). Torque 150 N m on the driven gear: "
+        f"F_t = {design.tangential_load:.0f} N, a line load of {design.line_load:.0f} N/mm (industrial spur pairs "
+        f"carry 100-400) and a nominal contact stress sigma_H0 = {design.contact_stress:.0f} MPa (ISO 6336-2), "
+        "which with load factors K_A K_v K_Hbeta K_Halpha of about 1.3 gives about 1,030 MPa: below the 1,500 MPa "
+        "allowable of case-hardened steel (ISO 6336-5, sigma_Hlim of quality MQ) with a safety of 1.45. "
+        "Transmission error and e_m 5 um: the single pitch deviation of ISO 1328-1 grade 5 at this size "
+        "(f_pt = 0.001 d + 0.4 m + 5 = 6.3 um; ground gears are grades 4-6), the grade of its ISO 6336-1 "
+        "dynamic factor (accuracy_grade = 5). The error is "
+        f"{design.error_to_deflection:.2f} times the {design.static_deflection * 1e6:.1f} um static deflection, "
+        "so the teeth stay in contact away from resonance. Everything else as the paper (docs/model.md)."
+    )
+    return Preset(
+        name=RATED, figure="Rated load", design=design, params=design.params(), doc=doc,
+        vary={"omega": np.linspace(0.1, 3.0, 1000 if n_points is None else n_points)}, n_transient=300, n_record=100,
+        varied="omega",
     )  # fmt: skip

@@ -109,9 +109,38 @@ def test_dimensionless_params_follow_design_changes():
         ({"speed_rpm": -1.0}, "GearDesign.speed_rpm must be > 0"),
         ({"contact_ratio": 2.5}, "contact ratio must be in [1, 2)"),
         ({"xi": -0.1}, "GearDesign.xi must be >= 0"),
+        ({"poisson_ratio": 0.5}, "GearDesign.poisson_ratio must be in [0, 0.5)"),
+        ({"youngs_modulus": -2e11}, "GearDesign.youngs_modulus must be > 0"),
     ],
 )
 def test_bad_design(kwargs, fragment):
     with pytest.raises(ValueError) as err:
         GearDesign(**kwargs)
     assert fragment in str(err.value)
+
+
+def test_the_load_said_plainly_against_a_hand_computation():
+    d = GearDesign()  # the paper's point: 8.1 N m on the driven gear, d2 = 108 mm, b = 12 mm
+    assert d.tangential_load == pytest.approx(2 * 8.1 / 0.108)
+    assert d.line_load == pytest.approx(150.0 / 12.0)  # 12.5 N/mm
+    rb2 = 0.054 * math.cos(math.radians(20))
+    assert d.static_deflection == pytest.approx(8.1 / rb2 / 2.39e8)  # 0.668 um
+    assert d.error_to_deflection == pytest.approx(3e-5 / (8.1 / rb2 / 2.39e8))  # about 45
+    assert 44 < d.error_to_deflection < 46
+    # sigma_H0 with ISO 6336-2's printed factors for steel on steel and 20 degrees without
+    # profile shift: Z_E = 189.8 sqrt(N/mm^2), Z_H = 2.495; Z_eps from the contact ratio.
+    z_eps = math.sqrt((4 - d.involute_contact_ratio) / 3)
+    u = 36 / 30
+    hand = 2.495 * 189.8 * z_eps * math.sqrt(150.0 / (90 * 12) * (u + 1) / u)
+    assert d.contact_stress == pytest.approx(hand, rel=2e-4)
+    assert d.lightly_loaded
+    text = d.describe()
+    assert "12.5 N/mm" in text and "lightly loaded" in text and "0.668 um" in text and "44.9 x" in text
+    # the same geometry at the rated load of the `rated` preset
+    r = gearjax.preset("rated")
+    assert r.design.torque == 150.0 and r.design.te_amplitude == 5e-6
+    assert 100 <= r.design.line_load <= 400 and r.design.error_to_deflection < 1
+    assert r.design.contact_stress * math.sqrt(1.3) < 1500  # below case-hardened steel's sigma_Hlim
+    assert not r.design.lightly_loaded and "loaded like an industrial pair" in r.design.describe()
+    assert r.vary["omega"].shape == (1000,) and r.params.F_M == pytest.approx(r.design.params().F_M)
+    assert gearjax.preset("rated", n_points=11).vary["omega"].shape == (11,)

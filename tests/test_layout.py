@@ -14,7 +14,7 @@ PACKAGE = Path(__file__).parent.parent / "gearjax"
 LAYERS = [
     {"_model", "_rk4", "_observe", "errors", "_results", "_registry", "_version", "_cache", "_compat", "_options"},
     {"_design", "_kernel"},
-    {"_integrate", "_presets", "_design_sweep"},
+    {"_integrate", "_presets", "_design_sweep", "_iso"},
     {"_orbits"},
     {"_analysis"},
     {"_search"},

@@ -14,6 +14,10 @@ its samples alone, `1` the periodic orbit it approaches found by shooting (and
 checked), `2` its samples repeating after a longer integration."""
 BY_SAMPLES, BY_SHOOTING, BY_INTEGRATION = range(3)
 
+#: How much nearer to repeating (its least lag difference, [`end_lag_error`][]) a point
+#: must come over a round of its longer integration to be integrated on.
+NEARER = 0.9
+
 #: The largest distance to the orbit, relative to the attractor's size, at which the
 #: last sample may still be for the point to count as approaching it.
 MAX_APPROACH_DISTANCE = 1e-2
@@ -64,15 +68,29 @@ def approach_check(samples: np.ndarray, orbit: np.ndarray, n: int, components, o
 def candidate_periods(samples: np.ndarray, max_period: int, size: float) -> list[int]:
     """The periods up to `max_period` a point may be approaching: those whose lag-`n`
     differences at the end of the record are below [`MAX_APPROACH_DISTANCE`][] of the
-    attractor's size, least first."""
+    attractor's size and smaller than at its start, least first."""
     x = np.asarray(samples, float)
     q = max(len(x) // 4, 1)
     out = []
     for n in range(1, min(max_period, len(x) - q) + 1):
-        e = np.max(np.abs(x[n:] - x[:-n]), axis=1)[-q:] / size
-        if np.median(e) <= MAX_APPROACH_DISTANCE:
+        e = np.max(np.abs(x[n:] - x[:-n]), axis=1) / size
+        if np.median(e[-q:]) <= MAX_APPROACH_DISTANCE and np.median(e[-q:]) < np.median(e[:q]):
             out.append(n)
     return out
+
+
+def end_lag_error(samples: np.ndarray, max_period: int) -> np.ndarray:
+    """Per point of `samples` `(points, n_record, n_comp)`: the least, over the lags
+    `n <= max_period`, median lag-`n` difference of the last quarter of the record,
+    relative to the attractor's size (how far the point still is from repeating)."""
+    x = np.asarray(samples, float)
+    size = np.maximum(np.maximum(np.max(np.abs(x), axis=(1, 2)), np.max(np.ptp(x, axis=1), axis=1)), 1e-12)
+    q = max(x.shape[1] // 4, 1)
+    best = np.full(len(x), np.inf)
+    for n in range(1, min(max_period, x.shape[1] - q) + 1):
+        e = np.median(np.max(np.abs(x[:, n:] - x[:, :-n]), axis=2)[:, -q:], axis=1) / size
+        best = np.minimum(best, e)
+    return best
 
 
 def resolve_approach(params, samples, final_state, status, motion, period, results, plan, *, components, settings,
@@ -88,8 +106,10 @@ def resolve_approach(params, samples, final_state, status, motion, period, resul
     themselves, and the samples approach it ([`approach_check`][]); the point is then
     periodic with the orbit's least period. Points that no orbit decides are integrated
     on from their final state, `2 n_record` periods at a time, up to
-    `options.max_extension` periods, until their samples repeat (or, settling onto a
-    period, an orbit found from the new state passes the same checks).
+    `options.max_extension` periods (a point whose samples come no nearer to repeating
+    over a round, by [`NEARER`][], is left), until their samples repeat (or, settling onto a
+    period, an orbit shot from the new state, after 1, 2, 4, ... rounds and the last,
+    passes the same checks).
 
     **Arguments:** `params` `(B,)`, `samples` `(B, n_record, n_comp)` of the state
     entries `components`, `final_state` `(B, 34)`, `status` `(B,)`, `motion` and `period`
@@ -105,6 +125,7 @@ def resolve_approach(params, samples, final_state, status, motion, period, resul
     import jax
 
     from .._orbits import orbits_of_batch, sections_of_batch
+    from .._orbits._batch import host_params
     from .._orbits._shooting import Shooting
     cls = options.classify
     samples = np.asarray(samples, float)
@@ -117,7 +138,7 @@ def resolve_approach(params, samples, final_state, status, motion, period, resul
     todo = np.flatnonzero((out["motion"] == NOT_SETTLED) & (np.asarray(status) == 0))
     if not len(todo) or not options.resolve:
         return out
-    host = jax.tree.map(np.asarray, params.broadcast((B,)))
+    host = host_params(params, B)
     omega = np.asarray(host.omega, float)
     shooting = Shooting(max_steps=options.newton_steps, chord=options.solver == "chord")
     finals = np.array(final_state, float)
@@ -200,6 +221,10 @@ def resolve_approach(params, samples, final_state, status, motion, period, resul
     # whose orbit, shot from the new state, passes the same checks.
     n_record = samples.shape[1]
     extended = 0
+    # A point whose samples come no nearer to repeating over a round is not integrated
+    # on (a torus or a slow drift: more periods would not decide it).
+    gap = end_lag_error(np.asarray([recs[int(i)] for i in rest]).reshape((-1,) + samples.shape[1:]),
+                        cls.max_period)  # fmt: skip
     while len(rest) and extended + 2 * n_record <= options.max_extension:
         extended += 2 * n_record
         new = np.zeros((len(rest), n_record, samples.shape[2]))
@@ -217,7 +242,16 @@ def resolve_approach(params, samples, final_state, status, motion, period, resul
         out["motion"][rest[repeat]] = PERIODIC
         out["motion_period"][rest[repeat]] = per[repeat, 0]
         out["approached"][rest[repeat]] = BY_INTEGRATION
-        settling = (stat == 0) & ~repeat & (per[:, 1] > 0) & (per[:, 1] <= top)
-        done = shoot({int(i): [int(n)] for i, n in zip(rest[settling], per[settling, 1])}, BY_INTEGRATION)
-        rest = rest[(stat == 0) & ~repeat & ~np.isin(rest, done)]
+        new_gap = end_lag_error(new, cls.max_period)
+        closer = new_gap < NEARER * gap
+        keep = (stat == 0) & ~repeat
+        rest, per, gap, closer = rest[keep], per[keep], new_gap[keep], closer[keep]
+        rounds = extended // (2 * n_record)
+        left = closer
+        # shooting again after 1, 2, 4, 8, ... rounds and the last (each costs a batch)
+        if not rounds & (rounds - 1) or extended + 2 * n_record > options.max_extension:
+            settling = (per[:, 1] > 0) & (per[:, 1] <= top)
+            done = shoot({int(i): [int(n)] for i, n in zip(rest[settling], per[settling, 1])}, BY_INTEGRATION)
+            left = left & ~np.isin(rest, done)
+        rest, gap = rest[left], gap[left]
     return out

@@ -12,7 +12,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .._model import GearParams, _cast
+from .._model import SCALAR_NAMES, WAVEFORM_NAMES, GearParams, _unchecked
 from ._batched_map import batched_map, one_at_a_time, sharded
 from ._lyapunov import gear_exponents
 from ._multipliers import bifurcation_type, sorted_eigenvalues
@@ -28,9 +28,20 @@ def _pad_to(idx: np.ndarray, n_devices: int, size: int | None = None) -> np.ndar
     return np.concatenate([idx, np.repeat(idx[-1:], extra)]) if extra else idx
 
 
+def host_params(params: GearParams, n: int) -> GearParams:
+    """`params` broadcast to `(n,)` as NumPy arrays, on the host: no eager JAX operation
+    (each would compile a program for its shape, and callers take batches of many sizes)."""
+    out = {k: np.broadcast_to(np.asarray(getattr(params, k)), (n,)) for k in SCALAR_NAMES}
+    for k in WAVEFORM_NAMES:
+        v = np.asarray(getattr(params, k))
+        out[k] = np.broadcast_to(v, (n,) + v.shape[-1:])
+    return _unchecked(out)
+
+
 def _take(params: GearParams, idx: np.ndarray, dtype) -> GearParams:
-    n = params.batch_shape[0]
-    return _cast(jax.tree.map(lambda a: jnp.asarray(np.asarray(a))[idx], params.broadcast((n,))), dtype)
+    """The points `idx` (repeats allowed) of a batch, in `dtype`, cut on the host."""
+    host = host_params(params, params.batch_shape[0])
+    return jax.tree.map(lambda a: np.asarray(a[idx], dtype=np.dtype(dtype)), host)
 
 
 class _FusedMap(eqx.Module):
@@ -76,7 +87,7 @@ def orbits_of_batch(params, y0, period, which, settings, n_devices=1, *, shootin
     shooting = dataclasses.replace(shooting, one_at_a_time=True)
     f = _orbit_batch_function(settings, n_devices, shooting)
     out = f(_take(params, idx, dtype), jnp.asarray(np.asarray(y0)[idx], dtype),
-            jnp.asarray(np.asarray(period)[idx], jnp.int32))  # fmt: skip
+            np.asarray(np.asarray(period)[idx], np.int32))  # fmt: skip
     return tuple(np.asarray(a)[: len(which)] for a in out)
 
 

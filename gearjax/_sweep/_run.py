@@ -94,7 +94,8 @@ def sweep(
       `F_M`; one value per point); `"length_mm"`, the length scale $b_c$ in mm;
       `"rpm_per_omega"`, input rpm per unit of `omega`; `"marks"`, label to value of the
       varied parameter; `"quantities"`, the state entries (or `"lam"`) to draw;
-      `"title"`.
+      `"title"`; `"design"`, the [`GearDesign`][] of the run (or its `to_dict()`), from
+      which `gearjax plot --iso` draws ISO 6336-1's dynamic factor.
     - `execution`: how the chunks run, an [`Execution`][]: `chunk_size` (points
       compiled and run together, default 256; a sweep of fewer points runs as one
       chunk of the next power of two; the results do not depend on it), `devices`

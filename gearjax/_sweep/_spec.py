@@ -15,7 +15,7 @@ from .._model import N_STATE, SCALAR_NAMES, GearParams
 from .._options import MODES
 
 #: The keys of `labels` (see [`gearjax.sweep`][]).
-LABEL_KEYS = ("axis", "length_mm", "rpm_per_omega", "marks", "quantities", "title")
+LABEL_KEYS = ("axis", "length_mm", "rpm_per_omega", "marks", "quantities", "title", "design")
 #: The root attributes a spec writes, in the order files have always held them.
 _ATTRS = ("mode", "grid_shape", "n_transient", "n_record", "continuation", "seed", "single", "vary")
 _OPTIONAL_ATTRS = ("labels", "max_transient", "settle_extend", "measures")
@@ -47,6 +47,17 @@ def check_labels(labels: Mapping | None, n_points: int) -> dict | None:
         out["quantities"] = [str(q) for q in labels["quantities"]]
     if labels.get("title"):
         out["title"] = str(labels["title"])
+    design = labels.get("design")
+    if design is not None:
+        from .._design import GearDesign
+
+        if isinstance(design, GearDesign):
+            design = design.to_dict()
+        try:
+            out["design"] = GearDesign.from_dict(dict(design)).to_dict()  # checked: a design it can rebuild
+        except (TypeError, ValueError) as e:
+            raise ValueError(f"labels['design'] must be a GearDesign or its fields (GearDesign.to_dict()): "
+                             f"{e}") from None
     axis = labels.get("axis")
     if axis is not None:
         try:

@@ -27,6 +27,8 @@ def _int_at_least(lo: int):
 
 positive_int = _int_at_least(1)
 positive_int.__name__ = "positive_int"
+nonnegative_int = _int_at_least(0)
+nonnegative_int.__name__ = "nonnegative_int"
 
 
 def model_name(text: str) -> str:

@@ -175,6 +175,8 @@ def sweep_request(args) -> dict:
     if design is not None:
         req["labels"]["length_mm"] = design.length_scale * 1e3
         req["labels"]["rpm_per_omega"] = float(design.omega_to_rpm(1.0))
+        # the design itself, in SI units: `gearjax plot --iso` reads ISO 6336-1's K_v from it
+        req["labels"]["design"] = design.to_dict()
     for k, v in cfg.items():
         if k == "vary":
             req[k] = dict(v)

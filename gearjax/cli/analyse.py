@@ -13,7 +13,7 @@ import time
 from pathlib import Path
 
 from . import _args
-from ._args import add_command, png_path, positive_float, positive_int
+from ._args import add_command, nonnegative_int, png_path, positive_float, positive_int
 from ._errors import CLIError
 
 
@@ -28,6 +28,12 @@ def configure_parser(sub) -> None:
                    help="samples repeat within RTOL of the attractor's size (default 1e-6)")
     p.add_argument("--lyapunov-tol", type=positive_float, default=2e-3,
                    help="|lambda_1| below this counts as zero: quasi-periodic (default 2e-3)")
+    p.add_argument("--max-extension", type=nonnegative_int, default=2000,
+                   help="mesh periods a point that contracts but has not settled is integrated beyond the sweep's, "
+                        "when shooting does not find the orbit it approaches (default 2000; 0: none)")
+    p.add_argument("--no-resolve", action="store_true",
+                   help="leave contracting, not-settled points not settled (no shooting for the orbit they "
+                        "approach, no longer integration)")
     _args.add_renamed(p, "--chunk-size", "--batch-size", type=positive_int, dest="batch_size", metavar="N",
                       help="points analysed together in one compiled batch (default 256)")
     p.add_argument("--devices", type=positive_int, help="devices to split each batch over (default all)")
@@ -45,6 +51,8 @@ def _options(args):
     return AnalysisOptions(
         classify=ClassifyOptions(max_period=args.max_period, rtol=args.rtol, lyapunov_tol=args.lyapunov_tol),
         n_lyapunov=args.lyapunov_periods,
+        resolve=not getattr(args, "no_resolve", False),
+        max_extension=getattr(args, "max_extension", 2000),
     )
 
 

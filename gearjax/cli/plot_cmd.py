@@ -36,6 +36,9 @@ def configure_parser(sub) -> None:
     p.add_argument("--regimes", action="store_true",
                    help="the contact regimes: a 2-D sweep's regime map, or a 1-D sweep's dynamic factor and DTE "
                         "RMS with the regimes shaded")
+    p.add_argument("--iso", action="store_true",
+                   help="with the dynamic factor of a 1-D sweep: ISO 6336-1 Method B's K_v of the sweep's design "
+                        "beside it (a sweep made with a preset or --design)")
     p.add_argument("--orders", action="store_true",
                    help="the order map (waterfall) of a 1-D sweep: the mesh deflection's amplitude at the mesh "
                         "orders k/m against speed")
@@ -69,8 +72,17 @@ def _mesh(args, quantities, data):
             return plot.order_map_figure(result, rpm=args.rpm)
         if args.regimes and len(result.values) == 2 and result.spec.mode == "grid":
             return plot.regime_map_figure(result)
+        iso = None
+        if args.iso:
+            fields = result.spec.label("design")
+            if not fields:
+                raise CLIError(f"{args.file} records no gear design: sweep with a preset or --design to draw "
+                               "ISO 6336-1's dynamic factor beside the simulated one")  # fmt: skip
+            from .._design import GearDesign
+
+            iso = GearDesign.from_dict(fields)
         return plot.dynamic_factor_figure(result, quantities=quantities or ("dynamic_factor", "dte_rms"),
-                                          rpm=args.rpm)  # fmt: skip
+                                          rpm=args.rpm, iso=iso, design=iso)  # fmt: skip
     except ValueError as e:
         raise CLIError(str(e)) from None
 
@@ -96,7 +108,7 @@ def _sweep(args, quantities):
     mesh_q = [q for q in quantities or () if q in MESH_QUANTITIES]
     if mesh_q and len(mesh_q) != len(quantities):
         raise CLIError("--quantity mixes mesh measures and state quantities: draw them in separate figures")
-    if mesh_q or args.regimes or args.orders or args.rpm:
+    if mesh_q or args.regimes or args.orders or args.rpm or args.iso:
         return _mesh(args, mesh_q or None, data)
     overlay = [_read_sweep(other, Path(other).stem) for other in args.overlay or []]
     analysis = read_analysis_or_none(args.file)
@@ -173,9 +185,10 @@ def execute(args) -> int:
                                                                                      BRANCH_QUANTITIES):
             raise CLIError(f"unknown quantity {q!r}; known: lam, {', '.join(STATE_LABELS)}, and the mesh measures "
                            f"{', '.join(MESH_QUANTITIES)}")  # fmt: skip
-    if (args.rpm and kind not in ("sweep", "branch")) or ((args.regimes or args.orders or args.attractors)
-                                                          and kind != "sweep"):
-        raise CLIError("--rpm, --regimes and --orders draw a sweep's mesh measures; this is a " + kind + " file")
+    if (args.rpm and kind not in ("sweep", "branch")) or ((args.regimes or args.orders or args.attractors
+                                                           or args.iso) and kind != "sweep"):
+        raise CLIError("--rpm, --regimes, --orders and --iso draw a sweep's mesh measures; this is a " + kind
+                       + " file")  # fmt: skip
     fig = (_registry.hook(kind, "plot") or _orbit)(args, quantities)
     plot.save(fig, out)
     print(f"wrote {out}")

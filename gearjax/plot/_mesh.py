@@ -75,14 +75,20 @@ def _legend_patches():
 
 
 def dynamic_factor_figure(result, *, quantities=("dynamic_factor", "dte_rms"), rpm: bool = False, design=None,
-                          title: str = ""):
+                          title: str = "", iso=None):
     """The dynamic factor and the DTE RMS (or other mesh measures, one panel each)
     against speed for a 1-D sweep (a [`gearjax.SweepResult`][] with mesh measures),
     the contact regime shaded along the axis and the mesh resonance ($\\omega = 1$)
     marked. `rpm`: speed in input rpm (a sweep over `omega` of a run with a design, or
     over `speed_rpm`); `design`: a [`gearjax.GearDesign`][] to give the DTE in µm and
-    forces in N."""
+    forces in N; `iso`: a [`gearjax.GearDesign`][] (or True: `design`) whose ISO 6336-1
+    Method B dynamic factor ([`gearjax.iso_dynamic_factor`][]) is drawn beside the
+    simulated one, the sweep's speeds read through it."""
     r, mesh = _mesh_of(result)
+    if iso is True:
+        iso = design
+        if iso is None:
+            raise ValueError("iso=True draws ISO 6336-1's dynamic factor of `design`: give design=GearDesign(...)")
     if len(r.values) != 1 and not r.spec.label("axis"):
         raise ValueError("the dynamic factor figure takes a 1-D sweep")
     x, xlabel, resonance = _speed_axis(r, rpm)
@@ -98,7 +104,18 @@ def dynamic_factor_figure(result, *, quantities=("dynamic_factor", "dte_rms"), r
         elif design is not None and q.startswith("mesh_force"):
             y, unit = np.asarray(design.to_newton(y)), " [N]"
         _shade(ax, x, regime)
-        ax.plot(x[order], y[order], "-", lw=1.0, color="k")
+        ax.plot(x[order], y[order], "-", lw=1.0, color="k", label="simulation" if iso is not None else None)
+        if iso is not None and q == "dynamic_factor":
+            from .._iso import iso_dynamic_factor
+
+            if "omega" in r.values:
+                k = iso_dynamic_factor(iso, omega=np.asarray(r.values["omega"], float)).kv
+            elif "speed_rpm" in r.values:
+                k = iso_dynamic_factor(iso, speed_rpm=np.asarray(r.values["speed_rpm"], float)).kv
+            else:
+                raise ValueError("the ISO dynamic factor needs a sweep over omega or speed_rpm")
+            ax.plot(x[order], np.asarray(k)[order], "--", lw=1.4, color="C3", label="ISO 6336-1 Method B")
+            ax.add_artist(ax.legend(loc="upper left", fontsize=8))  # kept beside the regimes' legend
         ax.set_ylabel(_LABELS.get(q, q) + unit)
         ax.grid(alpha=0.3)
         if resonance is not None and x.min() <= resonance <= x.max():

@@ -1,0 +1,114 @@
+"""ISO 6336-1 Method B's dynamic factor against hand computations of each range."""
+
+import math
+
+import numpy as np
+import pytest
+
+import gearjax
+from gearjax import GearDesign, iso_dynamic_factor
+
+
+def _by_hand(design, f_pb_um, f_fa_um=0.0, C_a_um=0.0):
+    """The Method B quantities of `design` computed here from the standard's formulas."""
+    eps = design.involute_contact_ratio
+    load = design.tangential_load / (design.face_width * 1e3)  # K_A = 1
+    c_gamma = design.mesh_stiffness / (design.face_width * 1e3) / 1e6  # N/(mm um)
+    cp = c_gamma / (0.75 * eps + 0.25)
+    f_pbeff = f_pb_um - min(0.075 * f_pb_um, 3.0)
+    f_faeff = f_fa_um - min(0.075 * f_fa_um, 3.0)
+    B_p, B_f, B_k = cp * f_pbeff / load, cp * f_faeff / load, abs(1 - cp * C_a_um / load)
+    N_S = 0.5 + 0.35 * math.sqrt(load / 100) if load < 100 else 0.85
+    c7 = 0.125 * math.sin(math.pi * (eps - 2)) + 0.875  # 1.5 < eps <= 2.5
+    main = 0.32 * B_p + 0.34 * B_f + 0.90 * B_k + 1
+    sup = 0.47 * B_p + 0.47 * B_f + c7
+    return dict(B_p=B_p, B_f=B_f, B_k=B_k, N_S=N_S, main=main, sup=sup, K=0.32 * B_p + 0.34 * B_f + 0.23 * B_k)
+
+
+def test_each_range_of_method_b_is_its_formula():
+    d = GearDesign()  # the paper's point: f_pb defaults to its 30 um error
+    h = _by_hand(d, 30.0)
+    omega = np.array([0.3, h["N_S"], 1.0, 1.15, 1.3, 1.5, 2.0])
+    r = iso_dynamic_factor(d, omega=omega)
+    np.testing.assert_array_equal(r.N, omega)  # ISO's resonance ratio is the model's omega
+    np.testing.assert_array_equal(r.regime, [0, 0, 1, 1, 2, 3, 3])
+    assert list(r.regime_names[:3]) == ["subcritical", "subcritical", "main resonance"]
+    assert r.N_S == pytest.approx(h["N_S"]) and r.B_p == pytest.approx(h["B_p"]) and r.B_k == 1.0
+    between = h["sup"] + (h["main"] - h["sup"]) * (1.5 - 1.3) / 0.35
+    want = [0.3 * h["K"] + 1, h["N_S"] * h["K"] + 1, h["main"], h["main"], between, h["sup"], h["sup"]]
+    np.testing.assert_allclose(r.kv, want, rtol=1e-12)
+    # the paper's light-load point: about 11, where the simulation measures 10-100
+    assert 10 < float(iso_dynamic_factor(d).kv) < 13 and r.line_load == pytest.approx(12.5)
+    # the range is continuous at N = 1.15 and 1.5
+    edge = iso_dynamic_factor(d, omega=np.array([1.15, 1.15 + 1e-9, 1.5 - 1e-9, 1.5])).kv
+    assert edge[0] == pytest.approx(edge[1]) and edge[2] == pytest.approx(edge[3])
+
+
+def test_the_resonance_speed_of_iso_is_the_models_resonance():
+    d = GearDesign()
+    # ISO 6336-1 Eq. (6): n_E1 = 30000 / (pi z1) sqrt(c_gamma_alpha / m_red), m_red per mm of face width
+    c_gamma = d.mesh_stiffness / (d.face_width * 1e3) / 1e6
+    n_E1 = 30000 / (math.pi * d.z1) * math.sqrt(c_gamma / (d.equivalent_mass / (d.face_width * 1e3)))
+    assert n_E1 == pytest.approx(float(d.omega_to_rpm(1.0)), rel=1e-12)
+    r = iso_dynamic_factor(d, speed_rpm=[0.5 * n_E1, n_E1])
+    np.testing.assert_allclose(r.N, [0.5, 1.0], rtol=1e-12)
+    np.testing.assert_allclose(r.speed_rpm, [0.5 * n_E1, n_E1], rtol=1e-12)
+
+
+def test_the_accuracy_inputs_in_si_and_from_an_iso_1328_grade():
+    d = GearDesign(torque=150.0, accuracy_grade=5, tip_relief=8e-6, application_factor=1.25)
+    x = iso_dynamic_factor(d).inputs
+    # ISO 1328-1:2013 at class 5, d = 90 mm, m = 3 mm
+    f_pt = 0.001 * 90 + 0.4 * 3 + 5
+    assert x["f_pb"] == pytest.approx(f_pt * math.cos(math.radians(20)))
+    assert x["f_falpha"] == pytest.approx(2.5 * math.sqrt(3) + 0.17 * math.sqrt(90) + 0.5)
+    six = iso_dynamic_factor(GearDesign(torque=150.0, accuracy_grade=6, tip_relief=8e-6, application_factor=1.25))
+    assert six.inputs["f_pb"] == pytest.approx(math.sqrt(2) * x["f_pb"])
+    assert x["C_a"] == pytest.approx(8.0) and x["line_load"] == pytest.approx(1.25 * 2 * 150 / 0.108 / 12)
+    r = iso_dynamic_factor(d)
+    assert r.B_k == pytest.approx(abs(1 - r.c_prime * 8.0 / x["line_load"]))
+    given = iso_dynamic_factor(GearDesign(pitch_deviation=4e-6, profile_deviation=3e-6))
+    assert given.inputs["f_pb"] == pytest.approx(4.0) and given.inputs["f_falpha"] == pytest.approx(3.0)
+    # the rated preset: an industrial load, K_v near 1 away from resonance
+    rated = iso_dynamic_factor(gearjax.preset("rated").design, omega=[0.3, 1.0, 2.0])
+    assert rated.line_load > 100 and rated.N_S == 0.85
+    assert rated.kv[0] < 1.2 and 1.5 < rated.kv[1] < 3 and rated.kv[2] < 1.3
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "fragment"),
+    [({"accuracy_grade": 12}, "accuracy_grade must be an ISO 1328-1 tolerance class"),
+     ({"application_factor": 0.9}, "application_factor (K_A) must be >= 1"),
+     ({"tip_relief": -1e-6}, "tip_relief must be >= 0"),
+     ({"pitch_deviation": -1e-6}, "pitch_deviation must be >= 0")],
+)
+def test_bad_accuracy_inputs_are_refused_by_name(kwargs, fragment):
+    with pytest.raises(ValueError, match=fragment.replace("(", r"\(").replace(")", r"\)")):
+        GearDesign(**kwargs)
+
+
+def test_bad_speeds_are_refused():
+    with pytest.raises(ValueError, match="speed_rpm must hold positive"):
+        iso_dynamic_factor(GearDesign(), speed_rpm=[1000.0, -5.0])
+    with pytest.raises(ValueError, match="at most one"):
+        iso_dynamic_factor(GearDesign(), speed_rpm=1000.0, omega=1.0)
+    with pytest.raises(TypeError, match="GearDesign"):
+        iso_dynamic_factor(gearjax.GearParams())
+
+
+def test_the_command_line_draws_iso_beside_the_simulation(tmp_path):
+    from helpers import run_cli as run
+
+    out = tmp_path / "rated.h5"
+    r = run("sweep", "--preset", "rated", "--vary", "omega=0.5:1.5:4", "--transient", "20", "--record", "8",
+            "--no-png", "-o", str(out))
+    assert r.returncode == 0, r.stderr
+    assert gearjax.GearDesign.from_dict(gearjax.load(out).spec.label("design")) == gearjax.preset("rated").design
+    r = run("plot", str(out), "--iso", "--rpm", "-o", str(tmp_path / "kv.png"))
+    assert r.returncode == 0, r.stderr
+    assert (tmp_path / "kv.png").stat().st_size > 10_000
+    bare = tmp_path / "bare.h5"
+    r = run("sweep", "--vary", "omega=0.5:1.5:4", "--transient", "20", "--record", "8", "--no-png", "-o", str(bare))
+    assert r.returncode == 0, r.stderr
+    r = run("plot", str(bare), "--iso", "-o", str(tmp_path / "no.png"))
+    assert r.returncode != 0 and "records no gear design" in r.stderr
