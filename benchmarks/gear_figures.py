@@ -40,14 +40,7 @@ def main() -> None:
     f_m = np.array([gj.GearDesign(torque=float(t)).params().F_M for t in torques])
     grid = gj.sweep(params, {"omega": np.asarray(design.rpm_to_omega(np.linspace(1000, 30000, 60))), "F_M": f_m},
                     n_transient=300, n_record=100, execution=gj.Execution(progress=False))
-    fig = gj.plot.regime_map_figure(grid)
-    ax = fig.axes[0]
-    ax.set_xlabel(f"omega (x {per:.0f} rpm)")
-    ax.set_ylabel("F_M (mean load)")
-    per_nm = torques[-1] / f_m[-1]  # F_M is proportional to the torque
-    top = ax.secondary_yaxis("right", functions=(lambda f: f * per_nm, lambda t: t / per_nm))
-    top.set_ylabel("torque [N m]")
-    gj.plot.save(fig, img / "regimes.png")
+    gj.plot.save(gj.plot.regime_map_figure(grid, design=design), img / "regimes.png")  # rpm and N m
 
     reg, kv = run.mesh["contact_regime"], run.mesh["dynamic_factor"]
     i = int(np.nanargmax(kv))

@@ -198,7 +198,7 @@ def _sample_period(samples: np.ndarray, options: ClassifyOptions = ClassifyOptio
 
 
 def _sample_periods(samples: np.ndarray, options: ClassifyOptions = ClassifyOptions(),
-                    block: int = 1024) -> np.ndarray:
+                    block: int = 512) -> np.ndarray:
     """[`_sample_period`][] of many points at once, `(n_points, n_record, n_comp)` to
     `(n_points, 2)`: the same operations on whole blocks of points (the analysis of a
     10^5-point sweep calls it for every point). Points holding NaN give `(0, 0)`."""

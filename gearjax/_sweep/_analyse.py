@@ -211,6 +211,7 @@ def analyse(path, *, options: AnalysisOptions = AnalysisOptions(), execution: Ex
         if several:
             _write_attractors(path, b0, b1, samples, rows_status[rows], motion, period, regimes, n_second,
                               spec.recorded, groups)  # fmt: skip
+    del arrays, found, samples, got, host  # before the whole analysis is read back: the peak stays low
     return AnalysisResult.from_data(_io.read_analysis(path), status=result.status)
 
 

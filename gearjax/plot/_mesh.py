@@ -25,6 +25,37 @@ _LABELS = {
 }
 
 
+def design_of(result, design=None):
+    """`design`, or the [`gearjax.GearDesign`][] a sweep file records (its `labels`'
+    `design`: presets and `--design` write it), or None."""
+    if design is not None:
+        return design
+    spec = getattr(result, "spec", None)
+    fields = None if spec is None else spec.label("design")
+    if not fields:
+        return None
+    from .._design import GearDesign
+
+    return GearDesign.from_dict(fields)
+
+
+def si_axis(name: str, values, design):
+    """`(values, label)` of a varied dimensionless parameter in SI units through
+    `design`: `omega` in input rpm, `F_M` as the load torque in N m, `F_e` as the
+    transmission-error amplitude in µm; None for the others (or without a design)."""
+    if design is None:
+        return None
+    v = np.asarray(values, float)
+    bc = design.length_scale
+    if name == "omega":
+        return np.asarray(design.omega_to_rpm(v), float), "input speed [rpm]"
+    if name == "F_M":
+        return v * design.base_radii[1] * design.mesh_stiffness * bc, "load torque [N m]"
+    if name == "F_e":
+        return v * bc * 1e6, "transmission error amplitude [µm]"
+    return None
+
+
 def _mesh_of(result):
     """`(result with the second axis, its mesh dict)`, or a `ValueError`."""
     from ._sweep_figure import sweep_of
@@ -81,10 +112,12 @@ def dynamic_factor_figure(result, *, quantities=("dynamic_factor", "dte_rms"), r
     the contact regime shaded along the axis and the mesh resonance ($\\omega = 1$)
     marked. `rpm`: speed in input rpm (a sweep over `omega` of a run with a design, or
     over `speed_rpm`); `design`: a [`gearjax.GearDesign`][] to give the DTE in µm and
-    forces in N; `iso`: a [`gearjax.GearDesign`][] (or True: `design`) whose ISO 6336-1
+    forces in N (default: the design the sweep file records, if any); `iso`: a
+    [`gearjax.GearDesign`][] (or True: `design`) whose ISO 6336-1
     Method B dynamic factor ([`gearjax.iso_dynamic_factor`][]) is drawn beside the
     simulated one, the sweep's speeds read through it."""
     r, mesh = _mesh_of(result)
+    design = design_of(r, design)
     if iso is True:
         iso = design
         if iso is None:
@@ -130,8 +163,10 @@ def dynamic_factor_figure(result, *, quantities=("dynamic_factor", "dte_rms"), r
     return fig
 
 
-def regime_map_figure(result, *, title: str = ""):
-    """A 2-D grid sweep coloured by contact regime (the Kahraman-Singh map)."""
+def regime_map_figure(result, *, title: str = "", design=None, si: bool = True):
+    """A 2-D grid sweep coloured by contact regime (the Kahraman-Singh map). With a
+    design (`design`, or the one the sweep file records) and `si`, the axes are in SI
+    units: `omega` as input rpm, `F_M` as load torque in N m, `F_e` in µm ([`si_axis`][])."""
     from matplotlib.colors import ListedColormap
 
     r, mesh = _mesh_of(result)
@@ -140,13 +175,20 @@ def regime_map_figure(result, *, title: str = ""):
         raise ValueError("the regime map takes a 2-D grid sweep")
     shape = r.spec.grid_shape
     xv, yv = np.asarray(r.spec.vary[names[0]]), np.asarray(r.spec.vary[names[1]])
+    labels = [param_label(names[0]), param_label(names[1])]
+    d = design_of(r, design) if si else None
+    for k, (name, vals) in enumerate(((names[0], xv), (names[1], yv))):
+        got = si_axis(name, vals, d)
+        if got is not None:
+            (xv, yv) = (got[0], yv) if k == 0 else (xv, got[0])
+            labels[k] = got[1]
     reg = mesh["contact_regime"].reshape(shape).astype(float)
     reg[reg < 0] = np.nan
     fig, ax = plt.subplots(figsize=(8, 6), constrained_layout=True)
     cmap = ListedColormap(REGIME_COLOURS)
     cmap.set_bad(FAILED_COLOUR)
     ax.pcolormesh(xv, yv, reg.T, cmap=cmap, vmin=-0.5, vmax=2.5, shading="nearest")
-    ax.set(xlabel=param_label(names[0]), ylabel=param_label(names[1]))
+    ax.set(xlabel=labels[0], ylabel=labels[1])
     ax.legend(handles=_legend_patches(), loc="upper right", fontsize=8, framealpha=0.9)
     counts = ", ".join(f"{n} {int(np.sum(mesh['contact_regime'] == k))}" for k, n in enumerate(CONTACT_REGIMES))
     fig.suptitle(title or f"Contact regimes ({counts})")
