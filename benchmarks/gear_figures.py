@@ -6,7 +6,9 @@ of the reference design (`GearDesign()`, the paper's Table 1 pair) at a reduced 
 - `docs/img/kv_rpm.png`: the dynamic factor and the DTE RMS (in µm) against input speed,
   the contact regime shaded, the mesh resonance marked (300 speeds, 300 + 100 periods);
 - `docs/img/regimes.png`: the contact regimes over speed x torque (60 x 40);
-- `docs/img/orders.png`: the order map of the DTE against speed.
+- `docs/img/orders.png`: the order map of the DTE against speed;
+- `docs/img/campbell.png`: the Campbell diagram (the natural frequencies at the mean mesh
+  stiffness against the mesh orders' lines).
 
 Prints what they show (where the teeth separate and strike the back flank, the largest
 K_v and where) and writes it to `benchmarks/results/gear_figures.json`.
@@ -41,6 +43,9 @@ def main() -> None:
     grid = gj.sweep(params, {"omega": np.asarray(design.rpm_to_omega(np.linspace(1000, 30000, 60))), "F_M": f_m},
                     n_transient=300, n_record=100, execution=gj.Execution(progress=False))
     gj.plot.save(gj.plot.regime_map_figure(grid, design=design), img / "regimes.png")  # rpm and N m
+    modes = gj.natural_frequencies(params)
+    gj.plot.save(gj.plot.campbell_figure(design, modes=modes, speed_rpm=(0, 30000), max_hz=8000),
+                 img / "campbell.png")  # fmt: skip
 
     reg, kv = run.mesh["contact_regime"], run.mesh["dynamic_factor"]
     i = int(np.nanargmax(kv))
@@ -62,6 +67,8 @@ def main() -> None:
         dte_rms_um_max=float(np.nanmax(np.asarray(design.to_mm(run.mesh["dte_rms"])) * 1e3)),
         map_counts={n: int(np.sum(g == k)) for k, n in enumerate(gj.CONTACT_REGIMES)},
         map_no_impact_torque_min=float(torques[np.flatnonzero((g == 0).any(axis=0))[0]]) if (g == 0).any() else None,
+        modes_hz=[round(float(f), 1) for f in modes.hz(design)], modes_damping=[float(z) for z in modes.damping],
+        order1_crossings_rpm=[round(r) for _, k, r, _ in modes.crossings(design, (1,)) if r <= 30000],
     )
     (ROOT / "benchmarks" / "results" / "gear_figures.json").write_text(json.dumps(res, indent=1) + "\n")
     print(json.dumps(res, indent=1))

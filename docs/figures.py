@@ -39,6 +39,7 @@ MADE_ELSEWHERE = {
     "kv_rpm.png": "python -m benchmarks.gear_figures",
     "regimes.png": "python -m benchmarks.gear_figures",
     "orders.png": "python -m benchmarks.gear_figures",
+    "campbell.png": "python -m benchmarks.gear_figures",
     "optimize_fig10.png": "gearjax optimize --config examples/optimize_fig10.toml",
     "branch_reference.png": "python -m benchmarks.continuation",
     "branch_hysteresis.png": "python -m benchmarks.continuation",

@@ -85,6 +85,8 @@ _EXPORTS: dict[str, str] = {
     "Classes": "._analysis",
     "stable_ranges": "._analysis",
     "GearDesign": "._design",
+    "natural_frequencies": "._orbits",
+    "Modes": "._orbits",
     "iso_dynamic_factor": "._iso",
     "IsoDynamicFactor": "._iso",
     "ISO_REGIMES": "._iso",
@@ -297,11 +299,13 @@ if TYPE_CHECKING:  # what static tools (type checkers, IDEs) see
     from ._options import Output as Output
     from ._options import Points as Points
     from ._orbits import BIFURCATION_NAMES as BIFURCATION_NAMES
+    from ._orbits import Modes as Modes
     from ._orbits import PeriodicOrbit as PeriodicOrbit
     from ._orbits import Shooting as Shooting
     from ._orbits import lyapunov as lyapunov
     from ._orbits import lyapunov_exponents as lyapunov_exponents
     from ._orbits import mesh_measures as mesh_measures
+    from ._orbits import natural_frequencies as natural_frequencies
     from ._orbits import periodic_orbit as periodic_orbit
     from ._orbits import settle as settle
     from ._presets import PRESETS as PRESETS

@@ -112,3 +112,47 @@ def test_the_command_line_draws_iso_beside_the_simulation(tmp_path):
     assert r.returncode == 0, r.stderr
     r = run("plot", str(bare), "--iso", "-o", str(tmp_path / "no.png"))
     assert r.returncode != 0 and "records no gear design" in r.stderr
+
+
+# Natural frequencies and the Campbell diagram --------------------------------------
+
+
+def test_the_torsional_mode_is_the_closed_form_and_its_crossings_the_resonance_speeds():
+    params = gearjax.GearParams()
+    modes = gearjax.natural_frequencies(params, gearjax.SolverSettings(model="torsional"))
+    # X'' + xi X' + X = 0 in contact: lambda = -xi/2 +- i sqrt(1 - xi^2/4), |lambda| = 1
+    assert modes.omega.shape == (1,) and modes.omega[0] == pytest.approx(1.0, abs=1e-12)
+    assert modes.damping[0] == pytest.approx(float(params.xi) / 2, rel=1e-12)
+    d = GearDesign()
+    assert modes.hz(d)[0] == pytest.approx(d.natural_frequency / (2 * math.pi))
+    cross = {k: rpm for _, k, rpm, _ in modes.crossings(d, orders=(1, 2))}
+    assert cross[1.0] == pytest.approx(float(d.omega_to_rpm(1.0)), rel=1e-12)  # ISO's n_E1 too
+    assert cross[2.0] == pytest.approx(cross[1.0] / 2, rel=1e-12)
+    with pytest.raises(ValueError, match="F_M > 0"):
+        gearjax.natural_frequencies(params.replace(F_M=0.0))
+
+
+@pytest.mark.slow  # compiles Newton and the Jacobian of the full model
+def test_the_full_models_modes_are_the_eigenvalues_of_its_jacobian():
+    import jax.numpy as jnp
+
+    import gearjax.plot as gplot
+
+    params = gearjax.GearParams()
+    modes = gearjax.natural_frequencies(params)
+    assert len(modes.omega) == 17 and np.all(np.diff(modes.omega) >= 0)
+    assert np.all((modes.damping > 0) & (modes.damping < 1))
+    # The Jacobian again, by central differences of the vector field at the equilibrium
+    p = params.replace(K1=0.0, F_e=0.0, eps=0.0, harmonics=np.zeros_like(np.asarray(params.harmonics)))
+    y = jnp.asarray(modes.state)
+    assert np.max(np.abs(np.asarray(gearjax.vector_field(0.0, y, p)))) < 1e-10  # an equilibrium
+    h = 1e-6
+    cols = [(gearjax.vector_field(0.0, y + h * e, p) - gearjax.vector_field(0.0, y - h * e, p)) / (2 * h)
+            for e in np.eye(34)]  # fmt: skip
+    ev = np.linalg.eigvals(np.asarray(jnp.stack(cols, axis=1)))
+    osc = np.sort(np.abs(ev[ev.imag > 1e-9]))
+    np.testing.assert_allclose(osc, modes.omega, rtol=1e-6)
+    fig = gplot.campbell_figure(GearDesign(), modes=modes, speed_rpm=(0, 20000))
+    assert len(fig.axes[0].lines) >= 4
+    with pytest.raises(ValueError, match="speed_rpm must be a range"):
+        gplot.campbell_figure(GearDesign(), modes=modes, speed_rpm=(5000, 100))

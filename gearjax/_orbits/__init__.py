@@ -39,6 +39,8 @@ from ._lyapunov import gear_exponents as gear_exponents
 from ._lyapunov import lyapunov as lyapunov
 from ._lyapunov import lyapunov_exponents as lyapunov_exponents
 from ._mesh import mesh_measures as mesh_measures
+from ._modes import Modes as Modes
+from ._modes import natural_frequencies as natural_frequencies
 from ._multipliers import BIFURCATION_MEANING as BIFURCATION_MEANING
 from ._multipliers import BIFURCATION_NAMES as BIFURCATION_NAMES
 from ._multipliers import REAL_RTOL as REAL_RTOL

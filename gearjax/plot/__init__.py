@@ -21,6 +21,7 @@ from ._labels import save as save
 from ._maps import class_map_figure as class_map_figure
 from ._maps import map_figure as map_figure
 from ._maps import sample_map_figure as sample_map_figure
+from ._mesh import campbell_figure as campbell_figure
 from ._mesh import dynamic_factor_figure as dynamic_factor_figure
 from ._mesh import order_map_figure as order_map_figure
 from ._mesh import regime_map_figure as regime_map_figure

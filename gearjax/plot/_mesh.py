@@ -225,3 +225,49 @@ def _order_label(q: float) -> str:
 
     f = Fraction(q).limit_denominator(4)
     return str(f.numerator) if f.denominator == 1 else f"{f.numerator}/{f.denominator}"
+
+
+def campbell_figure(design, *, speed_rpm=(0.0, 30000.0), orders=(0.5, 1, 2, 3), settings=None, modes=None,
+                    max_hz: float | None = None, title: str = ""):  # fmt: skip
+    """The Campbell diagram of a [`gearjax.GearDesign`][]: the natural frequencies of the
+    pair linearised at its mean mesh stiffness ([`gearjax.natural_frequencies`][], in Hz:
+    horizontal lines, as they do not change with speed) against input speed, with the
+    lines of the mesh orders $k$ ($f = k z_1 n / 60$) and their crossings marked: the
+    speeds where an order excites a mode ([`gearjax.Modes.crossings`][]).
+
+    `speed_rpm`: the speed range; `orders`: the mesh orders drawn; `settings`: the model
+    (default the full one); `modes`: a [`gearjax.Modes`][] already computed; `max_hz`:
+    the top of the frequency axis (default: a little above the highest order at the top
+    speed, or the highest mode drawn)."""
+    from .._integrate import SolverSettings
+    from .._orbits import natural_frequencies
+
+    if modes is None:
+        modes = natural_frequencies(design.params(), settings or SolverSettings())
+    lo, hi = (float(v) for v in speed_rpm)
+    if not (np.isfinite(lo) and np.isfinite(hi) and 0 <= lo < hi):
+        raise ValueError(f"speed_rpm must be a range (low, high) with 0 <= low < high, got {speed_rpm!r}")
+    n = np.linspace(lo, hi, 200)
+    top = max_hz or 1.1 * max(float(max(orders)) * design.z1 * hi / 60, 0.0)
+    hz = modes.hz(design)
+    fig, ax = plt.subplots(figsize=(10, 6), constrained_layout=True)
+    shown = sorted(set(np.round(hz[hz <= top], 1)))
+    last = -np.inf
+    for f in shown:
+        ax.axhline(f, color="0.4", lw=0.9)
+        if f - last >= 0.025 * top:  # a label where it does not overlap the one below
+            ax.annotate(f"{f:,.0f} Hz", (hi, f), xytext=(3, 0), textcoords="offset points", va="center",
+                        fontsize=7, color="0.3", annotation_clip=False)  # fmt: skip
+            last = f
+    for j, k in enumerate(orders):
+        ax.plot(n, float(k) * design.z1 * n / 60, color=f"C{j}", lw=1.3, label=f"mesh order {_order_label(k)}")
+    marked = [(r, f) for _, k, r, f in modes.crossings(design, orders) if lo <= r <= hi and f <= top]
+    if marked:
+        r, f = zip(*marked)
+        ax.plot(r, f, "o", ms=5, mfc="none", mec="C3", label="crossings (resonances)")
+    ax.set(xlim=(lo, hi), ylim=(0, top), xlabel="input speed [rpm]", ylabel="frequency [Hz]")
+    ax.legend(loc="upper left", fontsize=8)
+    ax.grid(alpha=0.3)
+    fig.suptitle(title or f"Campbell diagram ({len(modes.omega)} modes of the {modes.model} model, "
+                          f"{len(shown)} below {top:,.0f} Hz)")  # fmt: skip
+    return fig
