@@ -375,7 +375,8 @@ def impact_map(runs: Runs, out: Path):
 
 
 def gear_measures(runs: Runs, out: Path):
-    """K_v and the DTE against rpm, the order map and the regime map (benchmarks/gear_figures.py)."""
+    """K_v and the DTE against rpm, the order map, the regime map and the Campbell diagram
+    (benchmarks/gear_figures.py)."""
     import gearjax
     import gearjax.plot as gplot
 
@@ -385,12 +386,13 @@ def gear_measures(runs: Runs, out: Path):
     run = gearjax.sweep(params, {"omega": np.asarray(design.rpm_to_omega(rpm))}, n_transient=40, n_record=16,
                         output=gearjax.Output(labels={"rpm_per_omega": float(design.omega_to_rpm(1.0))}),
                         execution=gearjax.Execution(progress=False))  # fmt: skip
-    gplot.save(gplot.dynamic_factor_figure(run, rpm=True, design=design), out / "kv_rpm.png")
+    gplot.save(gplot.dynamic_factor_figure(run, rpm=True, design=design, iso=True), out / "kv_rpm.png")
     gplot.save(gplot.order_map_figure(run, rpm=True), out / "orders.png")
     f_m = [float(gearjax.GearDesign(torque=t).params().F_M) for t in np.linspace(2.0, 40.0, 4)]
     grid = gearjax.sweep(params, {"omega": np.asarray(design.rpm_to_omega(np.linspace(1000, 30000, 6))), "F_M": f_m},
                          n_transient=40, n_record=16, execution=gearjax.Execution(progress=False))  # fmt: skip
-    gplot.save(gplot.regime_map_figure(grid), out / "regimes.png")
+    gplot.save(gplot.regime_map_figure(grid, design=design), out / "regimes.png")
+    gplot.save(gplot.campbell_figure(design, speed_rpm=(0, 30000), max_hz=8000), out / "campbell.png")
 
 
 def optimize_fig10(runs: Runs, out: Path):
