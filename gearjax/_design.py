@@ -223,12 +223,6 @@ class GearDesign(eqx.Module):
             "module", "face_width", "m1", "m2", "I1", "I2", "mesh_stiffness", "backlash",
             "shaft_stiffness", "bearing_stiffness", "C_gamma", "e_m", "youngs_modulus",
         )  # fmt: skip
-        for name in ("pitch_deviation", "profile_deviation"):
-            v = getattr(self, name)
-            if v is not None:
-                num(name, v)
-                if v < 0:
-                    raise ValueError(f"GearDesign.{name} must be >= 0 (m), got {v!r}")
         num("tip_relief", self.tip_relief)
         if self.tip_relief < 0:
             raise ValueError(f"GearDesign.tip_relief must be >= 0 (m), got {self.tip_relief!r}")
@@ -257,7 +251,7 @@ class GearDesign(eqx.Module):
             raise ValueError(
                 f"GearDesign.pressure_angle must be in (0, 45) degrees, got {self.pressure_angle!r}"
             )
-        for name in ("shaft_damping", "bearing_damping"):
+        for name in ("shaft_damping", "bearing_damping", "pitch_deviation", "profile_deviation"):
             v = getattr(self, name)
             if v is not None:
                 num(name, v)

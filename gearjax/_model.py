@@ -164,6 +164,20 @@ def held_dofs(model: str) -> tuple[int, ...]:
     return tuple(i for i in range(N_DOF) if i not in moving)
 
 
+def state_indices(components) -> tuple[int, ...]:
+    """State entries given by name (`STATE_LABELS`) or index, as indices, checked."""
+    out = []
+    for c in components:
+        if isinstance(c, str):
+            if c not in STATE_LABELS:
+                raise ValueError(f"unknown state component {c!r}; known: {', '.join(STATE_LABELS)}")
+            c = STATE_LABELS.index(c)
+        if isinstance(c, bool) or not isinstance(c, int | np.integer) or not 0 <= c < N_STATE:
+            raise ValueError(f"state component must be a name or an index in [0, 34), got {c!r}")
+        out.append(int(c))
+    return tuple(out)
+
+
 def hold_state(y, model: str, axis: int = 0):
     """`y` with the DOFs that `model` removes (positions and velocities) set to zero.
 

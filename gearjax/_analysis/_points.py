@@ -243,7 +243,7 @@ def finish_classes(samples, status, plan, lyapunov, options: AnalysisOptions, pe
 def sample_components(components, n_comp: int) -> tuple[int, ...]:
     """The state entries that samples of `n_comp` components hold: `components` (indices
     or names) checked against `n_comp`, or by default all 34 or the `"chart"` set."""
-    from .._model import CHART_COMPONENTS, N_STATE, STATE_LABELS
+    from .._model import CHART_COMPONENTS, N_STATE, STATE_LABELS, state_indices
 
     if components is None:
         if n_comp == N_STATE:
@@ -251,15 +251,7 @@ def sample_components(components, n_comp: int) -> tuple[int, ...]:
         if n_comp == len(CHART_COMPONENTS):
             return tuple(STATE_LABELS.index(c) for c in CHART_COMPONENTS)
         raise ValueError(f"samples of {n_comp} components: say which state entries they hold (components=...)")
-    out = []
-    for c in components:
-        if isinstance(c, str):
-            if c not in STATE_LABELS:
-                raise ValueError(f"unknown state component {c!r}; known: {', '.join(STATE_LABELS)}")
-            c = STATE_LABELS.index(c)
-        if isinstance(c, bool) or not isinstance(c, int | np.integer) or not 0 <= c < N_STATE:
-            raise ValueError(f"state component must be a name or an index in [0, 34), got {c!r}")
-        out.append(int(c))
+    out = state_indices(components)
     if len(out) != n_comp:
         raise ValueError(f"components names {len(out)} state entries, but the samples hold {n_comp}")
     return tuple(out)

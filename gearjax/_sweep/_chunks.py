@@ -293,7 +293,7 @@ def check_components(components, extra=()) -> tuple[int, ...] | None:
     """The state indices to record (None: all 34): `"all"` or None, `"chart"` (the
     default, [`gearjax.CHART_COMPONENTS`][], with the state entries of `extra` that
     it lacks, e.g. the quantities a figure draws), or names and indices."""
-    from .._model import CHART_COMPONENTS, STATE_LABELS
+    from .._model import CHART_COMPONENTS, STATE_LABELS, state_indices
 
     if components is None or (isinstance(components, str) and components == "all"):
         return None
@@ -301,15 +301,7 @@ def check_components(components, extra=()) -> tuple[int, ...] | None:
         components = list(CHART_COMPONENTS) + [q for q in extra if q in STATE_LABELS and q not in CHART_COMPONENTS]
     elif isinstance(components, str):
         raise ValueError(f"components must be 'chart', 'all' or a list of state names or indices, got {components!r}")
-    out = []
-    for c in components:
-        if isinstance(c, str):
-            if c not in STATE_LABELS:
-                raise ValueError(f"unknown state component {c!r}; known: {', '.join(STATE_LABELS)}")
-            c = STATE_LABELS.index(c)
-        if isinstance(c, bool) or not isinstance(c, int | np.integer) or not 0 <= c < N_STATE:
-            raise ValueError(f"state component must be a name or an index in [0, 34), got {c!r}")
-        out.append(int(c))
+    out = state_indices(components)
     if not out:
         raise ValueError("components must not be empty")
     return tuple(out)
