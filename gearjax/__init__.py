@@ -78,6 +78,7 @@ _EXPORTS: dict[str, str] = {
     "classify": "._analysis",
     "distinct_points": "._analysis",
     "locate_transitions": "._analysis",
+    "locate_grazings": "._analysis",
     "motion_label": "._analysis",
     "period": "._analysis",
     "sample_period": "._analysis",
@@ -87,6 +88,8 @@ _EXPORTS: dict[str, str] = {
     "GearDesign": "._design",
     "natural_frequencies": "._orbits",
     "Modes": "._orbits",
+    "run_up": "._orbits",
+    "RunUp": "._orbits",
     "iso_dynamic_factor": "._iso",
     "IsoDynamicFactor": "._iso",
     "ISO_REGIMES": "._iso",
@@ -242,6 +245,7 @@ if TYPE_CHECKING:  # what static tools (type checkers, IDEs) see
     from ._analysis import basins as basins
     from ._analysis import classify as classify
     from ._analysis import distinct_points as distinct_points
+    from ._analysis import locate_grazings as locate_grazings
     from ._analysis import locate_transitions as locate_transitions
     from ._analysis import motion_label as motion_label
     from ._analysis import period as period
@@ -301,12 +305,14 @@ if TYPE_CHECKING:  # what static tools (type checkers, IDEs) see
     from ._orbits import BIFURCATION_NAMES as BIFURCATION_NAMES
     from ._orbits import Modes as Modes
     from ._orbits import PeriodicOrbit as PeriodicOrbit
+    from ._orbits import RunUp as RunUp
     from ._orbits import Shooting as Shooting
     from ._orbits import lyapunov as lyapunov
     from ._orbits import lyapunov_exponents as lyapunov_exponents
     from ._orbits import mesh_measures as mesh_measures
     from ._orbits import natural_frequencies as natural_frequencies
     from ._orbits import periodic_orbit as periodic_orbit
+    from ._orbits import run_up as run_up
     from ._orbits import settle as settle
     from ._presets import PRESETS as PRESETS
     from ._presets import Calibration as Calibration

@@ -44,6 +44,7 @@ from ._points import run_task as run_task
 from ._points import sample_periods as sample_periods
 from ._ranges import StableRange as StableRange
 from ._ranges import Transition as Transition
+from ._ranges import locate_grazings as locate_grazings
 from ._ranges import locate_transitions as locate_transitions
 from ._ranges import point_labels as point_labels
 from ._ranges import stable_ranges as stable_ranges

@@ -30,6 +30,9 @@ class Transition(eqx.Module):
       `"class change"` (no periodic orbit on either side, e.g. chaotic to
       quasi-periodic: located to the grid cell).
     - `multiplier`: the critical multiplier at `value` (NaN when not refined).
+    - `flank`: of a contact-regime boundary ([`locate_grazings`][], kind `"grazing"`,
+      `left` and `right` the contact regimes): `"drive"` where the orbit's least mesh
+      deflection reaches $B$, `"back"` where it reaches $-B$; `""` for the others.
     """
 
     value: float
@@ -38,6 +41,7 @@ class Transition(eqx.Module):
     right: str
     kind: str
     multiplier: complex
+    flank: str = ""
 
 
 _NAN = complex("nan")
@@ -276,3 +280,120 @@ def stable_ranges(params, name: str, values, analysis, final_state, *, settings,
         ranges.append(StableRange.of_sweep(lo, hi, motion_class, j - i + 1, lo_end, hi_end, name, settings))
         i = j + 1
     return ranges
+
+
+def locate_grazings(params, name: str, values, regime, analysis, final_state, *, settings, tol: float = 1e-6,
+                    execution: Execution = Execution()) -> list[Transition]:
+    """The contact-regime boundaries of a 1-D sweep, located as [`gearjax.continuation`][]
+    locates its grazings: wherever neighbouring points differ in contact regime
+    (`regime`, the sweep's `contact_regime`: no impact, single-sided, double-sided), the
+    stable periodic orbit of one side (the lower regime's where both are) is continued
+    into the cell by Newton and the parameter where its least mesh deflection
+    ([`gearjax._orbits.least_deflections`][], refined between the RK4 steps) reaches $B$
+    (no impact to single-sided: the drive flank) or $-B$ (single- to double-sided: the
+    back flank) is found to `tol` by multisection, each round the Newton solves and the
+    deflections of many values of every cell at once.
+
+    A cell is left out where neither side is a stable periodic orbit (chaos has no
+    grazing to locate) or where the continued orbit's least deflection does not reach
+    the level in the cell (the regime changed by a jump to a coexisting attractor, which
+    [`locate_transitions`][] reports). **Arguments** as [`locate_transitions`][]'s, with
+    `regime` the points' contact regimes. **Returns** a list of [`Transition`][]s of kind
+    `"grazing"` (`left`, `right` the contact regimes, `flank` the flank), by value.
+    """
+    from .._integrate import CONTACT_REGIMES, StaticMap
+    from .._model import GearParams, _cast
+    from .._orbits import Shooting, least_deflections, orbits_of_batch
+
+    motion, period, max_multiplier = _point_analysis(analysis)
+    regime = np.asarray(regime)
+    values = np.asarray(values, float)
+    chunk_size = check_option(execution, Execution, "execution", "locate_grazings")._chunk(256)
+    devices = 1 if execution.devices is None else execution.devices
+    labels = point_labels(motion, period, max_multiplier)
+    stable = np.array([lab.startswith("period-") for lab in labels]) & np.isfinite(max_multiplier) \
+        & (np.asarray(max_multiplier) < 1)  # fmt: skip
+    brackets = []  # (side value, far value, y0, period, level, flank, left, right)
+    B = float(np.asarray(params.B))
+    for i in range(len(values) - 1):
+        r0, r1 = int(regime[i]), int(regime[i + 1])
+        if r0 < 0 or r1 < 0 or r0 == r1 or abs(r0 - r1) != 1:
+            continue
+        sides = [j for j in (i, i + 1) if stable[j]]
+        if not sides:
+            continue
+        side = min(sides, key=lambda j: regime[j])
+        far = i + 1 if side == i else i
+        low = min(r0, r1)  # 0 -> 1: the drive flank at B; 1 -> 2: the back flank at -B
+        level, flank = (B, "drive") if low == 0 else (-B, "back")
+        brackets.append((values[side], values[far], np.asarray(final_state[side], float), int(period[side]), level,
+                         flank, CONTACT_REGIMES[r0], CONTACT_REGIMES[r1]))  # fmt: skip
+    if not brackets:
+        return []
+    base = {k: np.asarray(v) for k, v in params.to_dict().items()}
+    n_steps = int(np.max(np.asarray(settings.steps(np.asarray([min(b[0], b[1]) for b in brackets])))))
+    maps = {per: StaticMap.of(settings, per, n_steps) for per in {b[3] for b in brackets}}
+    shooting = Shooting(max_steps=8)
+
+    def phi(vals, owners):
+        """The least deflection minus the level at `vals`, the orbit of bracket `owners[i]`
+        continued there (NaN where Newton does not find it)."""
+        vals = np.asarray(vals, float)
+        fields = {k: np.broadcast_to(v, vals.shape + v.shape) for k, v in base.items()}
+        fields[name] = vals
+        batch = GearParams(**fields)
+        y0 = np.stack([brackets[o][2] for o in owners])
+        per = np.array([brackets[o][3] for o in owners])
+        ys, oks = [], []
+        for i in range(0, len(vals), chunk_size):
+            w = np.arange(i, min(i + chunk_size, len(vals)))
+            y, ok, _, _ = orbits_of_batch(batch, y0, per, w, settings, devices, shooting=shooting, pad=chunk_size)
+            ys.append(y)
+            oks.append(ok)
+        y, ok = np.concatenate(ys), np.concatenate(oks)
+        out = np.full(len(vals), np.nan)
+        dtype = settings.jnp_dtype
+        for p_, fn in maps.items():
+            sel = np.flatnonzero((per == p_) & ok)
+            if len(sel):
+                size = max(16, 1 << (len(sel) - 1).bit_length())  # padded: few shapes to compile
+                pad = np.concatenate([sel, np.repeat(sel[-1:], size - len(sel))])
+                least = least_deflections(_cast(params, dtype), name, np.asarray(vals[pad], dtype),
+                                          np.asarray(y[pad], dtype), fn)
+                out[sel] = np.asarray(least)[: len(sel)]
+        levels = np.array([brackets[o][4] for o in owners])
+        return out - levels
+
+    n = len(brackets)
+    lo = np.array([b[0] for b in brackets])
+    hi = np.array([b[1] for b in brackets])
+    f_lo = phi(lo, range(n))
+    f_hi = phi(hi, range(n))
+    f_at_lo = f_lo.copy()  # the test function at the moving `lo`
+    active = np.isfinite(f_lo) & (np.isnan(f_hi) | (f_lo * f_hi < 0))
+    while np.any(active & (np.abs(hi - lo) > tol)):
+        act = np.flatnonzero(active & (np.abs(hi - lo) > tol))
+        k = max(chunk_size // len(act), 1)
+        frac = np.arange(1, k + 1) / (k + 1)
+        vals = (lo[act, None] + (hi - lo)[act, None] * frac[None]).ravel()
+        f = phi(vals, np.repeat(act, k)).reshape(len(act), k)
+        vals = vals.reshape(len(act), k)
+        for j, b in enumerate(act):
+            # The first value, from the orbit's side, where it is lost or past the level.
+            past = ~np.isfinite(f[j]) | (np.sign(f[j]) != np.sign(f_lo[b]))
+            first = int(np.argmax(past)) if past.any() else k
+            if first > 0:
+                lo[b], f_at_lo[b] = vals[j, first - 1], f[j, first - 1]
+            if first < k:
+                hi[b] = vals[j, first]
+                f_hi[b] = f[j, first]
+    out = []
+    for b in np.flatnonzero(active):
+        if not np.isfinite(f_hi[b]):  # the orbit was lost before its deflection reached the level
+            continue
+        _, _, _, _, _, flank, left, right = brackets[b]
+        # Linear interpolation of the test function inside the last cell.
+        t = f_at_lo[b] / (f_at_lo[b] - f_hi[b])
+        value = float(lo[b] + t * (hi[b] - lo[b]))
+        out.append(Transition(value, float(0.5 * abs(hi[b] - lo[b])), left, right, "grazing", complex("nan"), flank))
+    return sorted(out, key=lambda t: t.value)

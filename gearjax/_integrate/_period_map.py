@@ -166,6 +166,12 @@ def map_periods(
     V = None if V is None else V.astype(dtype)
     if resolve_kernel(settings, p, dtype, m=m) != "fused":
         return _map_periods_jax(p, y, V, counts, settings, tau0)
+    # The DOFs a reduction removes are held at zero, their tangents too, as on the JAX
+    # step: the held rows of the map's derivative are then zero (not the identity the
+    # kernel's frozen DOFs would give, which makes P - I singular for Newton).
+    y = hold_state(y, settings.model, axis=-1)
+    if V is not None:
+        V = jnp.moveaxis(hold_state(jnp.moveaxis(V, 1, -1), settings.model, axis=-1), -1, 1)
     b = fused_batch(p, lanes, settings, tau0)
     padded, phase, consts, layout, nmax = b.padded, b.phase, b.consts, b.layout, b.nmax
     y, counts = b.pad(y), b.pad(counts)

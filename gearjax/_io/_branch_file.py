@@ -18,6 +18,10 @@ BRANCH_ARRAYS = ("values", "states", "tangents", "multipliers", "stable", "poinc
 SPECIAL_ARRAYS = ("kind", "value", "state", "multiplier", "angle", "index", "residual")
 
 
+def _text(v) -> str:
+    return v.decode() if isinstance(v, bytes) else str(v)
+
+
 def _ids(branch, prefix="0"):
     """`(id, parent id, branch)` of the tree, depth first: ids "0", "0.0", "0.1", "0.0.0", ..."""
     out = [(prefix, None, branch)]
@@ -46,6 +50,7 @@ def write_branch(result, path, *, overwrite: bool = False, command_line: str | N
         arrays[f"{g}/special/angle"] = np.array([s.angle for s in sp], float)
         arrays[f"{g}/special/index"] = np.array([s.index for s in sp], np.int64)
         arrays[f"{g}/special/residual"] = np.array([s.residual for s in sp], float)
+        arrays[f"{g}/special/flank"] = np.array([s.flank for s in sp], dtype=object).astype(str)
         tree.append({"id": bid, "parent": parent, "period": int(br.period), "birth": int(br.birth), "stop": br.stop})
     attrs = {"name": b.name, "n_steps": int(b.n_steps), "evaluations": int(b.evaluations),
              "integrations": int(b.integrations), "seconds": float(b.seconds), "tree": tree}  # fmt: skip
@@ -72,9 +77,11 @@ def read_branch(path, cls=None):
         for node in reversed(tree):  # children before their parents
             g = f"branches/{node['id']}"
             s = {k: a[f"{g}/special/{k}"] for k in SPECIAL_ARRAYS}
+            flank = a.get(f"{g}/special/flank", [""] * len(s["value"]))  # none before grazings were located
             special = tuple(SpecialPoint(kind=str(s["kind"][i]), value=float(s["value"][i]), state=s["state"][i],
                                          multiplier=complex(s["multiplier"][i]), angle=float(s["angle"][i]),
-                                         index=int(s["index"][i]), residual=float(s["residual"][i]))
+                                         index=int(s["index"][i]), residual=float(s["residual"][i]),
+                                         flank=_text(flank[i]))
                             for i in range(len(s["value"])))  # fmt: skip
             kids = tuple(built.pop(n["id"]) for n in tree if n["parent"] == node["id"])
             fields = {k: a[f"{g}/{k}"] for k in BRANCH_ARRAYS}

@@ -38,6 +38,8 @@ from ._inputs import map_points as map_points
 from ._lyapunov import gear_exponents as gear_exponents
 from ._lyapunov import lyapunov as lyapunov
 from ._lyapunov import lyapunov_exponents as lyapunov_exponents
+from ._mesh import hermite_least as hermite_least
+from ._mesh import least_deflections as least_deflections
 from ._mesh import mesh_measures as mesh_measures
 from ._modes import Modes as Modes
 from ._modes import natural_frequencies as natural_frequencies
@@ -53,6 +55,9 @@ from ._multipliers import order as order
 from ._multipliers import sort_multipliers as sort_multipliers
 from ._multipliers import sorted_eigenvalues as sorted_eigenvalues
 from ._periodic import PeriodicOrbit as PeriodicOrbit
+from ._run_up import ORDER_WINDOW as ORDER_WINDOW
+from ._run_up import RunUp as RunUp
+from ._run_up import run_up as run_up
 from ._periodic import periodic_orbit as periodic_orbit
 from ._periodic import settle as settle
 from ._shooting import MOVED_INTO_SHOOTING as MOVED_INTO_SHOOTING

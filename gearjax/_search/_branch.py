@@ -20,14 +20,19 @@ class SpecialPoint(eqx.Module):
 
     - `kind`: as `gearjax.BIFURCATION_NAMES` names it: `"fold"` (a real multiplier
       through +1, where the branch turns back), `"period-doubling"` (a real multiplier
-      through -1) or `"Neimark-Sacker"` (a complex pair through the unit circle).
+      through -1) or `"Neimark-Sacker"` (a complex pair through the unit circle); or
+      `"grazing"`, where the contact changes: the orbit's least mesh deflection reaches
+      $B$ (the teeth first separate) or $-B$ (the back flank is first touched), which no
+      multiplier announces (`multiplier` is then the largest in modulus).
+    - `flank`: of a grazing, `"drive"` ($\\min\\lambda = B$) or `"back"`
+      ($\\min\\lambda = -B$); `""` for the others.
     - `value`: the parameter there; `state`: `(34,)`, the orbit's state at $\\tau = 0$.
     - `multiplier`: the multiplier on the unit circle (+1, -1 or $e^{\\pm i\\theta}$,
       to the location's accuracy); `angle`: its argument $\\theta$ in radians.
     - `index`: the special point lies between points `index` and `index + 1` of the branch.
     - `residual`: $|\\phi|$ of the test function where it was located (a fold's tangent
       component $dp/ds$, $\\det(M + I)$ of a period doubling, $|\\mu| - 1$ of a
-      Neimark-Sacker point).
+      Neimark-Sacker point, $\\min\\lambda \\mp B$ of a grazing).
     """
 
     kind: str
@@ -37,8 +42,13 @@ class SpecialPoint(eqx.Module):
     angle: float
     index: int
     residual: float = 0.0
+    flank: str = ""
 
     def describe(self) -> str:
+        if self.kind == "grazing":
+            level = "B: the teeth separate on one side of it" if self.flank == "drive" else \
+                "-B: the back flank is struck on one side of it"
+            return f"grazing of the {self.flank} flank at {self.value:.8f} (least lam = {level})"
         mu = complex(self.multiplier)
         extra = f", angle {self.angle:.4f} rad" if self.kind == "Neimark-Sacker" else ""
         return f"{self.kind} at {self.value:.8f} (multiplier {mu.real:+.6f}{mu.imag:+.6f}j{extra})"

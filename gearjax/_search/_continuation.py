@@ -25,6 +25,7 @@ from .._model import (
 from .._orbits import (
     Shooting,
     cacheable,
+    least_deflections,
     check_count,
     check_params,
     check_period,
@@ -109,11 +110,11 @@ class _Point:
     """A point of a branch: `u = (y, p)`, the Jacobian `J`, and (once finished) the unit
     tangent `t` and the sorted multipliers `mu`."""
 
-    __slots__ = ("u", "J", "steps", "t", "mu")
+    __slots__ = ("u", "J", "steps", "t", "mu", "least")
 
     def __init__(self, u, J, steps):
         self.u, self.J, self.steps = u, J, steps
-        self.t = self.mu = None
+        self.t = self.mu = self.least = None
 
     @property
     def value(self) -> float:
@@ -185,9 +186,18 @@ def _tests():
     }
 
 
+#: The flanks of a grazing, by the value the orbit's least mesh deflection reaches there:
+#: `"drive"` (it falls to $B$: the teeth first separate) and `"back"` (it falls to $-B$:
+#: the back flank is first touched).
+GRAZING_FLANKS = {"drive": 1.0, "back": -1.0}
+
+
 def _critical(kind: str, mu: np.ndarray) -> complex:
     """The multiplier of `kind` on the unit circle: the real one nearest +1 or -1, or
-    the complex one (positive imaginary part) nearest the circle."""
+    the complex one (positive imaginary part) nearest the circle; of a grazing, the
+    largest in modulus (it crosses nothing there)."""
+    if kind == "grazing":
+        return complex(mu[np.argmax(np.abs(mu))])
     real = is_real(mu)
     if kind == "fold" and real.any():
         return complex(mu[real][np.argmin(np.abs(mu[real] - 1.0))])
@@ -347,11 +357,33 @@ class _Tracer:
             return None
         return found.get(s) or (a if s <= 0 else b)
 
+    def least(self, pt: _Point) -> float:
+        """The orbit's least mesh deflection ([`least_deflections`][]), computed once."""
+        if pt.least is None:
+            out = least_deflections(self.p, self.name, jnp.asarray([pt.value], self.dtype),
+                                    jnp.asarray(pt.u[None, :-1], self.dtype), self.map)  # fmt: skip
+            pt.least = float(np.asarray(out)[0])
+            self.counts["integrations"] += self.period
+        return pt.least
+
+    def grazing_tests(self):
+        """The test functions of the grazings: the least mesh deflection minus $\\pm B$, one
+        per flank ([`GRAZING_FLANKS`][])."""
+        B = float(self.p.B)
+        out = {}
+        for flank, sign in GRAZING_FLANKS.items():
+            def phi(pt, level=sign * B):
+                return self.least(pt) - level
+
+            out[("grazing", flank)] = (phi, lambda a, b, phi=phi: phi(a) * phi(b) < 0)
+        return out
+
     def locate(self, a: _Point, b: _Point, index: int) -> list[tuple[SpecialPoint, _Point]]:
         """The special points between the consecutive points `a` and `b`: each test
         function's zero ([`zero`][])."""
         out = []
-        for kind, (phi, changes) in _tests().items():
+        tests = {(k, ""): v for k, v in _tests().items()} | self.grazing_tests()
+        for (kind, flank), (phi, changes) in tests.items():
             if not changes(a, b):
                 continue
             pt = self.zero(a, b, phi)
@@ -362,7 +394,8 @@ class _Tracer:
                 continue
             mu = _critical(kind, pt.mu)
             out.append((SpecialPoint(kind=kind, value=pt.value, state=pt.u[:-1].copy(), multiplier=mu,
-                                     angle=float(np.angle(mu)), index=index, residual=float(res)), pt))  # fmt: skip
+                                     angle=float(np.angle(mu)), index=index, residual=float(res), flank=flank),
+                        pt))  # fmt: skip
         return out
 
 

@@ -12,7 +12,7 @@ import jax
 import numpy as np
 
 from .. import _analysis, _io
-from .._analysis import MOTION_NAMES, AnalysisOptions, locate_transitions, stable_ranges
+from .._analysis import MOTION_NAMES, AnalysisOptions, locate_grazings, locate_transitions, stable_ranges
 from .._compat import Into, renamed
 from .._integrate import check_count
 from .._options import Execution, check_option
@@ -317,7 +317,8 @@ def ranges(path, *, motion_class: str = "period-1", tol: float = 1e-6, refine: b
 
     [`gearjax.stable_ranges`][] and [`gearjax.locate_transitions`][] on the file's
     data (the first initial condition, or the upward direction, when there are
-    several).
+    several), and, where the sweep recorded its mesh measures and `refine` is on, the
+    contact-regime boundaries by [`gearjax.locate_grazings`][].
 
     **Returns:** a [`RangesResult`][]; its `to_json()` is the JSON-ready dict earlier
     versions returned (`name`, `values`, `ranges`, `transitions`), and it indexes like
@@ -344,5 +345,12 @@ def ranges(path, *, motion_class: str = "period-1", tol: float = 1e-6, refine: b
     trans = locate_transitions(spec.params, name, values[order], points, fs, **kw)
     rng = stable_ranges(spec.params, name, values[order], points, fs, motion_class=motion_class, transitions=trans,
                         **kw)
+    grazings = ()
+    if refine and result.mesh is not None and "contact_regime" in result.mesh:
+        regime = np.asarray(result.mesh["contact_regime"])
+        regime = (regime[:, 0] if regime.ndim == 2 else regime)[order]
+        grazings = tuple(locate_grazings(spec.params, name, values[order], regime, points, fs,
+                                         **{k: v for k, v in kw.items() if k != "refine"}))
     return RangesResult(path=str(path), name=name, motion_class=motion_class, values=values[order],
-                        status=result.status[:, 0][order], ranges=tuple(rng), transitions=tuple(trans))
+                        status=result.status[:, 0][order], ranges=tuple(rng), transitions=tuple(trans),
+                        grazings=grazings)

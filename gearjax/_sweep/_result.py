@@ -95,7 +95,8 @@ def _transition_json(t: Transition | None) -> dict | None:
         return None
     mu = t.multiplier
     return {"value": float(t.value), "resolution": float(t.resolution), "left": t.left, "right": t.right,
-            "kind": t.kind, "multiplier": None if np.isnan(mu.real) else f"{mu.real:+.6f}{mu.imag:+.6f}j"}  # fmt: skip
+            "kind": t.kind, "multiplier": None if np.isnan(mu.real) else f"{mu.real:+.6f}{mu.imag:+.6f}j",
+            **({"flank": t.flank} if t.flank else {})}  # fmt: skip
 
 
 class RangesResult(Keyed):
@@ -109,6 +110,9 @@ class RangesResult(Keyed):
       each (`gearjax.STATUS_CODES`).
     - `ranges`: the [`gearjax.StableRange`][]s; `transitions`: the
       [`gearjax.Transition`][]s.
+    - `grazings`: the contact-regime boundaries ([`gearjax.locate_grazings`][]:
+      [`gearjax.Transition`][]s of kind `"grazing"` between contact regimes, each with its
+      flank); empty for a sweep without mesh measures.
 
     [`RangesResult.to_json`][] gives the JSON-ready dict (`gearjax ranges --json`),
     and the result indexes like it: `result["ranges"]`, `result["transitions"]`.
@@ -121,10 +125,12 @@ class RangesResult(Keyed):
     status: np.ndarray
     ranges: tuple[StableRange, ...]
     transitions: tuple[Transition, ...]
+    grazings: tuple[Transition, ...] = ()
 
     def to_json(self) -> dict:
         """The JSON-ready dict: `file`, `name`, `motion_class`, `values`, `ranges`
-        (each `lo`, `hi`, `n_points`, `label`, `lo_end`, `hi_end`), `transitions`."""
+        (each `lo`, `hi`, `n_points`, `label`, `lo_end`, `hi_end`), `transitions`,
+        `grazings`."""
         return {
             "file": self.path, "name": self.name, "motion_class": self.motion_class,
             "values": np.asarray(self.values).tolist(),
@@ -132,6 +138,7 @@ class RangesResult(Keyed):
                         "lo_end": _transition_json(r.lo_end), "hi_end": _transition_json(r.hi_end)}
                        for r in self.ranges],
             "transitions": [_transition_json(t) for t in self.transitions],
+            "grazings": [_transition_json(t) for t in self.grazings],
         }  # fmt: skip
 
     def _items(self) -> dict:

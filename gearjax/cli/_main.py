@@ -18,13 +18,14 @@ from . import (
     plot_cmd,
     presets,
     ranges,
+    run_up_cmd,
     stable_range,
     sweep,
 )
 from ._errors import report
 
 # In the order `gearjax --help` lists them.
-COMMANDS = (orbit, sweep, merge, plot_cmd, info, presets, analyse, ranges, stable_range, boundary, continue_cmd,
+COMMANDS = (orbit, run_up_cmd, sweep, merge, plot_cmd, info, presets, analyse, ranges, stable_range, boundary, continue_cmd,
             attractors_cmd, optimize, params)
 
 

@@ -99,6 +99,14 @@ def _orbit(s: dict, attr) -> None:
           f"status {status_name(status) if status in range(-1, 5) else '?'}")
 
 
+def _datasets(s: dict, attr) -> None:
+    """A result written field by field (a periodic orbit, mesh measures, a run-up, ...):
+    its datasets and their shapes."""
+    shapes = s.get("datasets", {})
+    print(f"  {attr('result_class', s['kind'])}: " + (", ".join(f"{k} {tuple(v)}" for k, v in shapes.items())
+                                                     or "no datasets"))
+
+
 # `gearjax info` dispatches on the registry of file kinds: each kind's text is its "info" hook.
 for _kind, _text in {"sweep": _sweep, "boundary": _boundary, "optimize": _optimize, "orbit": _orbit,
                      "branch": _branch, "attractors": _attractors, "basins": _attractors}.items():
@@ -114,5 +122,5 @@ def execute(args) -> int:
         return s["attrs"].get(key, default)
 
     _header(args.file, s, attr)
-    (_registry.hook(s["kind"], "info") or _orbit)(s, attr)
+    (_registry.hook(s["kind"], "info") or _datasets)(s, attr)
     return 0

@@ -168,9 +168,16 @@ def _orbit(args, quantities):
                              component=comp, shown_periods=args.shown_periods)
 
 
+def _run_up(args, quantities):
+    from .. import plot
+    from .._sweep import load
+
+    return plot.waterfall_figure(read_file(load, args.file))
+
+
 # `gearjax plot` dispatches on the registry of file kinds: each kind's figure is its "plot" hook.
 for _kind, _figure in {"sweep": _sweep, "boundary": _boundary, "optimize": _optimize, "orbit": _orbit,
-                       "branch": _branch, "attractors": _attractors, "basins": _basins}.items():
+                       "branch": _branch, "attractors": _attractors, "basins": _basins, "run_up": _run_up}.items():
     _registry.add_hook(_kind, "plot", _figure)
 
 

@@ -50,6 +50,11 @@ def report(path, table: dict, motion_class: str, file=None) -> None:
     for t in table["transitions"]:
         lines.append(f"  {name} = {t['value']:.7g} +- {t['resolution']:.1g}: {t['left']} -> {t['right']} "
                      f"({t['kind']})")
+    if table.get("grazings"):
+        lines.append("contact-regime boundaries (grazings, the orbit's least mesh deflection at +-B):")
+        for t in table["grazings"]:
+            lines.append(f"  {name} = {t['value']:.8g} +- {t['resolution']:.1g}: {t['left']} -> {t['right']} "
+                         f"({t['flank']} flank)")
     print("\n".join(lines), file=file)
 
 

@@ -25,6 +25,7 @@ from ._mesh import campbell_figure as campbell_figure
 from ._mesh import dynamic_factor_figure as dynamic_factor_figure
 from ._mesh import order_map_figure as order_map_figure
 from ._mesh import regime_map_figure as regime_map_figure
+from ._mesh import waterfall_figure as waterfall_figure
 from ._optimize import optimize_figure as optimize_figure
 from ._orbit import orbit_figure as orbit_figure
 from ._orbit import poincare_clusters as poincare_clusters

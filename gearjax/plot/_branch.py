@@ -8,7 +8,8 @@ import numpy as np
 from ._labels import param_label
 from ._mpl import plt
 
-_MARKERS = {"fold": ("o", "tab:red"), "period-doubling": ("s", "tab:purple"), "Neimark-Sacker": ("D", "tab:green")}
+_MARKERS = {"fold": ("o", "tab:red"), "period-doubling": ("s", "tab:purple"), "Neimark-Sacker": ("D", "tab:green"),
+            "grazing": ("^", "tab:brown")}
 _QUANTITY_LABELS = {"x_range": "range of X (min and max over the orbit)", "lam_rms": "RMS of λ",
                     "dte_rms": "DTE RMS (λ about its mean)", "dynamic_factor": "dynamic factor $K_v$",
                     "x_min": "min X over the orbit", "x_max": "max X over the orbit"}  # fmt: skip
@@ -122,4 +123,4 @@ def branch_figure(branch, *, over=None, quantity: str = "X", rpm: bool = False, 
 
 
 def _short(kind: str) -> str:
-    return {"fold": "LP", "period-doubling": "PD", "Neimark-Sacker": "NS"}.get(kind, kind)
+    return {"fold": "LP", "period-doubling": "PD", "Neimark-Sacker": "NS", "grazing": "G"}.get(kind, kind)

@@ -271,3 +271,64 @@ def campbell_figure(design, *, speed_rpm=(0.0, 30000.0), orders=(0.5, 1, 2, 3), 
     fig.suptitle(title or f"Campbell diagram ({len(modes.omega)} modes of the {modes.model} model, "
                           f"{len(shown)} below {top:,.0f} Hz)")  # fmt: skip
     return fig
+
+
+def waterfall_figure(*runs, design=None, orders=(0.5, 1, 2, 3), floor: float = 1e-3, title: str = ""):
+    """The waterfall of one or more [`gearjax.RunUp`][]s (a run-up and its run-down):
+    on top, the amplitude of the dynamic transmission error at each mesh order
+    ([`gearjax.MESH_ORDERS`][]) against speed on a logarithmic colour scale, for the
+    first run (amplitudes below `floor` times its largest drawn at it); below, the
+    `orders` amplitudes of every run against speed, each run in its own line style, with
+    its jumps ([`gearjax.RunUp.jumps`][]) marked by arrows in the run's direction.
+
+    `design`: a [`gearjax.GearDesign`][] (the one whose `params()` the runs used) to draw
+    the speed in input rpm and the DTE in µm; else $\\omega$ and $\\lambda$ in $b_c$."""
+    from matplotlib.colors import LogNorm
+
+    if not runs:
+        raise ValueError("waterfall_figure takes at least one RunUp")
+
+    def axes(run):
+        if design is None:
+            return np.asarray(run.omega), np.asarray(run.orders), 1.0
+        si = run.to_si(design)
+        return si["speed_rpm"], si["orders_um"], design.to_mm(1.0) * 1e3
+
+    xlabel = "input speed [rpm]" if design is not None else param_label("omega")
+    unit = " [µm]" if design is not None else r" [$b_c$]"
+    fig, (top_ax, ax) = plt.subplots(2, 1, figsize=(10, 8), sharex=True, constrained_layout=True,
+                                     gridspec_kw={"height_ratios": (1.2, 1)})  # fmt: skip
+    x, amp, _ = axes(runs[0])
+    order = np.argsort(x)
+    top = np.nanmax(amp) if np.isfinite(amp).any() else 1.0
+    amp = np.clip(np.nan_to_num(amp, nan=floor * top), floor * top, None)
+    rows = np.arange(len(MESH_ORDERS))
+    m = top_ax.pcolormesh(x[order], rows, amp[order].T, norm=LogNorm(vmin=floor * top, vmax=top), shading="nearest",
+                          cmap="magma", rasterized=True)  # fmt: skip
+    top_ax.set_yticks(rows, [_order_label(q) for q in MESH_ORDERS], fontsize=7)
+    top_ax.set(ylabel="mesh order", title=f"run-{runs[0].direction}: DTE order amplitudes")
+    fig.colorbar(m, ax=top_ax, label="amplitude" + unit)
+    styles = ("-", "--", ":", "-.")
+    for i, run in enumerate(runs):
+        x, amp, scale = axes(run)
+        for j, q in enumerate(orders):
+            k = int(np.argmin(np.abs(np.asarray(MESH_ORDERS) - float(q))))
+            ax.plot(x, amp[:, k], styles[i % 4], color=f"C{j}", lw=1.1,
+                    label=f"order {_order_label(q)}" if i == 0 else None)  # fmt: skip
+        jumps = run.jumps()
+        if len(jumps):
+            xs = np.asarray(design.omega_to_rpm(jumps)) if design is not None else jumps
+            for xj in xs:
+                ax.axvline(xj, color="0.3", ls=styles[i % 4], lw=0.8)
+                ax.annotate("", xy=(xj + (0.03 if run.direction == "up" else -0.03) * np.ptp(x), 0.96),
+                            xytext=(xj, 0.96), xycoords=("data", "axes fraction"),
+                            arrowprops=dict(arrowstyle="->", color="0.3"))  # fmt: skip
+        ax.plot([], [], styles[i % 4], color="0.3", label=f"run-{run.direction}"
+                + (f", jumps at {', '.join(f'{v:.0f}' if design is not None else f'{v:.3f}' for v in xs)}"
+                   if len(jumps) else ""))  # fmt: skip
+    ax.set_yscale("log")
+    ax.set(xlabel=xlabel, ylabel="amplitude" + unit)
+    ax.legend(fontsize=8, loc="lower right")
+    ax.grid(alpha=0.3, which="both")
+    fig.suptitle(title or "Waterfall of the dynamic transmission error (order tracking)")
+    return fig
