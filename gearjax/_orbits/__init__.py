@@ -55,11 +55,11 @@ from ._multipliers import order as order
 from ._multipliers import sort_multipliers as sort_multipliers
 from ._multipliers import sorted_eigenvalues as sorted_eigenvalues
 from ._periodic import PeriodicOrbit as PeriodicOrbit
+from ._periodic import periodic_orbit as periodic_orbit
+from ._periodic import settle as settle
 from ._run_up import ORDER_WINDOW as ORDER_WINDOW
 from ._run_up import RunUp as RunUp
 from ._run_up import run_up as run_up
-from ._periodic import periodic_orbit as periodic_orbit
-from ._periodic import settle as settle
 from ._shooting import MOVED_INTO_SHOOTING as MOVED_INTO_SHOOTING
 from ._shooting import Shooting as Shooting
 from ._shooting import ShootingSolution as ShootingSolution

@@ -25,12 +25,12 @@ from .._model import (
 from .._orbits import (
     Shooting,
     cacheable,
-    least_deflections,
     check_count,
     check_params,
     check_period,
     check_settings,
     is_real,
+    least_deflections,
     settle,
     sort_multipliers,
 )

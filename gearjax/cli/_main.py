@@ -25,8 +25,8 @@ from . import (
 from ._errors import report
 
 # In the order `gearjax --help` lists them.
-COMMANDS = (orbit, run_up_cmd, sweep, merge, plot_cmd, info, presets, analyse, ranges, stable_range, boundary, continue_cmd,
-            attractors_cmd, optimize, params)
+COMMANDS = (orbit, run_up_cmd, sweep, merge, plot_cmd, info, presets, analyse, ranges, stable_range, boundary,
+            continue_cmd, attractors_cmd, optimize, params)
 
 
 class _Parser(argparse.ArgumentParser):
