@@ -206,10 +206,11 @@ def test_the_command_line_writes_the_branch_and_its_figure(tmp_path):
     assert "fold at" in r.stdout and out.exists() and out.with_suffix(".png").stat().st_size > 10_000
     b = gearjax.load(out)
     assert len(b.special_points("fold")) == 2
+    assert [s.flank for s in b.special_points("grazing")] == ["drive"]  # where the teeth first separate
     r = run("plot", str(out), "--quantity", "x_range", "-o", str(tmp_path / "q.png"))
     assert r.returncode == 0, r.stderr
     r = run("info", str(out))
-    assert r.returncode == 0 and "branch 0: period 1" in r.stdout and "2 special points" in r.stdout, r.stdout
+    assert r.returncode == 0 and "branch 0: period 1" in r.stdout and "3 special points" in r.stdout, r.stdout
     r = run("continue", "--vary", "omega", "--bounds", "3:1", "-o", str(tmp_path / "c.h5"))
     assert r.returncode != 0 and "LOW must be below HIGH" in r.stderr
 

@@ -152,13 +152,17 @@ class RunUp(Result):
         """The contact regime of each period by name (`"failed"` where it failed)."""
         return np.array(CONTACT_REGIMES + ("failed",), dtype=object)[np.asarray(self.regime)]
 
-    def jumps(self, threshold: float = 0.3, window: int = 20) -> np.ndarray:
+    def jumps(self, threshold: float = 0.5, window: int = 20) -> np.ndarray:
         """The speeds where the response jumps: where the median of $\\log$ DTE RMS over the
         `window` periods after a period differs from that over the `window` periods
-        before it by more than `threshold` (a factor $e^{0.3} = 1.35$ by default), one
+        before it by more than `threshold` (a factor $e^{0.5} = 1.65$ by default), one
         speed per jump (the period of the largest difference), in the order the run
-        meets them. Meaningful where the motion is periodic on either side: chaotic
-        motion has no steady level to jump from."""
+        meets them. A steady response that changes as fast (a sharp resonance run through
+        quickly) reads as a jump too: the run must be slow enough for its steady response
+        to change by less than that within `window` periods (a linear resonance with the
+        paper's damping changes by a factor of 1.4 at 2e-3 in omega per period).
+        Meaningful where the motion is periodic on either side: chaotic motion has no
+        steady level to jump from."""
         x = np.log(np.maximum(np.asarray(self.dte_rms, float), 1e-300))
         n = len(x)
         if n < 2 * window + 1:
