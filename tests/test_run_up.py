@@ -92,7 +92,7 @@ def test_run_up_refuses_bad_input_by_name():
 
 def test_a_run_up_saves_plots_and_runs_from_the_command_line(tmp_path):
     out = tmp_path / "r.h5"
-    r = run_cli("run-up", "--preset", "rated", "--model", "torsional", "--omega", "0.8", "0.9", "--periods", "60",
+    r = run_cli("run-up", "--preset", "rated", "--model", "torsional", "--omega", "0.8", "0.9", "--record", "60",
                 "--transient", "20", "--both", "-o", str(out))  # fmt: skip
     assert r.returncode == 0, r.stderr
     assert "run-up (model torsional)" in r.stdout and "run-down" in r.stdout

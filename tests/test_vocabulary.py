@@ -55,7 +55,7 @@ def _public_callables():
 DIFFRAX_SOLVERS = ("RK4", "GearRK4", "FusedGearRK4")
 
 # A word whose meaning the table restricts to some functions.
-RESTRICTED = {"n_periods": {"simulate", "settle"}}
+RESTRICTED = {"n_periods": {"simulate", "settle", "run_up"}}
 
 # Methods of result and options classes whose own arguments are not API vocabulary
 # (the registry's and matplotlib's words).

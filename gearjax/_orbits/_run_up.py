@@ -14,7 +14,7 @@ import numpy as np
 from .. import _rk4
 from .._integrate import SolverSettings
 from .._integrate._mesh import CONTACT_REGIMES, MESH_ORDERS
-from .._model import N_DOF, N_STATE, GearParams, _cast, _mesh_force, _unchecked, default_state, phase_vector_field
+from .._model import N_DOF, N_STATE, GearParams, _cast, _mesh_force, _unchecked, phase_vector_field
 from .._results import Result
 from ._inputs import check_count, check_params, check_settings
 
@@ -210,7 +210,6 @@ def run_up(
     n_periods: int,
     y0=None,
     settings: SolverSettings | None = None,
-    n_transient: int = 200,
 ) -> RunUp:
     """Drive the gear pair through a range of speeds, as a rig's run-up (or, with
     `omega[0] > omega[1]`, run-down): the speed goes linearly in time from `omega[0]` to
@@ -232,8 +231,8 @@ def run_up(
     - `params`: one parameter point (its `omega` is replaced by the run's speed).
     - `omega`: `(start, stop)`, the speeds at the two ends (positive, different).
     - `n_periods`: mesh periods of the run (at least 2).
-    - `y0`: the state at the start; default the state after `n_transient` mesh periods
-      at the start speed from ``docs/model.md``'s initial state.
+    - `y0`: the state at the start; default the state after 300 mesh periods at the
+      start speed from ``docs/model.md``'s initial state ([`settle`][]'s).
     - `settings`: a [`SolverSettings`][] (`method="rk4"`; its `model` and `dtype` are
       followed).
 
@@ -252,13 +251,12 @@ def run_up(
     if w0 == w1:
         raise ValueError(f"omega's start and stop must differ (a run at one speed is gearjax.simulate), got {omega!r}")
     n_periods = check_count("n_periods", n_periods, 2)
-    n_transient = check_count("n_transient", n_transient, 0)
     dtype = settings.jnp_dtype
     start = params.replace(omega=w0)
     if y0 is None:
         from ._periodic import settle
 
-        y = settle(start, n_periods=n_transient, settings=settings) if n_transient else default_state(start, dtype)
+        y = settle(start, settings=settings)
     else:
         y = np.asarray(y0, dtype=np.float64)
         if y.shape != (N_STATE,) or not np.all(np.isfinite(y)):

@@ -1,7 +1,7 @@
 """`gearjax run-up`: drive the gear pair through a range of speeds, as a test rig does.
 
 The speed goes linearly in time from the first to the second value of --omega (or
---rpm, through the design) over --periods mesh periods, the forcing phase the integral
+--speed-rpm, through the design) over --record mesh periods, the forcing phase the integral
 of the speed. With --both, the run-down from the second value back to the first
 follows from where the run-up ended, so that the two show the hysteresis of the jumps.
 Writes the run (each direction to its own HDF5 file, the run-down's name with
@@ -24,12 +24,13 @@ def configure_parser(sub) -> None:
     speed = p.add_mutually_exclusive_group()
     speed.add_argument("--omega", nargs=2, type=_args.positive_float, metavar=("START", "STOP"),
                        help="the speeds at the two ends, in units of omega_n (default 0.5 1.5)")
-    speed.add_argument("--rpm", nargs=2, type=_args.positive_float, metavar=("START", "STOP"),
+    speed.add_argument("--speed-rpm", nargs=2, type=_args.positive_float, metavar=("START", "STOP"),
                        help="the input speeds at the two ends, in rpm (through the design: --preset or --design)")
-    p.add_argument("--periods", type=_args.positive_int, default=3000,
-                   help="mesh periods of the run (default 3000; the slower, the closer its jumps to the folds)")
-    p.add_argument("--transient", type=_args.nonnegative_int, default=200,
-                   help="mesh periods at the start speed before the run (default 200)")
+    p.add_argument("--record", type=_args.positive_int, default=3000,
+                   help="mesh periods of the run, each one recorded (default 3000; the slower the run, the closer "
+                        "its jumps to the folds)")
+    p.add_argument("--transient", type=_args.nonnegative_int, default=300,
+                   help="mesh periods at the start speed before the run (default 300)")
     p.add_argument("--both", action="store_true", help="the run-up, then the run-down back (hysteresis)")
     _args.add_result_outputs(p, "HDF5 output (default run_up.h5)")
     p.set_defaults(output="run_up.h5")
@@ -47,9 +48,9 @@ def execute(args) -> int:
 
     pr = _args.cli_preset_any(args.preset) if args.preset else None
     params, design, _ = _args.base_params(args, {}, pr)
-    if args.rpm is not None:
+    if args.speed_rpm is not None:
         design = design or GearDesign()
-        omega = tuple(float(design.rpm_to_omega(v)) for v in args.rpm)
+        omega = tuple(float(design.rpm_to_omega(v)) for v in args.speed_rpm)
     else:
         omega = tuple(args.omega) if args.omega is not None else (0.5, 1.5)
     if omega[0] == omega[1]:
@@ -61,9 +62,17 @@ def execute(args) -> int:
         _args.result_paths(args, str(down_out), None)
     t = time.perf_counter()
     try:
-        runs = [run_up(params, omega=omega, n_periods=args.periods, settings=solver, n_transient=args.transient)]
+        from .._orbits import settle
+
+        y0 = np.asarray(settle(params.replace(omega=omega[0]), n_periods=args.transient, settings=solver)) \
+            if args.transient else None  # fmt: skip
+        if y0 is None:
+            from .._model import default_state
+
+            y0 = np.asarray(default_state(params))
+        runs = [run_up(params, omega=omega, n_periods=args.record, settings=solver, y0=y0)]
         if args.both:
-            runs.append(run_up(params, omega=omega[::-1], n_periods=args.periods, settings=solver,
+            runs.append(run_up(params, omega=omega[::-1], n_periods=args.record, settings=solver,
                                y0=np.asarray(runs[0].states[-1])))  # fmt: skip
     except ValueError as e:
         raise CLIError(str(e)) from None
@@ -73,7 +82,7 @@ def execute(args) -> int:
     if png is not None:
         plot.save(plot.waterfall_figure(*runs, design=design), png)
     if not args.quiet:
-        print(f"run-up: {len(runs)} run{'s' if len(runs) > 1 else ''} of {args.periods} mesh periods in "
+        print(f"run-up: {len(runs)} run{'s' if len(runs) > 1 else ''} of {args.record} mesh periods in "
               f"{elapsed:.1f} s")  # fmt: skip
         for run in runs:
             print(run.describe())
