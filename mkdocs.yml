@@ -82,6 +82,7 @@ nav:
       - A 2-D stability map: tutorials/stability-map.md
       - Stable ranges by gradient: tutorials/stable-ranges.md
       - The gear engineer's measures: tutorials/gear-measures.md
+      - "Is my gearbox quiet?": tutorials/quiet-gearbox.md
       - Reproducing a figure of the paper: tutorials/paper-figure.md
   - How-to guides:
       - how-to/index.md

@@ -43,6 +43,8 @@ MADE_ELSEWHERE = {
     "optimize_fig10.png": "gearjax optimize --config examples/optimize_fig10.toml",
     "branch_reference.png": "python -m benchmarks.continuation",
     "branch_hysteresis.png": "python -m benchmarks.continuation",
+    **{f"quiet_{name}.png": "python -m benchmarks.quiet_gearbox"
+       for name in ("kv", "regimes", "waterfall", "branch", "campbell")},
 }
 
 # The size of each run, (default, --quick): points (or a grid), then mesh periods: transient,
@@ -426,9 +428,18 @@ def branches(runs: Runs, out: Path):
     gplot.save(fig, out / "branch_reference.png")
 
 
+def quiet_gearbox(runs: Runs, out: Path):
+    """The rated design's K_v beside ISO's, regime map, run-up waterfall, branch and
+    Campbell diagram (benchmarks/quiet_gearbox.py, at its quick sizes)."""
+    sys.path.insert(0, str(ROOT))
+    from benchmarks.quiet_gearbox import make
+
+    make(out, quick=True)
+
+
 #: Made with --quick only (the committed ones come from the benchmarks, MADE_ELSEWHERE).
 BENCHMARK_FIGURES = {f.__name__: f for f in (chart, basins_fig9, impact_map, gear_measures, optimize_fig10,
-                                               branches)}  # fmt: skip
+                                               branches, quiet_gearbox)}  # fmt: skip
 
 
 # --- the notebooks ---------------------------------------------------------------------------

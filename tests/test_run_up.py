@@ -109,6 +109,6 @@ def test_a_run_up_saves_plots_and_runs_from_the_command_line(tmp_path):
     assert r.returncode == 0 and "RunUp" in r.stdout, r.stdout
     r = run_cli("run-up", "--omega", "1", "1", "-o", str(tmp_path / "x.h5"))
     assert r.returncode == 2 and "must differ" in r.stderr
-    d = gearjax.GearDesign(**gearjax._presets.RATED_DESIGN)
+    d = gearjax.preset("rated").design
     fig = gearjax.plot.waterfall_figure(up, down, design=d)
     assert "rpm" in fig.axes[1].get_xlabel() and "µm" in fig.axes[1].get_ylabel()

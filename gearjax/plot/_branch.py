@@ -28,7 +28,11 @@ def _runs(mask):
     return out
 
 
-def _sweep_layer(ax, over, quantity, scale):
+#: The branch quantities that are lengths (in $b_c$; µm through a design).
+_LENGTHS = ("x_range", "x_min", "x_max", "lam_rms", "dte_rms")
+
+
+def _sweep_layer(ax, over, quantity, scale, length=1.0):
     """The brute-force diagram's points of `quantity` (a state label), per direction of
     a continuation sweep (up and down) or initial condition."""
     from .._model import STATE_LABELS
@@ -48,6 +52,7 @@ def _sweep_layer(ax, over, quantity, scale):
         q = q.reshape(q.shape[0], -1)[:, :, None]  # (points, n_second, 1)
     else:
         raise ValueError(f"--over draws a state label or dynamic_factor / dte_rms of the sweep, not {quantity!r}")
+    q = q * length
     second = r.spec.second_axis if r.spec.second_axis else ""
     colours = ("0.45", "tab:orange", "tab:cyan", "tab:olive")
     markers = ("^", "v", "o", "s")
@@ -70,7 +75,8 @@ def branch_figure(branch, *, over=None, quantity: str = "X", rpm: bool = False, 
     named. `over`: a 1-D sweep (a [`gearjax.SweepResult`][] or `(label, result)`) drawn
     beneath: its Poincare samples of a state label, or its mesh measures `dynamic_factor`
     and `dte_rms` (one per point and direction); `rpm` (with `design`, a branch in
-    `omega`): against input speed in rpm."""
+    `omega`): against input speed in rpm. With `design`, lengths (the state's
+    displacements, `x_range`, `lam_rms`, `dte_rms`) are drawn in µm."""
     from .._model import STATE_LABELS
 
     if rpm:
@@ -79,16 +85,20 @@ def branch_figure(branch, *, over=None, quantity: str = "X", rpm: bool = False, 
         scale, xlabel = 1.0 / float(design.rpm_to_omega(1.0)), "input speed [rpm]"
     else:
         scale, xlabel = 1.0, param_label(branch.name)
+    length, unit = 1.0, ""
+    if design is not None and (quantity in _LENGTHS or (quantity in STATE_LABELS
+                                                        and STATE_LABELS.index(quantity) < 17)):  # fmt: skip
+        length, unit = design.to_mm(1.0) * 1e3, " [µm]"
     fig, ax = plt.subplots(figsize=(11, 6), constrained_layout=True)
     if over is not None:
-        swept = _sweep_layer(ax, over, quantity, scale)
+        swept = _sweep_layer(ax, over, quantity, scale, length)
         if swept != branch.name:
             raise ValueError(f"the sweep is over {swept}, the branch over {branch.name}")
     colours = ("k", "tab:blue", "tab:red", "tab:green", "tab:purple")
     seen_kinds, seen_periods = set(), set()
     for b in branch.walk():
         x = np.asarray(b.values) * scale
-        y = b.quantity(quantity)
+        y = b.quantity(quantity) * length
         c = colours[int(np.log2(b.period)) % len(colours)] if b.period & (b.period - 1) == 0 else "tab:brown"
         first = b.period not in seen_periods
         seen_periods.add(b.period)
@@ -111,6 +121,7 @@ def branch_figure(branch, *, over=None, quantity: str = "X", rpm: bool = False, 
                         textcoords="offset points", xytext=(4, 6), fontsize=8, color=mc)  # fmt: skip
     ylabel = f"{quantity} at the Poincaré section" if quantity in STATE_LABELS else _QUANTITY_LABELS.get(quantity,
                                                                                                            quantity)
+    ylabel += unit
     n_br = sum(1 for _ in branch.walk())
     cost = f"{branch.evaluations} corrector solves, {branch.seconds:.0f} s"
     title = title or (f"Branch of period-{branch.period} orbits in {branch.name}"

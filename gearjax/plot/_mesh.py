@@ -195,10 +195,11 @@ def regime_map_figure(result, *, title: str = "", design=None, si: bool = True):
     return fig
 
 
-def order_map_figure(result, *, rpm: bool = False, floor: float = 1e-6, title: str = ""):
+def order_map_figure(result, *, rpm: bool = False, floor: float = 1e-6, title: str = "", design=None):
     """The order map (waterfall) of a 1-D sweep: the amplitude of the mesh deflection at
     each mesh order ([`gearjax.MESH_ORDERS`][]) against speed, on a logarithmic colour
-    scale (amplitudes below `floor` times the largest are drawn at it)."""
+    scale (amplitudes below `floor` times the largest are drawn at it). With a design
+    (`design`, or the one the sweep file records) the amplitudes are in µm."""
     from matplotlib.colors import LogNorm
 
     r, mesh = _mesh_of(result)
@@ -206,6 +207,10 @@ def order_map_figure(result, *, rpm: bool = False, floor: float = 1e-6, title: s
         raise ValueError("the order map takes a 1-D sweep")
     x, xlabel, _ = _speed_axis(r, rpm)
     amp = np.asarray(mesh["orders"], float)
+    design = design_of(r, design)
+    unit = ""
+    if design is not None:
+        amp, unit = np.asarray(design.to_mm(amp)) * 1e3, " [µm]"
     order = np.argsort(x)
     top = np.nanmax(amp) if np.isfinite(amp).any() else 1.0
     amp = np.clip(np.nan_to_num(amp, nan=0.0), floor * top, None)
@@ -215,7 +220,7 @@ def order_map_figure(result, *, rpm: bool = False, floor: float = 1e-6, title: s
                           shading="nearest", cmap="magma")  # fmt: skip
     ax.set_yticks(rows, [_order_label(q) for q in MESH_ORDERS], fontsize=7)
     ax.set(xlabel=xlabel, ylabel="mesh order")
-    fig.colorbar(mesh_, ax=ax, label="amplitude of λ")
+    fig.colorbar(mesh_, ax=ax, label="amplitude of λ" + unit)
     fig.suptitle(title or "Order map of the mesh deflection")
     return fig
 
