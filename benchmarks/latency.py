@@ -91,6 +91,15 @@ ENTRIES = {
                  "options=gj.OptimizeOptions(n_iterations=3, verify=0, compare=False)).x",
                  "gj.optimize(P.replace(omega=2.45), ('xi',), bounds=((0.05, 0.3),), starts=2, "
                  "options=gj.OptimizeOptions(n_iterations=3, verify=0, compare=False)).x"),
+    "run_up": ("`run_up(params, omega=(2.0, 2.8), n_periods=500)`",
+               "gj.run_up(P, omega=(2.0, 2.8), n_periods=500).dte_rms",
+               "gj.run_up(P.replace(xi=0.1), omega=(2.1, 2.9), n_periods=500).dte_rms"),
+    "iso_dynamic_factor": ("`iso_dynamic_factor(preset(\"rated\").design, speed_rpm=...)` (200 speeds)",
+                           "gj.iso_dynamic_factor(gj.preset('rated').design, speed_rpm=np.linspace(1e3, 3e4, 200)).kv",
+                           "gj.iso_dynamic_factor(gj.GearDesign(torque=100.0), speed_rpm=np.linspace(1e3, 2e4, 200)).kv"),
+    "natural_frequencies": ("`natural_frequencies(params)`",
+                            "gj.natural_frequencies(P).omega",
+                            "gj.natural_frequencies(P.replace(F_M=0.2)).omega"),
 }
 
 # Run before the clock starts: the inputs of `analyse_points` (two sweeps of 8 points,
