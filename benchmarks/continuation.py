@@ -109,6 +109,22 @@ def jax_step_tree() -> dict:
         _continuation.corrector_map = real
 
 
+def newton_tree() -> dict:
+    """The reference tree with the corrector on Newton's method alone (the code before the
+    chord corrector, `gearjax._search._continuation.CHORD = False`), in this process."""
+    import gearjax as gj
+    from gearjax._search import _continuation
+
+    _continuation.CHORD = False
+    try:
+        t = time.perf_counter()
+        br = gj.continuation(gj.GearParams(omega=3.0, eps=0.05), "omega", bounds=(0.5, 3.0), direction="down",
+                             max_period=4)  # fmt: skip
+        return {"branch_seconds": time.perf_counter() - t, "evaluations": br.evaluations, "tree": _tree(br)}
+    finally:
+        _continuation.CHORD = True
+
+
 def reference(img: Path) -> dict:
     import gearjax as gj
 
@@ -138,9 +154,11 @@ def main() -> None:
     img.mkdir(parents=True, exist_ok=True)
     h = hysteresis(img)
     r = reference(img)
+    newton = newton_tree()
+    newton.update(compare_trees(r["tree"], newton["tree"]))
     old = jax_step_tree()
     old.update(compare_trees(r["tree"], old["tree"]))
-    out = {"hysteresis": h, "reference": r, "jax_step_corrector": old}
+    out = {"hysteresis": h, "reference": r, "newton_corrector": newton, "jax_step_corrector": old}
     res = ROOT / "benchmarks" / "results"
     res.mkdir(exist_ok=True)
     (res / "continuation.json").write_text(json.dumps(out, indent=2))
@@ -149,8 +167,13 @@ def main() -> None:
         "| | wall time | work |",
         "|---|---|---|",
         f"| reference branch, omega 3.0 -> 0.5, switching to period 4 ({n_br} branches) | "
-        f"{r['branch_seconds']:.0f} s | {r['evaluations']} corrector solves, {r['integrations']} mesh periods "
-        "(each with 35 tangents, on the fused tangent kernel) |",
+        f"{r['branch_seconds']:.0f} s | {r['evaluations']} corrector solves (the chord method from the last "
+        f"point's Jacobian, Newton's where it fails), {r['integrations']} mesh periods (one with 35 tangents "
+        "counting one, on the fused tangent kernel) |",
+        f"| the same tree with Newton's corrector alone (before), same run | {newton['branch_seconds']:.0f} s | "
+        f"{newton['evaluations']} corrector solves; the same special points within "
+        f"{newton['max_special_difference']:.0e}; found in one tree only: {len(newton['only_now'])} now, "
+        f"{len(newton['only_before'])} before |",
         f"| the same tree with the corrector on the JAX step (before), same run | {old['branch_seconds']:.0f} s | "
         f"{old['evaluations']} corrector solves; the same special points within "
         f"{old['max_special_difference']:.0e}; found in one tree only: {len(old['only_now'])} now, "

@@ -96,7 +96,7 @@ ENTRIES = {
                "gj.run_up(P.replace(xi=0.1), omega=(2.1, 2.9), n_periods=500).dte_rms"),
     "iso_dynamic_factor": ("`iso_dynamic_factor(preset(\"rated\").design, speed_rpm=...)` (200 speeds)",
                            "gj.iso_dynamic_factor(gj.preset('rated').design, speed_rpm=np.linspace(1e3, 3e4, 200)).kv",
-                           "gj.iso_dynamic_factor(gj.GearDesign(torque=100.0), speed_rpm=np.linspace(1e3, 2e4, 200)).kv"),
+                           "gj.iso_dynamic_factor(gj.GearDesign(torque=99.0), speed_rpm=np.linspace(1e3, 2e4, 9)).kv"),
     "natural_frequencies": ("`natural_frequencies(params)`",
                             "gj.natural_frequencies(P).omega",
                             "gj.natural_frequencies(P.replace(F_M=0.2)).omega"),

@@ -63,6 +63,7 @@ def nan_on_error():
 
 _PROGRAMS: dict = {}  # key -> (Exported, output treedef); None where exporting failed
 _ADDRESS = re.compile(r" at 0x[0-9a-fA-F]+")
+_KEYS: dict = {}  # (name, structure, ids of the statics, shapes, settings) -> (the statics, the key)
 # What a trace depends on besides gearjax's source and the arguments.
 _CONFIG = ("jax_enable_x64", "jax_numpy_dtype_promotion", "jax_default_matmul_precision", "jax_numpy_rank_promotion")
 _UNSTABLE = ("<locals>", "<lambda>", " object>")
@@ -209,7 +210,20 @@ def _signature(name, args):
         return None
     mask = [_is_array(x) for x in leaves]
     arrays = [x for x, m in zip(leaves, mask) if m]
-    key = _key(name, treedef, [x for x, m in zip(leaves, mask) if not m], arrays)
+    statics = [x for x, m in zip(leaves, mask) if not m]
+    # The key is a hash of the statics' reprs (an eqx.Module's pretty-printed, a few ms):
+    # remembered for the same static objects, structure, shapes and JAX settings, so that
+    # a loop of calls (continuation's correctors) pays it once.
+    memo = (name, treedef, tuple(id(x) for x in statics), tuple((str(a.dtype), np.shape(a)) for a in arrays),
+            tuple(getattr(jax.config, k, None) for k in _CONFIG))  # fmt: skip
+    hit = _KEYS.get(memo)
+    if hit is not None and len(hit[0]) == len(statics) and all(a is b for a, b in zip(hit[0], statics)):
+        key = hit[1]
+    else:
+        key = _key(name, treedef, statics, arrays)
+        if len(_KEYS) > 4096:
+            _KEYS.clear()
+        _KEYS[memo] = (statics, key)  # the statics kept alive, so that their ids are not reused
     return None if key is None else (leaves, treedef, mask, arrays, key)
 
 

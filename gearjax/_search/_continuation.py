@@ -4,6 +4,7 @@ branch switching at period doublings ([`continuation`][])."""
 
 from __future__ import annotations
 
+import functools
 import math
 import time
 
@@ -14,13 +15,15 @@ import numpy as np
 from jaxtyping import ArrayLike, Float
 
 from .. import _observe
-from .._integrate import KernelMap, SolverSettings, StaticMap, resolve_kernel
+from .._integrate import KernelMap, SolverSettings, StaticMap, resolve_kernel, step_size
 from .._model import (
     N_STATE,
     GearParams,
     _cast,
+    _mesh_force,
     _unchecked,
     check_continuous,
+    waveform_coefficients,
 )
 from .._orbits import (
     Shooting,
@@ -29,6 +32,7 @@ from .._orbits import (
     check_params,
     check_period,
     check_settings,
+    hermite_least,
     is_real,
     least_deflections,
     settle,
@@ -66,6 +70,52 @@ def corrector_map(settings: SolverSettings, p, name: str, period: int, n: int) -
     return StaticMap.of(settings, period, n)
 
 
+class _Chorded(eqx.Module):
+    """[`_Extended`][] whose derivative is the fixed matrix `A` (the last point's
+    extended Jacobian): the chord method's iterations then integrate the state alone
+    (one lane), not its 35 tangents; optimistix's `Chord` linearises it once, at the
+    predictor, and gets `A`."""
+
+    ext: _Extended
+
+    def __call__(self, u, args):
+        return _fixed_jvp(self.ext, u, jax.lax.stop_gradient(args))
+
+
+@functools.partial(jax.custom_jvp, nondiff_argnums=(0,))
+def _fixed_jvp(ext, u, args):
+    p, t, u_pred, _ = args
+    return ext(u, (p, t, u_pred))
+
+
+@_fixed_jvp.defjvp
+def _fixed_jvp_rule(ext, primals, tangents):
+    u, args = primals
+    du, _ = tangents
+    return _fixed_jvp(ext, u, args), args[3] @ du
+
+
+#: Whether the corrector first tries the chord method with the last point's Jacobian
+#: (falling back to Newton's): `benchmarks/continuation.py` turns it off for the code
+#: before, in the same run.
+CHORD = True
+_CHORD = Shooting(chord=True, max_steps=24)
+
+
+@cacheable
+@eqx.filter_jit
+def _correct_chord(p, u_pred, t, ext, J0, shooting):
+    """[`_correct`][] by the chord method from the last point's Jacobian `J0` `(34, 35)`:
+    iterations on the state alone, then the Jacobian once, at the point found."""
+    e = jnp.zeros(_N, u_pred.dtype).at[-1].set(1.0)
+    A = jnp.concatenate([J0, (e + t)[None]])  # d ext / du: [M, J_p]; e_p + t
+    sol = shooting.solve(_Chorded(ext), u_pred, (p, t, u_pred, A), monodromy=False)
+    u = sol.value
+    J = jax.jacfwd(lambda u: ext(u, (p, t, u_pred)))(u)[:-1]
+    ok = sol.ok & jnp.all(jnp.isfinite(J))
+    return u, J, ok, sol.residual, sol.num_steps
+
+
 @cacheable
 @eqx.filter_jit
 def _correct(p, u_pred, t, ext, shooting):
@@ -88,20 +138,25 @@ def _extreme(x):
 @eqx.filter_jit
 def _measures(p, name, values, states, fn: StaticMap):
     """Per point: the Poincare states `(period, 34)`, the range of X, the RMS of lam (and
-    about its mean), the largest mesh force over F_M, and the contact regime, from every
-    RK4 step of the orbit's `period` mesh periods (the extremes refined by parabolas)."""
+    about its mean), the largest mesh force over F_M, the contact regime and the least lam
+    (the grazings' test function), from every RK4 step of the orbit's `period` mesh
+    periods (the extremes refined by parabolas, the least lam by the cubic Hermite
+    interpolant of lam and lam', as [`least_deflections`][])."""
     n = fn.n
 
     def one(value, y):
         q = _unchecked({**p.to_dict(), name: value})
-        ys, _, _, lam, force = fn.samples(q, y)
+        ys, s, c, lam, force = fn.samples(q, y)
+        wave = waveform_coefficients(q)
+        dlam = jax.vmap(lambda y, s, c: _mesh_force(y, q, s, c, wave, fn.model)[1])(ys, s, c)
+        least = hermite_least(lam, dlam, step_size(q, n))
         sep = jnp.any(jnp.abs(lam) < q.B)
         back = jnp.any(lam <= -q.B)
         regime = jnp.where(back, 2, jnp.where(sep, 1, 0))
         mean = jnp.mean(lam)
         x = ys[:, 0]
         return (ys[::n], -_extreme(-x), _extreme(x), jnp.sqrt(jnp.mean(lam**2)), jnp.sqrt(jnp.mean((lam - mean) ** 2)),
-                _extreme(force) / q.F_M, regime)  # fmt: skip
+                _extreme(force) / q.F_M, regime, least)  # fmt: skip
 
     return jax.vmap(one)(values, states)
 
@@ -245,12 +300,29 @@ class _Tracer:
                 return e
         return None
 
-    def correct(self, u_pred, t) -> _Point | None:
-        u, J, ok, r, k = _correct(self.p, jnp.asarray(u_pred, self.dtype), jnp.asarray(t, self.dtype), self.ext,
-                                  _SHOOTING)  # fmt: skip
+    def correct(self, u_pred, t, J0=None) -> _Point | None:
+        """The corrector from the predictor `u_pred` on the hyperplane normal to `t`: the
+        chord method with the Jacobian `J0` of the point it steps from, where given (its
+        iterations integrate the state alone), else (or where it fails) Newton's."""
+        u_pred, t = jnp.asarray(u_pred, self.dtype), jnp.asarray(t, self.dtype)
+        if J0 is not None and CHORD:
+            u, J, ok, r, k = _correct_chord(self.p, u_pred, t, self.ext, jnp.asarray(J0, self.dtype), _CHORD)
+            k = int(k)
+            self.counts["evaluations"] += 1
+            # The Jacobian once; each iteration a period of the state alone, 1/35 of one with its tangents.
+            self.counts["integrations"] += self.period * (1 + -(-k // 35))
+            pt = self._point(u, J, ok, max(1, -(-k // 3)))  # its steps in Newton's terms, for the step control
+            if pt is not None:
+                return pt
+        u, J, ok, r, k = _correct(self.p, u_pred, t, self.ext, _SHOOTING)
         k = int(k)
         self.counts["evaluations"] += 1
         self.counts["integrations"] += self.period * (k + 2)
+        # Where the chord method failed and Newton's did not, the step is too long for the
+        # chord: the step control shortens it (as after a slow Newton solve).
+        return self._point(u, J, ok, k if J0 is None or not CHORD else max(k, 7))
+
+    def _point(self, u, J, ok, k) -> _Point | None:
         u, J = np.asarray(u, float), np.asarray(J, float)
         if not bool(ok) or not (np.all(np.isfinite(u)) and np.all(np.isfinite(J))):
             return None
@@ -286,7 +358,7 @@ class _Tracer:
                 if h < self.h_min:
                     return pts, special, "bounds"
                 continue
-            b = self.correct(a.u + h * a.t, a.t)
+            b = self.correct(a.u + h * a.t, a.t, a.J)
             if b is not None:
                 b.finish(a.t)
             if b is None or b.t @ a.t < 0.9 or np.linalg.norm(b.u - a.u) > 2 * h:
@@ -343,7 +415,7 @@ class _Tracer:
                 return phi(a)
             if s >= h:
                 return phi(b)
-            pt = self.correct(a.u + s * a.t, a.t)
+            pt = self.correct(a.u + s * a.t, a.t, a.J)
             if pt is None:
                 raise _Lost
             found[s] = pt.finish(a.t)
@@ -352,7 +424,9 @@ class _Tracer:
         try:
             from scipy.optimize import brentq  # half a second to import: when first needed
 
-            s = brentq(f, 0.0, h, xtol=1e-11, rtol=4 * np.finfo(float).eps, maxiter=40)
+            # To 1e-10 in the arclength, so the parameter to about 1e-10: the corrector's
+            # tolerance bounds what more evaluations would give.
+            s = brentq(f, 0.0, h, xtol=1e-10, rtol=4 * np.finfo(float).eps, maxiter=40)
         except (_Lost, ValueError, RuntimeError):  # lost, or not converged: not located
             return None
         return found.get(s) or (a if s <= 0 else b)
@@ -366,23 +440,44 @@ class _Tracer:
             self.counts["integrations"] += self.period
         return pt.least
 
-    def grazing_tests(self):
-        """The test functions of the grazings: the least mesh deflection minus $\\pm B$, one
-        per flank ([`GRAZING_FLANKS`][])."""
-        B = float(self.p.B)
-        out = {}
-        for flank, sign in GRAZING_FLANKS.items():
-            def phi(pt, level=sign * B):
-                return self.least(pt) - level
+    def measures(self, pts: list) -> tuple:
+        """[`_measures`][] of the traced points `pts`, in one batched call (after the trace:
+        the trace does not wait for them)."""
+        k = len(pts)
+        m = max(16, 1 << (k - 1).bit_length())  # padded to a power of two: few shapes to compile
+        vv = np.array([q.value for q in pts] + [pts[-1].value] * (m - k))
+        ss = np.array([q.u[:-1] for q in pts] + [pts[-1].u[:-1]] * (m - k))
+        out = _measures(self.p, self.name, jnp.asarray(vv, self.dtype), jnp.asarray(ss, self.dtype), self.map)
+        self.counts["integrations"] += k * self.period
+        return tuple(np.asarray(a)[:k] for a in out)
 
-            out[("grazing", flank)] = (phi, lambda a, b, phi=phi: phi(a) * phi(b) < 0)
+    def grazings(self, pts: list, least) -> list[tuple[SpecialPoint, _Point]]:
+        """The grazings of a traced branch `pts` (in order), whose least mesh deflections
+        are `least`: where the least deflection minus $\\pm B$ ([`GRAZING_FLANKS`][])
+        changes sign between consecutive points, its zero by [`zero`][]."""
+        k = len(pts)
+        for q, v in zip(pts, least):
+            q.least = float(v)
+        B = float(self.p.B)
+        out = []
+        for i in range(k - 1):
+            for flank, sign in GRAZING_FLANKS.items():
+                if (least[i] - sign * B) * (least[i + 1] - sign * B) < 0:
+                    out += self.locate(pts[i], pts[i + 1], i, {("grazing", flank): self._grazing_test(sign * B)})
         return out
 
-    def locate(self, a: _Point, b: _Point, index: int) -> list[tuple[SpecialPoint, _Point]]:
+    def _grazing_test(self, level: float):
+        def phi(pt):
+            return self.least(pt) - level
+
+        return phi, lambda a, b: phi(a) * phi(b) < 0
+
+    def locate(self, a: _Point, b: _Point, index: int, tests=None) -> list[tuple[SpecialPoint, _Point]]:
         """The special points between the consecutive points `a` and `b`: each test
-        function's zero ([`zero`][])."""
+        function's zero ([`zero`][]); `tests` (default the bifurcations') maps
+        `(kind, flank)` to `(phi, changes)`."""
         out = []
-        tests = {(k, ""): v for k, v in _tests().items()} | self.grazing_tests()
+        tests = {(k, ""): v for k, v in _tests().items()} if tests is None else tests
         for (kind, flank), (phi, changes) in tests.items():
             if not changes(a, b):
                 continue
@@ -517,6 +612,16 @@ def continuation(
             special = [(_reindex(s, k - 1 - s.index), q) for s, q in bs[::-1]]
             special += [(_reindex(s, s.index + k), q) for s, q in fs]
             stop = f"{bstop} / {fstop}"
+        meas = tr.measures(pts)
+
+        def along(sq):
+            s, q = sq
+            a = pts[s.index]
+            return s.index, float(a.t @ (q.u - a.u)) if a.t is not None else 0.0
+
+        # The grazings, in their places among the special points (before the switching,
+        # whose births are indices into them).
+        special = sorted(special + tr.grazings(pts, meas[-1]), key=along)
         children = []
         pds = [(i, s, q) for i, (s, q) in enumerate(special) if s.kind == "period-doubling"]
         done = set()
@@ -529,7 +634,7 @@ def continuation(
             if c is not None:
                 children.append(c)
                 done |= {j for j, e, _ in pds if e is child.merged}
-        return _branch(tr, pts, [s for s, _ in special], tuple(children), stop, birth, name, n, p)
+        return _branch(tr, pts, meas, [s for s, _ in special], tuple(children), stop, birth, name)
 
     signs = {"both": (1.0, -1.0), "up": (1.0,), "down": (-1.0,)}[direction]
     tree = grow(root, [(start, s) for s in signs], -1, None)
@@ -572,17 +677,10 @@ def _doubled_jacobian(J: np.ndarray) -> np.ndarray:
     return np.hstack([M @ M, (M @ Jp + Jp)[:, None]])
 
 
-def _branch(tr: _Tracer, pts, special, children, stop, birth, name, n, p) -> Branch:
-    k = len(pts)
-    m = max(16, 1 << (k - 1).bit_length())  # padded to a power of two: few shapes to compile
+def _branch(tr: _Tracer, pts, meas, special, children, stop, birth, name) -> Branch:
     values = np.array([q.value for q in pts])
     states = np.array([q.u[:-1] for q in pts])
-    pad = m - k
-    vv = np.concatenate([values, np.repeat(values[-1:], pad)])
-    ss = np.concatenate([states, np.repeat(states[-1:], pad, axis=0)])
-    out = _measures(p, name, jnp.asarray(vv, tr.dtype), jnp.asarray(ss, tr.dtype), tr.map)
-    poincare, x_min, x_max, lam_rms, dte_rms, kv, regime = (np.asarray(a)[:k] for a in out)
-    tr.counts["integrations"] += k * tr.period
+    poincare, x_min, x_max, lam_rms, dte_rms, kv, regime, _ = meas
     mu = np.array([q.mu for q in pts])
     return Branch(name=name, period=tr.period, values=values, states=states, tangents=np.array([q.t for q in pts]),
                   multipliers=mu, stable=np.max(np.abs(mu), axis=1) < 1.0, poincare=poincare, x_min=x_min,
