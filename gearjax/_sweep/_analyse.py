@@ -29,7 +29,7 @@ GROUP_STARTS = True
 
 #: Samples read at once by [`analyse`][] (a block of points): its memory does not grow
 #: with the number of points.
-_BLOCK_BYTES = 64 * 2**20
+_BLOCK_BYTES = 32 * 2**20
 
 
 @renamed("analyse", redo="overwrite", **{k: Into("execution", k, Execution) for k in ("chunk_size", "devices",
