@@ -519,10 +519,12 @@ def continuation(
     The unknowns are $u = (y, p)$, the orbit's state at $\\tau = 0$ and the parameter.
     From a point $u$ with unit tangent $t$ (the null vector of the Jacobian of
     $P^n(y; p) - y$, by forward-mode autodiff through the RK4 steps) the predictor is
-    $u + h\\,t$ and the corrector Newton's method (optimistix, through the one
-    [`Shooting`][] solver) on $P^n(y;p) = y$, $t\\cdot(u - u_p) = 0$. The step $h$ (an
-    arclength in the space of $(y, p)$) grows after quick corrections and halves after
-    failed ones or where the tangent turns by more than about 25 degrees.
+    $u + h\\,t$ and the corrector (optimistix, through the one [`Shooting`][] solver)
+    solves $P^n(y;p) = y$, $t\\cdot(u - u_p) = 0$ by the chord method with the Jacobian of
+    the point it steps from (iterations on the state alone, the Jacobian once at the
+    point found), or where that fails by Newton's method. The step $h$ (an arclength in
+    the space of $(y, p)$) grows after quick corrections and halves after failed ones or
+    where the tangent turns by more than about 25 degrees.
 
     Between consecutive points, test functions locate the special points (Brent's method
     in the arclength, each evaluation a corrector solve): folds where $dp/ds$ changes
