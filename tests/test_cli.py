@@ -43,6 +43,7 @@ def test_info_and_plot(sweep_file, tmp_path):
     assert png.stat().st_size > 10_000
 
 
+@pytest.mark.slow  # compile-heavy: out of the default run, which stays within 5 min with empty caches
 def test_orbit_from_sweep_point(sweep_file, tmp_path):
     out = tmp_path / "o.h5"
     r = run("orbit", "--from-sweep", str(sweep_file), "--point", "3", "--transient", "2", "--record", "3",

@@ -60,6 +60,7 @@ def test_continuation_locates_the_grazings_of_the_linear_pair_at_the_closed_form
     assert [(s.kind, s.flank) for s in back.special] == [(s.kind, s.flank) for s in br.special]
 
 
+@pytest.mark.slow  # compile-heavy (an adaptive orbit): out of the default run, which stays within 5 min
 def test_the_back_flank_grazing_is_where_an_adaptive_orbit_first_reaches_minus_b():
     Bs = 0.2  # a narrow backlash: the period-1 orbit strikes the back flank near resonance
     br = gearjax.continuation(_torsional(3.0, F_e=0.1, B=Bs), "omega", bounds=(0.5, 3.0), settings=TORSIONAL,
@@ -78,6 +79,7 @@ def test_the_back_flank_grazing_is_where_an_adaptive_orbit_first_reaches_minus_b
         assert s.residual < 1e-9
 
 
+@pytest.mark.slow  # a sweep, its analysis and the ranges' programs compiled: out of the default run
 def test_ranges_locate_the_contact_regime_boundaries_of_a_sweep(tmp_path):
     lo, hi = _band()
     path = tmp_path / "s.h5"

@@ -267,6 +267,7 @@ def test_traced_text_keeps_its_keys_ids_alive(monkeypatch):
     assert "0.7" not in _kernel.traced_text(spec)
 
 
+@pytest.mark.slow  # compile-heavy: out of the default run, which stays within 5 min with empty caches
 def test_self_check_mismatch_falls_back(monkeypatch, tmp_path):
     """A kernel that disagrees with the JAX step on first use is not used, and the
     sweep file records the step that ran."""
@@ -387,6 +388,7 @@ def test_supported_versions_are_pinned_and_installed():
         assert Version(metadata.version(name)) in spec, (name, metadata.version(name), str(spec))
 
 
+@pytest.mark.slow  # compile-heavy: out of the default run, which stays within 5 min with empty caches
 def test_forward_derivative_through_fused_poincare():
     """d(X at the section)/d(omega) through the fused kernel, against central differences."""
     settings = SolverSettings(kernel="fused")

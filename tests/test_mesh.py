@@ -64,6 +64,7 @@ def test_inside_the_band_the_teeth_separate():
     assert list(m.regime_names) == [gearjax.CONTACT_REGIMES[r] for r in m.regime]
 
 
+@pytest.mark.slow  # compile-heavy: out of the default run, which stays within 5 min with empty caches
 def test_a_period_one_orbit_has_no_subharmonics_and_a_period_two_orbit_has_order_one_half():
     half = gearjax.MESH_ORDERS.index(0.5)
     integer = [i for i, q in enumerate(gearjax.MESH_ORDERS) if q == int(q)]
@@ -145,6 +146,7 @@ def test_the_orders_and_their_windows():
     assert jax.tree.structure(m) == jax.tree.structure(m)  # a pytree (equinox module)
 
 
+@pytest.mark.slow  # compile-heavy: out of the default run, which stays within 5 min with empty caches
 def test_an_adaptive_orbit_measures_its_samples():
     """With `"adaptive"` settings `Orbit.mesh_measures` takes the orbit's samples: started
     on the linear torsional steady state, the closed forms hold there too."""

@@ -88,6 +88,7 @@ def test_torsional_margin_is_the_torsional_orbit():
     assert m == pytest.approx(0.1718, abs=1e-4)  # the torsional margin, not the full 0.0400
 
 
+@pytest.mark.slow  # compile-heavy: out of the default run, which stays within 5 min with empty caches
 def test_torsional_margin_gradient_is_the_torsional_one():
     g = _check_gradient("torsional")
     assert g == pytest.approx(1.30, abs=0.01)  # the torsional d margin / d xi (full: 0.327)

@@ -111,6 +111,7 @@ def _energy_paper(ys, p):
     )
 
 
+@pytest.mark.slow  # compile-heavy: out of the default run, which stays within 5 min with empty caches
 def test_the_printed_sign_breaks_the_energy_balance():
     """Damping, load and excitation off: MODEL.md's sign conserves the energy to the
     integrator's accuracy; the paper's multiplies it (by 4.4 over the first mesh period

@@ -113,6 +113,7 @@ def test_cli_si_inputs_and_design_sweep(tmp_path):
     assert r.returncode == 2 and "unknown design field 'torqe'" in r.stderr
 
 
+@pytest.mark.slow  # compile-heavy: out of the default run, which stays within 5 min with empty caches
 def test_cli_toml_design_harmonics_and_model(tmp_path):
     """TOML [design] (SI), harmonics = 8 (the paper's Eq. 23 series) and the model are
     what the file records."""

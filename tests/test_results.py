@@ -70,6 +70,7 @@ def test_every_kind_made_by_hand_round_trips(tmp_path, rng):
         gearjax.save(r, path, overwrite=True)
 
 
+@pytest.mark.slow  # compile-heavy: out of the default run, which stays within 5 min with empty caches
 def test_an_orbit_and_a_sweep_round_trip(tmp_path):
     p = GearParams(omega=2.0)
     orbit = gearjax.simulate(p, n_periods=2, samples_per_period=4, settings=TORSIONAL)

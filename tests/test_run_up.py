@@ -17,7 +17,7 @@ def _linear(omega, F_e):
     return F_e * omega**2 / np.sqrt((1 - omega**2) ** 2 + (XI * omega) ** 2)
 
 
-@pytest.mark.parametrize("model", ["torsional", "full"])
+@pytest.mark.parametrize("model", ["torsional", pytest.param("full", marks=pytest.mark.slow)])
 def test_a_run_at_a_constant_speed_is_the_sweeps_integration(model):
     """The ramp's RK4 in the phase, at (to 1e-13) one speed, takes the sweep's steps."""
     settings = gearjax.SolverSettings(model=model)

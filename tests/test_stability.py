@@ -193,6 +193,7 @@ def test_bad_input(call, fragment):
     assert fragment in str(e.value)
 
 
+@pytest.mark.slow  # compile-heavy: out of the default run, which stays within 5 min with empty caches
 def test_chaotic_point_exponent_agrees_with_separation_of_two_trajectories():
     # omega = 0.956 is in the broad chaotic band of the reference diagram (Fig. 9).
     p = gearjax.GearParams(omega=0.956)

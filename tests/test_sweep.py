@@ -335,6 +335,7 @@ def test_spec_is_checked(kw, match):
         gearjax.SweepSpec(**{**args, **kw})
 
 
+@pytest.mark.slow  # compile-heavy: out of the default run, which stays within 5 min with empty caches
 def test_old_file_loads_resumes_analyses_and_plots(tmp_path):
     import shutil
 
