@@ -656,7 +656,9 @@ def _switch(child: _Tracer, q: _Point, birth: int, grow) -> Branch | None:
     v /= np.linalg.norm(v)
     tv = np.append(v, 0.0)
     t_y, t_p = q.t[:-1], q.t[-1]
-    for delta in (child.h0, child.h0 / 4, child.h0 / 16, 4 * child.h0):
+    # The smaller offsets first: near the birth Newton's basin is the child's (from
+    # farther it may fall onto the parent's orbit counted twice, or somewhere else).
+    for delta in (child.h0 / 4, child.h0 / 16, child.h0, 4 * child.h0):
         b = child.correct(q.u + delta * tv, tv)
         if b is None:
             continue
