@@ -190,6 +190,7 @@ def test_analyse_resumes_after_a_kill(tmp_path):
         np.testing.assert_array_equal(a[k], b[k])
 
 
+@pytest.mark.slow  # compile-heavy: out of the default run, which stays within 5 min with empty caches
 def test_analyse_bad_input(tmp_path, analysed):
     txt = tmp_path / "x.h5"
     txt.write_text("hello")

@@ -177,6 +177,7 @@ def test_tangent_period_equals_jacfwd_of_the_jax_period(kernel):
     assert_allclose(np.asarray(y1), np.asarray(jax.jit(period_map)(y)), rtol=0, atol=1e-11)
 
 
+@pytest.mark.slow  # compile-heavy: out of the default run, which stays within 5 min with empty caches
 def test_poincare_batch_fused_equals_jax():
     """The whole period loop, both kernels: equal to rounding at every lane, padding and
     statuses included (37 lanes: not a whole number of blocks; one lane diverges)."""

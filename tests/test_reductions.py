@@ -117,6 +117,7 @@ def test_a_reduction_runs_its_own_fused_kernel_equal_to_the_jax_step(model):
     assert_array_equal(np.asarray(a.samples)[..., held], 0.0)
 
 
+@pytest.mark.slow  # compile-heavy: out of the default run, which stays within 5 min with empty caches
 def test_swing_feeds_nothing_back(rng):
     """MODEL.md and the paper's Eq. (28): the swing angles receive the meshing moment but
     feed nothing back. X and the lateral and bearing DOFs do not depend on S1, S2, Kt1,

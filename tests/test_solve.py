@@ -30,6 +30,7 @@ def test_energy_conserved_smooth_backlash(eps):
     assert np.max(np.abs(E - E[0])) / E[0] < 1e-8
 
 
+@pytest.mark.slow  # compile-heavy: out of the default run, which stays within 5 min with empty caches
 def test_energy_conserved_exact_backlash():
     """Exact backlash: the kinks cost the adaptive solver order; 1e-7 relative is what it keeps."""
     params = GearParams(eps=0.0, **CONSERVATIVE)

@@ -45,6 +45,7 @@ def test_linear_engaged_multipliers_equal_matrix_exponential(linear_orbit):
     assert float(orb.max_multiplier) < 1 and bool(orb.stable)
 
 
+@pytest.mark.slow  # compile-heavy: out of the default run, which stays within 5 min with empty caches
 def test_linear_engaged_lyapunov_is_largest_real_eigenvalue():
     # Stiffer shaft and bearing damping separate the least-damped pair from the next
     # (-0.043 against -0.065), so the frame aligns within the n_align periods.
