@@ -91,20 +91,26 @@ def compare_trees(new, old) -> dict:
             "only_before": sorted(y for y in b if near(y, a) >= 1e-6)}  # fmt: skip
 
 
+def _reference_tree() -> dict:
+    """The reference tree (omega 3.0 -> 0.5, to period 4), timed: what the comparisons run."""
+    import gearjax as gj
+
+    t = time.perf_counter()
+    br = gj.continuation(gj.GearParams(omega=3.0, eps=0.05), "omega", bounds=(0.5, 3.0), direction="down",
+                         max_period=4)  # fmt: skip
+    return {"branch_seconds": time.perf_counter() - t, "evaluations": br.evaluations, "tree": _tree(br)}
+
+
 def jax_step_tree() -> dict:
     """The reference tree with the corrector on the JAX step (the code before issue 34's
     point 5), in this process: its time and its tree, to compare."""
-    import gearjax as gj
     from gearjax._integrate import StaticMap
     from gearjax._search import _continuation
 
     real = _continuation.corrector_map
     _continuation.corrector_map = lambda settings, p, name, period, n: StaticMap.of(settings, period, n)
     try:
-        t = time.perf_counter()
-        br = gj.continuation(gj.GearParams(omega=3.0, eps=0.05), "omega", bounds=(0.5, 3.0), direction="down",
-                             max_period=4)  # fmt: skip
-        return {"branch_seconds": time.perf_counter() - t, "evaluations": br.evaluations, "tree": _tree(br)}
+        return _reference_tree()
     finally:
         _continuation.corrector_map = real
 
@@ -112,15 +118,11 @@ def jax_step_tree() -> dict:
 def newton_tree() -> dict:
     """The reference tree with the corrector on Newton's method alone (the code before the
     chord corrector, `gearjax._search._continuation.CHORD = False`), in this process."""
-    import gearjax as gj
     from gearjax._search import _continuation
 
     _continuation.CHORD = False
     try:
-        t = time.perf_counter()
-        br = gj.continuation(gj.GearParams(omega=3.0, eps=0.05), "omega", bounds=(0.5, 3.0), direction="down",
-                             max_period=4)  # fmt: skip
-        return {"branch_seconds": time.perf_counter() - t, "evaluations": br.evaluations, "tree": _tree(br)}
+        return _reference_tree()
     finally:
         _continuation.CHORD = True
 

@@ -302,8 +302,9 @@ def locate_grazings(params, name: str, values, regime, analysis, final_state, *,
     `"grazing"` (`left`, `right` the contact regimes, `flank` the flank), by value.
     """
     from .._integrate import CONTACT_REGIMES, StaticMap
-    from .._model import GearParams, _cast
-    from .._orbits import Shooting, least_deflections, orbits_of_batch
+    from .._model import _cast
+    from .._orbits import Shooting, least_deflections
+    from .._orbits._crossings import continued_orbits
 
     motion, period, max_multiplier = _point_analysis(analysis)
     regime = np.asarray(regime)
@@ -330,7 +331,6 @@ def locate_grazings(params, name: str, values, regime, analysis, final_state, *,
                          flank, CONTACT_REGIMES[r0], CONTACT_REGIMES[r1]))  # fmt: skip
     if not brackets:
         return []
-    base = {k: np.asarray(v) for k, v in params.to_dict().items()}
     n_steps = int(np.max(np.asarray(settings.steps(np.asarray([min(b[0], b[1]) for b in brackets])))))
     maps = {per: StaticMap.of(settings, per, n_steps) for per in {b[3] for b in brackets}}
     shooting = Shooting(max_steps=8)
@@ -339,18 +339,10 @@ def locate_grazings(params, name: str, values, regime, analysis, final_state, *,
         """The least deflection minus the level at `vals`, the orbit of bracket `owners[i]`
         continued there (NaN where Newton does not find it)."""
         vals = np.asarray(vals, float)
-        fields = {k: np.broadcast_to(v, vals.shape + v.shape) for k, v in base.items()}
-        fields[name] = vals
-        batch = GearParams(**fields)
         y0 = np.stack([brackets[o][2] for o in owners])
         per = np.array([brackets[o][3] for o in owners])
-        ys, oks = [], []
-        for i in range(0, len(vals), chunk_size):
-            w = np.arange(i, min(i + chunk_size, len(vals)))
-            y, ok, _, _ = orbits_of_batch(batch, y0, per, w, settings, devices, shooting=shooting, pad=chunk_size)
-            ys.append(y)
-            oks.append(ok)
-        y, ok = np.concatenate(ys), np.concatenate(oks)
+        y, ok, _ = continued_orbits(params, name, vals, y0, per, settings=settings, shooting=shooting,
+                                    batch_size=chunk_size, n_devices=devices)  # fmt: skip
         out = np.full(len(vals), np.nan)
         dtype = settings.jnp_dtype
         for p_, fn in maps.items():

@@ -12,6 +12,25 @@ from ._multipliers import bifurcation_name
 from ._shooting import Shooting
 
 
+def continued_orbits(params: GearParams, name: str, values, y0, period, *, settings: SolverSettings,
+                     shooting: Shooting, batch_size: int = 256, n_devices: int = 1):
+    """Newton for the period-`period[i]` orbit at `name = values[i]` (the other fields
+    `params`'), from `y0[i]`, in batches of `batch_size` lanes ([`orbits_of_batch`][]):
+    **returns** `(y, converged, critical multiplier)`, one row per value."""
+    values = np.asarray(values, float)
+    base = {k: np.asarray(v) for k, v in params.to_dict().items()}
+    fields = {k: np.broadcast_to(v, values.shape + v.shape) for k, v in base.items()}
+    fields[name] = values
+    batch = GearParams(**fields)
+    which = np.arange(len(values))
+    out = []
+    for i in range(0, len(values), batch_size):
+        w = which[i : i + batch_size]
+        out.append(orbits_of_batch(batch, y0, period, w, settings, n_devices, shooting=shooting, pad=batch_size))
+    y, ok, mu, _ = (np.concatenate(a) for a in zip(*out))
+    return y, ok, mu
+
+
 def locate_crossings(params: GearParams, name: str, brackets, *, settings: SolverSettings, tol: float = 1e-6,
                      batch_size: int = 256, n_devices: int = 1, newton_steps: int = 8):
     """Where each of several stable periodic orbits, continued across a bracket, stops
@@ -35,22 +54,13 @@ def locate_crossings(params: GearParams, name: str, brackets, *, settings: Solve
         return []
     n = len(brackets)
     shooting = Shooting(max_steps=newton_steps)
-    base = {k: np.asarray(v) for k, v in params.to_dict().items()}
 
     def solve(values, owners):
         """Newton at `values`; lane i continues the orbit of bracket `owners[i]`."""
-        values = np.asarray(values, float)
-        fields = {k: np.broadcast_to(v, values.shape + v.shape) for k, v in base.items()}
-        fields[name] = values
-        batch = GearParams(**fields)
         y0 = np.stack([brackets[o][2] for o in owners])
         per = np.array([brackets[o][3] for o in owners])
-        which = np.arange(len(values))
-        out = []
-        for i in range(0, len(values), batch_size):
-            w = which[i : i + batch_size]
-            out.append(orbits_of_batch(batch, y0, per, w, settings, n_devices, shooting=shooting, pad=batch_size))
-        _, ok, mu, _ = (np.concatenate(a) for a in zip(*out))
+        _, ok, mu = continued_orbits(params, name, values, y0, per, settings=settings, shooting=shooting,
+                                     batch_size=batch_size, n_devices=n_devices)  # fmt: skip
         return ok, mu
 
     # The far ends first: a continued orbit still stable there is no crossing.
