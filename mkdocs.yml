@@ -93,6 +93,7 @@ nav:
       - Compute Lyapunov exponents: how-to/lyapunov.md
       - Trace the edge of a stable region: how-to/boundary.md
       - Continue a branch: how-to/continuation.md
+      - Continue a bifurcation in two parameters: how-to/bifurcation-curves.md
       - Find coexisting attractors and basins: how-to/attractors.md
       - Optimise a design: how-to/optimise.md
       - Use the paper's equations as printed: how-to/paper-equations.md

@@ -108,10 +108,20 @@ def main(argv=None):
         b = gj.boundary(base.replace(omega=a.start[0], F_e=a.start[1]), ("omega", "F_e"),
                         bounds=(tuple(a.omega), tuple(a.F_e)))
         t_boundary = time.perf_counter() - t
-        fig = plot.boundary_figure(b, over=(gj.load(path, states=False), analysis),
-                                   title=f"{a.n} x {a.n} = {n:,} points (eps = {a.eps}, 300 + 100 periods): motion "
-                                         f"classes\nand the edge of the stable period-1 region, traced by "
-                                         f"gearjax.boundary")  # fmt: skip
+        # The same edge as a bifurcation curve: the period doubling of the period-1 branch
+        # through (2.0, start F_e), continued in F_e (issue 36), drawn beside the margin's.
+        t = time.perf_counter()
+        br = gj.continuation(base.replace(omega=2.0, F_e=a.start[1]), "omega", bounds=(a.omega[0], 2.0),
+                             direction="down", switch=False)  # fmt: skip
+        pd = br.special_points("period-doubling")[0]
+        curve = gj.bifurcation_curve(br, pd, "F_e", bounds=(tuple(a.omega), tuple(a.F_e)))
+        t_curve = time.perf_counter() - t
+        fig = plot.class_map_figure(omegas, fes, motion.reshape(a.n, a.n),
+                                    np.asarray(analysis.first("motion_period")).reshape(a.n, a.n), xname="omega",
+                                    yname="F_e", boundaries=(b, curve),
+                                    title=f"{a.n} x {a.n} = {n:,} points (eps = {a.eps}, 300 + 100 periods): motion "
+                                          f"classes,\nthe edge traced by gearjax.boundary and the period-doubling "
+                                          f"curve by gearjax.bifurcation_curve")  # fmt: skip
         figure = ROOT / "docs" / "img" / "chart.png"
         if not a.no_docs:
             figure.parent.mkdir(exist_ok=True)
@@ -128,7 +138,8 @@ def main(argv=None):
             periods_seen={int(k): int(v) for k, v in zip(*np.unique(periods_seen[periods_seen > 0],
                                                                       return_counts=True))},
             boundary_points=len(b.points), boundary_seconds=t_boundary, boundary_status=b.stop,
-            boundary_kinds=sorted(set(b.kinds)),
+            boundary_kinds=sorted(set(b.kinds)), curve_points=len(curve), curve_seconds=t_curve,
+            curve_stop=curve.stop, curve_ends=[[float(v) for v in s.values] for s in curve.special_points("bounds")],
         )  # fmt: skip
     c = out["chart"]
     print(json.dumps(out, indent=1))
@@ -159,6 +170,10 @@ def main(argv=None):
                   f"integrated on, up to {c.get('extended_periods_max', 0):,} periods): {moved}."]  # fmt: skip
     lines += ["", f"Classes: {classes}. Boundary: {c['boundary_points']} points in {c['boundary_seconds']:.0f} s "
                   f"(stopped: {c['boundary_status']}; crossing: {', '.join(c['boundary_kinds'])})."]  # fmt: skip
+    if "curve_points" in c:
+        ends = "; ".join(f"({v[0]:.6f}, {v[1]:.6f})" for v in c["curve_ends"])
+        lines[-1] += (f" Period-doubling curve (`bifurcation_curve` from the branch's period doubling, the branch "
+                      f"included): {c['curve_points']} points in {c['curve_seconds']:.0f} s, ends {ends}.")
     write_block("chart", "\n".join(lines), "A 10^5-point stability chart")
 
 if __name__ == "__main__":

@@ -100,6 +100,16 @@ ENTRIES = {
     "natural_frequencies": ("`natural_frequencies(params)`",
                             "gj.natural_frequencies(P).omega",
                             "gj.natural_frequencies(P.replace(F_M=0.2)).omega"),
+    "bifurcation_curve": ("`bifurcation_curve` of the torsional pair's fold, 8 points",
+                          "gj.bifurcation_curve(_BR, _BR.special_points('fold')[0], 'F_e', "
+                          "bounds=((0.7, 1.1), (0.015, 0.03)), max_points=8).values",
+                          "gj.bifurcation_curve(_BR, _BR.special_points('fold')[1], 'F_e', "
+                          "bounds=((0.7, 1.1), (0.015, 0.03)), max_points=8).values"),
+    "attractor_continuation": ("`attractor_continuation` over 3 values, 64 starts, 50 + 16 periods",
+                               "gj.attractor_continuation(P, 'omega', [2.3, 2.4, 2.5], n_starts=64, n_transient=50,"
+                               " n_record=16).fractions",
+                               "gj.attractor_continuation(P, 'omega', [2.2, 2.3], n_starts=64, n_transient=50,"
+                               " n_record=16).fractions"),
 }
 
 # Run before the clock starts: the inputs of `analyse_points` (two sweeps of 8 points,
@@ -113,6 +123,12 @@ for _omegas in (np.linspace(1.0, 3.0, 8), np.linspace(1.1, 3.1, 8)):
 
 def _analyse(i):
     return gj.analyse_points(*_inputs[i], settings=gj.SolverSettings())["motion"]
+"""
+
+# The branch whose folds `bifurcation_curve` continues (before the clock starts).
+CURVE_HELPERS = """
+_BR = gj.continuation(gj.GearParams(omega=0.8, K1=0.0, eps=0.02, xi=0.12, F_M=0.1, F_e=0.02), "omega",
+                      bounds=(0.8, 1.0), settings=gj.SolverSettings(model="torsional"))
 """
 
 
@@ -140,7 +156,7 @@ print("LATENCY " + json.dumps(dict(import_s=t_import, load_s=t_load, first_s=t_f
 
 def run_one(name: str, cache: Path, timeout: float) -> dict:
     label, first, again = ENTRIES[name]
-    helpers = HELPERS if name == "analyse_points" else ""
+    helpers = {"analyse_points": HELPERS, "bifurcation_curve": CURVE_HELPERS}.get(name, "")
     src = DRIVER.format(setup=SETUP, helpers=helpers, first=first, again=again)
     env = {**os.environ, "GEARJAX_CACHE_DIR": str(cache), "XDG_CACHE_HOME": str(cache / "xdg")}
     # As a user's Python does, bytecode is written (the cold process compiles gearjax's

@@ -34,6 +34,10 @@ NOTEBOOKS = ("explore", "paper_figures", "optimization")
 # Figures the hand-written pages show that other scripts make (at full size).
 MADE_ELSEWHERE = {
     "chart.png": "python -m benchmarks.chart",
+    "curve_cusp.png": "python -m benchmarks.curves",
+    "curve_map.png": "python -m benchmarks.curves",
+    "attractor_window.png": "python -m benchmarks.curves",
+    "attractor_continuation.png": "python -m benchmarks.curves",
     "basins_fig9.png": "python -m benchmarks.attractors",
     "impact_map.png": "python -m benchmarks.attractors",
     "kv_rpm.png": "python -m benchmarks.gear_figures",
@@ -324,7 +328,8 @@ FIGURES = {f.__name__: f for f in (getting_started, tutorial_bifurcation, tutori
 
 
 def chart(runs: Runs, out: Path):
-    """The class map of omega x F_e at eps = 0.05 with the traced edge over it (benchmarks/chart.py)."""
+    """The class map of omega x F_e at eps = 0.05 with the traced edge and the period-doubling curve over it
+    (benchmarks/chart.py)."""
     import gearjax
     import gearjax.plot as gplot
 
@@ -336,9 +341,13 @@ def chart(runs: Runs, out: Path):
     analysis = gearjax.analyse(path, execution=gearjax.Execution(progress=False))
     b = gearjax.boundary(p.replace(omega=1.6, F_e=0.6), ("omega", "F_e"), bounds=((1.2, 2.6), (0.1, 0.9)),
                          max_points=6)  # fmt: skip
+    br = gearjax.continuation(p.replace(omega=2.0, F_e=0.6), "omega", bounds=(1.2, 2.0), direction="down",
+                              switch=False)  # fmt: skip
+    curve = gearjax.bifurcation_curve(br, br.special_points("period-doubling")[0], "F_e",
+                                      bounds=((1.2, 2.6), (0.1, 0.9)), max_points=6)  # fmt: skip
     motion = analysis.first("motion").reshape(grid.grid_shape)
     period = analysis.first("motion_period").reshape(grid.grid_shape)
-    fig = gplot.class_map_figure(omegas, amps, motion, period, xname="omega", yname="F_e", boundaries=(b,))
+    fig = gplot.class_map_figure(omegas, amps, motion, period, xname="omega", yname="F_e", boundaries=(b, curve))
     gplot.save(fig, out / "chart.png")
 
 
@@ -437,9 +446,18 @@ def quiet_gearbox(runs: Runs, out: Path):
     make(out, quick=True)
 
 
+def curves(runs: Runs, out: Path):
+    """The torsional pair's fold curve with its cusp, and the reference point's period-doubling
+    and Neimark-Sacker curves over a class map (benchmarks/curves.py, at its quick sizes)."""
+    sys.path.insert(0, str(ROOT))
+    from benchmarks.curves import make
+
+    make(out, quick=True, work=runs.work)
+
+
 #: Made with --quick only (the committed ones come from the benchmarks, MADE_ELSEWHERE).
 BENCHMARK_FIGURES = {f.__name__: f for f in (chart, basins_fig9, impact_map, gear_measures, optimize_fig10,
-                                               branches, quiet_gearbox)}  # fmt: skip
+                                               branches, quiet_gearbox, curves)}  # fmt: skip
 
 
 # --- the notebooks ---------------------------------------------------------------------------

@@ -67,6 +67,10 @@ _EXPORTS: dict[str, str] = {
     "MOTION_NAMES": "._analysis",
     "APPROACH_NAMES": "._analysis",
     "Attractors": "._analysis",
+    "ATTRACTOR_EVENTS": "._analysis",
+    "AttractorContinuation": "._analysis",
+    "AttractorEvent": "._analysis",
+    "attractor_continuation": "._analysis",
     "Basins": "._analysis",
     "attractors": "._analysis",
     "basins": "._analysis",
@@ -153,6 +157,11 @@ _EXPORTS: dict[str, str] = {
     "OBJECTIVES": "._search",
     "Boundary": "._search",
     "Branch": "._search",
+    "BifurcationCurve": "._search",
+    "CURVE_KINDS": "._search",
+    "CURVE_SPECIAL_NAMES": "._search",
+    "CurveSpecialPoint": "._search",
+    "bifurcation_curve": "._search",
     "SpecialPoint": "._search",
     "continuation": "._search",
     "OptimizeOptions": "._search",
@@ -231,8 +240,11 @@ def __dir__() -> list[str]:
 
 if TYPE_CHECKING:  # what static tools (type checkers, IDEs) see
     from ._analysis import APPROACH_NAMES as APPROACH_NAMES
+    from ._analysis import ATTRACTOR_EVENTS as ATTRACTOR_EVENTS
     from ._analysis import MOTION_NAMES as MOTION_NAMES
     from ._analysis import AnalysisOptions as AnalysisOptions
+    from ._analysis import AttractorContinuation as AttractorContinuation
+    from ._analysis import AttractorEvent as AttractorEvent
     from ._analysis import Attractors as Attractors
     from ._analysis import Basins as Basins
     from ._analysis import Classes as Classes
@@ -241,6 +253,7 @@ if TYPE_CHECKING:  # what static tools (type checkers, IDEs) see
     from ._analysis import StableRange as StableRange
     from ._analysis import Transition as Transition
     from ._analysis import analyse_points as analyse_points
+    from ._analysis import attractor_continuation as attractor_continuation
     from ._analysis import attractors as attractors
     from ._analysis import basins as basins
     from ._analysis import classify as classify
@@ -319,13 +332,18 @@ if TYPE_CHECKING:  # what static tools (type checkers, IDEs) see
     from ._presets import Preset as Preset
     from ._presets import Regime as Regime
     from ._presets import preset as preset
+    from ._search import CURVE_KINDS as CURVE_KINDS
+    from ._search import CURVE_SPECIAL_NAMES as CURVE_SPECIAL_NAMES
     from ._search import OBJECTIVES as OBJECTIVES
+    from ._search import BifurcationCurve as BifurcationCurve
     from ._search import Boundary as Boundary
     from ._search import Branch as Branch
+    from ._search import CurveSpecialPoint as CurveSpecialPoint
     from ._search import OptimizeOptions as OptimizeOptions
     from ._search import OptimizeResult as OptimizeResult
     from ._search import OrbitMeasures as OrbitMeasures
     from ._search import SpecialPoint as SpecialPoint
+    from ._search import bifurcation_curve as bifurcation_curve
     from ._search import boundary as boundary
     from ._search import continuation as continuation
     from ._search import dte_rms as dte_rms

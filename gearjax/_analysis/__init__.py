@@ -31,6 +31,10 @@ from ._classify import distinct_points as distinct_points
 from ._classify import motion_label as motion_label
 from ._classify import period as period
 from ._classify import sample_period as sample_period
+from ._continued import ATTRACTOR_EVENTS as ATTRACTOR_EVENTS
+from ._continued import AttractorContinuation as AttractorContinuation
+from ._continued import AttractorEvent as AttractorEvent
+from ._continued import attractor_continuation as attractor_continuation
 from ._points import AnalysisOptions as AnalysisOptions
 from ._points import AnalysisResult as AnalysisResult
 from ._points import analyse_points as analyse_points

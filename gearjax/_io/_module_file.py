@@ -17,15 +17,22 @@ import json
 
 import numpy as np
 
-from .._analysis import Transition
+from .._analysis import AttractorEvent, Transition
 from .._model import GearParams
+from .._search import CurveSpecialPoint
 from ._result_file import _missing, read_result, write_result
 
 #: The classes a result may hold inside it (stored as JSON by name).
-_NESTED = {"Transition": Transition}
+_NESTED = {"Transition": Transition, "CurveSpecialPoint": CurveSpecialPoint, "AttractorEvent": AttractorEvent}
 
 
 def _encode(v):
+    if isinstance(v, np.ndarray):  # inside a nested result: the values, exactly (JSON keeps float64's digits)
+        a = np.asarray(v)
+        out = {"__array__": a.real.ravel().tolist(), "shape": list(a.shape), "dtype": str(a.dtype)}
+        if np.iscomplexobj(a):
+            out["imag"] = a.imag.ravel().tolist()
+        return out
     if dataclasses.is_dataclass(v) and type(v).__name__ in _NESTED:
         return {"__result__": type(v).__name__, **{f.name: _encode(getattr(v, f.name)) for f in dataclasses.fields(v)}}
     if isinstance(v, float) and v != v:
@@ -48,6 +55,11 @@ def _decode(v):
         if "__result__" in v:
             cls = _NESTED[v["__result__"]]
             return cls(**{k: _decode(x) for k, x in v.items() if k != "__result__"})
+        if "__array__" in v:
+            a = np.asarray(v["__array__"], float)
+            if "imag" in v:
+                a = a + 1j * np.asarray(v["imag"], float)
+            return a.astype(v["dtype"]).reshape(v["shape"])
         if set(v) == {"__float__"}:
             return float(v["__float__"])
         if set(v) == {"__complex__"}:

@@ -14,7 +14,9 @@
   [`boundary`][]: the edge of the stable region in a plane of two parameters;
   [`optimize`][]: a design search with the margin as a constraint;
   [`continuation`][]: branches of periodic orbits through folds, with their special
-  points and the branches born at period doublings ([`Branch`][]).
+  points and the branches born at period doublings ([`Branch`][]);
+  [`bifurcation_curve`][]: a branch's fold, period doubling or Neimark-Sacker point
+  continued in a second parameter, with its codimension-2 points ([`BifurcationCurve`][]).
 """
 
 from ._boundary import Boundary as Boundary
@@ -22,6 +24,11 @@ from ._boundary import boundary as boundary
 from ._branch import Branch as Branch
 from ._branch import SpecialPoint as SpecialPoint
 from ._continuation import continuation as continuation
+from ._curve import CURVE_KINDS as CURVE_KINDS
+from ._curve import CURVE_SPECIAL_NAMES as CURVE_SPECIAL_NAMES
+from ._curve import BifurcationCurve as BifurcationCurve
+from ._curve import CurveSpecialPoint as CurveSpecialPoint
+from ._curve import bifurcation_curve as bifurcation_curve
 from ._design_space import _Space as _Space
 from ._margin import stability_margin as stability_margin
 from ._measures import OBJECTIVES as OBJECTIVES

@@ -3,8 +3,10 @@
 `attractors`: integrate many initial conditions of one point (Sobol samples in --bounds
 intervals of state entries), group the trajectories by their Poincare sets into distinct
 attractors, analyse one of each (class, period, contact regime) and give the fraction of
-initial conditions on each. `basins`: the same on a grid of a 2-D slice of the state space,
-drawn as the basin image. Each writes HDF5 and a PNG.
+initial conditions on each. With --vary NAME=RANGE, the same at each value of a parameter,
+seeded by the value before's attractors and matched to them, so that each attractor keeps
+its id along the parameter (births, deaths and mergers named). `basins`: the same on a
+grid of a 2-D slice of the state space, drawn as the basin image. Each writes HDF5 and a PNG.
 """
 
 from __future__ import annotations
@@ -35,6 +37,11 @@ def configure_parser(sub) -> None:
                    help="a state entry's sampling interval (repeatable; default X within 2 of its default, dX in "
                         "-2:2); the other entries at the default state")  # fmt: skip
     p.add_argument("--seed", type=_args.nonnegative_int, default=0, help="Sobol scrambling seed (default 0)")
+    p.add_argument("--vary", metavar="NAME=RANGE",
+                   help="follow the attractors across a parameter's values (LOW:HIGH:COUNT or V1,V2,...)")
+    p.add_argument("--match-tol", type=_args.positive_float, default=None, metavar="D",
+                   help="with --vary: the largest Poincare-set distance at which attractors at consecutive values "
+                        "are the same (default no limit)")  # fmt: skip
     _args.add_result_outputs(p, "HDF5 output (default attractors.h5)")
     p.set_defaults(output="attractors.h5", func=execute_attractors)
 
@@ -64,6 +71,34 @@ def _point(args):
 
 
 
+def _continued(args, params, bounds, settings, out, png) -> int:
+    import math
+
+    from .. import plot
+    from .._analysis import attractor_continuation
+    from ._request import parse_values
+    from .stable_range import check_continuous
+
+    name, sep, text = args.vary.partition("=")
+    name = name.strip()
+    if not sep or not name:
+        raise CLIError(f"--vary expects NAME=RANGE, got {args.vary!r}")
+    check_continuous(name, "--vary")
+    values = parse_values(name, text, "grid")
+    try:
+        ac = attractor_continuation(params, name, values, n_starts=args.ics, bounds=bounds, n_transient=args.transient,
+                                    n_record=args.periods, settings=settings, seed=args.seed, tol=args.tol,
+                                    match_tol=math.inf if args.match_tol is None else args.match_tol)  # fmt: skip
+    except ValueError as e:
+        raise CLIError(str(e)) from None
+    _args.save_result(ac, out, overwrite=args.overwrite, command_line=args.command_line)
+    print(ac.describe())
+    if png is not None:
+        plot.save(plot.attractor_continuation_figure(ac), png)
+    print(f"wrote {out}" + (f" and {png}" if png is not None else ""))
+    return 0
+
+
 def execute_attractors(args) -> int:
     from .. import plot
     from .._analysis import attractors
@@ -74,6 +109,10 @@ def execute_attractors(args) -> int:
         bounds = {n: (lo, hi) for n, lo, hi in (_interval(t, "--bounds") for t in args.bound)}
     params = _point(args)
     settings = solver_settings(args)
+    if args.vary:
+        return _continued(args, params, bounds, settings, out, png)
+    if args.match_tol is not None:
+        raise CLIError("--match-tol belongs to --vary (attractors followed across a parameter)")
     try:
         a = attractors(params, n_starts=args.ics, bounds=bounds, n_transient=args.transient, n_record=args.periods,
                        settings=settings, seed=args.seed, tol=args.tol)  # fmt: skip

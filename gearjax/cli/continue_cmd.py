@@ -6,6 +6,13 @@ parts alike, with its folds, period doublings and Neimark-Sacker points located 
 named, and (unless --no-switch) the branches of doubled period followed from each period
 doubling, up to --max-period. Writes the branch tree to HDF5 and a PNG (over a
 brute-force diagram with --over).
+
+With --curve SECOND, continues a fold, period-doubling or Neimark-Sacker point of a
+branch file (--branch FILE, --point K: the K-th special point of the tree, in the order
+`gearjax info` and the branch's description list them) in the plane of the branch's
+parameter and SECOND, within --bounds NAME=LOW:HIGH given for both, locating the curve's
+codimension-2 points; writes the curve (file kind bifurcation_curve) and its PNG (over an
+analysed 2-D sweep's class map with --over).
 """
 
 from __future__ import annotations
@@ -25,7 +32,14 @@ def configure_parser(sub) -> None:
     p.add_argument("--vary", metavar="NAME", help="the parameter continued in, e.g. omega")
     p.add_argument("--from", dest="start", type=float, metavar="VALUE",
                    help="its value at the start (default the operating point's)")
-    p.add_argument("--bounds", metavar="LOW:HIGH", help="the interval the branch is followed in")
+    p.add_argument("--bounds", metavar="LOW:HIGH", action="append",
+                   help="the interval the branch is followed in; with --curve, NAME=LOW:HIGH for each of the "
+                        "two parameters (given twice)")  # fmt: skip
+    p.add_argument("--curve", metavar="SECOND",
+                   help="continue a special point of --branch in the plane of its parameter and SECOND")
+    p.add_argument("--branch", metavar="FILE", help="--curve: the branch file whose special point is continued")
+    p.add_argument("--point", type=int, metavar="K",
+                   help="--curve: which special point of the branch tree (0 = the first listed)")
     p.add_argument("--period", type=_args.positive_int, default=1,
                    help="the orbit's period in mesh periods (default 1)")
     p.add_argument("--direction", choices=("both", "down", "up"), default="both",
@@ -74,10 +88,84 @@ def branch_figure(branch, args, design=None):
 
 
 
+def tree_special_points(tree) -> list:
+    """`[(branch, special point)]` of a branch tree, in the order its description lists them."""
+    return [(b, s) for b in tree.walk() for s in b.special]
+
+
+def execute_curve(args) -> int:
+    from .. import _io, plot
+    from .._search import CURVE_KINDS, Branch, bifurcation_curve
+
+    if not args.branch:
+        raise CLIError("--curve continues a special point of a branch file: give --branch FILE and --point K")
+    check_continuous(args.curve, "--curve")
+    tree = _args.read_file(_io.read_branch, args.branch)
+    if not isinstance(tree, Branch):
+        raise CLIError(f"{args.branch} holds no branch")
+    points = tree_special_points(tree)
+    listing = "; ".join(f"{k}: period-{b.period} {s.describe()}" for k, (b, s) in enumerate(points)) or "none"
+    if args.point is None or not 0 <= args.point < len(points):
+        raise CLIError(f"give --point K, one of the branch's special points ({listing})")
+    branch, s = points[args.point]
+    if s.kind not in CURVE_KINDS:
+        raise CLIError(f"special point {args.point} is a {s.kind}: a curve continues a fold, period-doubling or "
+                       "Neimark-Sacker point")  # fmt: skip
+    from .boundary import named_interval
+
+    box = [named_interval(t) for t in args.bounds or []]
+    names = (branch.name, args.curve)
+    given = {n: (lo, hi) for n, lo, hi in box}
+    if len(box) != 2 or set(given) != set(names):
+        raise CLIError(f"give --bounds twice, for {names[0]} and {names[1]} (e.g. --bounds {names[0]}=LOW:HIGH "
+                       f"--bounds {names[1]}=LOW:HIGH)")  # fmt: skip
+    model = branch.settings.model if branch.settings is not None else "full"
+    settings = solver_settings(args, model=model)
+    if settings.model != model:
+        raise CLIError(f"the branch was traced with the {model} model; --model {settings.model} would continue its "
+                       "point in another model (trace the branch again with it)")  # fmt: skip
+    out, png = _args.result_paths(args, args.output, args.png)
+    try:
+        c = bifurcation_curve(branch, s, args.curve, bounds=(given[names[0]], given[names[1]]),
+                              settings=branch.settings, step=args.step, max_points=args.max_points,
+                              direction=args.direction)  # fmt: skip
+    except (ValueError, TypeError) as e:
+        raise CLIError(str(e)) from None
+    _args.save_result(c, out, overwrite=args.overwrite, command_line=args.command_line)
+    print(c.describe())
+    if png is not None:
+        over = None
+        if args.over:
+            from .boundary import read_analysed_map
+
+            over = read_analysed_map(args.over)
+        try:
+            plot.save(plot.curve_figure(c, over=over), png)
+        except ValueError as e:
+            raise CLIError(str(e)) from None
+    print(f"wrote {out}" + (f" and {png}" if png is not None else ""))
+    return 0
+
+
 def execute(args) -> int:
     from .. import plot
     from .._search import continuation
 
+    if args.curve:
+        if args.output == "branch.h5":
+            args.output = "curve.h5"
+        return execute_curve(args)
+    for flag, v in (("--branch", args.branch), ("--point", args.point)):
+        if v is not None:
+            raise CLIError(f"{flag} belongs to --curve (continue a branch file's special point in a second parameter)")
+    if args.bounds and len(args.bounds) > 1:
+        raise CLIError("give --bounds once, LOW:HIGH of --vary (twice, NAME=LOW:HIGH, only with --curve)")
+    args.bounds = args.bounds[0] if args.bounds else None
+    if args.bounds and "=" in args.bounds:
+        key, _, rest = args.bounds.partition("=")
+        if args.vary and key.strip() != args.vary:
+            raise CLIError(f"--bounds {args.bounds} names {key.strip()}, but --vary is {args.vary}")
+        args.bounds = rest
     pr = _args.cli_preset_any(args.preset) if args.preset else None
     name = args.vary or (next(iter(pr.vary)) if pr is not None and pr.vary else None)
     if name is None:

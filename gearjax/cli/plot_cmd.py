@@ -28,7 +28,8 @@ def configure_parser(sub) -> None:
     p.add_argument("--mm", action="store_true", help="displacements in mm (when the file knows its length scale)")
     p.add_argument("--shown-periods", type=positive_int, help="orbit: periods drawn in the time history")
     p.add_argument("--over", metavar="SWEEP",
-                   help="boundary: draw it over the class map of this analysed 2-D sweep file; branch: over this "
+                   help="boundary or bifurcation curve: draw it over the class map of this analysed 2-D sweep "
+                        "file; branch: over this "
                         "1-D sweep's brute-force diagram (up and down, with sweep --continuation)")
     p.add_argument("--rpm", action="store_true",
                    help="mesh measures against input speed in rpm (a sweep over omega of a run with a design, or "
@@ -136,6 +137,24 @@ def _branch(args, quantities):
     return branch_figure(read_file(load, args.file), args, read_file(_io.read_branch_design, args.file))
 
 
+def _curve(args, quantities):
+    from .. import plot
+    from .._sweep import load
+
+    over = read_analysed_map(args.over) if args.over else None
+    try:
+        return plot.curve_figure(read_file(load, args.file), over=over)
+    except ValueError as e:
+        raise CLIError(str(e)) from None
+
+
+def _continued(args, quantities):
+    from .. import plot
+    from .._sweep import load
+
+    return plot.attractor_continuation_figure(read_file(load, args.file))
+
+
 def _attractors(args, quantities):
     from .. import plot
     from .._sweep import load
@@ -177,7 +196,8 @@ def _run_up(args, quantities):
 
 # `gearjax plot` dispatches on the registry of file kinds: each kind's figure is its "plot" hook.
 for _kind, _figure in {"sweep": _sweep, "boundary": _boundary, "optimize": _optimize, "orbit": _orbit,
-                       "branch": _branch, "attractors": _attractors, "basins": _basins, "run_up": _run_up}.items():
+                       "branch": _branch, "attractors": _attractors, "basins": _basins, "run_up": _run_up,
+                       "bifurcation_curve": _curve, "attractor_continuation": _continued}.items():
     _registry.add_hook(_kind, "plot", _figure)
 
 

@@ -6,6 +6,7 @@ figures of sweeps take a [`gearjax.SweepResult`][] (`gearjax.load(path)`) and an
 [`gearjax.AnalysisResult`][] (`gearjax.read_analysis(path)`).
 """
 
+from ._attractors import attractor_continuation_figure as attractor_continuation_figure
 from ._attractors import attractors_figure as attractors_figure
 from ._attractors import basin_figure as basin_figure
 from ._attractors import fractions_figure as fractions_figure
@@ -14,6 +15,7 @@ from ._attractors import sweep_attractors_figure as sweep_attractors_figure
 from ._bifurcation import bifurcation_figure as bifurcation_figure
 from ._bifurcation import classified_bifurcation_figure as classified_bifurcation_figure
 from ._boundary import boundary_figure as boundary_figure
+from ._boundary import curve_figure as curve_figure
 from ._branch import branch_figure as branch_figure
 from ._labels import QUANTITY_LABELS as QUANTITY_LABELS
 from ._labels import param_label as param_label

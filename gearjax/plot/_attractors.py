@@ -163,3 +163,50 @@ def sweep_attractors_figure(result, fractions, *, title: str = ""):
                                  fractions["back_impact_fraction"].reshape(shape), xname=names[0], yname=names[1],
                                  title=title)  # fmt: skip
     raise ValueError("attractor figures are for 1-D sweeps and 2-D grids")
+
+
+def attractor_continuation_figure(ac, *, title: str = ""):
+    """Attractors followed across a parameter ([`gearjax.AttractorContinuation`][]): the
+    stacked fractions of the fresh starts on each attractor (each id keeps its colour
+    along the parameter), and beneath, each attractor's Poincare set in X at every value
+    in the same colour (the brute-force diagram with its attractors told apart); births,
+    deaths and mergers marked."""
+    v = np.asarray(ac.values, float)
+    order = np.argsort(v)
+    v = v[order]
+    f = np.asarray(ac.fractions, float)[order]
+    k = f.shape[1]
+    colours = [_COLOURS[j % len(_COLOURS)] for j in range(k)]
+    fig, (ax, bx) = plt.subplots(2, 1, figsize=(11, 8), sharex=True, constrained_layout=True,
+                                 gridspec_kw={"height_ratios": (2, 3)})  # fmt: skip
+    ax.stackplot(v, np.nan_to_num(f).T, colors=colours, alpha=0.85, step=None)
+    comps = list(ac.components)
+    ix = comps.index(0)
+    names = ac.names()
+    for j in range(k):
+        at = np.where(np.isfinite(f[:, j]))[0]
+        if not len(at):
+            continue
+        seen = []
+        for i in at:
+            name = names[int(order[i]), j]
+            if name not in seen:
+                seen.append(name)
+        lab = f"{j}: {', '.join(seen[:3])}" + (", ..." if len(seen) > 3 else "")
+        pts = np.asarray(ac.poincare, float)[order][:, j, :, ix]  # (m, n_record)
+        xs = np.repeat(v[:, None], pts.shape[1], axis=1)
+        ok = np.isfinite(pts)
+        bx.plot(xs[ok], pts[ok], ".", ms=2.5, color=colours[j], label=lab)
+    named = len(ac.events) <= 12  # more would overprint: the lines alone
+    for e in ac.events:
+        for axis in (ax, bx):
+            axis.axvline(e.value, color="0.3", lw=0.8, ls=":" if e.kind == "birth" else "--")
+        if named:
+            ax.annotate(f"{e.kind} {e.id}" + (f"→{e.into}" if e.kind == "merger" else ""), (e.value, 1.0),
+                        textcoords="offset points", xytext=(2, -10), fontsize=7, rotation=90, va="top")  # fmt: skip
+    ax.set(ylabel="fraction of starts", ylim=(0, 1.0),
+           title=title or f"Attractors followed over {ac.name} ({ac.n_starts} starts per value, model {ac.model})")
+    bx.set(xlabel=param_label(ac.name), ylabel="X at the Poincaré section")
+    bx.legend(loc="center left", bbox_to_anchor=(1.01, 0.5), fontsize=8, markerscale=4, title="attractor")
+    bx.grid(alpha=0.3)
+    return fig

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ._edges import draw_boundary
+from ._edges import draw_edge
 from ._labels import CLASS_COLOURS, class_groups, param_label
 from ._mpl import matplotlib, plt
 
@@ -38,8 +38,8 @@ def sample_map_figure(xv, yv, counts, *, xname: str, yname: str, title: str = ""
 
 def class_map_figure(xv, yv, motion, period, *, xname: str, yname: str, title: str = "", boundaries=()):
     """A 2-D map of motion classes (from `gearjax analyse`), with a legend; each of
-    `boundaries` (a [`gearjax.Boundary`][] in the same two parameters, either order) is
-    drawn over it."""
+    `boundaries` (a [`gearjax.Boundary`][] or [`gearjax.BifurcationCurve`][] in the same two
+    parameters, either order) is drawn over it."""
     groups = class_groups(motion, period)
     present = [lab for lab in CLASS_COLOURS if (groups == lab).any()]
     code = np.zeros(groups.shape, int)
@@ -54,7 +54,7 @@ def class_map_figure(xv, yv, motion, period, *, xname: str, yname: str, title: s
     ax.legend(handles=handles, loc="upper left", bbox_to_anchor=(1.01, 1.0), title="motion (points)")
     ax.set(xlabel=param_label(xname), ylabel=param_label(yname), title=title or "Map of motion classes")
     for b in boundaries:
-        draw_boundary(ax, b, (xname, yname))
+        draw_edge(ax, b, (xname, yname))
     if boundaries:
         ax.legend(handles=handles + ax.get_legend_handles_labels()[0], loc="upper left", bbox_to_anchor=(1.01, 1.0),
                   title="motion (points)")  # fmt: skip
