@@ -162,6 +162,7 @@ _EXPORTS: dict[str, str] = {
     "CURVE_SPECIAL_NAMES": "._search",
     "CurveSpecialPoint": "._search",
     "bifurcation_curve": "._search",
+    "bifurcation_value": "._search",
     "SpecialPoint": "._search",
     "continuation": "._search",
     "OptimizeOptions": "._search",
@@ -344,6 +345,7 @@ if TYPE_CHECKING:  # what static tools (type checkers, IDEs) see
     from ._search import OrbitMeasures as OrbitMeasures
     from ._search import SpecialPoint as SpecialPoint
     from ._search import bifurcation_curve as bifurcation_curve
+    from ._search import bifurcation_value as bifurcation_value
     from ._search import boundary as boundary
     from ._search import continuation as continuation
     from ._search import dte_rms as dte_rms

@@ -103,6 +103,24 @@ def test_the_stable_side_of_a_fold_curve_is_where_its_orbits_exist(fold_curve):
     assert c.stable_side[i[0], 0] > 0 and c.stable_side[i[1], 0] < 0  # into the wedge from either fold
 
 
+def test_the_bifurcation_value_is_differentiable(hysteresis):
+    """`bifurcation_value`: the fold's omega again (to the corrector's tolerance), and its
+    gradient in F_e and xi by the implicit function theorem against central differences
+    of the located values."""
+    import jax
+
+    fold = hysteresis.special_points("fold")[0]
+    p = _torsional(0.8, HYST_F_E)
+    v = float(gearjax.bifurcation_value(p, fold, "omega", settings=TORSIONAL))
+    assert abs(v - fold.value) < 1e-9
+    g = jax.grad(lambda q: gearjax.bifurcation_value(q, fold, "omega", settings=TORSIONAL))(p)
+    h = 1e-5
+    for field, x in (("F_e", HYST_F_E), ("xi", XI)):
+        up = float(gearjax.bifurcation_value(p.replace(**{field: x + h}), fold, "omega", settings=TORSIONAL))
+        down = float(gearjax.bifurcation_value(p.replace(**{field: x - h}), fold, "omega", settings=TORSIONAL))
+        np.testing.assert_allclose(float(getattr(g, field)), (up - down) / (2 * h), rtol=1e-5)
+
+
 def test_a_curve_file_round_trips_and_plots(fold_curve, tmp_path):
     c = fold_curve
     path = tmp_path / "curve.h5"

@@ -29,6 +29,7 @@ from ._curve import CURVE_SPECIAL_NAMES as CURVE_SPECIAL_NAMES
 from ._curve import BifurcationCurve as BifurcationCurve
 from ._curve import CurveSpecialPoint as CurveSpecialPoint
 from ._curve import bifurcation_curve as bifurcation_curve
+from ._curve import bifurcation_value as bifurcation_value
 from ._design_space import _Space as _Space
 from ._margin import stability_margin as stability_margin
 from ._measures import OBJECTIVES as OBJECTIVES

@@ -16,10 +16,19 @@ import numpy as np
 
 from .._integrate import SolverSettings, StaticMap
 from .._model import N_STATE, GearParams, _cast, _unchecked, check_continuous
-from .._orbits import Shooting, cacheable, check_count, check_params, check_settings, is_real, sort_multipliers
+from .._orbits import (
+    Shooting,
+    cacheable,
+    check_count,
+    check_params,
+    check_period,
+    check_settings,
+    is_real,
+    sort_multipliers,
+)
 from .._results import Result
 from ._branch import Branch, SpecialPoint
-from ._static import line_of, one_point
+from ._static import line_of, one_point, steps_per_period
 
 CURVE_KINDS: tuple[str, ...] = ("fold", "period-doubling", "Neimark-Sacker")
 """The kinds of [`BifurcationCurve`][]: the codimension-1 point continued, which holds a
@@ -148,7 +157,7 @@ class _Curve(eqx.Module):
     $M^2 - 2\\kappa M + I$ (Neimark-Sacker), $M = \\partial_y P^n$."""
 
     kind: str = eqx.field(static=True)
-    names: tuple[str, str] = eqx.field(static=True)
+    names: tuple[str, ...] = eqx.field(static=True)  # the free parameters: two on a curve, one at a point
     pair: tuple[tuple[int, int], tuple[int, int]] = eqx.field(static=True)  # the entries of G kept (NS)
     fn: StaticMap
 
@@ -157,8 +166,9 @@ class _Curve(eqx.Module):
         return 2 if self.kind == "Neimark-Sacker" else 1
 
     def unpack(self, p, z):
-        q = _unchecked({**p.to_dict(), self.names[0]: z[N_STATE], self.names[1]: z[N_STATE + 1]})
-        kappa = z[N_STATE + 2] if self.kind == "Neimark-Sacker" else jnp.asarray(_SIGMA[self.kind], z.dtype)
+        k = len(self.names)
+        q = _unchecked({**p.to_dict(), **{nm: z[N_STATE + i] for i, nm in enumerate(self.names)}})
+        kappa = z[N_STATE + k] if self.kind == "Neimark-Sacker" else jnp.asarray(_SIGMA[self.kind], z.dtype)
         return z[:N_STATE], q, kappa
 
     def monodromy(self, y, q):
@@ -221,29 +231,50 @@ def _bordered(A, borders):
 
 @functools.partial(jax.custom_jvp, nondiff_argnums=(0,))
 def _augmented(curve, z, p, borders):
-    """$(P^n(y) - y, g)$ of the augmented system, differentiated in `z` only (the other
-    parameters `p` and the borders are constants of the curve)."""
+    """$(P^n(y) - y, g)$ of the augmented system, differentiable in `z` and in the other
+    parameters `p` (the borders are constants)."""
     return curve.parts(z, p, borders)[0]
 
 
-@_augmented.defjvp
+def _zero(t) -> bool:
+    from jax.custom_derivatives import SymbolicZero
+
+    return all(isinstance(x, SymbolicZero) for x in jax.tree.leaves(t, is_leaf=lambda x: isinstance(x, SymbolicZero)))
+
+
 def _augmented_jvp(curve, primals, tangents):
     # The map's rows: the Jacobian from the primal pass. The test functions': dg =
-    # -w^T (dA) v (the bordered system's derivative), whose gradient in z is one
-    # reverse-mode pass through the forward-mode A(z) v: not the derivative of M in each
-    # direction. Everything here is independent of the tangent, so under `jacfwd` it is
-    # computed once and only the products are batched.
+    # -w^T (dA) v (the bordered system's derivative), whose gradient is one reverse-mode
+    # pass through the forward-mode A(z) v: not the derivative of M in each direction.
+    # Everything here is independent of the tangent, so under `jacfwd` it is computed
+    # once and only the products are batched; a tangent that is zero (the parameters',
+    # while Newton takes the Jacobian in z) costs nothing.
+    from jax.custom_derivatives import SymbolicZero
+
     z, p, borders = primals
-    dz = tangents[0]
+    dz, dp, _ = tangents
     r, Jz, V, W = curve.parts(z, p, borders)
 
-    def h(z, i, j):
+    def h(z, p, i, j):
         y, q, kappa = curve.unpack(p, z)
         return W[:, i] @ curve.apply(y, q, kappa, V[:, j])
 
-    grads = jnp.stack([jax.grad(h)(z, i, j) for i, j in curve.entries()])
-    dy = dz[:N_STATE]
-    return r, jnp.concatenate([Jz @ dz - dy, -(grads @ dz)])
+    out = jnp.zeros_like(r)
+    if not _zero(dz):
+        grads = jnp.stack([jax.grad(h)(z, p, i, j) for i, j in curve.entries()])
+        out = out + jnp.concatenate([Jz @ dz - dz[:N_STATE], -(grads @ dz)])
+    if not _zero(dp):
+        dp = jax.tree.map(lambda t, x: jnp.zeros_like(x) if isinstance(t, SymbolicZero) else t, dp, p,
+                          is_leaf=lambda x: isinstance(x, SymbolicZero))  # fmt: skip
+        y = z[:N_STATE]
+        dF = jax.jvp(lambda p: curve.fn(y, curve.unpack(p, z)[1]), (p,), (dp,))[1]
+        dg = [sum(jnp.sum(a * b) for a, b in zip(jax.tree.leaves(jax.grad(h, argnums=1)(z, p, i, j)),
+                                                  jax.tree.leaves(dp))) for i, j in curve.entries()]  # fmt: skip
+        out = out + jnp.concatenate([dF, -jnp.stack(dg)])
+    return r, out
+
+
+_augmented.defjvp(_augmented_jvp, symbolic_zeros=True)
 
 
 _SHOOTING = Shooting(max_steps=12)
@@ -635,9 +666,9 @@ def bifurcation_curve(
     $[[A, b], [c^T, 0]]\\,[v; g] = [0; 1]$ with $A = M - I$ (fold), $M + I$ (period
     doubling), or two entries of the $2\\times 2$ $G$ of the doubly bordered
     $A = M^2 - 2\\kappa M + I$ (Neimark-Sacker), $M = \\partial_y P^n$. $g$ vanishes
-    exactly where $A$ is singular, and its derivative is $-w^T (\\partial A)\\, v$: one
-    second-order directional derivative of the map by forward-mode autodiff, not the
-    derivative of $M$. The curve is followed by pseudo-arclength continuation in $z$,
+    exactly where $A$ is singular, and its gradient is $-w^T (\\partial A)\\, v$: one
+    reverse-mode pass through the forward-mode product $A(z)v$, not the derivative of
+    $M$ in every direction. The curve is followed by pseudo-arclength continuation in $z$,
     each corrector Newton's (the one [`Shooting`][] solver, optimistix), the borders
     updated to the null vectors at each point.
 
@@ -794,3 +825,79 @@ def _best_pair(kind, fn, names, p, z0, borders, dtype):
 def _jacobian(curve, p, z, borders):
     return jax.jacfwd(lambda z: _augmented(curve, z, p, borders))(z)
 
+
+
+class _Square(eqx.Module):
+    """The augmented system with one free parameter, as [`Shooting.solve`][] takes it:
+    $z \\mapsto z + (P^n(y) - y, g)$, square (35 or 36 unknowns)."""
+
+    curve: _Curve
+
+    def __call__(self, z, args):
+        p, borders = args
+        return z + _augmented(self.curve, z, p, borders)
+
+
+@cacheable
+@eqx.filter_jit
+def _located_value(curve, p, z0):
+    # The borders: the singular vectors of A's smallest singular values at the start
+    # (constants of the system: not differentiated).
+    y0, q0, kappa = curve.unpack(jax.lax.stop_gradient(p), z0)
+    M = curve.monodromy(y0, q0)
+    eye = jnp.eye(N_STATE, dtype=M.dtype)
+    A = M @ M - 2.0 * kappa * M + eye if curve.kind == "Neimark-Sacker" else M - _SIGMA[curve.kind] * eye
+    U, _, Vt = jnp.linalg.svd(A)
+    k = curve.n_test
+    borders = jax.lax.stop_gradient((U[:, -k:], Vt[-k:].T))
+    sol = _SHOOTING.solve(_Square(curve), z0, (p, borders), monodromy=False)
+    return jnp.where(sol.ok, sol.value[N_STATE], jnp.nan)
+
+
+def bifurcation_value(
+    params: GearParams,
+    point: SpecialPoint,
+    name: str,
+    *,
+    period: int = 1,
+    settings: SolverSettings | None = None,
+    n_steps: int | None = None,
+):
+    """The value of the parameter `name` at which the orbit of `point` (a fold,
+    period-doubling or Neimark-Sacker [`SpecialPoint`][] of a branch in `name`) has its
+    bifurcation, the other parameters at `params`: differentiable with respect to
+    `params` (`jax.grad`, `jax.jacfwd`), as the stability margin is.
+
+    The augmented system of [`bifurcation_curve`][] with `name` its one free parameter
+    ($P^n(y; a) = y$, $g(y, a) = 0$, square) is solved by Newton from the point's state
+    and value, and differentiated by the implicit function theorem (optimistix's
+    `ImplicitAdjoint`): $d a/d p = -[\\partial_z R]^{-1} \\partial_p R$, whose
+    $\\partial_p g$ is again $-w^T (\\partial_p A)\\,v$. Moving `params` moves the point
+    along its bifurcation curve: the derivative is the slope of that curve.
+
+    **Arguments:**
+
+    - `params`: the parameters (scalar leaves; `name`'s own value is ignored: the point's
+      starts Newton). Traced values are fine: the function may sit inside `jax.jit`.
+    - `point`: the branch's special point (its `state`, `value`, `kind`,
+      `multiplier`); `name`: the branch's parameter.
+    - `period`, `settings`, `n_steps`: the branch's (default period 1, the default
+      settings, the sweep's rule at the point). A Neimark-Sacker point holds the
+      entries (1, 1) and (2, 2) of its bordered $G$ at zero.
+
+    **Returns:** a scalar (NaN where Newton does not converge).
+    """
+    point = _check_point(point)
+    check_continuous(name)
+    settings = check_settings(settings)
+    one_point(params, "bifurcation_value")
+    dtype = settings.jnp_dtype
+    n = int(settings.steps(float(point.value))) if (n_steps is None and name == "omega") else n_steps
+    n = steps_per_period(params, settings, n)
+    fn = StaticMap.of(settings, check_period(period), n)
+    kind = point.kind
+    y = np.asarray(point.state, float)
+    kappa = float(np.real(point.multiplier)) if kind == "Neimark-Sacker" else _SIGMA[kind]
+    z0 = np.concatenate([y, [float(point.value)]] + ([[kappa]] if kind == "Neimark-Sacker" else []))
+    curve = _Curve(kind=kind, names=(name,), pair=((0, 0), (1, 1)), fn=fn)
+    return _located_value(curve, _cast(params, dtype), jnp.asarray(z0, dtype))
