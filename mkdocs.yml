@@ -94,6 +94,7 @@ nav:
       - Trace the edge of a stable region: how-to/boundary.md
       - Continue a branch: how-to/continuation.md
       - Continue a bifurcation in two parameters: how-to/bifurcation-curves.md
+      - Find an orbit by harmonic balance: how-to/harmonic-balance.md
       - Find coexisting attractors and basins: how-to/attractors.md
       - Optimise a design: how-to/optimise.md
       - Use the paper's equations as printed: how-to/paper-equations.md

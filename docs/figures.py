@@ -37,6 +37,7 @@ MADE_ELSEWHERE = {
     "curve_cusp.png": "python -m benchmarks.curves",
     "curve_map.png": "python -m benchmarks.curves",
     "attractor_window.png": "python -m benchmarks.curves",
+    "harmonic_response.png": "python -m benchmarks.harmonic",
     "attractor_continuation.png": "python -m benchmarks.curves",
     "basins_fig9.png": "python -m benchmarks.attractors",
     "impact_map.png": "python -m benchmarks.attractors",
@@ -455,9 +456,21 @@ def curves(runs: Runs, out: Path):
     make(out, quick=True, work=runs.work)
 
 
+def harmonic(runs: Runs, out: Path):
+    """The torsional pair's branch by harmonic balance, its response curves per harmonic
+    (benchmarks/harmonic.py, with 8 harmonics rather than 32)."""
+    import gearjax
+    import gearjax.plot as gplot
+
+    s = gearjax.SolverSettings(model="torsional")
+    p = gearjax.GearParams(omega=0.8, K1=0.0, eps=0.02, xi=0.12, F_M=0.1, F_e=0.02, B=1.0)
+    hb = gearjax.continuation(p, "omega", bounds=(0.8, 1.0), settings=s, method="harmonic-balance", n_harmonics=8)
+    gplot.save(gplot.harmonic_response_figure(hb, harmonics=(1, 2, 3, 4)), out / "harmonic_response.png")
+
+
 #: Made with --quick only (the committed ones come from the benchmarks, MADE_ELSEWHERE).
 BENCHMARK_FIGURES = {f.__name__: f for f in (chart, basins_fig9, impact_map, gear_measures, optimize_fig10,
-                                               branches, quiet_gearbox, curves)}  # fmt: skip
+                                               branches, quiet_gearbox, curves, harmonic)}  # fmt: skip
 
 
 # --- the notebooks ---------------------------------------------------------------------------

@@ -143,6 +143,9 @@ _EXPORTS: dict[str, str] = {
     "vector_field": "._model",
     "BIFURCATION_NAMES": "._orbits",
     "PeriodicOrbit": "._orbits",
+    "HarmonicSolution": "._orbits",
+    "TRUNCATION_TOL": "._orbits",
+    "harmonic_balance": "._orbits",
     "Shooting": "._orbits",
     "lyapunov": "._orbits",
     "lyapunov_exponents": "._orbits",
@@ -317,10 +320,13 @@ if TYPE_CHECKING:  # what static tools (type checkers, IDEs) see
     from ._options import Output as Output
     from ._options import Points as Points
     from ._orbits import BIFURCATION_NAMES as BIFURCATION_NAMES
+    from ._orbits import TRUNCATION_TOL as TRUNCATION_TOL
+    from ._orbits import HarmonicSolution as HarmonicSolution
     from ._orbits import Modes as Modes
     from ._orbits import PeriodicOrbit as PeriodicOrbit
     from ._orbits import RunUp as RunUp
     from ._orbits import Shooting as Shooting
+    from ._orbits import harmonic_balance as harmonic_balance
     from ._orbits import lyapunov as lyapunov
     from ._orbits import lyapunov_exponents as lyapunov_exponents
     from ._orbits import mesh_measures as mesh_measures

@@ -51,9 +51,12 @@ def write_branch(result, path, *, overwrite: bool = False, command_line: str | N
         arrays[f"{g}/special/index"] = np.array([s.index for s in sp], np.int64)
         arrays[f"{g}/special/residual"] = np.array([s.residual for s in sp], float)
         arrays[f"{g}/special/flank"] = np.array([s.flank for s in sp], dtype=object).astype(str)
+        if br.harmonics is not None:
+            arrays[f"{g}/harmonics"] = np.asarray(br.harmonics, complex)
         tree.append({"id": bid, "parent": parent, "period": int(br.period), "birth": int(br.birth), "stop": br.stop})
     attrs = {"name": b.name, "n_steps": int(b.n_steps), "evaluations": int(b.evaluations),
-             "integrations": int(b.integrations), "seconds": float(b.seconds), "tree": tree}  # fmt: skip
+             "integrations": int(b.integrations), "seconds": float(b.seconds), "tree": tree,
+             "method": b.method}  # fmt: skip
     if design is not None:
         attrs["design"] = {f.name: getattr(design, f.name) for f in dataclasses.fields(design)}
     write_result(path, "branch", b.params or GearParams(), b.settings or SolverSettings(), arrays, attrs,
@@ -72,7 +75,8 @@ def read_branch(path, cls=None):
         tree = json.loads(at["tree"])
         common = dict(name=str(at["name"]), bounds=tuple(float(v) for v in a["bounds"]), n_steps=int(at["n_steps"]),
                       params=r["params"], settings=r["settings"], evaluations=int(at["evaluations"]),
-                      integrations=int(at["integrations"]), seconds=float(at["seconds"]))  # fmt: skip
+                      integrations=int(at["integrations"]), seconds=float(at["seconds"]),
+                      method=str(at.get("method", "shooting")))  # fmt: skip
         built = {}
         for node in reversed(tree):  # children before their parents
             g = f"branches/{node['id']}"
@@ -86,6 +90,7 @@ def read_branch(path, cls=None):
             kids = tuple(built.pop(n["id"]) for n in tree if n["parent"] == node["id"])
             fields = {k: a[f"{g}/{k}"] for k in BRANCH_ARRAYS}
             fields["stable"] = fields["stable"].astype(bool)
+            fields["harmonics"] = a.get(f"{g}/harmonics")
             built[node["id"]] = cls(**fields, period=int(node["period"]), special=special, children=kids,
                                     stop=str(node["stop"]), birth=int(node["birth"]), **common)  # fmt: skip
         return built[tree[0]["id"]]

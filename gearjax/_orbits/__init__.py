@@ -28,6 +28,9 @@ from ._batched_map import sharded as sharded
 from ._cacheable import cacheable as cacheable
 from ._cacheable import nan_on_error as nan_on_error
 from ._crossings import locate_crossings as locate_crossings
+from ._harmonic import TRUNCATION_TOL as TRUNCATION_TOL
+from ._harmonic import HarmonicSolution as HarmonicSolution
+from ._harmonic import harmonic_balance as harmonic_balance
 from ._inputs import check_count as check_count
 from ._inputs import check_params as check_params
 from ._inputs import check_period as check_period

@@ -85,6 +85,10 @@ class Branch(SavedByMethods, Result):
     - `name`, `period`, `bounds`, `n_steps` (RK4 steps per mesh period), `params` (the
       starting point), `settings`; `evaluations` (corrector solves), `integrations`
       (mesh periods integrated, each with its 35 tangents), `seconds`: the whole tree's.
+    - `method`: `"shooting"` (the RK4 period map) or `"harmonic-balance"`; of the
+      latter, `harmonics`: `(k, n_harmonics + 1, 34)` complex, each orbit's Fourier
+      coefficients as [`HarmonicSolution`][]'s (None for shooting), and the multipliers
+      are Hill's.
 
     `gearjax.save(branch, path)` writes the tree to HDF5 (kind `"branch"`, ``docs/hdf5.md``),
     `gearjax.load(path)` reads it back, and `gearjax plot` draws it (stable solid,
@@ -116,9 +120,24 @@ class Branch(SavedByMethods, Result):
     evaluations: int = 0
     integrations: int = 0
     seconds: float = float("nan")
+    method: str = "shooting"
+    harmonics: np.ndarray | None = None
 
     def __len__(self) -> int:
         return len(self.values)
+
+    def harmonic_amplitudes(self, state: int | str = 0) -> np.ndarray:
+        """`(k, n_harmonics + 1)`: a harmonic-balance branch's amplitude of a state entry
+        (index or label, default `X`) at each harmonic and point ($|Y_0|$, $2|Y_k|$): its
+        response curve per harmonic."""
+        from .._model import STATE_LABELS
+
+        if self.harmonics is None:
+            raise ValueError("a shooting branch has no harmonics: continue with method='harmonic-balance'")
+        i = STATE_LABELS.index(state) if isinstance(state, str) else int(state)
+        a = 2 * np.abs(np.asarray(self.harmonics)[:, :, i])
+        a[:, 0] /= 2
+        return a
 
     def walk(self) -> Iterator[Branch]:
         """This branch and every branch born from it, depth first."""

@@ -508,10 +508,12 @@ def continuation(
     settings: SolverSettings | None = None,
     step: float | None = None,
     max_points: int = 500,
-    switch: bool = True,
+    switch: bool | None = None,
     max_period: int = 8,
     direction: str = "both",
     n_steps: int | None = None,
+    method: str = "shooting",
+    n_harmonics: int | None = None,
 ) -> Branch:
     """The branch of period-`period` orbits through `params`, continued in the parameter
     `name` by pseudo-arclength continuation, through folds and along its unstable parts.
@@ -547,8 +549,17 @@ def continuation(
       sweep's rule at the lower bound when `name` is `omega`, else at `params`).
     - `step`: the first arclength step (default 1/100 of the bounds' width; at most 1/20).
     - `max_points`: the most points of each branch.
-    - `switch`, `max_period`: branch switching at period doublings, up to this period.
+    - `switch`, `max_period`: branch switching at period doublings, up to this period
+      (default: on, for shooting; harmonic balance continues the one branch and refuses
+      `switch=True`).
     - `direction`: `"both"` (default), `"down"` or `"up"` in the parameter from the start.
+    - `method`: `"shooting"` (default: the RK4 period map) or `"harmonic-balance"`: the
+      orbits as Fourier series of `n_harmonics` harmonics ([`harmonic_balance`][]'s
+      balance of the model's vector field), the corrector Newton's on their
+      coefficients and the parameter, the multipliers by Hill's method (from which the
+      folds, period doublings and Neimark-Sacker points are located as above), each
+      orbit's coefficients in `harmonics`. Its measures (`x_min`, `dte_rms`, ...) are
+      those of the RK4 orbit through its state at $\tau = 0$.
 
     **Returns:** a [`Branch`][] (its `children` the branches born at period doublings).
     """
@@ -557,6 +568,17 @@ def continuation(
     one_point(params, "continuation")
     check_continuous(name)
     settings = check_settings(settings)
+    if method not in ("shooting", "harmonic-balance"):
+        raise ValueError(f"method must be 'shooting' or 'harmonic-balance', got {method!r}")
+    if method == "harmonic-balance":
+        if isinstance(n_harmonics, bool) or not isinstance(n_harmonics, int | np.integer) or n_harmonics < 1:
+            raise ValueError(f"method='harmonic-balance' needs n_harmonics, an integer >= 1, got {n_harmonics!r}")
+        if switch:
+            raise ValueError("harmonic balance continues one branch: branch switching (switch=True) is shooting's "
+                             "(leave switch unset or False)")  # fmt: skip
+    elif n_harmonics is not None:
+        raise ValueError("n_harmonics belongs to method='harmonic-balance'")
+    switch = True if switch is None else bool(switch)
     lo, hi, value, n = line_of(params, name, bounds, settings, n_steps)
     period = check_period(period)
     if isinstance(max_period, bool) or not isinstance(max_period, int | np.integer) or max_period < period:
@@ -569,6 +591,15 @@ def continuation(
         raise ValueError(f"step must be a positive number, got {step!r}")
     h0 = width / 100 if step is None else min(float(step), width / 20)
     dtype = settings.jnp_dtype
+    if method == "harmonic-balance":
+        from ._hb_branch import hb_continuation
+
+        counts = {"evaluations": 0, "integrations": 0}
+        y_start = None if y0 is None else np.asarray(y0, float)
+        b = hb_continuation(params, name, lo=lo, hi=hi, value=value, n=n, period=period, y0=y_start,
+                            settings=settings, h0=h0, h_max=width / 20, max_points=max_points, direction=direction,
+                            n_harmonics=int(n_harmonics), counts=counts)  # fmt: skip
+        return _finish_tree(b, params, settings, (lo, hi), n, counts, time.perf_counter() - t_start)
     p = _cast(params, dtype)
     # The corrector's program loads on the other core while the start settles.
     u0 = jnp.zeros(_N, dtype)

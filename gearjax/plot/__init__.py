@@ -17,6 +17,7 @@ from ._bifurcation import classified_bifurcation_figure as classified_bifurcatio
 from ._boundary import boundary_figure as boundary_figure
 from ._boundary import curve_figure as curve_figure
 from ._branch import branch_figure as branch_figure
+from ._branch import harmonic_response_figure as harmonic_response_figure
 from ._labels import QUANTITY_LABELS as QUANTITY_LABELS
 from ._labels import param_label as param_label
 from ._labels import save as save

@@ -135,3 +135,45 @@ def branch_figure(branch, *, over=None, quantity: str = "X", rpm: bool = False, 
 
 def _short(kind: str) -> str:
     return {"fold": "LP", "period-doubling": "PD", "Neimark-Sacker": "NS", "grazing": "G"}.get(kind, kind)
+
+
+def harmonic_response_figure(branch, *, state: str = "X", harmonics=(1, 2, 3), title: str = ""):
+    """The response curves of a harmonic-balance branch ([`gearjax.Branch`][] of
+    `continuation(..., method="harmonic-balance")`) the way the gear literature draws
+    them: the amplitude of `state` (default `X`, the dynamic transmission error along the
+    line of action) at each of `harmonics` (multiples of $\\omega/\\text{period}$) against
+    the parameter, stable solid and unstable dashed, the special points marked; beside it,
+    every kept harmonic's amplitude on a log scale (how fast the series decays)."""
+    amp = branch.harmonic_amplitudes(state)
+    v = np.asarray(branch.values, float)
+    stable = np.asarray(branch.stable, bool)
+    fig, (ax, bx) = plt.subplots(1, 2, figsize=(13, 5.5), constrained_layout=True,
+                                 gridspec_kw={"width_ratios": (3, 2)})  # fmt: skip
+    colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    for c, k in enumerate(harmonics):
+        if k >= amp.shape[1]:
+            continue
+        for lo, hi, st in _runs(stable):
+            ax.plot(v[lo:hi], amp[lo:hi, k], "-" if st else "--", color=colours[c % len(colours)], lw=1.8,
+                    label=f"harmonic {k}" if lo == 0 else None)  # fmt: skip
+    for s in branch.special:
+        i = min(max(s.index, 0), len(v) - 1)
+        m, col = _MARKERS.get(s.kind, ("x", "k"))
+        ax.plot([s.value], [np.interp(s.value, v[[i, min(i + 1, len(v) - 1)]], amp[[i, min(i + 1, len(v) - 1)], 1])
+                            if len(v) > 1 else amp[i, 1]], m, color=col, ms=7, label=s.kind)  # fmt: skip
+    handles, labels = ax.get_legend_handles_labels()
+    seen = {}
+    for h, lab in zip(handles, labels):
+        seen.setdefault(lab, h)
+    ax.legend(seen.values(), seen.keys(), loc="best", fontsize=8)
+    ax.set(xlabel=param_label(branch.name), ylabel=f"amplitude of {state} at each harmonic", title="Response curves")
+    ax.grid(alpha=0.3)
+    ks = np.arange(1, amp.shape[1])
+    for i in np.linspace(0, len(v) - 1, min(6, len(v))).astype(int):
+        bx.semilogy(ks, np.maximum(amp[i, 1:], 1e-300), ".-", label=f"{branch.name} = {v[i]:.4g}")
+    bx.set(xlabel="harmonic k", ylabel=f"amplitude of {state}", title="The series' decay")
+    bx.legend(fontsize=7)
+    bx.grid(alpha=0.3, which="both")
+    n_h = amp.shape[1] - 1
+    fig.suptitle(title or f"Harmonic balance: period-{branch.period} branch, {n_h} harmonics ({branch.model} model)")
+    return fig

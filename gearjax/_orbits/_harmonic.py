@@ -1,0 +1,279 @@
+"""Periodic orbits by harmonic balance: the Fourier coefficients of the model's own vector
+field balanced by the alternating frequency-time scheme, Newton from optimistix, and the
+Floquet multipliers by Hill's method ([`harmonic_balance`][])."""
+
+from __future__ import annotations
+
+import math
+import warnings
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from .._integrate import SolverSettings, StaticMap
+from .._model import N_DOF, N_STATE, GearParams, _cast, held_dofs, vector_field
+from .._results import Result
+from ._cacheable import cacheable
+from ._inputs import check_params, check_period, check_settings
+from ._multipliers import sort_multipliers
+
+TRUNCATION_TOL: float = 1e-6
+"""The truncation ([`HarmonicSolution`][]'s `tail`: the amplitudes the left-out
+harmonics would have, over the largest kept one) above which [`harmonic_balance`][]
+warns that the series is truncated too early."""
+
+
+class HarmonicSolution(Result):
+    """A periodic orbit by harmonic balance ([`harmonic_balance`][]).
+
+    **Fields:**
+
+    - `coefficients`: `(n_harmonics + 1, 34)` complex, the one-sided Fourier
+      coefficients $Y_k$ of the state: $y(\\tau) = Y_0 + 2\\,\\mathrm{Re}\\sum_{k \\ge 1}
+      Y_k e^{i k \\Omega \\tau}$, $\\Omega = \\omega / \\text{period}$: harmonic $k$ is the
+      mesh order $k/\\text{period}$ (the subharmonics of a period-2 orbit are the odd $k$).
+    - `y0`: `(34,)`, the state at $\\tau = 0$ (comparable with [`periodic_orbit`][]'s).
+    - `multipliers`: `(34,)` complex, the Floquet multipliers by Hill's method
+      ($e^{\\lambda T}$ of the 34 eigenvalues $\\lambda$ of the Hill matrix whose
+      eigenvectors' harmonic content is centred on harmonic 0; the held DOFs of a reduced model
+      at 0, as `periodic_orbit` gives them), largest modulus first.
+    - `residual`: the largest balance residual $|i k\\Omega Y_k - F_k|$; `converged`:
+      Newton converged (optimistix's result successful); `num_steps`: its iterations;
+      `tail`: the truncation, as the largest amplitude $|F_k|/(k\\Omega)$ that the vector
+      field of the series drives at the harmonics $k > H$ it leaves out, over the largest
+      kept harmonic amplitude (above [`TRUNCATION_TOL`][] the series is truncated too
+      early: a warning says so).
+    - `n_harmonics`, `period`, `n_samples` (time samples of the AFT scheme), `params`,
+      `settings`, `model`.
+    """
+
+    coefficients: np.ndarray
+    y0: np.ndarray
+    multipliers: np.ndarray
+    residual: float
+    converged: bool
+    num_steps: int
+    tail: float
+    n_harmonics: int
+    period: int
+    n_samples: int
+    params: GearParams | None = None
+    settings: SolverSettings | None = None
+
+    def amplitudes(self, state: int | str = 0) -> np.ndarray:
+        """`(n_harmonics + 1,)`: the amplitude $|Y_0|, 2|Y_k|$ of a state entry (index or
+        label, default `X`) at each harmonic."""
+        from .._model import STATE_LABELS
+
+        i = STATE_LABELS.index(state) if isinstance(state, str) else int(state)
+        a = 2 * np.abs(np.asarray(self.coefficients)[:, i])
+        a[0] /= 2
+        return a
+
+    def evaluate(self, tau) -> np.ndarray:
+        """The state at the times `tau` `(m,)` (the Fourier series): `(m, 34)`."""
+        tau = np.atleast_1d(np.asarray(tau, float))
+        Om = float(np.asarray(self.params.omega)) / self.period
+        k = np.arange(self.n_harmonics + 1)
+        e = np.exp(1j * Om * np.outer(tau, k))  # (m, K)
+        Y = np.asarray(self.coefficients)
+        return np.real(Y[0]) + 2 * np.real(e[:, 1:] @ Y[1:])
+
+    def describe(self) -> str:
+        mu = np.asarray(self.multipliers)
+        state = "converged" if self.converged else "NOT converged"
+        return (f"harmonic balance, period {self.period}, {self.n_harmonics} harmonics ({self.n_samples} samples), "
+                f"model {self.model}: {state}, residual {self.residual:.2e}, tail {self.tail:.1e}; largest "
+                f"multiplier |mu| = {np.abs(mu[0]):.6f}")  # fmt: skip
+
+
+class _Balance(eqx.Module):
+    """The balance residual of the real coefficient vector $c$ (`(2H + 1) * 34`:
+    $Y_0$, $\\mathrm{Re}\\,Y_{1..H}$, $\\mathrm{Im}\\,Y_{1..H}$)."""
+
+    H: int = eqx.field(static=True)
+    N: int = eqx.field(static=True)
+    period: int = eqx.field(static=True)
+    model: str = eqx.field(static=True)
+
+    def spectrum(self, c):
+        H = self.H
+        c = c.reshape(2 * H + 1, N_STATE)
+        zero = jax.lax.complex(c[:1], jnp.zeros_like(c[:1]))
+        return jnp.concatenate([zero, jax.lax.complex(c[1 : H + 1], c[H + 1 :])])
+
+    def samples(self, c):
+        """The state at the `N` times $\\tau_j = j T_n / N$: `(N, 34)`."""
+        Y = self.spectrum(c)
+        full = jnp.zeros((self.N // 2 + 1, N_STATE), Y.dtype).at[: self.H + 1].set(Y)
+        return jnp.fft.irfft(full * self.N, n=self.N, axis=0)
+
+    def taus(self, p):
+        return jnp.arange(self.N, dtype=p.omega.dtype) * (2 * jnp.pi * self.period / p.omega) / self.N
+
+    def __call__(self, c, p):
+        y = self.samples(c)
+        f = jax.vmap(lambda t, y: vector_field(t, y, p, self.model))(self.taus(p), y)
+        F = (jnp.fft.rfft(f, axis=0) / self.N)[: self.H + 1]
+        Y = self.spectrum(c)
+        kOm = (p.omega / self.period) * jnp.arange(self.H + 1, dtype=p.omega.dtype)[:, None]
+        R = jax.lax.complex(jnp.zeros_like(kOm), kOm) * Y - F
+        r = jnp.concatenate([jnp.real(R[:1]), jnp.real(R[1:]), jnp.imag(R[1:])])  # (2H + 1, 34)
+        held = _held(self.model)
+        if held:  # a reduction's held DOFs: their coefficients are zero
+            idx = jnp.asarray(held)
+            r = r.at[:, idx].set(c.reshape(2 * self.H + 1, N_STATE)[:, idx])
+        return r.ravel()
+
+
+def _held(model: str) -> tuple[int, ...]:
+    h = held_dofs(model)
+    return tuple(h) + tuple(i + N_DOF for i in h)
+
+
+@cacheable
+@eqx.filter_jit
+def _solve(balance, p, c0, rtol, atol, max_steps):
+    import lineax as lx
+    import optimistix as optx
+
+    sol = optx.root_find(lambda c, p: balance(c, p), optx.Newton(rtol=rtol, atol=atol, linear_solver=lx.LU()), c0,
+                         args=p, max_steps=max_steps, throw=False)  # fmt: skip
+    c = sol.value
+    r = jnp.max(jnp.abs(balance(c, p)))
+    # The Jacobian of the vector field at the samples: Hill's matrix is made from it.
+    y = balance.samples(c)
+    taus = balance.taus(p)
+    Jt = jax.vmap(lambda t, y: jax.jacfwd(lambda y: vector_field(t, y, p, balance.model))(y))(taus, y)
+    # The truncation: the harmonics above H that the vector field of the series still
+    # has, as the amplitudes |F_k| / (k Omega) they would drive.
+    f = jax.vmap(lambda t, y: vector_field(t, y, p, balance.model))(taus, y)
+    F = jnp.fft.rfft(f, axis=0) / balance.N
+    k = jnp.arange(F.shape[0], dtype=p.omega.dtype)[:, None]
+    above = jnp.where(k > balance.H, jnp.abs(F) / (jnp.maximum(k, 1.0) * p.omega / balance.period), 0.0)
+    return c, r, sol.result == optx.RESULTS.successful, sol.stats["num_steps"], Jt, jnp.max(above)
+
+
+def _hill_multipliers(Jt: np.ndarray, H: int, Om: float, period_time: float, active: np.ndarray) -> np.ndarray:
+    """The Floquet multipliers by Hill's method: the eigenvalues $\\lambda$ of
+    $[J_{k-l}] - \\mathrm{diag}(i k \\Omega)$ (harmonics $k, l = -H..H$, $J_m$ the Fourier
+    coefficients of $\\partial f/\\partial y$ along the orbit, the active states only),
+    the `n` of them whose eigenvectors are centred on harmonic 0, as $e^{\\lambda T}$."""
+    N = Jt.shape[0]
+    Ja = Jt[:, active][:, :, active]
+    n = Ja.shape[1]
+    Jm = np.fft.fft(Ja, axis=0) / N  # J_m at index m mod N
+    K = 2 * H + 1
+    ks = np.arange(-H, H + 1)
+    Hm = np.zeros((K * n, K * n), complex)
+    for a, k in enumerate(ks):
+        for b, l in enumerate(ks):
+            Hm[a * n : (a + 1) * n, b * n : (b + 1) * n] = Jm[(k - l) % N]
+        Hm[a * n : (a + 1) * n, a * n : (a + 1) * n] -= 1j * k * Om * np.eye(n)
+    lam, vec = np.linalg.eig(Hm)
+    # Each Floquet exponent appears 2H + 1 times, shifted by i k Omega, its eigenvector
+    # shifted by k harmonics: the copy whose harmonic content is centred on harmonic 0
+    # (the centroid of |v_k|^2 over k nearest 0; Lazarus and Thomas' criterion) is kept.
+    w = np.abs(vec.reshape(K, n, -1)) ** 2
+    centroid = np.einsum("k,kj->j", ks.astype(float), w.sum(axis=1)) / w.sum(axis=(0, 1))
+    pick = np.argsort(np.abs(centroid))[:n]
+    mu = np.zeros(N_STATE, complex)
+    mu[:n] = np.exp(lam[pick] * period_time)
+    return sort_multipliers(mu)
+
+
+def harmonic_balance(
+    params: GearParams,
+    *,
+    n_harmonics: int,
+    period: int = 1,
+    y0=None,
+    settings: SolverSettings | None = None,
+) -> HarmonicSolution:
+    """The period-`period` orbit of `params` by harmonic balance, with its Floquet
+    multipliers by Hill's method: a second method beside shooting ([`periodic_orbit`][]).
+
+    The state is a Fourier series of `n_harmonics` harmonics of $\\Omega = \\omega /
+    \\text{period}$ (the subharmonics of a period-$n$ orbit included). The alternating
+    frequency-time scheme evaluates the model's own [`vector_field`][] (every model and
+    variant, the smoothed backlash and the time-varying mesh stiffness as they are) at
+    $N$ equally spaced times of the period from the series (`jnp.fft.irfft`), takes the
+    Fourier coefficients of the result (`jnp.fft.rfft`), and balances them with those of
+    $\\dot y$: $i k\\Omega Y_k = F_k$, $k = 0..H$. Newton's method from optimistix solves
+    the balance, its Jacobian by forward-mode autodiff, from the Fourier coefficients of
+    a settled orbit (`periodic_orbit` from `y0` or from 300 settled periods, sampled along
+    its RK4 steps). $N$ is a power of two of at least $4H$ (aliasing of the products in the
+    vector field below the kept harmonics).
+
+    The multipliers come from Hill's matrix of the orbit (the Fourier coefficients of
+    $\\partial f/\\partial y$ along it): of its $34(2H + 1)$ eigenvalues, the 34 whose
+    eigenvectors' harmonic content is centred on harmonic 0 are the Floquet exponents
+    $\\lambda$, $\\mu = e^{\\lambda T}$. A warning says when the harmonics above $H$ that
+    the vector field of the series still drives would carry more than `TRUNCATION_TOL`
+    of the largest kept amplitude.
+
+    **Arguments:**
+
+    - `params`: one point (scalar leaves).
+    - `n_harmonics`: the harmonics $H$ kept (an integer >= 1).
+    - `period`: the orbit's period in mesh periods.
+    - `y0`: the state at $\\tau = 0$ of a start on (or near) the orbit; default the state
+      after 300 mesh periods.
+    - `settings`: a [`SolverSettings`][]: its `model` is the vector field balanced, its
+      step rule that of the start's orbit.
+
+    **Returns:** a [`HarmonicSolution`][].
+    """
+    from ._periodic import periodic_orbit
+
+    check_params(params)
+    if params.batch_shape != ():
+        raise ValueError(f"harmonic_balance takes one parameter point (scalar leaves); params has batch shape "
+                         f"{params.batch_shape}")  # fmt: skip
+    if isinstance(n_harmonics, bool) or not isinstance(n_harmonics, int | np.integer) or n_harmonics < 1:
+        raise ValueError(f"n_harmonics must be an integer >= 1, got {n_harmonics!r}")
+    H = int(n_harmonics)
+    period = check_period(period)
+    settings = check_settings(settings)
+    dtype = settings.jnp_dtype
+    N = 1 << max(3, math.ceil(math.log2(4 * H)))
+    orbit = periodic_orbit(params, period=period, y0=y0, settings=settings)
+    start = np.asarray(orbit.y0, float)
+    c0 = _start_coefficients(params, start, H, N, period, settings)
+    balance = _Balance(H=H, N=N, period=period, model=settings.model)
+    p = _cast(params, dtype)
+    c, r, ok, steps, Jt, above = _solve(balance, p, jnp.asarray(c0, dtype), 1e-12, 1e-12, 40)
+    c = np.asarray(c, float).reshape(2 * H + 1, N_STATE)
+    Y = np.concatenate([c[:1].astype(complex), c[1 : H + 1] + 1j * c[H + 1 :]])
+    omega = float(np.asarray(params.omega))
+    T = 2 * np.pi * period / omega
+    active = np.array([i for i in range(N_STATE) if i not in _held(settings.model)])
+    mu = _hill_multipliers(np.asarray(Jt, float), H, omega / period, T, active)
+    scale = float(np.max(np.abs(Y[1:]))) if H else 1.0
+    tail = float(above) / max(scale, 1e-300)
+    if tail > TRUNCATION_TOL:
+        warnings.warn(f"harmonic_balance: the harmonics above the {H} kept would carry {tail:.1e} of the largest "
+                      f"harmonic amplitude (more than {TRUNCATION_TOL:g}): take more harmonics", RuntimeWarning,
+                      stacklevel=2)  # fmt: skip
+    y0_hb = np.real(Y[0]) + 2 * np.real(np.sum(Y[1:], axis=0))
+    return HarmonicSolution(coefficients=Y, y0=y0_hb, multipliers=mu, residual=float(r), converged=bool(ok),
+                            num_steps=int(steps), tail=tail, n_harmonics=H, period=period, n_samples=N, params=params,
+                            settings=settings)  # fmt: skip
+
+
+def _start_coefficients(params, y0, H, N, period, settings) -> np.ndarray:
+    """The real coefficient vector of the orbit through `y0`, from its state at every RK4
+    step of the period (an RK4 step count that `N` divides), by the FFT."""
+    n = max(int(settings.steps(float(np.asarray(params.omega)))), N)
+    n = -(-n // N) * N if (n * period) % N else n
+    fn = StaticMap.of(settings, period, n)
+    ys, *_ = fn.samples(_cast(params, settings.jnp_dtype), jnp.asarray(y0, settings.jnp_dtype))
+    ys = np.asarray(ys, float)
+    if not np.allclose(ys[0], y0, rtol=0, atol=1e-12 * (1 + np.max(np.abs(y0)))):
+        ys = np.concatenate([np.asarray(y0, float)[None], ys[:-1]])  # the steps' ends: shifted to their starts
+    stride = (n * period) // N
+    Y = np.fft.rfft(ys[::stride][:N], axis=0) / N
+    Y = Y[: H + 1]
+    return np.concatenate([np.real(Y[:1]), np.real(Y[1:]), np.imag(Y[1:])]).ravel()
