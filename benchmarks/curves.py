@@ -14,7 +14,7 @@ they find and what they cost.
   branch (`docs/img/curve_map.png`); beside it, in the same process, `gearjax.boundary`
   traced over the same box (the margin's curve, which follows the same period doubling);
 - the attractors of Fig. 9's parameters followed over omega in [1.80, 1.92] (25 values,
-  200 starts each, 300 + 64 periods), and of the torsional pair across its coexistence
+  200 starts each in the basin image's slice, 500 + 64 periods), and of the torsional pair across its coexistence
   window (`docs/img/attractor_continuation.png`, `docs/img/attractor_window.png`), beside
   `attractors` at one value (the cost of a value without seeds or matching).
 
@@ -108,10 +108,11 @@ def make(img: Path, quick: bool = False, work: Path | None = None) -> dict:
                                                    "period-1 orbits"), img / "attractor_window.png")  # fmt: skip
     p9 = gj.preset("fig9").params
     w9 = np.round(np.linspace(1.8, 1.92, (25, 4)[k]), 6)
-    n_tr, n_rec = (300, 64) if not quick else (40, 16)
+    n_tr, n_rec = (500, 64) if not quick else (40, 16)
+    box9 = {"X": (0.5, 1.7), "dX": (-1.0, 1.0)}  # the basin image's slice (docs/analysis.md)
     a9 = timed("fig9", lambda: gj.attractor_continuation(p9.replace(omega=1.86), "omega", w9, n_starts=n_st,
-                                                         n_transient=n_tr, n_record=n_rec, execution=ex))
-    one = timed("attractors at one value", lambda: gj.attractors(p9.replace(omega=1.86), n_starts=n_st,
+                                                         bounds=box9, n_transient=n_tr, n_record=n_rec, execution=ex))
+    one = timed("attractors at one value", lambda: gj.attractors(p9.replace(omega=1.86), n_starts=n_st, bounds=box9,
                                                                   n_transient=n_tr, n_record=n_rec, execution=ex))
     gplot.save(gplot.attractor_continuation_figure(a9, title="Fig. 9's parameters: attractors followed over omega"),
                img / "attractor_continuation.png")  # fmt: skip
@@ -152,7 +153,8 @@ def table(out: dict) -> str:
               "|---|---|---|---|---|---|",
               f"| torsional window (200 starts, 150 + 16 periods) | {w['values']} | {w['ids']} | "
               f"{w['seconds']:.1f} s | {w['seconds'] / w['values']:.2f} s | |",
-              f"| Fig. 9, omega 1.80-1.92 (200 starts, 300 + 64 periods) | {f9['values']} | {f9['ids']} | "
+              f"| Fig. 9, omega 1.80-1.92 (200 starts in X 0.5-1.7, X' -1-1; 500 + 64 periods) | {f9['values']} | "
+              f"{f9['ids']} | "
               f"{f9['seconds']:.1f} s | {f9['seconds'] / f9['values']:.2f} s | {f9['attractors_one_value']:.2f} s |",
               "", f"- torsional window: {'; '.join(w['events'])}.", f"- Fig. 9: {'; '.join(f9['events']) or 'none'}."]
     return "\n".join(lines)

@@ -105,6 +105,9 @@ ENTRIES = {
                           "bounds=((0.7, 1.1), (0.015, 0.03)), max_points=8).values",
                           "gj.bifurcation_curve(_BR, _BR.special_points('fold')[1], 'F_e', "
                           "bounds=((0.7, 1.1), (0.015, 0.03)), max_points=8).values"),
+    "harmonic_balance": ("`harmonic_balance(GearParams(omega=2.4, eps=0.05), n_harmonics=8)`",
+                         "gj.harmonic_balance(P, n_harmonics=8).multipliers",
+                         "gj.harmonic_balance(P.replace(omega=2.45), n_harmonics=8).multipliers"),
     "attractor_continuation": ("`attractor_continuation` over 3 values, 64 starts, 50 + 16 periods",
                                "gj.attractor_continuation(P, 'omega', [2.3, 2.4, 2.5], n_starts=64, n_transient=50,"
                                " n_record=16).fractions",

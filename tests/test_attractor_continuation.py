@@ -111,6 +111,7 @@ def test_bad_requests_name_the_problem():
         gearjax.attractor_continuation(p, "omega", [0.9, 0.91], match_tol=-1.0, **KW)
 
 
+@pytest.mark.slow  # a fresh process that compiles the attractors' programs
 def test_the_command_line_follows_attractors(tmp_path):
     out = tmp_path / "ac.h5"
     r = run("attractors", "--model", "torsional", "--set", "K1=0", "--set", f"eps={EPS}", "--set", f"xi={XI}",

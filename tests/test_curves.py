@@ -156,6 +156,7 @@ def test_bad_curve_requests_name_the_problem(hysteresis):
         gearjax.bifurcation_curve(hysteresis, fold, "F_e", bounds=((0.7, 1.1), (0.05, 0.1)))
 
 
+@pytest.mark.slow  # two fresh processes that compile the branch's and the curve's programs
 def test_the_command_line_continues_a_branch_files_point(tmp_path):
     branch = tmp_path / "branch.h5"
     r = run("continue", "--model", "torsional", "--set", "K1=0", "--set", f"eps={HYST_EPS}", "--set", f"xi={XI}",

@@ -90,19 +90,32 @@ class HarmonicSolution(Result):
 
 
 class _Balance(eqx.Module):
-    """The balance residual of the real coefficient vector $c$ (`(2H + 1) * 34`:
-    $Y_0$, $\\mathrm{Re}\\,Y_{1..H}$, $\\mathrm{Im}\\,Y_{1..H}$)."""
+    """The balance residual of the real coefficient vector $c$ (`(2H + 1) * n`: $Y_0$,
+    $\\mathrm{Re}\\,Y_{1..H}$, $\\mathrm{Im}\\,Y_{1..H}$ of the model's `n` active state
+    entries: a reduction's held DOFs are zero and not unknowns)."""
 
     H: int = eqx.field(static=True)
     N: int = eqx.field(static=True)
     period: int = eqx.field(static=True)
     model: str = eqx.field(static=True)
 
+    @property
+    def active(self) -> tuple[int, ...]:
+        held = _held(self.model)
+        return tuple(i for i in range(N_STATE) if i not in held)
+
     def spectrum(self, c):
-        H = self.H
-        c = c.reshape(2 * H + 1, N_STATE)
-        zero = jax.lax.complex(c[:1], jnp.zeros_like(c[:1]))
-        return jnp.concatenate([zero, jax.lax.complex(c[1 : H + 1], c[H + 1 :])])
+        """`(H + 1, 34)` complex coefficients of the real vector `c` (zero for held DOFs)."""
+        H, act = self.H, jnp.asarray(self.active)
+        c = c.reshape(2 * H + 1, len(self.active))
+        full = jnp.zeros((2 * H + 1, N_STATE), c.dtype).at[:, act].set(c)
+        zero = jax.lax.complex(full[:1], jnp.zeros_like(full[:1]))
+        return jnp.concatenate([zero, jax.lax.complex(full[1 : H + 1], full[H + 1 :])])
+
+    def compress(self, Y) -> np.ndarray:
+        """The real vector `c` of coefficients `Y` `(H + 1, 34)` (NumPy)."""
+        Y = np.asarray(Y)[:, list(self.active)]
+        return np.concatenate([np.real(Y[:1]), np.real(Y[1:]), np.imag(Y[1:])]).ravel()
 
     def samples(self, c):
         """The state at the `N` times $\\tau_j = j T_n / N$: `(N, 34)`."""
@@ -121,11 +134,7 @@ class _Balance(eqx.Module):
         kOm = (p.omega / self.period) * jnp.arange(self.H + 1, dtype=p.omega.dtype)[:, None]
         R = jax.lax.complex(jnp.zeros_like(kOm), kOm) * Y - F
         r = jnp.concatenate([jnp.real(R[:1]), jnp.real(R[1:]), jnp.imag(R[1:])])  # (2H + 1, 34)
-        held = _held(self.model)
-        if held:  # a reduction's held DOFs: their coefficients are zero
-            idx = jnp.asarray(held)
-            r = r.at[:, idx].set(c.reshape(2 * self.H + 1, N_STATE)[:, idx])
-        return r.ravel()
+        return r[:, jnp.asarray(self.active)].ravel()
 
 
 def _held(model: str) -> tuple[int, ...]:
@@ -241,12 +250,11 @@ def harmonic_balance(
     N = 1 << max(3, math.ceil(math.log2(4 * H)))
     orbit = periodic_orbit(params, period=period, y0=y0, settings=settings)
     start = np.asarray(orbit.y0, float)
-    c0 = _start_coefficients(params, start, H, N, period, settings)
     balance = _Balance(H=H, N=N, period=period, model=settings.model)
+    c0 = balance.compress(_start_coefficients(params, start, H, N, period, settings))
     p = _cast(params, dtype)
     c, r, ok, steps, Jt, above = _solve(balance, p, jnp.asarray(c0, dtype), 1e-12, 1e-12, 40)
-    c = np.asarray(c, float).reshape(2 * H + 1, N_STATE)
-    Y = np.concatenate([c[:1].astype(complex), c[1 : H + 1] + 1j * c[H + 1 :]])
+    Y = np.asarray(balance.spectrum(c))
     omega = float(np.asarray(params.omega))
     T = 2 * np.pi * period / omega
     active = np.array([i for i in range(N_STATE) if i not in _held(settings.model)])
@@ -264,8 +272,8 @@ def harmonic_balance(
 
 
 def _start_coefficients(params, y0, H, N, period, settings) -> np.ndarray:
-    """The real coefficient vector of the orbit through `y0`, from its state at every RK4
-    step of the period (an RK4 step count that `N` divides), by the FFT."""
+    """The coefficients `(H + 1, 34)` of the orbit through `y0`, from its state at every
+    RK4 step of the period (an RK4 step count that `N` divides), by the FFT."""
     n = max(int(settings.steps(float(np.asarray(params.omega)))), N)
     n = -(-n // N) * N if (n * period) % N else n
     fn = StaticMap.of(settings, period, n)
@@ -274,6 +282,4 @@ def _start_coefficients(params, y0, H, N, period, settings) -> np.ndarray:
     if not np.allclose(ys[0], y0, rtol=0, atol=1e-12 * (1 + np.max(np.abs(y0)))):
         ys = np.concatenate([np.asarray(y0, float)[None], ys[:-1]])  # the steps' ends: shifted to their starts
     stride = (n * period) // N
-    Y = np.fft.rfft(ys[::stride][:N], axis=0) / N
-    Y = Y[: H + 1]
-    return np.concatenate([np.real(Y[:1]), np.real(Y[1:]), np.imag(Y[1:])]).ravel()
+    return (np.fft.rfft(ys[::stride][:N], axis=0) / N)[: H + 1]

@@ -181,9 +181,7 @@ class _HBTracer:
         return found.get(s) or (a if s <= 0 else b)
 
     def spectrum(self, u) -> np.ndarray:
-        H = self.H
-        c = u[:-1].reshape(2 * H + 1, N_STATE)
-        return np.concatenate([c[:1].astype(complex), c[1 : H + 1] + 1j * c[H + 1 :]])
+        return np.asarray(self.balance.spectrum(jnp.asarray(u[:-1])))
 
     def state(self, u, tau: float = 0.0) -> np.ndarray:
         """The series at `tau` (default 0)."""
@@ -207,8 +205,7 @@ def hb_continuation(params, name, *, lo, hi, value, n, period, y0, settings, h0,
         raise ValueError(f"harmonic balance did not converge at {name} = {value:g} (from the settled orbit)")
     H = n_harmonics
     tr = _HBTracer(p, name, H, period, settings, (lo, hi), h0, h_max, counts)
-    Y = np.asarray(hb.coefficients)
-    c0 = np.concatenate([np.real(Y[:1]), np.real(Y[1:]), np.imag(Y[1:])]).ravel()
+    c0 = tr.balance.compress(hb.coefficients)
     e = np.zeros(len(c0) + 1)
     e[-1] = 1.0
     u0 = np.append(c0, value)
@@ -238,11 +235,10 @@ def hb_continuation(params, name, *, lo, hi, value, n, period, y0, settings, h0,
     om = values if name == "omega" else np.full(len(pts), float(np.asarray(params.omega)))
     poincare = np.array([[tr.state(q.u, j * 2 * np.pi / w) for j in range(period)] for q, w in zip(pts, om)])
     # the tangent in (y0, p): the series' value at 0 is linear in the coefficients
-    Hn = H
     tangents = []
     for q in pts:
-        tc = q.t[:-1].reshape(2 * Hn + 1, N_STATE)
-        ty = tc[0] + 2 * np.sum(tc[1 : Hn + 1], axis=0)
+        Yt = tr.spectrum(q.t)  # linear in the coefficients: the tangent's series
+        ty = np.real(Yt[0]) + 2 * np.sum(np.real(Yt[1:]), axis=0)
         v = np.append(ty, q.t[-1])
         tangents.append(v / np.linalg.norm(v))
     fn = StaticMap.of(settings, period, n)

@@ -176,7 +176,11 @@ def attractor_continuation_figure(ac, *, title: str = ""):
     v = v[order]
     f = np.asarray(ac.fractions, float)[order]
     k = f.shape[1]
-    colours = [_COLOURS[j % len(_COLOURS)] for j in range(k)]
+    if k <= len(_COLOURS):
+        colours = [_COLOURS[j] for j in range(k)]
+    else:  # more ids than the ten colours: distinct colours from a wider map, none repeated
+        cmap = plt.get_cmap("tab20" if k <= 20 else "gist_ncar")
+        colours = [cmap(j / max(k - 1, 1)) if k > 20 else cmap(j) for j in range(k)]
     fig, (ax, bx) = plt.subplots(2, 1, figsize=(11, 8), sharex=True, constrained_layout=True,
                                  gridspec_kw={"height_ratios": (2, 3)})  # fmt: skip
     ax.stackplot(v, np.nan_to_num(f).T, colors=colours, alpha=0.85, step=None)
