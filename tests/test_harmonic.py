@@ -108,9 +108,9 @@ def test_the_command_line_continues_by_harmonic_balance(tmp_path):
     out = tmp_path / "hb.h5"
     r = run("continue", "--model", "torsional", "--set", "K1=0", "--set", "eps=0.02", "--set", f"xi={XI}",
             "--set", f"F_M={F_M}", "--set", "F_e=0.02", "--vary", "omega", "--from", "0.8", "--bounds", "0.8:1.0",
-            "--method", "harmonic-balance", "--balance-harmonics", "16", "-o", str(out))  # fmt: skip
+            "--orbit-method", "harmonic-balance", "--balance-harmonics", "16", "-o", str(out))  # fmt: skip
     assert r.returncode == 0, r.stderr
     assert "fold at 0.9179" in r.stdout and "fold at 0.9108" in r.stdout
     r = run("continue", "--set", "eps=0.05", "--vary", "omega", "--bounds", "2:3", "--from", "2.4",
             "--balance-harmonics", "8", "-o", str(tmp_path / "x.h5"))  # fmt: skip
-    assert r.returncode == 2 and "--method harmonic-balance" in r.stderr
+    assert r.returncode == 2 and "--orbit-method harmonic-balance" in r.stderr

@@ -24,12 +24,12 @@ from ._boundary import boundary as boundary
 from ._branch import Branch as Branch
 from ._branch import SpecialPoint as SpecialPoint
 from ._continuation import continuation as continuation
-from ._curve import CURVE_KINDS as CURVE_KINDS
-from ._curve import CURVE_SPECIAL_NAMES as CURVE_SPECIAL_NAMES
-from ._curve import BifurcationCurve as BifurcationCurve
-from ._curve import CurveSpecialPoint as CurveSpecialPoint
 from ._curve import bifurcation_curve as bifurcation_curve
-from ._curve import bifurcation_value as bifurcation_value
+from ._curve_result import CURVE_KINDS as CURVE_KINDS
+from ._curve_result import CURVE_SPECIAL_NAMES as CURVE_SPECIAL_NAMES
+from ._curve_result import BifurcationCurve as BifurcationCurve
+from ._curve_result import CurveSpecialPoint as CurveSpecialPoint
+from ._curve_value import bifurcation_value as bifurcation_value
 from ._design_space import _Space as _Space
 from ._margin import stability_margin as stability_margin
 from ._measures import OBJECTIVES as OBJECTIVES

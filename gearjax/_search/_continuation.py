@@ -598,7 +598,8 @@ def continuation(
         y_start = None if y0 is None else np.asarray(y0, float)
         b = hb_continuation(params, name, lo=lo, hi=hi, value=value, n=n, period=period, y0=y_start,
                             settings=settings, h0=h0, h_max=width / 20, max_points=max_points, direction=direction,
-                            n_harmonics=int(n_harmonics), counts=counts)  # fmt: skip
+                            n_harmonics=int(n_harmonics), counts=counts, measures=_measures,
+                            critical=_critical)  # fmt: skip
         return _finish_tree(b, params, settings, (lo, hi), n, counts, time.perf_counter() - t_start)
     p = _cast(params, dtype)
     # The corrector's program loads on the other core while the start settles.

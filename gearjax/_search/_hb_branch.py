@@ -150,9 +150,7 @@ class _HBTracer:
             res = abs(phi(pt))
             if kind == "Neimark-Sacker" and res > 1e-6:
                 continue
-            from ._continuation import _critical
-
-            mu = _critical(kind, pt.mu)
+            mu = self.critical(kind, pt.mu)
             out.append(SpecialPoint(kind=kind, value=pt.value, state=self.state(pt.u), multiplier=mu,
                                     angle=float(np.angle(mu)), index=index, residual=float(res)))  # fmt: skip
         return out
@@ -193,10 +191,11 @@ class _HBTracer:
 
 
 def hb_continuation(params, name, *, lo, hi, value, n, period, y0, settings, h0, h_max, max_points, direction,
-                    n_harmonics, counts):
+                    n_harmonics, counts, measures, critical):
     """The period-`period` branch through `params` by harmonic balance (see
-    [`continuation`][]): `(points' fields, special points, stop)` for `Branch`."""
-    from ._continuation import _measures
+    [`continuation`][]), a `Branch`; `measures` and `critical` are continuation's (the
+    orbit measures from the states, the critical multiplier of a kind)."""
+    _measures = measures
 
     dtype = settings.jnp_dtype
     p = _cast(params, dtype)
@@ -205,6 +204,7 @@ def hb_continuation(params, name, *, lo, hi, value, n, period, y0, settings, h0,
         raise ValueError(f"harmonic balance did not converge at {name} = {value:g} (from the settled orbit)")
     H = n_harmonics
     tr = _HBTracer(p, name, H, period, settings, (lo, hi), h0, h_max, counts)
+    tr.critical = critical
     c0 = tr.balance.compress(hb.coefficients)
     e = np.zeros(len(c0) + 1)
     e[-1] = 1.0

@@ -35,13 +35,13 @@ def configure_parser(sub) -> None:
     p.add_argument("--bounds", metavar="LOW:HIGH", action="append",
                    help="the interval the branch is followed in; with --curve, NAME=LOW:HIGH for each of the "
                         "two parameters (given twice)")  # fmt: skip
-    p.add_argument("--method", choices=("shooting", "harmonic-balance"), default="shooting", dest="orbit_method",
+    p.add_argument("--orbit-method", choices=("shooting", "harmonic-balance"), default="shooting",
                    help="how the orbits are found: shooting on the RK4 period map (default) or harmonic balance "
                         "(Fourier series of --balance-harmonics harmonics, multipliers by Hill's method; no branch "
                         "switching)")  # fmt: skip
     p.add_argument("--balance-harmonics", type=_args.positive_int, metavar="N",
-                   help="--method harmonic-balance: the harmonics of the orbits' Fourier series (--harmonics is the "
-                        "mesh stiffness waveform's)")  # fmt: skip
+                   help="--orbit-method harmonic-balance: the harmonics of the orbits' Fourier series (--harmonics "
+                        "is the mesh stiffness waveform's)")  # fmt: skip
     p.add_argument("--curve", metavar="SECOND",
                    help="continue a special point of --branch in the plane of its parameter and SECOND")
     p.add_argument("--branch", metavar="FILE", help="--curve: the branch file whose special point is continued")
@@ -107,8 +107,8 @@ def execute_curve(args) -> int:
     if not args.branch:
         raise CLIError("--curve continues a special point of a branch file: give --branch FILE and --point K")
     if args.orbit_method != "shooting" or args.balance_harmonics is not None:
-        raise CLIError("--curve continues a branch file's point by shooting: --method and --balance-harmonics are "
-                       "for a branch")  # fmt: skip
+        raise CLIError("--curve continues a branch file's point by shooting: --orbit-method and --balance-harmonics "
+                       "are for a branch")  # fmt: skip
     check_continuous(args.curve, "--curve")
     tree = _args.read_file(_io.read_branch, args.branch)
     if not isinstance(tree, Branch):
@@ -201,9 +201,9 @@ def execute(args) -> int:
         raise CLIError("--rpm needs a branch in omega of a run with a design (--design or --preset)")
     hb = args.orbit_method == "harmonic-balance"
     if hb and args.balance_harmonics is None:
-        raise CLIError("--method harmonic-balance needs --balance-harmonics N (the orbits' Fourier harmonics)")
+        raise CLIError("--orbit-method harmonic-balance needs --balance-harmonics N (the orbits' Fourier harmonics)")
     if not hb and args.balance_harmonics is not None:
-        raise CLIError("--balance-harmonics belongs to --method harmonic-balance")
+        raise CLIError("--balance-harmonics belongs to --orbit-method harmonic-balance")
     try:
         b = continuation(params, name, bounds=(lo, hi), period=args.period, step=args.step,
                          max_points=args.max_points, switch=False if hb else not args.no_switch,
