@@ -143,9 +143,10 @@ def test_bad_curve_requests_name_the_problem(hysteresis):
     box = ((0.7, 1.1), (0.0, 0.03))
     with pytest.raises(ValueError, match="second must differ"):
         gearjax.bifurcation_curve(hysteresis, fold, "omega", bounds=box)
-    with pytest.raises(ValueError, match="grazing"):
-        graze = hysteresis.special_points("grazing")[0]
-        gearjax.bifurcation_curve(hysteresis, graze, "F_e", bounds=box)
+    with pytest.raises(ValueError, match="no bifurcation curve"):
+        odd = gearjax.SpecialPoint(kind="cusp", value=fold.value, state=fold.state, multiplier=1.0, angle=0.0,
+                                   index=0)  # fmt: skip
+        gearjax.bifurcation_curve(hysteresis, odd, "F_e", bounds=box)
     with pytest.raises(ValueError, match="bounds must be"):
         gearjax.bifurcation_curve(hysteresis, fold, "F_e", bounds=(0.0, 0.03))
     with pytest.raises(ValueError, match="not an index"):
@@ -228,3 +229,18 @@ def test_a_neimark_sacker_curve_keeps_its_pair_on_the_circle(reference_branch):
             want = {"1:1": 1.0, "1:2": -1.0, "1:3": -0.5, "1:4": 0.0}[s.kind.split()[0]]
             i = int(np.argmin(np.linalg.norm(c.values - s.values, axis=1)))
             assert abs(c.kappa[i] - want) < 0.2 and s.residual < 1e-8
+
+
+def test_a_grazing_curve_follows_the_linear_pairs_closed_form():
+    """K1 = 0, eps = 0: the no-impact orbit is linear up to its grazing, where its
+    amplitude A = F_e w^2 / sqrt((1 - w^2)^2 + (xi w)^2) equals F_M: the grazing curve in
+    (omega, F_e) is F_e = F_M sqrt((1 - w^2)^2 + (xi w)^2) / w^2."""
+    p = gearjax.GearParams(omega=0.5, K1=0.0, eps=0.0, xi=XI, F_M=F_M, F_e=0.02, B=B)
+    br = gearjax.continuation(p, "omega", bounds=(0.5, 1.5), settings=TORSIONAL, switch=False, direction="up")
+    graze = br.special_points("grazing")[0]
+    c = gearjax.bifurcation_curve(br, graze, "F_e", bounds=((0.5, 1.5), (0.012, 0.03)), max_points=30)
+    assert c.kind == "grazing" and len(c) > 8, c.describe()
+    w, fe = c.values[:, 0], c.values[:, 1]
+    closed = F_M * np.sqrt((1 - w**2) ** 2 + (XI * w) ** 2) / w**2
+    np.testing.assert_allclose(fe, closed, rtol=0, atol=2e-7)
+    assert np.all(c.stable) and np.all(np.isnan(c.stable_side)) and np.all(np.isnan(c.kappa))

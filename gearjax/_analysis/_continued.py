@@ -130,6 +130,55 @@ class AttractorContinuation(Result):
         return "\n".join(lines)
 
 
+class _Value:
+    """One value's attractors: those of the fresh starts ([`attractors`][]), then those only
+    the seeds reached (fraction 0); fields as [`Attractors`][]'s, as arrays to append to."""
+
+    def __init__(self, att, n_starts):
+        self.components = att.components
+        self.n_starts = n_starts
+        self.failed_fraction = float(att.failed_fraction)
+        self.fractions = list(np.asarray(att.fractions, float))
+        self.motion, self.period = list(att.motion), list(att.period)
+        self.regime, self.dynamic_factor = list(att.regime), list(att.dynamic_factor)
+        self.states, self.poincare = list(att.states), list(att.poincare)
+
+    @classmethod
+    def of(cls, att, n_starts):
+        return cls(att, n_starts)
+
+    def __len__(self) -> int:
+        return len(self.fractions)
+
+    def join(self, s, *, tol, set_tol) -> np.ndarray:
+        """The attractor each seed of `s` (the [`Attractors`][] of the seeds alone) is on:
+        a fresh one where its group's Poincare set matches one by `attractors`' rule (the
+        representatives grouped together), else a new one appended (fraction 0)."""
+        from ._attractors import label_trajectories
+
+        k, m = len(self), len(s)
+        if m == 0:
+            return np.full(len(s.labels), FAILED_LABEL)
+        samples = np.concatenate([np.asarray(self.poincare).reshape(k, *s.poincare.shape[1:]), s.poincare])
+        labels, _, _, _ = label_trajectories(samples, np.zeros(k + m, int), tol=tol, set_tol=set_tol,
+                                             components=self.components)  # fmt: skip
+        where = {}
+        for g in range(m):
+            same = [j for j in range(k) if labels[j] >= 0 and labels[j] == labels[k + g]]
+            if same:
+                where[g] = same[0]
+            else:  # reached by a seed alone
+                where[g] = len(self)
+                self.fractions.append(0.0)
+                self.motion.append(s.motion[g])
+                self.period.append(s.period[g])
+                self.regime.append(s.regime[g])
+                self.dynamic_factor.append(s.dynamic_factor[g])
+                self.states.append(s.states[g])
+                self.poincare.append(s.poincare[g])
+        return np.array([where[int(g)] if g >= 0 else FAILED_LABEL for g in s.labels])
+
+
 def _xy(p: np.ndarray, components) -> np.ndarray:
     """A Poincare set's points in the plane (X, X') of the recorded components."""
     comps = list(components)
@@ -205,12 +254,19 @@ def attractor_continuation(
     events: list[AttractorEvent] = []
     next_id = 0
     prev = None  # (Attractors, ids)
+    kw = dict(n_transient=n_transient, n_record=n_record, settings=settings, tol=tol, set_tol=set_tol,
+              execution=execution)  # fmt: skip
     for v in vals:
         q = params.replace(**{name: float(v)})
         fresh = sample_ics(q, n_starts, bounds, seed)
-        seeds = np.zeros((0, N_STATE)) if prev is None else np.asarray(prev[0].states, float)
-        a = attractors(q, y0=np.vstack([seeds, fresh]), n_transient=n_transient, n_record=n_record, settings=settings,
-                       tol=tol, set_tol=set_tol, execution=execution)  # fmt: skip
+        # The fresh starts alone, as `attractors` groups them (so the fractions are its own),
+        # and the seeds apart: each seed then joins the fresh group its set matches, or is an
+        # attractor that no fresh start reached (fraction 0).
+        a = _Value.of(attractors(q, y0=fresh, **kw), n_starts)
+        landed = np.zeros(0, int)
+        if prev is not None:
+            s = attractors(q, y0=np.asarray(prev[0].states, float), **kw)
+            landed = a.join(s, tol=tol, set_tol=set_tol)
         k = len(a)
         ids = [-1] * k
         dist = [float("nan")] * k
@@ -219,7 +275,6 @@ def attractor_continuation(
                 ids[j], next_id = next_id, next_id + 1
         else:
             pa, pids = prev
-            landed = np.asarray(a.labels[: len(seeds)])  # where each previous attractor's seed went
             pairs = []
             for i in range(len(pa)):
                 for j in range(k):
@@ -245,7 +300,7 @@ def attractor_continuation(
                 if ids[j] < 0:
                     ids[j], next_id = next_id, next_id + 1
                     events.append(AttractorEvent("birth", ids[j], float(v)))
-        rows.append((a, ids, dist, len(seeds)))
+        rows.append((a, ids, dist))
         prev = (a, ids)
     return _assemble(name, vals, rows, next_id, tuple(events), params, settings, n_starts, n_transient, n_record,
                      tol, set_tol, match_tol, time.perf_counter() - t0)  # fmt: skip
@@ -265,12 +320,11 @@ def _assemble(name, vals, rows, k, events, params, settings, n_starts, n_transie
     poincare = np.full((m, k, n_record, len(comps)), np.nan)
     distance = np.full((m, k), np.nan)
     failed = np.zeros(m)
-    for r, (a, ids, dist, n_seeds) in enumerate(rows):
-        labels = np.asarray(a.labels)[n_seeds:]  # the fresh starts
-        n = len(labels)
-        failed[r] = float(np.mean(labels == FAILED_LABEL))
+    for r, (a, ids, dist) in enumerate(rows):
+        n = a.n_starts
+        failed[r] = a.failed_fraction
         for j, c in enumerate(ids):
-            f = float(np.mean(labels == j))
+            f = float(a.fractions[j])
             frac[r, c], err[r, c] = f, math.sqrt(f * (1 - f) / n)
             motion[r, c], period[r, c] = int(a.motion[j]), int(a.period[j])
             regime[r, c], kv[r, c] = int(a.regime[j]), float(a.dynamic_factor[j])

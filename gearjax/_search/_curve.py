@@ -1,4 +1,4 @@
-"""Bifurcation curves: a fold, period doubling or Neimark-Sacker point of a [`Branch`][]
+"""Bifurcation curves: a fold, period doubling, Neimark-Sacker point or grazing of a [`Branch`][]
 continued in a second parameter ([`bifurcation_curve`][]), by minimally augmented
 systems on the one shooting solver and period map, with the codimension-2 points
 located on the curve ([`BifurcationCurve`][])."""
@@ -342,6 +342,10 @@ class _CurveTracer:
         z[N_STATE + index] = value
         return self.correct(z, e)
 
+    def tests(self):
+        """The curve's test functions of its codimension-2 points: name -> phi(point)."""
+        return _Tests(self.curve.kind).functions()
+
     def outside(self, z) -> int | None:
         """The index of the parameter outside its bounds, or None."""
         for i, (lo, hi) in enumerate(self.box):
@@ -353,7 +357,7 @@ class _CurveTracer:
     def trace(self, a: _Pt, max_points: int):
         pts, special = [a], []
         h, start = self.h0, a
-        tests = _Tests(self.curve.kind).functions()
+        tests = self.tests()
         values = {k: f(a) for k, f in tests.items()}
         for i, (lo, hi) in enumerate(self.box):  # started on a bound, outwards: the curve ends there
             v, dv = a.z[N_STATE + i], a.t[N_STATE + i]
@@ -471,8 +475,8 @@ def _check_point(point, kind_of_branch=None) -> SpecialPoint:
         raise TypeError(f"point must be a gearjax.SpecialPoint of a Branch (or its index in branch.special), "
                         f"got {type(point).__name__}")  # fmt: skip
     if point.kind not in CURVE_KINDS:
-        raise ValueError(f"a {point.kind} point has no bifurcation curve here: continue a fold, period-doubling or "
-                         "Neimark-Sacker point (grazing curves are not implemented)")  # fmt: skip
+        raise ValueError(f"a {point.kind} point has no bifurcation curve: continue a fold, period-doubling, "
+                         "Neimark-Sacker or grazing point")  # fmt: skip
     return point
 
 
@@ -489,6 +493,8 @@ def _borders_at(M, kind, kappa):
 def _stable_side(curve, p, pt: _Pt, dtype) -> np.ndarray:
     """The unit normal in the plane toward the stable side ([`BifurcationCurve`][])."""
     k = curve.kind
+    if k == "grazing":  # the contact changes across it, not the stability
+        return np.full(2, np.nan)
     mu = pt.mu
     n_crit = 2 if k == "Neimark-Sacker" else 1
     crit = _critical_indices(k, mu, pt.kappa)
@@ -517,6 +523,8 @@ def _stable_side(curve, p, pt: _Pt, dtype) -> np.ndarray:
 
 
 def _critical_indices(kind, mu, kappa):
+    if kind == "grazing":  # no multiplier is held on the circle
+        return []
     real = is_real(mu)
     if kind in _SIGMA:
         s = _SIGMA[kind]
@@ -541,7 +549,7 @@ def bifurcation_curve(
     direction: str = "both",
     n_steps: int | None = None,
 ) -> BifurcationCurve:
-    """The curve through a fold, period-doubling or Neimark-Sacker `point` of a
+    """The curve through a fold, period-doubling, Neimark-Sacker or grazing `point` of a
     [`Branch`][], continued in the plane of the branch's parameter and `second`.
 
     A curve point is an orbit with a multiplier held at the point's value: the unknowns
@@ -568,6 +576,12 @@ def bifurcation_curve(
     1:4), beyond $|\\kappa| = 1$ a neutral saddle (`neutral`), and the fold- and
     flip-Neimark-Sacker points. Degeneracies of the normal forms of period doubling and
     Neimark-Sacker (generalised flip, Chenciner) are not located.
+
+    A grazing point (`SpecialPoint(kind="grazing")`) is continued with the condition
+    $\\min_\\tau \\lambda = \\pm B$ (its flank's) in place of $g$: the orbit's least
+    mesh deflection over every RK4 step, refined by the cubic Hermite interpolant, the
+    boundary of a contact regime; the folds and period doublings that cross it are
+    located (`"grazing-fold"`, `"grazing-flip"`).
 
     **Arguments:**
 
@@ -633,6 +647,16 @@ def bifurcation_curve(
     fn = StaticMap.of(settings, period, n)
     kind = point.kind
     y = np.asarray(point.state, float)
+    counts = {"evaluations": 0}
+    box = ((lo1, hi1), (lo2, hi2))
+    if kind == "grazing":
+        from ._curve_grazing import grazing_curve_of, grazing_tracer
+
+        curve = grazing_curve_of((name, second), point.flank, fn)
+        tr = grazing_tracer(_CurveTracer, _Pt)(curve, p, box, h0, 20 * h0, dtype, counts)
+        z0 = np.concatenate([y, [float(point.value), float(getattr(params, second))]])
+        tr.direction, tr.max_points = direction, max_points
+        return _trace_curve(tr, z0, point, name, second, params, settings, period, n, box, dtype, t0)
     M0 = np.asarray(jax.jacfwd(lambda y: fn(y, p))(jnp.asarray(y, dtype)), float)
     kappa = float(np.real(point.multiplier)) if kind == "Neimark-Sacker" else _SIGMA[kind]
     z0 = np.concatenate([y, [float(point.value), float(getattr(params, second))]] +
@@ -640,9 +664,16 @@ def bifurcation_curve(
     Bm, Cm = _borders_at(M0, kind, kappa)
     pair = _best_pair(kind, fn, (name, second), p, z0, (Bm, Cm), dtype)
     curve = _Curve(kind=kind, names=(name, second), pair=pair, fn=fn)
-    counts = {"evaluations": 0}
-    tr = _CurveTracer(curve, p, ((lo1, hi1), (lo2, hi2)), h0, 20 * h0, dtype, counts)
+    tr = _CurveTracer(curve, p, box, h0, 20 * h0, dtype, counts)
     tr.borders = (jnp.asarray(Bm, dtype), jnp.asarray(Cm, dtype))
+    tr.direction, tr.max_points = direction, max_points
+    return _trace_curve(tr, z0, point, name, second, params, settings, period, n, box, dtype, t0)
+
+
+def _trace_curve(tr, z0, point, name, second, params, settings, period, n, box, dtype, t0) -> BifurcationCurve:
+    """The curve from the point `z0` both ways (or one), as [`bifurcation_curve`][] returns it."""
+    kind, curve, p, counts = point.kind, tr.curve, tr.p, tr.counts
+    (lo1, hi1), (lo2, hi2) = box
     # The start: the point itself, corrected on the augmented system at its first parameter.
     a = tr.at(z0, 0, float(point.value))
     if a is None:
@@ -652,13 +683,13 @@ def bifurcation_curve(
     e[N_STATE + 1] = 1.0
     tr.finish(a, e)
     tr.set_borders(a)
-    signs = {"both": (1.0, -1.0), "up": (1.0,), "down": (-1.0,)}[direction]
+    signs = {"both": (1.0, -1.0), "up": (1.0,), "down": (-1.0,)}[tr.direction]
     runs = []
     for s in signs:
         b = _Pt(a.z.copy(), a.J, a.steps)
         b.t, b.M, b.mu, b.V, b.W, b.c2 = s * a.t, a.M, a.mu, a.V, a.W, a.c2
         tr.set_borders(a)
-        runs.append(tr.trace(b, max_points))
+        runs.append(tr.trace(b, tr.max_points))
     if len(runs) == 1:
         pts, special, stop = runs[0][0], runs[0][1], f"start / {runs[0][2]}"
     else:
@@ -670,7 +701,7 @@ def bifurcation_curve(
         stop = f"{bstop} / {fstop}"
     sides = np.array([_stable_side(curve, p, q, dtype) for q in pts])
     mu = np.array([q.mu for q in pts])
-    kap = np.array([q.kappa if kind == "Neimark-Sacker" else _SIGMA[kind] for q in pts])
+    kap = np.array([q.kappa if kind == "Neimark-Sacker" else _SIGMA.get(kind, np.nan) for q in pts])
     stable = np.array([_others_inside(kind, q.mu, kp) for q, kp in zip(pts, kap)])
     return BifurcationCurve(kind=kind, names=(name, second), period=period, values=np.array([q.values for q in pts]),
                             states=np.array([q.z[:N_STATE] for q in pts]), multipliers=mu, kappa=kap, stable=stable,

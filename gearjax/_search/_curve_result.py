@@ -10,15 +10,18 @@ from .._integrate import SolverSettings
 from .._model import GearParams
 from .._results import Result
 
-CURVE_KINDS: tuple[str, ...] = ("fold", "period-doubling", "Neimark-Sacker")
+CURVE_KINDS: tuple[str, ...] = ("fold", "period-doubling", "Neimark-Sacker", "grazing")
 """The kinds of [`BifurcationCurve`][]: the codimension-1 point continued, which holds a
 multiplier on the unit circle (+1, -1; a Neimark-Sacker point its pair
-$e^{\\pm i\\theta}$, $\\kappa = \\cos\\theta$ free along the curve)."""
+$e^{\\pm i\\theta}$, $\\kappa = \\cos\\theta$ free along the curve), or (a grazing) the
+orbit's least mesh deflection at $\\pm B$."""
 
 CURVE_SPECIAL_NAMES: tuple[str, ...] = ("cusp", "fold-flip", "1:1 resonance", "1:2 resonance", "1:3 resonance",
-                                        "1:4 resonance", "fold-Neimark-Sacker", "flip-Neimark-Sacker", "bounds")
+                                        "1:4 resonance", "fold-Neimark-Sacker", "flip-Neimark-Sacker",
+                                        "grazing-fold", "grazing-flip", "bounds")
 """The kinds of a [`CurveSpecialPoint`][]: the codimension-2 points located on a curve
 (see [`CurveSpecialPoint`][] for each), and `"bounds"`, where it leaves its box."""
+
 
 class CurveSpecialPoint(eqx.Module):
     """A special point of a [`BifurcationCurve`][].
@@ -34,7 +37,9 @@ class CurveSpecialPoint(eqx.Module):
       curve, angle pi), `"1:3 resonance"`, `"1:4 resonance"` (on a Neimark-Sacker curve,
       angle 2pi/3 and pi/2), `"fold-Neimark-Sacker"`, `"flip-Neimark-Sacker"` (a fold or
       period-doubling curve crossed by a Neimark-Sacker curve: a complex pair on the
-      circle beside the real multiplier), `"bounds"` (where the curve leaves the box).
+      circle beside the real multiplier), `"grazing-fold"`, `"grazing-flip"` (on a
+      grazing curve: a real multiplier through +1 or -1, where the grazing curve meets a
+      fold or period-doubling curve), `"bounds"` (where the curve leaves the box).
     - `values`: `(2,)`, the two parameters there (first, second); `state`: `(34,)`.
     - `multipliers`: `(34,)`, largest modulus first; `index`: it lies between points
       `index` and `index + 1` of the curve.
@@ -54,8 +59,8 @@ class CurveSpecialPoint(eqx.Module):
 
 
 class BifurcationCurve(Result):
-    """A curve of codimension-1 points (folds, period doublings or Neimark-Sacker
-    points of period-`period` orbits) in the plane of two parameters, from
+    """A curve of codimension-1 points (folds, period doublings, Neimark-Sacker points or
+    grazings of period-`period` orbits) in the plane of two parameters, from
     [`bifurcation_curve`][].
 
     **Fields** (one row per point, in the order traced):
@@ -67,14 +72,16 @@ class BifurcationCurve(Result):
     - `multipliers`: `(k, 34)` complex, the monodromy matrix's eigenvalues, largest
       modulus first: one is at +1 (fold) or -1 (period doubling) or a pair at
       $e^{\\pm i\\theta}$ (Neimark-Sacker), to the corrector's tolerance.
-    - `kappa`: `(k,)`, $\\kappa = \\cos\\theta$ of a Neimark-Sacker curve (+1, -1 on the
-      others); where $|\\kappa| > 1$ the curve has become a neutral saddle (a real pair
+    - `kappa`: `(k,)`, $\\kappa = \\cos\\theta$ of a Neimark-Sacker curve (+1 on a fold
+      curve, -1 on a period-doubling one, NaN on a grazing curve);
+      where $|\\kappa| > 1$ the curve has become a neutral saddle (a real pair
       $\\mu_1\\mu_2 = 1$, no bifurcation: `neutral`).
     - `stable`: `(k,)`, every other multiplier inside the unit circle (the curve then
       bounds a region of stable orbits); `stable_side`: `(k, 2)`, the unit normal in the
       plane (first, second) toward the side where the continued orbit is stable (of a
       fold curve: where its two orbits exist, one of them stable), NaN where not
-      `stable` or not determined.
+      `stable` or not determined (and on a grazing curve, across which the contact
+      changes, not the stability: there `stable` is every multiplier inside).
     - `special`: the [`CurveSpecialPoint`][]s located along the curve.
     - `stop`: why the curve ended at each end (`"bounds"`, `"max_points"`,
       `"newton failed"`, `"closed"`, `"start"`).

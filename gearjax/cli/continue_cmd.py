@@ -7,7 +7,7 @@ named, and (unless --no-switch) the branches of doubled period followed from eac
 doubling, up to --max-period. Writes the branch tree to HDF5 and a PNG (over a
 brute-force diagram with --over).
 
-With --curve SECOND, continues a fold, period-doubling or Neimark-Sacker point of a
+With --curve SECOND, continues a fold, period-doubling, Neimark-Sacker or grazing point of a
 branch file (--branch FILE, --point K: the K-th special point of the tree, in the order
 `gearjax info` and the branch's description list them) in the plane of the branch's
 parameter and SECOND, within --bounds NAME=LOW:HIGH given for both, locating the curve's
@@ -119,8 +119,8 @@ def execute_curve(args) -> int:
         raise CLIError(f"give --point K, one of the branch's special points ({listing})")
     branch, s = points[args.point]
     if s.kind not in CURVE_KINDS:
-        raise CLIError(f"special point {args.point} is a {s.kind}: a curve continues a fold, period-doubling or "
-                       "Neimark-Sacker point")  # fmt: skip
+        raise CLIError(f"special point {args.point} is a {s.kind}: a curve continues a fold, period-doubling, "
+                       "Neimark-Sacker or grazing point")  # fmt: skip
     from .boundary import named_interval
 
     box = [named_interval(t) for t in args.bounds or []]
