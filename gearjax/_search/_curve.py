@@ -25,6 +25,7 @@ from .._orbits import (
     is_real,
     sort_multipliers,
 )
+from ._along import next_step, zero_along
 from ._branch import Branch, SpecialPoint
 from ._curve_result import CURVE_KINDS, BifurcationCurve, CurveSpecialPoint
 from ._static import line_of, one_point
@@ -401,7 +402,7 @@ class _CurveTracer:
             pts.append(b)
             self.set_borders(b)
             a = b
-            h = min(1.5 * h, self.h_max) if b.steps <= 3 else (0.7 * h if b.steps > 6 else h)
+            h = next_step(h, b.steps, self.h_max)
             if len(pts) > 10 and np.linalg.norm(b.z - start.z) < 0.5 * h:
                 return pts, special, "closed"
         return pts, special, "max_points"
@@ -424,31 +425,21 @@ class _CurveTracer:
 
     def zero(self, a, b, phi, fa, fb) -> _Pt | None:
         """The zero of `phi` between `a` and `b`, by Brent in the arclength along `a`'s tangent."""
-        h = float(a.t @ (b.z - a.z))
-        found = {}
         saved = self.borders
         self.set_borders(a)
 
-        def f(s):
-            if s <= 0.0:
-                return fa
-            if s >= h:
-                return fb
+        def point_at(s):
             pt = self.correct(a.z + s * a.t, a.t)
-            if pt is None:
-                raise _Lost
-            found[s] = self.finish(pt, a.t)
-            return phi(found[s])
+            return None if pt is None else self.finish(pt, a.t)
 
         try:
-            from scipy.optimize import brentq
-
-            s = brentq(f, 0.0, h, xtol=1e-10, rtol=4 * np.finfo(float).eps, maxiter=40)
-        except (_Lost, ValueError, RuntimeError):
-            return None
+            got = zero_along(float(a.t @ (b.z - a.z)), fa, fb, point_at, phi)
         finally:
             self.borders = saved
-        return found.get(s) or (a if s <= 0 else b)
+        if got is None:
+            return None
+        s, pt = got
+        return pt or (a if s <= 0 else b)
 
 
 def _is_crossing(curve_kind, a, b) -> bool:
@@ -462,9 +453,6 @@ def _is_crossing(curve_kind, a, b) -> bool:
             return False
     return True
 
-
-class _Lost(Exception):
-    pass
 
 
 # -- the entry point -------------------------------------------------------------------

@@ -12,6 +12,7 @@ from .._integrate import StaticMap
 from .._model import N_STATE, _cast, _unchecked
 from .._orbits import cacheable, harmonic_balance, is_real
 from .._orbits._harmonic import _Balance, _held, _hill_multipliers
+from ._along import next_step, zero_along
 from ._branch import Branch, SpecialPoint
 
 
@@ -125,7 +126,7 @@ class _HBTracer:
             special += self.locate(a, b, len(pts) - 1)
             pts.append(b)
             a = b
-            h = min(1.5 * h, self.h_max) if b.steps <= 3 else (0.7 * h if b.steps > 6 else h)
+            h = next_step(h, b.steps, self.h_max)
         return pts, special, "max_points"
 
     def tests(self):
@@ -156,27 +157,15 @@ class _HBTracer:
         return out
 
     def zero(self, a, b, phi, fa, fb):
-        h = float(a.t @ (b.u - a.u))
-        found = {}
-
-        def f(s):
-            if s <= 0:
-                return fa
-            if s >= h:
-                return fb
+        def point_at(s):
             pt = self.correct(a.u + s * a.t, a.t)
-            if pt is None:
-                raise RuntimeError("lost")
-            found[s] = self.finish(pt, a.t)
-            return phi(found[s])
+            return None if pt is None else self.finish(pt, a.t)
 
-        try:
-            from scipy.optimize import brentq
-
-            s = brentq(f, 0.0, h, xtol=1e-10, rtol=4 * np.finfo(float).eps, maxiter=40)
-        except (ValueError, RuntimeError):
+        got = zero_along(float(a.t @ (b.u - a.u)), fa, fb, point_at, phi)
+        if got is None:
             return None
-        return found.get(s) or (a if s <= 0 else b)
+        s, pt = got
+        return pt or (a if s <= 0 else b)
 
     def spectrum(self, u) -> np.ndarray:
         return np.asarray(self.balance.spectrum(jnp.asarray(u[:-1])))
