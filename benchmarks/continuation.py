@@ -115,6 +115,20 @@ def jax_step_tree() -> dict:
         _continuation.corrector_map = real
 
 
+def previous_tree() -> dict:
+    """The reference tree with the corrector as it was before its failed chord steps were
+    shortened and tried again (`CHORD_RETRY = 0`: Newton's at once) and before the chord
+    started from the branch's curvature (`START = False`), in this process."""
+    from gearjax._search import _continuation
+
+    retry, start = _continuation.CHORD_RETRY, _continuation.START
+    _continuation.CHORD_RETRY, _continuation.START = 0, False
+    try:
+        return _reference_tree()
+    finally:
+        _continuation.CHORD_RETRY, _continuation.START = retry, start
+
+
 def newton_tree() -> dict:
     """The reference tree with the corrector on Newton's method alone (the code before the
     chord corrector, `gearjax._search._continuation.CHORD = False`), in this process."""
@@ -156,11 +170,14 @@ def main() -> None:
     img.mkdir(parents=True, exist_ok=True)
     h = hysteresis(img)
     r = reference(img)
+    prev = previous_tree()
+    prev.update(compare_trees(r["tree"], prev["tree"]))
     newton = newton_tree()
     newton.update(compare_trees(r["tree"], newton["tree"]))
     old = jax_step_tree()
     old.update(compare_trees(r["tree"], old["tree"]))
-    out = {"hysteresis": h, "reference": r, "newton_corrector": newton, "jax_step_corrector": old}
+    out = {"hysteresis": h, "reference": r, "previous_corrector": prev, "newton_corrector": newton,
+           "jax_step_corrector": old}
     res = ROOT / "benchmarks" / "results"
     res.mkdir(exist_ok=True)
     (res / "continuation.json").write_text(json.dumps(out, indent=2))
@@ -170,8 +187,12 @@ def main() -> None:
         "|---|---|---|",
         f"| reference branch, omega 3.0 -> 0.5, switching to period 4 ({n_br} branches) | "
         f"{r['branch_seconds']:.0f} s | {r['evaluations']} corrector solves (the chord method from the last "
-        f"point's Jacobian, Newton's where it fails), {r['integrations']} mesh periods (one with 35 tangents "
-        "counting one, on the fused tangent kernel) |",
+        f"point's Jacobian, a failed step halved and tried again twice, then Newton's), {r['integrations']} mesh "
+        "periods (one with 35 tangents counting one, on the fused tangent kernel) |",
+        f"| the same tree with failed chord steps going to Newton's at once (before), same run | "
+        f"{prev['branch_seconds']:.0f} s | {prev['evaluations']} corrector solves; the same special points within "
+        f"{prev['max_special_difference']:.0e}; found in one tree only: {len(prev['only_now'])} now, "
+        f"{len(prev['only_before'])} before |",
         f"| the same tree with Newton's corrector alone (before), same run | {newton['branch_seconds']:.0f} s | "
         f"{newton['evaluations']} corrector solves; the same special points within "
         f"{newton['max_special_difference']:.0e}; found in one tree only: {len(newton['only_now'])} now, "

@@ -70,6 +70,21 @@ def test_a_response_curve_with_impacts_folds_twice_and_is_unstable_between(hyste
     assert lo < hi and np.all(br.regime[between] == 1)  # the teeth separate: single-sided impacts
 
 
+def test_the_corrector_steps_change_the_points_not_the_folds(hysteresis, monkeypatch):
+    """A chord step that fails is halved and tried again before Newton's takes it, and the
+    chord starts from the branch's curvature (issue 34): other points on the branch, the
+    same folds as the corrector before (failed chord steps to Newton's at once, the chord
+    from the predictor), to the corrector's tolerance."""
+    from gearjax._search import _continuation
+
+    monkeypatch.setattr(_continuation, "CHORD_RETRY", 0)
+    monkeypatch.setattr(_continuation, "START", False)
+    before = gearjax.continuation(_torsional(0.8, HYST_F_E, HYST_EPS), "omega", bounds=(0.8, 1.0), settings=TORSIONAL)
+    now, then = ([f.value for f in br.special_points("fold")] for br in (hysteresis, before))
+    assert len(now) == len(then) == 2
+    np.testing.assert_allclose(sorted(now), sorted(then), rtol=0, atol=1e-9)
+
+
 def test_up_and_down_sweeps_jump_at_the_folds(hysteresis):
     folds = sorted(f.value for f in hysteresis.special_points("fold"))
     step = 0.002

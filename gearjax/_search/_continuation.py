@@ -99,19 +99,33 @@ def _fixed_jvp_rule(ext, primals, tangents):
 #: (falling back to Newton's): `benchmarks/continuation.py` turns it off for the code
 #: before, in the same run.
 CHORD = True
+#: Whether the chord method starts from a guess nearer the point than the predictor (the
+#: curvature of the branch along a step; the cubic between the two points around a
+#: located zero), on the same hyperplane: the same points, fewer iterations.
+START = True
+#: How many times a step whose chord corrector failed is halved and tried again by the
+#: chord method before Newton's takes it (0: Newton's at once, the code before).
+CHORD_RETRY = 2
 _CHORD = Shooting(chord=True, max_steps=24)
 
 
 @cacheable
 @eqx.filter_jit
-def _correct_chord(p, u_pred, t, ext, J0, shooting):
+def _correct_chord(p, u_pred, t, ext, J0, shooting, u_start):
     """[`_correct`][] by the chord method from the last point's Jacobian `J0` `(34, 35)`:
-    iterations on the state alone, then the Jacobian once, at the point found."""
+    iterations on the state alone, then the Jacobian once, at the point found. The
+    iterations start from `u_start` (on the hyperplane through `u_pred` normal to `t`:
+    the same point, found in fewer iterations from a start nearer it)."""
     e = jnp.zeros(_N, u_pred.dtype).at[-1].set(1.0)
     A = jnp.concatenate([J0, (e + t)[None]])  # d ext / du: [M, J_p]; e_p + t
-    sol = shooting.solve(_Chorded(ext), u_pred, (p, t, u_pred, A), monodromy=False)
+    sol = shooting.solve(_Chorded(ext), u_start, (p, t, u_pred, A), monodromy=False)
     u = sol.value
-    J = jax.jacfwd(lambda u: ext(u, (p, t, u_pred)))(u)[:-1]
+
+    def jacobian(u):
+        return jax.jacfwd(lambda u: ext(u, (p, t, u_pred)))(u)[:-1]
+
+    # The Jacobian (the 35 tangents) only where the chord method converged.
+    J = jax.lax.cond(sol.ok, jacobian, lambda u: jnp.full((N_STATE, _N), jnp.nan, u.dtype), u)
     ok = sol.ok & jnp.all(jnp.isfinite(J))
     return u, J, ok, sol.residual, sol.num_steps
 
@@ -189,6 +203,14 @@ class _Point:
         self.t = t / np.linalg.norm(t)
         self.mu = sort_multipliers(np.linalg.eigvals(self.M))
         return self
+
+
+def _hermite(a: _Point, b: _Point, x: float) -> np.ndarray:
+    """The cubic Hermite interpolant between the finished points `a` and `b` (their
+    states and tangents) at the fraction `x` of the way."""
+    L = float(np.linalg.norm(b.u - a.u))
+    h00, h10, h01, h11 = 2 * x**3 - 3 * x**2 + 1, x**3 - 2 * x**2 + x, -2 * x**3 + 3 * x**2, x**3 - x**2
+    return h00 * a.u + h10 * L * a.t + h01 * b.u + h11 * L * b.t
 
 
 def _det_plus(pt) -> float:
@@ -296,19 +318,26 @@ class _Tracer:
                 return e
         return None
 
-    def correct(self, u_pred, t, J0=None) -> _Point | None:
+    def correct(self, u_pred, t, J0=None, newton: bool = True, start=None) -> _Point | None:
         """The corrector from the predictor `u_pred` on the hyperplane normal to `t`: the
         chord method with the Jacobian `J0` of the point it steps from, where given (its
-        iterations integrate the state alone), else (or where it fails) Newton's."""
+        iterations integrate the state alone), else (or where it fails, unless not
+        `newton`) Newton's. `start`: where the chord method's iterations start (a guess
+        of the point, projected onto the hyperplane; default the predictor)."""
+        if start is not None and START:
+            start = np.asarray(start, float)
+            start = start - np.asarray(t, float) * float(np.asarray(t, float) @ (start - np.asarray(u_pred, float)))
+        start = u_pred if start is None or not START else start
         u_pred, t = jnp.asarray(u_pred, self.dtype), jnp.asarray(t, self.dtype)
         if J0 is not None and CHORD:
-            u, J, ok, r, k = _correct_chord(self.p, u_pred, t, self.ext, jnp.asarray(J0, self.dtype), _CHORD)
+            u, J, ok, r, k = _correct_chord(self.p, u_pred, t, self.ext, jnp.asarray(J0, self.dtype), _CHORD,
+                                            jnp.asarray(start, self.dtype))  # fmt: skip
             k = int(k)
             self.counts["evaluations"] += 1
             # The Jacobian once; each iteration a period of the state alone, 1/35 of one with its tangents.
             self.counts["integrations"] += self.period * (1 + -(-k // 35))
             pt = self._point(u, J, ok, max(1, -(-k // 3)))  # its steps in Newton's terms, for the step control
-            if pt is not None:
+            if pt is not None or not newton:
                 return pt
         u, J, ok, r, k = _correct(self.p, u_pred, t, self.ext, _SHOOTING)
         k = int(k)
@@ -338,6 +367,7 @@ class _Tracer:
         lo, hi = self.box
         pts, special = [a], []
         h, start = self.h0, a
+        retries = 0
         if (a.value <= lo and a.t[-1] < 0) or (a.value >= hi and a.t[-1] > 0):  # started on a bound, outwards
             return pts, special, "bounds"
         while len(pts) < max_points:
@@ -354,7 +384,20 @@ class _Tracer:
                 if h < self.h_min:
                     return pts, special, "bounds"
                 continue
-            b = self.correct(a.u + h * a.t, a.t, a.J)
+            # Where the chord method fails, a shorter step (its predictor nearer the branch)
+            # before Newton's, whose every iteration integrates the 35 tangents.
+            guess = None
+            if len(pts) >= 2:  # the branch's curvature from the last two tangents, for the chord's start
+                prev = pts[-2]
+                ds = float(np.linalg.norm(a.u - prev.u))
+                if ds > 0:
+                    guess = a.u + h * a.t + 0.5 * h**2 * (a.t - prev.t) / ds
+            b = self.correct(a.u + h * a.t, a.t, a.J, newton=not CHORD_RETRY or retries >= CHORD_RETRY, start=guess)
+            if b is None and CHORD_RETRY and retries < CHORD_RETRY and h / 2 >= self.h_min:
+                retries += 1
+                h /= 2
+                continue
+            retries = 0
             if b is not None:
                 b.finish(a.t)
             if b is None or b.t @ a.t < 0.9 or np.linalg.norm(b.u - a.u) > 2 * h:
@@ -411,7 +454,7 @@ class _Tracer:
                 return phi(a)
             if s >= h:
                 return phi(b)
-            pt = self.correct(a.u + s * a.t, a.t, a.J)
+            pt = self.correct(a.u + s * a.t, a.t, a.J, start=_hermite(a, b, s / h))
             if pt is None:
                 raise _Lost
             found[s] = pt.finish(a.t)
@@ -520,7 +563,8 @@ def continuation(
     $u + h\\,t$ and the corrector (optimistix, through the one [`Shooting`][] solver)
     solves $P^n(y;p) = y$, $t\\cdot(u - u_p) = 0$ by the chord method with the Jacobian of
     the point it steps from (iterations on the state alone, the Jacobian once at the
-    point found), or where that fails by Newton's method. The step $h$ (an arclength in
+    point found); where that fails, the step is halved and the chord method tried again
+    (twice), then Newton's method takes it. The step $h$ (an arclength in
     the space of $(y, p)$) grows after quick corrections and halves after failed ones or
     where the tangent turns by more than about 25 degrees.
 
