@@ -54,88 +54,25 @@ class _FusedMap(eqx.Module):
         return batched_map(self.settings)[0](p, y, n)
 
 
-@functools.partial(jax.custom_jvp, nondiff_argnums=(0,))
-def _fixed_jvp(fn, y, args):
-    p, n, _ = args
-    return fn(y, (p, n))
-
-
-@_fixed_jvp.defjvp
-def _fixed_jvp_rule(fn, primals, tangents):
-    y, args = primals
-    dy, _ = tangents
-    return _fixed_jvp(fn, y, args), args[2] @ dy
-
-
-class _ChordMap(eqx.Module):
-    """[`_FusedMap`][] whose derivative is the fixed matrix `args[2]` (the monodromy at
-    the start): the chord method's iterations integrate the state alone."""
-
-    settings: object = eqx.field(static=True)
-
-    def __call__(self, y, args):
-        return _fixed_jvp(_FusedMap(self.settings), y, jax.lax.stop_gradient(args))
-
-
-#: Whether [`orbits_of_batch`][] keeps the monodromy matrix at the start as the orbit's
-#: where the chord method moved the state by at most [`REUSE_TOL`][] (one Jacobian a
-#: point instead of two); False computes it again at every orbit found.
-REUSE_START = True
-#: The largest move of the chord method, relative to $1 + \max|y|$, with which the
-#: start's monodromy is kept: the multipliers' error is first order in it. Measured on
-#: the 10^4 points of a chart of (omega, F_e): the largest multiplier within 5.1e-10
-#: (relative) of the one at the orbit found, the classes, periods and bifurcation types
-#: the same (a 1e-10 tolerance gave 6.6e-9 on 256 period-1 points).
-REUSE_TOL = 1e-11
-
-
-def orbit_batch_program(settings, shooting, reuse: bool | None = None):
+def orbit_batch_program(settings, shooting):
     """`f(p, y0, period)`: the orbits of a batch of points, before [`sharded`][] splits
-    it over devices: `(y, ok, critical multiplier, its type, fresh)`, `fresh` where the
-    monodromy must be computed again at `y` ([`monodromy_batch_program`][]): the chord
-    method from the start's monodromy moved the state by more than [`REUSE_TOL`][]."""
-    reuse = (REUSE_START if reuse is None else reuse) and shooting.chord
+    it over devices."""
 
     def f(p, y0, period):
         def one(p, y, n):
-            if not reuse:
-                sol = shooting.solve(_FusedMap(settings), y, (p, n))
-                return sol.value, sol.ok, one_at_a_time(sorted_eigenvalues)(sol.monodromy)[0], jnp.zeros((), bool)
-            M = jax.jacfwd(lambda y: _FusedMap(settings)(y, (p, n)))(y)
-            sol = shooting.solve(_ChordMap(settings), y, (p, n, M), monodromy=False)
-            moved = jnp.max(jnp.abs(sol.value - y)) / (1.0 + jnp.max(jnp.abs(y)))
-            ok = sol.ok & jnp.all(jnp.isfinite(M))
-            return sol.value, ok, one_at_a_time(sorted_eigenvalues)(M)[0], ok & (moved > REUSE_TOL)
+            sol = shooting.solve(_FusedMap(settings), y, (p, n))
+            return sol.value, sol.ok, one_at_a_time(sorted_eigenvalues)(sol.monodromy)[0]
 
-        y, ok, mu, fresh = jax.vmap(one)(p, y0, period)
-        return y, ok, mu, bifurcation_type(mu), fresh
-
-    return f
-
-
-def monodromy_batch_program(settings):
-    """`f(p, y, period)`: the critical multiplier and its type at the orbits `y`."""
-
-    def f(p, y, period):
-        def one(p, y, n):
-            M = jax.jacfwd(lambda y: _FusedMap(settings)(y, (p, n)))(y)
-            return one_at_a_time(sorted_eigenvalues)(M)[0], jnp.all(jnp.isfinite(M))
-
-        mu, finite = jax.vmap(one)(p, y, period)
-        return mu, bifurcation_type(mu), finite
+        y, ok, mu = jax.vmap(one)(p, y0, period)
+        return y, ok, mu, bifurcation_type(mu)
 
     return f
 
 
 @functools.lru_cache(maxsize=16)
-def _monodromy_batch_function(settings, n_devices):
-    return sharded(monodromy_batch_program(settings), n_devices, f"{__name__}.monodromies_of_batch({settings!r})")
-
-
-@functools.lru_cache(maxsize=16)
-def _orbit_batch_function(settings, n_devices, shooting, reuse):
-    f = orbit_batch_program(settings, shooting, reuse)
-    return sharded(f, n_devices, f"{__name__}.orbits_of_batch({settings!r}, {shooting!r}, reuse={reuse})")
+def _orbit_batch_function(settings, n_devices, shooting):
+    f = orbit_batch_program(settings, shooting)
+    return sharded(f, n_devices, f"{__name__}.orbits_of_batch({settings!r}, {shooting!r})")
 
 
 def orbits_of_batch(params, y0, period, which, settings, n_devices=1, *, shooting: Shooting = Shooting(), pad=None):
@@ -148,18 +85,10 @@ def orbits_of_batch(params, y0, period, which, settings, n_devices=1, *, shootin
     idx = _pad_to(np.asarray(which), n_devices, pad)
     # LU one matrix at a time whatever n_devices, so that the results do not depend on it.
     shooting = dataclasses.replace(shooting, one_at_a_time=True)
-    f = _orbit_batch_function(settings, n_devices, shooting, bool(REUSE_START))
-    p, n = _take(params, idx, dtype), np.asarray(np.asarray(period)[idx], np.int32)
-    y, ok, mu, kind, fresh = (np.array(a) for a in f(p, jnp.asarray(np.asarray(y0)[idx], dtype), n))
-    todo = np.flatnonzero(fresh[: len(which)])
-    if len(todo):  # the monodromy again at the orbits the chord method moved to, in a batch of their own
-        sub = _pad_to(todo, n_devices, min(len(idx), 1 << max(len(todo) - 1, 0).bit_length()))
-        g = _monodromy_batch_function(settings, n_devices)
-        m2, k2, fin = g(jax.tree.map(lambda a: a[sub], p), jnp.asarray(y[sub], dtype), n[sub])
-        k = len(todo)
-        mu[todo], kind[todo] = np.asarray(m2)[:k], np.asarray(k2)[:k]
-        ok[todo] &= np.asarray(fin)[:k]
-    return tuple(a[: len(which)] for a in (y, ok, mu, kind))
+    f = _orbit_batch_function(settings, n_devices, shooting)
+    out = f(_take(params, idx, dtype), jnp.asarray(np.asarray(y0)[idx], dtype),
+            np.asarray(np.asarray(period)[idx], np.int32))  # fmt: skip
+    return tuple(np.asarray(a)[: len(which)] for a in out)
 
 
 @functools.lru_cache(maxsize=16)
