@@ -213,6 +213,16 @@ def _hermite(a: _Point, b: _Point, x: float) -> np.ndarray:
     return h00 * a.u + h10 * L * a.t + h01 * b.u + h11 * L * b.t
 
 
+def _curved(pts: list, h: float) -> np.ndarray | None:
+    """The point an arclength `h` past the last of `pts` along the branch's curvature
+    (from its last two tangents), for the chord method's start; None with one point."""
+    if len(pts) < 2:
+        return None
+    prev, a = pts[-2], pts[-1]
+    ds = float(np.linalg.norm(a.u - prev.u))
+    return a.u + h * a.t + 0.5 * h**2 * (a.t - prev.t) / ds if ds > 0 else None
+
+
 def _det_plus(pt) -> float:
     return float(np.linalg.det(pt.M + np.eye(N_STATE)))
 
@@ -324,10 +334,11 @@ class _Tracer:
         iterations integrate the state alone), else (or where it fails, unless not
         `newton`) Newton's. `start`: where the chord method's iterations start (a guess
         of the point, projected onto the hyperplane; default the predictor)."""
-        if start is not None and START:
-            start = np.asarray(start, float)
-            start = start - np.asarray(t, float) * float(np.asarray(t, float) @ (start - np.asarray(u_pred, float)))
-        start = u_pred if start is None or not START else start
+        if start is None or not START:
+            start = u_pred
+        else:  # onto the hyperplane
+            tt = np.asarray(t, float)
+            start = np.asarray(start, float) - tt * float(tt @ (np.asarray(start, float) - np.asarray(u_pred, float)))
         u_pred, t = jnp.asarray(u_pred, self.dtype), jnp.asarray(t, self.dtype)
         if J0 is not None and CHORD:
             u, J, ok, r, k = _correct_chord(self.p, u_pred, t, self.ext, jnp.asarray(J0, self.dtype), _CHORD,
@@ -386,14 +397,9 @@ class _Tracer:
                 continue
             # Where the chord method fails, a shorter step (its predictor nearer the branch)
             # before Newton's, whose every iteration integrates the 35 tangents.
-            guess = None
-            if len(pts) >= 2:  # the branch's curvature from the last two tangents, for the chord's start
-                prev = pts[-2]
-                ds = float(np.linalg.norm(a.u - prev.u))
-                if ds > 0:
-                    guess = a.u + h * a.t + 0.5 * h**2 * (a.t - prev.t) / ds
-            b = self.correct(a.u + h * a.t, a.t, a.J, newton=not CHORD_RETRY or retries >= CHORD_RETRY, start=guess)
-            if b is None and CHORD_RETRY and retries < CHORD_RETRY and h / 2 >= self.h_min:
+            may_retry = retries < CHORD_RETRY and h / 2 >= self.h_min
+            b = self.correct(a.u + h * a.t, a.t, a.J, newton=not may_retry, start=_curved(pts, h))
+            if b is None and may_retry:
                 retries += 1
                 h /= 2
                 continue
