@@ -86,6 +86,39 @@ def test_several_steps_in_one_call_equal_single_steps(m):
     assert np.any(np.asarray(n) > 1) and np.any(np.asarray(n) <= 1)  # some lanes stop inside
 
 
+@pytest.mark.parametrize("kind", ["observe", "tangent4"])
+def test_lanes_that_end_inside_a_call_are_held_to_the_bit(kind):
+    """A block whose lanes end at different steps: the lanes are stepped together and the
+    finished ones put back from the block's copy (the lane loop writes no select), so a
+    lane that has taken its steps keeps its rows to the bit, in the observing kernel
+    (which steps in place) and the 4-tangent one; the others follow the JAX step."""
+    from gearjax import _observe
+
+    m = 4 if kind == "tangent4" else 0
+    y, consts, n, layout = _batch(48, m=m, seed=5)
+    if kind == "observe":
+        acc = jnp.asarray(np.random.default_rng(2).normal(0, 1, (3, _observe.N_ROWS, 16)))  # packed: 3 blocks
+        y = jnp.concatenate([y, acc], axis=1)
+        out = _kernel.observed_steps(y, consts, 0, 4, layout)
+        ref = y
+        for i in range(4):
+            ref = _kernel.reference_observed_step(ref, consts, i, layout)
+    else:
+        out = _kernel.tangent_steps(y, consts, 0, 4, layout, m)
+        ref = y
+        for i in range(4):
+            ref = _kernel.reference_tangent_step(ref, consts, i, layout, m)
+    out, ref, before = (np.asarray(_kernel.unpack(a)) for a in (out, ref, y))
+    n = np.asarray(n)
+    assert (n == 0).any() and ((n > 0) & (n < 4)).any() and (n > 0).any()
+    assert_array_equal(out[:, n == 0], before[:, n == 0])  # never stepped
+    assert_allclose(out, ref, rtol=1e-11, atol=1e-11 * np.max(np.abs(ref)))
+    for k in range(1, 4):  # stopped after k steps: the rows of the k-th, unchanged since
+        one = _kernel.observed_steps(y, consts, 0, k, layout) if m == 0 else _kernel.tangent_steps(
+            y, consts, 0, k, layout, m)  # fmt: skip
+        assert_array_equal(out[:, n == k], np.asarray(_kernel.unpack(one))[:, n == k])
+
+
 def test_constants_layout_follows_the_pytree():
     """Every leaf of the step's arguments has its rows, in flatten order: the packed
     constants unpack to the very arguments."""
@@ -130,7 +163,7 @@ def test_fused_step_jvp_runs_the_tangent_kernel_and_matches_jax():
     assert "tangent1c" in jaxpr
 
 
-@pytest.mark.parametrize("m", [1])
+@pytest.mark.parametrize("m", [1, 4])  # the two groups tangent_period runs (tangent_group)
 def test_tangent_step_equals_jvp_of_the_jax_step(m):
     y, consts, _, layout = _batch(32, m=m, seed=3)
     out = np.asarray(_kernel.tangent_step(y, consts, 1, layout, m))
@@ -158,6 +191,24 @@ def test_tangent_period_fused_equals_jax():
     (yf, Vf), (yj, Vj) = _tangent_period("fused"), _tangent_period("jax")
     assert_allclose(np.asarray(yf), np.asarray(yj), rtol=0, atol=1e-11)
     assert_allclose(np.asarray(Vf), np.asarray(Vj), rtol=1e-10, atol=1e-10 * float(np.max(np.abs(np.asarray(Vj)))))
+
+
+def test_tangents_in_groups_equal_tangents_one_at_a_time():
+    """The tangent kernel of 4 tangents (a monodromy matrix's 34 run as 9 groups, the last
+    padded with zeros) gives each tangent as the kernel of one tangent does, to rounding:
+    the same arithmetic per tangent, the state stepped once for the group."""
+    from gearjax._integrate import tangent_group
+
+    assert (tangent_group(1), tangent_group(2), tangent_group(3), tangent_group(34)) == (1, 1, 4, 4)
+    p, y, V = _tangent_problem()
+    V = jnp.concatenate([V, V[:, :, :2] * 0.5], axis=2)  # 5 tangents: a group of 4 and one padded
+    settings = SolverSettings(kernel="fused")
+    y5, V5 = tangent_period(p, y, V, settings)
+    ones = [tangent_period(p, y, V[:, :, j : j + 1], settings) for j in range(5)]
+    for j, (yj, Vj) in enumerate(ones):
+        assert_allclose(np.asarray(yj), np.asarray(y5), rtol=0, atol=1e-14)
+        assert_allclose(np.asarray(Vj[:, :, 0]), np.asarray(V5[:, :, j]), rtol=1e-13,
+                        atol=1e-13 * float(np.max(np.abs(np.asarray(V5)))))  # fmt: skip
 
 
 @pytest.mark.slow

@@ -58,6 +58,7 @@ from ._settings import check_state as check_state
 from ._settings import kernel_layout as kernel_layout
 from ._settings import resolve_kernel as resolve_kernel
 from ._settings import step_plan as step_plan
+from ._settings import tangent_group as tangent_group
 from ._settings import with_model as with_model
 from ._simulate import Orbit as Orbit
 from ._simulate import simulate as simulate

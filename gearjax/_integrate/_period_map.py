@@ -29,7 +29,7 @@ from .. import _kernel
 from .._model import N_STATE, GearParams, _cast, _mesh_force, _unchecked, hold_state, waveform_coefficients
 from .._results import Unpacks
 from ._lanes import fused_batch
-from ._settings import TANGENT_GROUP, SolverSettings, resolve_kernel, step_plan
+from ._settings import SolverSettings, resolve_kernel, step_plan, tangent_group
 from ._step import gear_rk4_step, phase_state
 
 
@@ -105,7 +105,7 @@ def tangent_period(
     steps as [`poincare_batch`][] (`settings.steps(omega)` per period), so that
     `V1` is the derivative of the Poincare map applied to `V`: with `V` the identity,
     the monodromy matrix. On a CPU it runs the fused tangent kernel (the JVP of the
-    model step, generated from its jaxpr, on groups of [`TANGENT_GROUP`][] vectors,
+    model step, generated from its jaxpr, on groups of [`tangent_group`][]`(m)` vectors,
     the last group padded with zeros);
     otherwise `jax.jvp` of the JAX step. No status checks: a point that blows up gives
     non-finite values. [`map_periods`][] does several periods at once.
@@ -141,8 +141,8 @@ def map_periods(
     vectors, $\\partial P^{n_i}/\\partial y \\, V$ (constants held fixed).
 
     The same fixed RK4 steps as [`poincare_batch`][], in the fused kernels where
-    [`resolve_kernel`][] says so (the state alone, or the state and one tangent per
-    call, [`TANGENT_GROUP`][]), else the JAX step and `jax.jvp`. The batch is packed
+    [`resolve_kernel`][] says so (the state alone, or the state and
+    [`tangent_group`][]`(m)` tangents a call), else the JAX step and `jax.jvp`. The batch is packed
     once; lanes whose count is reached stop changing, so each lane takes exactly its
     own periods. No status checks.
 
@@ -191,7 +191,7 @@ def map_periods(
     if m == 0:
         Y = periods(_kernel.pack(head), lambda Z, k: _kernel.fused_steps(Z, consts, 0, k, layout))
         return _kernel.unpack(Y)[:N_STATE].T[:lanes]
-    k = TANGENT_GROUP
+    k = tangent_group(m)
     groups = -(-m // k)
     V = jnp.concatenate([b.pad(V), jnp.zeros((padded, N_STATE, groups * k - m), dtype)], axis=2)  # whole groups
     # (groups, padded, 36, k): each group's tangents, with zero phase rows.

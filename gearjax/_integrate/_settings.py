@@ -146,11 +146,21 @@ class SolverSettings(eqx.Module):
         return jnp.asarray(n.astype(np.int32))
 
 
-#: Tangent vectors per call of the fused tangent kernel: `tangent_period` with more
-#: runs the kernel on groups of this many (each group recomputes the state's step).
-#: One: LLVM does not vectorise the loop of the step with two tangents (too large a
-#: body), which makes it slower per tangent than two calls with one.
-TANGENT_GROUP = 1
+#: Tangent vectors per call of the fused tangent kernel when there are three or more
+#: ([`tangent_group`][]): each call steps the state once for all of its tangents, so a
+#: monodromy matrix (34 tangents) takes 9 calls of 4 instead of 34 of 1. Measured on
+#: one core (AVX2, 16 lanes; ``docs/performance.md``): 205 ns a point-step with one
+#: tangent, 170 a tangent with 2, 167 with 3, 152 with 4, 143 with 8 (whose kernel takes
+#: three times as long to compile as 4's).
+TANGENT_GROUP = 4
+
+
+def tangent_group(m: int) -> int:
+    """Tangents per call of the fused tangent kernel for `m` tangent vectors:
+    [`TANGENT_GROUP`][] from three on (the last group padded with zeros: 34 tangents in
+    9 calls of 4), else one a call (one or two tangents: padding them to 4 would cost
+    more than it saves). Two kernels at most, whatever `m`."""
+    return TANGENT_GROUP if m >= 3 else 1
 
 
 def _with_waveform(p):
@@ -209,7 +219,7 @@ def resolve_kernel(settings: SolverSettings, params: GearParams | None = None, d
         return "jax"
     dtype = jnp.dtype(settings.dtype if dtype is None else dtype)
     layout = kernel_layout(GearParams() if params is None else params, dtype, settings.model)
-    spec = _kernel.Spec(layout, TANGENT_GROUP if m else 0, observe=observe)
+    spec = _kernel.Spec(layout, tangent_group(m) if m else 0, observe=observe)
     if observe or m:
         # The same run steps its transient with the plain step: compiled meanwhile
         # in another process, where it is not in numba's cache yet, and a run that

@@ -262,6 +262,9 @@ def step_source(spec: Spec) -> str:
     # reads all its rows before it writes any): its 146 rows would make the per-step
     # copy the larger part of its memory traffic (157 against 184 ns per point-step).
     inplace = spec.observe
+    copy = [f"for j in range({ns * W}):", "    Z[j] = Yo[yb + j]"]
+    copy = ["if mixed:", *("    " + line for line in copy)] if inplace else copy
+    copy = ["            " + line for line in copy]
     L = [
         "@njit(cache=True, boundscheck=False, error_model='numpy', fastmath={'contract'})",
         f"def step({args}):",
@@ -271,8 +274,10 @@ def step_source(spec: Spec) -> str:
         f"        cb = blk * {nc * W}",
         # a block whose lanes have all taken their steps is copied, not computed
         f"        n_blk = C[cb + {nrow * W}]",
+        "        n_min = n_blk",
         f"        for l in range(1, {W}):",
         f"            n_blk = max(n_blk, C[cb + {nrow * W} + l])",
+        f"            n_min = min(n_min, C[cb + {nrow * W} + l])",
         # The block takes its K steps before the next block: its state and constants stay
         # in the L1 cache between steps. Each step reads a copy of the block (Z) and
         # writes the output, so that the loop over the W lanes (contiguous rows) reads
@@ -283,10 +288,18 @@ def step_source(spec: Spec) -> str:
         "            _it = it + _s",
         "            if _it >= n_blk:",  # every lane of the block has taken its steps
         "                break",
-        *([] if inplace else [f"            for j in range({ns * W}):", "                Z[j] = Yo[yb + j]"]),
+        # Some lane of the block has taken its steps: it is stepped with the others and
+        # put back afterwards (below), from the copy of the block (the in-place kernel
+        # makes one for such steps only). The lane loop then writes every row without a
+        # select between the new and the old value, which would hold every old value
+        # live across the whole step (one core, 16 lanes: the observing kernel's 146
+        # rows 146 against 202 ns a point-step, 4 tangents' 180 rows 554-592 against 668,
+        # one tangent's 191-197 against 205, the plain step's 98-101 against 100).
+        "            mixed = _it >= n_min",
+        *copy,
         f"            for l in range({W}):",
     ]
-    inner = [f"active = _it < C[cb + {nrow * W} + l]"]
+    inner = []
     src = "Yo[yb + {} + l]" if inplace else "Z[{} + l]"
     inner += [f"{name} = {src.format(r * W)}" for r, name in enumerate(state_in)]
     for buf, prefix in (("C", "c"), ("dC", "d")) if spec.const_tangents else (("C", "c"),):
@@ -296,7 +309,14 @@ def step_source(spec: Spec) -> str:
                 if name in used:
                     inner.append(f"{name} = {buf}[cb + {(o + e) * W} + l]")
     inner += body
-    inner += [f"Yo[yb + {r * W} + l] = _sel(active, {o}, {i})" for r, (o, i) in enumerate(zip(out_names, state_in))]
+    inner += [f"Yo[yb + {r * W} + l] = {o}" for r, o in enumerate(out_names)]
+    restore = [
+        "            if mixed:",  # the lanes that had taken their steps: as they were
+        f"                for l in range({W}):",
+        f"                    if _it >= C[cb + {nrow * W} + l]:",
+        f"                        for r in range({ns}):",
+        f"                            Yo[yb + r * {W} + l] = Z[r * {W} + l]",
+    ]
     # The lane's statements as one intrinsic written as LLVM IR (gearjax._kernel._lanecode),
     # where every one of them translates; otherwise as numba statements.
     arrays = ["C", *(["dC"] if spec.const_tangents else []), "Yo", *([] if inplace else ["Z"])]
@@ -339,7 +359,8 @@ def step_source(spec: Spec) -> str:
     ]
     if lane:
         head.append("from gearjax._kernel._lanecode import lane_intrinsic")
-    return "\n".join(head + lane_def) + _HELPERS + "\n".join(L + ["                " + line for line in inner]) + "\n"
+    step = L + ["                " + line for line in inner] + restore
+    return "\n".join(head + lane_def) + _HELPERS + "\n".join(step) + "\n"
 
 
 def module_source(spec: Spec) -> str:
