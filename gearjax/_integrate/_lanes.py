@@ -49,13 +49,17 @@ class FusedBatch(NamedTuple):
 
 def fused_batch(p: GearParams, lanes: int, settings, tau0) -> FusedBatch:
     """`p` (leaves of shape `(lanes, ...)`, in the state's dtype) packed for the fused
-    kernels with the step rule of `settings` (`settings.steps(omega)` steps per period)."""
+    kernels with the step rule of `settings` (`settings.steps(omega)` steps per period);
+    the lanes that pad it to whole blocks take no steps (they keep the state they are
+    given, a copy of the last lane's)."""
     padded = -(-lanes // _kernel.W) * _kernel.W
     p = pad_lanes(p, padded)
     n, nmax, h, t0 = step_plan(p, settings, tau0)
     c0, s0, ch, sh = phase_state(p, t0, h)
     args = (p, waveform_coefficients(p), ch, sh, h)
     layout = _kernel.Layout.of(args, settings.model)
-    consts = layout.constants(args, n)
+    # The padding lanes take no steps: the kernel computes no lane after the last one
+    # still stepping, so a batch of one point steps one lane, not a block of 16.
+    consts = layout.constants(args, jnp.where(jnp.arange(padded) < lanes, n, 0))
     phase = _kernel.pack(jnp.stack([c0, s0]))
     return FusedBatch(lanes, padded, p, n, nmax, h, consts, layout, c0, s0, phase)

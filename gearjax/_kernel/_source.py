@@ -297,7 +297,14 @@ def step_source(spec: Spec) -> str:
         # one tangent's 191-197 against 205, the plain step's 98-101 against 100).
         "            mixed = _it >= n_min",
         *copy,
+        # The lanes after the last one still stepping are not computed (a block of one
+        # point, as a corrector's iterations or a simulation run, takes one lane's time,
+        # not 16): they keep their rows, written by no step since their last.
+        "            hi = 0",
         f"            for l in range({W}):",
+        f"                if _it < C[cb + {nrow * W} + l]:",
+        "                    hi = l + 1",
+        "            for l in range(hi):",
     ]
     inner = []
     src = "Yo[yb + {} + l]" if inplace else "Z[{} + l]"
@@ -312,7 +319,7 @@ def step_source(spec: Spec) -> str:
     inner += [f"Yo[yb + {r * W} + l] = {o}" for r, o in enumerate(out_names)]
     restore = [
         "            if mixed:",  # the lanes that had taken their steps: as they were
-        f"                for l in range({W}):",
+        "                for l in range(hi):",
         f"                    if _it >= C[cb + {nrow * W} + l]:",
         f"                        for r in range({ns}):",
         f"                            Yo[yb + r * {W} + l] = Z[r * {W} + l]",
