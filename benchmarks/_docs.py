@@ -8,6 +8,13 @@ from pathlib import Path
 PERFORMANCE = Path(__file__).resolve().parent.parent / "docs" / "performance.md"
 
 
+def block(name: str, doc: Path = PERFORMANCE) -> str | None:
+    """The text between the ``<!-- name -->`` and ``<!-- /name -->`` markers of `doc`
+    (None where they are missing)."""
+    m = re.search(rf"<!-- {re.escape(name)} -->\n(.*?)\n<!-- /{re.escape(name)} -->", doc.read_text(), flags=re.S)
+    return m.group(1) if m else None
+
+
 def write_block(name: str, text: str, heading: str, doc: Path = PERFORMANCE) -> None:
     """Put `text` between the ``<!-- name -->`` and ``<!-- /name -->`` markers of `doc`;
     where the markers are missing, append them under the section `heading`."""

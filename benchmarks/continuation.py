@@ -12,8 +12,10 @@
   with the folds, against up and down brute-force sweeps (`continuation=True`), the
   hysteresis between the folds shaded: `docs/img/branch_hysteresis.png`.
 
-Writes `benchmarks/results/continuation.json` and the table between the
-``<!-- continuation -->`` markers of ``docs/performance.md``.
+Writes `benchmarks/results/continuation.json`, the table between the
+``<!-- continuation -->`` markers of ``docs/performance.md``, and the blocks of
+``docs/continuation.md`` that state its numbers (``continuation-hysteresis``,
+``continuation-reference``: `continuation_blocks`).
 """
 
 from __future__ import annotations
@@ -165,6 +167,36 @@ def reference(img: Path) -> dict:
             "sweep_seconds": t_sweep, "analyse_seconds": t_analyse, "sweep_periods": 500 * 364, "tree": tree}
 
 
+CONTINUATION = ROOT / "docs" / "continuation.md"
+
+
+def continuation_blocks(out: dict, day: str) -> dict[str, str]:
+    """The blocks of docs/continuation.md that `out` (this benchmark's results) fills: the
+    torsional pair's folds and jumps, and the reference tree's table."""
+    h, r = out["hysteresis"], out["reference"]
+    hyst = (f"Folds at omega = {h['folds'][0]:.6f} and {h['folds'][1]:.6f} (multipliers +1 to 1e-6); the upward "
+            f"sweep (step {h['sweep_step']}) jumps down at {h['jump_speeds']['up']:.3f}, the downward one up at "
+            f"{h['jump_speeds']['down']:.3f}: each within one step of its fold. The branch: {h['branch_points']} "
+            f"points, {h['evaluations']} corrector solves, {h['branch_seconds']:.1f} s; the two sweeps "
+            f"{h['sweep_seconds']:.1f} s.")  # fmt: skip
+
+    def special(s):
+        mu = complex(*s["multiplier"])
+        return f"{s['kind']} {s['value']:.6f}" + (f" (mu = {mu:+.4f})" if s["kind"] == "Neimark-Sacker" else "")
+
+    rows = ["| branch | points | extent | stable points | ends | special points |",
+            "|---|---|---|---|---|---|"]
+    rows += [f"| period {b['period']} | {b['points']} | {b['range'][0]:.5f} .. {b['range'][1]:.5f} | "
+             f"{b['stable_points']} | {b['stop']} | {'; '.join(special(s) for s in b['special'])} |"
+             for b in r["tree"]]  # fmt: skip
+    rows += ["", f"The tree: {len(r['tree'])} branches, {r['evaluations']} corrector solves, {r['integrations']} "
+                 f"mesh periods integrated (one with 35 tangents counting one), {r['branch_seconds']:.0f} s; the "
+                 f"500-point brute-force sweep beneath it {r['sweep_seconds']:.0f} s and its analysis "
+                 f"{r['analyse_seconds']:.0f} s (`python -m benchmarks.continuation`, {day}; "
+                 "[performance.md](performance.md#continuation-against-brute-force) gives the runs before)."]
+    return {"continuation-hysteresis": hyst, "continuation-reference": "\n".join(rows)}
+
+
 def main() -> None:
     img = ROOT / "docs" / "img"
     img.mkdir(parents=True, exist_ok=True)
@@ -212,6 +244,8 @@ def main() -> None:
         f"{h['jump_speeds']['up']:.3f} (up) and {h['jump_speeds']['down']:.3f} (down) |",
     ]
     write_block("continuation", "\n".join(rows), "Continuation against brute force")
+    for name, text in continuation_blocks(out, time.strftime("%Y-%m-%d")).items():
+        write_block(name, text, "The reference model's period-doubling tree", doc=CONTINUATION)
     print(json.dumps(out, indent=2))
 
 

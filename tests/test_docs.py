@@ -162,6 +162,22 @@ def test_the_readme_links_to_the_site():
     assert "(docs/index.md)" in head and "mkdocs" in head
 
 
+def test_the_continuation_page_states_the_benchmark_results():
+    """The numbers docs/continuation.md gives of the reference tree and the torsional
+    pair's folds are the last `python -m benchmarks.continuation` run's (the benchmark
+    writes both): the page cannot go stale when the corrector changes."""
+    import json
+
+    from benchmarks._docs import block
+    from benchmarks.continuation import CONTINUATION, continuation_blocks
+
+    out = json.loads((ROOT / "benchmarks" / "results" / "continuation.json").read_text())
+    for name, text in continuation_blocks(out, "DAY").items():
+        shown = block(name, CONTINUATION)
+        assert shown is not None, f"docs/continuation.md has no <!-- {name} --> block"
+        assert re.sub(r"\d{4}-\d{2}-\d{2}", "DAY", shown) == text, f"docs/continuation.md's {name} block is stale"
+
+
 # --- code blocks ----------------------------------------------------------------------------
 
 
