@@ -119,6 +119,35 @@ def test_lanes_that_end_inside_a_call_are_held_to_the_bit(kind):
         assert_array_equal(out[:, n == k], np.asarray(_kernel.unpack(one))[:, n == k])
 
 
+def test_depth_first_order_keeps_every_statement_after_its_operands():
+    """The observing kernel's statements in the order its stores need them
+    (`_source.depth_first`): the same statements, each after the ones it reads, every
+    load before the first store (the kernel steps in place), and not the emitted order."""
+    import ast
+
+    from gearjax._kernel import _source
+
+    lines = ["a = x * K0", "b = a + y", "c = x - K1", "d = c * b", "e = a * a"]
+    order = _source.depth_first(lines, ["Yo[0 + l] = d", "Yo[16 + l] = e"])
+    assert order == ["a = x * K0", "b = a + y", "c = x - K1", "d = c * b", "Yo[0 + l] = d", "e = a * a",
+                     "Yo[16 + l] = e"]  # fmt: skip
+    src = _source.step_source(_source.Spec(kernel_layout(GearParams().broadcast((16,)), "float64"), observe=True))
+    lane = [ast.literal_eval(s.strip().rstrip(",")) for s in src.split("_LANE = (\n", 1)[1].split("\n)\n", 1)[0]
+            .splitlines()]  # fmt: skip
+    defined, first_store = set(), None
+    for i, line in enumerate(lane):
+        target, value = line.split(" = ", 1)
+        names = {n.id for n in ast.walk(ast.parse(value).body[0].value) if isinstance(n, ast.Name)}
+        assert not (names & {t.split(" = ", 1)[0] for t in lane[i:]} - defined), line  # operands written before
+        if "[" in target:
+            first_store = i if first_store is None else first_store
+        else:
+            defined.add(target)
+            if "[" in value:
+                assert first_store is None, f"a load after a store: {line}"
+    assert len(set(lane)) == len(lane) and first_store < len(lane) - 100  # stores amid the arithmetic
+
+
 def test_constants_layout_follows_the_pytree():
     """Every leaf of the step's arguments has its rows, in flatten order: the packed
     constants unpack to the very arguments."""

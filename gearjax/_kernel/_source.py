@@ -185,6 +185,40 @@ def _stored_text(spec: Spec) -> str:
     return text
 
 
+def depth_first(lines: list[str], stores: list[str]) -> list[str]:
+    """`lines` (statements `name = expression`) and `stores` (`A[i] = name`) in the order
+    the stores need them: each store, in turn, after the statements its value depends on
+    that are not yet written, those in their own order (a depth-first walk from the
+    outputs). The same statements, so the same values; each is written close to its first
+    use, which shortens how long values stay live (the observing kernel's step: at most
+    281 values live at once against 308 in the emitted order, 180 on average against 203).
+    """
+    import ast
+
+    index = {ln.split(" = ", 1)[0]: i for i, ln in enumerate(lines)}
+
+    def operands(line):
+        return sorted({index[n.id] for n in ast.walk(ast.parse(line).body[0].value)
+                       if isinstance(n, ast.Name) and n.id in index})  # fmt: skip
+
+    deps = [operands(ln) for ln in lines]
+    done, out = set(), []
+    for store in stores:
+        todo = [(i, False) for i in reversed(operands(store))]
+        while todo:  # the walk without recursion (chains of thousands of statements)
+            i, expanded = todo.pop()
+            if i in done:
+                continue
+            if expanded:
+                done.add(i)
+                out.append(lines[i])
+            else:
+                todo.append((i, True))
+                todo += [(j, False) for j in reversed(deps[i]) if j not in done]
+        out.append(store)
+    return out + [ln for i, ln in enumerate(lines) if i not in done]
+
+
 def _names(prefix, shape):
     out = np.empty(shape, dtype=object)
     for k, i in enumerate(np.ndindex(shape)):
@@ -315,8 +349,16 @@ def step_source(spec: Spec) -> str:
                 name = f"{prefix}{k}_{e}"
                 if name in used:
                     inner.append(f"{name} = {buf}[cb + {(o + e) * W} + l]")
-    inner += body
-    inner += [f"Yo[yb + {r * W} + l] = {o}" for r, o in enumerate(out_names)]
+    stores = [f"Yo[yb + {r * W} + l] = {o}" for r, o in enumerate(out_names)]
+    # The observing kernel's statements in the order its stores need them (every load
+    # first, as it steps in place): measured on one core, 16 lanes, the old and new
+    # kernels in one process, 139 -> 121 ns a point-step, the same results to the bit. The
+    # other kernels keep the emitted order: there the same walk (with the loads in it)
+    # was 8-13 % faster but LLVM then contracts some products into other FMAs, rounding
+    # differently (a few 1e-19 after one step), and results would not be the same.
+    if inplace:  # it reads its rows before it writes any: the body itself reads no buffer
+        assert not any("[" in line for line in body)
+    inner += depth_first(body, stores) if inplace else body + stores
     restore = [
         "            if mixed:",  # the lanes that had taken their steps: as they were
         "                for l in range(hi):",
