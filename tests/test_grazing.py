@@ -95,7 +95,10 @@ def test_ranges_locate_the_contact_regime_boundaries_of_a_sweep(tmp_path):
     assert r.to_json()["grazings"][0]["flank"] == "drive"
 
 
-@pytest.mark.parametrize("model", ["torsional", pytest.param("bending-torsion", marks=pytest.mark.slow)])
+# Slow (the JAX step's Newton compiles for 20-25 s with empty caches): the default run
+# checks the reduction's tangent kernel against the JAX step's in tests/test_reductions.py.
+@pytest.mark.slow
+@pytest.mark.parametrize("model", ["torsional", "bending-torsion"])
 def test_the_fused_tangent_kernel_holds_a_reductions_dofs(model):
     """Newton on a reduction's map through the fused tangent kernel (a sweep's settings
     carry kernel='fused'): the held DOFs' rows of the derivative are zero, as on the JAX

@@ -115,6 +115,16 @@ def test_a_reduction_runs_its_own_fused_kernel_equal_to_the_jax_step(model):
     assert_allclose(np.asarray(a.accumulators), np.asarray(b.accumulators), rtol=1e-9, atol=1e-12)
     held = [i for i in range(17) if i not in gearjax.MODELS[model.split("+")[0]]]
     assert_array_equal(np.asarray(a.samples)[..., held], 0.0)
+    # The tangent kernel too (the analysis's monodromies): a kept and a held direction;
+    # the held DOFs' rows are zero, the held direction maps to zero, as on the JAX step.
+    y = jnp.asarray(a.final_state)
+    V = jnp.tile(jnp.eye(34)[:, [0, held[0]]], (8, 1, 1))
+    t = [gearjax.tangent_period(p, y, V, s) for s in (fused, fused.replace(kernel="jax"))]
+    assert_allclose(np.asarray(t[0].V), np.asarray(t[1].V), rtol=1e-9, atol=1e-11)
+    held_rows = held + [17 + i for i in held]
+    assert_array_equal(np.asarray(t[0].V)[:, held_rows], 0.0)
+    assert_array_equal(np.asarray(t[0].V)[..., 1], 0.0)
+    assert np.all(np.abs(np.asarray(t[0].V)[:, 0, 0]) > 0)
 
 
 @pytest.mark.slow  # compile-heavy: out of the default run, which stays within 5 min with empty caches
