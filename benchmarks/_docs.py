@@ -8,10 +8,15 @@ from pathlib import Path
 PERFORMANCE = Path(__file__).resolve().parent.parent / "docs" / "performance.md"
 
 
+def _pattern(name: str) -> str:
+    """The ``<!-- name -->`` ... ``<!-- /name -->`` block, its text the first group."""
+    return rf"<!-- {re.escape(name)} -->\n?(.*?)\n?<!-- /{re.escape(name)} -->"
+
+
 def block(name: str, doc: Path = PERFORMANCE) -> str | None:
     """The text between the ``<!-- name -->`` and ``<!-- /name -->`` markers of `doc`
     (None where they are missing)."""
-    m = re.search(rf"<!-- {re.escape(name)} -->\n(.*?)\n<!-- /{re.escape(name)} -->", doc.read_text(), flags=re.S)
+    m = re.search(_pattern(name), doc.read_text(), flags=re.S)
     return m.group(1) if m else None
 
 
@@ -20,7 +25,7 @@ def write_block(name: str, text: str, heading: str, doc: Path = PERFORMANCE) -> 
     where the markers are missing, append them under the section `heading`."""
     body = doc.read_text() if doc.exists() else ""
     block = f"<!-- {name} -->\n{text}\n<!-- /{name} -->"
-    pattern = rf"<!-- {re.escape(name)} -->.*?<!-- /{re.escape(name)} -->"
+    pattern = _pattern(name)
     if re.search(pattern, body, flags=re.S):
         body = re.sub(pattern, lambda _: block, body, flags=re.S)
     else:
